@@ -148,14 +148,23 @@ def _enc_of(mode: int, canon: int) -> int:
 
 @njit(cache=True)
 def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N803
-    """Q(s, a) for every action of one state; idx/act are (n_enc, K), sums is (n_enc, C) scratch."""
+    """Q(s, a) for every action of one state; idx/act are (n_enc, K), sums is (n_enc, C) scratch.
+
+    Only the (encoding, column) sums some action reads are computed: with the mirror, the non-canonical encoding
+    serves one turn action, so it needs 2 of the 4 columns. Each sum is accumulated in the same order whichever
+    columns are computed, so the values do not depend on this.
+    """
     n_enc, k = idx.shape
     c = W.shape[1]
     for e in range(n_enc):
-        if c == 4:  # the soccer layout (shared + 3 heads): unrolled, four independent accumulators
+        mask = 1 if use_shared else 0
+        for a in range(cols.shape[0]):
+            if _enc_of(modes[a], canon) == e:
+                mask |= 1 << cols[a]
+        if c == 4 and mask == 15:  # the soccer layout (shared + 3 heads): unrolled, four independent accumulators
             s0 = s1 = s2 = s3 = 0.0
             for i in range(k):
-                row = idx[e, i]
+                row = np.uint32(idx[e, i])  # unsigned: no negative-index wraparound test per access
                 a = act[e, i]
                 s0 += a * W[row, 0]
                 s1 += a * W[row, 1]
@@ -163,10 +172,28 @@ def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N80
                 s3 += a * W[row, 3]
             sums[e, 0], sums[e, 1], sums[e, 2], sums[e, 3] = s0, s1, s2, s3
             continue
+        j0 = j1 = -1
+        n_cols = 0
+        for j in range(c):
+            if mask & (1 << j):
+                n_cols += 1
+                if j0 < 0:
+                    j0 = j
+                else:
+                    j1 = j
+        if n_cols == 2:  # the mirrored encoding's shared + turn columns
+            s0 = s1 = 0.0
+            for i in range(k):
+                row = np.uint32(idx[e, i])  # unsigned: no negative-index wraparound test per access
+                a = act[e, i]
+                s0 += a * W[row, j0]
+                s1 += a * W[row, j1]
+            sums[e, j0], sums[e, j1] = s0, s1
+            continue
         for j in range(c):
             sums[e, j] = 0.0
         for i in range(k):
-            row = idx[e, i]
+            row = np.uint32(idx[e, i])  # unsigned: no negative-index wraparound test per access
             a = act[e, i]
             for j in range(c):
                 sums[e, j] += a * W[row, j]
@@ -190,9 +217,10 @@ def _gain(step: float, delta: float, sq: float, l2_norm: bool, use_shared: bool)
 def _update(W, idx, act, col, g, use_shared):  # noqa: N803
     """theta[col] (and the shared column 0) += g * phi over one encoding's active pairs."""
     for i in range(idx.shape[0]):
-        W[idx[i], col] += g * act[i]
+        row = np.uint32(idx[i])
+        W[row, col] += g * act[i]
         if use_shared:
-            W[idx[i], 0] += g * act[i]
+            W[row, 0] += g * act[i]
 
 
 @njit(cache=True)
@@ -228,7 +256,7 @@ def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, co
         qs = 0.0
         sq = 0.0
         for i in range(k):
-            row = idx[t, e, i]
+            row = np.uint32(idx[t, e, i])
             q += act[t, e, i] * W[row, col]
             if use_shared:
                 qs += act[t, e, i] * W[row, 0]
