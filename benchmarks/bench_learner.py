@@ -82,6 +82,8 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
 
     agent = Agent(spec, setup_config("iii"), seed=0)
     agent.begin_episode(states[0])
+    agent.observe(agent.act(), -1.0, states[1], False)  # compile the online kernel outside the timing
+    agent.begin_episode(states[0])
     t0 = time.perf_counter()
     for t in range(length):
         a = agent.act()
