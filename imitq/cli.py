@@ -137,7 +137,7 @@ def _positive_float(text: str) -> float:
 
 
 # -- teach ------------------------------------------------------------------------------------------------------------
-def record_teacher_episodes(teacher, train_env, test_env, n: int, seed: int, scoring_first: int = 10,
+def record_teacher_episodes(teacher, train_env, test_env, n: int, seed: int, scoring_first: int = 0,
                             max_attempts: int | None = None, progress: bool = True, callbacks=()) -> list:
     """Successful episodes of `teacher`: first the scoring positions 0..scoring_first-1, then training situations
     with reset seeds derive_seed(seed, k, 4) for k = 0, 1, ... until `n` successes (failures are discarded)."""
@@ -313,10 +313,12 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: str | None = None,
               teacher_episodes: int = 36, progress: bool = True, gammas=(0.97, 0.98, 0.99, 1.0),
-              setups=("i", "ii", "iii", "iv"), step_norm: str | None = None, gamma_seeds: int | None = None) -> Path:
+              setups=("i", "ii", "iii", "iv"), step_norm: str | None = None, gamma_seeds: int | None = None,
+              gamma_trials: int | None = None) -> Path:
     """Fig. 2 (setups x seeds, gamma 0.98) and Fig. 3 (setup iv x gammas x seeds): teach, run, plot, report.
 
-    Runs are submitted in the order of `setups`, then the extra gammas (`gamma_seeds` seeds each, default `seeds`);
+    Runs are submitted in the order of `setups`, then the extra gammas (`gamma_seeds` seeds each, default `seeds`,
+    and `gamma_trials` trials each, default `trials`; gamma 0.98 is setup iv of Fig. 2 and keeps `trials`);
     finished runs are skipped and interrupted ones resume, so the command can simply be run again.
     """
     import time
@@ -338,15 +340,16 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
                                  info={"teacher": "scripted", "seed": 0})
         teacher_data = str(teacher_path)
     spec = soccer_state_spec().to_json()
-    configs: dict[tuple[str, float], int] = {}
+    configs: dict[tuple[str, float], tuple[int, int]] = {}  # (setup, gamma) -> (seeds, trials)
     for setup in setups:
-        configs[(setup, 0.98)] = seeds
+        configs[(setup, 0.98)] = (seeds, trials)
     for g in gammas:
-        configs.setdefault(("iv", float(g)), seeds if gamma_seeds is None else gamma_seeds)
+        configs.setdefault(("iv", float(g)), (seeds if gamma_seeds is None else gamma_seeds,
+                                              trials if gamma_trials is None else gamma_trials))
     job_list = []
-    for (setup, gamma), n_seeds in configs.items():
+    for (setup, gamma), (n_seeds, n_trials) in configs.items():
         for seed in range(n_seeds):
-            cfg = _experiment_config(setup, trials, seed, gamma, None, None, 50, teacher_data,
+            cfg = _experiment_config(setup, n_trials, seed, gamma, None, None, 50, teacher_data,
                                      label=f"{setup}/g{gamma:g}/s{seed}", step_norm=step_norm)
             run_dir = out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}"
             job_list.append({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
@@ -354,7 +357,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
     wall = time.perf_counter() - t0
     env_s = sum(r["timing"]["env_s"] for r in results if "timing" in r)
     learn_s = sum(r["timing"]["learner_s"] for r in results if "timing" in r)
-    extra = (f"Run: {len(job_list)} runs x {trials} trials, {seeds} seeds, {jobs} worker processes, "
+    n_trials = sorted({j["config"]["trials"] for j in job_list})
+    extra = (f"Run: {len(job_list)} runs x {'/'.join(map(str, n_trials))} trials, {seeds} seeds, {jobs} worker processes, "
              f"wall {wall:.0f} s; summed over runs: env (physics) {env_s:.0f} s, learner {learn_s:.0f} s "
              f"({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
     make_figures([Path(j["run_dir"]) for j in job_list], out, extra_md=extra)
@@ -372,7 +376,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     report = reproduce(out, trials=trials, seeds=seeds, jobs=jobs, teacher_data=args.teacher_data,
                        teacher_episodes=args.teacher_episodes, progress=not args.quiet,
                        gammas=tuple(args.gammas), setups=tuple(args.setups), step_norm=args.step_norm,
-                       gamma_seeds=args.gamma_seeds)
+                       gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials)
     print(f"report: {report}")
     return 0
 
@@ -407,8 +411,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--episodes", type=_positive_int, default=36)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--teacher", choices=("scripted", "keyboard"), default="scripted")
-    t.add_argument("--scoring-first", type=_nonneg_int, default=10,
-                   help="first record the scoring positions 0..N-1 (default 10), then training situations")
+    t.add_argument("--scoring-first", type=_nonneg_int, default=0,
+                   help="first record the scoring positions 0..N-1 (default 0: training situations only)")
     t.add_argument("--robot", metavar="URL", help="teach on the robot (tasks.hardware.make_robot_env)")
     _add_rerun(t)
     t.set_defaults(func=cmd_teach)
@@ -462,6 +466,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--gammas", nargs="+", type=_unit_float(True), default=[0.97, 0.98, 0.99, 1.0])
     r.add_argument("--step-norm", choices=("generic", "l2"), default=None)
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
+    r.add_argument("--gamma-trials", type=_positive_int, default=None,
+                   help="trials per extra-gamma run (default --trials)")
     r.set_defaults(func=cmd_reproduce)
 
     v = sub.add_parser("view", help="open a rerun recording")
