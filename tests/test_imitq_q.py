@@ -219,3 +219,32 @@ def test_cached_overlap_is_the_dot_product_of_state_and_mirror_features():
             np.add.at(d[e], enc.idx[t, e], enc.act[t, e])
         assert enc.cross[t] == pytest.approx(d[0] @ d[1], abs=1e-12)
         assert enc.sqn[t, 0] == pytest.approx(d[0] @ d[0], abs=1e-12)
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shared):
+    """Q(s, a) = phi(c(s, a)) . (theta_shared + theta_head(a)), c(s, a) being s, mirror(s) or the canonical one of the
+    two; checks the kernel's per-encoding column selection (the mirrored encoding computes only the columns it serves)."""
+    q = soccer_q(shared)
+    rng = np.random.default_rng(8)
+    q.W[...] = rng.normal(size=q.W.shape)
+    spec = q.spec
+    states = rng.uniform(spec.low, spec.high, (40, spec.dim))
+
+    def dense(x):
+        i, a = q.features.encode(x)
+        out = np.zeros((x.shape[0], q.features.size))
+        for r in range(x.shape[0]):
+            np.add.at(out[r], i[r], a[r])
+        return out
+
+    phi, phi_m = dense(states), dense(spec.mirror(states))
+    canon = q.canonical_flags(states)
+    off = 1 if shared else 0
+    for t, s in enumerate(states):
+        half = phi_m[t] if canon[t] else phi[t]
+        seen = {0: half, 1: half, 2: phi[t], 3: phi_m[t]}  # forward, backward: canonical; right: s; left: mirror(s)
+        heads = {0: 0, 1: 1, 2: 2, 3: 2}
+        want = [seen[a] @ (q.W[:, heads[a] + off] + (q.W[:, 0] if shared else 0.0)) for a in range(4)]
+        np.testing.assert_allclose(q.q_values(s), want, rtol=1e-12, atol=1e-9)
+    assert canon.min() == 0 and canon.max() == 1  # both halves were exercised
