@@ -1,7 +1,8 @@
 """On the real simulation: a short setup-iv run (imitation + memory) beats plain Q-learning (setup i).
 
-Slow (minutes): 36 hand-coded teacher episodes are recorded first, then two runs of N trials (20; 16 with
-ROBOSAPIEN_SMALL=1). On this simulation setup iv starts scoring after about 10 trials, setup i does not within 20.
+Slow (about a minute): 36 hand-coded teacher episodes (training situations) are recorded first, then two runs of 20
+trials. On this simulation setup iv (seed 0) scores its first goals at trials 11-14 (7 successful episodes in 20
+trials, 2 in 16), setup i none within 20; 20 is already the small size.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import pytest
 
 pytestmark = pytest.mark.slow
 
-TRIALS = 16 if os.environ.get("ROBOSAPIEN_SMALL") == "1" else 20
+TRIALS = 20
 
 
 def _successes(run_dir) -> int:
