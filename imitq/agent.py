@@ -20,7 +20,7 @@ import numpy as np
 
 from imitq.features import FeatureConfig, FeatureSet, StateSpec
 from imitq.q import ActionMap, Encoded, LinearQ
-from imitq.replay import EncodedEpisode, Episode, EpisodeMemory, reverse_replay
+from imitq.replay import EncodedEpisode, Episode, EpisodeMemory, margin_step, reverse_replay
 
 
 @dataclass(frozen=True)
@@ -36,6 +36,7 @@ class AgentConfig:
     symmetry: bool = True
     shared_state_features: bool = True
     step_norm: str = "generic"
+    teacher_margin: float = 0.0  # > 0: a large-margin step on the teacher episodes after each replay (not the paper's)
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -43,6 +44,8 @@ class AgentConfig:
             raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
         if not self.eta > 0.0:
             raise ValueError(f"eta must be > 0, got {self.eta}")
+        if not self.teacher_margin >= 0.0:
+            raise ValueError(f"teacher_margin must be >= 0, got {self.teacher_margin}")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
         if self.memory_size < 1:
@@ -165,6 +168,10 @@ class Agent:
                 self.replayed_transitions += len(t.episode)
         if cfg.replay_own:
             self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta)
+        if cfg.teacher_margin > 0.0:
+            shown = self.teacher if cfg.replay_teacher else [it for it in self.memory if it.episode.source == "teacher"]
+            for t in shown:
+                margin_step(self.q, t, cfg.teacher_margin, cfg.eta)
 
     # -- checkpointing ---------------------------------------------------------------------------------------------
     def state_dict(self) -> tuple[dict[str, np.ndarray], dict]:

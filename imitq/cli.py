@@ -104,6 +104,16 @@ def _nonneg_int(text: str) -> int:
     return v
 
 
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not v >= 0.0 or math.isinf(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {v}")
+    return v
+
+
 def _unit_float(lo_open: bool):
     def parse(text: str) -> float:
         try:
@@ -219,6 +229,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
 # -- train ------------------------------------------------------------------------------------------------------------
 def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, window: int, teacher_data,
                        label: str = "", step_norm: str | None = None, shared: bool | None = None,
+                       teacher_margin: float | None = None,
                        resolution: tuple[int, int] | None = None):
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig
@@ -226,6 +237,7 @@ def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, 
 
     features = None if resolution is None else FeatureConfig(resolutions={1: 8, 2: resolution[0], 3: resolution[1]})
     agent = setup_config(setup, gamma=gamma, eta=eta, epsilon=epsilon, step_norm=step_norm,
+                         teacher_margin=teacher_margin,
                          shared_state_features=shared, features=features)
     return ExperimentConfig(agent=agent, trials=trials, seed=seed, window=window,
                             teacher_data=None if teacher_data is None else str(Path(teacher_data).resolve()),
@@ -238,7 +250,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     try:
         cfg = _experiment_config(args.setup, args.trials, args.seed, args.gamma, args.eta, args.epsilon, args.window,
-                                 args.teacher_data, step_norm=args.step_norm,
+                                 args.teacher_data, step_norm=args.step_norm, teacher_margin=args.teacher_margin,
                                  shared=False if args.no_state_features else None, resolution=args.resolution)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
@@ -314,6 +326,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
 def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: str | None = None,
               teacher_episodes: int = 36, progress: bool = True, gammas=(0.97, 0.98, 0.99, 1.0),
               setups=("i", "ii", "iii", "iv"), step_norm: str | None = None, gamma_seeds: int | None = None,
+              teacher_margin: float | None = None,
               gamma_trials: int | None = None) -> Path:
     """Fig. 2 (setups x seeds, gamma 0.98) and Fig. 3 (setup iv x gammas x seeds): teach, run, plot, report.
 
@@ -350,7 +363,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
     for (setup, gamma), (n_seeds, n_trials) in configs.items():
         for seed in range(n_seeds):
             cfg = _experiment_config(setup, n_trials, seed, gamma, None, None, 50, teacher_data,
-                                     label=f"{setup}/g{gamma:g}/s{seed}", step_norm=step_norm)
+                                     label=f"{setup}/g{gamma:g}/s{seed}", step_norm=step_norm,
+                                     teacher_margin=teacher_margin)
             run_dir = out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}"
             job_list.append({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
     results = run_jobs(job_list, jobs, progress=progress)
@@ -376,6 +390,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     report = reproduce(out, trials=trials, seeds=seeds, jobs=jobs, teacher_data=args.teacher_data,
                        teacher_episodes=args.teacher_episodes, progress=not args.quiet,
                        gammas=tuple(args.gammas), setups=tuple(args.setups), step_norm=args.step_norm,
+                       teacher_margin=args.teacher_margin,
                        gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials)
     print(f"report: {report}")
     return 0
@@ -427,6 +442,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
     tr.add_argument("--window", type=_positive_int, default=50, help="success-rate window (robot: 20)")
+    tr.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
+                    help="> 0: after each replay, a large-margin step keeps the actions the teacher did not take "
+                         "this far below its action (an extension, DQfD-style; default 0 = the paper's setups)")
     tr.add_argument("--step-norm", choices=("generic", "l2"), default=None,
                     help="step-size normalisation (default generic: eta / number of active generic features)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
@@ -465,6 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--setups", nargs="+", choices=("i", "ii", "iii", "iv"), default=["i", "ii", "iii", "iv"])
     r.add_argument("--gammas", nargs="+", type=_unit_float(True), default=[0.97, 0.98, 0.99, 1.0])
     r.add_argument("--step-norm", choices=("generic", "l2"), default=None)
+    r.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
+                   help="as for train (default 0)")
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=_positive_int, default=None,
                    help="trials per extra-gamma run (default --trials)")

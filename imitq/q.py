@@ -400,6 +400,12 @@ class LinearQ:
         """argmax_a Q(s, a), ties to the lowest action index."""
         return int(np.argmax(self.q_values(state)))
 
+    def step_towards(self, enc: Encoded, t: int, action: int, target: float, eta: float) -> float:
+        """One step of Q(s_t, action) towards a fixed `target`, with the TD update's step-size rule; returns |delta|."""
+        sub = Encoded(enc.idx[t:t + 2], enc.act[t:t + 2], enc.canon[t:t + 2], enc.sqn[t:t + 2], enc.cross[t:t + 2])
+        return self.update(sub, np.array([action]), np.array([target], dtype=np.float64), True, 0.0, eta,
+                           reverse=False)
+
     def update(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                eta: float, reverse: bool = True, t_range: tuple[int, int] | None = None) -> float:
         """Q-learning over the transitions of one stored sequence (states enc[0..T], T actions); sum |delta|.

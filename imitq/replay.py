@@ -74,6 +74,26 @@ def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float) -
     return q.update(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, reverse=True)
 
 
+def margin_step(q: LinearQ, item: EncodedEpisode, margin: float, eta: float) -> int:
+    """Large-margin step on a demonstration (an extension, not in the paper; DQfD's supervised loss, per action).
+
+    For every state of the episode and every action a the teacher did not take whose value is within `margin` of the
+    teacher's action a_E, one step of Q(s, a) towards Q(s, a_E) - margin. Q-learning on successful demonstrations
+    alone never sees the other actions' outcomes, so the max picks whichever of them generalisation inflated; this
+    keeps them below the demonstrated one. Returns the number of steps taken.
+    """
+    ep, enc = item.episode, item.enc
+    steps = 0
+    for t in range(len(ep)):
+        qa = q.q_from_encoded(enc, t)
+        a_e = int(ep.actions[t])
+        for a in range(q.n_actions):
+            if a != a_e and qa[a] > qa[a_e] - margin:
+                q.step_towards(enc, t, a, float(qa[a_e] - margin), eta)
+                steps += 1
+    return steps
+
+
 class EpisodeMemory:
     """FIFO memory of encoded episodes: storing beyond `capacity` drops the oldest (teacher or own alike)."""
 

@@ -248,3 +248,23 @@ def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shar
         want = [seen[a] @ (q.W[:, heads[a] + off] + (q.W[:, 0] if shared else 0.0)) for a in range(4)]
         np.testing.assert_allclose(q.q_values(s), want, rtol=1e-12, atol=1e-9)
     assert canon.min() == 0 and canon.max() == 1  # both halves were exercised
+
+
+def test_margin_step_puts_the_teacher_action_on_top():
+    from imitq.replay import margin_step
+
+    q = soccer_q()
+    rng = np.random.default_rng(9)
+    q.W[...] = rng.normal(size=q.W.shape)
+    spec = q.spec
+    states = rng.uniform(spec.low, spec.high, (9, spec.dim))
+    item = EncodedEpisode.build(Episode(states, rng.integers(0, 4, 8), -np.ones(8), True, source="teacher"), q)
+    assert margin_step(q, item, 1.0, 0.2) > 0  # random weights: the teacher's action is not on top everywhere
+    for _ in range(200):
+        margin_step(q, item, 1.0, 0.2)
+    for t, a_e in enumerate(item.episode.actions):
+        qa = q.q_values(states[t])
+        others = [qa[a] for a in range(4) if a != a_e]
+        assert max(others) <= qa[a_e] - 0.9, (t, qa, a_e)  # every other action (nearly) the margin below
+    w = q.W.copy()
+    assert margin_step(q, item, 0.5, 0.2) == 0 and np.array_equal(q.W, w)  # a smaller margin: nothing left to do
