@@ -39,6 +39,8 @@ def test_core_modules_do_not_import_the_simulator():
     (["train", "--setup", "i", "--trials", "-3"], "integer >= 0"),
     (["train", "--setup", "i", "--gamma", "1.5"], r"\(0, 1\]"),
     (["train", "--setup", "i", "--eta", "abc"], "expected a number"),
+    (["train", "--setup", "iv", "--teacher-margin", "-1"], "finite number >= 0"),
+    (["reproduce", "--teacher-margin", "inf"], "finite number >= 0"),
     (["train"], "--setup"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),
