@@ -20,7 +20,9 @@ import numpy as np
 
 from imitq.features import FeatureConfig, FeatureSet, StateSpec
 from imitq.q import ActionMap, Encoded, LinearQ
-from imitq.replay import EncodedEpisode, Episode, EpisodeMemory, margin_step, reverse_replay
+from imitq.replay import MARGIN_FORMS, EncodedEpisode, Episode, EpisodeMemory, margin_step, reverse_replay
+
+MARGIN_EPISODES = ("replayed", "all")
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,10 @@ class AgentConfig:
     shared_state_features: bool = True
     step_norm: str = "generic"
     teacher_margin: float = 0.0  # > 0: a large-margin step on the teacher episodes after each replay (not the paper's)
+    # which teacher episodes the margin step uses: "replayed" = those the setup replays (in iv: the ones still in the
+    # memory, so it fades out by trial 18), "all" = all of them for the whole run (as DQfD keeps its demonstrations)
+    margin_episodes: str = "replayed"
+    margin_form: str = "value"  # "value" or "gap" (DQfD's loss, heads only): see imitq.replay.margin_step
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -46,6 +52,10 @@ class AgentConfig:
             raise ValueError(f"eta must be > 0, got {self.eta}")
         if not self.teacher_margin >= 0.0:
             raise ValueError(f"teacher_margin must be >= 0, got {self.teacher_margin}")
+        if self.margin_episodes not in MARGIN_EPISODES:
+            raise ValueError(f"margin_episodes must be one of {MARGIN_EPISODES}, got {self.margin_episodes!r}")
+        if self.margin_form not in MARGIN_FORMS:
+            raise ValueError(f"margin_form must be one of {MARGIN_FORMS}, got {self.margin_form!r}")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
         if self.memory_size < 1:
@@ -169,9 +179,12 @@ class Agent:
         if cfg.replay_own:
             self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta)
         if cfg.teacher_margin > 0.0:
-            shown = self.teacher if cfg.replay_teacher else [it for it in self.memory if it.episode.source == "teacher"]
+            if cfg.replay_teacher or cfg.margin_episodes == "all":
+                shown = self.teacher
+            else:
+                shown = [it for it in self.memory if it.episode.source == "teacher"]
             for t in shown:
-                margin_step(self.q, t, cfg.teacher_margin, cfg.eta)
+                margin_step(self.q, t, cfg.teacher_margin, cfg.eta, cfg.margin_form)
 
     # -- checkpointing ---------------------------------------------------------------------------------------------
     def state_dict(self) -> tuple[dict[str, np.ndarray], dict]:

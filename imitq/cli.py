@@ -229,15 +229,15 @@ def cmd_teach(args: argparse.Namespace) -> int:
 # -- train ------------------------------------------------------------------------------------------------------------
 def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, window: int, teacher_data,
                        label: str = "", step_norm: str | None = None, shared: bool | None = None,
-                       teacher_margin: float | None = None,
-                       resolution: tuple[int, int] | None = None):
+                       teacher_margin: float | None = None, margin_episodes: str | None = None,
+                       margin_form: str | None = None, resolution: tuple[int, int] | None = None):
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig
     from imitq.features import FeatureConfig
 
     features = None if resolution is None else FeatureConfig(resolutions={1: 8, 2: resolution[0], 3: resolution[1]})
     agent = setup_config(setup, gamma=gamma, eta=eta, epsilon=epsilon, step_norm=step_norm,
-                         teacher_margin=teacher_margin,
+                         teacher_margin=teacher_margin, margin_episodes=margin_episodes, margin_form=margin_form,
                          shared_state_features=shared, features=features)
     return ExperimentConfig(agent=agent, trials=trials, seed=seed, window=window,
                             teacher_data=None if teacher_data is None else str(Path(teacher_data).resolve()),
@@ -251,6 +251,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         cfg = _experiment_config(args.setup, args.trials, args.seed, args.gamma, args.eta, args.epsilon, args.window,
                                  args.teacher_data, step_norm=args.step_norm, teacher_margin=args.teacher_margin,
+                                 margin_episodes=args.margin_episodes, margin_form=args.margin_form,
                                  shared=False if args.no_state_features else None, resolution=args.resolution)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
@@ -326,8 +327,8 @@ def cmd_figures(args: argparse.Namespace) -> int:
 def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: str | None = None,
               teacher_episodes: int = 36, progress: bool = True, gammas=(0.97, 0.98, 0.99, 1.0),
               setups=("i", "ii", "iii", "iv"), step_norm: str | None = None, gamma_seeds: int | None = None,
-              teacher_margin: float | None = None,
-              gamma_trials: int | None = None) -> Path:
+              teacher_margin: float | None = None, margin_episodes: str | None = None,
+              margin_form: str | None = None, gamma_trials: int | None = None) -> Path:
     """Fig. 2 (setups x seeds, gamma 0.98) and Fig. 3 (setup iv x gammas x seeds): teach, run, plot, report.
 
     Runs are submitted in the order of `setups`, then the extra gammas (`gamma_seeds` seeds each, default `seeds`,
@@ -364,7 +365,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
         for seed in range(n_seeds):
             cfg = _experiment_config(setup, n_trials, seed, gamma, None, None, 50, teacher_data,
                                      label=f"{setup}/g{gamma:g}/s{seed}", step_norm=step_norm,
-                                     teacher_margin=teacher_margin)
+                                     teacher_margin=teacher_margin, margin_episodes=margin_episodes,
+                                     margin_form=margin_form)
             run_dir = out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}"
             job_list.append({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
     results = run_jobs(job_list, jobs, progress=progress)
@@ -390,8 +392,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     report = reproduce(out, trials=trials, seeds=seeds, jobs=jobs, teacher_data=args.teacher_data,
                        teacher_episodes=args.teacher_episodes, progress=not args.quiet,
                        gammas=tuple(args.gammas), setups=tuple(args.setups), step_norm=args.step_norm,
-                       teacher_margin=args.teacher_margin,
-                       gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials)
+                       teacher_margin=args.teacher_margin, margin_episodes=args.margin_episodes,
+                       margin_form=args.margin_form, gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials)
     print(f"report: {report}")
     return 0
 
@@ -445,13 +447,19 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
                     help="> 0: after each replay, a large-margin step keeps the actions the teacher did not take "
                          "this far below its action (an extension, DQfD-style; default 0 = the paper's setups)")
+    tr.add_argument("--margin-episodes", choices=("replayed", "all"), default=None,
+                    help="teacher episodes the margin uses: those the setup replays (default; in iv they leave the "
+                         "memory by trial 18) or all of them for the whole run")
+    tr.add_argument("--margin-form", choices=("value", "gap"), default=None,
+                    help="value (default): push the other actions' values down; gap: DQfD's loss on the action "
+                         "heads only, leaving the state value alone")
     tr.add_argument("--step-norm", choices=("generic", "l2"), default=None,
                     help="step-size normalisation (default generic: eta / number of active generic features)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
     tr.add_argument("--no-state-features", action="store_true",
                     help="ablation: drop the 140 shared state-only generic features (action features only)")
     tr.add_argument("--resolution", type=_resolution, default=None, metavar="E2,E3",
-                    help="intervals per dimension of the 2-D and 3-D generic features (default 6,4)")
+                    help="intervals per dimension of the 2-D and 3-D generic features (default 8,5)")
     tr.add_argument("--robot", metavar="URL", help="learn on the robot")
     _add_rerun(tr)
     tr.set_defaults(func=cmd_train)
@@ -485,6 +493,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--step-norm", choices=("generic", "l2"), default=None)
     r.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
                    help="as for train (default 0)")
+    r.add_argument("--margin-episodes", choices=("replayed", "all"), default=None, help="as for train")
+    r.add_argument("--margin-form", choices=("value", "gap"), default=None, help="as for train")
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=_positive_int, default=None,
                    help="trials per extra-gamma run (default --trials)")

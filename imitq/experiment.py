@@ -179,6 +179,10 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
     ck_json, ck_npz = run_dir / "checkpoint.json", run_dir / "checkpoint.npz"
     if resume and cfg_path.is_file():
         old = json.loads(cfg_path.read_text())
+        try:  # through the dataclass, so options added since the run started compare at their defaults
+            old = ExperimentConfig.from_json(old).to_json()
+        except (TypeError, KeyError, ValueError) as exc:
+            raise ValueError(f"{cfg_path}: cannot resume, unreadable configuration ({exc})") from exc
         diff = sorted(k for k in set(old) | set(cfg_json) if k != "trials" and old.get(k) != cfg_json.get(k))
         if diff:
             raise ValueError(f"{cfg_path}: cannot resume, the configuration differs in {diff}")

@@ -406,6 +406,21 @@ class LinearQ:
         return self.update(sub, np.array([action]), np.array([target], dtype=np.float64), True, 0.0, eta,
                            reverse=False)
 
+    def step_head(self, enc: Encoded, t: int, action: int, delta: float, eta: float) -> None:
+        """Move Q(s_t, action) by `delta` through its action head alone (the shared state weights stay put).
+
+        The step rule is the TD update's, so a head step moves Q(s_t, action) by (eta / N) * |phi|^2 * delta with the
+        default normalisation, and by eta * delta (the head's share under l2) with step_norm="l2".
+        """
+        e = _enc_of(int(self.modes[action]), int(enc.canon[t]))
+        col = int(self.cols[action])
+        rows, act = enc.idx[t, e].astype(np.int64), enc.act[t, e]
+        if self.step_norm == "l2":
+            g = float(eta) * delta / float(enc.sqn[t, e])
+        else:
+            g = self.step_size(eta) * delta
+        np.add.at(self.W[:, col], rows, g * act)
+
     def update(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                eta: float, reverse: bool = True, t_range: tuple[int, int] | None = None) -> float:
         """Q-learning over the transitions of one stored sequence (states enc[0..T], T actions); sum |delta|.

@@ -74,19 +74,40 @@ def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float) -
     return q.update(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, reverse=True)
 
 
-def margin_step(q: LinearQ, item: EncodedEpisode, margin: float, eta: float) -> int:
-    """Large-margin step on a demonstration (an extension, not in the paper; DQfD's supervised loss, per action).
+MARGIN_FORMS = ("value", "gap")
 
-    For every state of the episode and every action a the teacher did not take whose value is within `margin` of the
-    teacher's action a_E, one step of Q(s, a) towards Q(s, a_E) - margin. Q-learning on successful demonstrations
-    alone never sees the other actions' outcomes, so the max picks whichever of them generalisation inflated; this
-    keeps them below the demonstrated one. Returns the number of steps taken.
+
+def margin_step(q: LinearQ, item: EncodedEpisode, margin: float, eta: float, form: str = "value") -> int:
+    """Large-margin step on a demonstration (an extension, not in the paper; after DQfD's supervised loss).
+
+    Q-learning on successful demonstrations alone never sees the other actions' outcomes, so the max picks whichever
+    of them generalisation inflated; this keeps them below the demonstrated action a_E. For every state of the episode:
+
+    - form "value": every action a != a_E whose value is within `margin` of Q(s, a_E) takes one full step (shared and
+      head weights) of Q(s, a) towards Q(s, a_E) - margin. Lowering the shared weights lowers every action's value.
+    - form "gap": DQfD's loss max_a [Q(s, a) + margin * (a != a_E)] - Q(s, a_E), whose gradient cancels on the shared
+      state weights: if that max is some a* != a_E, the head of a* steps down and the head of a_E up, each by half the
+      violation, and the state value is left alone.
+
+    Returns the number of steps taken.
     """
+    if form not in MARGIN_FORMS:
+        raise ValueError(f"margin form must be one of {MARGIN_FORMS}, got {form!r}")
     ep, enc = item.episode, item.enc
     steps = 0
     for t in range(len(ep)):
         qa = q.q_from_encoded(enc, t)
         a_e = int(ep.actions[t])
+        if form == "gap":
+            lifted = qa + margin
+            lifted[a_e] = qa[a_e]
+            a_star = int(np.argmax(lifted))
+            if a_star != a_e and lifted[a_star] > qa[a_e]:
+                violation = float(lifted[a_star] - qa[a_e])
+                q.step_head(enc, t, a_star, -0.5 * violation, eta)
+                q.step_head(enc, t, a_e, 0.5 * violation, eta)
+                steps += 1
+            continue
         for a in range(q.n_actions):
             if a != a_e and qa[a] > qa[a_e] - margin:
                 q.step_towards(enc, t, a, float(qa[a_e] - margin), eta)

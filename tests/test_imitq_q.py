@@ -268,3 +268,24 @@ def test_margin_step_puts_the_teacher_action_on_top():
         assert max(others) <= qa[a_e] - 0.9, (t, qa, a_e)  # every other action (nearly) the margin below
     w = q.W.copy()
     assert margin_step(q, item, 0.5, 0.2) == 0 and np.array_equal(q.W, w)  # a smaller margin: nothing left to do
+
+
+def test_gap_margin_step_moves_the_heads_only_and_opens_the_gap():
+    from imitq.replay import margin_step
+
+    q = soccer_q()
+    rng = np.random.default_rng(11)
+    q.W[...] = rng.normal(size=q.W.shape)
+    spec = q.spec
+    states = rng.uniform(spec.low, spec.high, (9, spec.dim))
+    item = EncodedEpisode.build(Episode(states, rng.integers(0, 4, 8), -np.ones(8), True, source="teacher"), q)
+    shared = q.W[:, 0].copy()
+    assert margin_step(q, item, 1.0, 0.2, form="gap") > 0
+    np.testing.assert_array_equal(q.W[:, 0], shared)  # DQfD's loss has no gradient on the state weights
+    for _ in range(300):
+        margin_step(q, item, 1.0, 0.2, form="gap")
+    for t, a_e in enumerate(item.episode.actions):
+        qa = q.q_values(states[t])
+        assert max(qa[a] for a in range(4) if a != a_e) <= qa[a_e] - 0.9, (t, qa, a_e)
+    with pytest.raises(ValueError, match="margin form"):
+        margin_step(q, item, 1.0, 0.2, form="hinge")
