@@ -43,6 +43,7 @@ class AgentConfig:
     # memory, so it fades out by trial 18), "all" = all of them for the whole run (as DQfD keeps its demonstrations)
     margin_episodes: str = "replayed"
     margin_form: str = "value"  # "value" or "gap" (DQfD's loss, heads only): see imitq.replay.margin_step
+    pretrain_passes: int = 0  # > 0: run the after-episode replays this often before the first episode (DQfD-style)
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -58,6 +59,8 @@ class AgentConfig:
             raise ValueError(f"margin_form must be one of {MARGIN_FORMS}, got {self.margin_form!r}")
         if not 0.0 <= self.epsilon <= 1.0:
             raise ValueError(f"epsilon must be in [0, 1], got {self.epsilon}")
+        if self.pretrain_passes < 0:
+            raise ValueError(f"pretrain_passes must be >= 0, got {self.pretrain_passes}")
         if self.memory_size < 1:
             raise ValueError(f"memory_size must be >= 1, got {self.memory_size}")
 
@@ -119,6 +122,8 @@ class Agent:
         if config.prefill_teacher:
             self.memory.extend(self.teacher[-config.memory_size:])
         self.replayed_transitions = 0
+        for _ in range(config.pretrain_passes):  # the setup's own replays, before any episode: teacher data only
+            self.after_episode(None)
         self._states: list[np.ndarray] = []
         self._encs: list[Encoded] = []
         self._actions: list[int] = []

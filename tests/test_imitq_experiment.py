@@ -213,3 +213,32 @@ def test_dm_env_environment_is_accepted(tmp_path, teacher_episodes):
 def test_teacher_required_for_ii_and_iv(tmp_path):
     with pytest.raises(ValueError, match="teacher"):
         run(tmp_path, "ii", 1, None)
+
+
+@pytest.mark.parametrize("setup", ["ii", "iv"])
+def test_pretraining_is_the_setups_replays_before_the_first_episode(teacher_episodes, setup):
+    kw = {"teacher_margin": 5.0, "margin_episodes": "all"}
+    pre = Agent(SPEC, setup_config(setup, pretrain_passes=3, **kw), teacher_episodes, seed=0)
+    by_hand = Agent(SPEC, setup_config(setup, **kw), teacher_episodes, seed=0)
+    assert not by_hand.q.W.any()
+    for _ in range(3):
+        by_hand.after_episode(None)
+    assert pre.q.W.any()
+    np.testing.assert_array_equal(pre.q.W, by_hand.q.W)
+    assert pre.replayed_transitions == 3 * sum(len(e) for e in teacher_episodes)
+    assert len(pre.memory) == (36 if setup == "iv" else 0)  # pretraining stores nothing: the memory is untouched
+
+
+def test_pretrained_margin_agent_follows_the_teacher_on_the_toy(teacher_episodes):
+    """With the DQfD-style extensions the greedy policy copies the teacher more closely before it has acted once."""
+    agent = Agent(SPEC, setup_config("iv", pretrain_passes=10, teacher_margin=20.0), teacher_episodes, seed=0)
+    plain = Agent(SPEC, setup_config("iv", pretrain_passes=10), teacher_episodes, seed=0)
+    states = np.concatenate([e.states[:-1] for e in teacher_episodes])
+    actions = np.concatenate([e.actions for e in teacher_episodes])
+
+    def agreement(ag):
+        return np.mean([ag.q.greedy(s) == a for s, a in zip(states, actions, strict=True)])
+
+    # measured 0.88 against 0.76 (the planner's ties make 1.0 unreachable)
+    assert agreement(agent) >= 0.85
+    assert agreement(agent) > agreement(plain) + 0.05
