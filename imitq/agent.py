@@ -43,6 +43,7 @@ class AgentConfig:
     # memory, so it fades out by trial 18), "all" = all of them for the whole run (as DQfD keeps its demonstrations)
     margin_episodes: str = "replayed"
     margin_form: str = "value"  # "value" or "gap" (DQfD's loss, heads only): see imitq.replay.margin_step
+    timeout_terminal: bool = False  # True: store a time-out as terminal (no bootstrap in replay; not the default)
     pretrain_passes: int = 0  # > 0: run the after-episode replays this often before the first episode (DQfD-style)
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
@@ -166,6 +167,8 @@ class Agent:
 
     def end_episode(self, terminal: bool, outcome: str | None = None, meta: dict | None = None) -> Episode:
         """Store the finished episode and run the setup's replays. `terminal` is False for a time-out."""
+        if self.config.timeout_terminal and outcome == "timeout":
+            terminal = True
         ep = Episode(np.stack(self._states), np.array(self._actions, dtype=np.int64),
                      np.array(self._rewards, dtype=np.float64), terminal and len(self._actions) > 0,
                      source="own", outcome=outcome, meta=dict(meta or {}))

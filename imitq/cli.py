@@ -231,7 +231,7 @@ def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, 
                        label: str = "", step_norm: str | None = None, shared: bool | None = None,
                        teacher_margin: float | None = None, margin_episodes: str | None = None,
                        margin_form: str | None = None, pretrain_passes: int | None = None,
-                       resolution: tuple[int, int] | None = None):
+                       timeout_terminal: bool | None = None, resolution: tuple[int, int] | None = None):
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig
     from imitq.features import FeatureConfig
@@ -239,7 +239,8 @@ def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, 
     features = None if resolution is None else FeatureConfig(resolutions={1: 8, 2: resolution[0], 3: resolution[1]})
     agent = setup_config(setup, gamma=gamma, eta=eta, epsilon=epsilon, step_norm=step_norm,
                          teacher_margin=teacher_margin, margin_episodes=margin_episodes, margin_form=margin_form,
-                         pretrain_passes=pretrain_passes, shared_state_features=shared, features=features)
+                         pretrain_passes=pretrain_passes, timeout_terminal=timeout_terminal,
+                         shared_state_features=shared, features=features)
     return ExperimentConfig(agent=agent, trials=trials, seed=seed, window=window,
                             teacher_data=None if teacher_data is None else str(Path(teacher_data).resolve()),
                             label=label)
@@ -253,7 +254,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         cfg = _experiment_config(args.setup, args.trials, args.seed, args.gamma, args.eta, args.epsilon, args.window,
                                  args.teacher_data, step_norm=args.step_norm, teacher_margin=args.teacher_margin,
                                  margin_episodes=args.margin_episodes, margin_form=args.margin_form,
-                                 pretrain_passes=args.pretrain_passes, shared=False if args.no_state_features else None,
+                                 pretrain_passes=args.pretrain_passes, timeout_terminal=args.timeout_terminal or None,
+                                 shared=False if args.no_state_features else None,
                                  resolution=args.resolution)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
@@ -330,7 +332,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
               teacher_episodes: int = 36, progress: bool = True, gammas=(0.97, 0.98, 0.99, 1.0),
               setups=("i", "ii", "iii", "iv"), step_norm: str | None = None, gamma_seeds: int | None = None,
               teacher_margin: float | None = None, margin_episodes: str | None = None,
-              margin_form: str | None = None, pretrain_passes: int | None = None, gamma_trials: int | None = None) -> Path:
+              margin_form: str | None = None, pretrain_passes: int | None = None,
+              timeout_terminal: bool | None = None, gamma_trials: int | None = None) -> Path:
     """Fig. 2 (setups x seeds, gamma 0.98) and Fig. 3 (setup iv x gammas x seeds): teach, run, plot, report.
 
     Runs are submitted in the order of `setups`, then the extra gammas (`gamma_seeds` seeds each, default `seeds`,
@@ -368,7 +371,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
             cfg = _experiment_config(setup, n_trials, seed, gamma, None, None, 50, teacher_data,
                                      label=f"{setup}/g{gamma:g}/s{seed}", step_norm=step_norm,
                                      teacher_margin=teacher_margin, margin_episodes=margin_episodes,
-                                     margin_form=margin_form, pretrain_passes=pretrain_passes)
+                                     margin_form=margin_form, pretrain_passes=pretrain_passes,
+                                     timeout_terminal=timeout_terminal)
             run_dir = out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}"
             job_list.append({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
     results = run_jobs(job_list, jobs, progress=progress)
@@ -396,7 +400,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                        gammas=tuple(args.gammas), setups=tuple(args.setups), step_norm=args.step_norm,
                        teacher_margin=args.teacher_margin, margin_episodes=args.margin_episodes,
                        margin_form=args.margin_form, pretrain_passes=args.pretrain_passes,
-                       gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials)
+                       timeout_terminal=args.timeout_terminal or None, gamma_seeds=args.gamma_seeds,
+                       gamma_trials=args.gamma_trials)
     print(f"report: {report}")
     return 0
 
@@ -456,6 +461,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--margin-form", choices=("value", "gap"), default=None,
                     help="value (default): push the other actions' values down; gap: DQfD's loss on the action "
                          "heads only, leaving the state value alone")
+    tr.add_argument("--timeout-terminal", action="store_true",
+                    help="replay a time-out as a terminal transition (reward 0, no bootstrap), one reading of the "
+                         "paper's 'abortion after 300 s'; default: bootstrapped, as time is not in the state")
     tr.add_argument("--pretrain-passes", type=_nonneg_int, default=None, metavar="K",
                     help="replay the teacher episodes (and take the margin step) K times before the first episode, "
                          "as DQfD pre-trains on its demonstrations (an extension; default 0 = the paper's setups)")
@@ -501,6 +509,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="as for train (default 0)")
     r.add_argument("--margin-episodes", choices=("replayed", "all"), default=None, help="as for train")
     r.add_argument("--margin-form", choices=("value", "gap"), default=None, help="as for train")
+    r.add_argument("--timeout-terminal", action="store_true", help="as for train")
     r.add_argument("--pretrain-passes", type=_nonneg_int, default=None, metavar="K", help="as for train")
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=_positive_int, default=None,

@@ -242,3 +242,17 @@ def test_pretrained_margin_agent_follows_the_teacher_on_the_toy(teacher_episodes
     # measured 0.88 against 0.76 (the planner's ties make 1.0 unreachable)
     assert agreement(agent) >= 0.85
     assert agreement(agent) > agreement(plain) + 0.05
+
+
+@pytest.mark.parametrize("timeout_terminal", [False, True])
+def test_timeout_terminal_option_stores_time_outs_as_terminal(timeout_terminal):
+    agent = Agent(SPEC, setup_config("iii", timeout_terminal=timeout_terminal), (), seed=0)
+    s = np.zeros(SPEC.dim)
+    agent.begin_episode(s)
+    agent.observe(2, -1.0, s, False)
+    ep = agent.end_episode(False, "timeout")
+    assert ep.terminal is timeout_terminal
+    assert next(iter(agent.memory)).episode.terminal is timeout_terminal
+    agent.begin_episode(s)
+    agent.observe(2, -1.0, s, False)
+    assert agent.end_episode(False, None).terminal is False  # only time-outs change
