@@ -22,7 +22,7 @@ from imitq.features import FeatureConfig, FeatureSet, StateSpec
 from imitq.q import ActionMap, Encoded, LinearQ
 from imitq.replay import MARGIN_FORMS, EncodedEpisode, Episode, EpisodeMemory, margin_step, reverse_replay
 
-MARGIN_EPISODES = ("replayed", "all")
+MARGIN_EPISODES = ("replayed", "all", "successes")
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,8 @@ class AgentConfig:
     step_norm: str = "generic"
     teacher_margin: float = 0.0  # > 0: a large-margin step on the teacher episodes after each replay (not the paper's)
     # which teacher episodes the margin step uses: "replayed" = those the setup replays (in iv: the ones still in the
-    # memory, so it fades out by trial 18), "all" = all of them for the whole run (as DQfD keeps its demonstrations)
+    # memory, so it fades out by trial 18), "all" = all of them for the whole run (as DQfD keeps its demonstrations),
+    # "successes" = the replayed teacher episodes and the agent's own successful episodes in its memory (self-imitation)
     margin_episodes: str = "replayed"
     margin_form: str = "value"  # "value" or "gap" (DQfD's loss, heads only): see imitq.replay.margin_step
     timeout_terminal: bool = False  # True: store a time-out as terminal (no bootstrap in replay; not the default)
@@ -189,6 +190,8 @@ class Agent:
         if cfg.teacher_margin > 0.0:
             if cfg.replay_teacher or cfg.margin_episodes == "all":
                 shown = self.teacher
+            elif cfg.margin_episodes == "successes":
+                shown = [it for it in self.memory if it.episode.source == "teacher" or it.episode.outcome == "success"]
             else:
                 shown = [it for it in self.memory if it.episode.source == "teacher"]
             for t in shown:

@@ -455,9 +455,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
                     help="> 0: after each replay, a large-margin step keeps the actions the teacher did not take "
                          "this far below its action (an extension, DQfD-style; default 0 = the paper's setups)")
-    tr.add_argument("--margin-episodes", choices=("replayed", "all"), default=None,
-                    help="teacher episodes the margin uses: those the setup replays (default; in iv they leave the "
-                         "memory by trial 18) or all of them for the whole run")
+    tr.add_argument("--margin-episodes", choices=("replayed", "all", "successes"), default=None,
+                    help="episodes the margin uses: the teacher episodes the setup replays (default; in iv they leave "
+                         "the memory by trial 18), all teacher episodes for the whole run, or the replayed teacher "
+                         "episodes plus the agent's own successful episodes in its memory")
     tr.add_argument("--margin-form", choices=("value", "gap"), default=None,
                     help="value (default): push the other actions' values down; gap: DQfD's loss on the action "
                          "heads only, leaving the state value alone")
@@ -507,7 +508,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--step-norm", choices=("generic", "l2"), default=None)
     r.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
                    help="as for train (default 0)")
-    r.add_argument("--margin-episodes", choices=("replayed", "all"), default=None, help="as for train")
+    r.add_argument("--margin-episodes", choices=("replayed", "all", "successes"), default=None, help="as for train")
     r.add_argument("--margin-form", choices=("value", "gap"), default=None, help="as for train")
     r.add_argument("--timeout-terminal", action="store_true", help="as for train")
     r.add_argument("--pretrain-passes", type=_nonneg_int, default=None, metavar="K", help="as for train")

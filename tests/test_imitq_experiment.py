@@ -256,3 +256,20 @@ def test_timeout_terminal_option_stores_time_outs_as_terminal(timeout_terminal):
     agent.begin_episode(s)
     agent.observe(2, -1.0, s, False)
     assert agent.end_episode(False, None).terminal is False  # only time-outs change
+
+
+def test_margin_on_own_successes_only_when_asked(teacher_episodes):
+    """margin_episodes="successes" adds the agent's own successful episodes to the margin's episodes, nothing else."""
+    env = adapt(GridSoccerEnv("training"))
+    teacher = PlannerTeacher(env.env)
+    agents = {m: Agent(SPEC, setup_config("iv", teacher_margin=50.0, margin_episodes=m, memory_size=2),
+                       teacher_episodes, seed=0) for m in ("replayed", "successes")}
+    for outcome_wanted, same in (("timeout", True), ("success", False)):
+        for ag in agents.values():
+            ag.q.W[...] = 0.0
+            teacher.reset()
+            policy = teacher if outcome_wanted == "success" else (lambda s: 2)  # turning in place never scores
+            r = run_episode(env, policy, seed=3, on_begin=ag.begin_episode, on_transition=ag.observe)
+            assert r.outcome == outcome_wanted
+            ag.end_episode(r.episode.terminal, r.outcome)
+        assert np.array_equal(agents["replayed"].q.W, agents["successes"].q.W) is same, outcome_wanted
