@@ -250,15 +250,20 @@ def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shar
     assert canon.min() == 0 and canon.max() == 1  # both halves were exercised
 
 
+def random_teacher_item(seed: int) -> tuple[LinearQ, np.ndarray, EncodedEpisode]:
+    """A soccer Q with random weights and a random 8-step 'teacher' episode encoded for it."""
+    q = soccer_q()
+    rng = np.random.default_rng(seed)
+    q.W[...] = rng.normal(size=q.W.shape)
+    states = rng.uniform(q.spec.low, q.spec.high, (9, q.spec.dim))
+    item = EncodedEpisode.build(Episode(states, rng.integers(0, 4, 8), -np.ones(8), True, source="teacher"), q)
+    return q, states, item
+
+
 def test_margin_step_puts_the_teacher_action_on_top():
     from imitq.replay import margin_step
 
-    q = soccer_q()
-    rng = np.random.default_rng(9)
-    q.W[...] = rng.normal(size=q.W.shape)
-    spec = q.spec
-    states = rng.uniform(spec.low, spec.high, (9, spec.dim))
-    item = EncodedEpisode.build(Episode(states, rng.integers(0, 4, 8), -np.ones(8), True, source="teacher"), q)
+    q, states, item = random_teacher_item(9)
     assert margin_step(q, item, 1.0, 0.2) > 0  # random weights: the teacher's action is not on top everywhere
     for _ in range(200):
         margin_step(q, item, 1.0, 0.2)
@@ -273,12 +278,7 @@ def test_margin_step_puts_the_teacher_action_on_top():
 def test_gap_margin_step_moves_the_heads_only_and_opens_the_gap():
     from imitq.replay import margin_step
 
-    q = soccer_q()
-    rng = np.random.default_rng(11)
-    q.W[...] = rng.normal(size=q.W.shape)
-    spec = q.spec
-    states = rng.uniform(spec.low, spec.high, (9, spec.dim))
-    item = EncodedEpisode.build(Episode(states, rng.integers(0, 4, 8), -np.ones(8), True, source="teacher"), q)
+    q, states, item = random_teacher_item(11)
     shared = q.W[:, 0].copy()
     assert margin_step(q, item, 1.0, 0.2, form="gap") > 0
     np.testing.assert_array_equal(q.W[:, 0], shared)  # DQfD's loss has no gradient on the state weights
