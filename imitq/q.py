@@ -409,17 +409,12 @@ class LinearQ:
     def step_head(self, enc: Encoded, t: int, action: int, delta: float, eta: float) -> None:
         """Move Q(s_t, action) by `delta` through its action head alone (the shared state weights stay put).
 
-        The step rule is the TD update's, so a head step moves Q(s_t, action) by (eta / N) * |phi|^2 * delta with the
-        default normalisation, and by eta * delta (the head's share under l2) with step_norm="l2".
+        The step rule is the TD update's: Q(s_t, action) moves by (eta / N) * |phi|^2 * delta with the default
+        normalisation, and by exactly eta * delta with step_norm="l2" (only one weight vector moves here).
         """
         e = _enc_of(int(self.modes[action]), int(enc.canon[t]))
-        col = int(self.cols[action])
-        rows, act = enc.idx[t, e].astype(np.int64), enc.act[t, e]
-        if self.step_norm == "l2":
-            g = float(eta) * delta / float(enc.sqn[t, e])
-        else:
-            g = self.step_size(eta) * delta
-        np.add.at(self.W[:, col], rows, g * act)
+        g = _gain(self.step_size(eta), float(delta), float(enc.sqn[t, e]), self.step_norm == "l2", False)
+        _update(self.W, enc.idx[t, e], enc.act[t, e], int(self.cols[action]), g, False)
 
     def update(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                eta: float, reverse: bool = True, t_range: tuple[int, int] | None = None) -> float:
