@@ -82,6 +82,16 @@ def test_run_folder_and_protocol(tmp_path, teacher_episodes):
         assert float(x["duration_s"]) == pytest.approx(3.6 * int(x["actions"]))
 
 
+@pytest.mark.parametrize("size", [24, 40])
+def test_memory_size_sets_when_the_teacher_leaves(tmp_path, teacher_episodes, size):
+    run(tmp_path, "iv", 22, teacher_episodes, memory_size=size)
+    # the newest min(size, 36) teacher episodes fill the memory; own episodes first fill what is left, then push them out
+    first = min(size, 36)
+    expected = [max(0, min(first, size - k)) for k in range(1, 45)]
+    assert [int(x["teacher_in_memory"]) for x in rows(tmp_path)] == expected
+
+
+
 def test_seeded_run_repeats_bit_for_bit(tmp_path, teacher_episodes):
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
     run(a, "iv", 5, teacher_episodes, seed=3, epsilon=0.2)

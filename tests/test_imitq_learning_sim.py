@@ -1,8 +1,11 @@
-"""On the real simulation: a short setup-iv run (imitation + memory) beats plain Q-learning (setup i).
+"""On the real simulation: a short setup-iv run (imitation + memory) beats plain Q-learning (setup i), and the
+pre-training + margin extension scores from the first trials, where the paper's setup iv does not yet.
 
-Slow (about a minute): 36 hand-coded teacher episodes (training situations) are recorded first, then two runs of 20
-trials. On this simulation setup iv (seed 0) scores its first goals at trials 11-14 (7 successful episodes in 20
-trials, 2 in 16), setup i none within 20; 20 is already the small size.
+Slow (about a minute and a half): 36 hand-coded teacher episodes (training situations) are recorded first, then two
+runs of 20 trials and one of 5. On this simulation setup iv (seed 0) scores its first goals at trials 11-14 (7
+successful episodes in 20 trials, 2 in 16), setup i none within 20; 20 is already the small size. With
+`pretrain_passes=10, teacher_margin=20` setup iv scores in about 4 of its first 5 scoring tests (imitq README,
+"Beyond the paper").
 """
 
 from __future__ import annotations
@@ -15,31 +18,61 @@ import pytest
 pytestmark = pytest.mark.slow
 
 TRIALS = 20
+EARLY = 5  # trials of the extension run, compared with the paper's setup iv over the same first trials
+
+
+def _rows(run_dir) -> list[dict]:
+    with open(run_dir / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
 
 
 def _successes(run_dir) -> int:
-    with open(run_dir / "metrics.csv", newline="") as f:
-        return sum(r["outcome"] == "success" for r in csv.DictReader(f))
+    return sum(r["outcome"] == "success" for r in _rows(run_dir))
 
 
-def test_setup_iv_beats_setup_i_on_the_simulation(tmp_path):
+def _scoring_successes(run_dir, trials: int) -> int:
+    return sum(r["outcome"] == "success" for r in _rows(run_dir) if r["kind"] == "scoring" and int(r["trial"]) < trials)
+
+
+@pytest.fixture(scope="module")
+def sim(tmp_path_factory):
+    """The soccer state spec, 36 recorded teacher episodes, and a scratch folder."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     behaviors = pytest.importorskip("tasks.behaviors", reason="tasks.behaviors (the hand-coded teacher) is not there yet")
     pytest.importorskip("tasks.gym_env", reason="the gymnasium soccer envs are not there yet")
-    from imitq.agent import setup_config
     from imitq.cli import record_teacher_episodes, soccer_state_spec
     from imitq.dataset import load_teacher_episodes, save_teacher_dataset
-    from imitq.experiment import SCORING_ID, TRAINING_ID, ExperimentConfig, run_experiment
+    from imitq.experiment import SCORING_ID, TRAINING_ID
 
+    tmp = tmp_path_factory.mktemp("learning_sim")
     spec = soccer_state_spec()
     eps = record_teacher_episodes(behaviors.HandCodedPolicy(), TRAINING_ID, SCORING_ID, 36, seed=0, progress=False)
-    save_teacher_dataset(tmp_path / "teacher", eps, info={"teacher": "scripted"})
-    teacher = load_teacher_episodes(tmp_path / "teacher", state_dim=spec.dim, n_actions=4)
+    save_teacher_dataset(tmp / "teacher", eps, info={"teacher": "scripted"})
+    teacher = load_teacher_episodes(tmp / "teacher", state_dim=spec.dim, n_actions=4)
     assert len(teacher) == 36 and all(e.outcome == "success" for e in teacher)
-    wins = {}
-    for setup in ("iv", "i"):
-        cfg = ExperimentConfig(agent=setup_config(setup), trials=TRIALS, seed=0)
-        run_experiment(cfg, tmp_path / setup, spec, teacher=teacher)
-        wins[setup] = _successes(tmp_path / setup)
+    return spec, teacher, tmp
+
+
+def _run(sim, name: str, setup: str, trials: int, **overrides):
+    from imitq.agent import setup_config
+    from imitq.experiment import ExperimentConfig, run_experiment
+
+    spec, teacher, tmp = sim
+    run_dir = tmp / name
+    if not (run_dir / "summary.json").exists():
+        cfg = ExperimentConfig(agent=setup_config(setup, **overrides), trials=trials, seed=0)
+        run_experiment(cfg, run_dir, spec, teacher=teacher)
+    return run_dir
+
+
+def test_setup_iv_beats_setup_i_on_the_simulation(sim):
+    wins = {setup: _successes(_run(sim, setup, setup, TRIALS)) for setup in ("iv", "i")}
     assert wins["iv"] > wins["i"], wins
     assert wins["iv"] >= 3, wins
+
+
+def test_pretraining_with_margin_scores_in_the_first_trials(sim):
+    paper = _scoring_successes(_run(sim, "iv", "iv", TRIALS), EARLY)
+    ext = _scoring_successes(_run(sim, "iv-pre10-m20", "iv", EARLY, pretrain_passes=10, teacher_margin=20.0), EARLY)
+    assert ext >= 3, (ext, paper)
+    assert ext > paper, (ext, paper)
