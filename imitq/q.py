@@ -326,6 +326,55 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
     return total
 
 
+@njit(cache=True)
+def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, cols, modes, use_shared,  # noqa: N803
+                  n, l2_norm):
+    """Reversed replay with n-step targets (an extension; n = 1 is the paper's rule, as `_replay_reverse`).
+
+    Transition t's target is sum_{i<k} gamma^i r_{t+i} + gamma^k max_a Q(s_{t+k}, a) with k = min(n, T - t), and no
+    bootstrap term when s_{t+k} is the end of a terminal episode; Q is evaluated with the current weights, so the
+    updates of later transitions in the same pass are seen. Returns the sum of |delta|.
+    """
+    n_actions = cols.shape[0]
+    n_enc = idx.shape[1]
+    k_feat = idx.shape[2]
+    sums = np.empty((n_enc, W.shape[1]))
+    q_end = np.empty(n_actions)
+    n_tr = actions.shape[0]
+    total = 0.0
+    for t in range(n_tr - 1, -1, -1):
+        k = min(n, n_tr - t)
+        target = 0.0
+        disc = 1.0
+        for i in range(k):
+            target += disc * rewards[t + i]
+            disc *= gamma
+        end = t + k
+        if not (end == n_tr and terminal_last):
+            _q_all(W, idx[end], act[end], canon[end], cols, modes, use_shared, sums, q_end)
+            best = q_end[0]
+            for a in range(1, n_actions):
+                if q_end[a] > best:
+                    best = q_end[a]
+            target += disc * best
+        a_t = actions[t]
+        e = _enc_of(modes[a_t], canon[t])
+        col = cols[a_t]
+        q = 0.0
+        sq = 0.0
+        for i in range(k_feat):
+            row = np.uint32(idx[t, e, i])
+            q += act[t, e, i] * W[row, col]
+            if use_shared:
+                q += act[t, e, i] * W[row, 0]
+            sq += act[t, e, i] * act[t, e, i]
+        delta = target - q
+        g = _gain(step, delta, sq, l2_norm, use_shared)
+        _update(W, idx[t, e], act[t, e], col, g, use_shared)
+        total += abs(delta)
+    return total
+
+
 class LinearQ:
     """Weights (features.size, C): column 0 the shared state-only weights (if enabled), then one column per head."""
 
@@ -415,6 +464,20 @@ class LinearQ:
         e = _enc_of(int(self.modes[action]), int(enc.canon[t]))
         g = _gain(self.step_size(eta), float(delta), float(enc.sqn[t, e]), self.step_norm == "l2", False)
         _update(self.W, enc.idx[t, e], enc.act[t, e], int(self.cols[action]), g, False)
+
+    def update_nstep(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
+                     eta: float, n: int) -> float:
+        """Reversed replay of one stored sequence with n-step targets (see `_replay_nstep`); sum |delta|."""
+        actions = np.asarray(actions, dtype=np.int64)
+        rewards = np.asarray(rewards, dtype=np.float64)
+        if len(enc) != actions.shape[0] + 1 or rewards.shape != actions.shape:
+            raise ValueError(f"sequence with {actions.shape[0]} actions needs {actions.shape[0] + 1} states and "
+                             f"{actions.shape[0]} rewards")
+        if n < 1:
+            raise ValueError(f"n-step replay needs n >= 1, got {n}")
+        return float(_replay_nstep(self.W, enc.idx, enc.act, enc.canon, actions, rewards, bool(terminal_last),
+                                   float(gamma), self.step_size(eta), self.cols, self.modes, self.shared, int(n),
+                                   self.step_norm == "l2"))
 
     def update(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                eta: float, reverse: bool = True, t_range: tuple[int, int] | None = None) -> float:

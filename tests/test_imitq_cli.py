@@ -42,6 +42,7 @@ def test_core_modules_do_not_import_the_simulator():
     (["train", "--setup", "iv", "--teacher-margin", "-1"], "finite number >= 0"),
     (["reproduce", "--teacher-margin", "inf"], "finite number >= 0"),
     (["train", "--setup", "iv", "--memory-size", "0"], "positive integer"),
+    (["reproduce", "--n-step", "-2"], "positive integer"),
     (["train"], "--setup"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),

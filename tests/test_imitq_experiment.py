@@ -239,6 +239,22 @@ def test_pretraining_is_the_setups_replays_before_the_first_episode(teacher_epis
     assert len(pre.memory) == (36 if setup == "iv" else 0)  # pretraining stores nothing: the memory is untouched
 
 
+@pytest.mark.parametrize("setup", ["ii", "iv"])
+def test_n_step_reaches_every_replay_of_the_setup(teacher_episodes, setup):
+    from imitq.replay import reverse_replay
+
+    agent = Agent(SPEC, setup_config(setup, n_step=5), teacher_episodes, seed=0)
+    by_hand = Agent(SPEC, setup_config(setup), teacher_episodes, seed=0)
+    agent.after_episode(None)
+    items = by_hand.teacher if setup == "ii" else list(by_hand.memory)
+    for it in items:
+        reverse_replay(by_hand.q, it, 0.98, 0.2, n_step=5)
+    assert agent.q.W.any()
+    np.testing.assert_array_equal(agent.q.W, by_hand.q.W)
+    with pytest.raises(ValueError, match="n_step"):
+        setup_config(setup, n_step=0)
+
+
 def test_pretrained_margin_agent_follows_the_teacher_on_the_toy(teacher_episodes):
     """With the DQfD-style extensions the greedy policy copies the teacher more closely before it has acted once."""
     agent = Agent(SPEC, setup_config("iv", pretrain_passes=10, teacher_margin=20.0), teacher_episodes, seed=0)

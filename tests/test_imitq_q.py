@@ -289,3 +289,57 @@ def test_gap_margin_step_moves_the_heads_only_and_opens_the_gap():
         assert max(qa[a] for a in range(4) if a != a_e) <= qa[a_e] - 0.9, (t, qa, a_e)
     with pytest.raises(ValueError, match="margin form"):
         margin_step(q, item, 1.0, 0.2, form="hinge")
+
+
+def random_episode_item(seed: int, terminal: bool, t_len: int = 12) -> tuple[LinearQ, EncodedEpisode]:
+    q = soccer_q()
+    rng = np.random.default_rng(seed)
+    q.W[...] = rng.normal(size=q.W.shape)
+    states = rng.uniform(q.spec.low, q.spec.high, (t_len + 1, q.spec.dim))
+    ep = Episode(states, rng.integers(0, 4, t_len), rng.normal(size=t_len), terminal)
+    return q, EncodedEpisode.build(ep, q)
+
+
+@pytest.mark.parametrize("terminal", [True, False])
+@pytest.mark.parametrize("step_norm", ["generic", "l2"])
+def test_one_step_nstep_kernel_is_the_papers_reverse_replay(terminal, step_norm):
+    qa, item = random_episode_item(3, terminal)
+    qb = LinearQ(qa.spec, qa.features, qa.action_map, step_norm=step_norm)
+    qa.step_norm = step_norm
+    qb.W[...] = qa.W
+    ep = item.episode
+    qa.update(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, reverse=True)
+    qb.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, 1)
+    np.testing.assert_allclose(qb.W, qa.W, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("terminal", [True, False])
+def test_nstep_replay_matches_a_transition_by_transition_reference(terminal):
+    n, gamma, eta = 4, 0.9, 0.3
+    q, item = random_episode_item(5, terminal)
+    ref = LinearQ(q.spec, q.features, q.action_map)
+    ref.W[...] = q.W
+    ep, t_len = item.episode, len(item.episode)
+    for t in reversed(range(t_len)):
+        k = min(n, t_len - t)
+        target = sum(gamma**i * ep.rewards[t + i] for i in range(k))
+        if not (t + k == t_len and terminal):
+            target += gamma**k * ref.q_from_encoded(item.enc, t + k).max()
+        ref.step_towards(item.enc, t, int(ep.actions[t]), float(target), eta)
+    reverse_replay(q, item, gamma, eta, n_step=n)
+    np.testing.assert_allclose(q.W, ref.W, rtol=1e-9, atol=1e-9)
+    assert not np.allclose(q.W, LinearQ(q.spec, q.features, q.action_map).W)
+
+
+def test_nstep_replay_unlearns_an_overestimated_dither_faster():
+    # a time-out spent alternating between two states, whose values start far too high (100; the truth is -10)
+    xs = np.array([[0.0], [1.0]] * 10 + [[0.0]])
+    ep = Episode(xs, np.zeros(20, dtype=int), -np.ones(20), False)
+    after = {}
+    for n in (1, 10):
+        q = onehot_q()
+        q.W[...] = 0.0
+        q.W[:2, 0] = 100.0
+        reverse_replay(q, EncodedEpisode.build(ep, q), 0.9, 0.2, n_step=n)
+        after[n] = max(q.q_values(np.array([0.0]))[0], q.q_values(np.array([1.0]))[0])
+    assert after[10] < after[1] < 100.0, after
