@@ -7,8 +7,8 @@ pair about where it began. For the first dither it also prints the state (ball a
 the four Q values where it starts, and the action gap (best minus second-best Q).
 
 The policy is either a run folder / policy file (`--policy`), or an agent built from a teacher dataset alone, with the
-`imitq train` options for the extensions (`--pretrain-passes`, `--teacher-margin`), as setup iv stands before its
-first episode:
+`imitq train` options for the extensions (`--pretrain-passes`, `--teacher-margin`, `--n-step`), as setup iv stands
+before its first episode:
 
     .venv/bin/python benchmarks/diag_greedy_loops.py --teacher-data logs/reproduce-full/teacher \
         --pretrain-passes 10 --teacher-margin 20
@@ -47,6 +47,7 @@ def main() -> None:
     ap.add_argument("--teacher-data", help="teacher dataset for the pre-trained agent")
     ap.add_argument("--pretrain-passes", type=int, default=10)
     ap.add_argument("--teacher-margin", type=float, default=20.0)
+    ap.add_argument("--n-step", type=int, default=1)
     ap.add_argument("--gamma", type=float, default=0.98)
     ap.add_argument("--seed", type=int, default=0, help="reset seeds of the scoring episodes")
     args = ap.parse_args()
@@ -73,10 +74,11 @@ def main() -> None:
             ap.error("give --policy or --teacher-data")
         teacher = load_teacher_episodes(args.teacher_data, state_dim=spec.dim, n_actions=4)
         cfg = setup_config("iv", gamma=args.gamma, pretrain_passes=args.pretrain_passes,
-                           teacher_margin=args.teacher_margin)
+                           teacher_margin=args.teacher_margin, n_step=args.n_step)
         agent = Agent(spec, cfg, teacher, seed=0)
         act, q_of = (lambda s: agent.act(s, greedy=True)), agent.q.q_values
-        label = f"setup iv before its first episode, pretrain {args.pretrain_passes}, margin {args.teacher_margin:g}"
+        label = (f"setup iv before its first episode, pretrain {args.pretrain_passes}, margin {args.teacher_margin:g}, "
+                 f"n-step {args.n_step}")
     env = adapt(gym.make(SCORING_ID))
     ia, idist, ig = S.INDEX["ball_angle"], S.INDEX["ball_dist"], S.INDEX["goal_angle"]
 
