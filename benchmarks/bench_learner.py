@@ -57,6 +57,13 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
             reverse_replay(q, it, cfg.gamma, cfg.eta)
 
     rw, rc = timed(replay_all)
+
+    def replay_all_nstep() -> None:  # the --n-step 10 extension: one more Q evaluation per transition, no reuse
+        for it in items:
+            reverse_replay(q, it, cfg.gamma, cfg.eta, n_step=10)
+
+    replay_all_nstep()  # compile
+    nw, nc = timed(replay_all_nstep)
     # baseline, same run: plain numpy, vectorised over the whole memory: gather the weight rows of every cached
     # (state, encoding) and dot them with the activations -- the Q values of all actions of all stored states, i.e.
     # the memory traffic of the max_a' Q(s', a') half of each replayed transition, without any update.
@@ -94,6 +101,7 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
         "weights": int(q.W.size), "replay_transitions_per_s": replay_tps, "replay_transitions_per_cpu_s": replay_tps_cpu,
         "baseline_numpy_states_per_s": base_sps, "baseline_numpy_states_per_cpu_s": base_sps_cpu,
         "ratio_replay_vs_numpy": replay_tps_cpu / base_sps_cpu,
+        "replay_nstep10_transitions_per_cpu_s": n / nc, "replay_nstep10_transitions_per_s": n / nw,
         "load_average_1min": os.getloadavg()[0],
         "encode_states_per_s": enc_sps, "online_learner_ms_per_action": online_ms,
         "cached_bytes_per_state": int(items[0].enc.nbytes / (length + 1)),
@@ -145,6 +153,9 @@ def main() -> None:
     print(f"baseline, numpy gather+einsum of all actions' Q for the same cached states (no update): "
           f"{r['baseline_numpy_states_per_cpu_s']:,.0f} states per CPU second -> replay/baseline ratio "
           f"{r['ratio_replay_vs_numpy']:.2f}")
+    print(f"n-step replay (--n-step 10): {r['replay_nstep10_transitions_per_cpu_s']:,.0f} transitions per CPU second "
+          f"-> {r['replay_nstep10_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f} of the one-step "
+          f"replay's")
     print(f"feature encoding: {r['encode_states_per_s']:,.0f} states/s (state + mirror), online learner "
           f"{r['online_learner_ms_per_action']:.2f} ms/action, cache {r['cached_bytes_per_state']:,} B/state")
     if a.sim:
