@@ -47,6 +47,7 @@ class AgentConfig:
     timeout_terminal: bool = False  # True: store a time-out as terminal (no bootstrap in replay; not the default)
     pretrain_passes: int = 0  # > 0: run the after-episode replays this often before the first episode (DQfD-style)
     n_step: int = 1  # > 1: replays bootstrap n transitions ahead (DQfD's n-step return); online updates stay 1-step
+    n_step_weight: float = 1.0  # with n_step > 1: the n-step target's share, the 1-step target's is the rest
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -66,6 +67,8 @@ class AgentConfig:
             raise ValueError(f"pretrain_passes must be >= 0, got {self.pretrain_passes}")
         if self.n_step < 1:
             raise ValueError(f"n_step must be >= 1, got {self.n_step}")
+        if not 0.0 <= self.n_step_weight <= 1.0:
+            raise ValueError(f"n_step_weight must be in [0, 1], got {self.n_step_weight}")
         if self.memory_size < 1:
             raise ValueError(f"memory_size must be >= 1, got {self.memory_size}")
 
@@ -186,10 +189,10 @@ class Agent:
             self.memory.add(item)
         if cfg.replay_teacher:
             for t in self.teacher:
-                reverse_replay(self.q, t, cfg.gamma, cfg.eta, cfg.n_step)
+                reverse_replay(self.q, t, cfg.gamma, cfg.eta, cfg.n_step, cfg.n_step_weight)
                 self.replayed_transitions += len(t.episode)
         if cfg.replay_own:
-            self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta, cfg.n_step)
+            self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta, cfg.n_step, cfg.n_step_weight)
         if cfg.teacher_margin > 0.0:
             if cfg.replay_teacher or cfg.margin_episodes == "all":
                 shown = self.teacher

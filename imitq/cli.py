@@ -232,7 +232,8 @@ def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, 
                        teacher_margin: float | None = None, margin_episodes: str | None = None,
                        margin_form: str | None = None, pretrain_passes: int | None = None,
                        timeout_terminal: bool | None = None, resolution: tuple[int, int] | None = None,
-                       memory_size: int | None = None, n_step: int | None = None):
+                       memory_size: int | None = None, n_step: int | None = None,
+                       n_step_weight: float | None = None):
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig
     from imitq.features import FeatureConfig
@@ -241,7 +242,8 @@ def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, 
     agent = setup_config(setup, gamma=gamma, eta=eta, epsilon=epsilon, step_norm=step_norm,
                          teacher_margin=teacher_margin, margin_episodes=margin_episodes, margin_form=margin_form,
                          pretrain_passes=pretrain_passes, timeout_terminal=timeout_terminal,
-                         shared_state_features=shared, features=features, memory_size=memory_size, n_step=n_step)
+                         shared_state_features=shared, features=features, memory_size=memory_size, n_step=n_step,
+                         n_step_weight=n_step_weight)
     return ExperimentConfig(agent=agent, trials=trials, seed=seed, window=window,
                             teacher_data=None if teacher_data is None else str(Path(teacher_data).resolve()),
                             label=label)
@@ -257,7 +259,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                                  margin_episodes=args.margin_episodes, margin_form=args.margin_form,
                                  pretrain_passes=args.pretrain_passes, timeout_terminal=args.timeout_terminal or None,
                                  shared=False if args.no_state_features else None,
-                                 resolution=args.resolution, memory_size=args.memory_size, n_step=args.n_step)
+                                 resolution=args.resolution, memory_size=args.memory_size, n_step=args.n_step,
+                                 n_step_weight=args.n_step_weight)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     if cfg.agent.needs_teacher and not args.teacher_data:
@@ -335,7 +338,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
               teacher_margin: float | None = None, margin_episodes: str | None = None,
               margin_form: str | None = None, pretrain_passes: int | None = None,
               timeout_terminal: bool | None = None, gamma_trials: int | None = None,
-              memory_size: int | None = None, n_step: int | None = None) -> Path:
+              memory_size: int | None = None, n_step: int | None = None,
+              n_step_weight: float | None = None) -> Path:
     """Fig. 2 (setups x seeds, gamma 0.98) and Fig. 3 (setup iv x gammas x seeds): teach, run, plot, report.
 
     Runs are submitted in the order of `setups`, then the extra gammas (`gamma_seeds` seeds each, default `seeds`,
@@ -375,7 +379,7 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
                                      teacher_margin=teacher_margin, margin_episodes=margin_episodes,
                                      margin_form=margin_form, pretrain_passes=pretrain_passes,
                                      timeout_terminal=timeout_terminal, memory_size=memory_size,
-                                     n_step=n_step)
+                                     n_step=n_step, n_step_weight=n_step_weight)
             run_dir = out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}"
             job_list.append({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
     results = run_jobs(job_list, jobs, progress=progress)
@@ -404,7 +408,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                        teacher_margin=args.teacher_margin, margin_episodes=args.margin_episodes,
                        margin_form=args.margin_form, pretrain_passes=args.pretrain_passes,
                        timeout_terminal=args.timeout_terminal or None, gamma_seeds=args.gamma_seeds,
-                       gamma_trials=args.gamma_trials, memory_size=args.memory_size, n_step=args.n_step)
+                       gamma_trials=args.gamma_trials, memory_size=args.memory_size, n_step=args.n_step,
+                       n_step_weight=args.n_step_weight)
     print(f"report: {report}")
     return 0
 
@@ -477,6 +482,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--n-step", type=_positive_int, default=None, metavar="N",
                     help="replays bootstrap N transitions ahead, as DQfD's n-step return (an extension; default 1 = "
                          "the paper's one-step Q-learning; the online update stays one-step)")
+    tr.add_argument("--n-step-weight", type=_unit_float(False), default=None, metavar="W",
+                    help="with --n-step: the target is W x the n-step target + (1 - W) x the 1-step one, DQfD's "
+                         "two losses in one step (default 1: the n-step target alone)")
     tr.add_argument("--step-norm", choices=("generic", "l2"), default=None,
                     help="step-size normalisation (default generic: eta / number of active generic features)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
@@ -523,6 +531,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--pretrain-passes", type=_nonneg_int, default=None, metavar="K", help="as for train")
     r.add_argument("--memory-size", type=_positive_int, default=None, metavar="N", help="as for train")
     r.add_argument("--n-step", type=_positive_int, default=None, metavar="N", help="as for train")
+    r.add_argument("--n-step-weight", type=_unit_float(False), default=None, metavar="W", help="as for train")
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=_positive_int, default=None,
                    help="trials per extra-gamma run (default --trials)")

@@ -328,12 +328,13 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
 
 @njit(cache=True)
 def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, cols, modes, use_shared,  # noqa: N803
-                  n, l2_norm):
+                  n, weight, l2_norm):
     """Reversed replay with n-step targets (an extension; n = 1 is the paper's rule, as `_replay_reverse`).
 
-    Transition t's target is sum_{i<k} gamma^i r_{t+i} + gamma^k max_a Q(s_{t+k}, a) with k = min(n, T - t), and no
-    bootstrap term when s_{t+k} is the end of a terminal episode; Q is evaluated with the current weights, so the
-    updates of later transitions in the same pass are seen. Returns the sum of |delta|.
+    Transition t's n-step target is sum_{i<k} gamma^i r_{t+i} + gamma^k max_a Q(s_{t+k}, a) with k = min(n, T - t),
+    and no bootstrap term when s_{t+k} is the end of a terminal episode; Q is evaluated with the current weights, so
+    the updates of later transitions in the same pass are seen. The target used is weight * (n-step target) +
+    (1 - weight) * (1-step target), DQfD's pair of losses in one step. Returns the sum of |delta|.
     """
     n_actions = cols.shape[0]
     n_enc = idx.shape[1]
@@ -357,6 +358,16 @@ def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, st
                 if q_end[a] > best:
                     best = q_end[a]
             target += disc * best
+        if weight < 1.0 and k > 1:
+            one = rewards[t]
+            if not (t + 1 == n_tr and terminal_last):
+                _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_end)
+                best = q_end[0]
+                for a in range(1, n_actions):
+                    if q_end[a] > best:
+                        best = q_end[a]
+                one += gamma * best
+            target = weight * target + (1.0 - weight) * one
         a_t = actions[t]
         e = _enc_of(modes[a_t], canon[t])
         col = cols[a_t]
@@ -466,8 +477,9 @@ class LinearQ:
         _update(self.W, enc.idx[t, e], enc.act[t, e], int(self.cols[action]), g, False)
 
     def update_nstep(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
-                     eta: float, n: int) -> float:
-        """Reversed replay of one stored sequence with n-step targets (see `_replay_nstep`); sum |delta|."""
+                     eta: float, n: int, weight: float = 1.0) -> float:
+        """Reversed replay of one stored sequence with n-step targets, mixed with the 1-step target by `weight` (see
+        `_replay_nstep`); sum |delta|."""
         actions = np.asarray(actions, dtype=np.int64)
         rewards = np.asarray(rewards, dtype=np.float64)
         if len(enc) != actions.shape[0] + 1 or rewards.shape != actions.shape:
@@ -475,9 +487,11 @@ class LinearQ:
                              f"{actions.shape[0]} rewards")
         if n < 1:
             raise ValueError(f"n-step replay needs n >= 1, got {n}")
+        if not 0.0 <= weight <= 1.0:
+            raise ValueError(f"n-step weight must be in [0, 1], got {weight}")
         return float(_replay_nstep(self.W, enc.idx, enc.act, enc.canon, actions, rewards, bool(terminal_last),
                                    float(gamma), self.step_size(eta), self.cols, self.modes, self.shared, int(n),
-                                   self.step_norm == "l2"))
+                                   float(weight), self.step_norm == "l2"))
 
     def update(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                eta: float, reverse: bool = True, t_range: tuple[int, int] | None = None) -> float:

@@ -68,17 +68,19 @@ class EncodedEpisode:
         return cls(episode, q.encode(episode.states))
 
 
-def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float, n_step: int = 1) -> float:
+def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float, n_step: int = 1,
+                   n_step_weight: float = 1.0) -> float:
     """Replay one stored episode in temporally inverted order; returns the sum of |TD error|.
 
     n_step > 1 (an extension, not the paper's) bootstraps n transitions ahead, as DQfD's n-step loss: the target leans
     on a value discounted by gamma^n rather than gamma, so with a small step size a stretch that leads nowhere, such as
-    a dither between two states, loses its (over)estimated value faster.
+    a dither between two states, loses its (over)estimated value faster. `n_step_weight` < 1 mixes in the 1-step
+    target, as DQfD trains on both.
     """
     ep = item.episode
     if n_step == 1:
         return q.update(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, reverse=True)
-    return q.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, n_step)
+    return q.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, n_step, n_step_weight)
 
 
 MARGIN_FORMS = ("value", "gap")
@@ -147,10 +149,10 @@ class EpisodeMemory:
     def count(self, source: str) -> int:
         return sum(1 for it in self._items if it.episode.source == source)
 
-    def replay(self, q: LinearQ, gamma: float, eta: float, n_step: int = 1) -> int:
+    def replay(self, q: LinearQ, gamma: float, eta: float, n_step: int = 1, n_step_weight: float = 1.0) -> int:
         """Reverse-replay every stored episode, oldest first; returns the number of transitions replayed."""
         n = 0
         for it in self._items:
-            reverse_replay(q, it, gamma, eta, n_step)
+            reverse_replay(q, it, gamma, eta, n_step, n_step_weight)
             n += len(it.episode)
         return n

@@ -43,6 +43,7 @@ def test_core_modules_do_not_import_the_simulator():
     (["reproduce", "--teacher-margin", "inf"], "finite number >= 0"),
     (["train", "--setup", "iv", "--memory-size", "0"], "positive integer"),
     (["reproduce", "--n-step", "-2"], "positive integer"),
+    (["train", "--setup", "iii", "--n-step", "5", "--n-step-weight", "1.5"], r"\[0, 1\]"),
     (["train"], "--setup"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),

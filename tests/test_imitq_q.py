@@ -311,22 +311,33 @@ def test_one_step_nstep_kernel_is_the_papers_reverse_replay(terminal, step_norm)
     qa.update(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, reverse=True)
     qb.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, 1)
     np.testing.assert_allclose(qb.W, qa.W, rtol=1e-9, atol=1e-9)
+    qb.W[...] = qc_w = qa.W.copy()  # weight 0: a 10-step replay that uses only the 1-step target
+    qa.update(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, reverse=True)
+    qb.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, 10, weight=0.0)
+    np.testing.assert_allclose(qb.W, qa.W, rtol=1e-9, atol=1e-9)
+    assert not np.allclose(qa.W, qc_w)
 
 
 @pytest.mark.parametrize("terminal", [True, False])
-def test_nstep_replay_matches_a_transition_by_transition_reference(terminal):
+@pytest.mark.parametrize("weight", [1.0, 0.5])
+def test_nstep_replay_matches_a_transition_by_transition_reference(terminal, weight):
     n, gamma, eta = 4, 0.9, 0.3
     q, item = random_episode_item(5, terminal)
     ref = LinearQ(q.spec, q.features, q.action_map)
     ref.W[...] = q.W
     ep, t_len = item.episode, len(item.episode)
+
+    def nstep_target(t: int, k: int) -> float:
+        g = sum(gamma**i * ep.rewards[t + i] for i in range(k))
+        if not (t + k == t_len and terminal):
+            g += gamma**k * ref.q_from_encoded(item.enc, t + k).max()
+        return g
+
     for t in reversed(range(t_len)):
         k = min(n, t_len - t)
-        target = sum(gamma**i * ep.rewards[t + i] for i in range(k))
-        if not (t + k == t_len and terminal):
-            target += gamma**k * ref.q_from_encoded(item.enc, t + k).max()
+        target = weight * nstep_target(t, k) + (1 - weight) * nstep_target(t, 1)
         ref.step_towards(item.enc, t, int(ep.actions[t]), float(target), eta)
-    reverse_replay(q, item, gamma, eta, n_step=n)
+    reverse_replay(q, item, gamma, eta, n_step=n, n_step_weight=weight)
     np.testing.assert_allclose(q.W, ref.W, rtol=1e-9, atol=1e-9)
     assert not np.allclose(q.W, LinearQ(q.spec, q.features, q.action_map).W)
 
