@@ -371,6 +371,7 @@ def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, st
         a_t = actions[t]
         e = _enc_of(modes[a_t], canon[t])
         col = cols[a_t]
+        # as in _replay, but one accumulator for head and shared weights: kept so, since the recorded runs used it
         q = 0.0
         sq = 0.0
         for i in range(k_feat):
