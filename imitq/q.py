@@ -206,6 +206,16 @@ def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N80
 
 
 @njit(cache=True, inline="always")
+def _best(q):
+    """max_a q[a], scanning in action order (the bootstrap term of every target)."""
+    best = q[0]
+    for a in range(1, q.shape[0]):
+        if q[a] > best:
+            best = q[a]
+    return best
+
+
+@njit(cache=True, inline="always")
 def _gain(step: float, delta: float, sq: float, l2_norm: bool, use_shared: bool) -> float:
     """The weight step per unit activation. l2: normalised LMS, which moves Q(s, a) by exactly step * delta."""
     if l2_norm:
@@ -245,10 +255,7 @@ def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, co
             target = rewards[t]
         else:
             _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_next)
-            best = q_next[0]
-            for a in range(1, n_actions):
-                if q_next[a] > best:
-                    best = q_next[a]
+            best = _best(q_next)
             target = rewards[t] + gamma * best
         e = _enc_of(modes[a_t], canon[t])
         col = cols[a_t]
@@ -300,10 +307,7 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
                 for a in range(n_actions):
                     e = _enc_of(modes[a], canon[t + 1])
                     q_next[a] = nxt[e, cols[a]] + (nxt[e, 0] if use_shared else 0.0)
-            best = q_next[0]
-            for a in range(1, n_actions):
-                if q_next[a] > best:
-                    best = q_next[a]
+            best = _best(q_next)
             target = rewards[t] + gamma * best
         _q_all(W, idx[t], act[t], canon[t], cols, modes, use_shared, cur, q_next)
         e_star = _enc_of(modes[a_t], canon[t])
@@ -353,20 +357,13 @@ def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, st
         end = t + k
         if not (end == n_tr and terminal_last):
             _q_all(W, idx[end], act[end], canon[end], cols, modes, use_shared, sums, q_end)
-            best = q_end[0]
-            for a in range(1, n_actions):
-                if q_end[a] > best:
-                    best = q_end[a]
+            best = _best(q_end)
             target += disc * best
         if weight < 1.0 and k > 1:
             one = rewards[t]
             if not (t + 1 == n_tr and terminal_last):
                 _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_end)
-                best = q_end[0]
-                for a in range(1, n_actions):
-                    if q_end[a] > best:
-                        best = q_end[a]
-                one += gamma * best
+                one += gamma * _best(q_end)
             target = weight * target + (1.0 - weight) * one
         a_t = actions[t]
         e = _enc_of(modes[a_t], canon[t])
