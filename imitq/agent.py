@@ -23,6 +23,10 @@ from imitq.q import ActionMap, Encoded, LinearQ
 from imitq.replay import MARGIN_FORMS, EncodedEpisode, Episode, EpisodeMemory, margin_step, reverse_replay
 
 MARGIN_EPISODES = ("replayed", "all", "successes")
+# which replays use the n-step target (the others use the paper's 1-step one): "all"; "teacher" = teacher episodes only
+# (demonstrations come from one good policy, so their uncorrected n-step returns are the least biased); "teacher_phase"
+# = every replay while teacher episodes are still replayed (in iv: until the last leaves the memory, near trial 18)
+N_STEP_SCOPES = ("all", "teacher", "teacher_phase")
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,7 @@ class AgentConfig:
     pretrain_passes: int = 0  # > 0: run the after-episode replays this often before the first episode (DQfD-style)
     n_step: int = 1  # > 1: replays bootstrap n transitions ahead (DQfD's n-step return); online updates stay 1-step
     n_step_weight: float = 1.0  # with n_step > 1: the n-step target's share, the 1-step target's is the rest
+    n_step_scope: str = "all"  # with n_step > 1: which replays use it, one of N_STEP_SCOPES
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -69,6 +74,8 @@ class AgentConfig:
             raise ValueError(f"n_step must be >= 1, got {self.n_step}")
         if not 0.0 <= self.n_step_weight <= 1.0:
             raise ValueError(f"n_step_weight must be in [0, 1], got {self.n_step_weight}")
+        if self.n_step_scope not in N_STEP_SCOPES:
+            raise ValueError(f"n_step_scope must be one of {N_STEP_SCOPES}, got {self.n_step_scope!r}")
         if self.memory_size < 1:
             raise ValueError(f"memory_size must be >= 1, got {self.memory_size}")
 
@@ -187,12 +194,14 @@ class Agent:
         cfg = self.config
         if cfg.replay_own and item is not None and len(item.episode) > 0:
             self.memory.add(item)
+        n_teacher, n_own = self._n_steps()
         if cfg.replay_teacher:
             for t in self.teacher:
-                reverse_replay(self.q, t, cfg.gamma, cfg.eta, cfg.n_step, cfg.n_step_weight)
+                reverse_replay(self.q, t, cfg.gamma, cfg.eta, n_teacher, cfg.n_step_weight)
                 self.replayed_transitions += len(t.episode)
         if cfg.replay_own:
-            self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta, cfg.n_step, cfg.n_step_weight)
+            self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta, n_own, cfg.n_step_weight,
+                                                            n_step_teacher=n_teacher)
         if cfg.teacher_margin > 0.0:
             if cfg.replay_teacher or cfg.margin_episodes == "all":
                 shown = self.teacher
@@ -202,6 +211,16 @@ class Agent:
                 shown = [it for it in self.memory if it.episode.source == "teacher"]
             for t in shown:
                 margin_step(self.q, t, cfg.teacher_margin, cfg.eta, cfg.margin_form)
+
+    def _n_steps(self) -> tuple[int, int]:
+        """The replay horizons of teacher and own episodes in this after-episode pass (see N_STEP_SCOPES)."""
+        cfg = self.config
+        if cfg.n_step_scope == "all":
+            return cfg.n_step, cfg.n_step
+        if cfg.n_step_scope == "teacher":
+            return cfg.n_step, 1
+        teacher_phase = cfg.replay_teacher or self.memory.count("teacher") > 0
+        return (cfg.n_step, cfg.n_step) if teacher_phase else (1, 1)
 
     # -- checkpointing ---------------------------------------------------------------------------------------------
     def state_dict(self) -> tuple[dict[str, np.ndarray], dict]:

@@ -149,10 +149,15 @@ class EpisodeMemory:
     def count(self, source: str) -> int:
         return sum(1 for it in self._items if it.episode.source == source)
 
-    def replay(self, q: LinearQ, gamma: float, eta: float, n_step: int = 1, n_step_weight: float = 1.0) -> int:
-        """Reverse-replay every stored episode, oldest first; returns the number of transitions replayed."""
+    def replay(self, q: LinearQ, gamma: float, eta: float, n_step: int = 1, n_step_weight: float = 1.0,
+               n_step_teacher: int | None = None) -> int:
+        """Reverse-replay every stored episode, oldest first; returns the number of transitions replayed.
+
+        Own episodes bootstrap `n_step` ahead, teacher episodes `n_step_teacher` ahead (default: `n_step` too).
+        """
+        n_teacher = n_step if n_step_teacher is None else n_step_teacher
         n = 0
         for it in self._items:
-            reverse_replay(q, it, gamma, eta, n_step, n_step_weight)
+            reverse_replay(q, it, gamma, eta, n_teacher if it.episode.source == "teacher" else n_step, n_step_weight)
             n += len(it.episode)
         return n

@@ -34,6 +34,15 @@ def test_core_modules_do_not_import_the_simulator():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
+def test_cli_n_step_scopes_are_the_agents():
+    from imitq.agent import N_STEP_SCOPES
+    from imitq.cli import build_parser
+
+    for cmd in ("train", "reproduce"):
+        sub = next(a for a in build_parser()._actions if a.dest == "command").choices[cmd]
+        assert tuple(next(a for a in sub._actions if a.dest == "n_step_scope").choices) == N_STEP_SCOPES
+
+
 @pytest.mark.parametrize("argv,match", [
     (["train", "--setup", "v"], "invalid choice"),
     (["train", "--setup", "i", "--trials", "-3"], "integer >= 0"),
@@ -44,6 +53,7 @@ def test_core_modules_do_not_import_the_simulator():
     (["train", "--setup", "iv", "--memory-size", "0"], "positive integer"),
     (["reproduce", "--n-step", "-2"], "positive integer"),
     (["train", "--setup", "iii", "--n-step", "5", "--n-step-weight", "1.5"], r"\[0, 1\]"),
+    (["reproduce", "--n-step", "5", "--n-step-scope", "own"], "invalid choice"),
     (["train"], "--setup"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),

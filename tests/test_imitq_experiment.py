@@ -255,6 +255,28 @@ def test_n_step_reaches_every_replay_of_the_setup(teacher_episodes, setup):
         setup_config(setup, n_step=0)
 
 
+@pytest.mark.parametrize("scope", ["teacher", "teacher_phase"])
+def test_n_step_scope_picks_the_replays_that_bootstrap_n_ahead(teacher_episodes, scope):
+    """"teacher": only teacher episodes bootstrap n ahead; "teacher_phase": every episode, until no teacher is left."""
+    from imitq.replay import EncodedEpisode, Episode, reverse_replay
+
+    agent = Agent(SPEC, setup_config("iv", n_step=5, n_step_scope=scope, memory_size=3), teacher_episodes, seed=0)
+    by_hand = Agent(SPEC, setup_config("iv", memory_size=3), teacher_episodes, seed=0)
+    for k in range(3):  # the memory holds 2, 1 and then 0 teacher episodes
+        e = teacher_episodes[k]
+        ep = Episode(e.states, e.actions, e.rewards, e.terminal, source="own")
+        agent.after_episode(EncodedEpisode.build(ep, agent.q))
+        by_hand.memory.add(EncodedEpisode.build(ep, by_hand.q))
+        teacher_left = by_hand.memory.count("teacher") > 0
+        for it in by_hand.memory:
+            n = (it.episode.source == "teacher") if scope == "teacher" else teacher_left
+            reverse_replay(by_hand.q, it, 0.98, 0.2, n_step=5 if n else 1)
+        np.testing.assert_array_equal(agent.q.W, by_hand.q.W)
+    assert agent.memory.count("teacher") == 0
+    with pytest.raises(ValueError, match="n_step_scope"):
+        setup_config("iv", n_step_scope="own")
+
+
 def test_pretrained_margin_agent_follows_the_teacher_on_the_toy(teacher_episodes):
     """With the DQfD-style extensions the greedy policy copies the teacher more closely before it has acted once."""
     agent = Agent(SPEC, setup_config("iv", pretrain_passes=10, teacher_margin=20.0), teacher_episodes, seed=0)
