@@ -53,6 +53,7 @@ class AgentConfig:
     n_step: int = 1  # > 1: replays bootstrap n transitions ahead (DQfD's n-step return); online updates stay 1-step
     n_step_weight: float = 1.0  # with n_step > 1: the n-step target's share, the 1-step target's is the rest
     n_step_scope: str = "all"  # with n_step > 1: which replays use it, one of N_STEP_SCOPES
+    n_step_cut: bool = False  # with n_step > 1: stop each n-step sum at the first non-greedy stored action
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -197,11 +198,11 @@ class Agent:
         n_teacher, n_own = self._n_steps()
         if cfg.replay_teacher:
             for t in self.teacher:
-                reverse_replay(self.q, t, cfg.gamma, cfg.eta, n_teacher, cfg.n_step_weight)
+                reverse_replay(self.q, t, cfg.gamma, cfg.eta, n_teacher, cfg.n_step_weight, cfg.n_step_cut)
                 self.replayed_transitions += len(t.episode)
         if cfg.replay_own:
             self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta, n_own, cfg.n_step_weight,
-                                                            n_step_teacher=n_teacher)
+                                                            n_step_teacher=n_teacher, n_step_cut=cfg.n_step_cut)
         if cfg.teacher_margin > 0.0:
             if cfg.replay_teacher or cfg.margin_episodes == "all":
                 shown = self.teacher

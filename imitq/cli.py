@@ -233,7 +233,8 @@ def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, 
                        margin_form: str | None = None, pretrain_passes: int | None = None,
                        timeout_terminal: bool | None = None, resolution: tuple[int, int] | None = None,
                        memory_size: int | None = None, n_step: int | None = None,
-                       n_step_weight: float | None = None, n_step_scope: str | None = None):
+                       n_step_weight: float | None = None, n_step_scope: str | None = None,
+                       n_step_cut: bool | None = None):
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig
     from imitq.features import FeatureConfig
@@ -243,7 +244,7 @@ def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, 
                          teacher_margin=teacher_margin, margin_episodes=margin_episodes, margin_form=margin_form,
                          pretrain_passes=pretrain_passes, timeout_terminal=timeout_terminal,
                          shared_state_features=shared, features=features, memory_size=memory_size, n_step=n_step,
-                         n_step_weight=n_step_weight, n_step_scope=n_step_scope)
+                         n_step_weight=n_step_weight, n_step_scope=n_step_scope, n_step_cut=n_step_cut)
     return ExperimentConfig(agent=agent, trials=trials, seed=seed, window=window,
                             teacher_data=None if teacher_data is None else str(Path(teacher_data).resolve()),
                             label=label)
@@ -260,7 +261,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                                  pretrain_passes=args.pretrain_passes, timeout_terminal=args.timeout_terminal or None,
                                  shared=False if args.no_state_features else None,
                                  resolution=args.resolution, memory_size=args.memory_size, n_step=args.n_step,
-                                 n_step_weight=args.n_step_weight, n_step_scope=args.n_step_scope)
+                                 n_step_weight=args.n_step_weight, n_step_scope=args.n_step_scope,
+                                 n_step_cut=args.n_step_cut or None)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     if cfg.agent.needs_teacher and not args.teacher_data:
@@ -339,7 +341,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
               margin_form: str | None = None, pretrain_passes: int | None = None,
               timeout_terminal: bool | None = None, gamma_trials: int | None = None,
               memory_size: int | None = None, n_step: int | None = None,
-              n_step_weight: float | None = None, n_step_scope: str | None = None) -> Path:
+              n_step_weight: float | None = None, n_step_scope: str | None = None,
+              n_step_cut: bool | None = None) -> Path:
     """Fig. 2 (setups x seeds, gamma 0.98) and Fig. 3 (setup iv x gammas x seeds): teach, run, plot, report.
 
     Runs are submitted in the order of `setups`, then the extra gammas (`gamma_seeds` seeds each, default `seeds`,
@@ -379,7 +382,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
                                      teacher_margin=teacher_margin, margin_episodes=margin_episodes,
                                      margin_form=margin_form, pretrain_passes=pretrain_passes,
                                      timeout_terminal=timeout_terminal, memory_size=memory_size,
-                                     n_step=n_step, n_step_weight=n_step_weight, n_step_scope=n_step_scope)
+                                     n_step=n_step, n_step_weight=n_step_weight, n_step_scope=n_step_scope,
+                                     n_step_cut=n_step_cut)
             run_dir = out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}"
             job_list.append({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
     results = run_jobs(job_list, jobs, progress=progress)
@@ -409,7 +413,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                        margin_form=args.margin_form, pretrain_passes=args.pretrain_passes,
                        timeout_terminal=args.timeout_terminal or None, gamma_seeds=args.gamma_seeds,
                        gamma_trials=args.gamma_trials, memory_size=args.memory_size, n_step=args.n_step,
-                       n_step_weight=args.n_step_weight, n_step_scope=args.n_step_scope)
+                       n_step_weight=args.n_step_weight, n_step_scope=args.n_step_scope,
+                       n_step_cut=args.n_step_cut or None)
     print(f"report: {report}")
     return 0
 
@@ -489,6 +494,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --n-step: which replays use it: all (default), teacher (teacher episodes only), "
                          "teacher_phase (every replay while teacher episodes are replayed; in iv until the last "
                          "leaves the memory); the others use the 1-step target")
+    tr.add_argument("--n-step-cut", action="store_true",
+                    help="with --n-step: stop each n-step sum at the first later stored action that is not greedy "
+                         "now (tree backup with the greedy policy)")
     tr.add_argument("--step-norm", choices=("generic", "l2"), default=None,
                     help="step-size normalisation (default generic: eta / number of active generic features)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
@@ -537,6 +545,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--n-step", type=_positive_int, default=None, metavar="N", help="as for train")
     r.add_argument("--n-step-weight", type=_unit_float(False), default=None, metavar="W", help="as for train")
     r.add_argument("--n-step-scope", choices=("all", "teacher", "teacher_phase"), default=None, help="as for train")
+    r.add_argument("--n-step-cut", action="store_true", help="as for train")
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=_positive_int, default=None,
                    help="trials per extra-gamma run (default --trials)")

@@ -332,13 +332,18 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
 
 @njit(cache=True)
 def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, cols, modes, use_shared,  # noqa: N803
-                  n, weight, l2_norm):
+                  n, weight, l2_norm, cut):
     """Reversed replay with n-step targets (an extension; n = 1 is the paper's rule, as `_replay_reverse`).
 
     Transition t's n-step target is sum_{i<k} gamma^i r_{t+i} + gamma^k max_a Q(s_{t+k}, a) with k = min(n, T - t),
     and no bootstrap term when s_{t+k} is the end of a terminal episode; Q is evaluated with the current weights, so
     the updates of later transitions in the same pass are seen. The target used is weight * (n-step target) +
     (1 - weight) * (1-step target), DQfD's pair of losses in one step. Returns the sum of |delta|.
+
+    cut=True truncates the sum at the first later state whose stored action is not greedy: k becomes the smallest
+    i >= 1 with Q(s_{t+i}, a_{t+i}) < max_a Q(s_{t+i}, a). This is n-step tree backup with the greedy target policy
+    (Watkins's cut), so the target no longer evaluates the older policy that chose the stored actions. State j is
+    judged when it is the next state of transition j - 1, i.e. after the updates of all transitions j onwards.
     """
     n_actions = cols.shape[0]
     n_enc = idx.shape[1]
@@ -347,8 +352,17 @@ def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, st
     q_end = np.empty(n_actions)
     n_tr = actions.shape[0]
     total = 0.0
+    greedy_ok = np.ones(n_tr + 1, dtype=np.bool_)
     for t in range(n_tr - 1, -1, -1):
         k = min(n, n_tr - t)
+        if cut:
+            if t + 1 < n_tr:
+                _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_end)
+                greedy_ok[t + 1] = q_end[actions[t + 1]] >= _best(q_end)
+            for i in range(1, k):
+                if not greedy_ok[t + i]:
+                    k = i
+                    break
         target = 0.0
         disc = 1.0
         for i in range(k):
@@ -475,9 +489,9 @@ class LinearQ:
         _update(self.W, enc.idx[t, e], enc.act[t, e], int(self.cols[action]), g, False)
 
     def update_nstep(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
-                     eta: float, n: int, weight: float = 1.0) -> float:
-        """Reversed replay of one stored sequence with n-step targets, mixed with the 1-step target by `weight` (see
-        `_replay_nstep`); sum |delta|."""
+                     eta: float, n: int, weight: float = 1.0, cut: bool = False) -> float:
+        """Reversed replay of one stored sequence with n-step targets, mixed with the 1-step target by `weight` and
+        cut at the first non-greedy stored action if `cut` (see `_replay_nstep`); sum |delta|."""
         actions = np.asarray(actions, dtype=np.int64)
         rewards = np.asarray(rewards, dtype=np.float64)
         if len(enc) != actions.shape[0] + 1 or rewards.shape != actions.shape:
@@ -489,7 +503,7 @@ class LinearQ:
             raise ValueError(f"n-step weight must be in [0, 1], got {weight}")
         return float(_replay_nstep(self.W, enc.idx, enc.act, enc.canon, actions, rewards, bool(terminal_last),
                                    float(gamma), self.step_size(eta), self.cols, self.modes, self.shared, int(n),
-                                   float(weight), self.step_norm == "l2"))
+                                   float(weight), self.step_norm == "l2", bool(cut)))
 
     def update(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                eta: float, reverse: bool = True, t_range: tuple[int, int] | None = None) -> float:

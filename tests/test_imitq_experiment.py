@@ -240,17 +240,23 @@ def test_pretraining_is_the_setups_replays_before_the_first_episode(teacher_epis
 
 
 @pytest.mark.parametrize("setup", ["ii", "iv"])
-def test_n_step_reaches_every_replay_of_the_setup(teacher_episodes, setup):
+@pytest.mark.parametrize("cut", [False, True])
+def test_n_step_reaches_every_replay_of_the_setup(teacher_episodes, setup, cut):
     from imitq.replay import reverse_replay
 
-    agent = Agent(SPEC, setup_config(setup, n_step=5), teacher_episodes, seed=0)
+    agent = Agent(SPEC, setup_config(setup, n_step=5, n_step_cut=cut), teacher_episodes, seed=0)
     by_hand = Agent(SPEC, setup_config(setup), teacher_episodes, seed=0)
-    agent.after_episode(None)
+    other = Agent(SPEC, setup_config(setup, n_step=5, n_step_cut=not cut), teacher_episodes, seed=0)
+    for ag in (agent, other):
+        ag.q.W[:, 1] = 1.0  # a head ahead of the others, so that some stored actions are not greedy
+        ag.after_episode(None)
+    by_hand.q.W[:, 1] = 1.0
     items = by_hand.teacher if setup == "ii" else list(by_hand.memory)
     for it in items:
-        reverse_replay(by_hand.q, it, 0.98, 0.2, n_step=5)
+        reverse_replay(by_hand.q, it, 0.98, 0.2, n_step=5, n_step_cut=cut)
     assert agent.q.W.any()
     np.testing.assert_array_equal(agent.q.W, by_hand.q.W)
+    assert not np.array_equal(agent.q.W, other.q.W)
     with pytest.raises(ValueError, match="n_step"):
         setup_config(setup, n_step=0)
 

@@ -320,12 +320,15 @@ def test_one_step_nstep_kernel_is_the_papers_reverse_replay(terminal, step_norm)
 
 @pytest.mark.parametrize("terminal", [True, False])
 @pytest.mark.parametrize("weight", [1.0, 0.5])
-def test_nstep_replay_matches_a_transition_by_transition_reference(terminal, weight):
+@pytest.mark.parametrize("cut", [False, True])
+def test_nstep_replay_matches_a_transition_by_transition_reference(terminal, weight, cut):
     n, gamma, eta = 4, 0.9, 0.3
-    q, item = random_episode_item(5, terminal)
+    q, item = random_episode_item(5, terminal, t_len=24)
     ref = LinearQ(q.spec, q.features, q.action_map)
     ref.W[...] = q.W
     ep, t_len = item.episode, len(item.episode)
+    greedy_ok = np.ones(t_len + 1, dtype=bool)
+    horizons = []
 
     def nstep_target(t: int, k: int) -> float:
         g = sum(gamma**i * ep.rewards[t + i] for i in range(k))
@@ -335,11 +338,34 @@ def test_nstep_replay_matches_a_transition_by_transition_reference(terminal, wei
 
     for t in reversed(range(t_len)):
         k = min(n, t_len - t)
+        if cut:
+            if t + 1 < t_len:  # judged now, before transition t's own update
+                qn = ref.q_from_encoded(item.enc, t + 1)
+                greedy_ok[t + 1] = qn[ep.actions[t + 1]] >= qn.max()
+            k = next((i for i in range(1, k) if not greedy_ok[t + i]), k)
+        horizons.append(k)
         target = weight * nstep_target(t, k) + (1 - weight) * nstep_target(t, 1)
         ref.step_towards(item.enc, t, int(ep.actions[t]), float(target), eta)
-    reverse_replay(q, item, gamma, eta, n_step=n, n_step_weight=weight)
+    reverse_replay(q, item, gamma, eta, n_step=n, n_step_weight=weight, n_step_cut=cut)
     np.testing.assert_allclose(q.W, ref.W, rtol=1e-9, atol=1e-9)
     assert not np.allclose(q.W, LinearQ(q.spec, q.features, q.action_map).W)
+    if cut:  # the random episode exercises both a cut sum and one that runs past a later state
+        assert 1 in horizons[4:] and max(horizons) > 1, horizons
+
+
+def test_cut_nstep_replay_is_one_step_off_policy_and_n_step_on_it():
+    xs = np.array([[0.0], [1.0]] * 10 + [[0.0]])
+    ep = Episode(xs, np.zeros(20, dtype=int), -np.ones(20), False)
+    for other, same_as in ((0.0, 10), (200.0, 1)):  # action 1 worth 200: the stored action 0 is never greedy
+        w = {}
+        for n, cut in ((1, False), (10, False), (10, True)):
+            q = onehot_q()
+            q.W[...] = 0.0
+            q.W[:2, 0], q.W[:2, 1] = 100.0, other
+            reverse_replay(q, EncodedEpisode.build(ep, q), 0.9, 0.2, n_step=n, n_step_cut=cut)
+            w[n, cut] = q.W.copy()
+        np.testing.assert_array_equal(w[10, True], w[same_as, False])
+        assert not np.array_equal(w[10, False], w[1, False])
 
 
 def test_nstep_replay_unlearns_an_overestimated_dither_faster():
