@@ -70,6 +70,13 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
             reverse_replay(q, it, cfg.gamma, cfg.eta, n_step=10, n_step_weight=0.5)
 
     mw, mc = timed(replay_all_mix)
+
+    def replay_all_cut() -> None:  # ... --n-step-cut: one more Q evaluation per transition, to judge the next state
+        for it in items:
+            reverse_replay(q, it, cfg.gamma, cfg.eta, n_step=10, n_step_weight=0.5, n_step_cut=True)
+
+    replay_all_cut()  # compile
+    cw, cc = timed(replay_all_cut)
     # baseline, same run: plain numpy, vectorised over the whole memory: gather the weight rows of every cached
     # (state, encoding) and dot them with the activations -- the Q values of all actions of all stored states, i.e.
     # the memory traffic of the max_a' Q(s', a') half of each replayed transition, without any update.
@@ -109,6 +116,7 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
         "ratio_replay_vs_numpy": replay_tps_cpu / base_sps_cpu,
         "replay_nstep10_transitions_per_cpu_s": n / nc, "replay_nstep10_transitions_per_s": n / nw,
         "replay_mix_transitions_per_cpu_s": n / mc, "replay_mix_transitions_per_s": n / mw,
+        "replay_mix_cut_transitions_per_cpu_s": n / cc, "replay_mix_cut_transitions_per_s": n / cw,
         "load_average_1min": os.getloadavg()[0],
         "encode_states_per_s": enc_sps, "online_learner_ms_per_action": online_ms,
         "cached_bytes_per_state": int(items[0].enc.nbytes / (length + 1)),
@@ -164,7 +172,9 @@ def main() -> None:
           f"-> {r['replay_nstep10_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f} of the one-step "
           f"replay's; mixed with the 1-step target (--n-step-weight 0.5): "
           f"{r['replay_mix_transitions_per_cpu_s']:,.0f} -> "
-          f"{r['replay_mix_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f}")
+          f"{r['replay_mix_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f}; mixed and cut "
+          f"(--n-step-cut): {r['replay_mix_cut_transitions_per_cpu_s']:,.0f} -> "
+          f"{r['replay_mix_cut_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f}")
     print(f"feature encoding: {r['encode_states_per_s']:,.0f} states/s (state + mirror), online learner "
           f"{r['online_learner_ms_per_action']:.2f} ms/action, cache {r['cached_bytes_per_state']:,} B/state")
     if a.sim:
