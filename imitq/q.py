@@ -350,15 +350,17 @@ def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, st
     k_feat = idx.shape[2]
     sums = np.empty((n_enc, W.shape[1]))
     q_end = np.empty(n_actions)
+    q_one = np.empty(n_actions)  # with cut: Q(s_{t+1}, .), which the 1-step target and a cut at k = 1 reuse
     n_tr = actions.shape[0]
     total = 0.0
     greedy_ok = np.ones(n_tr + 1, dtype=np.bool_)
     for t in range(n_tr - 1, -1, -1):
         k = min(n, n_tr - t)
+        have_one = cut and t + 1 < n_tr
         if cut:
-            if t + 1 < n_tr:
-                _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_end)
-                greedy_ok[t + 1] = q_end[actions[t + 1]] >= _best(q_end)
+            if have_one:
+                _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_one)
+                greedy_ok[t + 1] = q_one[actions[t + 1]] >= _best(q_one)
             for i in range(1, k):
                 if not greedy_ok[t + i]:
                     k = i
@@ -370,14 +372,18 @@ def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, st
             disc *= gamma
         end = t + k
         if not (end == n_tr and terminal_last):
-            _q_all(W, idx[end], act[end], canon[end], cols, modes, use_shared, sums, q_end)
-            best = _best(q_end)
+            if have_one and end == t + 1:
+                best = _best(q_one)
+            else:
+                _q_all(W, idx[end], act[end], canon[end], cols, modes, use_shared, sums, q_end)
+                best = _best(q_end)
             target += disc * best
         if weight < 1.0 and k > 1:
             one = rewards[t]
             if not (t + 1 == n_tr and terminal_last):
-                _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_end)
-                one += gamma * _best(q_end)
+                if not have_one:
+                    _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_one)
+                one += gamma * _best(q_one)
             target = weight * target + (1.0 - weight) * one
         a_t = actions[t]
         e = _enc_of(modes[a_t], canon[t])
