@@ -13,6 +13,7 @@ episodes alike):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, replace
 
@@ -54,6 +55,9 @@ class AgentConfig:
     n_step_weight: float = 1.0  # with n_step > 1: the n-step target's share, the 1-step target's is the rest
     n_step_scope: str = "all"  # with n_step > 1: which replays use it, one of N_STEP_SCOPES
     n_step_cut: bool = False  # with n_step > 1: stop each n-step sum at the first non-greedy stored action
+    # Q(s, a) of every state and action before learning: the paper's 0; > 0 is optimistic, so with epsilon 0 the greedy
+    # agent tries what it has not yet tried (Sutton & Barto, section 2.6)
+    q_init: float = 0.0
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -79,6 +83,8 @@ class AgentConfig:
             raise ValueError(f"n_step_scope must be one of {N_STEP_SCOPES}, got {self.n_step_scope!r}")
         if self.memory_size < 1:
             raise ValueError(f"memory_size must be >= 1, got {self.memory_size}")
+        if not math.isfinite(self.q_init):
+            raise ValueError(f"q_init must be a finite number, got {self.q_init}")
 
     @property
     def needs_teacher(self) -> bool:
@@ -129,7 +135,10 @@ class Agent:
     def __init__(self, spec: StateSpec, config: AgentConfig, teacher: Sequence[Episode] = (), seed: int = 0,
                  n_actions: int = 4, q: LinearQ | None = None):
         self.spec, self.config = spec, config
-        self.q = q if q is not None else build_q(spec, config, n_actions)
+        if q is None:
+            q = build_q(spec, config, n_actions)
+            q.fill(config.q_init)
+        self.q = q
         self.rng = np.random.default_rng(seed)
         if config.needs_teacher and not teacher:
             raise ValueError(f"setup {config.setup} needs teacher episodes, none given")

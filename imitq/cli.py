@@ -136,6 +136,16 @@ def _resolution(text: str) -> tuple[int, int]:
     return e2, e3
 
 
+def _finite_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {v}")
+    return v
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -227,25 +237,34 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
 
 # -- train ------------------------------------------------------------------------------------------------------------
-def _experiment_config(setup: str, trials: int, seed: int, gamma, eta, epsilon, window: int, teacher_data,
-                       label: str = "", step_norm: str | None = None, shared: bool | None = None,
-                       teacher_margin: float | None = None, margin_episodes: str | None = None,
-                       margin_form: str | None = None, pretrain_passes: int | None = None,
-                       timeout_terminal: bool | None = None, resolution: tuple[int, int] | None = None,
-                       memory_size: int | None = None, n_step: int | None = None,
-                       n_step_weight: float | None = None, n_step_scope: str | None = None,
-                       n_step_cut: bool | None = None):
+# AgentConfig fields that `train` and `reproduce` take as options of the same name (None: the setup's value), and the
+# switches that can only turn an extension on.
+AGENT_OPTIONS = ("gamma", "eta", "epsilon", "step_norm", "teacher_margin", "margin_episodes", "margin_form",
+                 "pretrain_passes", "memory_size", "n_step", "n_step_weight", "n_step_scope", "q_init")
+AGENT_SWITCHES = ("timeout_terminal", "n_step_cut")
+
+
+def _agent_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The AgentConfig overrides a `train` or `reproduce` command line asks for (options left out are absent)."""
+    over: dict[str, Any] = {k: getattr(args, k) for k in AGENT_OPTIONS if getattr(args, k, None) is not None}
+    over.update({k: True for k in AGENT_SWITCHES if getattr(args, k, False)})
+    if getattr(args, "no_state_features", False):
+        over["shared_state_features"] = False
+    if getattr(args, "resolution", None) is not None:
+        from imitq.features import FeatureConfig
+
+        e2, e3 = args.resolution
+        over["features"] = FeatureConfig(resolutions={1: 8, 2: e2, 3: e3})
+    return over
+
+
+def _experiment_config(setup: str, trials: int, seed: int, window: int, teacher_data, label: str = "",
+                       agent: dict[str, Any] | None = None):
+    """One run's ExperimentConfig: the paper's `setup` with the `agent` overrides (see `_agent_overrides`)."""
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig
-    from imitq.features import FeatureConfig
 
-    features = None if resolution is None else FeatureConfig(resolutions={1: 8, 2: resolution[0], 3: resolution[1]})
-    agent = setup_config(setup, gamma=gamma, eta=eta, epsilon=epsilon, step_norm=step_norm,
-                         teacher_margin=teacher_margin, margin_episodes=margin_episodes, margin_form=margin_form,
-                         pretrain_passes=pretrain_passes, timeout_terminal=timeout_terminal,
-                         shared_state_features=shared, features=features, memory_size=memory_size, n_step=n_step,
-                         n_step_weight=n_step_weight, n_step_scope=n_step_scope, n_step_cut=n_step_cut)
-    return ExperimentConfig(agent=agent, trials=trials, seed=seed, window=window,
+    return ExperimentConfig(agent=setup_config(setup, **(agent or {})), trials=trials, seed=seed, window=window,
                             teacher_data=None if teacher_data is None else str(Path(teacher_data).resolve()),
                             label=label)
 
@@ -255,14 +274,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     from imitq.experiment import run_experiment
 
     try:
-        cfg = _experiment_config(args.setup, args.trials, args.seed, args.gamma, args.eta, args.epsilon, args.window,
-                                 args.teacher_data, step_norm=args.step_norm, teacher_margin=args.teacher_margin,
-                                 margin_episodes=args.margin_episodes, margin_form=args.margin_form,
-                                 pretrain_passes=args.pretrain_passes, timeout_terminal=args.timeout_terminal or None,
-                                 shared=False if args.no_state_features else None,
-                                 resolution=args.resolution, memory_size=args.memory_size, n_step=args.n_step,
-                                 n_step_weight=args.n_step_weight, n_step_scope=args.n_step_scope,
-                                 n_step_cut=args.n_step_cut or None)
+        cfg = _experiment_config(args.setup, args.trials, args.seed, args.window, args.teacher_data,
+                                 agent=_agent_overrides(args))
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     if cfg.agent.needs_teacher and not args.teacher_data:
@@ -336,18 +349,14 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: str | None = None,
               teacher_episodes: int = 36, progress: bool = True, gammas=(0.97, 0.98, 0.99, 1.0),
-              setups=("i", "ii", "iii", "iv"), step_norm: str | None = None, gamma_seeds: int | None = None,
-              teacher_margin: float | None = None, margin_episodes: str | None = None,
-              margin_form: str | None = None, pretrain_passes: int | None = None,
-              timeout_terminal: bool | None = None, gamma_trials: int | None = None,
-              memory_size: int | None = None, n_step: int | None = None,
-              n_step_weight: float | None = None, n_step_scope: str | None = None,
-              n_step_cut: bool | None = None) -> Path:
+              setups=("i", "ii", "iii", "iv"), gamma_seeds: int | None = None, gamma_trials: int | None = None,
+              agent: dict[str, Any] | None = None) -> Path:
     """Fig. 2 (setups x seeds, gamma 0.98) and Fig. 3 (setup iv x gammas x seeds): teach, run, plot, report.
 
     Runs are submitted in the order of `setups`, then the extra gammas (`gamma_seeds` seeds each, default `seeds`,
     and `gamma_trials` trials each, default `trials`; gamma 0.98 is setup iv of Fig. 2 and keeps `trials`);
-    finished runs are skipped and interrupted ones resume, so the command can simply be run again.
+    finished runs are skipped and interrupted ones resume, so the command can simply be run again. `agent` holds
+    AgentConfig overrides for every run (see `_agent_overrides`); the grid sets gamma itself.
     """
     import time
 
@@ -377,13 +386,8 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
     job_list = []
     for (setup, gamma), (n_seeds, n_trials) in configs.items():
         for seed in range(n_seeds):
-            cfg = _experiment_config(setup, n_trials, seed, gamma, None, None, 50, teacher_data,
-                                     label=f"{setup}/g{gamma:g}/s{seed}", step_norm=step_norm,
-                                     teacher_margin=teacher_margin, margin_episodes=margin_episodes,
-                                     margin_form=margin_form, pretrain_passes=pretrain_passes,
-                                     timeout_terminal=timeout_terminal, memory_size=memory_size,
-                                     n_step=n_step, n_step_weight=n_step_weight, n_step_scope=n_step_scope,
-                                     n_step_cut=n_step_cut)
+            cfg = _experiment_config(setup, n_trials, seed, 50, teacher_data, label=f"{setup}/g{gamma:g}/s{seed}",
+                                     agent={**(agent or {}), "gamma": gamma})
             run_dir = out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}"
             job_list.append({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
     results = run_jobs(job_list, jobs, progress=progress)
@@ -406,15 +410,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 5)
     jobs = args.jobs or os.cpu_count() or 1
     out = Path(args.out) if args.out else DEFAULT_LOGS / ("reproduce-quick" if args.quick else "reproduce")
+    try:
+        agent = _agent_overrides(args)
+        for setup in args.setups:  # a bad combination fails here, before any run starts
+            _experiment_config(setup, trials, 0, 50, None, agent=agent)
+    except ValueError as exc:
+        raise CliError(str(exc)) from exc
     report = reproduce(out, trials=trials, seeds=seeds, jobs=jobs, teacher_data=args.teacher_data,
-                       teacher_episodes=args.teacher_episodes, progress=not args.quiet,
-                       gammas=tuple(args.gammas), setups=tuple(args.setups), step_norm=args.step_norm,
-                       teacher_margin=args.teacher_margin, margin_episodes=args.margin_episodes,
-                       margin_form=args.margin_form, pretrain_passes=args.pretrain_passes,
-                       timeout_terminal=args.timeout_terminal or None, gamma_seeds=args.gamma_seeds,
-                       gamma_trials=args.gamma_trials, memory_size=args.memory_size, n_step=args.n_step,
-                       n_step_weight=args.n_step_weight, n_step_scope=args.n_step_scope,
-                       n_step_cut=args.n_step_cut or None)
+                       teacher_episodes=args.teacher_episodes, progress=not args.quiet, gammas=tuple(args.gammas),
+                       setups=tuple(args.setups), gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials,
+                       agent=agent)
     print(f"report: {report}")
     return 0
 
@@ -437,6 +442,52 @@ def cmd_hardware(rest: list[str]) -> int:
     except ImportError as exc:
         raise CliError(f"imitq hardware needs tasks.hardware.cli ({exc})") from exc
     return int(hw_main(rest) or 0)
+
+
+def _add_agent_options(p: argparse.ArgumentParser) -> None:
+    """The AgentConfig options `train` and `reproduce` share (`AGENT_OPTIONS`, `AGENT_SWITCHES`), defined once."""
+    p.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
+                   help="> 0: after each replay, a large-margin step keeps the actions the teacher did not take "
+                        "this far below its action (an extension, DQfD-style; default 0 = the paper's setups)")
+    p.add_argument("--margin-episodes", choices=("replayed", "all", "successes"), default=None,
+                   help="episodes the margin uses: the teacher episodes the setup replays (default; in iv they leave "
+                        "the memory by trial 18), all teacher episodes for the whole run, or the replayed teacher "
+                        "episodes plus the agent's own successful episodes in its memory")
+    p.add_argument("--margin-form", choices=("value", "gap"), default=None,
+                   help="value (default): push the other actions' values down; gap: DQfD's loss on the action "
+                        "heads only, leaving the state value alone")
+    p.add_argument("--timeout-terminal", action="store_true",
+                   help="replay a time-out as a terminal transition (reward 0, no bootstrap), one reading of the "
+                        "paper's 'abortion after 300 s'; default: bootstrapped, as time is not in the state")
+    p.add_argument("--pretrain-passes", type=_nonneg_int, default=None, metavar="K",
+                   help="replay the teacher episodes (and take the margin step) K times before the first episode, "
+                        "as DQfD pre-trains on its demonstrations (an extension; default 0 = the paper's setups)")
+    p.add_argument("--memory-size", type=_positive_int, default=None, metavar="N",
+                   help="episodes in the episodic memory (default 36, the paper's); in iv the teacher episodes fill it "
+                        "first, and the last of them leaves after N own episodes, i.e. after trial N/2")
+    p.add_argument("--n-step", type=_positive_int, default=None, metavar="N",
+                   help="replays bootstrap N transitions ahead, as DQfD's n-step return (an extension; default 1 = "
+                        "the paper's one-step Q-learning; the online update stays one-step)")
+    p.add_argument("--n-step-weight", type=_unit_float(False), default=None, metavar="W",
+                   help="with --n-step: the target is W x the n-step target + (1 - W) x the 1-step one, DQfD's "
+                        "two losses in one step (default 1: the n-step target alone)")
+    p.add_argument("--n-step-scope", choices=("all", "teacher", "teacher_phase"), default=None,
+                   help="with --n-step: which replays use it: all (default), teacher (teacher episodes only), "
+                        "teacher_phase (every replay while teacher episodes are replayed; in iv until the last "
+                        "leaves the memory); the others use the 1-step target")
+    p.add_argument("--n-step-cut", action="store_true",
+                   help="with --n-step: stop each n-step sum at the first later stored action that is not greedy "
+                        "now (tree backup with the greedy policy)")
+    p.add_argument("--step-norm", choices=("generic", "l2"), default=None,
+                   help="step-size normalisation (default generic: eta / number of active generic features)")
+    p.add_argument("--no-state-features", action="store_true",
+                   help="ablation: drop the 140 shared state-only generic features (action features only)")
+    p.add_argument("--resolution", type=_resolution, default=None, metavar="E2,E3",
+                   help="intervals per dimension of the 2-D and 3-D generic features (default 8,5)")
+    p.add_argument("--q-init", type=_finite_float, default=None, metavar="Q",
+                   help="Q(s, a) of every state and action before learning (default 0, the paper's); above the "
+                        "values the agent will learn it is optimistic: with epsilon 0 the greedy agent then tries "
+                        "the actions it has not yet tried (an extension)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -465,45 +516,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
     tr.add_argument("--window", type=_positive_int, default=50, help="success-rate window (robot: 20)")
-    tr.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
-                    help="> 0: after each replay, a large-margin step keeps the actions the teacher did not take "
-                         "this far below its action (an extension, DQfD-style; default 0 = the paper's setups)")
-    tr.add_argument("--margin-episodes", choices=("replayed", "all", "successes"), default=None,
-                    help="episodes the margin uses: the teacher episodes the setup replays (default; in iv they leave "
-                         "the memory by trial 18), all teacher episodes for the whole run, or the replayed teacher "
-                         "episodes plus the agent's own successful episodes in its memory")
-    tr.add_argument("--margin-form", choices=("value", "gap"), default=None,
-                    help="value (default): push the other actions' values down; gap: DQfD's loss on the action "
-                         "heads only, leaving the state value alone")
-    tr.add_argument("--timeout-terminal", action="store_true",
-                    help="replay a time-out as a terminal transition (reward 0, no bootstrap), one reading of the "
-                         "paper's 'abortion after 300 s'; default: bootstrapped, as time is not in the state")
-    tr.add_argument("--pretrain-passes", type=_nonneg_int, default=None, metavar="K",
-                    help="replay the teacher episodes (and take the margin step) K times before the first episode, "
-                         "as DQfD pre-trains on its demonstrations (an extension; default 0 = the paper's setups)")
-    tr.add_argument("--memory-size", type=_positive_int, default=None, metavar="N",
-                    help="episodes in the episodic memory (default 36, the paper's); in iv the teacher episodes fill it "
-                         "first, and the last of them leaves after N own episodes, i.e. after trial N/2")
-    tr.add_argument("--n-step", type=_positive_int, default=None, metavar="N",
-                    help="replays bootstrap N transitions ahead, as DQfD's n-step return (an extension; default 1 = "
-                         "the paper's one-step Q-learning; the online update stays one-step)")
-    tr.add_argument("--n-step-weight", type=_unit_float(False), default=None, metavar="W",
-                    help="with --n-step: the target is W x the n-step target + (1 - W) x the 1-step one, DQfD's "
-                         "two losses in one step (default 1: the n-step target alone)")
-    tr.add_argument("--n-step-scope", choices=("all", "teacher", "teacher_phase"), default=None,
-                    help="with --n-step: which replays use it: all (default), teacher (teacher episodes only), "
-                         "teacher_phase (every replay while teacher episodes are replayed; in iv until the last "
-                         "leaves the memory); the others use the 1-step target")
-    tr.add_argument("--n-step-cut", action="store_true",
-                    help="with --n-step: stop each n-step sum at the first later stored action that is not greedy "
-                         "now (tree backup with the greedy policy)")
-    tr.add_argument("--step-norm", choices=("generic", "l2"), default=None,
-                    help="step-size normalisation (default generic: eta / number of active generic features)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
-    tr.add_argument("--no-state-features", action="store_true",
-                    help="ablation: drop the 140 shared state-only generic features (action features only)")
-    tr.add_argument("--resolution", type=_resolution, default=None, metavar="E2,E3",
-                    help="intervals per dimension of the 2-D and 3-D generic features (default 8,5)")
+    _add_agent_options(tr)
     tr.add_argument("--robot", metavar="URL", help="learn on the robot")
     _add_rerun(tr)
     tr.set_defaults(func=cmd_train)
@@ -534,18 +548,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--teacher-episodes", type=_positive_int, default=36)
     r.add_argument("--setups", nargs="+", choices=("i", "ii", "iii", "iv"), default=["i", "ii", "iii", "iv"])
     r.add_argument("--gammas", nargs="+", type=_unit_float(True), default=[0.97, 0.98, 0.99, 1.0])
-    r.add_argument("--step-norm", choices=("generic", "l2"), default=None)
-    r.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
-                   help="as for train (default 0)")
-    r.add_argument("--margin-episodes", choices=("replayed", "all", "successes"), default=None, help="as for train")
-    r.add_argument("--margin-form", choices=("value", "gap"), default=None, help="as for train")
-    r.add_argument("--timeout-terminal", action="store_true", help="as for train")
-    r.add_argument("--pretrain-passes", type=_nonneg_int, default=None, metavar="K", help="as for train")
-    r.add_argument("--memory-size", type=_positive_int, default=None, metavar="N", help="as for train")
-    r.add_argument("--n-step", type=_positive_int, default=None, metavar="N", help="as for train")
-    r.add_argument("--n-step-weight", type=_unit_float(False), default=None, metavar="W", help="as for train")
-    r.add_argument("--n-step-scope", choices=("all", "teacher", "teacher_phase"), default=None, help="as for train")
-    r.add_argument("--n-step-cut", action="store_true", help="as for train")
+    _add_agent_options(r)
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=_positive_int, default=None,
                    help="trials per extra-gamma run (default --trials)")

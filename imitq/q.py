@@ -26,6 +26,7 @@ The hot loops are numba kernels on cached (index, activation) arrays; they fall 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -430,6 +431,16 @@ class LinearQ:
     @property
     def n_actions(self) -> int:
         return self.action_map.n_actions
+
+    def fill(self, value: float) -> None:
+        """Set the weights so that Q(s, a) = `value` for every state and action.
+
+        Each generic feature's activations sum to 1 (clipped inputs included), and `n_active_generic` generic
+        features add up to one Q(s, a), so equal weights of value / n_active_generic give exactly that.
+        """
+        if not math.isfinite(value):
+            raise ValueError(f"initial Q value must be finite, got {value}")
+        self.W[:] = float(value) / self.n_active_generic
 
     def step_size(self, eta: float) -> float:
         """The constant factor of the update: eta / N ("generic") or eta itself ("l2", divided per input)."""

@@ -43,6 +43,40 @@ def test_cli_n_step_scopes_are_the_agents():
         assert tuple(next(a for a in sub._actions if a.dest == "n_step_scope").choices) == N_STEP_SCOPES
 
 
+# Each agent option of train and reproduce at a value other than its default, and the AgentConfig field it must set.
+AGENT_ARGV = {
+    "--teacher-margin": ("7.5", "teacher_margin", 7.5), "--margin-episodes": ("successes", "margin_episodes", "successes"),
+    "--margin-form": ("gap", "margin_form", "gap"), "--timeout-terminal": (None, "timeout_terminal", True),
+    "--pretrain-passes": ("3", "pretrain_passes", 3), "--memory-size": ("12", "memory_size", 12),
+    "--n-step": ("4", "n_step", 4), "--n-step-weight": ("0.25", "n_step_weight", 0.25),
+    "--n-step-scope": ("teacher", "n_step_scope", "teacher"), "--n-step-cut": (None, "n_step_cut", True),
+    "--step-norm": ("l2", "step_norm", "l2"), "--no-state-features": (None, "shared_state_features", False),
+    "--q-init": ("-12.5", "q_init", -12.5),
+}
+
+
+@pytest.mark.parametrize("cmd", ["train", "reproduce"])
+def test_every_agent_option_reaches_the_agent_config(cmd):
+    from imitq.agent import AgentConfig
+    from imitq.cli import _agent_overrides, _experiment_config, build_parser
+
+    argv = [cmd] + (["--setup", "iv", "--gamma", "0.9", "--eta", "0.1", "--epsilon", "0.05"] if cmd == "train" else [])
+    for flag, (value, _, _) in AGENT_ARGV.items():
+        argv += [flag] if value is None else [flag, value]
+    argv += ["--resolution", "6,4"]
+    cfg = _experiment_config("iv", 1, 0, 50, None, agent=_agent_overrides(build_parser().parse_args(argv))).agent
+    default = AgentConfig()
+    for flag, (_, name, want) in AGENT_ARGV.items():
+        assert getattr(default, name) != want, flag  # else the check below could not fail
+        assert getattr(cfg, name) == want, flag
+    assert cfg.features.resolutions == {1: 8, 2: 6, 3: 4}
+    if cmd == "train":
+        assert (cfg.gamma, cfg.eta, cfg.epsilon) == (0.9, 0.1, 0.05)
+    # and without the options, the setup's own values: the paper's
+    bare = build_parser().parse_args([cmd] + (["--setup", "iv"] if cmd == "train" else []))
+    assert _experiment_config("iv", 1, 0, 50, None, agent=_agent_overrides(bare)).agent == setup_config("iv")
+
+
 @pytest.mark.parametrize("argv,match", [
     (["train", "--setup", "v"], "invalid choice"),
     (["train", "--setup", "i", "--trials", "-3"], "integer >= 0"),
@@ -54,6 +88,8 @@ def test_cli_n_step_scopes_are_the_agents():
     (["reproduce", "--n-step", "-2"], "positive integer"),
     (["train", "--setup", "iii", "--n-step", "5", "--n-step-weight", "1.5"], r"\[0, 1\]"),
     (["reproduce", "--n-step", "5", "--n-step-scope", "own"], "invalid choice"),
+    (["train", "--setup", "iii", "--q-init", "nan"], "finite number"),
+    (["reproduce", "--q-init", "big"], "expected a number"),
     (["train"], "--setup"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),

@@ -312,6 +312,25 @@ def test_timeout_terminal_option_stores_time_outs_as_terminal(timeout_terminal):
     assert agent.end_episode(False, None).terminal is False  # only time-outs change
 
 
+def test_q_init_is_every_starting_value_and_survives_resume(tmp_path):
+    rng = np.random.default_rng(0)
+    states = rng.uniform(SPEC.low, SPEC.high, (20, SPEC.dim))
+    for q0 in (0.0, 60.0):
+        agent = Agent(SPEC, setup_config("iii", q_init=q0), (), seed=0)
+        np.testing.assert_allclose([agent.q.q_values(s) for s in states], q0, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="q_init"):
+        setup_config("iii", q_init=float("inf"))
+    # a resumed optimistic run continues from its checkpoint, not from a fresh fill
+    run(tmp_path / "a", "iii", 4, (), q_init=60.0)
+    run(tmp_path / "b", "iii", 2, (), q_init=60.0)
+    run(tmp_path / "b", "iii", 4, (), resume=True, q_init=60.0)
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["agent"]["q_init"] == 60.0
+    assert rows(tmp_path / "a") == rows(tmp_path / "b")
+    np.testing.assert_array_equal(weights(tmp_path / "a"), weights(tmp_path / "b"))
+    run(tmp_path / "c", "iii", 4, ())
+    assert not np.array_equal(weights(tmp_path / "a"), weights(tmp_path / "c"))
+
+
 def test_margin_on_own_successes_only_when_asked(teacher_episodes):
     """margin_episodes="successes" adds the agent's own successful episodes to the margin's episodes, nothing else."""
     env = adapt(GridSoccerEnv("training"))

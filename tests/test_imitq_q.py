@@ -35,10 +35,12 @@ def tabular_update(Q, s, a, r, s1, term, alpha, gamma):  # noqa: N803
     Q[s, a] = Q[s, a] + alpha * (target - Q[s, a])
 
 
-def test_onehot_linear_q_equals_tabular_q_learning_exactly():
+@pytest.mark.parametrize("q0", [0.0, 250.0])  # 250: optimistic initial values (the `q_init` extension)
+def test_onehot_linear_q_equals_tabular_q_learning_exactly(q0):
     rng = np.random.default_rng(0)
     q = onehot_q()
-    Q = np.zeros((N, 4))  # noqa: N806
+    q.fill(q0)
+    Q = np.full((N, 4), q0)  # noqa: N806
     alpha, gamma = 0.3, 0.9
     for _ in range(300):  # online, random transitions
         s, a = int(rng.integers(0, N - 1)), int(rng.integers(0, 4))
@@ -61,7 +63,7 @@ def test_onehot_linear_q_equals_tabular_q_learning_exactly():
         for t in reversed(range(len(acts))):
             tabular_update(Q, xs[t], acts[t], rews[t], xs[t + 1], done and t == len(acts) - 1, alpha, gamma)
     lin = np.stack([q.q_values(np.array([float(x)])) for x in range(N)])
-    assert np.any(Q != 0)
+    assert np.any(Q != q0)
     np.testing.assert_array_equal(lin, Q)
 
 
@@ -248,6 +250,20 @@ def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shar
         want = [seen[a] @ (q.W[:, heads[a] + off] + (q.W[:, 0] if shared else 0.0)) for a in range(4)]
         np.testing.assert_allclose(q.q_values(s), want, rtol=1e-12, atol=1e-9)
     assert canon.min() == 0 and canon.max() == 1  # both halves were exercised
+
+
+@pytest.mark.parametrize("shared", [True, False])
+def test_fill_gives_every_state_and_action_the_same_value(shared):
+    q = soccer_q(shared)
+    rng = np.random.default_rng(3)
+    q.W[...] = rng.normal(size=q.W.shape)
+    q.fill(-37.5)
+    span = q.spec.high - q.spec.low
+    states = rng.uniform(q.spec.low - 0.5 * span, q.spec.high + 0.5 * span, (60, q.spec.dim))  # clipped ones too
+    assert np.any(states < q.spec.low) and np.any(states > q.spec.high)
+    np.testing.assert_allclose(np.stack([q.q_values(s) for s in states]), -37.5, rtol=1e-12)
+    with pytest.raises(ValueError, match="finite"):
+        q.fill(float("nan"))
 
 
 def random_teacher_item(seed: int) -> tuple[LinearQ, np.ndarray, EncodedEpisode]:
