@@ -28,6 +28,7 @@ MARGIN_EPISODES = ("replayed", "all", "successes")
 # (demonstrations come from one good policy, so their uncorrected n-step returns are the least biased); "teacher_phase"
 # = every replay while teacher episodes are still replayed (in iv: until the last leaves the memory, near trial 18)
 N_STEP_SCOPES = ("all", "teacher", "teacher_phase")
+MAX_REPEAT = 100  # longest exploratory run of epsilon_repeat, in actions: more than a 300 s episode holds
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,9 @@ class AgentConfig:
     # Q(s, a) of every state and action before learning: the paper's 0; > 0 is optimistic, so with epsilon 0 the greedy
     # agent tries what it has not yet tried (Sutton & Barto, section 2.6)
     q_init: float = 0.0
+    # > 1: epsilon-z-greedy (Dabney et al. 2021): an exploratory action is repeated n ~ zeta(mu) times (n <= 100), so
+    # exploration makes runs, not single steps that the greedy policy undoes; 0: plain epsilon-greedy, the paper's
+    epsilon_repeat: float = 0.0
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -83,6 +87,8 @@ class AgentConfig:
             raise ValueError(f"n_step_scope must be one of {N_STEP_SCOPES}, got {self.n_step_scope!r}")
         if self.memory_size < 1:
             raise ValueError(f"memory_size must be >= 1, got {self.memory_size}")
+        if not (self.epsilon_repeat == 0.0 or 1.0 < self.epsilon_repeat < math.inf):
+            raise ValueError(f"epsilon_repeat must be 0 (off) or a zeta exponent > 1, got {self.epsilon_repeat}")
         if not math.isfinite(self.q_init):
             raise ValueError(f"q_init must be a finite number, got {self.q_init}")
 
@@ -153,6 +159,7 @@ class Agent:
         self._encs: list[Encoded] = []
         self._actions: list[int] = []
         self._rewards: list[float] = []
+        self._repeat_action, self._repeat_left = 0, 0
 
     def _checked(self, ep: Episode, what: str) -> Episode:
         if ep.states.shape[1] != self.spec.dim:
@@ -163,19 +170,31 @@ class Agent:
 
     # -- acting -------------------------------------------------------------------------------------------------
     def act(self, state: np.ndarray | None = None, greedy: bool = False) -> int:
-        """epsilon-greedy action for the current state (the last observed one if `state` is None)."""
+        """epsilon-greedy action for the current state (the last observed one if `state` is None).
+
+        With `epsilon_repeat` an exploratory action starts a run of that action, which the following calls finish
+        (in this episode) before they look at Q again; `greedy=True` ignores and keeps the run.
+        """
         if state is None:
             enc = self._encs[-1]
         else:
             enc = self.q.encode(state)
+        if not greedy and self._repeat_left > 0:
+            self._repeat_left -= 1
+            return self._repeat_action
         if not greedy and self.config.epsilon > 0.0 and self.rng.random() < self.config.epsilon:
-            return int(self.rng.integers(self.q.n_actions))
+            action = int(self.rng.integers(self.q.n_actions))
+            if self.config.epsilon_repeat > 0.0:
+                n = min(int(self.rng.zipf(self.config.epsilon_repeat)), MAX_REPEAT)
+                self._repeat_action, self._repeat_left = action, n - 1
+            return action
         return int(np.argmax(self.q.q_from_encoded(enc)))
 
     # -- one episode ----------------------------------------------------------------------------------------------
     def begin_episode(self, state: np.ndarray) -> None:
         s = np.asarray(state, dtype=np.float64).reshape(-1)
         self._states, self._encs, self._actions, self._rewards = [s], [self.q.encode(s)], [], []
+        self._repeat_action, self._repeat_left = 0, 0  # an exploratory run ends with its episode
 
     def observe(self, action: int, reward: float, next_state: np.ndarray, terminal: bool) -> None:
         """Online Q-learning update for the transition just executed."""

@@ -146,6 +146,13 @@ def _finite_float(text: str) -> float:
     return v
 
 
+def _zeta_exponent(text: str) -> float:
+    v = _finite_float(text)
+    if not (v == 0.0 or v > 1.0):
+        raise argparse.ArgumentTypeError(f"expected 0 (off) or a number > 1, got {v}")
+    return v
+
+
 def _positive_float(text: str) -> float:
     try:
         v = float(text)
@@ -240,7 +247,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
 # AgentConfig fields that `train` and `reproduce` take as options of the same name (None: the setup's value), and the
 # switches that can only turn an extension on.
 AGENT_OPTIONS = ("gamma", "eta", "epsilon", "step_norm", "teacher_margin", "margin_episodes", "margin_form",
-                 "pretrain_passes", "memory_size", "n_step", "n_step_weight", "n_step_scope", "q_init")
+                 "pretrain_passes", "memory_size", "n_step", "n_step_weight", "n_step_scope", "q_init",
+                 "epsilon_repeat")
 AGENT_SWITCHES = ("timeout_terminal", "n_step_cut")
 
 
@@ -446,6 +454,11 @@ def cmd_hardware(rest: list[str]) -> int:
 
 def _add_agent_options(p: argparse.ArgumentParser) -> None:
     """The AgentConfig options `train` and `reproduce` share (`AGENT_OPTIONS`, `AGENT_SWITCHES`), defined once."""
+    p.add_argument("--eta", type=_positive_float, default=None, help="step size (default 0.2)")
+    p.add_argument("--epsilon", type=_unit_float(False), default=None, help="exploration (default 0)")
+    p.add_argument("--epsilon-repeat", type=_zeta_exponent, default=None, metavar="MU",
+                   help="with --epsilon: repeat each exploratory action n ~ zeta(MU) times, MU > 1 (epsilon-z-greedy, "
+                        "Dabney et al. 2021; MU 2 is theirs; default 0: single random actions, the paper's)")
     p.add_argument("--teacher-margin", type=_nonneg_float, default=None, metavar="M",
                    help="> 0: after each replay, a large-margin step keeps the actions the teacher did not take "
                         "this far below its action (an extension, DQfD-style; default 0 = the paper's setups)")
@@ -511,8 +524,6 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--trials", type=_nonneg_int, default=200)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--gamma", type=_unit_float(True), default=None, help="discount (default 0.98)")
-    tr.add_argument("--eta", type=_positive_float, default=None, help="step size (default 0.2)")
-    tr.add_argument("--epsilon", type=_unit_float(False), default=None, help="exploration (default 0)")
     tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
     tr.add_argument("--window", type=_positive_int, default=50, help="success-rate window (robot: 20)")

@@ -51,7 +51,8 @@ AGENT_ARGV = {
     "--n-step": ("4", "n_step", 4), "--n-step-weight": ("0.25", "n_step_weight", 0.25),
     "--n-step-scope": ("teacher", "n_step_scope", "teacher"), "--n-step-cut": (None, "n_step_cut", True),
     "--step-norm": ("l2", "step_norm", "l2"), "--no-state-features": (None, "shared_state_features", False),
-    "--q-init": ("-12.5", "q_init", -12.5),
+    "--q-init": ("-12.5", "q_init", -12.5), "--eta": ("0.1", "eta", 0.1), "--epsilon": ("0.05", "epsilon", 0.05),
+    "--epsilon-repeat": ("2.5", "epsilon_repeat", 2.5),
 }
 
 
@@ -60,7 +61,7 @@ def test_every_agent_option_reaches_the_agent_config(cmd):
     from imitq.agent import AgentConfig
     from imitq.cli import _agent_overrides, _experiment_config, build_parser
 
-    argv = [cmd] + (["--setup", "iv", "--gamma", "0.9", "--eta", "0.1", "--epsilon", "0.05"] if cmd == "train" else [])
+    argv = [cmd] + (["--setup", "iv", "--gamma", "0.9"] if cmd == "train" else [])
     for flag, (value, _, _) in AGENT_ARGV.items():
         argv += [flag] if value is None else [flag, value]
     argv += ["--resolution", "6,4"]
@@ -70,8 +71,7 @@ def test_every_agent_option_reaches_the_agent_config(cmd):
         assert getattr(default, name) != want, flag  # else the check below could not fail
         assert getattr(cfg, name) == want, flag
     assert cfg.features.resolutions == {1: 8, 2: 6, 3: 4}
-    if cmd == "train":
-        assert (cfg.gamma, cfg.eta, cfg.epsilon) == (0.9, 0.1, 0.05)
+    assert cfg.gamma == (0.9 if cmd == "train" else 0.98)  # reproduce's grid sets gamma itself
     # and without the options, the setup's own values: the paper's
     bare = build_parser().parse_args([cmd] + (["--setup", "iv"] if cmd == "train" else []))
     assert _experiment_config("iv", 1, 0, 50, None, agent=_agent_overrides(bare)).agent == setup_config("iv")
@@ -90,6 +90,7 @@ def test_every_agent_option_reaches_the_agent_config(cmd):
     (["reproduce", "--n-step", "5", "--n-step-scope", "own"], "invalid choice"),
     (["train", "--setup", "iii", "--q-init", "nan"], "finite number"),
     (["reproduce", "--q-init", "big"], "expected a number"),
+    (["train", "--setup", "iii", "--epsilon", "0.1", "--epsilon-repeat", "1"], r"a number > 1"),
     (["train"], "--setup"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),

@@ -331,6 +331,49 @@ def test_q_init_is_every_starting_value_and_survives_resume(tmp_path):
     assert not np.array_equal(weights(tmp_path / "a"), weights(tmp_path / "c"))
 
 
+def _by_hand_actions(seed: int, epsilon: float, mu: float, n: int, episode_len: int) -> list[int]:
+    """epsilon-(z-)greedy draws as the agent must make them, for a Q whose greedy action is 0."""
+    rng, out, left, rep = np.random.default_rng(seed), [], 0, 0
+    for t in range(n):
+        if t % episode_len == 0:
+            left = 0  # a run ends with its episode
+        if left > 0:
+            left -= 1
+            out.append(rep)
+        elif rng.random() < epsilon:
+            a = int(rng.integers(4))
+            if mu > 0:
+                rep, left = a, min(int(rng.zipf(mu)), 100) - 1
+            out.append(a)
+        else:
+            out.append(0)
+    return out
+
+
+@pytest.mark.parametrize("epsilon,mu", [(1.0, 2.0), (0.3, 1.5), (0.3, 0.0)])
+def test_epsilon_repeat_draws_runs_of_exploratory_actions(epsilon, mu):
+    agent = Agent(SPEC, setup_config("i", epsilon=epsilon, epsilon_repeat=mu), (), seed=4)
+    s = np.zeros(SPEC.dim)
+    got = []
+    for t in range(300):
+        if t % 60 == 0:
+            agent.begin_episode(s)
+        got.append(agent.act())
+    assert got == _by_hand_actions(4, epsilon, mu, 300, 60)
+    runs = [len(list(g)) for _, g in __import__("itertools").groupby(got)]
+    if mu > 0:
+        assert max(runs) >= 5  # the runs are there, so dropping them fails the test
+    # greedy calls inside a run neither follow nor end it
+    agent = Agent(SPEC, setup_config("i", epsilon=1.0, epsilon_repeat=1.2), (), seed=0)
+    agent.begin_episode(s)
+    first = agent.act()
+    while agent._repeat_left == 0:  # until a draw starts a run longer than one action
+        first = agent.act()
+    left = agent._repeat_left
+    assert agent.act(greedy=True) == 0 and agent._repeat_left == left
+    assert agent.act() == first
+
+
 def test_margin_on_own_successes_only_when_asked(teacher_episodes):
     """margin_episodes="successes" adds the agent's own successful episodes to the margin's episodes, nothing else."""
     env = adapt(GridSoccerEnv("training"))
