@@ -558,7 +558,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--teacher-data", metavar="DIR", help="reuse a teacher dataset instead of recording one")
     r.add_argument("--teacher-episodes", type=_positive_int, default=36)
     r.add_argument("--setups", nargs="+", choices=("i", "ii", "iii", "iv"), default=["i", "ii", "iii", "iv"])
-    r.add_argument("--gammas", nargs="+", type=_unit_float(True), default=[0.97, 0.98, 0.99, 1.0])
+    r.add_argument("--gammas", nargs="*", type=_unit_float(True), default=[0.97, 0.98, 0.99, 1.0],
+                   help="Fig. 3's discounts for setup iv (default 0.97 0.98 0.99 1.0; none: Fig. 2's setups only)")
     _add_agent_options(r)
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=_positive_int, default=None,

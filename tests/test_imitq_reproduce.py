@@ -41,3 +41,17 @@ def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("metrics.csv")}
     reproduce(out, **kw)
     assert {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("metrics.csv")} == before
+
+
+def test_reproduce_without_gammas_runs_fig2_setups_only_with_the_agent_options(tmp_path):
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    pytest.importorskip("tasks.gym_env", reason="the gymnasium soccer envs are not there yet")
+    from imitq.cli import build_parser, reproduce
+
+    assert build_parser().parse_args(["reproduce", "--gammas"]).gammas == []
+    out = tmp_path / "rep"
+    reproduce(out, trials=1, seeds=1, jobs=1, teacher_episodes=1, progress=False, gammas=(), setups=("iii",),
+              agent={"epsilon": 0.1, "epsilon_repeat": 2.0, "gamma": 0.5})
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["setup-iii_gamma0.98_seed0"]
+    agent = json.loads((out / "runs" / "setup-iii_gamma0.98_seed0" / "config.json").read_text())["agent"]
+    assert (agent["epsilon"], agent["epsilon_repeat"], agent["gamma"]) == (0.1, 2.0, 0.98)  # the grid sets gamma
