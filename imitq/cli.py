@@ -267,14 +267,14 @@ def _agent_overrides(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _experiment_config(setup: str, trials: int, seed: int, window: int, teacher_data, label: str = "",
-                       agent: dict[str, Any] | None = None):
+                       agent: dict[str, Any] | None = None, greedy_scoring: bool = False):
     """One run's ExperimentConfig: the paper's `setup` with the `agent` overrides (see `_agent_overrides`)."""
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig
 
     return ExperimentConfig(agent=setup_config(setup, **(agent or {})), trials=trials, seed=seed, window=window,
                             teacher_data=None if teacher_data is None else str(Path(teacher_data).resolve()),
-                            label=label)
+                            label=label, greedy_scoring=greedy_scoring)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -283,7 +283,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     try:
         cfg = _experiment_config(args.setup, args.trials, args.seed, args.window, args.teacher_data,
-                                 agent=_agent_overrides(args))
+                                 agent=_agent_overrides(args), greedy_scoring=args.greedy_scoring)
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     if cfg.agent.needs_teacher and not args.teacher_data:
@@ -358,7 +358,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
 def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: str | None = None,
               teacher_episodes: int = 36, progress: bool = True, gammas=(0.97, 0.98, 0.99, 1.0),
               setups=("i", "ii", "iii", "iv"), gamma_seeds: int | None = None, gamma_trials: int | None = None,
-              agent: dict[str, Any] | None = None) -> Path:
+              agent: dict[str, Any] | None = None, greedy_scoring: bool = False) -> Path:
     """Fig. 2 (setups x seeds, gamma 0.98) and Fig. 3 (setup iv x gammas x seeds): teach, run, plot, report.
 
     Runs are submitted in the order of `setups`, then the extra gammas (`gamma_seeds` seeds each, default `seeds`,
@@ -395,7 +395,7 @@ def reproduce(out: Path, *, trials: int, seeds: int, jobs: int, teacher_data: st
     for (setup, gamma), (n_seeds, n_trials) in configs.items():
         for seed in range(n_seeds):
             cfg = _experiment_config(setup, n_trials, seed, 50, teacher_data, label=f"{setup}/g{gamma:g}/s{seed}",
-                                     agent={**(agent or {}), "gamma": gamma})
+                                     agent={**(agent or {}), "gamma": gamma}, greedy_scoring=greedy_scoring)
             run_dir = out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}"
             job_list.append({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
     results = run_jobs(job_list, jobs, progress=progress)
@@ -427,7 +427,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     report = reproduce(out, trials=trials, seeds=seeds, jobs=jobs, teacher_data=args.teacher_data,
                        teacher_episodes=args.teacher_episodes, progress=not args.quiet, gammas=tuple(args.gammas),
                        setups=tuple(args.setups), gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials,
-                       agent=agent)
+                       agent=agent, greedy_scoring=args.greedy_scoring)
     print(f"report: {report}")
     return 0
 
@@ -453,7 +453,11 @@ def cmd_hardware(rest: list[str]) -> int:
 
 
 def _add_agent_options(p: argparse.ArgumentParser) -> None:
-    """The AgentConfig options `train` and `reproduce` share (`AGENT_OPTIONS`, `AGENT_SWITCHES`), defined once."""
+    """The learning options `train` and `reproduce` share, defined once: the AgentConfig ones (`AGENT_OPTIONS`,
+    `AGENT_SWITCHES`) and the protocol's `--greedy-scoring`."""
+    p.add_argument("--greedy-scoring", action="store_true",
+                   help="the scoring-test episodes act greedily (still learned from), so with --epsilon the success "
+                        "rate measures the policy, not its exploration")
     p.add_argument("--eta", type=_positive_float, default=None, help="step size (default 0.2)")
     p.add_argument("--epsilon", type=_unit_float(False), default=None, help="exploration (default 0)")
     p.add_argument("--epsilon-repeat", type=_zeta_exponent, default=None, metavar="MU",

@@ -52,6 +52,9 @@ class ExperimentConfig:
     teacher_data: str | None = None
     env_kwargs: dict = field(default_factory=dict)
     label: str = ""
+    # True: the scoring-test episodes act greedily, so with epsilon > 0 the success rate measures the policy and not its
+    # exploration; they are still learned from and stored, as in the paper (where epsilon is 0 and this changes nothing)
+    greedy_scoring: bool = False
 
     def __post_init__(self) -> None:
         if self.trials < 0:
@@ -232,7 +235,9 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
                     situation = None if options is None else options["position"]
                 _call(callbacks, "on_episode_start", trial, kind, ep_index, env.env)
                 t0 = time.perf_counter()
-                res = run_episode(env, lambda s: agent.act(), seed=seed, options=options, max_steps=config.max_steps,
+                greedy = config.greedy_scoring and kind == "scoring"
+                res = run_episode(env, lambda s, g=greedy: agent.act(greedy=g), seed=seed, options=options,
+                                  max_steps=config.max_steps,
                                   on_begin=agent.begin_episode, on_transition=agent.observe, callbacks=callbacks,
                                   raw_env=env.env)
                 agent.end_episode(res.episode.terminal, res.outcome, meta={"trial": trial, "kind": kind})

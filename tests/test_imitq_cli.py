@@ -72,6 +72,8 @@ def test_every_agent_option_reaches_the_agent_config(cmd):
         assert getattr(cfg, name) == want, flag
     assert cfg.features.resolutions == {1: 8, 2: 6, 3: 4}
     assert cfg.gamma == (0.9 if cmd == "train" else 0.98)  # reproduce's grid sets gamma itself
+    args = build_parser().parse_args(argv + ["--greedy-scoring"])
+    assert _experiment_config("iv", 1, 0, 50, None, greedy_scoring=args.greedy_scoring).greedy_scoring is True
     # and without the options, the setup's own values: the paper's
     bare = build_parser().parse_args([cmd] + (["--setup", "iv"] if cmd == "train" else []))
     assert _experiment_config("iv", 1, 0, 50, None, agent=_agent_overrides(bare)).agent == setup_config("iv")

@@ -374,6 +374,30 @@ def test_epsilon_repeat_draws_runs_of_exploratory_actions(epsilon, mu):
     assert agent.act() == first
 
 
+@pytest.mark.parametrize("greedy_scoring", [False, True])
+def test_greedy_scoring_explores_in_training_episodes_only(tmp_path, monkeypatch, greedy_scoring):
+    calls: list[tuple[str, bool]] = []
+    kind = {"now": None}
+
+    class Track:
+        def on_episode_start(self, trial, k, *rest):
+            kind["now"] = k
+
+    real_act = Agent.act
+
+    def act(self, state=None, greedy=False):
+        calls.append((kind["now"], greedy))
+        return real_act(self, state, greedy)
+
+    monkeypatch.setattr(Agent, "act", act)
+    cfg = ExperimentConfig(agent=setup_config("iii", epsilon=0.5), trials=3, greedy_scoring=greedy_scoring)
+    run_experiment(cfg, tmp_path, SPEC, train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"),
+                   callbacks=[Track()])
+    assert {k for k, _ in calls} == {"training", "scoring"}
+    assert all(g == (greedy_scoring and k == "scoring") for k, g in calls)
+    assert json.loads((tmp_path / "config.json").read_text())["greedy_scoring"] is greedy_scoring
+
+
 def test_margin_on_own_successes_only_when_asked(teacher_episodes):
     """margin_episodes="successes" adds the agent's own successful episodes to the margin's episodes, nothing else."""
     env = adapt(GridSoccerEnv("training"))

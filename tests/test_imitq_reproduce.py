@@ -51,7 +51,9 @@ def test_reproduce_without_gammas_runs_fig2_setups_only_with_the_agent_options(t
     assert build_parser().parse_args(["reproduce", "--gammas"]).gammas == []
     out = tmp_path / "rep"
     reproduce(out, trials=1, seeds=1, jobs=1, teacher_episodes=1, progress=False, gammas=(), setups=("iii",),
-              agent={"epsilon": 0.1, "epsilon_repeat": 2.0, "gamma": 0.5})
+              agent={"epsilon": 0.1, "epsilon_repeat": 2.0, "gamma": 0.5}, greedy_scoring=True)
     assert sorted(p.name for p in (out / "runs").iterdir()) == ["setup-iii_gamma0.98_seed0"]
-    agent = json.loads((out / "runs" / "setup-iii_gamma0.98_seed0" / "config.json").read_text())["agent"]
+    cfg = json.loads((out / "runs" / "setup-iii_gamma0.98_seed0" / "config.json").read_text())
+    agent = cfg["agent"]
+    assert cfg["greedy_scoring"] is True
     assert (agent["epsilon"], agent["epsilon_repeat"], agent["gamma"]) == (0.1, 2.0, 0.98)  # the grid sets gamma
