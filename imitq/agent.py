@@ -62,6 +62,8 @@ class AgentConfig:
     # > 1: epsilon-z-greedy (Dabney et al. 2021): an exploratory action is repeated n ~ zeta(mu) times (n <= 100), so
     # exploration makes runs, not single steps that the greedy policy undoes; 0: plain epsilon-greedy, the paper's
     epsilon_repeat: float = 0.0
+    # > 0: epsilon falls linearly from `epsilon` at trial 0 to 0 at this trial (then greedy); 0: constant, the paper's
+    epsilon_decay_trials: int = 0
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -89,6 +91,8 @@ class AgentConfig:
             raise ValueError(f"memory_size must be >= 1, got {self.memory_size}")
         if not (self.epsilon_repeat == 0.0 or 1.0 < self.epsilon_repeat < math.inf):
             raise ValueError(f"epsilon_repeat must be 0 (off) or a zeta exponent > 1, got {self.epsilon_repeat}")
+        if self.epsilon_decay_trials < 0:
+            raise ValueError(f"epsilon_decay_trials must be >= 0, got {self.epsilon_decay_trials}")
         if not math.isfinite(self.q_init):
             raise ValueError(f"q_init must be a finite number, got {self.q_init}")
 
@@ -160,6 +164,12 @@ class Agent:
         self._actions: list[int] = []
         self._rewards: list[float] = []
         self._repeat_action, self._repeat_left = 0, 0
+        self.epsilon = config.epsilon  # this trial's, see begin_trial
+
+    def begin_trial(self, trial: int) -> None:
+        """Set this trial's epsilon from the schedule (`epsilon_decay_trials`; constant by default)."""
+        n = self.config.epsilon_decay_trials
+        self.epsilon = self.config.epsilon * max(0.0, 1.0 - trial / n) if n > 0 else self.config.epsilon
 
     def _checked(self, ep: Episode, what: str) -> Episode:
         if ep.states.shape[1] != self.spec.dim:
@@ -182,7 +192,7 @@ class Agent:
         if not greedy and self._repeat_left > 0:
             self._repeat_left -= 1
             return self._repeat_action
-        if not greedy and self.config.epsilon > 0.0 and self.rng.random() < self.config.epsilon:
+        if not greedy and self.epsilon > 0.0 and self.rng.random() < self.epsilon:
             action = int(self.rng.integers(self.q.n_actions))
             if self.config.epsilon_repeat > 0.0:
                 n = min(int(self.rng.zipf(self.config.epsilon_repeat)), MAX_REPEAT)

@@ -248,7 +248,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
 # switches that can only turn an extension on.
 AGENT_OPTIONS = ("gamma", "eta", "epsilon", "step_norm", "teacher_margin", "margin_episodes", "margin_form",
                  "pretrain_passes", "memory_size", "n_step", "n_step_weight", "n_step_scope", "q_init",
-                 "epsilon_repeat")
+                 "epsilon_repeat", "epsilon_decay_trials")
 AGENT_SWITCHES = ("timeout_terminal", "n_step_cut")
 
 
@@ -460,6 +460,9 @@ def _add_agent_options(p: argparse.ArgumentParser) -> None:
                         "rate measures the policy, not its exploration")
     p.add_argument("--eta", type=_positive_float, default=None, help="step size (default 0.2)")
     p.add_argument("--epsilon", type=_unit_float(False), default=None, help="exploration (default 0)")
+    p.add_argument("--epsilon-decay-trials", type=_nonneg_int, default=None, metavar="N",
+                   help="with --epsilon: epsilon falls linearly to 0 at trial N, then the agent is greedy "
+                        "(default 0: constant)")
     p.add_argument("--epsilon-repeat", type=_zeta_exponent, default=None, metavar="MU",
                    help="with --epsilon: repeat each exploratory action n ~ zeta(MU) times, MU > 1 (epsilon-z-greedy, "
                         "Dabney et al. 2021; MU 2 is theirs; default 0: single random actions, the paper's)")

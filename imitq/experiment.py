@@ -225,6 +225,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
                    unit="trial", leave=False)
     try:
         for trial in trials:
+            agent.begin_trial(trial)
             for j, (kind, env) in enumerate((("training", train), ("scoring", test))):
                 ep_index = 2 * trial + j
                 if kind == "training":

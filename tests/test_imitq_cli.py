@@ -52,7 +52,7 @@ AGENT_ARGV = {
     "--n-step-scope": ("teacher", "n_step_scope", "teacher"), "--n-step-cut": (None, "n_step_cut", True),
     "--step-norm": ("l2", "step_norm", "l2"), "--no-state-features": (None, "shared_state_features", False),
     "--q-init": ("-12.5", "q_init", -12.5), "--eta": ("0.1", "eta", 0.1), "--epsilon": ("0.05", "epsilon", 0.05),
-    "--epsilon-repeat": ("2.5", "epsilon_repeat", 2.5),
+    "--epsilon-repeat": ("2.5", "epsilon_repeat", 2.5), "--epsilon-decay-trials": ("150", "epsilon_decay_trials", 150),
 }
 
 

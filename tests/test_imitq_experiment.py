@@ -398,6 +398,34 @@ def test_greedy_scoring_explores_in_training_episodes_only(tmp_path, monkeypatch
     assert json.loads((tmp_path / "config.json").read_text())["greedy_scoring"] is greedy_scoring
 
 
+def test_epsilon_decays_linearly_to_greedy_over_the_trials(tmp_path, monkeypatch):
+    agent = Agent(SPEC, setup_config("iii", epsilon=0.2, epsilon_decay_trials=10), (), seed=0)
+    for trial, eps in ((0, 0.2), (5, 0.1), (10, 0.0), (15, 0.0)):
+        agent.begin_trial(trial)
+        assert agent.epsilon == pytest.approx(eps, abs=1e-15)
+    constant = Agent(SPEC, setup_config("iii", epsilon=0.2), (), seed=0)
+    constant.begin_trial(150)
+    assert constant.epsilon == 0.2
+    # the experiment sets it each trial, resumed runs included
+    seen: dict[int, set[float]] = {}
+    now = {"trial": None}
+
+    class Track:
+        def on_episode_start(self, trial, *rest):
+            now["trial"] = trial
+
+    real_act = Agent.act
+
+    def act(self, state=None, greedy=False):
+        seen.setdefault(now["trial"], set()).add(self.epsilon)
+        return real_act(self, state, greedy)
+
+    monkeypatch.setattr(Agent, "act", act)
+    run(tmp_path, "iii", 2, (), callbacks=[Track()], epsilon=0.5, epsilon_decay_trials=4)
+    run(tmp_path, "iii", 5, (), callbacks=[Track()], resume=True, epsilon=0.5, epsilon_decay_trials=4)
+    assert seen == {0: {0.5}, 1: {0.375}, 2: {0.25}, 3: {0.125}, 4: {0.0}}
+
+
 def test_margin_on_own_successes_only_when_asked(teacher_episodes):
     """margin_episodes="successes" adds the agent's own successful episodes to the margin's episodes, nothing else."""
     env = adapt(GridSoccerEnv("training"))
