@@ -316,10 +316,39 @@ def evaluate_policy(env: Any, choose: Callable[[np.ndarray], int], episodes: int
 
 
 # -- many runs in a process pool ---------------------------------------------------------------------------------------
+class ParentGone(RuntimeError):
+    """A pool worker's parent (`imitq reproduce`) has died: the worker stops instead of running on unsupervised."""
+
+
+class _ParentWatch:
+    """Callback that stops a worker at the next episode once its parent is gone.
+
+    Killing `reproduce` with a signal other than the terminal's Ctrl-C (which reaches the whole process group) leaves
+    its spawned workers running: they would finish their run and take queued ones, and a `reproduce` started again
+    would write into the same run folders at the same time. The run keeps its last checkpoint and resumes later.
+    """
+
+    def __init__(self, parent_pid: int):
+        self.parent_pid = parent_pid
+
+    def check(self) -> None:
+        import os
+
+        if os.getppid() != self.parent_pid:
+            raise ParentGone(f"the parent process {self.parent_pid} is gone; stopping this worker")
+
+    def on_episode_start(self, *args: Any) -> None:
+        self.check()
+
+
 def run_job(job: dict) -> dict:
-    """One run from plain data (picklable for a process pool): {"config", "run_dir", "spec"}; resumes if it can."""
+    """One run from plain data (picklable for a process pool): {"config", "run_dir", "spec"}, and "parent_pid" in a
+    pool, whose death stops the run at its next episode; resumes if it can."""
     import os
 
+    watch = _ParentWatch(job["parent_pid"]) if job.get("parent_pid") is not None else None
+    if watch is not None:
+        watch.check()
     os.environ.setdefault("MUJOCO_GL", "egl")
     cfg = ExperimentConfig.from_json(job["config"])
     run_dir = Path(job["run_dir"])
@@ -330,8 +359,19 @@ def run_job(job: dict) -> dict:
             return {"run_dir": str(run_dir), **summary, "skipped": True}
     spec = StateSpec.from_json(job["spec"])
     resume = (run_dir / "config.json").is_file()
-    summary = run_experiment(cfg, run_dir, spec, resume=resume, progress=False)
+    summary = run_experiment(cfg, run_dir, spec, resume=resume, progress=False,
+                             callbacks=() if watch is None else (watch,))
     return {"run_dir": str(run_dir), **summary}
+
+
+def _pool_job(job: dict) -> dict:
+    """`run_job` in a pool worker: an orphaned worker exits (it would otherwise wait on the pool's pipes forever)."""
+    import os
+
+    try:
+        return run_job(job)
+    except ParentGone:
+        os._exit(3)
 
 
 def run_jobs(jobs: Sequence[dict], n_workers: int, progress: bool = True) -> list[dict]:
@@ -346,11 +386,13 @@ def run_jobs(jobs: Sequence[dict], n_workers: int, progress: bool = True) -> lis
             bar.update(1)
     else:
         import multiprocessing as mp
+        import os
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         # spawn, not fork: the parent may hold MuJoCo/numba state and threads that a fork would copy half-way
         with ProcessPoolExecutor(max_workers=n_workers, mp_context=mp.get_context("spawn")) as pool:
-            futs = {pool.submit(run_job, j): i for i, j in enumerate(jobs)}
+            me = os.getpid()
+            futs = {pool.submit(_pool_job, {**j, "parent_pid": me}): i for i, j in enumerate(jobs)}
             for f in as_completed(futs):
                 results[futs[f]] = f.result()
                 bar.update(1)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -424,6 +425,31 @@ def test_epsilon_decays_linearly_to_greedy_over_the_trials(tmp_path, monkeypatch
     run(tmp_path, "iii", 2, (), callbacks=[Track()], epsilon=0.5, epsilon_decay_trials=4)
     run(tmp_path, "iii", 5, (), callbacks=[Track()], resume=True, epsilon=0.5, epsilon_decay_trials=4)
     assert seen == {0: {0.5}, 1: {0.375}, 2: {0.25}, 3: {0.125}, 4: {0.0}}
+
+
+def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_path):
+    from imitq.experiment import ParentGone, _ParentWatch, run_job
+
+    # a queued job whose parent is gone does nothing at all
+    job = {"config": ExperimentConfig(agent=setup_config("i"), trials=1).to_json(), "run_dir": str(tmp_path / "q"),
+           "spec": SPEC.to_json(), "parent_pid": os.getppid() + 1_000_000}
+    with pytest.raises(ParentGone):
+        run_job(job)
+    assert not (tmp_path / "q").exists()
+    # a running one stops at its next episode (here the parent "dies" after trial 1) and resumes from its checkpoint
+    watch = _ParentWatch(os.getppid())
+
+    class Orphan:
+        def on_episode_start(self, trial, *rest):
+            if trial == 2:
+                watch.parent_pid = -1
+
+    with pytest.raises(ParentGone):
+        run(tmp_path / "r", "iii", 4, (), callbacks=[Orphan(), watch])
+    assert len(rows(tmp_path / "r")) == 4  # trials 0 and 1
+    run(tmp_path / "r", "iii", 4, (), resume=True)
+    run(tmp_path / "whole", "iii", 4, ())
+    assert rows(tmp_path / "r") == rows(tmp_path / "whole")
 
 
 def test_margin_on_own_successes_only_when_asked(teacher_episodes):
