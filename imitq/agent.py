@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from imitq.features import FeatureConfig, FeatureSet, StateSpec
+from imitq.novelty import BONUS_MODES, VisitCounts
 from imitq.q import ActionMap, Encoded, LinearQ
 from imitq.replay import MARGIN_FORMS, EncodedEpisode, Episode, EpisodeMemory, margin_step, reverse_replay
 
@@ -64,6 +65,10 @@ class AgentConfig:
     epsilon_repeat: float = 0.0
     # > 0: epsilon falls linearly from `epsilon` at trial 0 to 0 at this trial (then greedy); 0: constant, the paper's
     epsilon_decay_trials: int = 0
+    # > 0: a count-based exploration bonus beta / sqrt(N(s, a) + 1) on the generic features' visit pseudo-counts
+    # (imitq.novelty); count_bonus_mode "act" adds it to Q when choosing an action, "reward" to every learned reward
+    count_bonus: float = 0.0
+    count_bonus_mode: str = "act"
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:
@@ -93,6 +98,10 @@ class AgentConfig:
             raise ValueError(f"epsilon_repeat must be 0 (off) or a zeta exponent > 1, got {self.epsilon_repeat}")
         if self.epsilon_decay_trials < 0:
             raise ValueError(f"epsilon_decay_trials must be >= 0, got {self.epsilon_decay_trials}")
+        if not (math.isfinite(self.count_bonus) and self.count_bonus >= 0.0):
+            raise ValueError(f"count_bonus must be a finite number >= 0, got {self.count_bonus}")
+        if self.count_bonus_mode not in BONUS_MODES:
+            raise ValueError(f"count_bonus_mode must be one of {BONUS_MODES}, got {self.count_bonus_mode!r}")
         if not math.isfinite(self.q_init):
             raise ValueError(f"q_init must be a finite number, got {self.q_init}")
 
@@ -149,6 +158,7 @@ class Agent:
             q = build_q(spec, config, n_actions)
             q.fill(config.q_init)
         self.q = q
+        self.visits = VisitCounts(q) if config.count_bonus > 0.0 else None
         self.rng = np.random.default_rng(seed)
         if config.needs_teacher and not teacher:
             raise ValueError(f"setup {config.setup} needs teacher episodes, none given")
@@ -198,7 +208,10 @@ class Agent:
                 n = min(int(self.rng.zipf(self.config.epsilon_repeat)), MAX_REPEAT)
                 self._repeat_action, self._repeat_left = action, n - 1
             return action
-        return int(np.argmax(self.q.q_from_encoded(enc)))
+        values = self.q.q_from_encoded(enc)
+        if not greedy and self.visits is not None and self.config.count_bonus_mode == "act":
+            values = values + self.visits.action_bonus(self.config.count_bonus, enc)
+        return int(np.argmax(values))
 
     # -- one episode ----------------------------------------------------------------------------------------------
     def begin_episode(self, state: np.ndarray) -> None:
@@ -211,7 +224,12 @@ class Agent:
         s1 = np.asarray(next_state, dtype=np.float64).reshape(-1)
         e1 = self.q.encode(s1)
         pair = Encoded.stack([self._encs[-1], e1])
-        self.q.update(pair, np.array([action]), np.array([reward], dtype=np.float64), terminal,
+        learned = reward
+        if self.visits is not None:
+            self.visits.add(self._encs[-1], 0, action)
+            if self.config.count_bonus_mode == "reward":
+                learned += float(self.visits.bonus(self.config.count_bonus, self._encs[-1], 0, action)[0])
+        self.q.update(pair, np.array([action]), np.array([learned], dtype=np.float64), terminal,
                       self.config.gamma, self.config.eta)
         self._states.append(s1)
         self._encs.append(e1)
@@ -234,13 +252,16 @@ class Agent:
         if cfg.replay_own and item is not None and len(item.episode) > 0:
             self.memory.add(item)
         n_teacher, n_own = self._n_steps()
+        rewards_of = self._bonused_rewards if self.visits is not None and cfg.count_bonus_mode == "reward" else None
         if cfg.replay_teacher:
             for t in self.teacher:
-                reverse_replay(self.q, t, cfg.gamma, cfg.eta, n_teacher, cfg.n_step_weight, cfg.n_step_cut)
+                reverse_replay(self.q, t, cfg.gamma, cfg.eta, n_teacher, cfg.n_step_weight, cfg.n_step_cut,
+                               rewards=None if rewards_of is None else rewards_of(t))
                 self.replayed_transitions += len(t.episode)
         if cfg.replay_own:
             self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta, n_own, cfg.n_step_weight,
-                                                            n_step_teacher=n_teacher, n_step_cut=cfg.n_step_cut)
+                                                            n_step_teacher=n_teacher, n_step_cut=cfg.n_step_cut,
+                                                            rewards_of=rewards_of)
         if cfg.teacher_margin > 0.0:
             if cfg.replay_teacher or cfg.margin_episodes == "all":
                 shown = self.teacher
@@ -250,6 +271,11 @@ class Agent:
                 shown = [it for it in self.memory if it.episode.source == "teacher"]
             for t in shown:
                 margin_step(self.q, t, cfg.teacher_margin, cfg.eta, cfg.margin_form)
+
+    def _bonused_rewards(self, item: EncodedEpisode) -> np.ndarray:
+        """The episode's rewards plus the bonus of each stored (s, a) under the current counts."""
+        ep = item.episode
+        return ep.rewards + self.visits.bonus(self.config.count_bonus, item.enc, np.arange(len(ep)), ep.actions)
 
     def _n_steps(self) -> tuple[int, int]:
         """The replay horizons of teacher and own episodes in this after-episode pass (see N_STEP_SCOPES)."""
@@ -265,6 +291,8 @@ class Agent:
     def state_dict(self) -> tuple[dict[str, np.ndarray], dict]:
         """Arrays and JSON-able metadata that restore this agent exactly (weights, memory, RNG)."""
         arrays: dict[str, np.ndarray] = {"W": self.q.W}
+        if self.visits is not None:
+            arrays["visit_counts"] = self.visits.C
         mem_meta = []
         for k, it in enumerate(self.memory):
             ep = it.episode
@@ -284,6 +312,10 @@ class Agent:
         if w.shape != self.q.W.shape:
             raise ValueError(f"checkpoint weights have shape {w.shape}, this agent expects {self.q.W.shape}")
         self.q.W[...] = w
+        if self.visits is not None:
+            if "visit_counts" not in arrays:
+                raise ValueError("checkpoint has no visit counts, but this agent's config has a count bonus")
+            self.visits.C[...] = np.asarray(arrays["visit_counts"], dtype=np.float64)
         self.rng.bit_generator.state = meta["rng"]
         self.memory = EpisodeMemory(self.config.memory_size)
         for m in meta["memory"]:

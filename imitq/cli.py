@@ -248,7 +248,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
 # switches that can only turn an extension on.
 AGENT_OPTIONS = ("gamma", "eta", "epsilon", "step_norm", "teacher_margin", "margin_episodes", "margin_form",
                  "pretrain_passes", "memory_size", "n_step", "n_step_weight", "n_step_scope", "q_init",
-                 "epsilon_repeat", "epsilon_decay_trials")
+                 "epsilon_repeat", "epsilon_decay_trials", "count_bonus", "count_bonus_mode")
 AGENT_SWITCHES = ("timeout_terminal", "n_step_cut")
 
 
@@ -508,6 +508,13 @@ def _add_agent_options(p: argparse.ArgumentParser) -> None:
                    help="Q(s, a) of every state and action before learning (default 0, the paper's); above the "
                         "values the agent will learn it is optimistic: with epsilon 0 the greedy agent then tries "
                         "the actions it has not yet tried (an extension)")
+    p.add_argument("--count-bonus", type=_nonneg_float, default=None, metavar="BETA",
+                   help="> 0: a count-based exploration bonus BETA / sqrt(N(s, a) + 1), N a visit pseudo-count on the "
+                        "generic features (an extension; default 0, the paper's)")
+    p.add_argument("--count-bonus-mode", choices=("act", "reward"), default=None,
+                   help="with --count-bonus: act (default) adds it to Q when the agent chooses an action, not in "
+                        "greedy evaluation; reward adds it to every reward learned from, online and in replays "
+                        "(MBIE-EB), so it also steers towards novel places further ahead")
 
 
 def build_parser() -> argparse.ArgumentParser:

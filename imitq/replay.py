@@ -13,7 +13,7 @@ pass.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -69,7 +69,7 @@ class EncodedEpisode:
 
 
 def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float, n_step: int = 1,
-                   n_step_weight: float = 1.0, n_step_cut: bool = False) -> float:
+                   n_step_weight: float = 1.0, n_step_cut: bool = False, rewards: np.ndarray | None = None) -> float:
     """Replay one stored episode in temporally inverted order; returns the sum of |TD error|.
 
     n_step > 1 (an extension, not the paper's) bootstraps n transitions ahead, as DQfD's n-step loss: the target leans
@@ -77,12 +77,13 @@ def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float, n
     a dither between two states, loses its (over)estimated value faster. `n_step_weight` < 1 mixes in the 1-step
     target, as DQfD trains on both. `n_step_cut` stops each n-step sum at the first later stored action that is not
     greedy now (tree backup with the greedy policy), so the return is the current policy's, not the stored one's.
+    `rewards` replaces the stored rewards for this replay (an exploration bonus adds to them).
     """
     ep = item.episode
+    r = ep.rewards if rewards is None else rewards
     if n_step == 1:
-        return q.update(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, reverse=True)
-    return q.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, n_step, n_step_weight,
-                          n_step_cut)
+        return q.update(item.enc, ep.actions, r, ep.terminal, gamma, eta, reverse=True)
+    return q.update_nstep(item.enc, ep.actions, r, ep.terminal, gamma, eta, n_step, n_step_weight, n_step_cut)
 
 
 MARGIN_FORMS = ("value", "gap")
@@ -152,15 +153,17 @@ class EpisodeMemory:
         return sum(1 for it in self._items if it.episode.source == source)
 
     def replay(self, q: LinearQ, gamma: float, eta: float, n_step: int = 1, n_step_weight: float = 1.0,
-               n_step_teacher: int | None = None, n_step_cut: bool = False) -> int:
+               n_step_teacher: int | None = None, n_step_cut: bool = False,
+               rewards_of: Callable[[EncodedEpisode], np.ndarray] | None = None) -> int:
         """Reverse-replay every stored episode, oldest first; returns the number of transitions replayed.
 
         Own episodes bootstrap `n_step` ahead, teacher episodes `n_step_teacher` ahead (default: `n_step` too).
+        `rewards_of(item)`, if given, supplies the rewards each episode is replayed with.
         """
         n_teacher = n_step if n_step_teacher is None else n_step_teacher
         n = 0
         for it in self._items:
             reverse_replay(q, it, gamma, eta, n_teacher if it.episode.source == "teacher" else n_step, n_step_weight,
-                           n_step_cut)
+                           n_step_cut, rewards=None if rewards_of is None else rewards_of(it))
             n += len(it.episode)
         return n

@@ -53,6 +53,7 @@ AGENT_ARGV = {
     "--step-norm": ("l2", "step_norm", "l2"), "--no-state-features": (None, "shared_state_features", False),
     "--q-init": ("-12.5", "q_init", -12.5), "--eta": ("0.1", "eta", 0.1), "--epsilon": ("0.05", "epsilon", 0.05),
     "--epsilon-repeat": ("2.5", "epsilon_repeat", 2.5), "--epsilon-decay-trials": ("150", "epsilon_decay_trials", 150),
+    "--count-bonus": ("20", "count_bonus", 20.0), "--count-bonus-mode": ("reward", "count_bonus_mode", "reward"),
 }
 
 
@@ -93,6 +94,8 @@ def test_every_agent_option_reaches_the_agent_config(cmd):
     (["train", "--setup", "iii", "--q-init", "nan"], "finite number"),
     (["reproduce", "--q-init", "big"], "expected a number"),
     (["train", "--setup", "iii", "--epsilon", "0.1", "--epsilon-repeat", "1"], r"a number > 1"),
+    (["train", "--setup", "iii", "--count-bonus", "-1"], "finite number >= 0"),
+    (["reproduce", "--count-bonus", "5", "--count-bonus-mode", "both"], "invalid choice"),
     (["train"], "--setup"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),
