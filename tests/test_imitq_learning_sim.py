@@ -6,6 +6,10 @@ runs of 20 trials and one of 5. On this simulation setup iv (seed 0) scores its 
 successful episodes in 20 trials, 2 in 16), setup i none within 20; 20 is already the small size. With
 `pretrain_passes=10, teacher_margin=20` setup iv scores in about 4 of its first 5 scoring tests (imitq README,
 "Beyond the paper").
+
+Setup iii with seed 1 scores no goal in 200 trials with the paper's rule; with the count-based reward bonus
+(`count_bonus=10, count_bonus_mode="reward"`) its first scoring goal comes at trial 5 (imitq README, "Exploration in
+setup iii"). Two runs of BONUS_TRIALS more.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ pytestmark = pytest.mark.slow
 
 TRIALS = 20
 EARLY = 5  # trials of the extension run, compared with the paper's setup iv over the same first trials
+BONUS_TRIALS = 7  # setup iii, seed 1: the bonus run's first goal is in its 6th trial (trial 5)
 
 
 def _rows(run_dir) -> list[dict]:
@@ -53,14 +58,14 @@ def sim(tmp_path_factory):
     return spec, teacher, tmp
 
 
-def _run(sim, name: str, setup: str, trials: int, **overrides):
+def _run(sim, name: str, setup: str, trials: int, seed: int = 0, **overrides):
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig, run_experiment
 
     spec, teacher, tmp = sim
     run_dir = tmp / name
     if not (run_dir / "summary.json").exists():
-        cfg = ExperimentConfig(agent=setup_config(setup, **overrides), trials=trials, seed=0)
+        cfg = ExperimentConfig(agent=setup_config(setup, **overrides), trials=trials, seed=seed)
         run_experiment(cfg, run_dir, spec, teacher=teacher)
     return run_dir
 
@@ -76,3 +81,10 @@ def test_pretraining_with_margin_scores_in_the_first_trials(sim):
     ext = _scoring_successes(_run(sim, "iv-pre10-m20", "iv", EARLY, pretrain_passes=10, teacher_margin=20.0), EARLY)
     assert ext >= 3, (ext, paper)
     assert ext > paper, (ext, paper)
+
+
+def test_count_bonus_finds_the_goal_where_the_papers_setup_iii_does_not(sim):
+    paper = _successes(_run(sim, "iii-s1", "iii", BONUS_TRIALS, seed=1))
+    bonus = _successes(_run(sim, "iii-s1-bonus10", "iii", BONUS_TRIALS, seed=1, count_bonus=10.0,
+                            count_bonus_mode="reward"))
+    assert paper == 0 and bonus >= 1, (paper, bonus)
