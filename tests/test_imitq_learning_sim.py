@@ -8,7 +8,7 @@ successful episodes in 20 trials, 2 in 16), setup i none within 20; 20 is alread
 "Beyond the paper").
 
 Setup iii with seed 1 scores no goal in 200 trials with the paper's rule; with the count-based reward bonus
-(`count_bonus=10, count_bonus_mode="reward"`) its first scoring goal comes at trial 5 (imitq README, "Exploration in
+(`count_bonus=10, count_bonus_mode="reward"`) its first scoring goal comes in its 6th trial (imitq README, "Exploration in
 setup iii"). Two runs of BONUS_TRIALS more.
 """
 
@@ -23,7 +23,7 @@ pytestmark = pytest.mark.slow
 
 TRIALS = 20
 EARLY = 5  # trials of the extension run, compared with the paper's setup iv over the same first trials
-BONUS_TRIALS = 7  # setup iii, seed 1: the bonus run's first goal is in its 6th trial (trial 5)
+BONUS_TRIALS = 7  # setup iii, seed 1: the bonus run's first goal is in its 6th trial
 
 
 def _rows(run_dir) -> list[dict]:
