@@ -77,6 +77,20 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
 
     replay_all_cut()  # compile
     cw, cc = timed(replay_all_cut)
+    from imitq.novelty import VisitCounts
+
+    visits = VisitCounts(q)
+    for it in items[: episodes // 2]:  # half the memory visited once, so the counts are not all zero
+        for t, a in enumerate(it.episode.actions):
+            visits.add(it.enc, t, int(a))
+
+    def replay_all_bonus() -> None:  # --count-bonus B --count-bonus-mode reward: each episode's bonus from the counts
+        for it in items:
+            ep = it.episode
+            r = ep.rewards + visits.bonus(10.0, it.enc, np.arange(len(ep)), ep.actions)
+            reverse_replay(q, it, cfg.gamma, cfg.eta, rewards=r)
+
+    xw, xc = timed(replay_all_bonus)
     # baseline, same run: plain numpy, vectorised over the whole memory: gather the weight rows of every cached
     # (state, encoding) and dot them with the activations -- the Q values of all actions of all stored states, i.e.
     # the memory traffic of the max_a' Q(s', a') half of each replayed transition, without any update.
@@ -117,6 +131,7 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
         "replay_nstep10_transitions_per_cpu_s": n / nc, "replay_nstep10_transitions_per_s": n / nw,
         "replay_mix_transitions_per_cpu_s": n / mc, "replay_mix_transitions_per_s": n / mw,
         "replay_mix_cut_transitions_per_cpu_s": n / cc, "replay_mix_cut_transitions_per_s": n / cw,
+        "replay_bonus_transitions_per_cpu_s": n / xc, "replay_bonus_transitions_per_s": n / xw,
         "load_average_1min": os.getloadavg()[0],
         "encode_states_per_s": enc_sps, "online_learner_ms_per_action": online_ms,
         "cached_bytes_per_state": int(items[0].enc.nbytes / (length + 1)),
@@ -175,6 +190,9 @@ def main() -> None:
           f"{r['replay_mix_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f}; mixed and cut "
           f"(--n-step-cut): {r['replay_mix_cut_transitions_per_cpu_s']:,.0f} -> "
           f"{r['replay_mix_cut_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f}")
+    print(f"one-step replay with the count bonus (--count-bonus-mode reward): "
+          f"{r['replay_bonus_transitions_per_cpu_s']:,.0f} transitions per CPU second -> "
+          f"{r['replay_bonus_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f} of the plain replay's")
     print(f"feature encoding: {r['encode_states_per_s']:,.0f} states/s (state + mirror), online learner "
           f"{r['online_learner_ms_per_action']:.2f} ms/action, cache {r['cached_bytes_per_state']:,} B/state")
     if a.sim:
