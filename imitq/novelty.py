@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from imitq.q import Encoded, LinearQ
+from imitq.q import HALF, Encoded, LinearQ
 
 BONUS_MODES = ("act", "reward")  # the bonus ranks the actions when choosing only, or is a reward learned from
 
@@ -36,7 +36,7 @@ class VisitCounts:
     def _rows(self, enc: Encoded, t: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Active rows, activations and count column of the encoding that action a_t's head sees in state t."""
         modes = self.modes[actions]
-        e = np.where(modes == 2, enc.canon[t], modes)  # IDENTITY -> 0, MIRROR -> 1, HALF -> the canonical one
+        e = np.where(modes == HALF, enc.canon[t], modes)  # IDENTITY -> 0, MIRROR -> 1, HALF -> the canonical one
         return enc.idx[t, e], enc.act[t, e], self.cols[actions]
 
     def add(self, enc: Encoded, t: int, action: int) -> None:

@@ -34,13 +34,16 @@ def test_core_modules_do_not_import_the_simulator():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
-def test_cli_n_step_scopes_are_the_agents():
+def test_cli_choices_are_the_agents():
+    """The parser spells these tuples out (so it imports no numba); they must stay the agent's."""
     from imitq.agent import N_STEP_SCOPES
     from imitq.cli import build_parser
+    from imitq.novelty import BONUS_MODES
 
     for cmd in ("train", "reproduce"):
         sub = next(a for a in build_parser()._actions if a.dest == "command").choices[cmd]
         assert tuple(next(a for a in sub._actions if a.dest == "n_step_scope").choices) == N_STEP_SCOPES
+        assert tuple(next(a for a in sub._actions if a.dest == "count_bonus_mode").choices) == BONUS_MODES
 
 
 # Each agent option of train and reproduce at a value other than its default, and the AgentConfig field it must set.

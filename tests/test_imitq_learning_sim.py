@@ -8,8 +8,8 @@ successful episodes in 20 trials, 2 in 16), setup i none within 20; 20 is alread
 "Beyond the paper").
 
 Setup iii with seed 1 scores no goal in 200 trials with the paper's rule; with the count-based reward bonus
-(`count_bonus=10, count_bonus_mode="reward"`) its first scoring goal comes in its 6th trial (imitq README, "Exploration in
-setup iii"). Two runs of BONUS_TRIALS more.
+(`count_bonus=10, count_bonus_mode="reward"`) its first scoring goal comes in its 6th trial (imitq README, "A count-based
+bonus for setup iii"). Two runs of BONUS_TRIALS more.
 """
 
 from __future__ import annotations
