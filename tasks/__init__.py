@@ -1,7 +1,8 @@
 """RoboSapien soccer: the MJCF world, gait primitives, dm-control tasks and gymnasium envs.
 
 `import tasks` is light: it registers the gymnasium ids and exposes the state contract; MuJoCo and dm_control load with
-the first `tasks.load(...)` or `gymnasium.make(...)`.
+the first `tasks.load(...)` or `gymnasium.make(...)`. No GL backend is chosen and no GL context is made before the first
+rendered frame (`tasks/gl.py` says why).
 """
 
 from __future__ import annotations
@@ -10,7 +11,11 @@ from typing import Any
 
 import gymnasium as gym
 
-from tasks.state import (
+from tasks import gl
+
+gl.defer_dm_control_renderer()  # before anything imports dm_control.mujoco, which would open an EGL display
+
+from tasks.state import (  # noqa: E402
     INDEX,
     INDEX_GROUPS,
     MINIMAL_REPRESENTATIONS,

@@ -7,7 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from tasks import soccer
+from tasks import gl, soccer
 from tasks import state as state_lib
 from tasks.gait import ACTION_NAMES, MACRO_DURATION
 
@@ -133,9 +133,7 @@ class SoccerEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
-            import mujoco
-
-            self._renderer = mujoco.Renderer(self._env.physics.model.ptr, *self._render_size)
+            self._renderer = gl.renderer(self._env.physics.model.ptr, *self._render_size)
         self._renderer.update_scene(self._env.physics.data.ptr, camera=self._camera)
         return self._renderer.render()
 

@@ -38,6 +38,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from tasks import gl
+
 ACTION_FALLBACK_NAMES = ("walk_forward", "walk_backward", "turn_right", "turn_left")
 # MuJoCo's viewer shows geom groups 0-2 by default; Menagerie models put collision-only duplicates in group 3.
 _VISIBLE_GROUPS = 3
@@ -546,7 +548,7 @@ class WorldLogger:
             self._log_camera_static(self._model)
         if self._renderer is None:
             w, h = self.camera_size
-            self._renderer = mujoco.Renderer(self._model, height=h, width=w)
+            self._renderer = gl.renderer(self._model, height=h, width=w)
             self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         mujoco.mj_camlight(self._model, self._scratch)
         self._renderer.update_scene(self._scratch, camera=self.camera_name)
@@ -725,7 +727,7 @@ def render_stills(model: mujoco.MjModel, samples: list[tuple[float, np.ndarray, 
     free.type = mujoco.mjtCamera.mjCAMERA_FREE
     free.distance, free.azimuth, free.elevation = distance, 25.0, -25.0  # behind the robot, towards the goal
     frames = []
-    with mujoco.Renderer(model, height=h, width=w) as renderer:
+    with gl.renderer(model, height=h, width=w) as renderer:
         for _, qpos, _ in picks:
             data.qpos[:] = qpos
             mujoco.mj_forward(model, data)

@@ -27,11 +27,8 @@ the model's `head_cam`; `fovy_deg` renders it with another vertical field of vie
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from typing import Any
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco picks a GL backend, where this module is imported first
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
