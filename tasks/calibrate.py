@@ -13,15 +13,14 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
+from robosapien_io import atomic
 from tasks.assets import model_path
 from tasks.gait import ACTION_NAMES, MACRO_DURATION, GaitParams, macro_ctrl
 
@@ -207,11 +206,7 @@ def write_readme_table(table: str, readme: Path | None = None) -> Path:
     head, rest = text.split(TABLE_BEGIN, 1)
     _, tail = rest.split(TABLE_END, 1)
     new = f"{head}{TABLE_BEGIN}\n{table}\n{TABLE_END}{tail}"
-    fd, tmp = tempfile.mkstemp(dir=readme.parent, prefix=".README.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        f.write(new)
-    os.replace(tmp, readme)
-    return readme
+    return atomic.write_text(readme, new)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from robosapien_io import atomic
+
 
 @dataclass(frozen=True)
 class FieldParams:
@@ -165,9 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, help="output path (default: models/field/field.xml)")
     args = parser.parse_args(argv)
     path = args.out or default_field_path()
-    tmp = path.with_suffix(".xml.tmp")
-    tmp.write_text(field_xml())
-    tmp.replace(path)
+    atomic.write_text(path, field_xml())
     print(f"wrote {path}")
     return 0
 

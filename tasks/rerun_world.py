@@ -38,6 +38,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from robosapien_io import atomic
 from tasks import gl
 
 ACTION_FALLBACK_NAMES = ("walk_forward", "walk_backward", "turn_right", "turn_left")
@@ -743,11 +744,9 @@ def render_stills(model: mujoco.MjModel, samples: list[tuple[float, np.ndarray, 
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=100)
+    with atomic.replacing(path) as tmp:
+        fig.savefig(tmp, dpi=100, format="png")
     plt.close(fig)
-    tmp.replace(path)
     return path
 
 

@@ -13,11 +13,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
 
+from robosapien_io import atomic
 from tasks.calibrate import measure_primitives
 from tasks.gait import GaitParams
 
@@ -94,9 +94,7 @@ def main(argv: list[str] | None = None) -> int:
     for f, r in report.items():
         unit = "deg" if f == "turn" else "m"
         print(f"{f:16s} target {r['target']:.3f} {unit}: simulated {r['before']:.3f} -> {r['after']:.3f}")
-    tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-    tmp.write_text(json.dumps(dataclasses.asdict(params), indent=2) + "\n")
-    tmp.replace(args.out)
+    atomic.write_json(args.out, dataclasses.asdict(params), sort_keys=False)
     print(f"wrote {args.out}")
     return 0
 

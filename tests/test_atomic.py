@@ -1,0 +1,99 @@
+"""The project's one atomic writer (robosapien_io.atomic), reached from imitq as imitq.atomic."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import threading
+from pathlib import Path
+
+import pytest
+
+from imitq import atomic as imitq_atomic
+from robosapien_io import atomic
+
+
+def _mode(path: Path) -> int:
+    return stat.S_IMODE(path.stat().st_mode)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX permissions")
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_new_files_get_the_umask_permissions(tmp_path, umask):
+    old = os.umask(umask)
+    try:
+        a = atomic.write_text(tmp_path / "a.txt", "x")
+        b = atomic.write_json(tmp_path / "sub" / "b.json", {"k": 1})
+        with atomic.replacing(tmp_path / "c.bin") as tmp:
+            tmp.write_bytes(b"c")
+        ref = tmp_path / "ref.txt"
+        ref.write_text("plain open()")
+    finally:
+        os.umask(old)
+    assert _mode(a) == _mode(b) == _mode(tmp_path / "c.bin") == _mode(ref) == 0o666 & ~umask
+
+
+def test_file_and_folder_are_fsynced(tmp_path, monkeypatch):
+    synced = []
+    real = os.fsync
+
+    def spy(fd):
+        synced.append(stat.S_ISDIR(os.fstat(fd).st_mode))
+        return real(fd)
+
+    monkeypatch.setattr(os, "fsync", spy)
+    atomic.write_bytes(tmp_path / "f.bin", b"1")
+    assert synced == [False, True]  # the file's data first, then the folder holding the new name
+    synced.clear()
+    with atomic.replacing(tmp_path / "g.png") as tmp:
+        tmp.write_bytes(b"2")
+    assert synced == [False, True]
+
+
+def test_a_failed_write_keeps_the_old_file_and_leaves_no_temp(tmp_path):
+    target = tmp_path / "metrics.csv"
+    atomic.write_text(target, "old\n")
+
+    class Boom(Exception):
+        pass
+
+    def rows():
+        yield {"a": 1}
+        raise Boom
+
+    with pytest.raises(Boom):
+        atomic.write_csv(target, ["a"], rows())
+    with pytest.raises(Boom), atomic.replacing(target) as tmp:
+        tmp.write_text("half")
+        raise Boom
+    assert target.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["metrics.csv"]
+
+
+def test_concurrent_writers_use_distinct_temp_files(tmp_path):
+    target = tmp_path / "summary.json"
+    seen: list[str] = []
+    errors: list[BaseException] = []
+
+    def writer(k):
+        try:
+            with atomic.replacing(target) as tmp:
+                seen.append(tmp.name)
+                tmp.write_text(json.dumps({"writer": k}))
+        except BaseException as e:  # reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=writer, args=(k,)) for k in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    assert len(set(seen)) == 8
+    assert json.loads(target.read_text())["writer"] in range(8)
+    assert all(n.endswith(".tmp.json") for n in seen)  # the target's suffix stays last, for format detection
+
+
+def test_imitq_atomic_is_the_shared_writer():
+    assert imitq_atomic.write_json is atomic.write_json and imitq_atomic.write_npz is atomic.write_npz
