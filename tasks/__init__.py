@@ -49,7 +49,9 @@ def load(name: str, *, seed: int | None = None, **task_kwargs: Any):
 
 for _name, _id in GYM_IDS.items():
     if _id not in gym.registry:
-        gym.register(id=_id, entry_point="tasks.gym_env:SoccerEnv", kwargs={"task": _name})
+        # make_vec(..., vectorization_mode="vector_entry_point") (make_vec's default then) batches the worlds' physics
+        gym.register(id=_id, entry_point="tasks.gym_env:SoccerEnv", vector_entry_point="tasks.batch:SoccerVectorEnv",
+                     kwargs={"task": _name})
 
 __all__ = [
     "GYM_IDS", "INDEX", "INDEX_GROUPS", "MINIMAL_REPRESENTATIONS", "MIRROR_HALF_INDEX", "MIRROR_PERM", "MIRROR_SIGN",

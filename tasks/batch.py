@@ -29,7 +29,11 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
             raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
         if not (isinstance(nthread, int) and nthread >= 1):
             raise ValueError(f"nthread must be a positive int, got {nthread!r}")
+        if env_kwargs.get("render_mode") == "human":
+            raise ValueError("SoccerVectorEnv: render_mode='human' shows one world; use gymnasium.make for it, or "
+                             "render_mode='rgb_array' here (render() returns one frame per world)")
         self.envs = [SoccerEnv(task, **env_kwargs) for _ in range(num_envs)]
+        self.render_mode = self.envs[0].render_mode
         self.num_envs = num_envs
         self.single_action_space = self.envs[0].action_space
         self.single_observation_space = self.envs[0].observation_space
@@ -89,6 +93,12 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
                                        initial_warmstart=warm)
         for task, ctrl, st in zip(tasks_, ctrls, states, strict=True):
             task.adopt(ctrl, st)  # each runner kept its world's start state from begin(), for the divergence check
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One frame per world with render_mode="rgb_array", else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs: Any) -> None:
         self._pool.close()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -60,9 +62,15 @@ class SoccerEnv(gym.Env):
 
     `gymnasium.make("RoboSapien/ScoringTest-v0", render_mode="rgb_array", variation={...}, width=320, height=240,
     camera="overview")`; `variation` is a `tasks.variation.Variation` or a dict of its fields.
+
+    ## Rendering
+
+    `render_mode="rgb_array"`: `render()` returns the camera's frame, (height, width, 3) uint8, offscreen.
+    `render_mode="human"`: MuJoCo's passive viewer opens at `reset()` and shows the world after every macro action
+    (`render()` returns None). Without a display, `make` raises `HumanRenderUnavailable`, naming `rgb_array` and rerun.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / MACRO_DURATION}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 1.0 / MACRO_DURATION}
 
     def __init__(self, task: str = "scoring_test", *, render_mode: str | None = None,
                  variation: dict[str, float] | None = None, time_limit: float = soccer.TIME_LIMIT,
@@ -71,12 +79,15 @@ class SoccerEnv(gym.Env):
             raise ValueError(f"unknown task {task!r}; expected one of {sorted(soccer.SUITE)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
+        if render_mode == "human":
+            _require_display()
         self._task_name = task
         self._env = soccer.SUITE[task](seed=None, time_limit=time_limit, variation=variation, **task_kwargs)
         self.render_mode = render_mode
         self._render_size = (int(height), int(width))
         self._camera = camera
         self._renderer = None
+        self._viewer = None  # mujoco.viewer.Handle, for render_mode="human"
         self.action_space = gym.spaces.Discrete(len(ACTION_NAMES))
         self.observation_space = gym.spaces.Box(low=_OBS_LOW, high=_OBS_HIGH, dtype=np.float64)
 
@@ -109,6 +120,8 @@ class SoccerEnv(gym.Env):
         if options:
             raise ValueError(f"unknown reset option(s) {sorted(options)}; expected 'position'")
         ts = self._env.reset()
+        if self.render_mode == "human":
+            self.render()
         return ts.observation["state"].copy(), self._info(None)
 
     def step(self, action):
@@ -120,6 +133,8 @@ class SoccerEnv(gym.Env):
         truncated = bool(ts.last() and not terminated)
         info = self._info(int(action))
         info["outcome"] = outcome
+        if self.render_mode == "human":
+            self.render()
         return ts.observation["state"].copy(), float(ts.reward), terminated, truncated, info
 
     def _info(self, action: int | None) -> dict[str, Any]:
@@ -130,6 +145,9 @@ class SoccerEnv(gym.Env):
         return info
 
     def render(self):
+        if self.render_mode == "human":
+            self._show()
+            return None
         if self.render_mode != "rgb_array":
             return None
         if self._renderer is None:
@@ -137,10 +155,43 @@ class SoccerEnv(gym.Env):
         self._renderer.update_scene(self._env.physics.data.ptr, camera=self._camera)
         return self._renderer.render()
 
+    def _show(self) -> None:
+        if self._viewer is None:
+            import mujoco.viewer
+
+            self._viewer = mujoco.viewer.launch_passive(self._env.physics.model.ptr, self._env.physics.data.ptr)
+        if self._viewer.is_running():  # a window the user closed stays closed; the episode goes on
+            self._viewer.sync()
+
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+
+    def __del__(self) -> None:
+        # A viewer window belongs to its env: an env dropped without close() (gymnasium's check_env does that) must not
+        # leave its window and GL thread behind.
+        try:
+            self.close()
+        except Exception:  # at interpreter exit the viewer's modules may be gone already
+            pass
+
+
+class HumanRenderUnavailable(RuntimeError):
+    """render_mode="human" was asked for where no window can open."""
+
+
+def _require_display() -> None:
+    if sys.platform.startswith(("linux", "freebsd", "openbsd")) and not (
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise HumanRenderUnavailable(
+            "render_mode='human' needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set). Without one, use "
+            "render_mode='rgb_array' (env.render() returns the frames), or record an episode for rerun and view it "
+            "elsewhere: python -m tasks.rerun_world --out episode.rrd, then rerun episode.rrd")
 
 
 def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:

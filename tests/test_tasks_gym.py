@@ -1,5 +1,9 @@
 """Gymnasium envs: conformance, ids, info, rendering and the vector path."""
 
+import ctypes
+import os
+import shutil
+import signal
 import subprocess
 import sys
 
@@ -10,12 +14,53 @@ from gymnasium.utils.env_checker import check_env
 
 import tasks
 
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+@pytest.fixture(scope="module")
+def display():
+    """A display for render_mode="human": the session's, or a private Xvfb where one is installed; else None."""
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        yield os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        return
+    if shutil.which("Xvfb") is None or not sys.platform.startswith("linux"):
+        yield None
+        return
+    # The X server must outlive this process: GLFW keeps its connection until exit, and Xlib exits the process when its
+    # server goes away. So Xvfb ends with pytest (the kernel's parent-death signal), not at the fixture's teardown.
+    libc = ctypes.CDLL(None, use_errno=True)
+    xvfb = subprocess.Popen(["Xvfb", "-displayfd", "1", "-screen", "0", "640x480x24", "-nolisten", "tcp"],
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+                            preexec_fn=lambda: libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM))
+    name = f":{xvfb.stdout.readline().strip()}"
+    os.environ["DISPLAY"] = name
+    try:
+        yield name
+    finally:
+        del os.environ["DISPLAY"]
+
 
 @pytest.mark.parametrize("env_id", sorted(tasks.GYM_IDS.values()))
-def test_check_env(env_id):
+def test_check_env(env_id, display):
+    # check_env makes an env for every render mode; "human" needs a display (else test_render_rgb_array covers frames).
     env = gym.make(env_id, time_limit=3 * 3.6, render_mode="rgb_array")
-    check_env(env.unwrapped, skip_render_check=False)
+    check_env(env.unwrapped, skip_render_check=display is None)
     env.close()
+
+
+def test_human_render_opens_the_passive_viewer(display):
+    if display is None:
+        pytest.skip("no display and no Xvfb")
+    env = gym.make("RoboSapien/ScoringTest-v0", render_mode="human", time_limit=2 * 3.6)
+    env.reset(seed=0)
+    assert env.render() is None
+    viewer = env.unwrapped._viewer
+    assert viewer is not None and viewer.is_running()
+    env.step(0)
+    with viewer.lock():
+        np.testing.assert_array_equal(viewer.d.qpos, env.unwrapped.physics.data.qpos)  # the viewer shows this world
+    env.close()
+    assert not viewer.is_running()
 
 
 def test_make_without_import():
@@ -58,7 +103,7 @@ def test_bad_kwargs():
     from tasks.gym_env import SoccerEnv
 
     with pytest.raises(ValueError, match="render_mode"):
-        SoccerEnv("scoring_test", render_mode="human")
+        SoccerEnv("scoring_test", render_mode="ansi")
     with pytest.raises(ValueError, match="unknown task"):
         SoccerEnv("penalty")
     with pytest.raises(ValueError, match="variation.friction"):
@@ -99,3 +144,62 @@ def test_vector_env_bad_actions():
         venv.step(np.array([0, 7]))
     with pytest.raises(ValueError, match="backend"):
         make_vector_env("training", backend="threads")
+
+
+def test_human_render_without_a_display_names_the_alternatives(monkeypatch):
+    from tasks.gym_env import HumanRenderUnavailable
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the display check is for Linux")
+    with pytest.raises(HumanRenderUnavailable, match=r"rgb_array.*rerun"):
+        gym.make("RoboSapien/ScoringTest-v0", render_mode="human")
+    assert "pygame" not in sys.modules  # no silent fallback to gymnasium's pygame wrapper
+
+
+def test_make_vec_vector_entry_point_builds_the_batched_env():
+    from tasks.batch import SoccerVectorEnv
+
+    venv = gym.make_vec("RoboSapien/Training-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        time_limit=2 * 3.6, nthread=2)
+    assert isinstance(venv.unwrapped, SoccerVectorEnv) and venv.num_envs == 2
+    assert venv.spec.id == "RoboSapien/Training-v0"
+    assert isinstance(gym.make_vec("RoboSapien/ScoringTest-v0", num_envs=2).unwrapped, SoccerVectorEnv)  # the default
+    venv.close()
+
+
+def test_vector_env_conformance_against_gymnasium_sync():
+    """The checks gymnasium's vector tests make: spaces, seeded resets, step types, next-step autoreset, render, close;
+    and the batched env behaves as gymnasium's own SyncVectorEnv of the same worlds."""
+    kw = {"num_envs": 2, "time_limit": 2 * 3.6, "render_mode": "rgb_array", "width": 64, "height": 48}
+    ours = gym.make_vec("RoboSapien/Training-v0", vectorization_mode="vector_entry_point", **kw)
+    ref = gym.make_vec("RoboSapien/Training-v0", vectorization_mode="sync", **kw)
+    assert ours.single_observation_space == ref.single_observation_space
+    assert ours.single_action_space == ref.single_action_space
+    assert ours.observation_space == ref.observation_space and ours.action_space == ref.action_space
+    assert ours.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP == ref.metadata["autoreset_mode"]
+    o1, _ = ours.reset(seed=5)
+    o2, _ = ours.reset(seed=5)
+    np.testing.assert_array_equal(o1, o2)
+    r1, _ = ref.reset(seed=5)
+    np.testing.assert_array_equal(o1, r1)
+    assert ours.observation_space.contains(o1)
+    actions = np.array([0, 3])
+    for step in range(3):  # the second step times out; the third is the autoreset step
+        obs, rew, term, trunc, info = ours.step(actions)
+        robs, rrew, rterm, rtrunc, _ = ref.step(actions)
+        assert obs.dtype == np.float64 and rew.dtype == np.float64 and term.dtype == trunc.dtype == np.bool_
+        assert ours.observation_space.contains(obs)
+        np.testing.assert_allclose(obs, robs, atol=1e-9)
+        np.testing.assert_array_equal(rew, rrew)
+        np.testing.assert_array_equal(trunc, rtrunc)
+        np.testing.assert_array_equal(term, rterm)
+        assert list(trunc) == [step == 1] * 2
+    frames = ours.render()
+    assert len(frames) == 2 and frames[0].shape == (48, 64, 3)
+    ours.close()
+    ours.close()  # closing twice is allowed
+    ref.close()
+    with pytest.raises(ValueError, match="human"):
+        gym.make_vec("RoboSapien/Training-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="human")
