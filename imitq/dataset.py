@@ -1,17 +1,34 @@
 """Teacher episodes as a local Minari dataset (arrow storage; nothing is ever downloaded).
 
-Layout of a teacher dataset folder DIR (what `imitq teach --out DIR` writes, `imitq train --teacher-data DIR` reads):
+A teacher folder DIR (what `imitq teach --out DIR` writes, `imitq train --teacher-data DIR` reads) is a Minari datasets
+root holding one namespaced dataset, `robosapien/teacher-<teacher>-v0` (e.g. `robosapien/teacher-scripted-v0`):
 
-    DIR/data/...            the Minari dataset: observations (T+1, D), actions, rewards, terminations, truncations
-    DIR/imitq_teacher.json  who taught, on which situations, and each episode's outcome
+    DIR/robosapien/namespace_metadata.json
+    DIR/robosapien/teacher-scripted-v0/data/...          observations (T+1, D), actions, rewards, terminations,
+                                                         truncations, infos (below); metadata.json with env_spec
+                                                         (Training-v0), eval_env_spec (ScoringTest-v0), author,
+                                                         code permalink and description
+    DIR/robosapien/teacher-scripted-v0/imitq_teacher.json   who taught, with which seed and options
 
-Minari places datasets under `MINARI_DATASETS_PATH` (default: the user's home). We point that variable at a staging
-folder beside DIR only while creating, then rename the folder into place, so nothing is written to the home folder and
-an interrupted `teach` never leaves a half-written dataset at DIR.
+so Minari's own tools work on it:
+
+    MINARI_DATASETS_PATH=DIR minari list local
+    MINARI_DATASETS_PATH=DIR minari show robosapien/teacher-scripted-v0
+    minari.load_dataset("robosapien/teacher-scripted-v0").recover_environment()   # with MINARI_DATASETS_PATH=DIR
+
+`infos` (one entry per observation, T+1, as the envs' `info`): `outcome` ("success", ... on the last observation, ""
+before), and the situation the episode started from: `situation` ("scoring" or "training"), `position` (the scoring
+test's ball position, -1 for a training situation) and `reset_seed` (the reset seed, -1 if none).
+
+Minari places datasets under `MINARI_DATASETS_PATH` (default: the user's home). That variable points at a staging folder
+beside DIR only while creating; the folder is then renamed into place, so nothing is written to the home folder and an
+interrupted `teach` never leaves a half-written dataset at DIR. A folder of the previous layout (DIR/data, id
+`teacher-v0`) still loads.
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import shutil
@@ -19,29 +36,79 @@ import tempfile
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from imitq import atomic
 from imitq.replay import Episode
 
-DATASET_ID = "teacher-v0"
+NAMESPACE = "robosapien"
 INFO_FILE = "imitq_teacher.json"
+AUTHOR = "robosapien-soccer"
+_NONE = -1  # an int info that does not apply (arrow columns hold one type)
 
 
 class TeacherDataError(ValueError):
     """A teacher dataset that cannot be used; the message names the path and the problem."""
 
 
+def dataset_id(teacher: str) -> str:
+    """The Minari id of a teacher's dataset, e.g. `robosapien/teacher-scripted-v0`."""
+    name = "".join(c if c.isalnum() else "-" for c in str(teacher).lower()).strip("-") or "teacher"
+    return f"{NAMESPACE}/teacher-{name}-v0"
+
+
+def _env_spec(env_id: str | None):
+    """The gymnasium EnvSpec of `env_id`; a "module:Name-v0" id imports its module first, as gymnasium.make does."""
+    if env_id is None:
+        return None
+    import gymnasium
+
+    module, _, name = env_id.rpartition(":")
+    if module:
+        importlib.import_module(module)
+    return gymnasium.spec(name)
+
+
+def _code_permalink() -> str:
+    from importlib import metadata
+
+    try:
+        version = metadata.version("robosapien-soccer")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    return f"robosapien-soccer {version}: imitq/cli.py (imitq teach), imitq/dataset.py"
+
+
+def _infos(ep: Episode) -> dict[str, list]:
+    # Lists, not arrays: minari's arrow storage cannot read back 1-d info arrays (an empty shape), lists it can.
+    n = len(ep) + 1
+    position, seed = ep.meta.get("position"), ep.meta.get("seed")
+    situation = ep.meta.get("kind") or ("training" if position is None else "scoring")
+    return {"outcome": [""] * (n - 1) + [ep.outcome or ""],
+            "situation": [str(situation)] * n,
+            "position": [_NONE if position is None else int(position)] * n,
+            "reset_seed": [_NONE if seed is None else int(seed)] * n}
+
+
 def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_actions: int = 4,
-                         description: str = "teacher episodes", info: dict | None = None) -> Path:
-    """Write `episodes` as a Minari dataset at `path` (replacing an existing one atomically)."""
+                         description: str = "teacher episodes", info: dict | None = None,
+                         env_id: str | None = None, eval_env_id: str | None = None,
+                         author: str = AUTHOR, code_permalink: str | None = None) -> Path:
+    """Write `episodes` as the Minari dataset `robosapien/teacher-<info["teacher"]>-v0` under the root `path`
+    (replacing an existing one atomically). `env_id` / `eval_env_id` (gymnasium ids, e.g. the learner's training and
+    scoring envs) are recorded as the dataset's env_spec and eval_env_spec; leave them None for data that no
+    registered env reproduces (the real robot)."""
     import gymnasium
     import minari
     from minari.data_collector.episode_buffer import EpisodeBuffer
 
     if not episodes:
         raise ValueError("no episodes to save")
+    info = dict(info or {})
+    teacher = str(info.get("teacher", "teacher"))
+    ds_id = dataset_id(teacher)
     dim = episodes[0].states.shape[1]
     path = Path(path).resolve()
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -56,31 +123,31 @@ def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_act
             trunc[-1] = not ep.terminal
         buffers.append(EpisodeBuffer(id=k, seed=ep.meta.get("seed"), observations=ep.states.astype(np.float64),
                                      actions=ep.actions.astype(np.int64), rewards=ep.rewards.astype(np.float64),
-                                     terminations=term, truncations=trunc, infos={}))
+                                     terminations=term, truncations=trunc, infos=_infos(ep)))
+    env_spec, eval_spec = _env_spec(env_id), _env_spec(eval_env_id)
     old = os.environ.get("MINARI_DATASETS_PATH")
     os.environ["MINARI_DATASETS_PATH"] = str(staging)
     try:
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # minari warns about unset author/permalink/env spec fields
+            warnings.simplefilter("ignore")  # minari warns about an unset author email
             minari.create_dataset_from_buffers(
-                DATASET_ID, buffers,
-                observation_space=gymnasium.spaces.Box(-np.inf, np.inf, (dim,), np.float64),
-                action_space=gymnasium.spaces.Discrete(n_actions),
-                algorithm_name=str((info or {}).get("teacher", "teacher")),
-                author="imitq", description=description, data_format="arrow",
+                ds_id, buffers, env=env_spec, eval_env=eval_spec,
+                # with an env, its spaces are the dataset's (minari reads them from the env it makes)
+                observation_space=None if env_spec else gymnasium.spaces.Box(-np.inf, np.inf, (dim,), np.float64),
+                action_space=None if env_spec else gymnasium.spaces.Discrete(n_actions),
+                algorithm_name=teacher, author=author, code_permalink=code_permalink or _code_permalink(),
+                description=description, data_format="arrow",
             )
-        built = staging / DATASET_ID
-        meta = {"format": "imitq-teacher", "version": 1, "n_episodes": len(episodes), "state_dim": dim,
-                "episodes": [{"outcome": ep.outcome, "length": len(ep), **ep.meta} for ep in episodes],
-                **(info or {})}
-        atomic.write_json(built / INFO_FILE, meta)
+        meta = {"format": "imitq-teacher", "version": 2, "dataset_id": ds_id, "n_episodes": len(episodes),
+                "state_dim": dim, **info}
+        atomic.write_json(staging / ds_id / INFO_FILE, meta)
         backup = None
         if path.exists():
             backup = path.with_name(f".{path.name}.old")
             if backup.exists():
                 shutil.rmtree(backup)
             path.rename(backup)
-        built.rename(path)
+        staging.rename(path)
         if backup is not None:
             shutil.rmtree(backup, ignore_errors=True)
     finally:
@@ -92,42 +159,77 @@ def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_act
     return path
 
 
-def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_actions: int | None = None,
-                          successful_only: bool = False) -> list[Episode]:
-    """Read the teacher episodes of the dataset at `path` (the folder `teach` wrote, or its `data/` subfolder)."""
-    p = Path(path)
-    if (p / "data").is_dir():
-        data = p / "data"
-    elif p.name == "data" and (p / "metadata.json").is_file():
-        data, p = p, p.parent
-    else:
-        data = p
+def _find_dataset(p: Path) -> Path:
+    """The dataset folder (the one holding data/metadata.json) that `p` names: a teacher root, the dataset folder, or
+    its data/ folder."""
     if not p.exists():
         raise TeacherDataError(f"teacher dataset not found: {p}")
-    if not (data / "metadata.json").is_file():
-        raise TeacherDataError(f"{p}: not a Minari dataset (no data/metadata.json); create one with `imitq teach`")
+    if p.name == "data" and (p / "metadata.json").is_file():
+        return p.parent
+    if (p / "data" / "metadata.json").is_file():  # a dataset folder, or the previous layout (DIR/data)
+        return p
+    found = sorted({m.parent.parent for m in p.glob("*/*/data/metadata.json")} |
+                   {m.parent.parent for m in p.glob("*/data/metadata.json")})
+    if not found:
+        raise TeacherDataError(f"{p}: not a Minari dataset (no <namespace>/<name>/data/metadata.json); "
+                               "create one with `imitq teach`")
+    if len(found) > 1:
+        names = ", ".join(str(f.relative_to(p)) for f in found)
+        raise TeacherDataError(f"{p}: holds several datasets ({names}); pass the one to use")
+    return found[0]
+
+
+def _per_episode_meta(ep: Any, legacy: list[dict], k: int) -> tuple[str | None, dict]:
+    infos = getattr(ep, "infos", None) or {}
+    if "outcome" in infos:  # this version: outcome and situation in the Minari infos
+        outcome = str(infos["outcome"][-1]) or None
+        meta: dict[str, Any] = {"kind": str(infos["situation"][0])} if "situation" in infos else {}
+        for key, out in (("position", "position"), ("reset_seed", "seed")):
+            v = int(infos[key][0]) if key in infos else _NONE
+            if v != _NONE:
+                meta[out] = v
+        return outcome, meta
+    meta = legacy[k] if k < len(legacy) else {}  # the previous layout: per-episode entries in imitq_teacher.json
+    return meta.get("outcome"), {k2: v for k2, v in meta.items() if k2 not in ("outcome", "length")}
+
+
+def has_teacher_dataset(path: str | Path) -> bool:
+    """Whether `path` holds a teacher dataset that `load_teacher_episodes` can find (either layout)."""
+    try:
+        _find_dataset(Path(path))
+    except TeacherDataError:
+        return False
+    return True
+
+
+def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_actions: int | None = None,
+                          successful_only: bool = False) -> list[Episode]:
+    """Read the teacher episodes of the dataset at `path` (the folder `teach` wrote, the dataset's folder, or its
+    `data/` subfolder)."""
+    p = Path(path)
+    folder = _find_dataset(p)
+    data = folder / "data"
     try:
         import minari
 
         ds = minari.MinariDataset(str(data))
         obs_space, act_space = ds.spec.observation_space, ds.spec.action_space
         raw = list(ds.iterate_episodes())
-    except TeacherDataError:
-        raise
     except Exception as exc:  # minari/pyarrow raise many types for damaged files; all mean "unusable"
-        raise TeacherDataError(f"{p}: cannot read the Minari dataset ({type(exc).__name__}: {exc})") from exc
+        raise TeacherDataError(f"{p}: cannot read the Minari dataset ({type(exc).__name__}: {exc}); re-record it "
+                               "with `imitq teach --out DIR`") from exc
     shape = getattr(obs_space, "shape", None)
     if state_dim is not None and shape != (state_dim,):
         raise TeacherDataError(f"{p}: observations have shape {shape}, the learner's state has ({state_dim},)")
     if n_actions is not None and getattr(act_space, "n", None) != n_actions:
         raise TeacherDataError(f"{p}: action space {act_space}, expected Discrete({n_actions})")
-    info = {}
-    if (p / INFO_FILE).is_file():
+    info: dict[str, Any] = {}
+    if (folder / INFO_FILE).is_file():
         try:
-            info = json.loads((p / INFO_FILE).read_text())
+            info = json.loads((folder / INFO_FILE).read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            raise TeacherDataError(f"{p / INFO_FILE}: not valid JSON ({exc})") from exc
-    per_ep = info.get("episodes", [])
+            raise TeacherDataError(f"{folder / INFO_FILE}: not valid JSON ({exc})") from exc
+    legacy = info.get("episodes", [])
     episodes = []
     for k, ep in enumerate(raw):
         obs = np.asarray(ep.observations, dtype=np.float64)
@@ -137,13 +239,11 @@ def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_acti
         if not np.all(np.isfinite(obs)):
             raise TeacherDataError(f"{p}: episode {k} has non-finite observations")
         term = np.asarray(ep.terminations, dtype=bool)
-        meta = per_ep[k] if k < len(per_ep) else {}
-        outcome = meta.get("outcome")
+        outcome, meta = _per_episode_meta(ep, legacy, k)
         if successful_only and outcome not in (None, "success"):
             continue
         episodes.append(Episode(obs, np.asarray(ep.actions, dtype=np.int64), np.asarray(ep.rewards, np.float64),
-                                bool(term[-1]) if n else False, source="teacher", outcome=outcome,
-                                meta={k2: v for k2, v in meta.items() if k2 not in ("outcome", "length")}))
+                                bool(term[-1]) if n else False, source="teacher", outcome=outcome, meta=meta))
     if not episodes:
         raise TeacherDataError(f"{p}: the dataset holds no usable episodes")
     return episodes

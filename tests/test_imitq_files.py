@@ -93,7 +93,8 @@ def test_teacher_dataset_round_trip(tmp_path, monkeypatch):
     monkeypatch.setenv("HOME", str(tmp_path / "home"))  # nothing may land in the home folder
     eps = _episodes()
     path = save_teacher_dataset(tmp_path / "teacher", eps, info={"teacher": "test"})
-    assert (path / "data" / "metadata.json").is_file() and not (tmp_path / "home").exists()
+    data = path / "robosapien" / "teacher-test-v0" / "data"
+    assert (data / "metadata.json").is_file() and not (tmp_path / "home").exists()
     back = load_teacher_episodes(path, state_dim=9, n_actions=4)
     assert len(back) == 3
     for a, b in zip(eps, back, strict=True):
@@ -101,7 +102,7 @@ def test_teacher_dataset_round_trip(tmp_path, monkeypatch):
         np.testing.assert_array_equal(a.actions, b.actions)
         np.testing.assert_array_equal(a.rewards, b.rewards)
         assert a.terminal == b.terminal and b.source == "teacher" and a.outcome == b.outcome
-    assert len(load_teacher_episodes(path / "data", successful_only=True)) == 2
+    assert len(load_teacher_episodes(data, successful_only=True)) == 2
     save_teacher_dataset(path, eps[:1])  # overwriting replaces the dataset
     assert len(load_teacher_episodes(path)) == 1
 
@@ -117,10 +118,11 @@ def test_bad_teacher_datasets(tmp_path):
         load_teacher_episodes(path, state_dim=27)
     with pytest.raises(TeacherDataError, match="action space"):
         load_teacher_episodes(path, n_actions=3)
-    for f in (path / "data").rglob("*.arrow"):
+    data = path / "robosapien" / "teacher-teacher-v0" / "data"
+    for f in data.rglob("*.arrow"):
         f.write_bytes(b"garbage")
     with pytest.raises(TeacherDataError, match="cannot read"):
         load_teacher_episodes(path)
-    (path / "data" / "metadata.json").write_text("{broken")
+    (data / "metadata.json").write_text("{broken")
     with pytest.raises(TeacherDataError, match="cannot read"):
         load_teacher_episodes(path)
