@@ -1,8 +1,13 @@
 """Simulation speed: env.step against raw mj_step on the same model, and the 2-core vector path against one core.
 
-    python benchmarks/bench_sim.py [--actions 200]
+    python benchmarks/bench_sim.py [--actions 200] [--scenes-only]
 
 Prints, from one run (the machine is shared and noisy, so only same-run ratios mean much):
+- macro actions/s of the robot alone (`models/robosapien/scene.xml`), the soccer scene, and a frozen copy of the scene
+  as of 2026-12-16 (`benchmarks/reference/`), each run natively as env.step does (one rollout per macro action), with
+  the ratios scene/robot (target >= 0.85) and scene/reference; then the profile: the same for variants of the scene
+  that take one part away (the ball's contacts, the ball's dofs, the goals, the field lines), which says where the gap
+  to the robot alone goes. CPU time, best of interleaved repetitions, against the load of other processes;
 - raw `mj_step` physics steps/s (a Python loop setting the same gait controls each step);
 - `env.step` physics steps/s and macro actions/s, and their ratio to raw (target >= 0.9);
 - `mujoco.rollout` over a batch of worlds with 2 threads against 1 thread;
@@ -13,18 +18,99 @@ Prints, from one run (the machine is shared and noisy, so only same-run ratios m
 from __future__ import annotations
 
 import argparse
-import os
 import time
+from collections.abc import Callable
+from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+import mujoco
+import mujoco.rollout
+import numpy as np
 
-import mujoco  # noqa: E402
-import mujoco.rollout  # noqa: E402
-import numpy as np  # noqa: E402
+import tasks
+from tasks import gait
+from tasks.gym_env import SoccerEnv, make_vector_env
 
-import tasks  # noqa: E402
-from tasks import gait  # noqa: E402
-from tasks.gym_env import SoccerEnv, make_vector_env  # noqa: E402
+_ROOT = Path(__file__).resolve().parent.parent
+ROBOT_SCENE = _ROOT / "models" / "robosapien" / "scene.xml"
+REFERENCE_SCENE = Path(__file__).resolve().parent / "reference" / "scene-2026-12-16.xml"
+
+
+def _without_ball_contacts(spec: mujoco.MjSpec) -> None:
+    spec.geom("ball").contype = spec.geom("ball").conaffinity = 0
+
+
+def _ball_frozen(spec: mujoco.MjSpec) -> None:
+    spec.delete(spec.joint("ball_root"))
+
+
+def _without_goals(spec: mujoco.MjSpec) -> None:
+    for body in ("opponent_goal", "own_goal"):
+        spec.delete(spec.body(body))
+
+
+def _without_lines(spec: mujoco.MjSpec) -> None:
+    for geom in list(spec.geoms):
+        if geom.name.startswith(("line_", "centre_")):
+            spec.delete(geom)
+
+
+# What each profile variant takes away from the soccer scene (timing only: these are not models to simulate with).
+PROFILE_VARIANTS: dict[str, Callable[[mujoco.MjSpec], None]] = {
+    "no ball contacts": _without_ball_contacts,
+    "ball frozen (no dofs)": _ball_frozen,
+    "no goals": _without_goals,
+    "no field lines": _without_lines,
+}
+
+
+def _macro_runner(model: mujoco.MjModel, n_actions: int) -> Callable[[], float]:
+    """A closure timing `n_actions` macro actions run as env.step runs them: one native rollout each, chained."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    mujoco.mj_forward(model, data)
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    start = np.empty(mujoco.mj_stateSize(model, full))
+    mujoco.mj_getState(model, data, start, full)
+    ctrls = [gait.macro_ctrl(model, a)[None] for a in range(4)]
+    acts = _actions(n_actions)
+
+    def run() -> float:
+        # One MjData and no thread pool: the rollout runs on this thread, so CPU time is this model's alone.
+        state = start.copy()
+        t0 = time.process_time()
+        for a in acts:
+            states, _ = mujoco.rollout.rollout(model, data, state, ctrls[a])
+            state = states[0, -1]
+        return n_actions / (time.process_time() - t0)
+
+    return run
+
+
+def scene_rates(n_actions: int, reps: int = 9) -> dict[str, float]:
+    """Macro actions/s (best of `reps`, CPU time) of the robot alone, the scene, its reference copy and the profile."""
+    scene = _ROOT / "models" / "scene.xml"
+    models = {"robot alone": mujoco.MjModel.from_xml_path(str(ROBOT_SCENE)),
+              "soccer scene": mujoco.MjModel.from_xml_path(str(scene)),
+              "reference scene (2026-12-16)": mujoco.MjModel.from_xml_path(str(REFERENCE_SCENE))}
+    for name, edit in PROFILE_VARIANTS.items():
+        spec = mujoco.MjSpec.from_file(str(scene))
+        edit(spec)
+        models[f"scene, {name}"] = spec.compile()
+    runners = {name: _macro_runner(m, n_actions) for name, m in models.items()}
+    best = dict.fromkeys(runners, 0.0)
+    for _ in range(reps):  # interleaved, so drift in the machine's load hits every model alike
+        for name, run in runners.items():
+            best[name] = max(best[name], run())
+    return best
+
+
+def print_scene_rates(n_actions: int) -> None:
+    rates = scene_rates(n_actions)
+    robot, scene, ref = rates["robot alone"], rates["soccer scene"], rates["reference scene (2026-12-16)"]
+    for name, r in rates.items():
+        print(f"{name:38s}: {r:7.1f} macro actions/s   x{r / robot:.3f} of the robot alone")
+    print(f"ratio scene / robot alone              : {scene / robot:7.3f}   (target >= 0.85)")
+    print(f"ratio scene / reference scene          : {scene / ref:7.3f}")
 
 
 def _actions(n: int, seed: int = 0) -> np.ndarray:
@@ -100,8 +186,14 @@ def single_env(n_actions: int) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--actions", type=int, default=200, help="macro actions per measurement")
+    parser.add_argument("--scenes-only", action="store_true", help="only the robot / scene / reference comparison")
     args = parser.parse_args()
+    if args.actions < 16:
+        parser.error(f"--actions: expected at least 16, got {args.actions}")
     n = args.actions
+    print_scene_rates(max(4, n // 20))
+    if args.scenes_only:
+        return
     model = tasks.load("training").physics.model
     print(f"model: nq={model.nq} nv={model.nv} nu={model.nu} timestep={model.opt.timestep * 1e3:.1f} ms, "
           f"{round(gait.MACRO_DURATION / model.opt.timestep)} physics steps per macro action")
