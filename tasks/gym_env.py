@@ -171,7 +171,6 @@ class SoccerEnv(gym.Env):
             self._viewer.close()
             self._viewer = None
 
-
     def __del__(self) -> None:
         # A viewer window belongs to its env: an env dropped without close() (gymnasium's check_env does that) must not
         # leave its window and GL thread behind.
