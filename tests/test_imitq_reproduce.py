@@ -35,8 +35,10 @@ def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     assert "| iv | 0.97 |" in text and "| i | 0.98 |" in text
     assert (out / "fig2_success_rate.png").stat().st_size > 0 and (out / "fig3_duration.png").stat().st_size > 0
     # the teacher dataset is recorded once, under OUT/teacher, on training situations only (never the scoring test)
-    teacher = json.loads((out / "teacher" / "imitq_teacher.json").read_text())["episodes"]
-    assert len(teacher) == 2 and {e["kind"] for e in teacher} == {"training"}
+    from imitq.dataset import load_teacher_episodes
+
+    teacher = load_teacher_episodes(out / "teacher")
+    assert len(teacher) == 2 and {e.meta["kind"] for e in teacher} == {"training"}
 
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("metrics.csv")}
     reproduce(out, **kw)
