@@ -11,8 +11,8 @@ Two things here keep `tasks` out of that:
 - `defer_dm_control_renderer()`: dm_control opens an EGL display as soon as it is imported under `MUJOCO_GL=egl`,
   although `tasks` never renders through dm_control. It is imported with its renderer deferred to the first frame
   that dm_control itself renders (then chosen from `MUJOCO_GL` as dm_control would).
-- `renderer(...)`: every `mujoco.Renderer` of `tasks` is made here; where triton is installed and EGL is the backend,
-  triton is loaded first (about 0.4 s, once).
+- `renderer(...)`: every `mujoco.Renderer` of `tasks` is made here, or after `prepare_gl_context()`; where triton is
+  installed and EGL is the backend, triton is loaded first (about 0.4 s, once).
 """
 
 from __future__ import annotations
@@ -53,14 +53,14 @@ def _first_frame_chooses(render_module: Any):
     """A stand-in for dm_control's `_render.Renderer` that runs dm_control's own backend choice at the first call."""
 
     def renderer(*args: Any, **kwargs: Any):
-        _before_gl_context()
+        prepare_gl_context()
         importlib.reload(render_module)  # re-runs dm_control's selection under the MUJOCO_GL in force now
         return render_module.Renderer(*args, **kwargs)
 
     return renderer
 
 
-def _before_gl_context() -> None:
+def prepare_gl_context() -> None:
     """Load triton's LLVM before Mesa's, where both can end up in this process (see the module docstring)."""
     backend = os.environ.get(_MUJOCO_GL, "").strip().lower()
     if backend in ("egl", "osmesa") and "triton" not in sys.modules and importlib.util.find_spec("triton") is not None:
@@ -71,5 +71,5 @@ def renderer(model: Any, height: int = 240, width: int = 320):
     """A `mujoco.Renderer` for `model`, made so that importing triton afterwards is safe."""
     import mujoco
 
-    _before_gl_context()
+    prepare_gl_context()
     return mujoco.Renderer(model, height=height, width=width)

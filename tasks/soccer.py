@@ -147,8 +147,10 @@ class SoccerTask(base.Task):
             self._runner = MacroRunner(physics)
             self._scaler = PhysicsScaler(physics.model.ptr)
             if self.perception_mode == "camera":
+                from tasks.gl import prepare_gl_context
                 from tasks.perception.sim import CameraPerception
 
+                prepare_gl_context()  # the camera makes a GL context (tasks/gl.py says why this comes first)
                 self.camera = CameraPerception(physics)
         if self.camera is not None:
             self.camera.reset()

@@ -65,3 +65,15 @@ def test_peer_import_survives_the_envs(render):
     assert "ALIVE" in res.stdout
     if render:
         assert "FRAME (240, 320, 3)" in res.stdout
+
+
+@pytest.mark.skipif(_PEER is None, reason="neither triton nor torch is installed")
+def test_peer_import_survives_camera_perception():
+    code = ("import gymnasium as gym, tasks\n"
+            "env = gym.make('RoboSapien/ScoringTest-v0', perception='camera')\n"
+            "env.reset(seed=0); env.step(0)\n"
+            f"import {_PEER}\n"
+            "print('ALIVE')\n")
+    res = _run(code)
+    assert res.returncode == 0, f"exit {res.returncode} importing {_PEER}: {res.stderr[-2000:]}"
+    assert "ALIVE" in res.stdout
