@@ -40,6 +40,13 @@ def defer_dm_control_renderer() -> None:
     finally:
         _restore(requested)
     _render.Renderer = _first_frame_chooses(_render)
+    # What dm_control's own choice would name, for code that reads it before a frame (dm_control.viewer checks it).
+    from dm_control._render import constants
+
+    for names in (constants.GLFW, constants.EGL, constants.OSMESA, constants.NO_RENDERER):
+        if (requested or "") in names:
+            _render.BACKEND = names[0]
+            _render.USING_GPU = names[0] in constants.EGL + constants.GLFW
 
 
 def _restore(value: str | None) -> None:

@@ -40,13 +40,15 @@ def test_gym_make_and_step_make_no_gl_context():
 def test_dm_control_renders_after_import_tasks():
     # dm_control's renderer is deferred, not disabled: dm_control still renders on request.
     code = ("import tasks\n"
-            "from dm_control import mujoco\n"
+            "from dm_control import _render, mujoco\n"
+            "print('BACKEND', _render.BACKEND)\n"
             "p = mujoco.Physics.from_xml_string('<mujoco><worldbody><light pos=\"0 0 2\"/>"
             "<geom size=\".1\" rgba=\"1 0 0 1\"/></worldbody></mujoco>')\n"
             "img = p.render(32, 32)\n"
             "print('STD', float(img.std()))\n")
     res = _run(code)
     assert res.returncode == 0, res.stderr[-2000:]
+    assert "BACKEND egl" in res.stdout  # named before the first frame as dm_control would name it
     assert float(res.stdout.split("STD")[1]) > 1.0, res.stdout
 
 
