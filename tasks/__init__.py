@@ -1,7 +1,8 @@
 """RoboSapien soccer: the MJCF world, gait primitives, dm-control tasks and gymnasium envs.
 
 `import tasks` is light: it registers the gymnasium ids and exposes the state contract; MuJoCo and dm_control load with
-the first `tasks.load(...)` or `gymnasium.make(...)`.
+the first `tasks.load(...)` or `gymnasium.make(...)`. No GL backend is chosen and no GL context is made before the first
+rendered frame (`tasks/gl.py` says why).
 """
 
 from __future__ import annotations
@@ -10,7 +11,11 @@ from typing import Any
 
 import gymnasium as gym
 
-from tasks.state import (
+from tasks import gl
+
+gl.defer_dm_control_renderer()  # before anything imports dm_control.mujoco, which would open an EGL display
+
+from tasks.state import (  # noqa: E402
     INDEX,
     INDEX_GROUPS,
     MINIMAL_REPRESENTATIONS,
@@ -44,7 +49,9 @@ def load(name: str, *, seed: int | None = None, **task_kwargs: Any):
 
 for _name, _id in GYM_IDS.items():
     if _id not in gym.registry:
-        gym.register(id=_id, entry_point="tasks.gym_env:SoccerEnv", kwargs={"task": _name})
+        # make_vec(..., vectorization_mode="vector_entry_point") (make_vec's default then) batches the worlds' physics
+        gym.register(id=_id, entry_point="tasks.gym_env:SoccerEnv", vector_entry_point="tasks.batch:SoccerVectorEnv",
+                     kwargs={"task": _name})
 
 __all__ = [
     "GYM_IDS", "INDEX", "INDEX_GROUPS", "MINIMAL_REPRESENTATIONS", "MIRROR_HALF_INDEX", "MIRROR_PERM", "MIRROR_SIGN",
