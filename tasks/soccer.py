@@ -32,7 +32,7 @@ from tasks import state as state_lib
 from tasks.assets import models_dir
 from tasks.field import FieldParams, field_xml
 from tasks.physics import MacroRunner, SoccerPhysics
-from tasks.variation import PhysicsScaler, Variation, draw_scale
+from tasks.variation import PhysicsScaler, Variation, check_draw, draw_scale
 
 # -- constants ---------------------------------------------------------------------------------------------------------
 TIME_LIMIT = 300.0  # s of simulated time (paper §7)
@@ -117,7 +117,8 @@ class SoccerTask(base.Task):
 
     def __init__(self, random: int | np.random.RandomState | None = None, *, field: FieldParams | None = None,
                  variation: Variation | dict[str, Any] | None = None, gait_params: gait.GaitParams | None = None,
-                 time_limit: float = TIME_LIMIT, perception: str = "ground_truth") -> None:
+                 time_limit: float = TIME_LIMIT, perception: str = "ground_truth",
+                 variation_draw: str = "uniform") -> None:
         super().__init__(random=random)
         if perception not in PERCEPTION_MODES:
             raise ValueError(f"perception must be one of {PERCEPTION_MODES}, got {perception!r}")
@@ -128,6 +129,7 @@ class SoccerTask(base.Task):
         self.time_limit = float(time_limit)
         self._field = field or FieldParams()
         self._variation = Variation.coerce(variation)
+        self._draw = check_draw(variation_draw)
         self._gait_params = gait_params or gait.GaitParams()
         self._runner: MacroRunner | None = None
         self._scaler: PhysicsScaler | None = None
@@ -152,7 +154,8 @@ class SoccerTask(base.Task):
                 self.camera = CameraPerception(physics)
         if self.camera is not None:
             self.camera.reset()
-        self.physics_scales = self._scaler.apply(physics.model.ptr, self._variation, self.random)
+        self.physics_scales = self._scaler.apply(physics.model.ptr, physics.data.ptr, self._variation, self.random,
+                                                  self._draw)
         robot, ball = self._situation()
         physics.place_robot(*robot)
         physics.place_ball(*ball)
@@ -165,7 +168,7 @@ class SoccerTask(base.Task):
     def plan(self, action: Any, physics: SoccerPhysics) -> np.ndarray:
         """The control sequence (n_steps, nu) of `action` from now: the gait, with this action's timing jitter."""
         action = _check_action(action)
-        time_scale = draw_scale(self.random, self._variation.timing_jitter)
+        time_scale = draw_scale(self.random, self._variation.timing_jitter, self._draw)
         return gait.macro_ctrl(physics.model.ptr, action, params=self._gait_params, time_scale=time_scale)
 
     def adopt(self, ctrl: np.ndarray, states: np.ndarray) -> None:

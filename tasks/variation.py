@@ -4,6 +4,10 @@ Each field is a relative spread `v >= 0`: at every reset the task draws a scale 
 the task's RNG) for friction, ball mass, ball damping and actuator strength, and per action for the gait's timing.
 The noise fields are standard deviations added to the world measurements the state is computed from. All zero is
 nominal physics, the default.
+
+Masses change the model's derived constants (the bodies' inverse weights, which set how soft the contact solver makes
+each contact), so `PhysicsScaler.apply` recomputes them with `mujoco.mj_setConst`: without that, a ball whose mass
+was scaled kept the compiled ball's contact softness and the simulation diverged ("bad QVEL").
 """
 
 from __future__ import annotations
@@ -15,7 +19,17 @@ from typing import Any
 
 import numpy as np
 
+# How a scale is drawn from [1 - v, 1 + v]: uniformly (training), or at one of its two ends (stress tests).
+DRAWS = ("uniform", "extremes")
 MAX_TIMING_JITTER = 0.125  # a slower gait would not fit in the 3.6 s macro action (tasks.gait.TIME_SCALE_MAX)
+# The largest accepted spread of each physical factor, and why (benchmarks/bench_stress.py runs the box's corners):
+# - friction and actuator strength +-50 %: the robot model was checked to walk at x0.5 and x1.5 of both
+#   (models/robosapien/README.md); much weaker motors are a different robot, which falls in half its episodes;
+# - ball mass +-50 %: the issue's required range (0.5-1.5x nominal) for balls of the same size;
+# - ball damping +-90 %: it only sets how far a pushed ball rolls, harmless over the whole range;
+# - timing: the gait must fit in the 3.6 s macro action.
+MAX_SPREAD = {"friction": 0.5, "ball_mass": 0.5, "ball_damping": 0.9, "actuator_strength": 0.5,
+              "timing_jitter": MAX_TIMING_JITTER}
 
 
 @dataclass(frozen=True)
@@ -35,11 +49,10 @@ class Variation:
                 raise ValueError(f"variation.{f.name} must be a finite number, got {value!r}")
             if value < 0:
                 raise ValueError(f"variation.{f.name} must be >= 0, got {value!r}")
-            if f.name not in ("position_noise", "heading_noise") and value >= 1:
-                raise ValueError(f"variation.{f.name} is a relative spread and must be < 1, got {value!r}")
-        if self.timing_jitter > MAX_TIMING_JITTER:
-            raise ValueError(f"variation.timing_jitter must be <= {MAX_TIMING_JITTER} (the gait's time_scale range "
-                             f"is [0.8, 1.125]), got {self.timing_jitter!r}")
+            if f.name in MAX_SPREAD and value > MAX_SPREAD[f.name]:
+                why = " (the gait's time_scale range is [0.8, 1.125])" if f.name == "timing_jitter" else ""
+                raise ValueError(f"variation.{f.name} must be <= {MAX_SPREAD[f.name]} (a relative spread){why}, "
+                                 f"got {value!r}")
 
     @classmethod
     def coerce(cls, value: Variation | dict[str, Any] | None) -> Variation:
@@ -61,9 +74,19 @@ class Variation:
         return all(getattr(self, f.name) == 0 for f in dataclasses.fields(self))
 
 
-def draw_scale(rng: np.random.RandomState, spread: float) -> float:
-    """A scale in [1 - spread, 1 + spread]; exactly 1 (and no RNG draw) when the spread is 0."""
-    return 1.0 if spread == 0 else float(rng.uniform(1.0 - spread, 1.0 + spread))
+def check_draw(draw: str) -> str:
+    if draw not in DRAWS:
+        raise ValueError(f"variation draw must be one of {list(DRAWS)}, got {draw!r}")
+    return draw
+
+
+def draw_scale(rng: np.random.RandomState, spread: float, draw: str = "uniform") -> float:
+    """A scale in [1 - spread, 1 + spread] (or one of its ends); exactly 1, and no RNG draw, when the spread is 0."""
+    if spread == 0:
+        return 1.0
+    if check_draw(draw) == "extremes":
+        return 1.0 + spread if rng.randint(2) else 1.0 - spread
+    return float(rng.uniform(1.0 - spread, 1.0 + spread))
 
 
 class PhysicsScaler:
@@ -82,14 +105,20 @@ class PhysicsScaler:
         self._bias = m.actuator_biasprm[:, 1].copy()
         self._force = m.actuator_forcerange.copy()
 
-    def apply(self, model: Any, variation: Variation, rng: np.random.RandomState) -> dict[str, float]:
-        """Write scaled parameters into `model`; returns the scales drawn."""
-        scales = {
-            "friction": draw_scale(rng, variation.friction),
-            "ball_mass": draw_scale(rng, variation.ball_mass),
-            "ball_damping": draw_scale(rng, variation.ball_damping),
-            "actuator_strength": draw_scale(rng, variation.actuator_strength),
-        }
+    def apply(self, model: Any, data: Any, variation: Variation, rng: np.random.RandomState,
+              draw: str = "uniform") -> dict[str, float]:
+        """Write scaled parameters into `model` (an MjModel); returns the scales drawn.
+
+        `data` (an MjData of the model) is scratch for `mj_setConst`: its state is overwritten, so call this before
+        placing the robot and the ball.
+        """
+        scales = {name: draw_scale(rng, getattr(variation, name), draw)
+                  for name in ("friction", "ball_mass", "ball_damping", "actuator_strength")}
+        self.apply_scales(model, data, scales)
+        return scales
+
+    def apply_scales(self, model: Any, data: Any, scales: dict[str, float]) -> None:
+        """Write the nominal parameters times `scales` into `model` and recompute the constants that depend on them."""
         model.geom_friction[:, 0] = self._friction * scales["friction"]
         model.body_mass[self._ball_body] = self._ball_mass * scales["ball_mass"]
         model.body_inertia[self._ball_body] = self._ball_inertia * scales["ball_mass"]
@@ -98,4 +127,8 @@ class PhysicsScaler:
         model.actuator_gainprm[:, 0] = self._gain * scales["actuator_strength"]
         model.actuator_biasprm[:, 1] = self._bias * scales["actuator_strength"]
         model.actuator_forcerange[:] = self._force * scales["actuator_strength"]
-        return scales
+        # The inverse weights (body_invweight0, dof_invweight0) follow the masses; the contact solver's impedance is
+        # scaled by them. Gains, force ranges, friction and damping enter no derived constant.
+        import mujoco
+
+        mujoco.mj_setConst(model, data)
