@@ -52,7 +52,7 @@ def truth(physics, cp: CameraPerception, seg_renderer: mujoco.Renderer) -> dict[
     pose = physics.robot_pose()
     model = physics.model.ptr
     cp.update_scene(seg_renderer, physics)
-    seg = seg_renderer.render()
+    seg = cp.warp(seg_renderer.render(), nearest=True)
     is_geom = seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM
 
     def pixels(geom: str) -> int:
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     env.reset()
     physics = env.physics
     cp = CameraPerception(physics, fovy_deg=args.fovy, attitude=args.attitude)
-    seg_r = mujoco.Renderer(physics.model.ptr, cp.camera.intrinsics.height, cp.camera.intrinsics.width)
+    seg_r = mujoco.Renderer(physics.model.ptr, cp.render_size[1], cp.render_size[0])
     seg_r.enable_segmentation_rendering()
     rng = np.random.default_rng(args.seed)
 

@@ -81,10 +81,13 @@ def test_the_robots_head_camera():
     model = mujoco.MjModel.from_xml_path(str(model_path("robosapien", "robosapien.xml")))
     cam = from_mujoco(model, "head_cam")
     pitch, yaw, roll = cam.extrinsics.angles_deg()
-    assert (pitch, yaw, roll) == pytest.approx((30.0, 0.0, 0.0), abs=1e-3)
+    assert (pitch, yaw, roll) == pytest.approx((40.0, 0.0, 0.0), abs=1e-3)
     _, centre = cam.pose_ego()
     assert centre[2] == pytest.approx(0.325, abs=1e-9)  # the model's documented 32.5 cm
+    # The lens's fovy (between the top and bottom edges, distortion included) is the model's, and its distortion the
+    # model's custom numeric head_cam_dist.
     assert cam.intrinsics.fovy_deg == pytest.approx(float(model.cam_fovy[model.camera("head_cam").id]))
+    assert cam.intrinsics.dist == tuple(model.numeric("head_cam_dist").data)
 
 
 def test_upright_view_makes_vertical_lines_columns():

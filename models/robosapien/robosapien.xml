@@ -51,8 +51,9 @@
         <geom name="head_vis" class="visual" type="box" size="0.035 0.04 0.028" rgba="0.8 0.8 0.8 1"/>
         <geom name="visor_vis" class="visual" type="box" size="0.003 0.03 0.008" pos="0.035 0 0.005"
               rgba="0.2 0.2 0.6 1"/>
-        <!-- 32.5 cm above the floor in the home pose, 30 deg below horizontal, 60 deg vertical fov. -->
-        <camera name="head_cam" pos="0.036 0 0.005" xyaxes="0 -1 0 0.5 0 0.866" fovy="75"/>
+        <!-- 32.5 cm above the floor in the home pose, 40 deg below horizontal; a wide-angle lens with 100 deg between
+             the top and bottom image edges and the barrel distortion `head_cam_dist` (README: "Sensors and camera"). -->
+        <camera name="head_cam" pos="0.036 0 0.005" xyaxes="0 -1 0 0.6427876 0 0.7660444" fovy="100"/>
       </body>
 
       <body name="l_arm" pos="0 0.085 0.035">
@@ -146,4 +147,8 @@
     <!-- Standing: soles flat on z = 0, all joints at zero. -->
     <key name="home" qpos="0 0 0.245 1 0 0 0  0 0  0  0 0 0 0  0 0 0 0" ctrl="0 0 0 0 0 0 0 0 0"/>
   </keyframe>
+  <custom>
+    <!-- head_cam's lens: OpenCV radial distortion k1 k2 p1 p2 (tasks/perception/camera.py from_mujoco). -->
+    <numeric name="head_cam_dist" data="-0.08 0.005 0 0"/>
+  </custom>
 </mujoco>

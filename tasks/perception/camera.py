@@ -24,6 +24,7 @@ import numpy as np
 _R0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 # MuJoCo cameras look along -z with y up; the OpenCV frame flips y and z.
 _MJ_TO_CV = np.diag([1.0, -1.0, -1.0])
+_UNDISTORT_CRITERIA = (3, 50, 1e-10)  # cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, iterations, epsilon
 
 
 class CameraConfigError(ValueError):
@@ -83,13 +84,30 @@ class Intrinsics:
         object.__setattr__(self, "dist", dist)
 
     @classmethod
-    def from_fovy(cls, width: int, height: int, fovy_deg: float) -> Intrinsics:
-        """Square pixels, centred principal point, vertical field of view `fovy_deg` (MuJoCo's `fovy`)."""
+    def from_fovy(cls, width: int, height: int, fovy_deg: float, dist: tuple[float, ...] = ()) -> Intrinsics:
+        """Square pixels, centred principal point, vertical field of view `fovy_deg` (MuJoCo's `fovy`).
+
+        With radial distortion `dist` (OpenCV's k1, k2, p1, p2[, k3]; p1 = p2 = 0), `fovy_deg` is the lens's field of
+        view between the top and bottom image edges, and the focal length is the one that puts those rays there.
+        """
         fovy = _finite("fovy_deg", fovy_deg, "camera intrinsics")
         if not 0.0 < fovy < 180.0:
             raise CameraConfigError(f"camera intrinsics: fovy_deg must be in (0, 180), got {fovy_deg!r}")
-        f = 0.5 * height / math.tan(math.radians(0.5 * fovy))
-        return cls(width, height, f, f, 0.5 * (width - 1), 0.5 * (height - 1))
+        r = math.tan(math.radians(0.5 * fovy))
+        scale = radial_factor(dist, r)
+        if scale <= 0:
+            raise CameraConfigError(f"camera intrinsics: distortion {tuple(dist)} folds the image inside fovy {fovy}")
+        f = 0.5 * height / (r * scale)
+        return cls(width, height, f, f, 0.5 * (width - 1), 0.5 * (height - 1), tuple(dist))
+
+    def max_ray_angle_deg(self) -> float:
+        """The largest angle (deg) between the optical axis and a ray through the image's border (its corners)."""
+        w, h, n = self.width, self.height, 33
+        us, vs = np.linspace(-0.5, w - 0.5, n), np.linspace(-0.5, h - 0.5, n)
+        border = np.concatenate([np.stack([us, np.full(n, -0.5)], 1), np.stack([us, np.full(n, h - 0.5)], 1),
+                                 np.stack([np.full(n, -0.5), vs], 1), np.stack([np.full(n, w - 0.5), vs], 1)])
+        rays = self.rays(border)
+        return float(np.degrees(np.arctan(np.hypot(rays[:, 0], rays[:, 1])).max()))
 
     @property
     def matrix(self) -> np.ndarray:
@@ -97,11 +115,15 @@ class Intrinsics:
 
     @property
     def fovx_deg(self) -> float:
-        return math.degrees(2.0 * math.atan(0.5 * self.width / self.fx))
+        """Angle between the rays through the left and right image edges, at the centre row (distortion included)."""
+        ray = self.rays(np.array([[-0.5, self.cy], [self.width - 0.5, self.cy]]))
+        return math.degrees(math.atan(-ray[0, 0]) + math.atan(ray[1, 0]))
 
     @property
     def fovy_deg(self) -> float:
-        return math.degrees(2.0 * math.atan(0.5 * self.height / self.fy))
+        """Angle between the rays through the top and bottom image edges, at the centre column."""
+        ray = self.rays(np.array([[self.cx, -0.5], [self.cx, self.height - 0.5]]))
+        return math.degrees(math.atan(-ray[0, 1]) + math.atan(ray[1, 1]))
 
     def scaled(self, width: int, height: int) -> Intrinsics:
         """The same lens at another resolution of the same aspect ratio (a calibration made at another size)."""
@@ -120,7 +142,9 @@ class Intrinsics:
         if any(self.dist):
             import cv2
 
-            pts = cv2.undistortPoints(uv.reshape(-1, 1, 2), self.matrix, np.asarray(self.dist)).reshape(uv.shape)
+            # A wide lens's edges need more than undistortPoints' default 5 fixed-point iterations.
+            pts = cv2.undistortPointsIter(uv.reshape(-1, 1, 2), self.matrix, np.asarray(self.dist), None, None,
+                                          _UNDISTORT_CRITERIA).reshape(uv.shape)
         else:
             pts = np.stack([(uv[..., 0] - self.cx) / self.fx, (uv[..., 1] - self.cy) / self.fy], axis=-1)
         return np.concatenate([pts, np.ones(pts.shape[:-1] + (1,))], axis=-1)
@@ -306,6 +330,22 @@ def read_json(path: str | Path, what: str) -> dict[str, Any]:
     return data
 
 
+def radial_factor(dist: tuple[float, ...], r: float) -> float:
+    """OpenCV's radial distortion factor 1 + k1 r^2 + k2 r^4 + k3 r^6 at undistorted radius r = tan(angle)."""
+    k = (tuple(dist) + (0.0,) * 5)[:5]
+    r2 = r * r
+    return 1.0 + k[0] * r2 + k[1] * r2 * r2 + k[4] * r2 * r2 * r2
+
+
+def check_monotonic(dist: tuple[float, ...], max_angle_deg: float, where: str) -> None:
+    """A lens model whose image radius stops growing before `max_angle_deg` folds rays onto one pixel: reject it."""
+    r = np.tan(np.radians(np.linspace(0.0, max_angle_deg, 200)))
+    rd = r * np.array([radial_factor(dist, float(x)) for x in r])
+    if np.any(np.diff(rd) <= 0):
+        raise CameraConfigError(f"{where}: distortion {tuple(dist)} is not monotonic up to {max_angle_deg:.0f} deg "
+                                "off axis (the image would fold)")
+
+
 # -- the camera in a MuJoCo model --------------------------------------------------------------------------------
 def from_mujoco(model: Any, camera: str = "head_cam", *, width: int = 320, height: int = 240,
                 fovy_deg: float | None = None, trunk: str = "trunk", keyframe: str = "home") -> CameraModel:
@@ -313,6 +353,8 @@ def from_mujoco(model: Any, camera: str = "head_cam", *, width: int = 320, heigh
 
     Extrinsics are the camera's pose relative to body `trunk` in keyframe `keyframe` (the standing pose), and the
     trunk's height above z = 0 there. `fovy_deg` overrides the model's vertical field of view (sim.py renders it).
+    The lens's radial distortion is the model's custom numeric `<camera>_dist` (OpenCV's k1, k2, p1, p2[, k3]), if
+    there is one; MuJoCo itself renders pinhole images, which sim.py warps into the distorted one.
     """
     import mujoco
 
@@ -329,7 +371,10 @@ def from_mujoco(model: Any, camera: str = "head_cam", *, width: int = 320, heigh
         if np.any(model.cam_sensorsize[cam_id] > 0):
             raise CameraConfigError(f"camera {camera!r} uses sensorsize/focal intrinsics; pass fovy_deg explicitly")
         fovy_deg = float(model.cam_fovy[cam_id])
-    intr = Intrinsics.from_fovy(width, height, fovy_deg)
+    dist = lens_distortion(model, camera)
+    intr = Intrinsics.from_fovy(width, height, fovy_deg, dist)
+    if dist:
+        check_monotonic(dist, min(89.0, intr.max_ray_angle_deg() + 1.0), f"camera {camera!r}")
     data = mujoco.MjData(model)
     try:
         key = model.key(keyframe).id
@@ -345,6 +390,15 @@ def from_mujoco(model: Any, camera: str = "head_cam", *, width: int = 320, heigh
     return CameraModel(intr, ex)
 
 
+def lens_distortion(model: Any, camera: str) -> tuple[float, ...]:
+    """The custom numeric `<camera>_dist` of a MuJoCo model, or () for a pinhole camera."""
+    try:
+        num = model.numeric(f"{camera}_dist")
+    except KeyError:
+        return ()
+    return tuple(float(v) for v in num.data)
+
+
 class Upright:
     """A level virtual camera at the real one's optical centre, looking along its heading, and the map from the real
     image into it: in the virtual image every vertical line of the world is a column (a tilted camera sees posts lean
@@ -354,7 +408,7 @@ class Upright:
     """
 
     def __init__(self, cam: CameraModel, *, max_depression_deg: float = 70.0, max_azimuth_deg: float = 70.0,
-                 **attitude: float) -> None:
+                 focal_scale: float | None = None, **attitude: float) -> None:
         import cv2
 
         intr = cam.intrinsics
@@ -362,7 +416,11 @@ class Upright:
         axis = r_c[:, 2]
         self.r_v = _rz(math.atan2(axis[1], axis[0])) @ _R0  # virtual camera -> ego
         self.r_rect = self.r_v.T @ r_c  # real camera -> virtual camera
-        f = intr.fy
+        # A level pinhole view of a tilted wide lens stretches the horizon band, where the far posts' feet are; at the
+        # lens's centre focal length a virtual row there would span more than a real pixel (about 20 cm at 3 m).
+        if focal_scale is None:
+            focal_scale = 1.5 if any(intr.dist) else 1.0
+        f = intr.fy * focal_scale
         w, h = intr.width, intr.height
         n = 33
         us, vs = np.linspace(0, w - 1, n), np.linspace(0, h - 1, n)

@@ -21,7 +21,9 @@ sighting of an episode the ball is assumed at `ball_prior_xy` (the centre spot) 
 
 Rendering: `mujoco.Renderer` offscreen at 320 x 240 by default, shadows off (about 10x faster on the CPU renderer, see
 the README), with the robot's own visual geoms drawn, so its arms and body occlude what is behind them. The camera is
-the model's `head_cam`; `fovy_deg` renders it with another vertical field of view without touching the model.
+the model's `head_cam`; `fovy_deg` renders it with another vertical field of view without touching the model. A lens
+with distortion (the model's `head_cam_dist`) is rendered as a wider pinhole view at `render_size` and warped into the
+distorted image (lens.py); `update_scene` + `warp` do the same for another renderer (the benchmark's segmentation).
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ from tasks.field import FieldParams  # noqa: E402
 from tasks.perception.camera import CameraConfigError, CameraModel, Upright, from_mujoco  # noqa: E402
 from tasks.perception.detect import Detections, DetectorConfig, detect  # noqa: E402
 from tasks.perception.ego import EgoMeasurement, EgoPoint, Limits, ego_measurement  # noqa: E402
+from tasks.perception.lens import LensWarp  # noqa: E402
 
 TARGETS = ("ball", "left_post", "right_post")
 ATTITUDES = ("nominal", "imu", "true")
@@ -102,7 +105,10 @@ class CameraPerception:
         model = physics.model.ptr
         self.camera_name = camera
         self.camera: CameraModel = from_mujoco(model, camera, width=width, height=height, fovy_deg=fovy_deg)
-        self._fovy_override = fovy_deg
+        # A distorted lens is rendered as a wider pinhole view and warped (lens.py); a pinhole one directly.
+        self.lens = LensWarp(self.camera.intrinsics) if any(self.camera.intrinsics.dist) else None
+        self._fovy_override = self.lens.render_fovy_deg if self.lens is not None else fovy_deg
+        self.render_size = self.lens.render_size if self.lens is not None else (width, height)
         self.attitude = attitude
         self.detector = detector or DetectorConfig()
         self.limits = limits or Limits()
@@ -111,12 +117,13 @@ class CameraPerception:
         self.ball_prior_xy = np.asarray(ball_prior_xy, dtype=np.float64)
         if self.ball_prior_xy.shape != (2,) or not np.all(np.isfinite(self.ball_prior_xy)):
             raise ValueError(f"CameraPerception ball_prior_xy: expected 2 finite numbers, got {ball_prior_xy!r}")
-        if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
+        rw, rh = self.render_size
+        if rw > model.vis.global_.offwidth or rh > model.vis.global_.offheight:
             raise CameraConfigError(
-                f"CameraPerception: {width}x{height} exceeds the model's offscreen buffer "
+                f"CameraPerception: a {rw}x{rh} render exceeds the model's offscreen buffer "
                 f"{model.vis.global_.offwidth}x{model.vis.global_.offheight} (<visual><global offwidth/offheight>)")
         try:
-            self._renderer = mujoco.Renderer(model, height=height, width=width)
+            self._renderer = mujoco.Renderer(model, height=rh, width=rw)
         except Exception as e:  # no GL backend: name the usual fix
             raise RuntimeError(f"CameraPerception: cannot create an offscreen renderer ({e}); set MUJOCO_GL=egl (or "
                                "osmesa) before importing mujoco") from e
@@ -158,7 +165,11 @@ class CameraPerception:
             raise ValueError("CameraPerception: this physics has another model than the one it was built for")
         r = self._renderer
         self.update_scene(r, physics)
-        return r.render()
+        return self.warp(r.render())
+
+    def warp(self, render: np.ndarray, nearest: bool = False) -> np.ndarray:
+        """This camera's image of a render made with `update_scene` (the lens's distortion; unchanged if pinhole)."""
+        return render if self.lens is None else self.lens.warp(render, nearest)
 
     def update_scene(self, renderer: mujoco.Renderer, physics: Any) -> None:
         """Set up `renderer` (this one, or another such as a segmentation renderer) with this camera's view."""
