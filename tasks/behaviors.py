@@ -11,7 +11,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -104,42 +106,64 @@ def _segment_distance(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> float:
 
 
 def run_episodes(task: str = "scoring_test", episodes: int = 10, seed: int = 0,
-                 policy: HandCodedPolicy | None = None) -> dict:
-    """Run the policy on `episodes` episodes of a gymnasium task; returns success rate, durations and outcomes."""
+                 policy: HandCodedPolicy | None = None, **task_kwargs: Any) -> dict:
+    """Run the policy on `episodes` episodes of a gymnasium task; returns success rate, durations and outcomes.
+
+    `task_kwargs` go to the task (`perception`, `variation`, ...). The result adds `wall_per_action_s`.
+    """
+    import time
+
     import gymnasium as gym
 
     from tasks import GYM_IDS
 
     policy = policy or HandCodedPolicy()
-    env = gym.make(GYM_IDS[task])
+    env = gym.make(GYM_IDS[task], **task_kwargs)
+    actions = 0
+    start = time.perf_counter()
     outcomes, durations = [], []
     obs, info = env.reset(seed=seed)
     for _ in range(episodes):
         policy.reset()
         while True:
             obs, _, terminated, truncated, info = env.step(policy(obs))
+            actions += 1
             if terminated or truncated:
                 break
         outcomes.append(info["outcome"])
         durations.append(info["sim_time"])
         obs, info = env.reset()
+    wall = time.perf_counter() - start
     env.close()
     ok = [d for o, d in zip(outcomes, durations, strict=True) if o == "success"]
     return {"task": task, "episodes": episodes, "seed": seed, "success_rate": len(ok) / episodes,
             "mean_success_duration_s": float(np.mean(ok)) if ok else None, "outcomes": outcomes,
-            "durations_s": durations}
+            "durations_s": durations, "wall_per_action_s": wall / max(actions, 1)}
 
 
 def main(argv: list[str] | None = None) -> int:
+    from tasks.soccer import PERCEPTION_MODES
+
     parser = argparse.ArgumentParser(description="Score the hand-coded behaviour.")
     parser.add_argument("--task", choices=["scoring_test", "training"], default="scoring_test")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--perception", choices=PERCEPTION_MODES, default="ground_truth")
+    parser.add_argument("--variation", default=None, help="a preset name or a JSON file (tasks.variation)")
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
     args = parser.parse_args(argv)
     if args.episodes <= 0:
         parser.error(f"--episodes must be positive, got {args.episodes}")
-    result = run_episodes(args.task, args.episodes, args.seed)
+    kwargs: dict[str, Any] = {"perception": args.perception}
+    if args.variation is not None:
+        from tasks.variation import load_variation
+
+        try:
+            kwargs["variation"] = load_variation(args.variation)
+        except ValueError as e:
+            print(f"tasks.behaviors: {e}", file=sys.stderr)
+            return 2
+    result = run_episodes(args.task, args.episodes, args.seed, **kwargs)
     if args.json:
         print(json.dumps(result))
     else:
@@ -147,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{args.task}: success rate {result['success_rate']:.0%} over {args.episodes} episodes; "
               f"mean successful duration {mean:.1f} s" if mean is not None else "no success")
         print("outcomes:", ", ".join(str(o) for o in result["outcomes"]))
+        print(f"wall time per macro action: {1e3 * result['wall_per_action_s']:.1f} ms")
     return 0
 
 

@@ -124,6 +124,8 @@ class SoccerTask(base.Task):
             raise ValueError(f"perception must be one of {PERCEPTION_MODES}, got {perception!r}")
         self.perception_mode = perception
         self.camera = None  # tasks.perception.sim.CameraPerception, built with the physics
+        self.world_model = None  # tasks.perception.world_model.WorldModel: camera mode, or noisy measurements
+        self._last_action: int | None = None
         if not (isinstance(time_limit, int | float) and time_limit > 0):
             raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
         self.time_limit = float(time_limit)
@@ -151,15 +153,24 @@ class SoccerTask(base.Task):
             if self.perception_mode == "camera":
                 from tasks.perception.sim import CameraPerception
 
-                self.camera = CameraPerception(physics)
+                self.camera = CameraPerception(physics, field=self._field)
+            if self.perception_mode == "camera" or self._variation.position_noise or self._variation.heading_noise:
+                from tasks.perception.world_model import WorldModel
+
+                self.world_model = WorldModel(self._field)
         if self.camera is not None:
             self.camera.reset()
+        self._last_action = None
         self.physics_scales = self._scaler.apply(physics.model.ptr, physics.data.ptr, self._variation, self.random,
                                                   self._draw)
         robot, ball = self._situation()
         physics.place_robot(*robot)
         physics.place_ball(*ball)
         physics.forward()
+        if self.world_model is not None:
+            # Whoever sets up a situation puts the robot down at a known pose (the scoring test's start, a training
+            # situation's); from then on only odometry and measurements move the belief. The ball is not known.
+            self.world_model.reset(robot_pose=robot)
         self.outcome = None
         self._event = None
         self.last_trajectory = {"time": np.array([physics.data.time]), "qpos": physics.data.qpos[None].copy()}
@@ -168,6 +179,7 @@ class SoccerTask(base.Task):
     def plan(self, action: Any, physics: SoccerPhysics) -> np.ndarray:
         """The control sequence (n_steps, nu) of `action` from now: the gait, with this action's timing jitter."""
         action = _check_action(action)
+        self._last_action = action
         time_scale = draw_scale(self.random, self._variation.timing_jitter, self._draw)
         return gait.macro_ctrl(physics.model.ptr, action, params=self._gait_params, time_scale=time_scale)
 
@@ -199,14 +211,39 @@ class SoccerTask(base.Task):
             self.outcome = self._event
 
     def get_observation(self, physics: SoccerPhysics) -> collections.OrderedDict:
-        meas = physics.measurements() if self.camera is None else self.camera.measurements(physics)
+        if self.world_model is None:
+            return collections.OrderedDict(state=state_lib.compute_state(**physics.measurements()))
+        wm, action = self.world_model, self._last_action
+        self._last_action = None  # each executed action enters the odometry once
         pos_sd, head_sd = self._variation.position_noise, self._variation.heading_noise
-        if pos_sd > 0:
-            for key in ("robot_xy", "ball_xy", "left_post_xy", "right_post_xy"):
-                meas[key] = meas[key] + self.random.normal(0.0, pos_sd, 2)
-        if head_sd > 0:
-            meas["robot_heading"] = meas["robot_heading"] + self.random.normal(0.0, head_sd)
-        return collections.OrderedDict(state=state_lib.compute_state(**meas))
+        if action is not None:
+            wm.predict(action)
+        if self.camera is not None:
+            # One frame per macro action, taken standing after the pause; its posts are labelled with the belief.
+            prior = wm.pose.copy()
+            if wm.pose_sd[2] > math.radians(30.0):
+                prior[2] = np.nan
+            ego = self.camera.ego_measurements(physics, prior_pose=prior)
+            seen = {}
+            for name in ("ball", "left_post", "right_post"):
+                point = getattr(ego, name)
+                if point is not None:
+                    xy = np.asarray(point.xy, dtype=np.float64)
+                    if head_sd > 0:  # a camera yaw error turns everything it sees
+                        xy = _rot(self.random.normal(0.0, head_sd)) @ xy
+                    if pos_sd > 0:
+                        xy = xy + self.random.normal(0.0, pos_sd, 2)
+                    seen[f"{name}_ego"] = xy
+            wm.update(**seen)
+        else:
+            # Noisy field-frame measurements of the robot and the ball, as an overhead tracker gives them.
+            truth = physics.measurements()
+            pose = np.append(truth["robot_xy"], truth["robot_heading"])
+            pose = pose + np.append(self.random.normal(0.0, pos_sd, 2), self.random.normal(0.0, head_sd))
+            ball = truth["ball_xy"] + self.random.normal(0.0, pos_sd, 2)
+            sd = (max(pos_sd, 1e-3), max(pos_sd, 1e-3), max(head_sd, 1e-3))
+            wm.update(robot_pose_field=pose, robot_pose_sd=sd, ball_field=ball, ball_field_sd=max(pos_sd, 1e-3))
+        return collections.OrderedDict(state=wm.state())
 
     def get_reward(self, physics: SoccerPhysics) -> float:
         bonus = {"success": SUCCESS_REWARD, "failure": FAILURE_REWARD, "fall": FALL_REWARD}.get(self._event, 0.0)
@@ -275,6 +312,11 @@ class Training(SoccerTask):
                 break
         heading = rng.uniform(-math.pi, math.pi)
         return (rx, ry, heading), (bx, by)
+
+
+def _rot(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
 
 
 def _check_action(action: Any) -> int:

@@ -13,8 +13,10 @@ was scaled kept the compiled ball's contact softness and the simulation diverged
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,12 +57,14 @@ class Variation:
                                  f"got {value!r}")
 
     @classmethod
-    def coerce(cls, value: Variation | dict[str, Any] | None) -> Variation:
-        """Accept a Variation, a dict of its fields, or None (nominal)."""
+    def coerce(cls, value: Variation | dict[str, Any] | str | Path | None) -> Variation:
+        """Accept a Variation, a dict of its fields, a preset name or JSON file (`load_variation`), or None."""
         if value is None:
             return cls()
         if isinstance(value, cls):
             return value
+        if isinstance(value, str | Path):
+            return load_variation(value)
         if isinstance(value, dict):
             known = {f.name for f in dataclasses.fields(cls)}
             unknown = sorted(set(value) - known)
@@ -132,3 +136,61 @@ class PhysicsScaler:
         import mujoco
 
         mujoco.mj_setConst(model, data)
+
+
+# -- named presets: realistic gaps between the simulation and a real RoboSapien ------------------------------------------
+# Each preset is a Variation and the reason for its numbers. `load_variation` takes a preset's name or a JSON file of
+# Variation fields (a preset name may also be given as {"preset": NAME} with fields that override it).
+PRESETS: dict[str, tuple[Variation, str]] = {
+    "nominal": (Variation(), "the model as calibrated: no variation"),
+    "friction": (Variation(friction=0.3),
+                 "carpets differ: sliding friction +-30 % (the robot model walks unchanged over this range)"),
+    "ball": (Variation(ball_mass=0.3, ball_damping=0.5),
+             "another ball: mass +-30 % (a 40-75 g ball of the same size) and rolling resistance +-50 %"),
+    "actuators": (Variation(actuator_strength=0.2),
+                  "worn motors and battery charge: gains and torque limits +-20 %"),
+    "timing": (Variation(timing_jitter=0.05),
+               "the toy's firmware runs its gait from a cheap oscillator and battery voltage: +-5 % per action"),
+    "measurement_noise": (Variation(position_noise=0.05, heading_noise=0.08),
+                          "an overhead tracker's or a camera's errors: 5 cm and 0.08 rad (about 4.6 deg) standard "
+                          "deviation, the issue's target for the hand-coded behaviour"),
+    "camera_noise": (Variation(position_noise=0.02, heading_noise=0.03),
+                     "a head camera's residual calibration and attitude error on top of its pixel quantisation: "
+                     "2 cm and 0.03 rad (about 1.7 deg)"),
+    "realistic": (Variation(friction=0.3, ball_mass=0.3, ball_damping=0.5, actuator_strength=0.2, timing_jitter=0.05,
+                            position_noise=0.02, heading_noise=0.03),
+                  "all of the gaps above at once, with camera-sized measurement noise"),
+}
+
+
+def load_variation(name_or_path: str | Path) -> Variation:
+    """A preset by name (`PRESETS`), or a JSON file holding an object of Variation fields.
+
+    Raises ValueError with one line naming the preset or the file, the field, and what was expected.
+    """
+    text = str(name_or_path)
+    if text in PRESETS:
+        return PRESETS[text][0]
+    path = Path(text)
+    if path.suffix.lower() != ".json" and not path.is_file():
+        raise ValueError(f"variation: unknown preset {text!r}; expected one of {sorted(PRESETS)} or a JSON file")
+    if not path.is_file():
+        raise ValueError(f"variation file not found: {path}")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"variation file {path}: not readable JSON ({str(e).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"variation file {path}: expected a JSON object of Variation fields, got "
+                         f"{type(data).__name__}")
+    base = Variation()
+    if "preset" in data:
+        preset = data.pop("preset")
+        if preset not in PRESETS:
+            raise ValueError(f"variation file {path}: field 'preset': unknown preset {preset!r}; expected one of "
+                             f"{sorted(PRESETS)}")
+        base = PRESETS[preset][0]
+    try:
+        return Variation.coerce(dataclasses.asdict(base) | data)
+    except ValueError as e:
+        raise ValueError(f"variation file {path}: {e}") from None

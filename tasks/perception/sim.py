@@ -190,14 +190,22 @@ class CameraPerception:
             out["trunk_height"] = height
         return out
 
-    def ego_measurements(self, physics: Any, image: np.ndarray | None = None) -> EgoMeasurement:
-        """This frame's egocentric measurements (rendered now unless `image` is given)."""
+    def ego_measurements(self, physics: Any, image: np.ndarray | None = None,
+                         prior_pose: np.ndarray | None = None) -> EgoMeasurement:
+        """This frame's egocentric measurements (rendered now unless `image` is given).
+
+        `prior_pose` (x, y, heading) labels the posts and orients the goal line: a world model's belief. Without it
+        the ground-truth pose does; with a NaN heading (the pose is not known) the posts are labelled without a prior.
+        """
         img = self.render(physics) if image is None else image
-        pose = physics.robot_pose()
-        to_ego = _rot2(-float(pose[2]))
+        pose = physics.robot_pose() if prior_pose is None else np.asarray(prior_pose, dtype=np.float64)
         left, right = physics.post_positions()
-        predicted = (to_ego @ (left - pose[:2]), to_ego @ (right - pose[:2]))
-        normal = to_ego @ np.array([-1.0, 0.0])  # from the opponent goal's line into the field
+        if np.isfinite(pose[2]):
+            to_ego = _rot2(-float(pose[2]))
+            predicted = (to_ego @ (left - pose[:2]), to_ego @ (right - pose[:2]))
+            normal = to_ego @ np.array([-1.0, 0.0])  # from the opponent goal's line into the field
+        else:
+            predicted = normal = None
         attitude = self.attitude_of(physics)
         upright = Upright(self.camera, **attitude) if attitude else self._upright
         det = detect(img, self.detector, upright)

@@ -1,0 +1,286 @@
+"""The robot's belief about the world: its own pose and the ball, fused from measurements and executed macro actions.
+
+    wm = WorldModel(field)                         # FieldParams: where the posts are
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0))          # a known start (the scoring test), or reset() for "anywhere"
+    wm.update(odometry=action, ball_ego=(0.4, 0.1), left_post_ego=..., right_post_ego=...)
+    state = wm.state()                             # the 27 variables, via tasks.state.compute_state
+
+Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head camera, a real camera
+(`tasks.perception.real.CameraSource`) and an overhead tracker all feed the same code:
+
+- **Pose** (x, y, heading in the field frame). Prediction: the executed primitive's calibrated mean displacement in the
+  robot's frame, with its calibrated spread (inflated by `odometry_inflation`, since the robot's real primitives vary
+  more than the table's) as process noise: `PRIMITIVE_ODOMETRY`, the table of models/robosapien/README.md. Correction:
+  each labelled goal post seen egocentrically is a range-and-bearing fix on a known landmark; an overhead tracker's
+  field-frame pose is a direct fix (`robot_pose_field`). Measurements outside a 99.9 % Mahalanobis gate are rejected;
+  after `kidnap_after` consecutive frames whose two posts are both rejected, the pose is re-initialised from those
+  two posts (a kidnapped robot: picked up and put down elsewhere, or an odometry failure).
+- **Ball** (x, y in the field frame). Prediction: the ball stays where it is unless the robot walks into it: when a
+  forward walk's swept corridor (the feet's width, from the toes to the toes' end position) contains the ball's
+  estimate, the ball is pushed to just ahead of the toes' end position, with a large spread. Its uncertainty grows
+  every action (`ball_process_sd`), so a ball out of view is predicted, not frozen, and the behaviour can see how
+  stale it is. Correction: the egocentric measurement, turned into the field frame with the pose belief (the pose's
+  uncertainty is added to the measurement's), or a tracker's field-frame measurement.
+
+Lost targets: nothing is ever held: an unseen ball follows the motion model and its standard deviation grows; the posts
+are map landmarks, so the state's post positions are the map's, seen through the pose belief.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tasks import state as state_lib
+from tasks.field import FieldParams
+
+# The four primitives' displacement in the robot's frame at the action's start: (dx m, dy m, dyaw rad) mean and
+# standard deviation, from the primitive table of models/robosapien/README.md (`python -m tasks.calibrate --n 100`,
+# 2026-12-13). tests/test_world_model.py checks that these agree with the README's table.
+PRIMITIVE_ODOMETRY: dict[int, tuple[tuple[float, float, float], tuple[float, float, float]]] = {
+    0: ((0.126, -0.000, math.radians(-0.1)), (0.005, 0.002, math.radians(2.5))),
+    1: ((-0.080, -0.000, math.radians(0.1)), (0.001, 0.001, math.radians(0.8))),
+    2: ((-0.005, 0.001, math.radians(-32.3)), (0.001, 0.000, math.radians(0.4))),
+    3: ((-0.003, -0.001, math.radians(32.5)), (0.001, 0.000, math.radians(0.4))),
+}
+WALK_FORWARD = 0
+_GATE_2D = 13.82  # chi-square, 2 degrees of freedom, 99.9 %
+_GATE_4D = 18.47  # chi-square, 4 degrees of freedom, 99.9 %
+
+
+@dataclass(frozen=True)
+class WorldModelParams:
+    """Noise and geometry of the filters (m, rad). Defaults are assumptions, tuned on seeds 0-9 of the scoring test."""
+
+    odometry_inflation: float = 3.0  # x the calibrated spread: slip, pushing the ball, carpet and battery differences
+    odometry_floor: tuple[float, float, float] = (0.01, 0.01, math.radians(3.0))  # the least spread per action
+    post_sd: float = 0.03  # a post fix's standard deviation, plus ...
+    post_sd_per_m: float = 0.03  # ... this much per metre of range
+    ball_sd: float = 0.02  # a ball fix's standard deviation, plus ...
+    ball_sd_per_m: float = 0.04  # ... this much per metre of range
+    ball_process_sd: float = 0.03  # the ball's own drift per action (it rolls on after a push)
+    push_sd: float = 0.06  # spread of where a pushed ball ends up
+    foot_half_width: float = 0.09  # the corridor a forward walk sweeps: the feet's outer edges (+ the ball's radius)
+    toe_x: float = 0.07  # the toes' ego x in the standing pose (the feet reach 6 cm ahead of the ankles)
+    push_ahead: float = 0.045  # a pushed ball's centre ends this far ahead of the toes (ball radius + a little roll)
+    kidnap_after: int = 2  # consecutive frames with both posts rejected before the pose is re-initialised
+    initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
+    unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
+    unknown_ball_sd: float = 1.5
+
+
+def _rot(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s], [s, c]])
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class WorldModel:
+    """Belief over the robot's pose and the ball's position (see the module docstring)."""
+
+    def __init__(self, field: FieldParams | None = None, params: WorldModelParams | None = None) -> None:
+        from tasks.hardware.robot_env import post_positions  # the map's post points (numpy only)
+
+        self.field = field or FieldParams()
+        self.params = params or WorldModelParams()
+        self.posts = post_positions(self.field)  # (left, right) on the goal line, as the state takes them
+        self.reset()
+
+    # -- lifecycle ---------------------------------------------------------------------------------------------------
+    def reset(self, robot_pose: tuple[float, float, float] | None = None, ball_xy: tuple[float, float] | None = None,
+              ) -> None:
+        """Start an episode: from a known pose (and ball), or knowing nothing (pose and ball anywhere)."""
+        p = self.params
+        if robot_pose is None:
+            self.pose = np.zeros(3)
+            self.pose_cov = np.diag(np.square(p.unknown_pose_sd))
+        else:
+            self.pose = np.asarray(robot_pose, dtype=np.float64).copy()
+            self.pose_cov = np.diag(np.square(p.initial_pose_sd))
+        if ball_xy is None:
+            self.ball = np.zeros(2)  # the centre spot
+            self.ball_cov = np.eye(2) * p.unknown_ball_sd**2
+        else:
+            self.ball = np.asarray(ball_xy, dtype=np.float64).copy()
+            self.ball_cov = np.eye(2) * p.ball_sd**2
+        self.ball_age = 0 if ball_xy is not None else math.inf  # actions since the ball was last measured
+        self.pose_age = 0 if robot_pose is not None else math.inf
+        self._rejected_pairs = 0
+        self._ball_rejected = False
+        self.rejections = 0  # measurements the gates refused, in this episode
+        self.kidnaps = 0  # re-initialisations from the posts, in this episode
+
+    # -- the one entry point -------------------------------------------------------------------------------------------
+    def update(self, *, odometry: int | None = None, ball_ego: Any = None, left_post_ego: Any = None,
+               right_post_ego: Any = None, robot_pose_field: Any = None, ball_field: Any = None,
+               robot_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0)),
+               ball_field_sd: float = 0.02) -> None:
+        """One filter step: the macro action executed since the last step (`odometry`, an action index, or None),
+        then whatever was measured now. Egocentric measurements (x ahead, y left, m) come from a camera; field-frame
+        ones (`robot_pose_field` = (x, y, heading), `ball_field` = (x, y)) from an overhead tracker. None = not seen.
+        """
+        if odometry is not None:
+            self.predict(int(odometry))
+        if robot_pose_field is not None:
+            self._update_pose_direct(np.asarray(robot_pose_field, dtype=np.float64), np.asarray(robot_pose_sd))
+        posts = [(np.asarray(z, dtype=np.float64), m) for z, m in ((left_post_ego, self.posts[0]),
+                                                                  (right_post_ego, self.posts[1])) if z is not None]
+        if posts:
+            self._update_posts(posts)
+        if ball_field is not None:
+            self._update_ball(np.asarray(ball_field, dtype=np.float64), np.eye(2) * ball_field_sd**2)
+        elif ball_ego is not None:
+            self._update_ball_ego(np.asarray(ball_ego, dtype=np.float64))
+
+    # -- prediction ------------------------------------------------------------------------------------------------
+    def predict(self, action: int) -> None:
+        """The motion model of one executed macro action: the robot's odometry and the ball it may push."""
+        if action not in PRIMITIVE_ODOMETRY:
+            raise ValueError(f"odometry: expected an action in {sorted(PRIMITIVE_ODOMETRY)}, got {action!r}")
+        p = self.params
+        mean, sd = (np.asarray(v) for v in PRIMITIVE_ODOMETRY[action])
+        sd = np.maximum(sd * p.odometry_inflation, p.odometry_floor)
+        x, y, th = self.pose
+        r = _rot(th)
+        old_ball_ego = r.T @ (self.ball - self.pose[:2])
+        dxy = r @ mean[:2]
+        # Jacobians of the pose composition with respect to the pose and to the odometry (robot frame).
+        f = np.eye(3)
+        f[0, 2], f[1, 2] = -dxy[1], dxy[0]
+        g = np.zeros((3, 3))
+        g[:2, :2], g[2, 2] = r, 1.0
+        self.pose = np.array([x + dxy[0], y + dxy[1], _wrap(th + mean[2])])
+        self.pose_cov = f @ self.pose_cov @ f.T + g @ np.diag(sd**2) @ g.T
+        self.pose_age += 1
+        self._predict_ball(action, old_ball_ego, float(mean[0]))
+
+    def _predict_ball(self, action: int, ball_ego: np.ndarray, step: float) -> None:
+        p = self.params
+        self.ball_cov = self.ball_cov + np.eye(2) * p.ball_process_sd**2
+        self.ball_age += 1
+        if action != WALK_FORWARD:
+            return
+        # The feet sweep from the toes to the toes' end position; a ball in that corridor is pushed ahead of them.
+        end = p.toe_x + step
+        if p.toe_x - 0.02 < ball_ego[0] < end + p.push_ahead and abs(ball_ego[1]) < p.foot_half_width:
+            ahead = np.array([end + p.push_ahead, ball_ego[1]])
+            self.ball = self.pose[:2] + _rot(self.pose[2]) @ ahead
+            self.ball_cov = self.ball_cov + np.eye(2) * p.push_sd**2
+
+    # -- corrections -----------------------------------------------------------------------------------------------
+    def _update_pose_direct(self, z: np.ndarray, sd: np.ndarray) -> None:
+        h = np.eye(3)
+        nu = z - self.pose
+        nu[2] = _wrap(nu[2])
+        s = self.pose_cov + np.diag(sd**2)
+        self._kalman_pose(nu, h, s)
+
+    def _post_model(self, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Predicted ego position of a map point and its Jacobian with respect to the pose."""
+        x, y, th = self.pose
+        c, s = math.cos(th), math.sin(th)
+        d = landmark - self.pose[:2]
+        z = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+        h = np.array([[-c, -s, z[1]], [s, -c, -z[0]]])
+        return z, h
+
+    def _update_posts(self, posts: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        p = self.params
+        zs, hs, rs = [], [], []
+        for z, landmark in posts:
+            pred, h = self._post_model(landmark)
+            sd = p.post_sd + p.post_sd_per_m * float(np.hypot(*z))
+            zs.append(z - pred)
+            hs.append(h)
+            rs.append(np.eye(2) * sd**2)
+        nu, h = np.concatenate(zs), np.vstack(hs)
+        r = np.zeros((len(nu), len(nu)))
+        for i, ri in enumerate(rs):
+            r[2 * i:2 * i + 2, 2 * i:2 * i + 2] = ri
+        s = h @ self.pose_cov @ h.T + r
+        d2 = float(nu @ np.linalg.solve(s, nu))
+        if d2 <= (_GATE_2D if len(posts) == 1 else _GATE_4D):
+            self._kalman_pose(nu, h, s)
+            self._rejected_pairs = 0
+            return
+        self.rejections += 1
+        if len(posts) == 2:
+            self._rejected_pairs += 1
+            if self._rejected_pairs >= p.kidnap_after:
+                self._relocalise(posts[0][0], posts[1][0])
+
+    def _relocalise(self, left_ego: np.ndarray, right_ego: np.ndarray) -> None:
+        from tasks.hardware.robot_env import pose_from_posts
+
+        self.pose = np.array(pose_from_posts(left_ego, right_ego, self.field))
+        dist = 0.5 * float(np.hypot(*left_ego) + np.hypot(*right_ego))
+        sd = self.params.post_sd + self.params.post_sd_per_m * dist
+        self.pose_cov = np.diag([sd**2, sd**2, (sd / max(self.field.goal_width, 1e-6)) ** 2 * 2.0])
+        self._rejected_pairs = 0
+        self.kidnaps += 1
+        self.pose_age = 0
+
+    def _kalman_pose(self, nu: np.ndarray, h: np.ndarray, s: np.ndarray) -> None:
+        k = self.pose_cov @ h.T @ np.linalg.inv(s)
+        self.pose = self.pose + k @ nu
+        self.pose[2] = _wrap(self.pose[2])
+        i_kh = np.eye(3) - k @ h
+        self.pose_cov = i_kh @ self.pose_cov @ i_kh.T + k @ (s - h @ self.pose_cov @ h.T) @ k.T  # Joseph form
+        self.pose_age = 0
+
+    def _update_ball_ego(self, z: np.ndarray) -> None:
+        p = self.params
+        th = self.pose[2]
+        r = _rot(th)
+        world = self.pose[:2] + r @ z
+        sd = p.ball_sd + p.ball_sd_per_m * float(np.hypot(*z))
+        # The pose's uncertainty moves the ball's field position too: d(world)/d(pose) = [I, dR/dth z].
+        j = np.hstack([np.eye(2), (np.array([[0.0, -1.0], [1.0, 0.0]]) @ r @ z)[:, None]])
+        cov = r @ (np.eye(2) * sd**2) @ r.T + j @ self.pose_cov @ j.T
+        self._update_ball(world, cov)
+
+    def _update_ball(self, z: np.ndarray, r: np.ndarray) -> None:
+        nu = z - self.ball
+        s = self.ball_cov + r
+        if float(nu @ np.linalg.solve(s, nu)) > _GATE_2D:
+            if not self._ball_rejected:
+                # One implausible jump is taken for a false detection; a second in a row means the ball moved
+                # unseen (kicked, or pushed by a walk the model missed): then the measurement is believed.
+                self._ball_rejected = True
+                self.rejections += 1
+                return
+            self.ball_cov = self.ball_cov + np.outer(nu, nu)
+            s = self.ball_cov + r
+        self._ball_rejected = False
+        k = self.ball_cov @ np.linalg.inv(s)
+        self.ball = self.ball + k @ nu
+        self.ball_cov = (np.eye(2) - k) @ self.ball_cov
+        self.ball_age = 0
+
+    # -- what the state is computed from ------------------------------------------------------------------------------
+    def measurements(self) -> dict[str, np.ndarray]:
+        """The keys of `SoccerPhysics.measurements()`, from the belief."""
+        return {"robot_xy": self.pose[:2].copy(), "robot_heading": np.float64(self.pose[2]),
+                "ball_xy": self.ball.copy(), "left_post_xy": self.posts[0].copy(),
+                "right_post_xy": self.posts[1].copy()}
+
+    def state(self) -> np.ndarray:
+        return state_lib.compute_state(**self.measurements())
+
+    def ball_ego(self) -> np.ndarray:
+        return _rot(self.pose[2]).T @ (self.ball - self.pose[:2])
+
+    @property
+    def pose_sd(self) -> np.ndarray:
+        return np.sqrt(np.diag(self.pose_cov))
+
+    @property
+    def ball_sd(self) -> float:
+        """The ball estimate's standard deviation (m, the larger principal axis)."""
+        return float(math.sqrt(max(np.linalg.eigvalsh(self.ball_cov))))
