@@ -65,7 +65,7 @@ class WorldModelParams:
     push_sd: float = 0.06  # spread of where a pushed ball ends up
     foot_half_width: float = 0.09  # the corridor a forward walk sweeps: the feet's outer edges (+ the ball's radius)
     toe_x: float = 0.07  # the toes' ego x in the standing pose (the feet reach 6 cm ahead of the ankles)
-    push_ahead: float = 0.045  # a pushed ball's centre ends this far ahead of the toes (ball radius + a little roll)
+    push_ahead: float = 0.035  # a pushed ball's centre ends this far ahead of the toes' end position (its radius)
     kidnap_after: int = 2  # consecutive frames with both posts rejected before the pose is re-initialised
     initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
     unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
@@ -169,7 +169,8 @@ class WorldModel:
         # The feet sweep from the toes to the toes' end position; a ball in that corridor is pushed ahead of them.
         end = p.toe_x + step
         if p.toe_x - 0.02 < ball_ego[0] < end + p.push_ahead and abs(ball_ego[1]) < p.foot_half_width:
-            ahead = np.array([end + p.push_ahead, ball_ego[1]])
+            # Just ahead of the toes where the walk ends: in the new pose's frame, at the toes plus push_ahead.
+            ahead = np.array([p.toe_x + p.push_ahead, ball_ego[1]])
             self.ball = self.pose[:2] + _rot(self.pose[2]) @ ahead
             self.ball_cov = self.ball_cov + np.eye(2) * p.push_sd**2
 

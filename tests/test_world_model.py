@@ -1,0 +1,121 @@
+"""The world model's filters on synthetic measurements with known noise (numpy only, no simulation)."""
+
+import math
+import re
+
+import numpy as np
+import pytest
+
+from tasks.assets import models_dir
+from tasks.perception.world_model import PRIMITIVE_ODOMETRY, WorldModel
+
+TURN_LEFT, WALK_FORWARD = 3, 0
+
+
+def _ego(p, pose):
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    d = np.asarray(p) - pose[:2]
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+
+
+def _move(pose, action, rng, sd_scale=1.0):
+    mean, sd = (np.asarray(v) for v in PRIMITIVE_ODOMETRY[action])
+    d = mean + rng.normal(0.0, sd * sd_scale)
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    return np.array([pose[0] + c * d[0] - s * d[1], pose[1] + s * d[0] + c * d[1], pose[2] + d[2]])
+
+
+def test_odometry_is_the_readme_primitive_table():
+    text = (models_dir() / "robosapien" / "README.md").read_text()
+    for action, (mean, sd) in PRIMITIVE_ODOMETRY.items():
+        row = re.search(rf"^\| {action} \w+ \| (.+?) \| \d+/\d+ \|$", text, re.M)
+        assert row, f"no table row for action {action}"
+        dx, dxs, dy, dys, dyaw, dyaws = (float(v) for v in row.group(1).split(" | "))
+        assert (100 * mean[0], 100 * mean[1], math.degrees(mean[2])) == pytest.approx((dx, dy, dyaw), abs=0.051)
+        assert (100 * sd[0], 100 * sd[1], math.degrees(sd[2])) == pytest.approx((dxs, dys, dyaws), abs=0.051)
+
+
+def test_the_filter_converges_on_noisy_post_measurements():
+    rng = np.random.default_rng(0)
+    wm = WorldModel()
+    truth = np.array([-0.5, 0.3, 0.1])
+    wm.reset(robot_pose=(-0.2, 0.1, 0.0))  # 36 cm and 6 deg off, but within what the prior allows for
+    wm.pose_cov = np.diag([0.3**2, 0.3**2, math.radians(10) ** 2])
+    sd = 0.03
+    errors = []
+    for _ in range(30):
+        left, right = (_ego(p, truth) + rng.normal(0, sd, 2) for p in wm.posts)
+        wm.update(left_post_ego=left, right_post_ego=right)
+        errors.append(np.hypot(*(wm.pose[:2] - truth[:2])))
+    assert errors[-1] < 0.05 and abs(wm.pose[2] - truth[2]) < math.radians(2)
+    assert errors[-1] < 0.2 * errors[0] or errors[0] < 0.05
+    # The estimate is consistent: its stated spread covers the error.
+    assert np.all(np.abs(wm.pose - truth) < 4 * wm.pose_sd + 1e-3)
+
+
+def test_odometry_alone_predicts_and_grows_the_uncertainty():
+    rng = np.random.default_rng(1)
+    wm = WorldModel()
+    truth = np.array([-0.6, 0.0, 0.0])
+    wm.reset(robot_pose=tuple(truth))
+    sds = [wm.pose_sd.copy()]
+    for a in (WALK_FORWARD, WALK_FORWARD, TURN_LEFT, WALK_FORWARD):
+        truth = _move(truth, a, rng)
+        wm.update(odometry=a)
+        sds.append(wm.pose_sd.copy())
+    assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.05
+    assert all(np.all(b >= a) for a, b in zip(sds, sds[1:]))
+
+
+def test_the_ball_estimate_follows_a_ball_pushed_out_of_view():
+    wm = WorldModel()
+    pose = np.array([-0.6, 0.0, 0.0])
+    wm.reset(robot_pose=tuple(pose))
+    wm.update(ball_ego=(0.11, 0.01))  # at the toes
+    sd0 = wm.ball_sd
+    rng = np.random.default_rng(2)
+    for _ in range(4):  # four forward walks; the ball is never seen again
+        pose = _move(pose, WALK_FORWARD, rng)
+        wm.update(odometry=WALK_FORWARD)
+    # A pushed ball stays just ahead of the toes: about 10 cm ahead of the trunk, not 4 walks behind the robot.
+    ego = wm.ball_ego()
+    assert 0.05 < ego[0] < 0.2 and abs(ego[1]) < 0.05
+    assert wm.ball[0] > -0.6 + 3 * 0.11
+    assert wm.ball_sd > sd0  # predicted, with growing uncertainty
+
+
+def test_a_ball_beside_the_walk_is_not_pushed():
+    wm = WorldModel()
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0))
+    wm.update(ball_ego=(0.3, 0.3))
+    before = wm.ball.copy()
+    wm.update(odometry=WALK_FORWARD)
+    np.testing.assert_allclose(wm.ball, before)
+
+
+def test_localisation_recovers_from_a_kidnapped_pose():
+    rng = np.random.default_rng(3)
+    wm = WorldModel()
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0))  # it believes it is at the scoring test's start ...
+    truth = np.array([0.8, -0.7, 0.4])  # ... but was put down here
+    for _ in range(6):
+        left, right = (_ego(p, truth) + rng.normal(0, 0.02, 2) for p in wm.posts)
+        wm.update(left_post_ego=left, right_post_ego=right)
+    assert wm.kidnaps >= 1
+    assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.05 and abs(wm.pose[2] - truth[2]) < math.radians(3)
+
+
+def test_an_overhead_trackers_measurements_enter_in_the_field_frame():
+    rng = np.random.default_rng(4)
+    wm = WorldModel()
+    wm.reset()  # the tracker tells where the robot is
+    truth, ball = np.array([0.5, 0.2, 1.0]), np.array([1.0, 0.5])
+    for _ in range(20):
+        wm.update(robot_pose_field=truth + rng.normal(0, [0.05, 0.05, 0.08]), robot_pose_sd=(0.05, 0.05, 0.08),
+                  ball_field=ball + rng.normal(0, 0.05, 2), ball_field_sd=0.05)
+    assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.04 and np.hypot(*(wm.ball - ball)) < 0.04
+
+
+def test_bad_odometry():
+    with pytest.raises(ValueError, match="odometry: expected an action"):
+        WorldModel().update(odometry=7)
