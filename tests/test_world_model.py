@@ -64,7 +64,7 @@ def test_odometry_alone_predicts_and_grows_the_uncertainty():
         wm.update(odometry=a)
         sds.append(wm.pose_sd.copy())
     assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.05
-    assert all(np.all(b >= a) for a, b in zip(sds, sds[1:]))
+    assert all(np.all(b >= a) for a, b in zip(sds[:-1], sds[1:], strict=True))
 
 
 def test_the_ball_estimate_follows_a_ball_pushed_out_of_view():

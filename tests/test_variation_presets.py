@@ -1,0 +1,59 @@
+"""Variation presets and variation files: what `--variation NAME|FILE` will load, and its errors."""
+
+import json
+
+import pytest
+
+import tasks
+from tasks.variation import PRESETS, Variation, load_variation
+
+
+def test_every_preset_is_a_valid_variation_with_its_reason():
+    for name, (variation, why) in PRESETS.items():
+        assert isinstance(variation, Variation) and len(why) > 20, name
+        assert load_variation(name) == variation
+    assert PRESETS["nominal"][0].is_nominal
+
+
+def test_a_variation_file_with_a_preset_and_overrides(tmp_path):
+    path = tmp_path / "lab.json"
+    path.write_text(json.dumps({"preset": "ball", "friction": 0.2}))
+    v = load_variation(path)
+    assert v.friction == 0.2 and v.ball_mass == PRESETS["ball"][0].ball_mass
+
+
+def test_tasks_load_takes_a_preset_name():
+    env = tasks.load("training", seed=0, variation="ball")
+    env.reset()
+    assert env.task.physics_scales["ball_mass"] != 1.0
+
+
+@pytest.mark.parametrize("content, message", [
+    ("{not json", r"variation file .*bad\.json: not readable JSON"),
+    ("[1, 2]", r"variation file .*bad\.json: expected a JSON object"),
+    ('{"ball_mass": 0.9}', r"variation file .*bad\.json: variation\.ball_mass must be <= 0\.5"),
+    ('{"gravity": 0.1}', r"variation file .*bad\.json: variation: unknown field\(s\) \['gravity'\]"),
+    ('{"preset": "moon"}', r"variation file .*bad\.json: field 'preset': unknown preset 'moon'"),
+    ('{"friction": "high"}', r"variation file .*bad\.json: variation\.friction must be a finite number"),
+])
+def test_a_malformed_variation_file_gets_one_clear_line(tmp_path, content, message):
+    path = tmp_path / "bad.json"
+    path.write_text(content)
+    with pytest.raises(ValueError, match=message) as err:
+        load_variation(path)
+    assert "\n" not in str(err.value)
+
+
+def test_an_unknown_preset_or_missing_file():
+    with pytest.raises(ValueError, match=r"unknown preset 'mars'; expected one of \['actuators'"):
+        load_variation("mars")
+    with pytest.raises(ValueError, match="variation file not found: nowhere.json"):
+        load_variation("nowhere.json")
+
+
+def test_the_behaviour_cli_exits_2_on_a_bad_variation(capsys):
+    from tasks.behaviors import main
+
+    assert main(["--episodes", "1", "--variation", "mars"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown preset 'mars'" in err
