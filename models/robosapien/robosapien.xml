@@ -53,7 +53,7 @@
               rgba="0.2 0.2 0.6 1"/>
         <!-- 32.5 cm above the floor in the home pose, 40 deg below horizontal; a wide-angle lens with 100 deg between
              the top and bottom image edges and the barrel distortion `head_cam_dist` (README: "Sensors and camera"). -->
-        <camera name="head_cam" pos="0.036 0 0.005" xyaxes="0 -1 0 0.6427876 0 0.7660444" fovy="100"/>
+        <camera name="head_cam" pos="0.05 0 0.005" xyaxes="0 -1 0 0.6427876 0 0.7660444" fovy="100"/>
       </body>
 
       <body name="l_arm" pos="0 0.085 0.035">
