@@ -97,6 +97,9 @@ def ball_ego(det: Detections, cam: CameraModel, ball_radius: float, limits: Limi
     return EgoPoint((float(xy[0]), float(xy[1])), float(conf), (b.u, b.v))
 
 
+_SAME_BEARING = math.radians(1.5)  # the two posts are this close in bearing only in line, where one hides the other
+
+
 def _post_points(det: Detections, cam: CameraModel, post_radius: float, limits: Limits,
                  goal_normal: np.ndarray | None, **attitude: float) -> list[EgoPoint]:
     found: list[tuple[float, np.ndarray, EgoPoint]] = []
@@ -120,7 +123,10 @@ def _post_points(det: Detections, cam: CameraModel, post_radius: float, limits: 
     out: list[EgoPoint] = []
     kept: list[np.ndarray] = []
     for _, axis, point in found:
-        if all(np.hypot(*(axis - k)) >= limits.post_merge_dist for k in kept):
+        # One post at two ranges along the same bearing: a sliver beside the post (a wide lens's edge stretches it)
+        # whose foot looks higher, so farther.
+        if all(np.hypot(*(axis - k)) >= limits.post_merge_dist
+               and _bearing_gap(math.atan2(axis[1], axis[0]), math.atan2(k[1], k[0])) >= _SAME_BEARING for k in kept):
             kept.append(axis)
             out.append(point)
     return out
