@@ -404,10 +404,12 @@ class Upright:
     image into it: in the virtual image every vertical line of the world is a column (a tilted camera sees posts lean
     towards the point below it), and lens distortion is gone.
 
-    `max_depression_deg` / `max_azimuth_deg` bound the virtual image, whose size grows with the tangent of both.
+    `max_depression_deg` / `max_azimuth_deg` bound the virtual image, whose size grows with the tangent of both (and
+    so does the cost of warping into it). A post's foot nearer than the 0.3 m the detector trusts is below 50 deg of
+    depression from the head camera.
     """
 
-    def __init__(self, cam: CameraModel, *, max_depression_deg: float = 70.0, max_azimuth_deg: float = 70.0,
+    def __init__(self, cam: CameraModel, *, max_depression_deg: float = 55.0, max_azimuth_deg: float = 65.0,
                  focal_scale: float | None = None, **attitude: float) -> None:
         import cv2
 

@@ -18,7 +18,7 @@ from tasks.perception.camera import Intrinsics
 class LensWarp:
     """Maps a pinhole render (`render_size`, vertical field of view `render_fovy_deg`) onto `intrinsics`' image."""
 
-    def __init__(self, intrinsics: Intrinsics, render_scale: float = 1.25) -> None:
+    def __init__(self, intrinsics: Intrinsics, render_scale: float = 1.0) -> None:
         w, h = intrinsics.width, intrinsics.height
         self.intrinsics = intrinsics
         self.render_size = (round(w * render_scale), round(h * render_scale))  # (width, height)
