@@ -10,7 +10,8 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
 
 - **Pose** (x, y, heading in the field frame). Prediction: the executed primitive's calibrated mean displacement in the
   robot's frame, with its calibrated spread (scaled by `odometry_inflation`, and at least `odometry_floor`, since
-  primitives near the ball vary more than the table's) as process noise: `PRIMITIVE_ODOMETRY`, the table of models/robosapien/README.md. Correction:
+  primitives near the ball vary more than the table's) as process noise: `PRIMITIVE_ODOMETRY`, the table of
+  models/robosapien/README.md. Correction:
   each labelled goal post seen egocentrically is a range-and-bearing fix on a known landmark; an overhead tracker's
   field-frame pose is a direct fix (`robot_pose_field`). Measurements outside a 99.9 % Mahalanobis gate are rejected;
   after `kidnap_after` consecutive frames whose two posts are both rejected, the pose is re-initialised from those
