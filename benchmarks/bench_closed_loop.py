@@ -1,0 +1,156 @@
+"""Perception judged by what the robot does with it: the hand-coded behaviour on the scoring test, per sensing mode.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_closed_loop.py [--seeds 10,11,12,13,14] [--conditions ...]
+
+Conditions (each the ten scoring-test positions per seed, interleaved position by position so that a busy machine
+slows all of them alike):
+- `ground_truth`: the simulator's state (the baseline of every ratio);
+- `camera`: `perception="camera"`: one head-camera frame per macro action, detections fused by the world model
+  (tasks/perception/world_model.py) with the executed action's odometry; the simulator's pose is not used;
+- `noise`: the `measurement_noise` preset (5 cm, 0.08 rad) on field-frame measurements of the robot and the ball, as an
+  overhead tracker gives them, fused by the same world model;
+- `camera_noise`: the camera with the `camera_noise` preset on its egocentric detections.
+A condition without randomness (ground truth, camera) is the same for every seed and runs on the first one only.
+
+Prints per condition: successes, mean successful duration and its ratio to ground truth, wall time per macro action
+and its ratio to ground truth; for camera conditions the split of that time into physics, rendering, detection and
+filter; and the cost of one filter step on synthetic measurements against one rendering, measured in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+from collections import defaultdict
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+import tasks  # noqa: E402
+from tasks.behaviors import HandCodedPolicy  # noqa: E402
+from tasks.perception.world_model import WorldModel  # noqa: E402
+
+CONDITIONS = {
+    "ground_truth": {},
+    "camera": {"perception": "camera"},
+    "noise": {"variation": "measurement_noise"},
+    "camera_noise": {"perception": "camera", "variation": "camera_noise"},
+}
+POSITIONS = 10
+
+
+def _timed(fn, bucket: dict[str, float], key: str):
+    def wrapper(*args, **kwargs):
+        t = time.perf_counter()
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            bucket[key] += time.perf_counter() - t
+    return wrapper
+
+
+def _instrument(env, clock: dict[str, float]) -> None:
+    """Time the camera's rendering, its detection and the world model's steps (benchmark-only wrappers)."""
+    task = env.task
+    if task.camera is not None:
+        cam = task.camera
+        cam.render = _timed(cam.render, clock, "render")
+        cam.ego_measurements = _timed(cam.ego_measurements, clock, "render+detect")
+    wm = task.world_model
+    if wm is not None:
+        wm.update = _timed(wm.update, clock, "filter")
+        wm.predict = _timed(wm.predict, clock, "filter")
+
+
+def filter_step_cost(n: int = 2000, seed: int = 0) -> float:
+    """Seconds per world-model step (odometry, a ball and two posts) on synthetic measurements."""
+    rng = np.random.default_rng(seed)
+    wm = WorldModel()
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0))
+    zs = rng.normal(0.0, 0.02, (n, 6)) + np.array([0.5, 0.1, 2.8, 0.75, 2.8, -0.75])
+    start = time.perf_counter()
+    for k in range(n):
+        wm.update(odometry=int(k % 4 == 2) * 2, ball_ego=zs[k, :2], left_post_ego=zs[k, 2:4], right_post_ego=zs[k, 4:])
+        if k % 50 == 0:
+            wm.reset(robot_pose=(-0.6, 0.0, 0.0))
+    return (time.perf_counter() - start) / n
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", default="10,11,12,13,14", help="comma-separated seeds (0-9 were used for tuning)")
+    ap.add_argument("--conditions", default="ground_truth,camera,noise", help=f"some of {list(CONDITIONS)}")
+    args = ap.parse_args(argv)
+    try:
+        seeds = [int(s) for s in args.seeds.split(",")]
+    except ValueError:
+        print(f"bench_closed_loop: --seeds must be comma-separated integers, got {args.seeds!r}", file=sys.stderr)
+        return 2
+    conditions = args.conditions.split(",")
+    unknown = [c for c in conditions if c not in CONDITIONS]
+    if unknown or "ground_truth" not in conditions:
+        print(f"bench_closed_loop: --conditions must include ground_truth and be some of {list(CONDITIONS)}, got "
+              f"{args.conditions!r}", file=sys.stderr)
+        return 2
+    durations: dict[str, list[float]] = defaultdict(list)
+    episodes: dict[str, int] = defaultdict(int)
+    clocks: dict[str, dict[str, float]] = {c: defaultdict(float) for c in conditions}
+    for i, seed in enumerate(seeds):
+        envs = {}
+        for c in conditions:
+            deterministic = "variation" not in CONDITIONS[c]
+            if deterministic and i > 0:
+                continue
+            envs[c] = tasks.load("scoring_test", seed=seed, **CONDITIONS[c])
+        for pos in range(POSITIONS):
+            for c, env in envs.items():
+                env.task.select_position(pos)
+                policy = HandCodedPolicy()
+                clock = clocks[c]
+                ts = env.reset()
+                if "actions" not in clock:
+                    _instrument(env, clock)
+                while not ts.last():
+                    a = policy(ts.observation["state"])
+                    t = time.perf_counter()
+                    ts = env.step(a)
+                    clock["step"] += time.perf_counter() - t
+                    clock["actions"] += 1
+                episodes[c] += 1
+                if env.task.outcome == "success":
+                    durations[c].append(float(env.physics.data.time))
+    base = clocks["ground_truth"]
+    base_wall = base["step"] / base["actions"]
+    base_dur = float(np.mean(durations["ground_truth"])) if durations["ground_truth"] else math.nan
+    print(f"scoring test, hand-coded behaviour; seeds {seeds} (randomless conditions on seed {seeds[0]} only)")
+    print("| condition | success | mean successful duration (s) | duration / ground truth | wall per action (ms) | "
+          "wall / ground truth |")
+    print("|---|---|---|---|---|---|")
+    for c in conditions:
+        ok, n, clock = durations[c], episodes[c], clocks[c]
+        mean = float(np.mean(ok)) if ok else math.nan
+        wall = clock["step"] / clock["actions"]
+        print(f"| {c} | {len(ok)}/{n} | {mean:.1f} | {mean / base_dur:.2f} | {1e3 * wall:.1f} | "
+              f"{wall / base_wall:.2f} |")
+    for c in conditions:
+        clock = clocks[c]
+        if "render" not in clock:
+            continue
+        per = {k: 1e3 * v / clock["actions"] for k, v in clock.items() if k != "actions"}
+        detect = per["render+detect"] - per["render"]
+        print(f"{c}: per macro action {per['step']:.1f} ms = physics and the rest "
+              f"{per['step'] - per['render+detect'] - per['filter']:.1f} + render {per['render']:.1f} "
+              f"+ detection {detect:.1f} + filter {per['filter']:.2f}")
+    step = filter_step_cost()
+    render = next((clocks[c]["render"] / clocks[c]["actions"] for c in conditions if "render" in clocks[c]), math.nan)
+    print(f"filter step on synthetic measurements: {1e6 * step:.0f} us; one rendering in this run: "
+          f"{1e3 * render:.1f} ms; ratio render / filter step {render / step:.0f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
