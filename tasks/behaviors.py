@@ -39,42 +39,23 @@ class BehaviourParams:
     dribble_line_offset: float = 0.07  # ... the robot this close (m, sideways) to the goal-ball line ...
     dribble_max_dist: float = 0.5  # ... and the ball at most this far
     aim_depth: float = 0.5  # the aim point lies this far behind the goal line, on the goal's centre line
-    # Hysteresis: a decision taken is kept until the evidence against it is clearly larger than the one that made it,
-    # so that measurement noise does not flip the robot between two actions.
-    keep_dribbling: float = 1.0  # while dribbling, the dribble cone and line offset are this much wider
-    reverse_turn_margin: float = math.radians(10.0)  # a turn against the last one needs this much more heading error
 
 
 class HandCodedPolicy:
-    """Observation -> action controller; deterministic. Its only memory is the last action (for hysteresis)."""
+    """Observation -> action controller; deterministic and stateless. Under noisy sensing it acts on the world
+    model's belief (tasks/perception/world_model.py), whose filtering and outlier gates keep its decisions steady."""
 
     def __init__(self, params: BehaviourParams = BehaviourParams()) -> None:
         self.params = params
-        self._last: int | None = None
-        self._dribbling = False
 
     def reset(self) -> None:
-        """A new episode: forget the last decision."""
-        self._last = None
-        self._dribbling = False
+        """Nothing to reset: the controller keeps no memory between steps."""
 
     def __call__(self, state: np.ndarray) -> int:
         return self.act(state)
 
     def act(self, state: np.ndarray) -> int:
-        action = self._decide(state)
-        if self._last in (TURN_LEFT, TURN_RIGHT) and action in (TURN_LEFT, TURN_RIGHT) and action != self._last:
-            # Reversing a turn: only for a clearly larger error than the tolerance that started the last one.
-            if abs(self._wanted_angle) < self.params.turn_tolerance + self.params.reverse_turn_margin:
-                action = self._last
-        self._last = action
-        self._dribbling = action == WALK_FORWARD and self._dribble_now
-        return action
-
-    def _decide(self, state: np.ndarray) -> int:
         p = self.params
-        self._dribble_now = False
-        self._wanted_angle = math.inf
         s = np.asarray(state, dtype=np.float64)
         ball = np.array([s[_BX], s[_BY]])  # egocentric: the robot is at the origin facing +x
         left, right = np.array([s[_LX], s[_LY]]), np.array([s[_RX], s[_RY]])
@@ -89,12 +70,10 @@ class HandCodedPolicy:
         ball_dist = float(np.hypot(*ball))
         ball_angle = math.atan2(ball[1], ball[0])
 
-        widen = p.keep_dribbling if self._dribbling else 1.0
-        lined_up = along < 0 and abs(across) < p.dribble_line_offset * widen
+        lined_up = along < 0 and abs(across) < p.dribble_line_offset
         # Ahead: within the dribble cone, or (close up) in front of one of the feet.
-        ahead = ball[0] > 0 and abs(ball[1]) < max(p.foot_reach, math.tan(p.dribble_ball_angle * widen) * ball[0])
+        ahead = ball[0] > 0 and abs(ball[1]) < max(p.foot_reach, math.tan(p.dribble_ball_angle) * ball[0])
         if lined_up and ahead and ball_dist < p.dribble_max_dist:
-            self._dribble_now = True
             return WALK_FORWARD
         if ball_dist < p.too_close and abs(ball_angle) < math.radians(60):
             return WALK_BACKWARD  # room to turn without knocking the ball
@@ -109,10 +88,8 @@ class HandCodedPolicy:
                 target = detour
         if target is behind and np.hypot(*behind) < p.arrive:
             # In position: face the ball; the dribble rule takes over once it is ahead.
-            self._wanted_angle = ball_angle
             return _turn_towards(ball_angle) if abs(ball_angle) > p.turn_tolerance else WALK_FORWARD
         angle = math.atan2(target[1], target[0])
-        self._wanted_angle = angle
         if abs(angle) > p.turn_tolerance:
             return _turn_towards(angle)
         return WALK_FORWARD
