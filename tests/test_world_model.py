@@ -119,3 +119,18 @@ def test_an_overhead_trackers_measurements_enter_in_the_field_frame():
 def test_bad_odometry():
     with pytest.raises(ValueError, match="odometry: expected an action"):
         WorldModel().update(odometry=7)
+
+
+def test_a_robot_environments_measurement_feeds_the_same_filter():
+    from tasks.hardware.perception import Measurement
+
+    wm = WorldModel()
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0))
+    truth = np.array([-0.55, 0.05, 0.05])
+    left, right = (_ego(p, truth) for p in wm.posts)
+    for _ in range(5):
+        wm.update_from(Measurement(ball_ego=(0.4, 0.0), left_post_ego=tuple(left), right_post_ego=tuple(right)))
+    assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.02
+    np.testing.assert_allclose(wm.ball_ego(), (0.4, 0.0), atol=0.02)
+    wm.update_from(Measurement(robot_pose=(0.0, 0.0, 0.0), ball_xy=(0.5, 0.5)), odometry=0)
+    assert wm.pose_age == 0 and wm.ball_age == 0

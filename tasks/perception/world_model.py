@@ -142,6 +142,16 @@ class WorldModel:
         elif ball_ego is not None:
             self._update_ball_ego(np.asarray(ball_ego, dtype=np.float64))
 
+    def update_from(self, measurement: Any, odometry: int | None = None) -> None:
+        """One step from a robot environment's `tasks.hardware.perception.Measurement` (any `PerceptionSource`: the
+        head camera's `CameraSource`, an overhead tracker, the emulator), or anything with its field names."""
+        def get(name: str) -> Any:
+            return getattr(measurement, name, None)
+
+        self.update(odometry=odometry, ball_ego=get("ball_ego"), left_post_ego=get("left_post_ego"),
+                    right_post_ego=get("right_post_ego"), robot_pose_field=get("robot_pose"),
+                    ball_field=get("ball_xy"))
+
     # -- prediction ------------------------------------------------------------------------------------------------
     def predict(self, action: int) -> None:
         """The motion model of one executed macro action: the robot's odometry and the ball it may push."""
