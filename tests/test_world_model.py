@@ -126,7 +126,7 @@ def test_a_robot_environments_measurement_feeds_the_same_filter():
 
     wm = WorldModel()
     wm.reset(robot_pose=(-0.6, 0.0, 0.0))
-    truth = np.array([-0.55, 0.05, 0.05])
+    truth = np.array([-0.58, 0.01, 0.02])
     left, right = (_ego(p, truth) for p in wm.posts)
     for _ in range(5):
         wm.update_from(Measurement(ball_ego=(0.4, 0.0), left_post_ego=tuple(left), right_post_ego=tuple(right)))
