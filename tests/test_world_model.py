@@ -132,5 +132,9 @@ def test_a_robot_environments_measurement_feeds_the_same_filter():
         wm.update_from(Measurement(ball_ego=(0.4, 0.0), left_post_ego=tuple(left), right_post_ego=tuple(right)))
     assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.02
     np.testing.assert_allclose(wm.ball_ego(), (0.4, 0.0), atol=0.02)
-    wm.update_from(Measurement(robot_pose=(0.0, 0.0, 0.0), ball_xy=(0.5, 0.5)), odometry=0)
-    assert wm.pose_age == 0 and wm.ball_age == 0
+    # A tracker's field-frame fixes; the ball's jump of 0.8 m is refused once (a false detection?), then believed.
+    jump = Measurement(robot_pose=(-0.45, 0.0, 0.0), ball_xy=(0.5, 0.5))
+    wm.update_from(jump, odometry=0)
+    assert wm.pose_age == 0 and wm.ball_age == 1 and wm.rejections == 1
+    wm.update_from(jump)
+    assert wm.ball_age == 0 and np.hypot(*(wm.ball - (0.5, 0.5))) < 0.05
