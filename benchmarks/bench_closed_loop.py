@@ -112,8 +112,9 @@ def main(argv: list[str] | None = None) -> int:
                 policy = HandCodedPolicy()
                 clock = clocks[c]
                 ts = env.reset()
-                if "actions" not in clock:
+                if not getattr(env, "_timed", False):  # the camera and world model exist after the first reset
                     _instrument(env, clock)
+                    env._timed = True
                 while not ts.last():
                     a = policy(ts.observation["state"])
                     t = time.perf_counter()

@@ -30,7 +30,7 @@ def test_a_folding_lens_is_rejected():
 
 def test_lens_warp_puts_each_ray_where_the_pinhole_render_has_it():
     intr = Intrinsics.from_fovy(320, 240, 100.0, (-0.08, 0.005, 0.0, 0.0))
-    warp = LensWarp(intr)
+    warp = LensWarp(intr, render_scale=1.25)
     wr, hr = warp.render_size
     assert (wr, hr) == (400, 300)
     # A pinhole render whose pixel values encode their own column: the warped image then says which render column each
