@@ -2,8 +2,9 @@
 
 The pinhole view is rendered wide enough to hold every ray of the distorted image (its corners reach furthest off
 axis), at `render_scale` times the output's size. At 1 (the default) the output's centre, where a barrel lens
-magnifies most, is upsampled about 1.5x; 1.25 halves that for 1.4x the rendering time, and did not change the scoring
-test's outcomes in camera mode (10/10 either way). `warp` then looks each output pixel's ray up in the pinhole render with OpenCV's `remap`.
+magnifies most, is upsampled about 1.5x; 1.25 brings that to 1.2x for 1.4x the rendering time, and did not change
+the scoring test's outcomes in camera mode (10/10 either way). `warp` then looks each output pixel's ray up in the
+pinhole render with OpenCV's `remap`.
 """
 
 from __future__ import annotations
