@@ -5,14 +5,14 @@
     state = tasks.state.compute_state(**meas)
     perception.status                                    # visible flags, confidence, ages
 
-What comes from the camera and what from ground truth:
+What comes from the camera and what from ground truth, in `measurements()` (the camera on its own, as the perception
+benchmark scores it; the tasks' camera mode instead calls `ego_measurements(physics, prior_pose=belief)` and fuses
+the detections in the world model, tasks/perception/world_model.py, without the simulator's pose):
 - the ball and the two posts are measured egocentrically (x ahead, y left of the trunk) from the rendered frame;
 - the robot's pose (x, y, heading) is the ground truth, and it turns the egocentric measurements into the field-frame
-  `ball_xy`, `left_post_xy`, `right_post_xy` that `compute_state` takes. compute_state then turns them back with the
-  same pose, so every egocentric state variable is the camera's, exactly; the allocentric ball position carries the
-  camera's error, and the robot's own pose is exact.
-The pose is also the prior that tells the left post from the right one, and the goal's orientation (for placing the post
-on the goal line).
+  `ball_xy`, `left_post_xy`, `right_post_xy` that `compute_state` takes.
+The pose (or `prior_pose`) is also the prior that tells the left post from the right one, and the goal's orientation
+(for placing the post on the goal line).
 
 Lost targets: a target not seen in this frame keeps its last estimate, held in the field frame (so it stays put in the
 world as the robot moves), with `age_s` (simulated seconds) and `age_frames` since it was last seen. Before the first
