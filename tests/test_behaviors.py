@@ -32,3 +32,32 @@ def test_cli_rejects_bad_episodes(capsys):
         main(["--episodes", "0"])
     assert err.value.code != 0
     assert "--episodes must be positive" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_scores_from_the_head_camera_and_the_world_model():
+    # The robot's own view: one rendered frame per action, fused with the odometry; no simulator pose. A ball at the
+    # toes must stay in view while dribbling (at fovy 75, 30 deg down, this scored 0/10).
+    import tasks
+
+    positions = (2, 5) if SMALL else tuple(range(10))
+    env = tasks.load("scoring_test", seed=0, perception="camera")
+    policy = HandCodedPolicy()
+    outcomes, durations = [], []
+    for k in positions:
+        env.task.select_position(k)
+        ts = env.reset()
+        while not ts.last():
+            ts = env.step(policy(ts.observation["state"]))
+        outcomes.append(env.task.outcome)
+        durations.append(env.physics.data.time)
+        assert env.task.world_model.pose_age < 30  # the posts were seen on the way
+    assert outcomes.count("success") >= (len(positions) if SMALL else 9), outcomes
+    if not SMALL:  # the target: at most 1.25x the ground-truth duration
+        ok = [d for o, d in zip(outcomes, durations, strict=True) if o == "success"]
+        assert np.mean(ok) <= 1.25 * run_episodes("scoring_test", episodes=10)["mean_success_duration_s"]
+
+
+def test_cli_takes_perception_and_a_variation_preset(capsys):
+    assert main(["--episodes", "1", "--variation", "nominal", "--json"]) == 0
+    assert '"success_rate"' in capsys.readouterr().out
