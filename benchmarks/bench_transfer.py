@@ -1,0 +1,100 @@
+"""The transfer table: how each controller fares under each sensing mode and each realistic gap.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_transfer.py [--policy NAME=PATH ...] [--situations 50]
+        [--columns ground_truth,camera,friction,...,camera+realistic] [--seed 0]
+
+Rows: the hand-coded behaviour, and every policy file given with `--policy NAME=PATH` (written by `imitq train`; for
+example one trained on ground truth and one trained with `--perception camera --variation realistic`). Columns:
+ground truth, camera, each variation preset of `tasks.variation.PRESETS` (ground-truth sensing), and camera plus the
+`realistic` preset. Each cell: the scoring test's successes out of 10 and mean successful duration, then the success
+rate over `--situations` training situations (the same situations, from `--seed`, for every row and column).
+The baseline of every ratio is the row's ground-truth column, printed in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+import tasks  # noqa: E402
+from tasks.behaviors import HandCodedPolicy  # noqa: E402
+from tasks.variation import PRESETS  # noqa: E402
+
+SENSING = {"ground_truth": {}, "camera": {"perception": "camera"}}
+
+
+def columns() -> dict[str, dict]:
+    """Every column's task keyword arguments, derived from the presets."""
+    out = dict(SENSING)
+    for name in PRESETS:
+        if name != "nominal":
+            out[name] = {"variation": name}
+    out["camera+realistic"] = {"perception": "camera", "variation": "realistic"}
+    return out
+
+
+def play(env, policy) -> tuple[str, float]:
+    ts = env.reset()
+    if hasattr(policy, "reset"):
+        policy.reset()
+    while not ts.last():
+        ts = env.step(policy(ts.observation["state"]))
+    return env.task.outcome, float(env.physics.data.time)
+
+
+def cell(policy, kwargs: dict, situations: int, seed: int) -> dict:
+    scoring = tasks.load("scoring_test", seed=seed, **kwargs)
+    results = [play(scoring, policy) for _ in range(10)]
+    ok = [t for o, t in results if o == "success"]
+    training = tasks.load("training", seed=seed, **kwargs)
+    train_ok = sum(play(training, policy)[0] == "success" for _ in range(situations))
+    return {"scoring": len(ok), "duration": float(np.mean(ok)) if ok else math.nan,
+            "training": train_ok / situations if situations else math.nan}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--policy", action="append", default=[], metavar="NAME=PATH", help="a policy file (repeatable)")
+    ap.add_argument("--situations", type=int, default=50, help="training situations per cell")
+    ap.add_argument("--columns", default=None, help=f"comma-separated, default all: {','.join(columns())}")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    cols = columns()
+    chosen = list(cols) if args.columns is None else args.columns.split(",")
+    unknown = [c for c in chosen if c not in cols]
+    if unknown or args.situations < 0:
+        print(f"bench_transfer: --columns must be some of {list(cols)} and --situations >= 0, got {args.columns!r}, "
+              f"{args.situations}", file=sys.stderr)
+        return 2
+    rows: dict[str, object] = {"hand-coded": HandCodedPolicy()}
+    for spec in args.policy:
+        name, sep, path = spec.partition("=")
+        if not sep or not name or not path:
+            print(f"bench_transfer: --policy expects NAME=PATH, got {spec!r}", file=sys.stderr)
+            return 2
+        from imitq.policy import PolicyFileError, load_policy
+
+        try:
+            rows[name] = load_policy(path)
+        except PolicyFileError as e:
+            print(f"bench_transfer: --policy {name}: {e}", file=sys.stderr)
+            return 2
+    print(f"transfer table: scoring test successes /10, mean successful duration (s); success over "
+          f"{args.situations} training situations; seed {args.seed}")
+    print("| controller | " + " | ".join(chosen) + " |")
+    print("|---|" + "---|" * len(chosen))
+    for name, policy in rows.items():
+        cells = [cell(policy, cols[c], args.situations, args.seed) for c in chosen]
+        text = [f"{r['scoring']}/10, {r['duration']:.0f} s; {100 * r['training']:.0f} %" for r in cells]
+        print(f"| {name} | " + " | ".join(text) + " |", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
