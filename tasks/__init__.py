@@ -32,8 +32,10 @@ GYM_IDS = {"scoring_test": "RoboSapien/ScoringTest-v0", "training": "RoboSapien/
 def load(name: str, *, seed: int | None = None, **task_kwargs: Any):
     """Build a task as a `dm_control.rl.control.Environment` (one step = one 3.6 s macro action).
 
-    `task_kwargs` go to the task factory: `variation`, `gait_params`, `field`, `time_limit`, `xml_path`, and
-    `position` for the scoring test.
+    `task_kwargs` go to the task factory: `variation` (a `tasks.variation.Variation`, a dict of its fields, a preset
+    name of `tasks.variation.PRESETS` or a JSON file), `variation_draw` ("uniform", or "extremes" for stress tests),
+    `perception` ("ground_truth" or "camera": the head camera and the world model), `gait_params`, `field`,
+    `time_limit`, `xml_path`, and `position` for the scoring test.
     """
     if name not in TASK_NAMES:
         raise ValueError(f"unknown task {name!r}; expected one of {list(TASK_NAMES)}")

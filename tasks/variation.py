@@ -2,8 +2,10 @@
 
 Each field is a relative spread `v >= 0`: at every reset the task draws a scale uniformly from [1 - v, 1 + v] (seeded by
 the task's RNG) for friction, ball mass, ball damping and actuator strength, and per action for the gait's timing.
-The noise fields are standard deviations added to the world measurements the state is computed from. All zero is
-nominal physics, the default.
+The noise fields are standard deviations added to the measurements the world model fuses (tasks/soccer.py: the
+camera's egocentric detections, or field-frame measurements of the robot and the ball). All zero is nominal physics,
+the default. `PRESETS` names realistic gaps between the simulation and a real robot, each with its reasoning;
+`load_variation(NAME|FILE)` loads one.
 
 Masses change the model's derived constants (the bodies' inverse weights, which set how soft the contact solver makes
 each contact), so `PhysicsScaler.apply` recomputes them with `mujoco.mj_setConst`: without that, a ball whose mass
