@@ -138,3 +138,21 @@ def test_a_robot_environments_measurement_feeds_the_same_filter():
     assert wm.pose_age == 0 and wm.ball_age == 1 and wm.rejections == 1
     wm.update_from(jump)
     assert wm.ball_age == 0 and np.hypot(*(wm.ball - (0.5, 0.5))) < 0.05
+
+
+def test_camera_mode_never_reads_the_simulators_pose():
+    import tasks
+
+    env = tasks.load("scoring_test", seed=0, perception="camera", position=4)
+    env.reset()
+
+    def forbidden(*_args, **_kwargs):
+        raise AssertionError("camera mode read the simulator's robot pose")
+
+    env.physics.robot_pose = forbidden
+    env.physics.measurements = forbidden
+    for action in (0, 0, 3, 0):
+        ts = env.step(action)
+    wm = env.task.world_model
+    assert wm.pose_age == 0  # the posts corrected the pose on the way
+    assert np.allclose(ts.observation["state"], wm.state())
