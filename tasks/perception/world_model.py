@@ -65,9 +65,11 @@ class WorldModelParams:
     ball_sd: float = 0.02  # a ball fix's standard deviation, plus ...
     ball_sd_per_m: float = 0.04  # ... this much per metre of range
     ball_process_sd: float = 0.01  # the ball's own drift per action (it rolls on after a push)
-    push_sd: float = 0.06  # spread of where a pushed ball ends up
+    push_sd: float = 0.06  # spread of where a pushed ball ends up, along the walk (how far it rolls) ...
+    push_sd_across: float = 0.02  # ... and across it: a pushed ball keeps its place across the feet
     foot_half_width: float = 0.09  # the corridor a forward walk sweeps: the feet's outer edges (+ the ball's radius)
-    toe_x: float = 0.07  # the toes' ego x in the standing pose (the feet reach 6 cm ahead of the ankles)
+    toe_x: float = 0.07  # the toes' ego x in the standing pose (the feet reach 6 cm ahead of the ankles) ...
+    heel_x: float = -0.05  # ... and the heels' (12 cm feet)
     push_ahead: float = 0.035  # a pushed ball's centre ends this far ahead of the toes' end position (its radius)
     body_half_width: float = 0.06  # a ball centre this close sideways and behind the toes' front would be in the feet
     kidnap_after: int = 2  # consecutive frames with both posts rejected before the pose is re-initialised
@@ -185,8 +187,9 @@ class WorldModel:
         if p.toe_x - 0.02 < ball_ego[0] < end + p.push_ahead and abs(ball_ego[1]) < p.foot_half_width:
             # Just ahead of the toes where the walk ends: in the new pose's frame, at the toes plus push_ahead.
             ahead = np.array([p.toe_x + p.push_ahead, ball_ego[1]])
-            self.ball = self.pose[:2] + _rot(self.pose[2]) @ ahead
-            self.ball_cov = self.ball_cov + np.eye(2) * p.push_sd**2
+            r = _rot(self.pose[2])
+            self.ball = self.pose[:2] + r @ ahead
+            self.ball_cov = self.ball_cov + r @ np.diag([p.push_sd**2, p.push_sd_across**2]) @ r.T
         self._keep_ball_out_of_the_feet()
 
     # -- corrections -----------------------------------------------------------------------------------------------
@@ -285,9 +288,11 @@ class WorldModel:
         constraint; noisy fixes of a ball being dribbled would otherwise put it under the robot)."""
         p = self.params
         ego = self.ball_ego()
-        front = p.toe_x + self.field.ball_radius
-        if 0.0 <= ego[0] < front and abs(ego[1]) < p.body_half_width:
-            self.ball = self.pose[:2] + _rot(self.pose[2]) @ np.array([front, ego[1]])
+        front, back = p.toe_x + self.field.ball_radius, p.heel_x - self.field.ball_radius
+        if back < ego[0] < front and abs(ego[1]) < p.body_half_width:
+            # Out at the nearer end: ahead of the toes or behind the heels.
+            x = front if ego[0] >= 0.5 * (p.toe_x + p.heel_x) else back
+            self.ball = self.pose[:2] + _rot(self.pose[2]) @ np.array([x, ego[1]])
 
     # -- what the state is computed from ------------------------------------------------------------------------------
     def measurements(self) -> dict[str, np.ndarray]:
