@@ -18,7 +18,8 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   two posts (a kidnapped robot: picked up and put down elsewhere, or an odometry failure).
 - **Ball** (x, y in the field frame). Prediction: the ball stays where it is unless the robot walks into it: when a
   forward walk's swept corridor (the feet's width, from the toes to the toes' end position) contains the ball's
-  estimate, the ball is pushed to just ahead of the toes' end position, with a large spread. Its uncertainty grows
+  estimate, the ball is pushed to just ahead of the toes' end position, with a large spread along the walk and a
+  small one across it; an estimate inside the feet is moved out of them. Its uncertainty grows
   every action (`ball_process_sd`), so a ball out of view is predicted, not frozen, and the behaviour can see how
   stale it is. Correction: the egocentric measurement, turned into the field frame with the pose belief (the pose's
   uncertainty is added to the measurement's), or a tracker's field-frame measurement.
