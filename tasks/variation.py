@@ -2,20 +2,38 @@
 
 Each field is a relative spread `v >= 0`: at every reset the task draws a scale uniformly from [1 - v, 1 + v] (seeded by
 the task's RNG) for friction, ball mass, ball damping and actuator strength, and per action for the gait's timing.
-The noise fields are standard deviations added to the world measurements the state is computed from. All zero is
-nominal physics, the default.
+The noise fields are standard deviations added to the measurements the world model fuses (tasks/soccer.py: the
+camera's egocentric detections, or field-frame measurements of the robot and the ball). All zero is nominal physics,
+the default. `PRESETS` names realistic gaps between the simulation and a real robot, each with its reasoning;
+`load_variation(NAME|FILE)` loads one.
+
+Masses change the model's derived constants (the bodies' inverse weights, which set how soft the contact solver makes
+each contact), so `PhysicsScaler.apply` recomputes them with `mujoco.mj_setConst`: without that, a ball whose mass
+was scaled kept the compiled ball's contact softness and the simulation diverged ("bad QVEL").
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+# How a scale is drawn from [1 - v, 1 + v]: uniformly (training), or at one of its two ends (stress tests).
+DRAWS = ("uniform", "extremes")
 MAX_TIMING_JITTER = 0.125  # a slower gait would not fit in the 3.6 s macro action (tasks.gait.TIME_SCALE_MAX)
+# The largest accepted spread of each physical factor, and why (benchmarks/bench_stress.py runs the box's corners):
+# - friction and actuator strength +-50 %: the robot model was checked to walk at x0.5 and x1.5 of both
+#   (models/robosapien/README.md); much weaker motors are a different robot, which falls in half its episodes;
+# - ball mass +-50 %: the issue's required range (0.5-1.5x nominal) for balls of the same size;
+# - ball damping +-90 %: it only sets how far a pushed ball rolls, harmless over the whole range;
+# - timing: the gait must fit in the 3.6 s macro action.
+MAX_SPREAD = {"friction": 0.5, "ball_mass": 0.5, "ball_damping": 0.9, "actuator_strength": 0.5,
+              "timing_jitter": MAX_TIMING_JITTER}
 
 
 @dataclass(frozen=True)
@@ -35,19 +53,20 @@ class Variation:
                 raise ValueError(f"variation.{f.name} must be a finite number, got {value!r}")
             if value < 0:
                 raise ValueError(f"variation.{f.name} must be >= 0, got {value!r}")
-            if f.name not in ("position_noise", "heading_noise") and value >= 1:
-                raise ValueError(f"variation.{f.name} is a relative spread and must be < 1, got {value!r}")
-        if self.timing_jitter > MAX_TIMING_JITTER:
-            raise ValueError(f"variation.timing_jitter must be <= {MAX_TIMING_JITTER} (the gait's time_scale range "
-                             f"is [0.8, 1.125]), got {self.timing_jitter!r}")
+            if f.name in MAX_SPREAD and value > MAX_SPREAD[f.name]:
+                why = " (the gait's time_scale range is [0.8, 1.125])" if f.name == "timing_jitter" else ""
+                raise ValueError(f"variation.{f.name} must be <= {MAX_SPREAD[f.name]} (a relative spread){why}, "
+                                 f"got {value!r}")
 
     @classmethod
-    def coerce(cls, value: Variation | dict[str, Any] | None) -> Variation:
-        """Accept a Variation, a dict of its fields, or None (nominal)."""
+    def coerce(cls, value: Variation | dict[str, Any] | str | Path | None) -> Variation:
+        """Accept a Variation, a dict of its fields, a preset name or JSON file (`load_variation`), or None."""
         if value is None:
             return cls()
         if isinstance(value, cls):
             return value
+        if isinstance(value, str | Path):
+            return load_variation(value)
         if isinstance(value, dict):
             known = {f.name for f in dataclasses.fields(cls)}
             unknown = sorted(set(value) - known)
@@ -61,9 +80,19 @@ class Variation:
         return all(getattr(self, f.name) == 0 for f in dataclasses.fields(self))
 
 
-def draw_scale(rng: np.random.RandomState, spread: float) -> float:
-    """A scale in [1 - spread, 1 + spread]; exactly 1 (and no RNG draw) when the spread is 0."""
-    return 1.0 if spread == 0 else float(rng.uniform(1.0 - spread, 1.0 + spread))
+def check_draw(draw: str) -> str:
+    if draw not in DRAWS:
+        raise ValueError(f"variation draw must be one of {list(DRAWS)}, got {draw!r}")
+    return draw
+
+
+def draw_scale(rng: np.random.RandomState, spread: float, draw: str = "uniform") -> float:
+    """A scale in [1 - spread, 1 + spread] (or one of its ends); exactly 1, and no RNG draw, when the spread is 0."""
+    if spread == 0:
+        return 1.0
+    if check_draw(draw) == "extremes":
+        return 1.0 + spread if rng.randint(2) else 1.0 - spread
+    return float(rng.uniform(1.0 - spread, 1.0 + spread))
 
 
 class PhysicsScaler:
@@ -82,14 +111,20 @@ class PhysicsScaler:
         self._bias = m.actuator_biasprm[:, 1].copy()
         self._force = m.actuator_forcerange.copy()
 
-    def apply(self, model: Any, variation: Variation, rng: np.random.RandomState) -> dict[str, float]:
-        """Write scaled parameters into `model`; returns the scales drawn."""
-        scales = {
-            "friction": draw_scale(rng, variation.friction),
-            "ball_mass": draw_scale(rng, variation.ball_mass),
-            "ball_damping": draw_scale(rng, variation.ball_damping),
-            "actuator_strength": draw_scale(rng, variation.actuator_strength),
-        }
+    def apply(self, model: Any, data: Any, variation: Variation, rng: np.random.RandomState,
+              draw: str = "uniform") -> dict[str, float]:
+        """Write scaled parameters into `model` (an MjModel); returns the scales drawn.
+
+        `data` (an MjData of the model) is scratch for `mj_setConst`: its state is overwritten, so call this before
+        placing the robot and the ball.
+        """
+        scales = {name: draw_scale(rng, getattr(variation, name), draw)
+                  for name in ("friction", "ball_mass", "ball_damping", "actuator_strength")}
+        self.apply_scales(model, data, scales)
+        return scales
+
+    def apply_scales(self, model: Any, data: Any, scales: dict[str, float]) -> None:
+        """Write the nominal parameters times `scales` into `model` and recompute the constants that depend on them."""
         model.geom_friction[:, 0] = self._friction * scales["friction"]
         model.body_mass[self._ball_body] = self._ball_mass * scales["ball_mass"]
         model.body_inertia[self._ball_body] = self._ball_inertia * scales["ball_mass"]
@@ -98,4 +133,66 @@ class PhysicsScaler:
         model.actuator_gainprm[:, 0] = self._gain * scales["actuator_strength"]
         model.actuator_biasprm[:, 1] = self._bias * scales["actuator_strength"]
         model.actuator_forcerange[:] = self._force * scales["actuator_strength"]
-        return scales
+        # The inverse weights (body_invweight0, dof_invweight0) follow the masses; the contact solver's impedance is
+        # scaled by them. Gains, force ranges, friction and damping enter no derived constant.
+        import mujoco
+
+        mujoco.mj_setConst(model, data)
+
+
+# -- named presets: realistic gaps between the simulation and a real RoboSapien ------------------------------------------
+# Each preset is a Variation and the reason for its numbers. `load_variation` takes a preset's name or a JSON file of
+# Variation fields (a preset name may also be given as {"preset": NAME} with fields that override it).
+PRESETS: dict[str, tuple[Variation, str]] = {
+    "nominal": (Variation(), "the model as calibrated: no variation"),
+    "friction": (Variation(friction=0.3),
+                 "carpets differ: sliding friction +-30 % (the robot model walks unchanged over this range)"),
+    "ball": (Variation(ball_mass=0.3, ball_damping=0.5),
+             "another ball: mass +-30 % (a 40-75 g ball of the same size) and rolling resistance +-50 %"),
+    "actuators": (Variation(actuator_strength=0.2),
+                  "worn motors and battery charge: gains and torque limits +-20 %"),
+    "timing": (Variation(timing_jitter=0.05),
+               "the toy's firmware runs its gait from a cheap oscillator and battery voltage: +-5 % per action"),
+    "measurement_noise": (Variation(position_noise=0.05, heading_noise=0.08),
+                          "an overhead tracker's or a camera's errors: 5 cm and 0.08 rad (about 4.6 deg) standard "
+                          "deviation, the issue's target for the hand-coded behaviour"),
+    "camera_noise": (Variation(position_noise=0.02, heading_noise=0.03),
+                     "a head camera's residual calibration and attitude error on top of its pixel quantisation: "
+                     "2 cm and 0.03 rad (about 1.7 deg)"),
+    "realistic": (Variation(friction=0.3, ball_mass=0.3, ball_damping=0.5, actuator_strength=0.2, timing_jitter=0.05,
+                            position_noise=0.02, heading_noise=0.03),
+                  "all of the gaps above at once, with camera-sized measurement noise"),
+}
+
+
+def load_variation(name_or_path: str | Path) -> Variation:
+    """A preset by name (`PRESETS`), or a JSON file holding an object of Variation fields.
+
+    Raises ValueError with one line naming the preset or the file, the field, and what was expected.
+    """
+    text = str(name_or_path)
+    if text in PRESETS:
+        return PRESETS[text][0]
+    path = Path(text)
+    if path.suffix.lower() != ".json" and not path.is_file():
+        raise ValueError(f"variation: unknown preset {text!r}; expected one of {sorted(PRESETS)} or a JSON file")
+    if not path.is_file():
+        raise ValueError(f"variation file not found: {path}")
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"variation file {path}: not readable JSON ({str(e).splitlines()[0]})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"variation file {path}: expected a JSON object of Variation fields, got "
+                         f"{type(data).__name__}")
+    base = Variation()
+    if "preset" in data:
+        preset = data.pop("preset")
+        if preset not in PRESETS:
+            raise ValueError(f"variation file {path}: field 'preset': unknown preset {preset!r}; expected one of "
+                             f"{sorted(PRESETS)}")
+        base = PRESETS[preset][0]
+    try:
+        return Variation.coerce(dataclasses.asdict(base) | data)
+    except ValueError as e:
+        raise ValueError(f"variation file {path}: {e}") from None
