@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from robosapien_io import atomic
+
 # Camera axes (x right, y down, z forward) expressed in the trunk frame for a camera looking straight ahead, level.
 _R0 = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 # MuJoCo cameras look along -z with y up; the OpenCV frame flips y and z.
@@ -310,10 +312,7 @@ class CameraModel:
         return {"intrinsics": self.intrinsics.to_dict(), "extrinsics": self.extrinsics.to_dict()}
 
     def save(self, path: str | Path) -> None:
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        tmp.replace(path)
+        atomic.write_json(path, self.to_dict(), sort_keys=False)
 
 
 def read_json(path: str | Path, what: str) -> dict[str, Any]:

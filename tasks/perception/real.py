@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -30,6 +29,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from robosapien_io import atomic
 from tasks.field import FieldParams
 from tasks.hardware.errors import PerceptionError
 from tasks.hardware.perception import Measurement
@@ -224,9 +224,7 @@ def calibrate(images: str | Path, board: tuple[int, int] = (9, 6), square_m: flo
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    tmp.replace(path)
+    atomic.write_json(path, data, sort_keys=False)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,6 +35,7 @@ from typing import Any
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from tasks import gl  # noqa: E402
 from tasks.field import FieldParams  # noqa: E402
 from tasks.perception.camera import CameraConfigError, CameraModel, Upright, from_mujoco  # noqa: E402
 from tasks.perception.detect import Detections, DetectorConfig, detect  # noqa: E402
@@ -120,7 +121,7 @@ class CameraPerception:
                 f"CameraPerception: a {rw}x{rh} render exceeds the model's offscreen buffer "
                 f"{model.vis.global_.offwidth}x{model.vis.global_.offheight} (<visual><global offwidth/offheight>)")
         try:
-            self._renderer = mujoco.Renderer(model, height=rh, width=rw)
+            self._renderer = gl.renderer(model, height=rh, width=rw)
         except Exception as e:  # no GL backend: name the usual fix
             raise RuntimeError(f"CameraPerception: cannot create an offscreen renderer ({e}); set MUJOCO_GL=egl (or "
                                "osmesa) before importing mujoco") from e
