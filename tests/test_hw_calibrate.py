@@ -125,12 +125,19 @@ def test_cli_send_and_codes():
     assert main(["send", "walk_forward", "--robot", "dry:"], stdout=out) == 0
     assert "sent walk_forward (0x86)" in out.getvalue()
     out = io.StringIO()
+    assert main(["send", "0xEF", "--robot", "dry:"], stdout=out) == 0
+    assert "sent noop (0xef)" in out.getvalue()
+    out = io.StringIO()
     assert main(["codes"], stdout=out) == 0
     assert "stop           0x8e  30.00 ms" in out.getvalue()
 
 
 @pytest.mark.parametrize("argv, rc, message", [
-    (["send", "moonwalk", "--robot", "dry:"], 1, "unknown RoboSapien command 'moonwalk'"),
+    (["send", "moonwalk", "--robot", "dry:"], 2, "unknown RoboSapien command 'moonwalk'"),
+    (["send", "0x7F", "--robot", "dry:"], 2, "outside the RoboSapien range"),
+    (["send", "stop", "--robot", "ftp://nowhere"], 2, "scheme: expected one of serial, socket"),
+    (["send", "stop", "--robot", "serial:///dev/ttyNOPE"], 3, "hardware error: serial:///dev/ttyNOPE: cannot open"),
+    (["send", "stop", "--robot", "lirc-dev:///dev/lircNOPE"], 3, "cannot open the LIRC device"),
     (["send", "stop", "--robot", "serial:///dev/x?baud=7"], 2, "'baud'"),
     (["calibrate", "--robot", "dry:", "--out", "x.json", "--repeats", "0"], 2, "--repeats"),
     (["emulator", "--speedup", "-2"], 2, "--speedup"),

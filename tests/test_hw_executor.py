@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from tasks.hardware import ir
 from tasks.hardware.emulator import Emulator, PtyServer
 from tasks.hardware.errors import EmergencyStop, TransmitterError, WatchdogStop
 from tasks.hardware.executor import SIGTERM_EXIT_CODE, ActionExecutor, emergency_stop_all
@@ -109,10 +110,10 @@ def test_stop_is_sent_when_the_hold_is_interrupted(error):
 
 def test_stop_is_sent_when_the_command_itself_fails():
     class FlakyTx(DryTransmitter):
-        def _send(self, command: str) -> None:
-            if command != "stop":
+        def _send(self, code: int) -> None:
+            if code != ir.COMMANDS["stop"]:
                 raise TransmitterError("no acknowledgement")
-            super()._send(command)
+            super()._send(code)
 
     tx = FlakyTx()
     ex = ActionExecutor(tx, watchdog_s=None, handle_sigterm=False)

@@ -18,7 +18,7 @@ LIRCD_CONF = Path(ir.__file__).parent / "lircd" / "robosapien.lircd.conf"
 def test_table_holds_the_documented_codes():
     assert ir.COMMANDS == {"turn_right": 0x80, "walk_forward": 0x86, "walk_backward": 0x87, "turn_left": 0x88,
                            "stop": 0x8E, "step_forward": 0xA6, "step_backward": 0xA7, "step_right": 0xA0,
-                           "step_left": 0xA8}
+                           "step_left": 0xA8, "sleep": 0xA3, "wake_up": 0xB1, "noop": 0xEF}
 
 
 @pytest.mark.parametrize("code", range(0x80, 0x100))
@@ -47,7 +47,8 @@ def test_frame_timing_matches_the_spec(code):
 
 def test_command_frames_last_25_to_30_ms_or_so():
     durations = {n: ir.frame_duration_us(ir.encode(n)) / 1000 for n in ir.COMMANDS}
-    assert all(22.0 <= d <= 33.0 for d in durations.values()), durations
+    assert all(22.0 <= d <= 33.0 for n, d in durations.items() if n != "noop"), durations
+    assert durations["noop"] == pytest.approx(37.5, abs=0.05)
     assert durations["walk_forward"] == pytest.approx(27.5, abs=0.05)
     assert ir.CARRIER_HZ == 39_200
 
@@ -124,3 +125,20 @@ def test_lircd_definition_reproduces_the_encoder():
         assert len(t) == 17
         assert ir.decode(t) == ir.COMMANDS[name]
         assert np.allclose(t, ir.encode(name), atol=1.0), name
+
+
+@pytest.mark.parametrize("text, code", [("walk_forward", 0x86), ("0xEF", 0xEF), ("0xb1", 0xB1), ("a3h", 0xA3),
+                                        (" stop ", 0x8E), ("0xC4", 0xC4)])
+def test_typed_commands_are_names_or_raw_codes(text, code):
+    assert ir.parse_command(text) == code
+
+
+@pytest.mark.parametrize("text", ["0x7F", "0x100", "0xzz", "dance", ""])
+def test_typed_commands_outside_the_range_are_refused(text):
+    with pytest.raises(UnknownCommandError):
+        ir.parse_command(text)
+
+
+def test_describe_names_known_codes_only():
+    assert ir.describe(0xEF) == "noop (0xef)"
+    assert ir.describe(0xC4) == "0xc4"

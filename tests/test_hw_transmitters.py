@@ -72,9 +72,11 @@ def test_dry_records_and_refuses_unknown_commands():
         tx.send("stop")
         with pytest.raises(UnknownCommandError, match="dance"):
             tx.send("dance")
-        with pytest.raises(UnknownCommandError):
-            tx.send(0x86)  # type: ignore[arg-type]  (names only)
-    assert tx.sent == ["walk_forward", "stop"]
+        tx.send(0xEF)  # raw codes go out too
+        tx.send(0xC4)
+        with pytest.raises(UnknownCommandError, match="0x7f"):
+            tx.send(0x7F)
+    assert tx.sent == ["walk_forward", "stop", "noop", "0xc4"]
     with pytest.raises(DeviceLostError, match="closed"):
         tx.send("stop")
 

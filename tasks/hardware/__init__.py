@@ -14,6 +14,7 @@ from typing import Any
 
 from tasks.hardware.errors import (
     CommandRefusedError,
+    ConfigError,
     DeviceLostError,
     EmergencyStop,
     HardwareError,
@@ -24,24 +25,30 @@ from tasks.hardware.errors import (
     TransmitTimeoutError,
     UnknownCommandError,
     WatchdogStop,
+    exit_status,
 )
 from tasks.hardware.executor import ACTIONS, ActionExecutor, emergency_stop_all
+from tasks.hardware.ir import STOP
 from tasks.hardware.perception import EmulatorPerception, Measurement, OperatorConsole, PerceptionSource
 from tasks.hardware.transmitters import Transmitter, open_transmitter
 
-_EXECUTOR_KW = ("hold_s", "pause_s", "repeat_every_s", "watchdog_s", "clock", "sleep", "handle_sigterm")
+_EXECUTOR_KW = ("hold_s", "pause_s", "repeat_every_s", "watchdog_s", "keepalive_s", "clock", "sleep", "handle_sigterm")
 _ENV_KW = ("field", "time_limit_s", "max_age_s", "fallback")
 _TRANSMITTER_KW = ("timeout", "retries", "retry_delay", "boot_wait")
 
 
 def make_robot_env(url: str, *, task: str = "scoring_test", perception: PerceptionSource | None = None,
                    speedup: float | None = None, **kw: Any):
-    """Open the robot at `url` (lirc://, serial://, dry:) as a `dm_env.Environment` (a `RobotEnv`).
+    """Open the robot at `url` (serial://, socket://, lirc-dev://, lirc://, dry:) as a `dm_env.Environment`.
+
+    Errors are `tasks.hardware.errors` exceptions with one-line messages: `ConfigError` for bad input (a URL, an
+    option; `exit_status(e)` is 2), other `HardwareError`s for faults (a missing device; 3), with STOP sent wherever
+    a transmitter was open.
 
     `perception` defaults to the emulator's served perception when the serial bridge is the emulator, and to the
     operator console (stdin/stderr, also the fallback when perception is lost) otherwise. `speedup` divides the
     action timing: 1.0 by default, and on the emulator the emulator's own (it says so in its PONG).
-    Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, clock, sleep, handle_sigterm`;
+    Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_sigterm`;
     environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`.
     """
     from tasks.hardware.robot_env import TASKS, RobotEnv
@@ -51,9 +58,9 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         raise TypeError(f"make_robot_env: unknown keyword(s) {unknown}; expected some of "
                         f"{sorted(_EXECUTOR_KW + _ENV_KW + _TRANSMITTER_KW)}")
     if task not in TASKS:
-        raise ValueError(f"task: expected one of {list(TASKS)}, got {task!r}")
+        raise ConfigError(f"task: expected one of {list(TASKS)}, got {task!r}")
     if speedup is not None and not (isinstance(speedup, int | float) and speedup > 0):
-        raise ValueError(f"speedup: expected a positive number, got {speedup!r}")
+        raise ConfigError(f"speedup: expected a positive number, got {speedup!r}")
     transmitter = _SharedLink.open(url, **{k: kw[k] for k in _TRANSMITTER_KW if k in kw})
     executor = None
     try:
@@ -70,7 +77,12 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         return RobotEnv(executor, perception, task=task, **env_kw)
     except BaseException:
         if executor is not None:
-            executor.close()
+            executor.close()  # sends STOP
+        else:
+            try:
+                transmitter.send(STOP)
+            except Exception:  # noqa: BLE001 - the error that brought us here is the one to report
+                pass
         transmitter.close()
         raise
 
@@ -97,10 +109,10 @@ class _SharedLink(Transmitter):
             entry[1] += 1
             return cls(url, entry[0])
 
-    def _send(self, command: str) -> None:
+    def _send(self, code: int) -> None:
         if self._closed:
             raise DeviceLostError(f"{self.url}: this handle is closed")
-        self._inner.send(command)
+        self._inner.send(code)
 
     def __getattr__(self, name: str) -> Any:  # identity, is_emulator, request, sent ...
         return getattr(self._inner, name)
@@ -130,8 +142,8 @@ def _advertised_speedup(identity: str) -> float:
 
 
 __all__ = [
-    "ACTIONS", "ActionExecutor", "CommandRefusedError", "DeviceLostError", "EmergencyStop", "EmulatorPerception",
+    "ACTIONS", "ActionExecutor", "CommandRefusedError", "ConfigError", "DeviceLostError", "EmergencyStop", "EmulatorPerception",
     "HardwareError", "Measurement", "OperatorAbort", "OperatorConsole", "OperatorQuit", "PerceptionError",
     "PerceptionSource", "TransmitTimeoutError", "TransmitterError", "UnknownCommandError", "WatchdogStop", "emergency_stop_all",
-    "make_robot_env", "open_transmitter",
+    "exit_status", "make_robot_env", "open_transmitter",
 ]

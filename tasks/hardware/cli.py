@@ -2,8 +2,11 @@
 
     python -m tasks.hardware.cli calibrate --robot URL --out calib.json [--repeats N]
     python -m tasks.hardware.cli emulator [--speedup K] [--seed S] [--perception pose|ego] [--fov DEG]
-    python -m tasks.hardware.cli send CMD --robot URL
+    python -m tasks.hardware.cli send CMD --robot URL   # CMD: a name (walk_forward, wake_up, noop) or a code (0xEF)
     python -m tasks.hardware.cli codes            # the command table and each frame's timing
+
+Exit status: 0 done, 2 bad input (a URL, an option, a file; one line naming it), 3 a hardware fault (the device, the
+link, the camera; STOP has been sent where a transmitter was open), 1 stopped by the operator.
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import sys
 from typing import TextIO
 
 from tasks.hardware import ir
-from tasks.hardware.errors import HardwareError, OperatorAbort
+from tasks.hardware.errors import EXIT_BAD_INPUT, HardwareError, OperatorAbort, exit_status
 
 log = logging.getLogger(__name__)
 
@@ -54,8 +57,12 @@ def _parser() -> argparse.ArgumentParser:
                    help="serve the robot pose and ball (pose) or egocentric ball and posts (ego)")
     e.add_argument("--fov", type=_positive, default=None, help="ego: the ball is unseen beyond this field of view, deg")
     e.add_argument("--hold-tolerance", type=_positive, default=0.5, help="accepted relative error of a 3.2 s hold")
-    s = sub.add_parser("send", help="send one command")
-    s.add_argument("cmd", help=f"one of: {', '.join(ir.COMMANDS)}")
+    e.add_argument("--listen", metavar="HOST:PORT", default=None,
+                   help="serve on a TCP port (socket://HOST:PORT, as the Wi-Fi bridge) instead of a pty")
+    e.add_argument("--sleep-after", type=_positive, default=None, metavar="S",
+                   help="the robot falls asleep after S seconds of robot time without a frame (default: never)")
+    s = sub.add_parser("send", help="send one command: a name or a raw code such as 0xEF")
+    s.add_argument("cmd", help=f"one of: {', '.join(ir.COMMANDS)}, or a code 0x80..0xFF")
     s.add_argument("--robot", required=True, help="transmitter URL")
     sub.add_parser("codes", help="print the command table with each frame's timing")
     return p
@@ -78,18 +85,26 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
 
 
 def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
-    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
+    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer, TcpServer
     from tasks.hardware.executor import install_sigterm_handler
 
     if args.fov is not None and args.perception != "ego":
         raise ValueError("--fov applies to --perception ego only")
+    listen = None
+    if args.listen is not None:
+        host, _, port = args.listen.rpartition(":")
+        if not host or not port.isdigit() or not 0 <= int(port) < 65536:
+            raise ValueError(f"--listen: expected HOST:PORT such as 127.0.0.1:7777, got {args.listen!r}")
+        listen = (host, int(port))
     install_sigterm_handler()
     backend = DmControlBackend(seed=args.seed, perception=args.perception, fov_deg=args.fov)
-    server = PtyServer(Emulator(backend, speedup=args.speedup, hold_tolerance=args.hold_tolerance))
+    emulator = Emulator(backend, speedup=args.speedup, hold_tolerance=args.hold_tolerance)
+    emulator.sleep_after_s = args.sleep_after
+    server = PtyServer(emulator) if listen is None else TcpServer(emulator, *listen)
     try:
-        stdout.write(f"{server.path}\n")  # first line: the pty, for scripts
+        stdout.write(f"{getattr(server, 'path', server.url)}\n")  # first line: the pty (or URL), for scripts
         stdout.flush()
-        sys.stderr.write(f"emulator: robot on serial://{server.path} at speed-up {args.speedup:g}; Ctrl-C ends it\n")
+        sys.stderr.write(f"emulator: robot on {server.url} at speed-up {args.speedup:g}; Ctrl-C ends it\n")
         server.serve_forever()
     except KeyboardInterrupt:
         pass
@@ -101,11 +116,24 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
 def _send(args: argparse.Namespace, stdout: TextIO) -> int:
     from tasks.hardware.transmitters import open_transmitter
 
-    ir.command_code(args.cmd)  # a clear error before any device is opened
+    code = ir.parse_command(args.cmd)  # a clear error before any device is opened
     with open_transmitter(args.robot) as tx:
-        tx.send(args.cmd)
-    stdout.write(f"sent {args.cmd} ({ir.COMMANDS[args.cmd]:#04x}) via {args.robot}\n")
+        try:
+            tx.send(code)
+        except HardwareError:
+            if code != ir.COMMANDS[ir.STOP]:
+                _stop_quietly(tx)
+            raise
+    stdout.write(f"sent {ir.describe(code)} via {args.robot}\n")
     return 0
+
+
+def _stop_quietly(tx: object) -> None:
+    # A command that failed may still have reached the robot: make sure it stands still before reporting.
+    try:
+        tx.send(ir.STOP)  # type: ignore[attr-defined]
+    except Exception as e:  # noqa: BLE001 - the first error is the one to report
+        log.warning("could not send STOP: %s", e)
 
 
 def _codes(stdout: TextIO) -> int:
@@ -117,14 +145,14 @@ def _codes(stdout: TextIO) -> int:
 
 
 def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: TextIO | None = None) -> int:
-    """Run a subcommand; returns the exit status (2 for usage errors, 1 for hardware errors)."""
+    """Run a subcommand; returns the exit status (module doc: 2 bad input, 3 hardware fault, 1 operator stop)."""
     stdin = stdin if stdin is not None else sys.stdin
     stdout = stdout if stdout is not None else sys.stdout
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:
-        return int(e.code or 0)
+        return int(e.code or 0) and EXIT_BAD_INPUT
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -137,10 +165,11 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
         return _codes(stdout)
     except OperatorAbort as e:
         sys.stderr.write(f"stopped: {e}\n")
-        return 1
+        return exit_status(e)
     except (HardwareError, ValueError) as e:
-        sys.stderr.write(f"error: {e}\n")
-        return 2 if isinstance(e, ValueError) and not isinstance(e, HardwareError) else 1
+        status = exit_status(e)
+        sys.stderr.write(f"{'error' if status == EXIT_BAD_INPUT else 'hardware error'}: {e}\n")
+        return status
 
 
 if __name__ == "__main__":

@@ -17,6 +17,13 @@ the STOP that ends it closes the action, and if the command was held 3.2 s (robo
 perception turns into an error. Repeats of the held command are accepted; another movement command during a hold, and
 the single-step commands, are refused with ERR (the simulation has no such primitive).
 
+Power: `noop` and `wake_up` are acknowledged and move nothing; `sleep`, or `sleep_after_s` of robot time without any
+frame, puts the robot to sleep, and a movement command then gets `ERR asleep ...` until `wake_up` (the real robot
+would ignore it silently; the error makes a missing keep-alive visible).
+
+Wires: `PtyServer` (a pseudo-terminal, Unix: `serial:///dev/pts/N`) and `TcpServer` (a loopback port, as an ESP32
+Wi-Fi bridge: `socket://127.0.0.1:PORT`).
+
 The simulation-facing code is `DmControlBackend` alone: swap it to follow the simulation's API.
 """
 
@@ -27,13 +34,14 @@ import json
 import logging
 import os
 import select
+import socket
 import threading
 import time
-import tty
 from collections.abc import Callable
 from typing import Any, Protocol
 
 from tasks.hardware import ir
+from tasks.hardware.errors import platform_error
 from tasks.hardware.executor import ACTIONS, HOLD_S
 from tasks.hardware.perception import Measurement
 
@@ -123,6 +131,9 @@ class Emulator:
         self.backend, self.speedup, self.hold_s, self.hold_tolerance = backend, speedup, hold_s, hold_tolerance
         self._clock, self._sleep = clock, sleep
         self._moving: tuple[str, float] | None = None
+        self.sleep_after_s: float | None = None
+        self.asleep = False
+        self._last_frame = clock()
         self.rejected_holds = 0
         self.last_hold_s: float | None = None
         self.executed: list[int] = []
@@ -161,9 +172,20 @@ class Emulator:
         if not ir.MIN_CODE <= code <= ir.MAX_CODE:
             return f"ERR bad-code {code:02X}: RoboSapien codes are 80..FF", None
         name = ir.CODE_NAMES.get(code)
+        now = self._clock()
+        idle = (now - self._last_frame) * self.speedup
+        if self.sleep_after_s is not None and self._moving is None and idle > self.sleep_after_s:
+            self.asleep = True
+        self._last_frame = now
+        if name in (ir.NOOP, ir.WAKE_UP, ir.SLEEP):
+            self.asleep = name == ir.SLEEP or (self.asleep and name == ir.NOOP)
+            self._transmit(code)
+            return f"OK {code:02X}", None
         if name is None or (name != ir.STOP and name not in ACTIONS):
             return f"ERR not-emulated {code:02X} ({name or 'no table entry'})", None
-        now = self._clock()
+        if self.asleep and name != ir.STOP:
+            return (f"ERR asleep: {name} ignored, the robot is asleep (no frame for {idle:.0f} s of robot time, or "
+                    "sleep); send wake_up"), None
         if name != ir.STOP:
             if self._moving is not None and self._moving[0] != name:
                 return f"ERR not-emulated {code:02X}: {name} while {self._moving[0]} is held (STOP first)", None
@@ -194,35 +216,33 @@ class Emulator:
         self._sleep(ir.frame_duration_us(ir.encode(code)) * 1e-6 / self.speedup)
 
 
-class PtyServer:
-    """Serves an Emulator on a pseudo-terminal: `path` is the slave to open as a serial port."""
+class _LineServer:
+    """Answers the emulator's line protocol on one byte stream; subclasses provide the wire."""
 
     def __init__(self, emulator: Emulator) -> None:
         self.emulator = emulator
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)  # no echo, no line editing: a clean 8-bit line like a USB serial port
-        self.path = os.ttyname(self._slave)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.errors: list[str] = []
 
-    def serve_forever(self) -> None:
-        """Answer requests until `stop()` (or the master fails)."""
+    def _serve_stream(self, read: Callable[[], bytes | None], write: Callable[[bytes], None]) -> None:
+        """Serve lines from `read` (b"" = closed, None = nothing yet) until stop or end of stream."""
         buf = b""
         while not self._stop.is_set():
             try:
-                ready, _, _ = select.select([self._master], [], [], 0.05)
-                if not ready:
-                    continue
-                data = os.read(self._master, 4096)
+                data = read()
             except (OSError, ValueError):
-                break
+                return
+            if data is None:
+                continue
+            if not data:
+                return
             buf += data
             while b"\n" in buf:
                 raw, buf = buf.split(b"\n", 1)
-                self._answer(raw.decode("ascii", "replace").strip())
+                self._answer(raw.decode("ascii", "replace").strip(), write)
 
-    def _answer(self, line: str) -> None:
+    def _answer(self, line: str, write: Callable[[bytes], None]) -> None:
         try:
             reply, work = self.emulator.handle(line)
         except Exception as e:  # noqa: BLE001 - a failing simulation must answer, not kill the bridge
@@ -231,7 +251,7 @@ class PtyServer:
             reply, work = f"ERR sim-error {type(e).__name__}: {e}".replace("\n", " "), None
         if reply is not None:
             try:
-                os.write(self._master, reply.encode("ascii", "replace") + b"\n")
+                write(reply.encode("ascii", "replace") + b"\n")
             except OSError:
                 return
         if work is not None:
@@ -241,16 +261,54 @@ class PtyServer:
                 log.exception("emulator: macro action failed")
                 self.errors.append(f"step: {e}")
 
-    def start(self) -> PtyServer:
+    def serve_forever(self) -> None:
+        raise NotImplementedError
+
+    def start(self) -> _LineServer:
         self._thread = threading.Thread(target=self.serve_forever, name="robosapien-emulator", daemon=True)
         self._thread.start()
         return self
 
-    def stop(self) -> None:
-        """Stop serving and close the pty (a connected client sees its device vanish)."""
+    def _join(self) -> None:
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+
+    def __enter__(self) -> _LineServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        raise NotImplementedError
+
+
+class PtyServer(_LineServer):
+    """Serves an Emulator on a pseudo-terminal: `path` is the slave to open as a serial port (Unix only)."""
+
+    def __init__(self, emulator: Emulator) -> None:
+        try:
+            import tty
+        except ImportError:  # pragma: no cover - Windows
+            raise platform_error("the emulator on a pseudo-terminal", "pty and tty (Unix); use TcpServer") from None
+        super().__init__(emulator)
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line editing: a clean 8-bit line like a USB serial port
+        self.path = os.ttyname(self._slave)
+        self.url = f"serial://{self.path}"
+
+    def _read(self) -> bytes | None:
+        ready, _, _ = select.select([self._master], [], [], 0.05)
+        return os.read(self._master, 4096) if ready else None
+
+    def serve_forever(self) -> None:
+        """Answer requests until `stop()` (or the master fails)."""
+        self._serve_stream(self._read, lambda b: os.write(self._master, b) and None)
+
+    def stop(self) -> None:
+        """Stop serving and close the pty (a connected client sees its device vanish)."""
+        self._join()
         for fd in (self._master, self._slave):
             try:
                 os.close(fd)
@@ -258,8 +316,46 @@ class PtyServer:
                 pass
         self._master = self._slave = -1
 
-    def __enter__(self) -> PtyServer:
-        return self.start()
 
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
+class TcpServer(_LineServer):
+    """Serves an Emulator on a TCP port, one client at a time, as the ESP32 Wi-Fi bridge does (`socket://HOST:PORT`).
+
+    `port=0` picks a free one; `address` is (host, port) once bound."""
+
+    def __init__(self, emulator: Emulator, host: str = "127.0.0.1", port: int = 0) -> None:
+        super().__init__(emulator)
+        self._sock = socket.create_server((host, port))
+        self._sock.settimeout(0.05)
+        self.address = self._sock.getsockname()[:2]
+        self.url = f"socket://{self.address[0]}:{self.address[1]}"
+        self._client: socket.socket | None = None
+
+    def serve_forever(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = self._sock.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            conn.settimeout(0.05)
+            self._client = conn
+
+            def read(c: socket.socket = conn) -> bytes | None:
+                try:
+                    return c.recv(4096)
+                except TimeoutError:
+                    return None
+
+            with conn:
+                self._serve_stream(read, conn.sendall)
+            self._client = None
+
+    def stop(self) -> None:
+        self._join()
+        for s in (self._client, self._sock):
+            if s is not None:
+                try:
+                    s.close()
+                except OSError:
+                    pass

@@ -7,7 +7,15 @@ class HardwareError(Exception):
     """Base class of every error raised by `tasks.hardware`."""
 
 
-class UnknownCommandError(HardwareError, ValueError):
+class ConfigError(HardwareError, ValueError):
+    """Bad input from the user: a URL, an option, a calibration file. Nothing has moved; exit status 2."""
+
+
+class UnsupportedPlatformError(ConfigError):
+    """The chosen backend needs an operating-system facility this platform lacks (it names the platform)."""
+
+
+class UnknownCommandError(ConfigError):
     """A command name or IR code that the RoboSapien table does not hold."""
 
 
@@ -35,7 +43,7 @@ class PerceptionError(HardwareError):
     """The perception source gave no usable measurement."""
 
 
-class CalibrationError(HardwareError, ValueError):
+class CalibrationError(ConfigError):
     """A calibration file that is missing, unreadable or does not match the schema."""
 
 
@@ -53,3 +61,26 @@ class WatchdogStop(EmergencyStop):
 
 class OperatorQuit(OperatorAbort):
     """The operator pressed the quit key."""
+
+
+# Exit statuses of the command lines (the project's convention): 2 for bad input, 3 for a hardware fault (the device,
+# the link, the camera, the perception failed; STOP has been sent), 1 for the operator's own stop.
+EXIT_BAD_INPUT = 2
+EXIT_HARDWARE = 3
+EXIT_OPERATOR = 1
+
+
+def exit_status(error: BaseException) -> int:
+    """The exit status a command line gives for a `tasks.hardware` error (or a plain ValueError: bad input)."""
+    if isinstance(error, OperatorAbort):
+        return EXIT_OPERATOR
+    if isinstance(error, ConfigError) or (isinstance(error, ValueError) and not isinstance(error, HardwareError)):
+        return EXIT_BAD_INPUT
+    return EXIT_HARDWARE
+
+
+def platform_error(feature: str, needs: str) -> UnsupportedPlatformError:
+    """`feature` needs `needs` (e.g. "termios (Unix)"), which this platform lacks."""
+    import sys
+
+    return UnsupportedPlatformError(f"{feature} needs {needs}, which is not available on this platform ({sys.platform})")

@@ -12,6 +12,10 @@ stop (`emergency_stop()`, or `emergency_stop_all()` from a key handler), and the
 when the robot is moving and nobody has ticked for `watchdog_s` seconds (a hung or starved controller loop; a
 transmitter hung inside a send holds the link, and the watchdog's STOP waits for it like any other). When the
 controller wakes up, its action raises WatchdogStop (an EmergencyStop): the action was cut short.
+
+Keep-alive: a RoboSapien left without a command for a few minutes goes to sleep and ignores movement until woken. The
+same thread sends the no-op code (0xEF) when the robot is idle and nothing has been sent for `keepalive_s` (robot
+seconds, 60 by default), so the robot stays awake while the operator resets between episodes.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ ACTIONS: tuple[str, ...] = ("walk_forward", "walk_backward", "turn_right", "turn
 HOLD_S = 3.2
 PAUSE_S = 0.4
 MACRO_ACTION_S = HOLD_S + PAUSE_S
+KEEPALIVE_S = 60.0  # well inside the few idle minutes after which the robot sleeps (an assumption; see README)
 SIGTERM_EXIT_CODE = 128 + signal.SIGTERM
 
 _live: weakref.WeakSet[ActionExecutor] = weakref.WeakSet()
@@ -90,13 +95,14 @@ class ActionExecutor:
 
     Times are the robot's: `hold_s`, `pause_s` and `repeat_every_s` are divided by `speedup` on the wall clock (tests
     and the emulator run faster than the robot). `watchdog_s` is wall-clock time; None disables the watchdog.
+    `keepalive_s` (robot time, None: off) is the longest the idle robot goes without a frame (see the module doc).
     `clock` and `sleep` are injectable (monotonic clock by default).
     """
 
     def __init__(self, transmitter: Transmitter, *, hold_s: float = HOLD_S, pause_s: float = PAUSE_S,
                  speedup: float = 1.0, repeat_every_s: float | None = None, watchdog_s: float | None = 1.0,
-                 clock: Callable[[], float] = time.monotonic, sleep: Callable[[float], None] = time.sleep,
-                 handle_sigterm: bool = True) -> None:
+                 keepalive_s: float | None = KEEPALIVE_S, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep, handle_sigterm: bool = True) -> None:
         for field, value in (("hold_s", hold_s), ("speedup", speedup)):
             if not value > 0:
                 raise ValueError(f"{field}: expected a positive number, got {value!r}")
@@ -106,22 +112,28 @@ class ActionExecutor:
             raise ValueError(f"repeat_every_s: expected a positive number or None, got {repeat_every_s!r}")
         if watchdog_s is not None and not watchdog_s > 0:
             raise ValueError(f"watchdog_s: expected a positive number or None, got {watchdog_s!r}")
+        if keepalive_s is not None and not keepalive_s > 0:
+            raise ValueError(f"keepalive_s: expected a positive number or None, got {keepalive_s!r}")
         self.transmitter = transmitter
         self.hold_s, self.pause_s, self.speedup = hold_s, pause_s, speedup
-        self.repeat_every_s, self.watchdog_s = repeat_every_s, watchdog_s
+        self.repeat_every_s, self.watchdog_s, self.keepalive_s = repeat_every_s, watchdog_s, keepalive_s
         self._clock, self._sleep = clock, sleep
         # Sleep in slices so that the emergency stop and the watchdog's heartbeat are seen promptly.
         self._slice = 0.05 if watchdog_s is None else min(0.05, watchdog_s / 4)
+        self._keepalive_wall = None if keepalive_s is None else keepalive_s / speedup
+        self._guard_period = min(x / 4 for x in (watchdog_s, self._keepalive_wall, 1.0) if x is not None)
         self._send_lock = threading.RLock()
         self._estop = threading.Event()
         self._tripped = threading.Event()
         self._closed = threading.Event()
         self._moving: str | None = None
-        self._last_tick = clock()
+        self._last_tick = self._last_sent = clock()
         self.watchdog_trips = 0
+        self.keepalives_sent = 0
+        self.keepalive_errors = 0
         self.actions_done = 0
         self._watchdog: threading.Thread | None = None
-        if watchdog_s is not None:
+        if watchdog_s is not None or keepalive_s is not None:
             self._watchdog = threading.Thread(target=self._watch, name="robosapien-watchdog", daemon=True)
             self._watchdog.start()
         if handle_sigterm:
@@ -139,20 +151,47 @@ class ActionExecutor:
         return self._moving
 
     def _watch(self) -> None:
-        assert self.watchdog_s is not None
-        while not self._closed.wait(self.watchdog_s / 4):
-            if self._moving is not None and self._clock() - self._last_tick > self.watchdog_s:
+        while not self._closed.wait(self._guard_period):
+            if self.watchdog_s is not None and self._moving is not None \
+                    and self._clock() - self._last_tick > self.watchdog_s:
                 log.error("watchdog: no tick for %.2f s while %s: sending STOP", self.watchdog_s, self._moving)
                 self.watchdog_trips += 1
                 self._tripped.set()
                 self._safe_stop()
                 self.tick()  # one STOP per stall
+            elif self._keepalive_wall is not None and self._clock() - self._last_sent >= self._keepalive_wall:
+                self._keep_alive()
+
+    def _keep_alive(self) -> None:
+        # Only while idle, and never in the way of an action: a busy link means frames are going out anyway.
+        if not self._send_lock.acquire(blocking=False):
+            return
+        try:
+            if self._moving is not None or self._estop.is_set() or self._closed.is_set():
+                return
+            self.transmitter.send(ir.NOOP)
+            self.keepalives_sent += 1
+        except Exception as e:  # noqa: BLE001 - a background keep-alive must not kill the thread; the next action reports
+            self.keepalive_errors += 1
+            log.warning("keep-alive through %r failed: %s", self.transmitter, e)
+        finally:
+            self._last_sent = self._clock()  # also after a failure: retry at the next period, not in a tight loop
+            self._send_lock.release()
+
+    def send_raw(self, command: str | int) -> None:
+        """Send one command that is not an action (wake_up, sleep, noop, a raw code) while the robot is idle."""
+        with self._send_lock:
+            if self._moving is not None:
+                raise RuntimeError(f"the robot is executing {self._moving}: raw commands wait for STOP")
+            self.transmitter.send(command)
+            self._last_sent = self._clock()
 
     def stop(self) -> None:
         """Send STOP now (thread-safe); the transmitter retries STOP, being idempotent."""
         with self._send_lock:
             self.transmitter.send(ir.STOP)
             self._moving = None
+            self._last_sent = self._clock()
 
     def _safe_stop(self) -> bool:
         try:
@@ -180,6 +219,7 @@ class ActionExecutor:
         with self._send_lock:
             self.transmitter.send(command)
             self._moving = None if command == ir.STOP else command
+            self._last_sent = self._clock()
 
     def _wait_until(self, deadline: float) -> None:
         while (now := self._clock()) < deadline:

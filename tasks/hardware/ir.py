@@ -11,7 +11,7 @@ Frame (times in units of 1/1200 s, about 833 us; carrier 39.2 kHz while "on"):
     8 data bits, most significant first, each: a gap (IR off) of 1 unit for a 0 or 4 units for a 1, then 1 unit on
 
 The first bit is always 1, so the codes run from 0x80 to 0xFF; a frame lasts 22.5 ms (0x80) to 40 ms (0xFF), the
-commands used here 22.5-30 ms.
+movement commands 22.5-30 ms, the no-op (0xEF, seven 1 bits) 37.5 ms.
 
 A timing list is the usual LIRC/IRremote "raw" form: alternating mark (on) and space (off) durations in microseconds,
 starting and ending with a mark, so a frame has 17 entries.
@@ -44,9 +44,17 @@ COMMANDS: dict[str, int] = {
     "step_forward": 0xA6,
     "step_backward": 0xA7,
     "step_left": 0xA8,
+    # Power: the robot falls asleep after a few minutes without a command; wake_up brings it back, and the no-op
+    # (a code the robot ignores, as hobby Raspberry Pi drivers send it) keeps it awake without moving it.
+    "sleep": 0xA3,
+    "wake_up": 0xB1,
+    "noop": 0xEF,
 }
 CODE_NAMES: dict[int, str] = {code: name for name, code in COMMANDS.items()}
 STOP = "stop"
+NOOP = "noop"
+WAKE_UP = "wake_up"
+SLEEP = "sleep"
 
 
 def _us(units: int) -> int:
@@ -69,6 +77,26 @@ def command_code(command: str | int) -> int:
             raise UnknownCommandError(
                 f"unknown RoboSapien command {command!r}; known: {', '.join(sorted(COMMANDS))}") from None
     raise UnknownCommandError(f"a command is a name (str) or a code (int), got {type(command).__name__}")
+
+
+def parse_command(text: str) -> int:
+    """A command typed by a person: a table name (`walk_forward`) or a raw code (`0x86`, `86h`); returns the code."""
+    word = text.strip()
+    low = word.lower()
+    if low.startswith("0x") or (low.endswith("h") and len(low) <= 3):
+        digits = low[2:] if low.startswith("0x") else low[:-1]
+        try:
+            code = int(digits, 16)
+        except ValueError:
+            raise UnknownCommandError(f"not a hexadecimal IR code: {text!r} (e.g. 0x86)") from None
+        return command_code(code)
+    return command_code(word)
+
+
+def describe(code: int) -> str:
+    """`walk_forward (0x86)`, or `0xc4` for a raw code the table does not name."""
+    name = CODE_NAMES.get(code)
+    return f"{name} ({code:#04x})" if name else f"{code:#04x}"
 
 
 def command_name(code: int) -> str:

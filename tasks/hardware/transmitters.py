@@ -1,8 +1,13 @@
-"""Transmitters: one small interface (`send(name)`, `close()`, context manager), three backends chosen by URL.
+"""Transmitters: one small interface (`send(command)`, `close()`, context manager), backends chosen by URL.
 
-    lirc:///var/run/lirc/lircd[?remote=ROBOSAPIEN&timeout=5&retries=3]   lircd's Unix socket (or lirc://HOST:PORT)
     serial:///dev/ttyUSB0[?baud=115200&timeout=2&retries=3&boot_wait=3]  the IR bridge's line protocol (README)
+    serial://COM3                                                        the same on Windows
+    socket://HOST:PORT[?timeout=2&retries=3]                             the same over TCP (an ESP32 Wi-Fi bridge)
+    lirc-dev:///dev/lirc0[?duty_cycle=33]                                the kernel's LIRC device (gpio-ir-tx), no daemon
+    lirc:///var/run/lirc/lircd[?remote=ROBOSAPIEN&timeout=5&retries=3]   lircd's Unix socket (or lirc://HOST:PORT)
     dry:                                                                 log and record what would be sent
+
+A command is a name from `tasks.hardware.ir.COMMANDS` or a raw code 0x80..0xFF (lircd sends named keys only).
 
 Retry policy: a command is resent only where that is safe. STOP is idempotent, so it is retried after a time-out or
 a lost link. Any command whose request line did not reach the device (the write failed) is resent after a reconnect.
@@ -12,9 +17,11 @@ STOP-on-every-exit makes the robot safe. Reconnecting is bounded (`retries` trie
 
 from __future__ import annotations
 
+import errno
 import logging
+import os
 import socket
-import termios
+import struct
 import threading
 import time
 from abc import ABC, abstractmethod
@@ -26,33 +33,40 @@ from urllib.parse import parse_qsl, urlsplit
 from tasks.hardware import ir
 from tasks.hardware.errors import (
     CommandRefusedError,
+    ConfigError,
     DeviceLostError,
     TransmitterError,
     TransmitTimeoutError,
     UnknownCommandError,
+    platform_error,
 )
+
+try:  # Unix only; pyserial raises it from a port whose tty vanished. Windows ports raise SerialException instead.
+    import termios
+
+    _TTY_ERRORS: tuple[type[BaseException], ...] = (termios.error,)
+except ImportError:  # pragma: no cover - Windows
+    _TTY_ERRORS = ()
 
 log = logging.getLogger(__name__)
 
-IDEMPOTENT = frozenset({ir.STOP})
+# Codes safe to send again after a time-out or a lost link: repeating them changes nothing.
+IDEMPOTENT = frozenset({ir.COMMANDS[ir.STOP], ir.COMMANDS[ir.NOOP], ir.COMMANDS[ir.WAKE_UP]})
 BRIDGE_BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400, 250000, 500000, 1000000)
 
 
 class Transmitter(ABC):
-    """Sends RoboSapien commands by name (see `tasks.hardware.ir.COMMANDS`)."""
+    """Sends RoboSapien commands: a name from `tasks.hardware.ir.COMMANDS` or a raw code 0x80..0xFF."""
 
     url: str = ""
 
-    def send(self, command: str) -> None:
-        """Send one command frame; raises UnknownCommandError for names outside the table, TransmitterError subclasses
-        for delivery failures."""
-        if not isinstance(command, str):
-            raise UnknownCommandError(f"commands are sent by name (str), got {command!r}")
-        ir.command_code(command)  # refuses unknown names before anything reaches a device
-        self._send(command)
+    def send(self, command: str | int) -> None:
+        """Send one command frame; raises UnknownCommandError for names outside the table and codes outside
+        0x80..0xFF, TransmitterError subclasses for delivery failures."""
+        self._send(ir.command_code(command))  # refuses unknown commands before anything reaches a device
 
     @abstractmethod
-    def _send(self, command: str) -> None: ...
+    def _send(self, code: int) -> None: ...
 
     @abstractmethod
     def close(self) -> None:
@@ -112,13 +126,13 @@ class DryTransmitter(Transmitter):
         self._lock = threading.Lock()
         self.closed = False
 
-    def _send(self, command: str) -> None:
+    def _send(self, code: int) -> None:
         if self.closed:
             raise DeviceLostError(f"{self.url}: transmitter is closed")
         with self._lock:
-            self.sent.append(command)
+            self.sent.append(ir.CODE_NAMES.get(code, f"{code:#04x}"))  # names where the table has one
             self.times.append(self._clock())
-        log.info("dry: would send %s (%#04x)", command, ir.COMMANDS[command])
+        log.info("dry: would send %s", ir.describe(code))
 
     def close(self) -> None:
         self.closed = True
@@ -159,9 +173,13 @@ class LircTransmitter(_Reconnecting):
                 pass
         self._client = None
 
-    def _send(self, command: str) -> None:
+    def _send(self, code: int) -> None:
         from lirc.exceptions import LircdCommandFailureError, LircError
 
+        command = ir.CODE_NAMES.get(code)
+        if command is None:
+            raise UnknownCommandError(f"{self.url}: lircd sends named keys only, and {code:#04x} has none in "
+                                      "lircd/robosapien.lircd.conf (use lirc-dev:// or serial:// for raw codes)")
         with self._lock:
             for attempt in range(self.retries + 1):
                 if self._client is None:
@@ -175,13 +193,13 @@ class LircTransmitter(_Reconnecting):
                         "lircd/robosapien.lircd.conf installed and the remote name right?)") from e
                 except TimeoutError as e:
                     self._drop()  # a late reply would otherwise be read as the next command's
-                    if command not in IDEMPOTENT or attempt == self.retries:
+                    if code not in IDEMPOTENT or attempt == self.retries:
                         raise TransmitTimeoutError(f"{self.url}: no reply from lircd to SEND_ONCE {self.remote} "
                                                    f"{command} within {self.timeout} s") from e
                 except (LircError, OSError) as e:
                     self._drop()
                     # lircd answers only after transmitting, so a lost socket may have sent the frame already.
-                    if command not in IDEMPOTENT or attempt == self.retries:
+                    if code not in IDEMPOTENT or attempt == self.retries:
                         raise DeviceLostError(f"{self.url}: connection to lircd lost while sending {command}: {e}") \
                             from e
                 log.warning("%s: retrying %s (attempt %d)", self.url, command, attempt + 2)
@@ -227,7 +245,8 @@ def _lircd_connection_class() -> type:
 
 
 class SerialTransmitter(_Reconnecting):
-    """The IR bridge on a serial port (a microcontroller, or the emulator on a pseudo-terminal).
+    """The IR bridge on a serial port (a microcontroller, or the emulator on a pseudo-terminal), or on any link
+    pyserial's `serial_for_url` opens: `COM3`, `/dev/ttyUSB0`, `socket://HOST:PORT` (a Wi-Fi bridge), `rfc2217://`.
 
     Line protocol (ASCII, one request, one reply, "\\n" ends a line; lines starting with "#" are the bridge's log and
     are skipped):  `PING` -> `PONG <identity>`;  `SEND <hh>` -> `OK <hh>` once the frame is out, or `ERR <reason>`.
@@ -249,10 +268,11 @@ class SerialTransmitter(_Reconnecting):
         import serial  # lazily: pyserial is needed by this backend only
 
         try:
-            self._ser = serial.Serial(self.port, self.baud, timeout=0.05, write_timeout=self.timeout)
+            self._ser = serial.serial_for_url(self.port, self.baud, timeout=0.05, write_timeout=self.timeout)
         except (serial.SerialException, OSError, ValueError) as e:
             self._ser = None
-            raise DeviceLostError(f"{self.url}: cannot open serial port {self.port!r}: {e}") from e
+            what = "reach the bridge at" if "://" in self.port else "open serial port"
+            raise DeviceLostError(f"{self.url}: cannot {what} {self.port!r}: {e}") from e
         self._buf = b""
         # Opening the port resets most Arduinos (DTR), and they take a second or two to boot: ping until one answers.
         deadline = time.monotonic() + self.boot_wait
@@ -294,7 +314,7 @@ class SerialTransmitter(_Reconnecting):
             self._ser.flush()
         except serial.SerialTimeoutException as e:
             raise TransmitTimeoutError(f"{self.url}: writing {line!r} timed out after {self.timeout} s") from e
-        except (serial.SerialException, OSError, termios.error) as e:
+        except (serial.SerialException, OSError, *_TTY_ERRORS) as e:
             raise _WriteFailed(str(e)) from e
 
     def _readline(self, timeout: float, accept: Callable[[str], bool] | None = None) -> str:
@@ -319,7 +339,7 @@ class SerialTransmitter(_Reconnecting):
                 raise TransmitTimeoutError(f"no reply within {timeout} s{extra}")
             try:
                 chunk = self._ser.read(max(1, self._ser.in_waiting))
-            except (serial.SerialException, OSError, termios.error) as e:
+            except (serial.SerialException, OSError, *_TTY_ERRORS) as e:
                 raise DeviceLostError(f"{self.url}: device lost while reading: {e}") from e
             self._buf += chunk
 
@@ -359,14 +379,13 @@ class SerialTransmitter(_Reconnecting):
                 log.warning("%s: retrying %r (attempt %d)", self.url, line, attempt + 2)
             raise AssertionError("unreachable")
 
-    def _send(self, command: str) -> None:
-        code = ir.COMMANDS[command]
-        reply = self.request(f"SEND {code:02X}", retry=command in IDEMPOTENT, expect=f"OK {code:02X}")
+    def _send(self, code: int) -> None:
+        reply = self.request(f"SEND {code:02X}", retry=code in IDEMPOTENT, expect=f"OK {code:02X}")
         word, _, rest = reply.partition(" ")
         if word == "OK" and rest.strip().upper() == f"{code:02X}":
             return
         if word == "ERR":
-            raise CommandRefusedError(f"{self.url}: the bridge refused {command} ({code:02X}): {rest or 'no reason'}")
+            raise CommandRefusedError(f"{self.url}: the bridge refused {ir.describe(code)}: {rest or 'no reason'}")
         raise TransmitterError(f"{self.url}: expected 'OK {code:02X}' to SEND {code:02X}, got {reply!r}")
 
     @property
@@ -390,14 +409,131 @@ class _WriteFailed(Exception):
     """Internal: the request line did not reach the device, so resending it is safe."""
 
 
+# -- the kernel's LIRC device -------------------------------------------------------------------------------------------
+# <linux/lirc.h>: _IOR('i', 0x00, __u32), _IOW('i', 0x11 / 0x13 / 0x15, __u32) and the feature bits.
+LIRC_GET_FEATURES = 0x80046900
+LIRC_SET_SEND_MODE = 0x40046911
+LIRC_SET_SEND_CARRIER = 0x40046913
+LIRC_SET_SEND_DUTY_CYCLE = 0x40046915
+LIRC_MODE_PULSE = 0x00000002
+LIRC_CAN_SEND_PULSE = LIRC_MODE_PULSE
+LIRC_CAN_SET_SEND_CARRIER = 0x00000100
+LIRC_CAN_SET_SEND_DUTY_CYCLE = 0x00000200
+
+
+def lirc_frame_bytes(code: int) -> bytes:
+    """What a frame is on a LIRC device in pulse mode: the timing list (us, pulse first, odd length) as int32s."""
+    timings = ir.encode(code)
+    return struct.pack(f"={len(timings)}i", *timings)
+
+
+class LircDevTransmitter(Transmitter):
+    """The kernel's LIRC transmit device (`/dev/lirc0`: a Raspberry Pi's `gpio-ir-tx` overlay, a USB IR dongle),
+    written directly as `ir-ctl` does, without lircd.
+
+    Opening checks the device can send pulses, sets the 39.2 kHz carrier (and the duty cycle where the driver has
+    one); each command is one write of the frame's pulse/space durations, which the kernel returns from once the frame
+    is out. `ioctl` is injectable so a test can stand a file in for the device.
+    """
+
+    def __init__(self, path: str, *, duty_cycle: int = 33, retries: int = 1, url: str = "",
+                 ioctl: Callable[[int, int, bytes], bytes] | None = None, **link: Any) -> None:
+        # The kernel blocks in write() until the frame is out; link time-outs mean nothing here and are accepted so
+        # that URLs can be swapped.
+        unknown = sorted(set(link) - {"timeout", "retry_delay", "boot_wait"})
+        if unknown:
+            raise TypeError(f"LircDevTransmitter: unknown keyword(s) {unknown}")
+        self.url = url or f"lirc-dev://{path}"
+        self.path, self.duty_cycle, self.retries = path, duty_cycle, retries
+        if ioctl is None:
+            try:
+                import fcntl
+            except ImportError:  # pragma: no cover - Windows
+                raise platform_error("lirc-dev:// (the kernel's LIRC device)", "fcntl (Linux)") from None
+            ioctl = fcntl.ioctl
+        self._ioctl = ioctl
+        self._lock = threading.Lock()
+        self._fd: int | None = None
+        self.closed = False
+        self._open()
+
+    def _call(self, request: int, value: int | None = None) -> int:
+        arg = struct.pack("=I", 0 if value is None else value)
+        return struct.unpack("=I", self._ioctl(self._fd, request, arg))[0]
+
+    def _open(self) -> None:
+        try:
+            self._fd = os.open(self.path, os.O_WRONLY | getattr(os, "O_CLOEXEC", 0))
+        except OSError as e:
+            raise DeviceLostError(f"{self.url}: cannot open the LIRC device {self.path!r}: {e.strerror} (is the "
+                                  "gpio-ir-tx overlay loaded, and may this user write to it?)") from e
+        try:
+            features = self._call(LIRC_GET_FEATURES)
+            if not features & LIRC_CAN_SEND_PULSE:
+                raise DeviceLostError(f"{self.url}: {self.path} cannot transmit (a receive-only LIRC device? "
+                                      "a Pi's transmitter is usually the gpio-ir-tx one)")
+            self._call(LIRC_SET_SEND_MODE, LIRC_MODE_PULSE)
+            if features & LIRC_CAN_SET_SEND_CARRIER:
+                self._call(LIRC_SET_SEND_CARRIER, ir.CARRIER_HZ)
+            else:
+                log.warning("%s: the driver has a fixed carrier; the RoboSapien expects %d Hz", self.url, ir.CARRIER_HZ)
+            if features & LIRC_CAN_SET_SEND_DUTY_CYCLE:
+                self._call(LIRC_SET_SEND_DUTY_CYCLE, self.duty_cycle)
+        except OSError as e:
+            self._drop()
+            if e.errno in (errno.ENOTTY, errno.EINVAL):
+                raise DeviceLostError(f"{self.url}: {self.path} is not a LIRC device ({e.strerror})") from e
+            raise DeviceLostError(f"{self.url}: setting up {self.path} failed: {e.strerror}") from e
+        except DeviceLostError:
+            self._drop()
+            raise
+
+    def _drop(self) -> None:
+        if self._fd is not None:
+            try:
+                os.close(self._fd)
+            except OSError:
+                pass
+        self._fd = None
+
+    def _send(self, code: int) -> None:
+        frame = lirc_frame_bytes(code)
+        with self._lock:
+            if self.closed:
+                raise DeviceLostError(f"{self.url}: transmitter is closed")
+            for attempt in range(self.retries + 1):
+                try:
+                    if self._fd is None:
+                        self._open()
+                    written = os.write(self._fd, frame)
+                    if written != len(frame):
+                        raise TransmitterError(f"{self.url}: the device took {written} of {len(frame)} bytes of "
+                                               f"{ir.describe(code)}")
+                    return
+                except OSError as e:
+                    self._drop()
+                    # A failed write may have sent part of the frame: only idempotent codes are sent again.
+                    if code not in IDEMPOTENT or attempt == self.retries:
+                        raise DeviceLostError(f"{self.url}: writing {ir.describe(code)} failed: {e.strerror}") from e
+                except DeviceLostError:
+                    if code not in IDEMPOTENT or attempt == self.retries:
+                        raise
+                log.warning("%s: retrying %s", self.url, ir.describe(code))
+
+    def close(self) -> None:
+        with self._lock:
+            self.closed = True
+            self._drop()
+
+
 # -- URL selection ------------------------------------------------------------------------------------------------
 def _params(scheme: str, query: str, allowed: dict[str, Callable[[str, str], Any]]) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for key, value in parse_qsl(query, keep_blank_values=True, strict_parsing=False):
         if key not in allowed:
-            raise ValueError(f"{scheme} URL: unknown parameter {key!r}; expected one of {', '.join(sorted(allowed))}")
+            raise ConfigError(f"{scheme} URL: unknown parameter {key!r}; expected one of {', '.join(sorted(allowed))}")
         if key in out:
-            raise ValueError(f"{scheme} URL: parameter {key!r} given twice")
+            raise ConfigError(f"{scheme} URL: parameter {key!r} given twice")
         out[key] = allowed[key](f"{scheme} URL parameter {key!r}", value)
     return out
 
@@ -406,9 +542,9 @@ def _positive_float(field: str, value: str) -> float:
     try:
         x = float(value)
     except ValueError:
-        raise ValueError(f"{field}: expected a positive number, got {value!r}") from None
+        raise ConfigError(f"{field}: expected a positive number, got {value!r}") from None
     if not x > 0 or x == float("inf"):
-        raise ValueError(f"{field}: expected a positive number, got {value!r}")
+        raise ConfigError(f"{field}: expected a positive number, got {value!r}")
     return x
 
 
@@ -416,9 +552,9 @@ def _count(field: str, value: str) -> int:
     try:
         n = int(value)
     except ValueError:
-        raise ValueError(f"{field}: expected a whole number >= 0, got {value!r}") from None
+        raise ConfigError(f"{field}: expected a whole number >= 0, got {value!r}") from None
     if n < 0:
-        raise ValueError(f"{field}: expected a whole number >= 0, got {value!r}")
+        raise ConfigError(f"{field}: expected a whole number >= 0, got {value!r}")
     return n
 
 
@@ -428,31 +564,64 @@ def _baud(field: str, value: str) -> int:
     except ValueError:
         n = -1
     if n not in BRIDGE_BAUD_RATES:
-        raise ValueError(f"{field}: expected one of {', '.join(map(str, BRIDGE_BAUD_RATES))}, got {value!r}")
+        raise ConfigError(f"{field}: expected one of {', '.join(map(str, BRIDGE_BAUD_RATES))}, got {value!r}")
     return n
 
 
 def _name(field: str, value: str) -> str:
     if not value or not value.replace("_", "").replace("-", "").isalnum():
-        raise ValueError(f"{field}: expected a LIRC remote name (letters, digits, _ or -), got {value!r}")
+        raise ConfigError(f"{field}: expected a LIRC remote name (letters, digits, _ or -), got {value!r}")
     return value
 
 
+def _duty(field: str, value: str) -> int:
+    try:
+        n = int(value)
+    except ValueError:
+        n = -1
+    if not 1 <= n <= 100:
+        raise ConfigError(f"{field}: expected a percentage 1..100, got {value!r}")
+    return n
+
+
+SCHEMES = ("serial", "socket", "rfc2217", "lirc-dev", "lirc", "dry")
+_LINK = {"timeout": _positive_float, "retries": _count, "boot_wait": _positive_float, "retry_delay": _positive_float}
+
+
 def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
-    """Split a transmitter URL into (scheme, address, parameters), validating each; ValueError names the field."""
+    """Split a transmitter URL into (scheme, address, parameters), validating each; ConfigError names the field.
+
+    For `serial`, `socket` and `rfc2217` the address is what pyserial's `serial_for_url` opens."""
     if not isinstance(url, str) or not url:
-        raise ValueError(f"transmitter URL: expected a string such as 'serial:///dev/ttyUSB0', got {url!r}")
+        raise ConfigError(f"transmitter URL: expected a string such as 'serial:///dev/ttyUSB0', got {url!r}")
     parts = urlsplit(url)
     scheme = parts.scheme.lower()
     if scheme == "dry":
         _params(scheme, parts.query, {})
         return scheme, "", {}
     if scheme == "serial":
+        if parts.netloc and not parts.path:
+            port = parts.netloc  # serial://COM3 (Windows)
+        elif parts.netloc or not parts.path:
+            raise ConfigError(f"serial URL {url!r}: the device path (or COM port) goes after 'serial://', e.g. "
+                              "serial:///dev/ttyUSB0 or serial://COM3")
+        else:
+            port = parts.path
+        return scheme, port, _params(scheme, parts.query, {"baud": _baud, **_LINK})
+    if scheme in ("socket", "rfc2217"):
+        try:
+            host, port_number = parts.hostname, parts.port
+        except ValueError as e:
+            raise ConfigError(f"{scheme} URL {url!r}: port: {e}") from None
+        if not host or port_number is None or parts.path not in ("", "/"):
+            raise ConfigError(f"{scheme} URL {url!r}: expected {scheme}://HOST:PORT, e.g. {scheme}://192.168.4.1:7777")
+        params = _params(scheme, parts.query, {"baud": _baud, **_LINK} if scheme == "rfc2217" else dict(_LINK))
+        return scheme, f"{scheme}://{parts.netloc}", params
+    if scheme == "lirc-dev":
         if parts.netloc or not parts.path:
-            raise ValueError(f"serial URL {url!r}: the device path goes after 'serial://', e.g. serial:///dev/ttyUSB0")
-        params = _params(scheme, parts.query, {"baud": _baud, "timeout": _positive_float, "retries": _count,
-                                               "boot_wait": _positive_float, "retry_delay": _positive_float})
-        return scheme, parts.path, params
+            raise ConfigError(f"lirc-dev URL {url!r}: the device path goes after 'lirc-dev://', e.g. "
+                              "lirc-dev:///dev/lirc0")
+        return scheme, parts.path, _params(scheme, parts.query, {"duty_cycle": _duty, "retries": _count})
     if scheme == "lirc":
         params = _params(scheme, parts.query, {"remote": _name, "timeout": _positive_float, "retries": _count,
                                                "retry_delay": _positive_float})
@@ -460,14 +629,14 @@ def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
             try:
                 host, port = parts.hostname, parts.port
             except ValueError as e:
-                raise ValueError(f"lirc URL {url!r}: port: {e}") from None
+                raise ConfigError(f"lirc URL {url!r}: port: {e}") from None
             if not host or port is None:
-                raise ValueError(f"lirc URL {url!r}: a TCP address needs host and port, e.g. lirc://localhost:8765")
+                raise ConfigError(f"lirc URL {url!r}: a TCP address needs host and port, e.g. lirc://localhost:8765")
             return scheme, (host, port), params
         if not parts.path:
-            raise ValueError(f"lirc URL {url!r}: the socket path goes after 'lirc://', e.g. lirc:///var/run/lirc/lircd")
+            raise ConfigError(f"lirc URL {url!r}: the socket path goes after 'lirc://', e.g. lirc:///var/run/lirc/lircd")
         return scheme, parts.path, params
-    raise ValueError(f"transmitter URL {url!r}: scheme: expected lirc, serial or dry, got {parts.scheme!r}")
+    raise ConfigError(f"transmitter URL {url!r}: scheme: expected one of {', '.join(SCHEMES)}, got {parts.scheme!r}")
 
 
 def open_transmitter(url: str, **overrides: Any) -> Transmitter:
@@ -476,6 +645,8 @@ def open_transmitter(url: str, **overrides: Any) -> Transmitter:
     params.update(overrides)
     if scheme == "dry":
         return DryTransmitter(url, **params)
-    if scheme == "serial":
+    if scheme in ("serial", "socket", "rfc2217"):
         return SerialTransmitter(str(address), url=url, **params)
+    if scheme == "lirc-dev":
+        return LircDevTransmitter(str(address), url=url, **params)
     return LircTransmitter(address, url=url, **params)

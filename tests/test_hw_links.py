@@ -1,0 +1,281 @@
+"""Transmitter links beyond the pty: TCP (the Wi-Fi bridge), the kernel's LIRC device, and the keep-alive."""
+
+from __future__ import annotations
+
+import errno
+import os
+import struct
+import time
+
+import pytest
+
+from tasks.hardware import ir, make_robot_env
+from tasks.hardware.emulator import Emulator, TcpServer
+from tasks.hardware.errors import CommandRefusedError, ConfigError, DeviceLostError, exit_status
+from tasks.hardware.executor import ActionExecutor
+from tasks.hardware.transmitters import (
+    LIRC_CAN_SEND_PULSE,
+    LIRC_CAN_SET_SEND_CARRIER,
+    LIRC_GET_FEATURES,
+    LIRC_SET_SEND_CARRIER,
+    LIRC_SET_SEND_MODE,
+    DryTransmitter,
+    LircDevTransmitter,
+    SerialTransmitter,
+    open_transmitter,
+    parse_url,
+)
+
+
+class Steps:
+    """A stand-in simulation that only records the actions it is asked to run."""
+
+    def __init__(self) -> None:
+        self.actions: list[int] = []
+
+    def reset(self, task: str, episode: int) -> None:
+        self.actions.clear()
+
+    def step(self, action: int) -> None:
+        self.actions.append(action)
+
+    def measurement(self):  # pragma: no cover - not asked here
+        raise AssertionError("no perception in these tests")
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+# -- URLs ----------------------------------------------------------------------------------------------------------
+def test_urls_for_serial_for_url():
+    assert parse_url("serial://COM3") == ("serial", "COM3", {})
+    assert parse_url("serial://COM12?baud=9600") == ("serial", "COM12", {"baud": 9600})
+    assert parse_url("socket://192.168.4.1:7777?timeout=1") == ("socket", "socket://192.168.4.1:7777", {"timeout": 1.0})
+    assert parse_url("lirc-dev:///dev/lirc0?duty_cycle=50") == ("lirc-dev", "/dev/lirc0", {"duty_cycle": 50})
+
+
+@pytest.mark.parametrize("url, field", [
+    ("ftp://nowhere", "scheme: expected one of serial, socket, rfc2217, lirc-dev, lirc, dry, got 'ftp'"),
+    ("socket://host", "socket://HOST:PORT"),
+    ("socket://host:99999", "port"),
+    ("socket://host:7777?baud=9600", "'baud'"),
+    ("lirc-dev://dev/lirc0", "device path"),
+    ("lirc-dev:///dev/lirc0?duty_cycle=0", "'duty_cycle'"),
+])
+def test_bad_urls_are_bad_input(url, field):
+    with pytest.raises(ConfigError, match=field.replace("?", r"\?").replace("(", r"\(")) as info:
+        open_transmitter(url)
+    assert exit_status(info.value) == 2
+    assert "\n" not in str(info.value)
+
+
+def test_factory_turns_a_bad_url_into_one_line():
+    with pytest.raises(ConfigError, match="scheme") as info:
+        make_robot_env("ftp://nowhere")
+    assert exit_status(info.value) == 2
+
+
+def test_factory_missing_device_is_a_hardware_fault(tmp_path):
+    with pytest.raises(DeviceLostError, match="ttyNOPE") as info:
+        make_robot_env(f"serial://{tmp_path}/ttyNOPE", boot_wait=0.2)
+    assert exit_status(info.value) == 3
+
+
+# -- socket:// (an ESP32 Wi-Fi bridge, here the emulator on a loopback port) ------------------------------------------
+def test_socket_bridge_over_tcp():
+    emulator = Emulator(Steps(), speedup=1.0)
+    with TcpServer(emulator) as server:
+        assert server.url.startswith("socket://127.0.0.1:")
+        with open_transmitter(f"{server.url}?timeout=1") as tx:
+            assert isinstance(tx, SerialTransmitter) and tx.is_emulator
+            tx.send("walk_forward")
+            tx.send("stop")
+            tx.send(0xEF)  # a raw code goes out as it is
+            with pytest.raises(CommandRefusedError, match="not-emulated C4"):
+                tx.send(0xC4)
+    assert [line for line in emulator.received if line.startswith("SEND")] == ["SEND 86", "SEND 8E", "SEND EF",
+                                                                                 "SEND C4"]
+
+
+def test_socket_nobody_listening():
+    with TcpServer(Emulator(Steps())) as server:
+        url = server.url
+    with pytest.raises(DeviceLostError, match="cannot reach the bridge"):
+        open_transmitter(f"{url}?boot_wait=0.2&retries=0")
+
+
+def test_socket_bridge_that_goes_away_is_lost():
+    server = TcpServer(Emulator(Steps())).start()
+    tx = open_transmitter(f"{server.url}?timeout=0.5&retries=1&retry_delay=0.05&boot_wait=0.2")
+    tx.send("stop")
+    server.stop()
+    with pytest.raises(DeviceLostError):
+        tx.send("walk_forward")
+    tx.close()
+
+
+# -- lirc-dev:// ---------------------------------------------------------------------------------------------------
+class FakeLircIoctl:
+    """The ioctls of a LIRC transmit device, recorded; a file stands in for the device's writes."""
+
+    def __init__(self, features: int = LIRC_CAN_SEND_PULSE | LIRC_CAN_SET_SEND_CARRIER) -> None:
+        self.features = features
+        self.calls: list[tuple[int, int]] = []
+
+    def __call__(self, fd: int, request: int, arg: bytes) -> bytes:
+        value = struct.unpack("=I", arg)[0]
+        self.calls.append((request, value))
+        if request == LIRC_GET_FEATURES:
+            return struct.pack("=I", self.features)
+        return arg
+
+
+def test_lirc_dev_writes_the_pulse_timings(tmp_path):
+    dev = tmp_path / "lirc0"
+    dev.write_bytes(b"")
+    ioctl = FakeLircIoctl()
+    with open_transmitter(f"lirc-dev://{dev}", ioctl=ioctl) as tx:
+        assert isinstance(tx, LircDevTransmitter)
+        tx.send("walk_forward")
+        tx.send(0xEF)
+    assert (LIRC_SET_SEND_MODE, 2) in ioctl.calls and (LIRC_SET_SEND_CARRIER, 39200) in ioctl.calls
+    # 0x86 = 1000 0110 and 0xEF = 1110 1111, written out from the protocol (8-unit header, gap 1 or 4 units, 1-unit
+    # mark, unit 1/1200 s), not from the encoder: 17 native int32s per frame, pulse first.
+    h, one, zero, mark = 6667, 3333, 833, 833
+    walk = [h] + [x for g in (one, zero, zero, zero, zero, one, one, zero) for x in (g, mark)]
+    noop = [h] + [x for g in (one, one, one, zero, one, one, one, one) for x in (g, mark)]
+    assert dev.read_bytes() == struct.pack("=17i", *walk) + struct.pack("=17i", *noop)
+
+
+def test_lirc_dev_fixed_carrier_still_sends(tmp_path, caplog):
+    dev = tmp_path / "lirc0"
+    dev.write_bytes(b"")
+    ioctl = FakeLircIoctl(features=LIRC_CAN_SEND_PULSE)
+    with open_transmitter(f"lirc-dev://{dev}", ioctl=ioctl) as tx:
+        tx.send("stop")
+    assert all(req != LIRC_SET_SEND_CARRIER for req, _ in ioctl.calls) and "fixed carrier" in caplog.text
+    assert len(dev.read_bytes()) == 17 * 4
+
+
+def test_lirc_dev_receive_only_device(tmp_path):
+    dev = tmp_path / "lirc0"
+    dev.write_bytes(b"")
+    with pytest.raises(DeviceLostError, match="cannot transmit"):
+        LircDevTransmitter(str(dev), ioctl=FakeLircIoctl(features=0))
+
+
+def test_lirc_dev_on_something_that_is_not_a_lirc_device(tmp_path):
+    # A plain file and a pty answer the LIRC ioctls with ENOTTY, as any non-LIRC device does.
+    dev = tmp_path / "lirc0"
+    dev.write_bytes(b"")
+    with pytest.raises(DeviceLostError, match="not a LIRC device") as info:
+        open_transmitter(f"lirc-dev://{dev}")
+    assert exit_status(info.value) == 3
+    master, slave = os.openpty()
+    try:
+        with pytest.raises(DeviceLostError, match="not a LIRC device"):
+            LircDevTransmitter(os.ttyname(slave))
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_lirc_dev_missing_device(tmp_path):
+    with pytest.raises(DeviceLostError, match="cannot open the LIRC device"):
+        open_transmitter(f"lirc-dev://{tmp_path}/lirc9")
+
+
+def test_lirc_dev_stop_is_retried_after_a_failed_write(tmp_path, monkeypatch):
+    dev = tmp_path / "lirc0"
+    dev.write_bytes(b"")
+    tx = LircDevTransmitter(str(dev), ioctl=FakeLircIoctl())
+    real_write, fails = os.write, [1]
+
+    def flaky(fd: int, data: bytes) -> int:
+        if fails:
+            fails.pop()
+            raise OSError(errno.EIO, "Input/output error")
+        return real_write(fd, data)
+
+    monkeypatch.setattr(os, "write", flaky)
+    tx.send("stop")  # reopened and sent again: STOP is idempotent
+    fails.append(1)
+    with pytest.raises(DeviceLostError, match="Input/output error"):
+        tx.send("walk_forward")  # part of it may have gone out: never resent
+    monkeypatch.setattr(os, "write", real_write)
+    tx.close()
+    assert len(dev.read_bytes()) == 17 * 4
+
+
+# -- keeping the robot awake ---------------------------------------------------------------------------------------
+def test_emulated_robot_sleeps_and_wakes():
+    clock = FakeClock()
+    emu = Emulator(Steps(), speedup=1.0, clock=clock, sleep=lambda dt: None)
+    emu.sleep_after_s = 100.0
+    assert emu.handle("SEND EF")[0] == "OK EF"  # the no-op moves nothing
+    clock.now = 150.0
+    assert emu.handle("SEND 86")[0].startswith("ERR asleep")
+    assert emu.handle("SEND B1")[0] == "OK B1"
+    assert emu.handle("SEND 86")[0] == "OK 86"
+    assert emu.handle("SEND 8E")[0] == "OK 8E"
+    assert emu.handle("SEND A3")[0] == "OK A3" and emu.asleep  # the sleep code
+    assert emu.handle("SEND 88")[0].startswith("ERR asleep")
+
+
+def test_idle_executor_sends_the_keepalive_and_not_while_moving():
+    tx = DryTransmitter()
+    with ActionExecutor(tx, hold_s=0.6, pause_s=0.0, watchdog_s=None, keepalive_s=0.15, handle_sigterm=False) as ex:
+        ex.execute(0)
+        assert tx.sent == ["walk_forward", "stop"]  # nothing between a command and its STOP
+        time.sleep(0.5)
+        assert ex.keepalives_sent >= 2 and set(tx.sent[2:]) == {"noop"}
+    off = DryTransmitter()
+    with ActionExecutor(off, watchdog_s=None, keepalive_s=None, handle_sigterm=False):
+        time.sleep(0.3)
+    assert off.sent == ["stop"]  # only the one from close()
+
+
+@pytest.mark.parametrize("keepalive", [True, False])
+def test_keepalive_keeps_the_emulated_robot_awake_between_episodes(keepalive):
+    emulator = Emulator(Steps(), speedup=1.0, hold_s=0.2, hold_tolerance=0.9)
+    emulator.sleep_after_s = 0.5
+    with TcpServer(emulator) as server, open_transmitter(f"{server.url}?timeout=1") as tx, \
+            ActionExecutor(tx, hold_s=0.2, pause_s=0.0, watchdog_s=None, keepalive_s=0.2 if keepalive else None,
+                           handle_sigterm=False) as ex:
+        ex.execute(2)
+        time.sleep(1.2)  # the operator resets the field
+        if keepalive:
+            ex.execute(3)
+            assert emulator.backend.actions == [2, 3]
+        else:
+            with pytest.raises(CommandRefusedError, match="asleep"):
+                ex.execute(3)
+            assert emulator.backend.actions == [2]
+    sends = [line for line in emulator.received if line.startswith("SEND")]
+    assert ("SEND EF" in sends) == keepalive
+
+
+def test_raw_commands_wait_for_stop():
+    tx = DryTransmitter()
+    with ActionExecutor(tx, watchdog_s=None, keepalive_s=None, handle_sigterm=False) as ex:
+        ex.send_raw("wake_up")
+        ex.send_raw(0xA3)
+    assert tx.sent == ["wake_up", "sleep", "stop"]
+    assert ir.COMMANDS["wake_up"] == 0xB1
+
+
+def test_bridge_sketch_agrees_with_the_host():
+    # The sketch cannot be compiled here; its protocol constants are checked against the host's instead.
+    from pathlib import Path
+
+    sketch = (Path(ir.__file__).parent / "firmware" / "robosapien_ir_bridge" / "robosapien_ir_bridge.ino").read_text()
+    assert "#include <IRremote.hpp>" in sketch and "IrSender.sendRaw(frame, 17, CARRIER_KHZ)" in sketch
+    assert f"#define UNIT_US {round(ir.UNIT_US)}" in sketch and "#define CARRIER_KHZ 39" in sketch
+    assert "#define BAUD 115200" in sketch and '"PONG robosapien-ir-bridge 1"' in sketch
+    assert all(f"defined(ARDUINO_ARCH_{arch})" in sketch for arch in ("AVR", "ESP32", "RP2040"))
+    assert "TCCR2A" not in sketch  # no AVR timer registers: the library drives the carrier on every core
