@@ -242,16 +242,20 @@ def test_idle_executor_sends_the_keepalive_and_not_while_moving():
 
 @pytest.mark.parametrize("keepalive", [True, False])
 def test_keepalive_keeps_the_emulated_robot_awake_between_episodes(keepalive):
-    emulator = Emulator(Steps(), speedup=1.0, hold_s=0.2, hold_tolerance=0.9)
-    emulator.sleep_after_s = 0.5
+    # Margins for a loaded machine: the robot sleeps after 1.5 s without a frame, the keep-alive goes every 0.3 s.
+    emulator = Emulator(Steps(), speedup=1.0, hold_s=0.3, hold_tolerance=0.9)
+    emulator.sleep_after_s = 1.5
     with TcpServer(emulator) as server, open_transmitter(f"{server.url}?timeout=1") as tx, \
-            ActionExecutor(tx, hold_s=0.2, pause_s=0.0, watchdog_s=None, keepalive_s=0.2 if keepalive else None,
+            ActionExecutor(tx, hold_s=0.3, pause_s=0.0, watchdog_s=None, keepalive_s=0.3 if keepalive else None,
                            handle_sigterm=False) as ex:
         ex.execute(2)
-        time.sleep(1.2)  # the operator resets the field
+        time.sleep(2.5)  # the operator resets the field
         if keepalive:
             ex.execute(3)
-            assert emulator.backend.actions == [2, 3]
+            deadline = time.monotonic() + 2  # the emulator runs the action after acknowledging its STOP
+            while len(emulator.backend.actions) < 2 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert emulator.backend.actions == [2, 3] and emulator.rejected_holds == 0
         else:
             with pytest.raises(CommandRefusedError, match="asleep"):
                 ex.execute(3)
