@@ -37,17 +37,20 @@ _ENV_KW = ("field", "time_limit_s", "max_age_s", "fallback")
 _TRANSMITTER_KW = ("timeout", "retries", "retry_delay", "boot_wait")
 
 
-def make_robot_env(url: str, *, task: str = "scoring_test", perception: PerceptionSource | None = None,
-                   speedup: float | None = None, **kw: Any):
+def make_robot_env(url: str, *, task: str = "scoring_test", perception: PerceptionSource | str | None = None,
+                   tracker: PerceptionSource | str | None = None, speedup: float | None = None, **kw: Any):
     """Open the robot at `url` (serial://, socket://, lirc-dev://, lirc://, dry:) as a `dm_env.Environment`.
 
     Errors are `tasks.hardware.errors` exceptions with one-line messages: `ConfigError` for bad input (a URL, an
     option; `exit_status(e)` is 2), other `HardwareError`s for faults (a missing device; 3), with STOP sent wherever
     a transmitter was open.
 
-    `perception` defaults to the emulator's served perception when the serial bridge is the emulator, and to the
-    operator console (stdin/stderr, also the fallback when perception is lost) otherwise. `speedup` divides the
-    action timing: 1.0 by default, and on the emulator the emulator's own (it says so in its PONG).
+    `perception` (a source, or "camera:DEVICE?calib=FILE") and `tracker` (a source, or "overhead:SOURCE?calib=FILE")
+    measure during episodes; with either, nobody types: the emulator (RESET) or the operator, told where to put the
+    ball (`sources.ResetPrompt`), only sets up each episode, and lost perception is an error. With neither, perception
+    is the emulator's served one on the emulator, and the operator console (also the fallback) otherwise. A source
+    object given as `perception` alone is used as it is. `speedup` divides the action timing: 1.0 by default, and on
+    the emulator the emulator's own (it says so in its PONG).
     Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_sigterm`;
     environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`.
     """
@@ -61,13 +64,29 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         raise ConfigError(f"task: expected one of {list(TASKS)}, got {task!r}")
     if speedup is not None and not (isinstance(speedup, int | float) and speedup > 0):
         raise ConfigError(f"speedup: expected a positive number, got {speedup!r}")
+    from tasks.hardware import sources
+
+    for spec, option in ((perception, "--perception"), (tracker, "--tracker")):
+        if isinstance(spec, str):
+            sources.check_spec(spec, option)  # bad input is reported before any device is opened
     transmitter = _SharedLink.open(url, **{k: kw[k] for k in _TRANSMITTER_KW if k in kw})
     executor = None
+    opened: list[Any] = []
     try:
         if speedup is None:
             speedup = _advertised_speedup(getattr(transmitter, "identity", ""))
         env_kw = {k: kw[k] for k in _ENV_KW if k in kw}
-        if perception is None:
+        field = env_kw.get("field")
+        # A source object alone keeps its own resets (tests, custom set-ups); named sources and the tracker do not.
+        for spec in (tracker, perception if isinstance(perception, str) or tracker is not None else None):
+            if spec is not None:
+                opened.append(sources.open_source(spec, field=field) if isinstance(spec, str) else spec)
+        if opened:
+            measured = opened[0] if len(opened) == 1 else sources.Merged(opened)
+            emulated = getattr(transmitter, "is_emulator", False)
+            resetter = EmulatorPerception(transmitter) if emulated else sources.ResetPrompt(field=field)
+            perception = sources.ResetBy(resetter, measured)
+        elif perception is None:
             if getattr(transmitter, "is_emulator", False):
                 perception = EmulatorPerception(transmitter)
             else:
@@ -76,6 +95,11 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         executor = ActionExecutor(transmitter, speedup=speedup, **{k: kw[k] for k in _EXECUTOR_KW if k in kw})
         return RobotEnv(executor, perception, task=task, **env_kw)
     except BaseException:
+        for source in opened:
+            try:
+                source.close()
+            except Exception:  # noqa: BLE001 - the error that brought us here is the one to report
+                pass
         if executor is not None:
             executor.close()  # sends STOP
         else:

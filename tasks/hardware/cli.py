@@ -4,6 +4,8 @@
     python -m tasks.hardware.cli emulator [--speedup K] [--seed S] [--perception pose|ego] [--fov DEG]
     python -m tasks.hardware.cli send CMD --robot URL   # CMD: a name (walk_forward, wake_up, noop) or a code (0xEF)
     python -m tasks.hardware.cli codes            # the command table and each frame's timing
+    python -m tasks.hardware.cli calibrate-field --camera SOURCE --out field.json [--corners "u,v ..."] [--camera-at X,Y,Z]
+    python -m tasks.hardware.cli markers --out DIR  # the ArUco markers to print (robot id 0, corners 1-4)
 
 Exit status: 0 done, 2 bad input (a URL, an option, a file; one line naming it), 3 a hardware fault (the device, the
 link, the camera; STOP has been sent where a transmitter was open), 1 stopped by the operator.
@@ -65,6 +67,16 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("cmd", help=f"one of: {', '.join(ir.COMMANDS)}, or a code 0x80..0xFF")
     s.add_argument("--robot", required=True, help="transmitter URL")
     sub.add_parser("codes", help="print the command table with each frame's timing")
+    f = sub.add_parser("calibrate-field", help="the overhead camera's field homography, from corner markers or corners")
+    f.add_argument("--camera", required=True, help="an image file, or a camera index, device, video or stream URL")
+    f.add_argument("--out", required=True, help="field calibration JSON to write")
+    f.add_argument("--corners", default=None, help="the field's corners in pixels instead of markers: 'u,v u,v u,v u,v' "
+                   "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2)")
+    f.add_argument("--camera-at", default=None, metavar="X,Y,Z",
+                   help="the camera's position in the field frame, m (corrects the head marker's parallax)")
+    m = sub.add_parser("markers", help="write the tracker's ArUco markers as PNG files to print")
+    m.add_argument("--out", required=True, help="folder to write marker_<id>.png into")
+    m.add_argument("--px", type=_count, default=600, help="marker side in pixels (default 600)")
     return p
 
 
@@ -136,6 +148,60 @@ def _stop_quietly(tx: object) -> None:
         log.warning("could not send STOP: %s", e)
 
 
+def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
+    from pathlib import Path
+
+    import cv2
+
+    from tasks.hardware import tracker
+    from tasks.hardware.errors import ConfigError
+
+    xyz = None
+    if args.camera_at is not None:
+        try:
+            xyz = tuple(float(v) for v in args.camera_at.split(","))
+        except ValueError:
+            xyz = ()
+        if len(xyz) != 3 or not xyz[2] > 0:
+            raise ConfigError(f"--camera-at: expected X,Y,Z in metres with Z > 0, got {args.camera_at!r}")
+    corners = tracker.parse_corners(args.corners) if args.corners is not None else None
+    if Path(args.camera).suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"):
+        frame = cv2.imread(args.camera)
+        if frame is None:
+            raise tracker.DeviceLostError(f"camera image {args.camera!r}: cannot be read")
+    else:
+        cap = tracker.open_capture(args.camera)
+        try:
+            frame = tracker.FrameReader(cap, live=tracker.is_live(args.camera), name=args.camera).latest()
+        finally:
+            cap.release()
+    size = (frame.shape[1], frame.shape[0])
+    if corners is not None:
+        calib = tracker.calibrate_from_corners(corners, size, camera=args.camera, camera_xyz=xyz)
+    else:
+        calib = tracker.calibrate_from_markers(frame, camera=args.camera, camera_xyz=xyz)
+    path = tracker.write_field_calibration(args.out, calib)
+    stdout.write(f"field homography from {calib.points} {calib.method} on {size[0]}x{size[1]} frames: "
+                 f"rms {calib.rms_m * 1000:.1f} mm; wrote {path}\n")
+    return 0
+
+
+def _markers(args: argparse.Namespace, stdout: TextIO) -> int:
+    from pathlib import Path
+
+    import cv2
+
+    from tasks.hardware import markers
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for marker_id in (markers.ROBOT_MARKER_ID, *markers.CORNER_MARKER_IDS):
+        cv2.imwrite(str(out / f"marker_{marker_id}.png"), markers.marker_image(marker_id, args.px))
+    stdout.write(f"wrote markers {markers.ROBOT_MARKER_ID} (robot) and {list(markers.CORNER_MARKER_IDS)} (corners) "
+                 f"to {out}: print the robot's at 12 cm edge to edge\n")
+    return 0
+
+
 def _codes(stdout: TextIO) -> int:
     for name, code in ir.COMMANDS.items():
         timings = ir.encode(code)
@@ -162,6 +228,10 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
             return _emulator(args, stdout)
         if args.command == "send":
             return _send(args, stdout)
+        if args.command == "calibrate-field":
+            return _calibrate_field(args, stdout)
+        if args.command == "markers":
+            return _markers(args, stdout)
         return _codes(stdout)
     except OperatorAbort as e:
         sys.stderr.write(f"stopped: {e}\n")

@@ -1,0 +1,145 @@
+"""Perception sources by name, and the two wrappers that put them together for the robot environment.
+
+    camera:DEVICE?calib=FILE      the head camera (tasks.perception.real.CameraSource): egocentric ball and posts
+    overhead:SOURCE?calib=FILE    the overhead tracker (tasks.hardware.tracker): pose, ball, falls, goals and outs
+
+`ResetBy` lets one party set up each episode (the emulator's RESET, or the operator told where to put the ball) while
+the cameras measure, so nobody types during an episode. `Merged` combines several sources' measurements piece by piece
+(the first source that measured a piece wins; a fall or an event from any source counts) until a filter fusing them
+takes its place.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any, TextIO
+
+from tasks.field import FieldParams
+from tasks.hardware.errors import ConfigError, OperatorQuit
+from tasks.hardware.perception import EVENTS, Measurement, PerceptionSource
+
+PREFIXES = ("camera:", "overhead:")
+
+
+def check_spec(spec: str, option: str) -> None:
+    """Validate a source spec without opening anything (a clear error before any device is touched)."""
+    if not isinstance(spec, str) or not spec.startswith(PREFIXES):
+        raise ConfigError(f"{option}: expected one of {', '.join(p + '...' for p in PREFIXES)}, got {spec!r}")
+    if spec.startswith("overhead:"):
+        from tasks.hardware.tracker import parse_tracker_spec
+
+        parse_tracker_spec(spec)
+    else:
+        _camera_spec(spec)
+
+
+def _camera_spec(spec: str) -> tuple[str, str]:
+    device, _, query = spec[len("camera:"):].rpartition("?")
+    key, _, calib = query.partition("=")
+    if not device or key != "calib" or not calib:
+        raise ConfigError(f"--perception {spec!r}: expected camera:DEVICE?calib=FILE (a camera calibration from "
+                          "python -m tasks.perception.real calibrate)")
+    return device, calib
+
+
+def open_source(spec: str, *, field: FieldParams | None = None) -> PerceptionSource:
+    """Open the source a spec names (see the module doc)."""
+    check_spec(spec, "perception source")
+    if spec.startswith("overhead:"):
+        from tasks.hardware.tracker import open_tracker
+
+        return open_tracker(spec, field=field)
+    device, calib = _camera_spec(spec)
+    try:
+        from tasks.perception.real import CameraSource
+    except ImportError as e:  # pragma: no cover - OpenCV is an optional extra
+        raise ConfigError(f"--perception camera: needs OpenCV ({e})") from None
+    from tasks.perception.camera import CameraConfigError
+
+    try:
+        return CameraSource(device, calib, field=field)
+    except CameraConfigError as e:
+        raise ConfigError(str(e)) from None
+
+
+class Merged:
+    """Several sources as one (see the module doc)."""
+
+    def __init__(self, sources: list[PerceptionSource]) -> None:
+        if not sources:
+            raise ValueError("Merged: no sources")
+        self.sources = list(sources)
+
+    def reset(self, task: str, episode: int) -> None:
+        for s in self.sources:
+            s.reset(task, episode)
+
+    def measure(self) -> Measurement:
+        parts = [s.measure() for s in self.sources]
+        kw: dict[str, Any] = {}
+        for name in ("robot_pose", "ball_xy", "ball_ego", "left_post_ego", "right_post_ego", "time_s"):
+            kw[name] = next((getattr(m, name) for m in parts if getattr(m, name) is not None), None)
+        falls = [m.fallen for m in parts if m.fallen is not None]
+        kw["fallen"] = any(falls) if falls else None
+        outcomes = [m.outcome for m in parts if m.outcome is not None]
+        kw["outcome"] = next((o for o in outcomes if o in EVENTS), "none" if outcomes else None)
+        return Measurement(**kw)
+
+    def close(self) -> None:
+        for s in self.sources:
+            s.close()
+
+
+class ResetBy:
+    """`resetter` sets up each episode, `source` measures."""
+
+    def __init__(self, resetter: Any, source: PerceptionSource) -> None:
+        self.resetter, self.source = resetter, source
+
+    def reset(self, task: str, episode: int) -> None:
+        self.resetter.reset(task, episode)
+        self.source.reset(task, episode)
+
+    def measure(self) -> Measurement:
+        return self.source.measure()
+
+    def close(self) -> None:
+        try:
+            self.source.close()
+        finally:
+            close = getattr(self.resetter, "close", None)
+            if close is not None:
+                close()
+
+
+class ResetPrompt:
+    """The operator's only job with cameras: put robot and ball where the next episode starts, then press Enter."""
+
+    def __init__(self, input: TextIO | None = None, output: TextIO | None = None,
+                 field: FieldParams | None = None) -> None:
+        self._in = input if input is not None else sys.stdin
+        self._out = output if output is not None else sys.stderr
+        self.field = field or FieldParams()
+
+    def where(self, task: str, episode: int) -> str:
+        if task != "scoring_test":
+            return f"[{task} situation {episode + 1}] place the robot and the ball anywhere on the field"
+        from tasks.soccer import SCORING_BALL_ANGLES_DEG  # the simulation's ten positions: one declaration
+
+        k = episode % len(SCORING_BALL_ANGLES_DEG)
+        r = self.field.centre_circle_radius
+        phi = math.radians(SCORING_BALL_ANGLES_DEG[k])
+        return (f"[scoring_test episode {episode + 1}] place the ball at position {k + 1} of 10 "
+                f"({r * math.cos(phi):+.2f}, {r * math.sin(phi):+.2f}) m, the robot at ({-r:+.2f}, +0.00) m facing "
+                "the goal")
+
+    def reset(self, task: str, episode: int) -> None:
+        self._out.write(self.where(task, episode) + ", then press Enter (q quits): ")
+        self._out.flush()
+        line = self._in.readline()
+        if not line or line.strip().lower() == "q":
+            raise OperatorQuit("operator: quit at the reset prompt")
+
+    def close(self) -> None:
+        pass

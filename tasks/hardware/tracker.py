@@ -1,0 +1,453 @@
+"""The overhead tracker: a camera above the field measures the robot's pose, the ball, falls, goals and outs.
+
+    python -m tasks.hardware calibrate-field --camera SOURCE --out field.json [--corners "u,v u,v u,v u,v"]
+    tracker = open_tracker("overhead:SOURCE?calib=field.json")      # a PerceptionSource for the robot environment
+    env = make_robot_env("serial:///dev/ttyUSB0", tracker="overhead:0?calib=field.json")
+
+SOURCE is anything `cv2.VideoCapture` opens: a camera index (`0`), a device (`/dev/video2`), a video file, or an
+MJPEG stream (`http://HOST:PORT/overhead.mjpg`, e.g. the emulator's).
+
+Per measurement (the robot stands still: every action ends with STOP), the tracker drops buffered frames of a live
+source, then looks at `frames` frames: the robot's ArUco marker (tasks/hardware/markers.py: id 0, flat on the head,
+top edge towards the face) gives the pose through the field homography, with the parallax of the head's height taken
+out when the calibration knows where the camera is; the ball is the largest blob of its colour (HSV range, as the
+head camera's detector declares it), its centroid mapped the same way.
+
+Falls: the marker is flat on the head, so a standing robot shows it square; a fallen one shows it foreshortened or not
+at all. A frame votes "fallen" when the marker's area on the ground plane is below cos(`fall_tilt_deg`) of its true
+area, or when the marker is lost after it was seen away from the image border; `fall_frames` votes in a row (across
+measurements too) make a fall. A marker lost near the border, or never seen in an episode, is lost perception
+(`PerceptionError`): the robot walked out of view, or the camera does not see it.
+
+Goals and outs come from the ball through `tasks.rules.ball_event`, the simulation's own rules; with the ball unseen
+the outcome is left to the robot environment (which holds the last estimate).
+
+The calibration file (schema `robosapien-field-calibration/1`, written atomically) holds the image size, the
+homography from pixels to the field (m), how it was made, its residual, and optionally `camera_xyz`, the camera's
+position in the field frame (m) for the parallax correction. A file made for another camera (another image size) is
+refused with `ConfigError`.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qsl
+
+import cv2
+import numpy as np
+
+from tasks.field import FieldParams
+from tasks.hardware import markers
+from tasks.hardware.errors import ConfigError, DeviceLostError, PerceptionError
+from tasks.hardware.perception import Measurement
+from tasks.perception.detect import ColorRange, DetectorConfig
+from tasks.rules import ball_event
+
+SCHEMA = "robosapien-field-calibration/1"
+_CALIB_KEYS = {"schema", "image_size", "homography", "method", "rms_m", "points", "camera", "camera_xyz", "created"}
+MARKER_SIZE_M = 0.12  # the head marker's black square, edge to edge (an assumption: printed at 12 cm on a plate)
+MARKER_HEIGHT_M = 0.36  # above the floor, on top of a standing RoboSapien's head (about 34 cm tall, plus a mount)
+
+
+# -- calibration ---------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FieldCalibration:
+    """Pixels -> field plane (z = 0): `homography` (3 x 3) for frames of `image_size` (w, h)."""
+
+    image_size: tuple[int, int]
+    homography: np.ndarray
+    method: str = "markers"
+    rms_m: float = 0.0
+    points: int = 4
+    camera: str = ""
+    camera_xyz: tuple[float, float, float] | None = None
+    created: str = ""
+
+    def to_field(self, pixels: np.ndarray, height_m: float = 0.0) -> np.ndarray:
+        """Field positions (n x 2, m) of pixels (n x 2) showing points `height_m` above the floor."""
+        pts = cv2.perspectiveTransform(np.asarray(pixels, np.float64).reshape(-1, 1, 2), self.homography)[:, 0]
+        if height_m and self.camera_xyz is not None:
+            # The ray through the pixel meets the floor beyond the point: pull it back towards the camera's nadir.
+            cx, cy, cz = self.camera_xyz
+            pts = np.array([cx, cy]) + (pts - np.array([cx, cy])) * (cz - height_m) / cz
+        return pts
+
+    def to_image(self, field_xy: np.ndarray) -> np.ndarray:
+        inv = np.linalg.inv(self.homography)
+        return cv2.perspectiveTransform(np.asarray(field_xy, np.float64).reshape(-1, 1, 2), inv)[:, 0]
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"schema": SCHEMA, "image_size": list(self.image_size),
+                               "homography": np.asarray(self.homography).tolist(), "method": self.method,
+                               "rms_m": self.rms_m, "points": self.points, "camera": self.camera,
+                               "created": self.created or _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
+        if self.camera_xyz is not None:
+            out["camera_xyz"] = list(self.camera_xyz)
+        return out
+
+
+def _fail(path: str | Path, message: str) -> ConfigError:
+    return ConfigError(f"field calibration {path}: {message}")
+
+
+def load_field_calibration(path: str | Path) -> FieldCalibration:
+    """Read and validate a field calibration file; `ConfigError` names the file and the field."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise _fail(path, "no such file (make one with `python -m tasks.hardware calibrate-field`)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise _fail(path, f"not readable JSON ({e})") from None
+    if not isinstance(data, dict):
+        raise _fail(path, "expected a JSON object")
+    if data.get("schema") != SCHEMA:
+        raise _fail(path, f"schema: expected {SCHEMA!r}, got {data.get('schema')!r}")
+    unknown = sorted(set(data) - _CALIB_KEYS)
+    if unknown:
+        raise _fail(path, f"unknown field(s) {unknown}; expected some of {sorted(_CALIB_KEYS)}")
+    size = data.get("image_size")
+    if not (isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) and v > 0 for v in size)):
+        raise _fail(path, f"image_size: expected [width, height] in pixels, got {size!r}")
+    try:
+        hom = np.array(data.get("homography"), dtype=np.float64)
+    except (TypeError, ValueError):
+        hom = np.zeros(0)
+    if hom.shape != (3, 3) or not np.all(np.isfinite(hom)) or abs(np.linalg.det(hom)) < 1e-18:
+        raise _fail(path, "homography: expected an invertible 3 x 3 matrix of numbers")
+    xyz = data.get("camera_xyz")
+    if xyz is not None:
+        if not (isinstance(xyz, list) and len(xyz) == 3 and all(isinstance(v, int | float) for v in xyz)
+                and xyz[2] > 0):
+            raise _fail(path, f"camera_xyz: expected [x, y, height] in metres with height > 0, got {xyz!r}")
+        xyz = tuple(float(v) for v in xyz)
+    rms = data.get("rms_m", 0.0)
+    if not isinstance(rms, int | float) or not rms >= 0:
+        raise _fail(path, f"rms_m: expected a number >= 0, got {rms!r}")
+    return FieldCalibration(image_size=(size[0], size[1]), homography=hom, method=str(data.get("method", "")),
+                            rms_m=float(rms), points=int(data.get("points", 4)), camera=str(data.get("camera", "")),
+                            camera_xyz=xyz, created=str(data.get("created", "")))
+
+
+def write_field_calibration(path: str | Path, calib: FieldCalibration) -> Path:
+    """Write atomically: a temporary file in the same folder, then a rename (a crash leaves the old file)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(calib.to_json(), f, indent=1)
+            f.write("\n")
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _fit(pixels: np.ndarray, field_xy: np.ndarray, image_size: tuple[int, int], method: str, camera: str,
+         camera_xyz: tuple[float, float, float] | None) -> FieldCalibration:
+    hom, _ = cv2.findHomography(np.asarray(pixels, np.float64), np.asarray(field_xy, np.float64), 0)
+    if hom is None:
+        raise ConfigError(f"field calibration: the {len(pixels)} points do not fix a homography (three in a line?)")
+    calib = FieldCalibration(image_size=image_size, homography=hom, method=method, points=len(pixels), camera=camera,
+                             camera_xyz=camera_xyz)
+    rms = float(np.sqrt(np.mean(np.sum((calib.to_field(pixels) - field_xy) ** 2, axis=1))))
+    return FieldCalibration(**{**calib.__dict__, "rms_m": rms})
+
+
+def detect_markers(image: np.ndarray) -> dict[int, np.ndarray]:
+    """ArUco markers in a BGR/RGB/grey frame: id -> 4 x 2 corner pixels (OpenCV's order)."""
+    grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    corners, ids, _ = cv2.aruco.ArucoDetector(markers.dictionary(), params).detectMarkers(grey)
+    if ids is None:
+        return {}
+    return {int(i): c.reshape(4, 2).astype(np.float64) for i, c in zip(ids.ravel(), corners, strict=True)}
+
+
+def calibrate_from_markers(image: np.ndarray, field: FieldParams | None = None, *, camera: str = "",
+                           camera_xyz: tuple[float, float, float] | None = None) -> FieldCalibration:
+    """The homography from the corner markers (ids 1-4 on the field's corners) seen in one frame."""
+    field = field or FieldParams()
+    seen = detect_markers(image)
+    where = markers.corner_positions(field)
+    found = sorted(set(seen) & set(where))
+    if len(found) < 4:
+        missing = sorted(set(where) - set(seen))
+        raise PerceptionError(f"field calibration: corner marker(s) {missing} not seen (found {found}); check that all "
+                              "four corners are in view and lit, or give the corners by pixel (--corners)")
+    pixels = np.array([seen[i].mean(axis=0) for i in found])
+    return _fit(pixels, np.array([where[i] for i in found]), (image.shape[1], image.shape[0]), "markers", camera,
+                camera_xyz)
+
+
+def calibrate_from_corners(pixels: Sequence[Sequence[float]], image_size: tuple[int, int],
+                           field: FieldParams | None = None, *, camera: str = "",
+                           camera_xyz: tuple[float, float, float] | None = None) -> FieldCalibration:
+    """The homography from the field's four corners clicked (or read off) in a frame, in the corner markers' order:
+    (-L/2, +W/2), (+L/2, +W/2), (+L/2, -W/2), (-L/2, -W/2)."""
+    field = field or FieldParams()
+    px = np.asarray(pixels, np.float64)
+    if px.shape != (4, 2) or not np.all(np.isfinite(px)):
+        raise ConfigError(f"--corners: expected four pixel positions 'u,v', got {pixels!r}")
+    where = markers.corner_positions(field)
+    return _fit(px, np.array([where[i] for i in markers.CORNER_MARKER_IDS]), image_size, "corners", camera,
+                camera_xyz)
+
+
+def parse_corners(text: str) -> list[tuple[float, float]]:
+    """`"u,v u,v u,v u,v"` -> four pixel positions; ConfigError otherwise."""
+    try:
+        pts = [tuple(float(v) for v in item.split(",")) for item in text.replace(";", " ").split()]
+    except ValueError:
+        pts = []
+    if len(pts) != 4 or any(len(p) != 2 for p in pts):
+        raise ConfigError(f"--corners: expected four 'u,v' pixel pairs separated by spaces, got {text!r}")
+    return [(p[0], p[1]) for p in pts]
+
+
+# -- frames ----------------------------------------------------------------------------------------------------------
+def is_live(source: int | str) -> bool:
+    """A camera or a stream (frames queue up while nobody reads), as opposed to a file read at its own pace."""
+    return isinstance(source, int) or "://" in str(source) or str(source).startswith("/dev/")
+
+
+def open_capture(source: int | str, *, timeout_s: float = 5.0) -> Any:
+    """`cv2.VideoCapture` for a camera index, a device, a file or a stream URL, with open and read time-outs."""
+    src: int | str = int(source) if isinstance(source, str) and source.isdigit() else source
+    ms = int(timeout_s * 1000)
+    params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, ms, cv2.CAP_PROP_READ_TIMEOUT_MSEC, ms]
+    cap = cv2.VideoCapture(src, cv2.CAP_FFMPEG, params) if "://" in str(src) else cv2.VideoCapture(src)
+    if not cap.isOpened():
+        cap.release()
+        raise DeviceLostError(f"camera {source!r}: cannot be opened (no such device, file or stream, or in use)")
+    return cap
+
+
+class FrameReader:
+    """The newest frame of a capture: a live source's queued frames are dropped first.
+
+    A grab that returns at once is a frame that was already waiting; one that waits (over `live_s`) is fresh. Files
+    are read in order. Failing reads, `read_attempts` in a row, mean the stream stopped: `DeviceLostError`.
+    """
+
+    def __init__(self, cap: Any, *, live: bool, name: str = "camera", live_s: float = 0.004, max_drop: int = 200,
+                 read_attempts: int = 3, clock: Callable[[], float] = time.monotonic) -> None:
+        self.cap, self.live, self.name = cap, live, name
+        self.live_s, self.max_drop, self.read_attempts, self._clock = live_s, max_drop, read_attempts, clock
+
+    def _grab(self) -> bool:
+        for _ in range(self.read_attempts):
+            if self.cap.grab():
+                return True
+        raise DeviceLostError(f"{self.name}: the stream stopped (no frame in {self.read_attempts} reads)")
+
+    def latest(self) -> np.ndarray:
+        if self.live:
+            for _ in range(self.max_drop):
+                t0 = self._clock()
+                self._grab()
+                if self._clock() - t0 > self.live_s:
+                    break
+        else:
+            self._grab()
+        ok, frame = self.cap.retrieve()
+        if not ok or frame is None:
+            raise DeviceLostError(f"{self.name}: a frame could not be decoded")
+        return frame if frame.ndim == 3 else cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+
+    def next(self) -> np.ndarray:
+        """The frame after the current one (no dropping)."""
+        self._grab()
+        ok, frame = self.cap.retrieve()
+        if not ok or frame is None:
+            raise DeviceLostError(f"{self.name}: a frame could not be decoded")
+        return frame if frame.ndim == 3 else cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+
+
+# -- the tracker -----------------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FrameView:
+    """What one frame shows (field frame, m, rad); None = not seen."""
+
+    robot_pose: tuple[float, float, float] | None
+    tilt_deg: float | None
+    ball_xy: tuple[float, float] | None
+    marker_px: np.ndarray | None
+    near_border: bool
+
+
+class OverheadTracker:
+    """An overhead camera as a `PerceptionSource` (see the module docstring).
+
+    `capture` is a `cv2.VideoCapture`-like object (grab/retrieve/release); `open_tracker` builds one from a spec.
+    """
+
+    def __init__(self, capture: Any, calibration: FieldCalibration, *, live: bool = True, name: str = "camera",
+                 field: FieldParams | None = None, marker_id: int = markers.ROBOT_MARKER_ID,
+                 marker_size_m: float = MARKER_SIZE_M, marker_height_m: float = MARKER_HEIGHT_M,
+                 ball: ColorRange | None = None, ball_min_area_px: int = 6, fall_tilt_deg: float = 50.0,
+                 fall_frames: int = 3, frames: int = 2, border_px: int = 25) -> None:
+        if not 0 < fall_tilt_deg < 90:
+            raise ConfigError(f"fall_tilt_deg: expected degrees in (0, 90), got {fall_tilt_deg!r}")
+        for key, value in (("fall_frames", fall_frames), ("frames", frames)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ConfigError(f"{key}: expected a whole number >= 1, got {value!r}")
+        if not marker_size_m > 0 or not marker_height_m >= 0:
+            raise ConfigError("marker_size_m must be > 0 and marker_height_m >= 0")
+        self.calibration, self.field = calibration, field or FieldParams()
+        self.reader = FrameReader(capture, live=live, name=name)
+        self.name = name
+        self.marker_id, self.marker_size_m, self.marker_height_m = marker_id, marker_size_m, marker_height_m
+        self.ball_range = ball or DetectorConfig().ball
+        self.ball_min_area_px = ball_min_area_px
+        self.fall_tilt_deg, self.fall_frames, self.frames, self.border_px = fall_tilt_deg, fall_frames, frames, border_px
+        self._votes = 0
+        self._seen = False
+        self._last_near_border = False
+        self._checked_size = False
+        self.last_frame: np.ndarray | None = None
+        self.last_view: FrameView | None = None
+
+    # -- one frame --------------------------------------------------------------------------------------------------
+    def _check_size(self, frame: np.ndarray) -> None:
+        size = (frame.shape[1], frame.shape[0])
+        if size != tuple(self.calibration.image_size):
+            w, h = self.calibration.image_size
+            raise ConfigError(f"field calibration ({self.calibration.camera or 'file'}) is for a {w}x{h} camera, but "
+                              f"{self.name} gives {size[0]}x{size[1]} frames: calibrate this camera "
+                              "(python -m tasks.hardware calibrate-field)")
+        self._checked_size = True
+
+    def _ball(self, frame: np.ndarray) -> tuple[float, float] | None:
+        hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
+        mask = self.ball_range.mask(hsv)
+        n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n <= 1:
+            return None
+        best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        if stats[best, cv2.CC_STAT_AREA] < self.ball_min_area_px:
+            return None
+        xy = self.calibration.to_field(centroids[best][None], self.field.ball_radius)[0]
+        return float(xy[0]), float(xy[1])
+
+    def view(self, frame: np.ndarray) -> FrameView:
+        """The robot's pose and tilt, and the ball, in one BGR frame."""
+        if not self._checked_size:
+            self._check_size(frame)
+        found = detect_markers(frame).get(self.marker_id)
+        ball = self._ball(frame)
+        if found is None:
+            return FrameView(None, None, ball, None, False)
+        h, w = frame.shape[:2]
+        b = self.border_px
+        near = bool(np.any(found[:, 0] < b) or np.any(found[:, 0] > w - b) or np.any(found[:, 1] < b)
+                    or np.any(found[:, 1] > h - b))
+        corners = self.calibration.to_field(found, self.marker_height_m)
+        centre = corners.mean(axis=0)
+        front = 0.5 * (corners[0] + corners[1]) - centre
+        heading = math.atan2(front[1], front[0])
+        x, y = corners[:, 0], corners[:, 1]
+        area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
+        tilt = math.degrees(math.acos(min(1.0, area / self.marker_size_m ** 2)))
+        return FrameView((float(centre[0]), float(centre[1]), heading), tilt, ball, found, near)
+
+    # -- PerceptionSource -------------------------------------------------------------------------------------------
+    def reset(self, task: str, episode: int) -> None:
+        self._votes, self._seen = 0, False
+
+    def measure(self) -> Measurement:
+        views = []
+        frame = self.reader.latest()
+        for i in range(self.frames):
+            if i:
+                frame = self.reader.next()
+            views.append(self.view(frame))
+        self.last_frame, self.last_view = frame, views[-1]
+        pose = next((v.robot_pose for v in reversed(views) if v.robot_pose is not None and
+                     v.tilt_deg is not None and v.tilt_deg <= self.fall_tilt_deg), None)
+        ball = next((v.ball_xy for v in reversed(views) if v.ball_xy is not None), None)
+        for v in views:
+            lost = v.robot_pose is None
+            if lost and self._seen and self._last_near_border:
+                raise PerceptionError(f"overhead tracker: lost the robot's marker (id {self.marker_id}) at the edge "
+                                      f"of {self.name}'s view: the robot walked out of the picture")
+            tilted = v.tilt_deg is not None and v.tilt_deg > self.fall_tilt_deg
+            self._votes = self._votes + 1 if (tilted or (lost and self._seen)) else 0
+            if not lost:
+                self._seen, self._last_near_border = True, v.near_border
+        if not self._seen:
+            raise PerceptionError(f"overhead tracker: the robot's marker (id {self.marker_id}) is not in {self.name}'s "
+                                  "view (is it mounted, lit and inside the calibrated field?)")
+        fallen = self._votes >= self.fall_frames
+        if fallen:
+            outcome = "fall"
+        elif ball is not None:
+            outcome = ball_event(np.array(ball), self.field) or "none"
+        else:
+            outcome = None
+        return Measurement(robot_pose=pose, ball_xy=ball, fallen=fallen, outcome=outcome)
+
+    def close(self) -> None:
+        self.reader.cap.release()
+
+
+# -- the spec ----------------------------------------------------------------------------------------------------------
+_SPEC_KEYS = {"calib": str, "marker": int, "marker_size": float, "marker_height": float, "fall_tilt": float,
+              "fall_frames": int, "frames": int}
+
+
+def parse_tracker_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """`overhead:SOURCE?calib=FILE[&marker=0&marker_size=0.12&marker_height=0.36&fall_tilt=50&fall_frames=3]`.
+
+    The tracker's parameters are the last `?...` part when all its keys are the tracker's (a stream URL keeps its
+    own query otherwise)."""
+    if not isinstance(spec, str) or not spec.startswith("overhead:"):
+        raise ConfigError(f"--tracker: expected 'overhead:SOURCE?calib=FILE', got {spec!r}")
+    rest = spec[len("overhead:"):]
+    source, params = rest, {}
+    if "?" in rest:
+        head, _, query = rest.rpartition("?")
+        pairs = parse_qsl(query, keep_blank_values=True)
+        if pairs and all(k in _SPEC_KEYS for k, _ in pairs):
+            source = head
+            for key, value in pairs:
+                try:
+                    params[key] = _SPEC_KEYS[key](value)
+                except ValueError:
+                    raise ConfigError(f"--tracker: {key}: expected a {_SPEC_KEYS[key].__name__}, got {value!r}") from None
+    if not source:
+        raise ConfigError(f"--tracker {spec!r}: the camera source goes after 'overhead:' (0, /dev/video0, a file, "
+                          "http://...)")
+    if "calib" not in params:
+        raise ConfigError(f"--tracker {spec!r}: calib=FILE is needed (python -m tasks.hardware calibrate-field)")
+    return source, params
+
+
+def open_tracker(spec: str, *, field: FieldParams | None = None, capture: Any = None) -> OverheadTracker:
+    """An `OverheadTracker` from a spec (see `parse_tracker_spec`); `capture` overrides the opened source (tests)."""
+    source, params = parse_tracker_spec(spec)
+    calib = load_field_calibration(params["calib"])
+    kw: dict[str, Any] = {}
+    for key, arg in (("marker", "marker_id"), ("marker_size", "marker_size_m"), ("marker_height", "marker_height_m"),
+                     ("fall_tilt", "fall_tilt_deg"), ("fall_frames", "fall_frames"), ("frames", "frames")):
+        if key in params:
+            kw[arg] = params[key]
+    cap = capture if capture is not None else open_capture(source)
+    try:
+        return OverheadTracker(cap, calib, live=is_live(source), name=f"camera {source!r}", field=field, **kw)
+    except BaseException:
+        cap.release()
+        raise

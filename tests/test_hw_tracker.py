@@ -1,0 +1,301 @@
+"""The overhead tracker on synthetic frames: calibration, pose, ball, falls, goals and outs, bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from tasks.hardware.errors import ConfigError, DeviceLostError, PerceptionError, exit_status
+from tasks.hardware.executor import ActionExecutor
+from tasks.hardware.robot_env import RobotEnv
+from tasks.hardware.tracker import (
+    OverheadTracker,
+    calibrate_from_corners,
+    calibrate_from_markers,
+    load_field_calibration,
+    open_tracker,
+    parse_tracker_spec,
+    write_field_calibration,
+)
+from tasks.hardware.transmitters import DryTransmitter
+from tests.hw_frames import CAMERA_XYZ, FIELD, FrameList, draw, floor_to_image
+
+
+@pytest.fixture(scope="module")
+def calib():
+    return calibrate_from_markers(draw(), FIELD, camera="synthetic", camera_xyz=CAMERA_XYZ)
+
+
+def _tracker(images, calib, **kw):
+    return OverheadTracker(FrameList(images), calib, live=False, **kw)
+
+
+# -- calibration -------------------------------------------------------------------------------------------------------
+def test_marker_calibration_maps_the_floor(calib):
+    assert calib.image_size == (1280, 960) and calib.points == 4 and calib.rms_m < 1e-3
+    pts = np.array([(0.0, 0.0), (2.0, 1.0), (-1.5, -0.7)])
+    assert np.allclose(calib.to_field(floor_to_image(pts)), pts, atol=0.005)
+
+
+def test_clicked_corners_give_the_same_homography(calib):
+    hl, hw = FIELD.half_length, FIELD.half_width
+    clicked = floor_to_image([(-hl, hw), (hl, hw), (hl, -hw), (-hl, -hw)]) + np.array([0.4, -0.3])  # a hand's error
+    by_hand = calibrate_from_corners(clicked.tolist(), (1280, 960), FIELD)
+    pts = floor_to_image([(1.0, 0.5), (-2.0, 1.2)])
+    assert np.allclose(by_hand.to_field(pts), calib.to_field(pts), atol=0.01)
+
+
+def test_calibration_needs_all_four_corner_markers():
+    img = draw()
+    img[:, :200] = (40, 120, 40)  # the left corners out of view
+    with pytest.raises(PerceptionError, match=r"corner marker\(s\) \[1, 4\] not seen"):
+        calibrate_from_markers(img, FIELD)
+
+
+def test_calibration_file_round_trip_is_atomic(tmp_path, calib):
+    path = write_field_calibration(tmp_path / "field.json", calib)
+    assert [p.name for p in tmp_path.iterdir()] == ["field.json"]  # no temporary file left behind
+    back = load_field_calibration(path)
+    assert back.image_size == calib.image_size and back.camera_xyz == CAMERA_XYZ
+    assert np.allclose(back.homography, calib.homography)
+
+
+@pytest.mark.parametrize("edit, field", [
+    (lambda d: d.update(schema="robosapien-calibration/1"), "schema"),
+    (lambda d: d.update(image_size=[640]), "image_size"),
+    (lambda d: d.update(homography=[[1, 0], [0, 1]]), "homography"),
+    (lambda d: d.update(camera_xyz=[0, 0, -1]), "camera_xyz"),
+    (lambda d: d.update(colour="red"), "unknown field"),
+])
+def test_bad_calibration_files_name_the_field(tmp_path, calib, edit, field):
+    data = calib.to_json()
+    edit(data)
+    path = tmp_path / "field.json"
+    path.write_text(json.dumps(data))
+    with pytest.raises(ConfigError, match=field) as info:
+        load_field_calibration(path)
+    assert exit_status(info.value) == 2 and str(path) in str(info.value)
+
+
+def test_missing_calibration_file(tmp_path):
+    with pytest.raises(ConfigError, match="no such file"):
+        load_field_calibration(tmp_path / "nope.json")
+
+
+def test_calibration_for_another_camera_is_refused(calib):
+    small = cv2.resize(draw((0.0, 0.0, 0.0), (0.5, 0.0)), (640, 480))
+    with pytest.raises(ConfigError, match="is for a 1280x960 camera, but .* gives 640x480 frames"):
+        _tracker([small] * 2, calib).measure()
+
+
+# -- pose and ball -----------------------------------------------------------------------------------------------------
+def test_pose_and_ball_with_parallax_and_noise(calib):
+    rng = np.random.default_rng(0)
+    worst_xy, worst_h, worst_ball = 0.0, 0.0, 0.0
+    for _ in range(12):
+        pose = (rng.uniform(-2.0, 2.0), rng.uniform(-1.3, 1.3), rng.uniform(-math.pi, math.pi))
+        ball = (rng.uniform(-2.0, 2.0), rng.uniform(-1.3, 1.3))
+        m = _tracker([draw(pose, ball, rng=rng)] * 2, calib).measure()
+        worst_xy = max(worst_xy, math.dist(m.robot_pose[:2], pose[:2]))
+        worst_h = max(worst_h, abs(math.remainder(m.robot_pose[2] - pose[2], math.tau)))
+        worst_ball = max(worst_ball, math.dist(m.ball_xy, ball))
+        assert m.fallen is False and m.outcome == "none"
+    assert worst_xy < 0.02 and math.degrees(worst_h) < 3.0 and worst_ball < 0.02, (worst_xy, worst_h, worst_ball)
+
+
+def test_without_the_camera_position_the_head_is_seen_displaced(calib):
+    pose = (2.0, 1.2, 0.0)
+    with_xyz = _tracker([draw(pose)] * 2, calib).measure().robot_pose
+    without = _tracker([draw(pose)] * 2, replace(calib, camera_xyz=None)).measure().robot_pose
+    assert math.dist(with_xyz[:2], pose[:2]) < 0.01
+    # 0.36 m of head height under a camera 4 m up: the marker lands about 9 % further out.
+    assert math.dist(without[:2], pose[:2]) == pytest.approx(math.hypot(2.0, 1.2) * 0.36 / 3.64, rel=0.1)
+
+
+@pytest.mark.parametrize("ball, outcome", [
+    ((FIELD.half_length + 0.1, 0.2), "success"),
+    ((FIELD.half_length + 0.1, 1.0), "failure"),
+    ((0.5, FIELD.half_width + 0.1), "failure"),
+    ((1.0, 0.3), "none"),
+    (None, None),
+])
+def test_goals_and_outs_follow_the_rules(calib, ball, outcome):
+    m = _tracker([draw((0.0, 0.0, 0.0), ball)] * 2, calib).measure()
+    assert m.outcome == outcome and (m.ball_xy is None) == (ball is None)
+
+
+# -- falls and lost markers --------------------------------------------------------------------------------------------
+def test_fall_is_debounced(calib):
+    up, tilted = draw((0.3, 0.2, 1.0), (1.0, 0.0)), draw((0.3, 0.2, 1.0), (1.0, 0.0), tilt_deg=70)
+    tracker = _tracker([up, tilted, tilted, up, tilted, tilted, tilted], calib, frames=1, fall_frames=3)
+    assert [tracker.measure().fallen for _ in range(7)] == [False, False, False, False, False, False, True]
+
+
+def test_a_tilt_below_the_threshold_is_no_fall(calib):
+    leaning = draw((0.3, 0.2, 1.0), (1.0, 0.0), tilt_deg=30)
+    m = _tracker([leaning] * 6, calib, frames=3, fall_frames=3).measure()
+    assert m.fallen is False and m.robot_pose is not None
+
+
+def test_marker_lost_in_the_field_is_a_fall(calib):
+    up, gone = draw((0.3, 0.2, 1.0), (1.0, 0.0)), draw(None, (1.0, 0.0))
+    tracker = _tracker([up, up, gone, gone, gone, gone], calib, frames=2, fall_frames=3)
+    assert tracker.measure().fallen is False
+    assert tracker.measure().fallen is False  # two lost frames: not yet
+    m = tracker.measure()
+    assert m.fallen is True and m.outcome == "fall"
+
+
+def test_marker_lost_at_the_edge_is_lost_perception(calib):
+    edge = draw((-2.2, 0.0, math.pi), None)  # the marker is within 25 px of the image's left edge
+    gone = draw(None, None)
+    tracker = _tracker([edge, edge, gone, gone], calib)
+    tracker.measure()
+    with pytest.raises(PerceptionError, match="edge of .* view") as info:
+        tracker.measure()
+    assert exit_status(info.value) == 3
+
+
+def test_marker_never_seen(calib):
+    with pytest.raises(PerceptionError, match="not in .* view"):
+        _tracker([draw(None, (0.5, 0.0))] * 2, calib).measure()
+
+
+def test_stream_that_stops(calib):
+    tracker = _tracker([draw((0.0, 0.0, 0.0))] * 2, calib)
+    tracker.measure()
+    with pytest.raises(DeviceLostError, match="stream stopped"):
+        tracker.measure()
+
+
+# -- sources and specs -------------------------------------------------------------------------------------------------
+def test_spec_parsing():
+    assert parse_tracker_spec("overhead:0?calib=f.json") == ("0", {"calib": "f.json"})
+    assert parse_tracker_spec("overhead:http://h:8080/o.mjpg?res=hi?calib=f.json&marker=3") == \
+        ("http://h:8080/o.mjpg?res=hi", {"calib": "f.json", "marker": 3})
+    for bad, what in (("camera:0", "overhead:SOURCE"), ("overhead:0", "calib=FILE"), ("overhead:?calib=x", "source"),
+                      ("overhead:0?calib=x&marker=one", "marker")):
+        with pytest.raises(ConfigError, match=what):
+            parse_tracker_spec(bad)
+
+
+def test_a_video_file_through_videocapture(tmp_path, calib):
+    video = str(tmp_path / "overhead.avi")
+    out = cv2.VideoWriter(video, cv2.VideoWriter_fourcc(*"MJPG"), 10, (1280, 960))
+    assert out.isOpened()
+    for _ in range(2):
+        out.write(draw((1.0, -0.5, 2.0), (FIELD.half_length + 0.1, 0.0)))
+    out.release()
+    cal = write_field_calibration(tmp_path / "field.json", calib)
+    tracker = open_tracker(f"overhead:{video}?calib={cal}")
+    m = tracker.measure()
+    assert math.dist(m.robot_pose[:2], (1.0, -0.5)) < 0.03 and m.outcome == "success"
+    with pytest.raises(DeviceLostError, match="stream stopped"):
+        tracker.measure()
+    tracker.close()
+
+
+def test_missing_camera(tmp_path):
+    cal = tmp_path / "field.json"
+    write_field_calibration(cal, calibrate_from_markers(draw(), FIELD))
+    with pytest.raises(DeviceLostError, match="cannot be opened"):
+        open_tracker(f"overhead:{tmp_path}/nothing.avi?calib={cal}")
+
+
+def test_the_robot_environment_needs_no_operator(calib):
+    """Reset, one action, then the camera sees the ball in the goal: the episode ends as a goal, nobody typed."""
+    start = draw((0.0, 0.0, 0.0), (0.4, 0.0))
+    goal = draw((0.6, 0.0, 0.0), (FIELD.half_length + 0.1, 0.1))
+    tx = DryTransmitter()
+    ex = ActionExecutor(tx, hold_s=0.01, pause_s=0.0, watchdog_s=None, handle_sigterm=False)
+    env = RobotEnv(ex, _tracker([start, start, goal, goal], calib), task="scoring_test")
+    ts = env.reset()
+    assert ts.first() and env.estimate_age_s == {"robot": 0.0, "ball": 0.0}
+    ts = env.step(0)
+    assert ts.last() and env.outcome == "success" and ts.reward == pytest.approx(999.0)
+    env.close()
+    assert tx.sent == ["stop", "walk_forward", "stop", "stop"]
+
+
+def test_calibrate_field_command(tmp_path, capsys):
+    from tasks.hardware.cli import main
+
+    image = tmp_path / "frame.png"
+    cv2.imwrite(str(image), draw())
+    out = tmp_path / "field.json"
+    assert main(["calibrate-field", "--camera", str(image), "--out", str(out), "--camera-at", "0,0,4"]) == 0
+    assert load_field_calibration(out).camera_xyz == (0.0, 0.0, 4.0)
+    assert "rms" in capsys.readouterr().out
+    hl, hw = FIELD.half_length, FIELD.half_width
+    corners = " ".join(f"{u:.1f},{v:.1f}" for u, v in floor_to_image([(-hl, hw), (hl, hw), (hl, -hw), (-hl, -hw)]))
+    assert main(["calibrate-field", "--camera", str(image), "--out", str(out), "--corners", corners]) == 0
+    assert load_field_calibration(out).method == "corners"
+    assert main(["calibrate-field", "--camera", str(image), "--out", str(out), "--corners", "1,2 3"]) == 2
+    assert "--corners" in capsys.readouterr().err
+    assert main(["calibrate-field", "--camera", str(tmp_path / "none.png"), "--out", str(out)]) == 3
+    assert Path(out).exists()
+
+
+# -- the factory and the source wrappers -------------------------------------------------------------------------------
+def test_bad_source_specs_fail_before_any_device_is_opened(tmp_path):
+    from tasks.hardware import make_robot_env
+
+    for kw, what in (({"tracker": "overhead:0"}, "calib=FILE"), ({"perception": "camera:0"}, "camera:DEVICE"),
+                     ({"tracker": "webcam:0"}, "--tracker: expected one of camera:..., overhead:...")):
+        with pytest.raises(ConfigError, match=what):
+            make_robot_env(f"serial://{tmp_path}/ttyNOPE", **kw)  # no DeviceLostError: the spec is checked first
+
+
+def test_factory_with_a_tracker_prompts_only_for_resets(calib, monkeypatch):
+    import io
+
+    from tasks.hardware import make_robot_env
+
+    typed = io.StringIO("\n")
+    monkeypatch.setattr("sys.stdin", typed)
+    prompts = io.StringIO()
+    monkeypatch.setattr("sys.stderr", prompts)
+    start = draw((-0.6, 0.0, 0.0), (0.4, 0.3))
+    out = draw((-0.4, 0.0, 0.0), (0.5, FIELD.half_width + 0.1))
+    env = make_robot_env("dry:", tracker=_tracker([start, start, out, out], calib), hold_s=0.01, pause_s=0.0,
+                         watchdog_s=None, handle_sigterm=False)
+    from tasks.soccer import SCORING_BALL_ANGLES_DEG
+
+    env.reset()
+    phi = math.radians(SCORING_BALL_ANGLES_DEG[0])
+    r = FIELD.centre_circle_radius
+    assert f"place the ball at position 1 of 10 ({r * math.cos(phi):+.2f}, {r * math.sin(phi):+.2f}) m" \
+        in prompts.getvalue()
+    ts = env.step(0)
+    assert ts.last() and env.outcome == "failure" and typed.read() == ""
+    env.close()
+
+
+def test_merged_sources_take_each_piece_from_whoever_measured_it():
+    from tasks.hardware.perception import Measurement
+    from tasks.hardware.sources import Merged
+
+    class Fixed:
+        def __init__(self, m):
+            self.m, self.closed = m, False
+
+        def reset(self, task, episode):
+            pass
+
+        def measure(self):
+            return self.m
+
+        def close(self):
+            self.closed = True
+
+    a = Fixed(Measurement(robot_pose=(0, 0, 0), fallen=False, outcome="none"))
+    b = Fixed(Measurement(ball_ego=(0.3, 0.1), robot_pose=(9, 9, 9), outcome="success"))
+    m = Merged([a, b]).measure()
+    assert m.robot_pose == (0, 0, 0) and m.ball_ego == (0.3, 0.1) and m.outcome == "success" and m.fallen is False
+    assert Merged([Fixed(Measurement())]).measure().outcome is None
