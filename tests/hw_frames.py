@@ -13,6 +13,7 @@ import numpy as np
 
 from tasks.field import FieldParams
 from tasks.hardware import markers
+from tasks.hardware.tracker import MARKER_HEIGHT_M, MARKER_OFFSET_M, MARKER_SIZE_M
 
 FIELD = FieldParams()
 W, H = 1280, 960
@@ -33,7 +34,7 @@ def to_image(xy: np.ndarray, z: float = 0.0) -> np.ndarray:
 
 
 def draw(pose: tuple[float, float, float] | None = None, ball: tuple[float, float] | None = None, *,
-         tilt_deg: float = 0.0, marker_size: float = 0.12, marker_height: float = 0.36,
+         tilt_deg: float = 0.0, marker_size: float = MARKER_SIZE_M, marker_height: float = MARKER_HEIGHT_M,
          corner_size: float = 0.2, rng: np.random.Generator | None = None) -> np.ndarray:
     """One BGR frame: green floor, white lines, the four corner markers, the ball, the robot's head marker (tilted
     about its left-right axis by `tilt_deg`, as when the robot falls forwards), optional sensor noise."""
@@ -45,8 +46,9 @@ def draw(pose: tuple[float, float, float] | None = None, ball: tuple[float, floa
         markers.paste_marker(img, i, to_image(markers.square_corners(xy, 0.0, corner_size)))
     if pose is not None:
         x, y, h = pose
-        ctr, fwd = np.array([x, y]), np.array([math.cos(h), math.sin(h)])
-        sq = markers.square_corners((x, y), h, marker_size) - ctr
+        fwd = np.array([math.cos(h), math.sin(h)])
+        ctr = np.array([x, y]) + MARKER_OFFSET_M * fwd  # on its plate behind the head
+        sq = markers.square_corners(tuple(ctr), h, marker_size) - ctr
         sq = ctr + sq - np.outer((sq @ fwd) * (1 - math.cos(math.radians(tilt_deg))), fwd)
         markers.paste_marker(img, markers.ROBOT_MARKER_ID, to_image(sq, marker_height))
     if ball is not None:

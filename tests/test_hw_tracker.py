@@ -153,7 +153,7 @@ def test_marker_lost_in_the_field_is_a_fall(calib):
 
 
 def test_marker_lost_at_the_edge_is_lost_perception(calib):
-    edge = draw((-2.2, 0.0, math.pi), None)  # the marker is within 25 px of the image's left edge
+    edge = draw((-2.26, 0.0, math.pi), None)  # the marker (6 cm behind: at -2.2 m) is within 25 px of the left edge
     gone = draw(None, None)
     tracker = _tracker([edge, edge, gone, gone], calib)
     tracker.measure()

@@ -61,6 +61,11 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--hold-tolerance", type=_positive, default=0.5, help="accepted relative error of a 3.2 s hold")
     e.add_argument("--listen", metavar="HOST:PORT", default=None,
                    help="serve on a TCP port (socket://HOST:PORT, as the Wi-Fi bridge) instead of a pty")
+    e.add_argument("--cameras", metavar="HOST:PORT", default=None,
+                   help="serve the overhead view (with the ArUco markers) and the head camera as MJPEG over HTTP: "
+                   "http://HOST:PORT/overhead.mjpg and /head.mjpg (port 0: any free one)")
+    e.add_argument("--variation", metavar="JSON", default=None,
+                   help='the simulated physics\' spreads (tasks.variation.Variation), e.g. \'{"friction": 0.2}\'')
     e.add_argument("--sleep-after", type=_positive, default=None, metavar="S",
                    help="the robot falls asleep after S seconds of robot time without a frame (default: never)")
     s = sub.add_parser("send", help="send one command: a name or a raw code such as 0xEF")
@@ -102,27 +107,54 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
 
     if args.fov is not None and args.perception != "ego":
         raise ValueError("--fov applies to --perception ego only")
-    listen = None
-    if args.listen is not None:
-        host, _, port = args.listen.rpartition(":")
-        if not host or not port.isdigit() or not 0 <= int(port) < 65536:
-            raise ValueError(f"--listen: expected HOST:PORT such as 127.0.0.1:7777, got {args.listen!r}")
-        listen = (host, int(port))
+    listen = _host_port(args.listen, "--listen") if args.listen is not None else None
+    cameras_at = _host_port(args.cameras, "--cameras") if args.cameras is not None else None
+    task_kw = {}
+    if args.variation is not None:
+        import json
+
+        from tasks.variation import Variation
+
+        try:
+            task_kw["variation"] = Variation.coerce(json.loads(args.variation))
+        except (json.JSONDecodeError, TypeError, ValueError) as e:
+            raise ValueError(f"--variation: expected a JSON object of tasks.variation.Variation fields: {e}") from None
     install_sigterm_handler()
-    backend = DmControlBackend(seed=args.seed, perception=args.perception, fov_deg=args.fov)
+    cameras = None
+    if cameras_at is not None:
+        from tasks.hardware.sim_cameras import SimCameras
+
+        cameras = SimCameras()
+    backend = DmControlBackend(seed=args.seed, perception=args.perception, fov_deg=args.fov, cameras=cameras,
+                               **task_kw)
     emulator = Emulator(backend, speedup=args.speedup, hold_tolerance=args.hold_tolerance)
     emulator.sleep_after_s = args.sleep_after
     server = PtyServer(emulator) if listen is None else TcpServer(emulator, *listen)
+    mjpeg = emulator.serve_cameras(*cameras_at) if cameras_at is not None else None
     try:
         stdout.write(f"{getattr(server, 'path', server.url)}\n")  # first line: the pty (or URL), for scripts
         stdout.flush()
         sys.stderr.write(f"emulator: robot on {server.url} at speed-up {args.speedup:g}; Ctrl-C ends it\n")
+        if mjpeg is not None:
+            x, y, z = cameras.camera_xyz
+            sys.stderr.write(f"emulator: cameras at {mjpeg.url('overhead')} and {mjpeg.url('head')} (frames after the "
+                             f"first RESET); calibrate with --camera {mjpeg.url('overhead')} --camera-at {x:g},{y:g},{z:g}"
+                             "\n")
         server.serve_forever()
     except KeyboardInterrupt:
         pass
     finally:
+        if mjpeg is not None:
+            mjpeg.stop()
         server.stop()
     return 0
+
+
+def _host_port(text: str, option: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 <= int(port) < 65536:
+        raise ValueError(f"{option}: expected HOST:PORT such as 127.0.0.1:7777, got {text!r}")
+    return host, int(port)
 
 
 def _send(args: argparse.Namespace, stdout: TextIO) -> int:

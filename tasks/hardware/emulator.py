@@ -69,12 +69,13 @@ class DmControlBackend:
     """
 
     def __init__(self, seed: int = 0, *, perception: str = "pose", fov_deg: float | None = None,
-                 **task_kwargs: Any) -> None:
+                 cameras: Any = None, **task_kwargs: Any) -> None:
         if perception not in ("pose", "ego"):
             raise ValueError(f"perception: expected 'pose' or 'ego', got {perception!r}")
         if fov_deg is not None and not 0 < fov_deg <= 360:
             raise ValueError(f"fov_deg: expected a number in (0, 360], got {fov_deg!r}")
         self.seed, self.perception, self.fov_deg, self._task_kwargs = seed, perception, fov_deg, task_kwargs
+        self.cameras = cameras  # a tasks.hardware.sim_cameras.SimCameras: rendered views for the MJPEG server
         self._envs: dict[str, Any] = {}
         self._env: Any = None
         self._last: Any = None
@@ -96,8 +97,18 @@ class DmControlBackend:
         if self._env is None:
             raise RuntimeError("no episode: RESET first")
         if self._last.last():
-            raise RuntimeError(f"the episode is over ({self._env.task.outcome}): RESET first")
+            # The simulated episode ended (a goal, an out, a fall) but the host has not seen it yet: its cameras will
+            # at the next look. The world stands still until RESET; a real one would go on, the ball lying where it is.
+            log.warning("emulator: the simulated episode is over (%s); action %d not run", self._env.task.outcome,
+                        action)
+            return
         self._last = self._env.step(action)
+
+    def frames(self) -> dict[str, Any]:
+        """The camera views of the current state (BGR images), or {} without cameras or an episode."""
+        if self.cameras is None or self._env is None:
+            return {}
+        return self.cameras.frames(self._env.physics)
 
     def measurement(self) -> Measurement:
         if self._env is None:
@@ -130,6 +141,9 @@ class Emulator:
             raise ValueError(f"hold_tolerance: expected a fraction in (0, 1), got {hold_tolerance!r}")
         self.backend, self.speedup, self.hold_s, self.hold_tolerance = backend, speedup, hold_s, hold_tolerance
         self._clock, self._sleep = clock, sleep
+        # Held while a request and the simulation work it starts run, so camera frames never show a half-done step.
+        self.lock = threading.RLock()
+        self.frame_store: Any = None  # a tasks.hardware.mjpeg.FrameStore to publish camera views to (serve_cameras)
         self._moving: tuple[str, float] | None = None
         self.sleep_after_s: float | None = None
         self.asleep = False
@@ -159,6 +173,7 @@ class Emulator:
                 return "ERR syntax: RESET <task> <episode>", None
             self._moving = None
             self.backend.reset(words[1], int(words[2]))
+            self.publish_frames()
             return "OK RESET", None
         return f"ERR unknown-request {request}", None
 
@@ -208,8 +223,26 @@ class Emulator:
         def run() -> None:
             self.backend.step(action)
             self.executed.append(action)
+            self.publish_frames()
 
         return f"OK {code:02X}", run
+
+    def serve_cameras(self, host: str = "127.0.0.1", port: int = 0, *, period_s: float = 0.05) -> Any:
+        """Start an MJPEG server of the backend's camera views (`/overhead.mjpg`, `/head.mjpg`); returns it."""
+        from tasks.hardware.mjpeg import FrameStore, MjpegServer
+
+        if getattr(self.backend, "cameras", None) is None:
+            raise ValueError("serve_cameras: the simulation backend has no cameras (DmControlBackend(cameras=...))")
+        with self.lock:
+            self.frame_store = FrameStore(self.lock)
+            self.publish_frames()
+        return MjpegServer(self.frame_store, host, port, period_s=period_s).start()
+
+    def publish_frames(self) -> None:
+        if self.frame_store is not None:
+            frames = self.backend.frames()
+            if frames:
+                self.frame_store.publish(frames)
 
     def _transmit(self, code: int) -> None:
         # The bridge acknowledges once the frame is out: 22-33 ms of IR at the robot's speed.
@@ -243,6 +276,10 @@ class _LineServer:
                 self._answer(raw.decode("ascii", "replace").strip(), write)
 
     def _answer(self, line: str, write: Callable[[bytes], None]) -> None:
+        with self.emulator.lock:
+            self._answer_locked(line, write)
+
+    def _answer_locked(self, line: str, write: Callable[[bytes], None]) -> None:
         try:
             reply, work = self.emulator.handle(line)
         except Exception as e:  # noqa: BLE001 - a failing simulation must answer, not kill the bridge

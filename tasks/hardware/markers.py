@@ -43,17 +43,27 @@ def marker_image(marker_id: int, side_px: int = 200, border_cells: int = 1) -> n
 def paste_marker(frame: np.ndarray, marker_id: int, corners_px: np.ndarray) -> None:
     """Draw marker `marker_id` (black border to black border) onto a BGR/RGB frame in place, its corners 0-3 (OpenCV's
     order: top-left, top-right, bottom-right, bottom-left of the printed image) at `corners_px` (4 x 2)."""
-    side = 120
-    img = cv2.aruco.generateImageMarker(dictionary(), marker_id, side)
-    src = np.array([[0, 0], [side, 0], [side, side], [0, side]], np.float32)
-    warp = cv2.getPerspectiveTransform(src, np.asarray(corners_px, np.float32))
+    side, cell = 120, 20
+    # The printed plate: the marker and a white border of one cell (the quiet zone the detector needs).
+    img = marker_image(marker_id, side, border_cells=1)
+    src = np.array([[cell, cell], [cell + side, cell], [cell + side, cell + side], [cell, cell + side]], np.float32)
+    dst = np.asarray(corners_px, np.float32)
+    # Warp into the plate's bounding box only: whole-frame warps would dominate the emulator's frame time.
+    outer = cv2.perspectiveTransform(np.array([[[0, 0]], [[img.shape[1], 0]], [[img.shape[1], img.shape[0]]],
+                                               [[0, img.shape[0]]]], np.float32),
+                                     cv2.getPerspectiveTransform(src, dst))[:, 0]
     h, w = frame.shape[:2]
-    patch = cv2.warpPerspective(img, warp, (w, h), flags=cv2.INTER_LINEAR, borderValue=0)
-    mask = cv2.warpPerspective(np.full_like(img, 255), warp, (w, h), flags=cv2.INTER_NEAREST, borderValue=0)
-    # A white quiet zone around the marker, as on paper, so the detector finds its black border.
-    zone = cv2.dilate(mask, np.ones((5, 5), np.uint8), iterations=2)
-    frame[zone > 0] = 255
-    frame[mask > 0] = np.repeat(patch[mask > 0][:, None], frame.shape[2], axis=1)
+    x0, y0 = np.maximum(np.floor(outer.min(axis=0)).astype(int) - 1, 0)
+    x1, y1 = np.minimum(np.ceil(outer.max(axis=0)).astype(int) + 2, (w, h))
+    if x1 <= x0 or y1 <= y0:
+        return
+    warp = cv2.getPerspectiveTransform(src, dst - np.array([x0, y0], np.float32))
+    size = (int(x1 - x0), int(y1 - y0))
+    patch = cv2.warpPerspective(img, warp, size, flags=cv2.INTER_AREA, borderValue=0)
+    mask = cv2.warpPerspective(np.full_like(img, 255), warp, size, flags=cv2.INTER_LINEAR, borderValue=0)
+    alpha = (mask.astype(np.float32) / 255.0)[..., None]
+    roi = frame[y0:y1, x0:x1]
+    roi[:] = (roi * (1 - alpha) + patch[..., None] * alpha).astype(np.uint8)
 
 
 def square_corners(centre: tuple[float, float], heading: float, size: float) -> np.ndarray:

@@ -49,13 +49,20 @@ from tasks.field import FieldParams
 from tasks.hardware import markers
 from tasks.hardware.errors import ConfigError, DeviceLostError, PerceptionError
 from tasks.hardware.perception import Measurement
-from tasks.perception.detect import ColorRange, DetectorConfig
+from tasks.perception.detect import ColorRange
 from tasks.rules import ball_event
 
 SCHEMA = "robosapien-field-calibration/1"
 _CALIB_KEYS = {"schema", "image_size", "homography", "method", "rms_m", "points", "camera", "camera_xyz", "created"}
-MARKER_SIZE_M = 0.12  # the head marker's black square, edge to edge (an assumption: printed at 12 cm on a plate)
+MARKER_SIZE_M = 0.08  # the head marker's black square, edge to edge: the head's footprint (7 x 8 cm), on a plate
+                      # with a white border of one cell (1.3 cm) all round
 MARKER_HEIGHT_M = 0.36  # above the floor, on top of a standing RoboSapien's head (about 34 cm tall, plus a mount)
+# The marker's centre lies this far ahead of the robot's centre (negative: behind): on a plate reaching back from the
+# head, so that seen from a camera above the field's centre it does not hide a ball at the robot's feet (the parallax
+# shifts the head's image outwards, over the ball when the robot faces away from the centre).
+MARKER_OFFSET_M = -0.06
+# The ball seen from above: bright orange. Dimmer orange-brown (a goal's frame in shade) is not the ball.
+BALL_COLOUR = ColorRange(4, 22, 120, 120)
 
 
 # -- calibration ---------------------------------------------------------------------------------------------------
@@ -239,11 +246,12 @@ def open_capture(source: int | str, *, timeout_s: float = 5.0) -> Any:
 class FrameReader:
     """The newest frame of a capture: a live source's queued frames are dropped first.
 
-    A grab that returns at once is a frame that was already waiting; one that waits (over `live_s`) is fresh. Files
+    A grab that returns at once (decoding included) is a frame that was already waiting; one that waits longer than
+    `live_s` is fresh (a 30 fps camera waits up to 33 ms, decoding a frame takes a few ms). Files
     are read in order. Failing reads, `read_attempts` in a row, mean the stream stopped: `DeviceLostError`.
     """
 
-    def __init__(self, cap: Any, *, live: bool, name: str = "camera", live_s: float = 0.004, max_drop: int = 200,
+    def __init__(self, cap: Any, *, live: bool, name: str = "camera", live_s: float = 0.025, max_drop: int = 200,
                  read_attempts: int = 3, clock: Callable[[], float] = time.monotonic) -> None:
         self.cap, self.live, self.name = cap, live, name
         self.live_s, self.max_drop, self.read_attempts, self._clock = live_s, max_drop, read_attempts, clock
@@ -298,8 +306,8 @@ class OverheadTracker:
     def __init__(self, capture: Any, calibration: FieldCalibration, *, live: bool = True, name: str = "camera",
                  field: FieldParams | None = None, marker_id: int = markers.ROBOT_MARKER_ID,
                  marker_size_m: float = MARKER_SIZE_M, marker_height_m: float = MARKER_HEIGHT_M,
-                 ball: ColorRange | None = None, ball_min_area_px: int = 6, fall_tilt_deg: float = 50.0,
-                 fall_frames: int = 3, frames: int = 2, border_px: int = 25) -> None:
+                 marker_offset_m: float = MARKER_OFFSET_M, ball: ColorRange | None = None, ball_min_area_px: int = 6,
+                 fall_tilt_deg: float = 50.0, fall_frames: int = 3, frames: int = 2, border_px: int = 25) -> None:
         if not 0 < fall_tilt_deg < 90:
             raise ConfigError(f"fall_tilt_deg: expected degrees in (0, 90), got {fall_tilt_deg!r}")
         for key, value in (("fall_frames", fall_frames), ("frames", frames)):
@@ -311,7 +319,8 @@ class OverheadTracker:
         self.reader = FrameReader(capture, live=live, name=name)
         self.name = name
         self.marker_id, self.marker_size_m, self.marker_height_m = marker_id, marker_size_m, marker_height_m
-        self.ball_range = ball or DetectorConfig().ball
+        self.marker_offset_m = marker_offset_m
+        self.ball_range = ball or BALL_COLOUR
         self.ball_min_area_px = ball_min_area_px
         self.fall_tilt_deg, self.fall_frames, self.frames, self.border_px = fall_tilt_deg, fall_frames, frames, border_px
         self._votes = 0
@@ -332,13 +341,24 @@ class OverheadTracker:
         self._checked_size = True
 
     def _ball(self, frame: np.ndarray) -> tuple[float, float] | None:
+        """The largest blob of the ball's colour that is about the ball's size on the floor and roughly round."""
         hsv = cv2.cvtColor(frame, cv2.COLOR_BGR2HSV)
         mask = self.ball_range.mask(hsv)
         n, _, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
-        if n <= 1:
-            return None
-        best = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        if stats[best, cv2.CC_STAT_AREA] < self.ball_min_area_px:
+        best, best_area = None, 0
+        diameter = 2.0 * self.field.ball_radius
+        for i in range(1, n):
+            area, bw, bh = stats[i, cv2.CC_STAT_AREA], stats[i, cv2.CC_STAT_WIDTH], stats[i, cv2.CC_STAT_HEIGHT]
+            if area < self.ball_min_area_px or area <= best_area or area < 0.4 * bw * bh \
+                    or max(bw, bh) > 2.5 * min(bw, bh):
+                continue
+            u, v = centroids[i]
+            ends = self.calibration.to_field(np.array([[u - 0.5 * bw, v], [u + 0.5 * bw, v], [u, v - 0.5 * bh],
+                                                       [u, v + 0.5 * bh]]), self.field.ball_radius)
+            size = max(np.linalg.norm(ends[1] - ends[0]), np.linalg.norm(ends[3] - ends[2]))
+            if 0.6 * diameter <= size <= 2.0 * diameter:  # goal frames, shadows and shoes are other sizes
+                best, best_area = i, area
+        if best is None:
             return None
         xy = self.calibration.to_field(centroids[best][None], self.field.ball_radius)[0]
         return float(xy[0]), float(xy[1])
@@ -359,6 +379,7 @@ class OverheadTracker:
         centre = corners.mean(axis=0)
         front = 0.5 * (corners[0] + corners[1]) - centre
         heading = math.atan2(front[1], front[0])
+        centre = centre - self.marker_offset_m * np.array([math.cos(heading), math.sin(heading)])
         x, y = corners[:, 0], corners[:, 1]
         area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
         tilt = math.degrees(math.acos(min(1.0, area / self.marker_size_m ** 2)))
@@ -405,12 +426,14 @@ class OverheadTracker:
 
 
 # -- the spec ----------------------------------------------------------------------------------------------------------
-_SPEC_KEYS = {"calib": str, "marker": int, "marker_size": float, "marker_height": float, "fall_tilt": float,
-              "fall_frames": int, "frames": int}
+_SPEC_KEYS = {"calib": str, "marker": int, "marker_size": float, "marker_height": float, "marker_offset": float,
+              "fall_tilt": float,
+              "fall_frames": int, "frames": int, "timeout": float}
 
 
 def parse_tracker_spec(spec: str) -> tuple[str, dict[str, Any]]:
-    """`overhead:SOURCE?calib=FILE[&marker=0&marker_size=0.12&marker_height=0.36&fall_tilt=50&fall_frames=3]`.
+    """`overhead:SOURCE?calib=FILE[&marker=0&marker_size=0.08&marker_height=0.36&marker_offset=-0.06&fall_tilt=50
+    &fall_frames=3&frames=2&timeout=5]` (timeout: seconds a stream may stay silent before it counts as stopped).
 
     The tracker's parameters are the last `?...` part when all its keys are the tracker's (a stream URL keeps its
     own query otherwise)."""
@@ -442,10 +465,13 @@ def open_tracker(spec: str, *, field: FieldParams | None = None, capture: Any = 
     calib = load_field_calibration(params["calib"])
     kw: dict[str, Any] = {}
     for key, arg in (("marker", "marker_id"), ("marker_size", "marker_size_m"), ("marker_height", "marker_height_m"),
+                     ("marker_offset", "marker_offset_m"),
                      ("fall_tilt", "fall_tilt_deg"), ("fall_frames", "fall_frames"), ("frames", "frames")):
         if key in params:
             kw[arg] = params[key]
-    cap = capture if capture is not None else open_capture(source)
+    if "timeout" in params and not params["timeout"] > 0:
+        raise ConfigError(f"--tracker: timeout: expected seconds > 0, got {params['timeout']!r}")
+    cap = capture if capture is not None else open_capture(source, timeout_s=params.get("timeout", 5.0))
     try:
         return OverheadTracker(cap, calib, live=is_live(source), name=f"camera {source!r}", field=field, **kw)
     except BaseException:

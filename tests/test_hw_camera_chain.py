@@ -1,0 +1,137 @@
+"""The emulator's cameras over MJPEG, and the whole chain with no ground truth and no typing:
+overhead frames -> tracker -> policy -> IR codes on the serial line -> the emulated robot."""
+
+from __future__ import annotations
+
+import os
+import time
+import urllib.error
+import urllib.request
+
+import cv2
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from tasks.hardware import make_robot_env  # noqa: E402
+from tasks.hardware.cli import main as hw_main  # noqa: E402
+from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noqa: E402
+from tasks.hardware.errors import DeviceLostError, exit_status  # noqa: E402
+from tasks.hardware.sim_cameras import SimCameras  # noqa: E402
+from tasks.hardware.tracker import load_field_calibration, open_tracker  # noqa: E402
+
+SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
+SPEEDUP = 40.0
+HOLD_TOLERANCE = 0.9  # see tests/test_hw_emulator.py: a loaded CI machine reads a STOP late
+
+try:
+    from tasks.behaviors import HandCodedPolicy
+except ImportError:  # pragma: no cover - depends on the behaviour module
+    HandCodedPolicy = None
+
+
+class Rig:
+    """The emulator on a pty with its cameras on a loopback HTTP port, and a field calibration made from the stream."""
+
+    def __init__(self, tmp_path, views=("overhead",), **task_kw) -> None:
+        self.cameras = SimCameras(views=views)
+        self.backend = DmControlBackend(seed=0, cameras=self.cameras, **task_kw)
+        self.emulator = Emulator(self.backend, speedup=SPEEDUP, hold_tolerance=HOLD_TOLERANCE)
+        self.line = PtyServer(self.emulator).start()
+        self.mjpeg = self.emulator.serve_cameras()
+        # The first frames come with the first RESET, rendered in the emulator's own thread.
+        from tasks.hardware.transmitters import open_transmitter
+
+        with open_transmitter(self.line.url) as tx:
+            assert tx.request("RESET scoring_test 0", timeout=60) == "OK RESET"
+        self.calib = tmp_path / "field.json"
+        x, y, z = self.cameras.camera_xyz
+        assert hw_main(["calibrate-field", "--camera", self.mjpeg.url("overhead"), "--out", str(self.calib),
+                        "--camera-at", f"{x},{y},{z}"]) == 0
+        top, _ = self.cameras.head_top(self.backend._env.physics)
+        self.marker_height = float(top[2])
+
+    def tracker_spec(self, **extra) -> str:
+        params = "&".join(f"{k}={v}" for k, v in {"calib": self.calib, "marker_height": f"{self.marker_height:.3f}",
+                                                   **extra}.items())
+        return f"overhead:{self.mjpeg.url('overhead')}?{params}"
+
+    def close(self) -> None:
+        self.mjpeg.stop()
+        self.line.stop()
+        self.cameras.close()
+
+
+@pytest.fixture
+def rig(tmp_path):
+    r = Rig(tmp_path, views=("overhead", "head"))
+    yield r
+    r.close()
+
+
+def test_the_emulator_streams_both_views(rig):
+    for view, size in (("overhead", (1600, 1200)), ("head", (320, 240))):
+        cap = cv2.VideoCapture(rig.mjpeg.url(view), cv2.CAP_FFMPEG)
+        ok, frame = cap.read()
+        cap.release()
+        assert ok and (frame.shape[1], frame.shape[0]) == size, view
+    with urllib.request.urlopen(rig.mjpeg.url("overhead", still=True), timeout=10) as reply:
+        assert reply.headers["Content-Type"] == "image/jpeg" and reply.read(3) == b"\xff\xd8\xff"
+    with pytest.raises(urllib.error.HTTPError, match="404"):
+        urllib.request.urlopen(rig.mjpeg.url("side"), timeout=10)
+    calib = load_field_calibration(rig.calib)
+    assert calib.image_size == (1600, 1200) and calib.rms_m < 0.005 and calib.camera_xyz == rig.cameras.camera_xyz
+
+
+def test_the_tracker_measures_the_emulated_robot(rig):
+    tracker = open_tracker(rig.tracker_spec())
+    try:
+        m = tracker.measure()
+    finally:
+        tracker.close()
+    physics = rig.backend._env.physics
+    truth, ball = physics.robot_pose(), physics.ball_position()
+    assert abs(m.robot_pose[0] - truth[0]) < 0.02 and abs(m.robot_pose[1] - truth[1]) < 0.02
+    assert abs(m.robot_pose[2] - truth[2]) < 0.05
+    assert abs(m.ball_xy[0] - ball[0]) < 0.02 and abs(m.ball_xy[1] - ball[1]) < 0.02
+    assert m.fallen is False and m.outcome == "none"
+
+
+def test_a_stream_that_stops_is_a_hardware_fault(rig):
+    env = make_robot_env(rig.line.url, tracker=rig.tracker_spec(timeout=1), watchdog_s=None)
+    try:
+        env.reset()
+        rig.mjpeg.stop()
+        t0 = time.monotonic()
+        with pytest.raises(DeviceLostError, match="stream stopped|could not be decoded") as info:
+            env.step(0)
+        assert exit_status(info.value) == 3 and time.monotonic() - t0 < 30
+    finally:
+        env.close()
+    sends = [line for line in rig.emulator.received if line.startswith("SEND")]
+    assert sends[-1] == "SEND 8E"  # the robot was stopped
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(HandCodedPolicy is None, reason="tasks.behaviors.HandCodedPolicy is not there yet")
+def test_handcoded_scores_through_the_camera_chain(tmp_path):
+    positions = [0, 4] if SMALL else list(range(10))
+    rig = Rig(tmp_path)
+    env = make_robot_env(rig.line.url, task="scoring_test", tracker=rig.tracker_spec())
+    policy = HandCodedPolicy()
+    outcomes, steps = [], []
+    try:
+        for k in positions:
+            ts = env.reset(position=k)
+            while not ts.last():
+                ts = env.step(policy(ts.observation["state"]))
+            outcomes.append(env.outcome)
+            steps.append(env.steps)
+    finally:
+        env.close()
+        rig.close()
+    goals = outcomes.count("success")
+    print(f"camera chain: {goals}/{len(positions)} goals, {outcomes}, steps {steps}")
+    # No ground truth reached the host: the emulator was never asked what it knows.
+    assert not any(line.startswith("PERCEIVE") for line in rig.emulator.received)
+    assert goals >= (len(positions) if SMALL else 9), outcomes
