@@ -130,7 +130,11 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
     emulator = Emulator(backend, speedup=args.speedup, hold_tolerance=args.hold_tolerance)
     emulator.sleep_after_s = args.sleep_after
     server = PtyServer(emulator) if listen is None else TcpServer(emulator, *listen)
-    mjpeg = emulator.serve_cameras(*cameras_at) if cameras_at is not None else None
+    mjpeg = None
+    if cameras_at is not None:
+        mjpeg = emulator.serve_cameras(*cameras_at)
+        # A first scene to look at (and calibrate on), rendered in this thread: the one that serves the bridge.
+        emulator.handle("RESET scoring_test 0")
     try:
         stdout.write(f"{getattr(server, 'path', server.url)}\n")  # first line: the pty (or URL), for scripts
         stdout.flush()

@@ -356,7 +356,7 @@ class OverheadTracker:
             ends = self.calibration.to_field(np.array([[u - 0.5 * bw, v], [u + 0.5 * bw, v], [u, v - 0.5 * bh],
                                                        [u, v + 0.5 * bh]]), self.field.ball_radius)
             size = max(np.linalg.norm(ends[1] - ends[0]), np.linalg.norm(ends[3] - ends[2]))
-            if 0.6 * diameter <= size <= 2.0 * diameter:  # goal frames, shadows and shoes are other sizes
+            if 0.4 * diameter <= size <= 2.0 * diameter:  # goal frames, shadows and shoes are other sizes
                 best, best_area = i, area
         if best is None:
             return None

@@ -1,0 +1,74 @@
+"""The paper's real-robot protocol, dry-run against the emulator: trials alternate a training and a scoring episode,
+a crash loses nothing but the trial in progress, and the progress line shows trial, success rate and battery time."""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from tasks.hardware import make_robot_env  # noqa: E402
+from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noqa: E402
+from tasks.hardware.executor import MACRO_ACTION_S  # noqa: E402
+from tasks.hardware.progress import TrialProgress, battery_swapped, read_battery  # noqa: E402
+
+SPEEDUP = 40.0
+
+
+def test_progress_line_and_battery_clock(tmp_path):
+    out = io.StringIO()
+    p = TrialProgress(out)
+    p.on_run_start({"trials": 200, "window": 20}, tmp_path)
+    p.on_episode_end(0, "training", 0, "failure", -410.0, 10, 36.0, 0.0)
+    p.on_episode_end(0, "scoring", 1, "success", 980.0, 20, 72.0, 1.0)
+    assert out.getvalue() == "trial 1/200: training failure, scoring success; success rate 1.00 (last 20 scoring); " \
+                             "battery 0:01:48\n"
+    again = TrialProgress(io.StringIO())  # a resumed run picks the battery clock up
+    again.on_run_start({"trials": 200, "window": 20}, tmp_path)
+    assert again.robot_s == pytest.approx(30 * MACRO_ACTION_S)
+    battery_swapped(tmp_path)
+    assert read_battery(tmp_path)["robot_s"] == 0.0 and read_battery(tmp_path)["swapped"]
+
+
+@pytest.mark.slow
+def test_trials_alternate_and_resume_after_a_crash(tmp_path):
+    imitq_cli = pytest.importorskip("imitq.cli")
+    from imitq.agent import setup_config
+    from imitq.experiment import ExperimentConfig, run_experiment
+
+    emulator = Emulator(DmControlBackend(seed=0), speedup=SPEEDUP, hold_tolerance=0.9)
+    run = tmp_path / "run"
+    lines: list[str] = []
+    with PtyServer(emulator) as server:
+        url = f"serial://{server.path}"
+
+        def run_trials(trials: int, resume: bool) -> dict:
+            train, test = make_robot_env(url, task="training"), make_robot_env(url, task="scoring_test")
+            progress = TrialProgress(io.StringIO())
+            try:
+                cfg = ExperimentConfig(agent=setup_config("iii"), trials=trials, seed=0, window=20)
+                summary = run_experiment(cfg, run, imitq_cli.soccer_state_spec(), train_env=train, test_env=test,
+                                         callbacks=[progress], resume=resume)
+            finally:
+                train.close()
+                test.close()
+            lines.extend(progress.lines)
+            return summary
+
+        run_trials(2, resume=False)
+        # The process dies here (a crash, a battery swap); the operator starts it again with --resume.
+        summary = run_trials(3, resume=True)
+    assert summary["resumed_from_trial"] == 2
+    with open(run / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(int(r["trial"]), r["kind"]) for r in rows] == [(t, k) for t in range(3) for k in ("training", "scoring")]
+    assert [line.split(":")[0] for line in lines] == ["trial 1/2", "trial 2/2", "trial 3/3"]
+    assert all("success rate" in line and "battery 0:" in line for line in lines)
+    robot_s = sum(int(r["actions"]) for r in rows) * MACRO_ACTION_S
+    assert read_battery(run)["robot_s"] == pytest.approx(robot_s)  # the clock carried over the restart
+    resets = [line for line in emulator.received if line.startswith("RESET scoring_test")]
+    assert resets == ["RESET scoring_test 0", "RESET scoring_test 1", "RESET scoring_test 2"]
