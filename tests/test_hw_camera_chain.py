@@ -58,8 +58,7 @@ class Rig:
 
     def close(self) -> None:
         self.mjpeg.stop()
-        self.line.stop()
-        self.cameras.close()
+        self.line.stop()  # the serving thread frees the cameras' contexts as it ends
 
 
 @pytest.fixture

@@ -104,6 +104,11 @@ class DmControlBackend:
             return
         self._last = self._env.step(action)
 
+    def close(self) -> None:
+        """Release the cameras' rendering contexts (the serving thread calls it as it ends)."""
+        if self.cameras is not None:
+            self.cameras.close()
+
     def frames(self) -> dict[str, Any]:
         """The camera views of the current state (BGR images), or {} without cameras or an episode."""
         if self.cameras is None or self._env is None:
@@ -299,6 +304,14 @@ class _LineServer:
                 self.errors.append(f"step: {e}")
 
     def serve_forever(self) -> None:
+        try:
+            self._serve()
+        finally:
+            close = getattr(self.emulator.backend, "close", None)
+            if close is not None:
+                close()  # in this thread: the one that rendered
+
+    def _serve(self) -> None:
         raise NotImplementedError
 
     def start(self) -> _LineServer:
@@ -339,7 +352,7 @@ class PtyServer(_LineServer):
         ready, _, _ = select.select([self._master], [], [], 0.05)
         return os.read(self._master, 4096) if ready else None
 
-    def serve_forever(self) -> None:
+    def _serve(self) -> None:
         """Answer requests until `stop()` (or the master fails)."""
         self._serve_stream(self._read, lambda b: os.write(self._master, b) and None)
 
@@ -367,7 +380,7 @@ class TcpServer(_LineServer):
         self.url = f"socket://{self.address[0]}:{self.address[1]}"
         self._client: socket.socket | None = None
 
-    def serve_forever(self) -> None:
+    def _serve(self) -> None:
         while not self._stop.is_set():
             try:
                 conn, _ = self._sock.accept()

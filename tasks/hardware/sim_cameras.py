@@ -13,6 +13,7 @@ paper ones do.
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any
 
 import cv2
@@ -45,7 +46,10 @@ class SimCameras:
         self.head_size, self.marker_size_m, self.corner_size_m = head_size, marker_size_m, corner_size_m
         self.marker_offset_m = marker_offset_m
         self.field = field or FieldParams()
-        self._renderers: dict[tuple[int, str], tuple[Any, Any]] = {}  # (id(model), view) -> (model, renderer)
+        # (id(model), view) -> (model, renderer). An EGL context is current in the thread that made it: the emulator
+        # renders, and closes, in the thread that serves its bridge.
+        self._renderers: dict[tuple[int, str], tuple[Any, Any]] = {}
+        self._thread: int | None = None
 
     @property
     def camera_xyz(self) -> tuple[float, float, float]:
@@ -55,6 +59,10 @@ class SimCameras:
         import mujoco
 
         key = (id(model), name)  # one context per task's model (the emulator keeps one environment per task)
+        if self._thread is None:
+            self._thread = threading.get_ident()
+        elif self._thread != threading.get_ident():
+            raise RuntimeError("SimCameras: render from the thread that rendered first (EGL contexts are per thread)")
         if key not in self._renderers:
             # Free cameras take the model's global fovy; the robot's own cameras keep theirs.
             model.vis.global_.fovy = self.fovy_deg
@@ -125,6 +133,9 @@ class SimCameras:
         return {name: getattr(self, name)(physics) for name in self.views}
 
     def close(self) -> None:
+        """Free the rendering contexts; call it from the rendering thread (elsewhere it leaves them to the process)."""
+        if self._thread not in (None, threading.get_ident()):
+            return
         for _, r in self._renderers.values():
             r.close()
-        self._renderers = {}
+        self._renderers, self._thread = {}, None
