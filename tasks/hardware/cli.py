@@ -6,6 +6,7 @@
     python -m tasks.hardware.cli codes            # the command table and each frame's timing
     python -m tasks.hardware.cli calibrate-field --camera SOURCE --out field.json [--corners "u,v ..."] [--camera-at X,Y,Z]
     python -m tasks.hardware.cli markers --out DIR  # the ArUco markers to print (robot id 0, corners 1-4)
+    python -m tasks.hardware.cli battery --run DIR [--swapped]  # a learning run's robot time since the last swap
 
 Exit status: 0 done, 2 bad input (a URL, an option, a file; one line naming it), 3 a hardware fault (the device, the
 link, the camera; STOP has been sent where a transmitter was open), 1 stopped by the operator.
@@ -79,6 +80,9 @@ def _parser() -> argparse.ArgumentParser:
                    "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2)")
     f.add_argument("--camera-at", default=None, metavar="X,Y,Z",
                    help="the camera's position in the field frame, m (corrects the head marker's parallax)")
+    b = sub.add_parser("battery", help="the robot time since the last battery swap of a learning run")
+    b.add_argument("--run", required=True, help="the run folder (imitq train --out)")
+    b.add_argument("--swapped", action="store_true", help="fresh batteries: start the clock again")
     m = sub.add_parser("markers", help="write the tracker's ArUco markers as PNG files to print")
     m.add_argument("--out", required=True, help="folder to write marker_<id>.png into")
     m.add_argument("--px", type=_count, default=600, help="marker side in pixels (default 600)")
@@ -268,6 +272,15 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
             return _calibrate_field(args, stdout)
         if args.command == "markers":
             return _markers(args, stdout)
+        if args.command == "battery":
+            from tasks.hardware.progress import battery_swapped, read_battery
+
+            if args.swapped:
+                battery_swapped(args.run)
+            b = read_battery(args.run)
+            stdout.write(f"{args.run}: {b['robot_s'] / 60:.1f} min of robot time since the last swap "
+                         f"({b['swapped'] or 'the start'})\n")
+            return 0
         return _codes(stdout)
     except OperatorAbort as e:
         sys.stderr.write(f"stopped: {e}\n")

@@ -65,8 +65,13 @@ class KeyboardTeacher:
         isatty = getattr(self._in, "isatty", None)
         if not (isatty and isatty()):
             return
-        import termios
-        import tty
+        try:
+            import termios
+            import tty
+        except ImportError:  # pragma: no cover - Windows: keys need Enter there
+            from tasks.hardware.errors import platform_error
+
+            raise platform_error("the keyboard teacher's single-key reading", "termios and tty (Unix)") from None
 
         fd = self._in.fileno()
         saved = termios.tcgetattr(fd)

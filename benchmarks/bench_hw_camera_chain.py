@@ -1,0 +1,99 @@
+"""The hand-coded behaviour's scoring test through the emulator: the overhead-camera chain against ground truth.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_hw_camera_chain.py [--positions 10] [--speedup 40] [--seed 0]
+        [--variation '{"friction": 0.2}']
+
+Both runs use the emulator on a pty with the same seed. Baseline: the emulator serves its ground-truth pose and ball
+(`PERCEIVE`). Chain: the emulator serves its overhead view as MJPEG, the field is calibrated from that stream's corner
+markers, and the robot environment measures with the overhead tracker only (no PERCEIVE, no typing). Printed per run:
+goals, mean robot seconds per goal, the tracker's position error against the simulation after each action (median and
+95th percentile), wall time; and the ratios chain / baseline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import tempfile
+import time
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def run(positions: int, speedup: float, seed: int, variation: dict | None, cameras: bool) -> dict:
+    from tasks.behaviors import HandCodedPolicy
+    from tasks.hardware import make_robot_env
+    from tasks.hardware.cli import main as hw_main
+    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
+    from tasks.hardware.executor import MACRO_ACTION_S
+    from tasks.hardware.sim_cameras import SimCameras
+    from tasks.hardware.transmitters import open_transmitter
+
+    kw = {"variation": variation} if variation else {}
+    cams = SimCameras(views=("overhead",)) if cameras else None
+    backend = DmControlBackend(seed=seed, cameras=cams, **kw)
+    emulator = Emulator(backend, speedup=speedup, hold_tolerance=0.9)
+    server = PtyServer(emulator).start()
+    mjpeg = emulator.serve_cameras() if cameras else None
+    tracker = None
+    tmp = tempfile.TemporaryDirectory()
+    try:
+        if cameras:
+            with open_transmitter(server.url) as tx:
+                tx.request("RESET scoring_test 0", timeout=60)
+            calib = os.path.join(tmp.name, "field.json")
+            x, y, z = cams.camera_xyz
+            if hw_main(["calibrate-field", "--camera", mjpeg.url("overhead"), "--out", calib,
+                        "--camera-at", f"{x},{y},{z}"]) != 0:
+                raise SystemExit("calibration failed")
+            top, _ = cams.head_top(backend._env.physics)
+            tracker = f"overhead:{mjpeg.url('overhead')}?calib={calib}&marker_height={top[2]:.3f}"
+        env = make_robot_env(server.url, task="scoring_test", tracker=tracker)
+        policy = HandCodedPolicy()
+        outcomes, steps, errors = [], [], []
+        t0 = time.perf_counter()
+        for k in range(positions):
+            ts = env.reset(position=k)
+            while not ts.last():
+                ts = env.step(policy(ts.observation["state"]))
+                truth = backend._env.physics.robot_pose()
+                errors.append(math.dist(truth[:2], env._est["robot"][0][:2]))
+            outcomes.append(env.outcome)
+            steps.append(env.steps)
+        wall = time.perf_counter() - t0
+        env.close()
+    finally:
+        if mjpeg is not None:
+            mjpeg.stop()
+        server.stop()
+        tmp.cleanup()
+    goals = [s for o, s in zip(outcomes, steps, strict=True) if o == "success"]
+    return {"goals": len(goals), "episodes": positions, "outcomes": outcomes,
+            "s_per_goal": float(np.mean(goals)) * MACRO_ACTION_S if goals else math.nan,
+            "err_median_m": float(np.median(errors)), "err_p95_m": float(np.percentile(errors, 95)), "wall_s": wall,
+            "perceive_requests": sum(line.startswith("PERCEIVE") for line in emulator.received)}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--positions", type=int, default=10)
+    p.add_argument("--speedup", type=float, default=40.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--variation", type=json.loads, default=None)
+    a = p.parse_args()
+    base = run(a.positions, a.speedup, a.seed, a.variation, cameras=False)
+    chain = run(a.positions, a.speedup, a.seed, a.variation, cameras=True)
+    for name, r in (("ground truth", base), ("camera chain", chain)):
+        print(f"{name:13s} goals {r['goals']}/{r['episodes']}  {r['s_per_goal']:.1f} s/goal  position error median "
+              f"{r['err_median_m'] * 100:.1f} cm p95 {r['err_p95_m'] * 100:.1f} cm  wall {r['wall_s']:.0f} s  "
+              f"PERCEIVE requests {r['perceive_requests']}  {r['outcomes']}")
+    print(f"ratio chain/ground truth: goals {chain['goals'] / max(base['goals'], 1):.2f}  s/goal "
+          f"{chain['s_per_goal'] / base['s_per_goal']:.2f}  wall {chain['wall_s'] / base['wall_s']:.2f}")
+
+
+if __name__ == "__main__":
+    main()
