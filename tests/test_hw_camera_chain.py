@@ -134,3 +134,22 @@ def test_handcoded_scores_through_the_camera_chain(tmp_path):
     # No ground truth reached the host: the emulator was never asked what it knows.
     assert not any(line.startswith("PERCEIVE") for line in rig.emulator.received)
     assert goals >= (len(positions) if SMALL else 9), outcomes
+
+
+def test_the_head_camera_from_a_spec_measures_the_posts(rig, tmp_path):
+    """`perception="camera:URL?calib=FILE"`: the head camera's stream, through tasks.perception's CameraSource."""
+    import json
+
+    from tasks.perception.camera import from_mujoco
+
+    calib = tmp_path / "head.json"
+    calib.write_text(json.dumps(from_mujoco(rig.backend._env.physics.model.ptr).intrinsics.to_dict()))
+    env = make_robot_env(rig.line.url, perception=f"camera:{rig.mjpeg.url('head')}?calib={calib}", watchdog_s=None)
+    try:
+        env.reset()
+        m = env.last_measurement
+    finally:
+        env.close()
+    assert m.left_post_ego is not None and m.right_post_ego is not None  # the pose comes from the two posts
+    truth = rig.backend._env.physics.robot_pose()
+    assert abs(env._est["robot"][0][0] - truth[0]) < 0.3 and abs(env._est["robot"][0][1] - truth[1]) < 0.3
