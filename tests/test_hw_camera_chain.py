@@ -153,3 +153,36 @@ def test_the_head_camera_from_a_spec_measures_the_posts(rig, tmp_path):
     assert m.left_post_ego is not None and m.right_post_ego is not None  # the pose comes from the two posts
     truth = rig.backend._env.physics.robot_pose()
     assert abs(env._est["robot"][0][0] - truth[0]) < 0.3 and abs(env._est["robot"][0][1] - truth[1]) < 0.3
+
+
+def test_a_fallen_simulated_robot_is_seen_fallen():
+    """The simulated robot laid on its back: its head marker turns away from the overhead camera."""
+    import math
+
+    import mujoco
+    import numpy as np
+
+    from tasks.hardware.tracker import OverheadTracker, calibrate_from_markers
+    from tests.hw_frames import FrameList
+
+    cams = SimCameras(views=("overhead",))
+    backend = DmControlBackend(seed=0, cameras=cams)
+    backend.reset("scoring_test", 0)
+    physics = backend._env.physics
+    standing = backend.frames()["overhead"]
+    calib = calibrate_from_markers(standing, camera_xyz=cams.camera_xyz)
+    top, _ = cams.head_top(physics)
+    truth = physics.robot_pose()
+    qpos = physics.named.data.qpos["root"]
+    qpos[2] = 0.08
+    half = math.radians(-85) / 2  # pitched backwards about the robot's y axis, onto its back
+    qpos[3:7] = (math.cos(half), 0.0, math.sin(half), 0.0)
+    mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
+    lying = backend.frames()["overhead"]
+    cams.close()
+    tracker = OverheadTracker(FrameList([standing] * 3 + [lying] * 3), calib, live=False,
+                              marker_height_m=float(top[2]), frames=3, fall_frames=3)
+    up = tracker.measure()
+    assert up.fallen is False and np.hypot(*(np.array(up.robot_pose[:2]) - truth[:2])) < 0.02
+    down = tracker.measure()
+    assert down.fallen is True and down.outcome == "fall"
