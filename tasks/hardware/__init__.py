@@ -1,10 +1,13 @@
 """The hardware adapter: run, teach and learn on a real RoboSapien over infrared, or on the emulator.
 
     env = make_robot_env("serial:///dev/ttyUSB0")        # IR bridge; the operator console is the perception
+    env = make_robot_env("socket://192.168.4.1:7777", tracker="overhead:0?calib=field.json")  # Wi-Fi bridge, camera
+    env = make_robot_env("lirc-dev:///dev/lirc0")        # a Raspberry Pi's gpio-ir-tx, no daemon
     env = make_robot_env("lirc:///var/run/lirc/lircd")   # lircd with lircd/robosapien.lircd.conf installed
     env = make_robot_env("serial:///dev/pts/7", speedup=20)  # the emulator (`python -m tasks.hardware.cli emulator`)
 
-See tasks/hardware/README.md: wiring, LIRC, the bridge's line protocol, the emulator, calibration and safety.
+See tasks/hardware/README.md: the build guide and wiring, LIRC, the bridge's line protocol, the overhead tracker, the
+emulator, calibration and safety.
 """
 
 from __future__ import annotations

@@ -145,9 +145,8 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
         sys.stderr.write(f"emulator: robot on {server.url} at speed-up {args.speedup:g}; Ctrl-C ends it\n")
         if mjpeg is not None:
             x, y, z = cameras.camera_xyz
-            sys.stderr.write(f"emulator: cameras at {mjpeg.url('overhead')} and {mjpeg.url('head')} (frames after the "
-                             f"first RESET); calibrate with --camera {mjpeg.url('overhead')} --camera-at {x:g},{y:g},{z:g}"
-                             "\n")
+            sys.stderr.write(f"emulator: cameras at {mjpeg.url('overhead')} and {mjpeg.url('head')}; calibrate with "
+                             f"--camera {mjpeg.url('overhead')} --camera-at {x:g},{y:g},{z:g}\n")
         server.serve_forever()
     except KeyboardInterrupt:
         pass
