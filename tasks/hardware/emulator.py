@@ -97,10 +97,12 @@ class DmControlBackend:
         if self._env is None:
             raise RuntimeError("no episode: RESET first")
         if self._last.last():
-            # The simulated episode ended (a goal, an out, a fall) but the host has not seen it yet: its cameras will
-            # at the next look. The world stands still until RESET; a real one would go on, the ball lying where it is.
-            log.warning("emulator: the simulated episode is over (%s); action %d not run", self._env.task.outcome,
-                        action)
+            # The simulated episode ended (a goal, an out, a fall) before the host saw it: a real world goes on, so the
+            # physics does too (the task's own macro action, outside the episode's bookkeeping) until RESET.
+            task, physics = self._env.task, self._env.physics
+            task.before_step(action, physics)
+            physics.step()
+            task.after_step(physics)
             return
         self._last = self._env.step(action)
 
@@ -232,7 +234,7 @@ class Emulator:
 
         return f"OK {code:02X}", run
 
-    def serve_cameras(self, host: str = "127.0.0.1", port: int = 0, *, period_s: float = 0.05) -> Any:
+    def serve_cameras(self, host: str = "127.0.0.1", port: int = 0, *, period_s: float = 0.1) -> Any:
         """Start an MJPEG server of the backend's camera views (`/overhead.mjpg`, `/head.mjpg`); returns it."""
         from tasks.hardware.mjpeg import FrameStore, MjpegServer
 
@@ -291,17 +293,32 @@ class _LineServer:
             log.exception("emulator: %r failed", line)
             self.errors.append(f"{line}: {e}")
             reply, work = f"ERR sim-error {type(e).__name__}: {e}".replace("\n", " "), None
-        if reply is not None:
-            try:
-                write(reply.encode("ascii", "replace") + b"\n")
-            except OSError:
-                return
-        if work is not None:
-            try:
-                work()
-            except Exception as e:  # noqa: BLE001 - reported on the next PERCEIVE as well as logged
-                log.exception("emulator: macro action failed")
-                self.errors.append(f"step: {e}")
+        # A real robot has finished its action when its STOP is acknowledged; the simulation runs it on STOP. With
+        # cameras, the acknowledgement waits for it, so no frame the host reads afterwards shows the world before it.
+        if self.emulator.frame_store is not None:
+            self._work(work)
+            self._reply(reply, write)
+        else:
+            if self._reply(reply, write):
+                self._work(work)
+
+    def _reply(self, reply: str | None, write: Callable[[bytes], None]) -> bool:
+        if reply is None:
+            return True
+        try:
+            write(reply.encode("ascii", "replace") + b"\n")
+            return True
+        except OSError:
+            return False
+
+    def _work(self, work: Callable[[], None] | None) -> None:
+        if work is None:
+            return
+        try:
+            work()
+        except Exception as e:  # noqa: BLE001 - reported on the next PERCEIVE as well as logged
+            log.exception("emulator: macro action failed")
+            self.errors.append(f"step: {e}")
 
     def serve_forever(self) -> None:
         try:

@@ -247,7 +247,8 @@ class FrameReader:
     """The newest frame of a capture: a live source's queued frames are dropped first.
 
     A grab that returns at once (decoding included) is a frame that was already waiting; one that waits longer than
-    `live_s` is fresh (a 30 fps camera waits up to 33 ms, decoding a frame takes a few ms). Files
+    `live_s`, and well longer than the quickest grab (decoding alone), is fresh (a 30 fps camera waits up to 33 ms,
+    decoding a frame takes a few ms). Files
     are read in order. Failing reads, `read_attempts` in a row, mean the stream stopped: `DeviceLostError`.
     """
 
@@ -264,11 +265,15 @@ class FrameReader:
 
     def latest(self) -> np.ndarray:
         if self.live:
+            fastest = math.inf
             for _ in range(self.max_drop):
                 t0 = self._clock()
                 self._grab()
-                if self._clock() - t0 > self.live_s:
+                dt = self._clock() - t0
+                # Decoding alone takes longer on a busy machine: a wait counts as fresh only well above it.
+                if dt > max(self.live_s, 2.5 * fastest):
                     break
+                fastest = min(fastest, dt)
         else:
             self._grab()
         ok, frame = self.cap.retrieve()
