@@ -24,6 +24,12 @@ would ignore it silently; the error makes a missing keep-alive visible).
 Wires: `PtyServer` (a pseudo-terminal, Unix: `serial:///dev/pts/N`) and `TcpServer` (a loopback port, as an ESP32
 Wi-Fi bridge: `socket://127.0.0.1:PORT`).
 
+Cameras (`serve_cameras`, with a backend built with `cameras=SimCameras(...)`): after every RESET and macro action
+the views are rendered and published to an MJPEG server; then the STOP that ends an action is acknowledged only once
+the action is simulated and its frames published, as a real robot has finished moving when its STOP is answered.
+When the simulated episode has ended before the host noticed (the host's cameras judge goals and outs), the physics
+goes on with each further action until RESET, as the real world would.
+
 The simulation-facing code is `DmControlBackend` alone: swap it to follow the simulation's API.
 """
 
