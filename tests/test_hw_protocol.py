@@ -16,7 +16,8 @@ from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noq
 from tasks.hardware.executor import MACRO_ACTION_S  # noqa: E402
 from tasks.hardware.progress import TrialProgress, battery_swapped, read_battery  # noqa: E402
 
-SPEEDUP = 40.0
+SPEEDUP = 20.0  # as tests/test_hw_emulator.py: a late STOP on a loaded machine stays within the hold tolerance
+EPISODE_S = 20 * MACRO_ACTION_S  # short episodes for the dry run (the protocol's are 300 s)
 
 
 def test_progress_line_and_battery_clock(tmp_path):
@@ -53,7 +54,8 @@ def test_trials_alternate_and_resume_after_a_crash(tmp_path):
         url = f"serial://{server.path}"
 
         def run_trials(trials: int, resume: bool) -> dict:
-            train, test = make_robot_env(url, task="training"), make_robot_env(url, task="scoring_test")
+            train = make_robot_env(url, task="training", time_limit_s=EPISODE_S)
+            test = make_robot_env(url, task="scoring_test", time_limit_s=EPISODE_S)
             progress = TrialProgress(io.StringIO())
             try:
                 cfg = ExperimentConfig(agent=setup_config("iii"), trials=trials, seed=0, window=20)
