@@ -1,7 +1,9 @@
-"""The hand-coded behaviour's scoring test through the emulator: the overhead-camera chain against ground truth.
+"""A policy's scoring test through the emulator: the overhead-camera chain against ground truth.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_hw_camera_chain.py [--positions 10] [--speedup 40] [--seed 0]
-        [--variation '{"friction": 0.2}']
+        [--variation '{"friction": 0.2}'] [--policy RUN_DIR | policy.json]
+
+The policy is the hand-coded behaviour, or a learned one (`--policy`: a run folder or policy file of imitq).
 
 Both runs use the emulator on a pty with the same seed. Baseline: the emulator serves its ground-truth pose and ball
 (`PERCEIVE`). Chain: the emulator serves its overhead view as MJPEG, the field is calibrated from that stream's corner
@@ -24,8 +26,18 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-def run(positions: int, speedup: float, seed: int, variation: dict | None, cameras: bool) -> dict:
-    from tasks.behaviors import HandCodedPolicy
+def _policy(path: str | None):
+    if path is None:
+        from tasks.behaviors import HandCodedPolicy
+
+        return HandCodedPolicy()
+    from imitq.policy import load_policy
+
+    return load_policy(path).act
+
+
+def run(positions: int, speedup: float, seed: int, variation: dict | None, cameras: bool,
+        policy_path: str | None = None) -> dict:
     from tasks.hardware import make_robot_env
     from tasks.hardware.cli import main as hw_main
     from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
@@ -53,7 +65,7 @@ def run(positions: int, speedup: float, seed: int, variation: dict | None, camer
             top, _ = cams.head_top(backend._env.physics)
             tracker = f"overhead:{mjpeg.url('overhead')}?calib={calib}&marker_height={top[2]:.3f}"
         env = make_robot_env(server.url, task="scoring_test", tracker=tracker)
-        policy = HandCodedPolicy()
+        policy = _policy(policy_path)
         outcomes, steps, errors = [], [], []
         t0 = time.perf_counter()
         for k in range(positions):
@@ -84,9 +96,10 @@ def main() -> None:
     p.add_argument("--speedup", type=float, default=40.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--variation", type=json.loads, default=None)
+    p.add_argument("--policy", default=None, help="imitq run folder or policy file (default: the hand-coded one)")
     a = p.parse_args()
-    base = run(a.positions, a.speedup, a.seed, a.variation, cameras=False)
-    chain = run(a.positions, a.speedup, a.seed, a.variation, cameras=True)
+    base = run(a.positions, a.speedup, a.seed, a.variation, cameras=False, policy_path=a.policy)
+    chain = run(a.positions, a.speedup, a.seed, a.variation, cameras=True, policy_path=a.policy)
     for name, r in (("ground truth", base), ("camera chain", chain)):
         print(f"{name:13s} goals {r['goals']}/{r['episodes']}  {r['s_per_goal']:.1f} s/goal  position error median "
               f"{r['err_median_m'] * 100:.1f} cm p95 {r['err_p95_m'] * 100:.1f} cm  wall {r['wall_s']:.0f} s  "
