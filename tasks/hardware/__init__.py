@@ -1,10 +1,13 @@
 """The hardware adapter: run, teach and learn on a real RoboSapien over infrared, or on the emulator.
 
     env = make_robot_env("serial:///dev/ttyUSB0")        # IR bridge; the operator console is the perception
+    env = make_robot_env("socket://192.168.4.1:7777", tracker="overhead:0?calib=field.json")  # Wi-Fi bridge, camera
+    env = make_robot_env("lirc-dev:///dev/lirc0")        # a Raspberry Pi's gpio-ir-tx, no daemon
     env = make_robot_env("lirc:///var/run/lirc/lircd")   # lircd with lircd/robosapien.lircd.conf installed
     env = make_robot_env("serial:///dev/pts/7", speedup=20)  # the emulator (`python -m tasks.hardware.cli emulator`)
 
-See tasks/hardware/README.md: wiring, LIRC, the bridge's line protocol, the emulator, calibration and safety.
+See tasks/hardware/README.md: the build guide and wiring, LIRC, the bridge's line protocol, the overhead tracker, the
+emulator, calibration and safety.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ from typing import Any
 
 from tasks.hardware.errors import (
     CommandRefusedError,
+    ConfigError,
     DeviceLostError,
     EmergencyStop,
     HardwareError,
@@ -24,24 +28,33 @@ from tasks.hardware.errors import (
     TransmitTimeoutError,
     UnknownCommandError,
     WatchdogStop,
+    exit_status,
 )
 from tasks.hardware.executor import ACTIONS, ActionExecutor, emergency_stop_all
+from tasks.hardware.ir import STOP
 from tasks.hardware.perception import EmulatorPerception, Measurement, OperatorConsole, PerceptionSource
 from tasks.hardware.transmitters import Transmitter, open_transmitter
 
-_EXECUTOR_KW = ("hold_s", "pause_s", "repeat_every_s", "watchdog_s", "clock", "sleep", "handle_sigterm")
+_EXECUTOR_KW = ("hold_s", "pause_s", "repeat_every_s", "watchdog_s", "keepalive_s", "clock", "sleep", "handle_sigterm")
 _ENV_KW = ("field", "time_limit_s", "max_age_s", "fallback")
 _TRANSMITTER_KW = ("timeout", "retries", "retry_delay", "boot_wait")
 
 
-def make_robot_env(url: str, *, task: str = "scoring_test", perception: PerceptionSource | None = None,
-                   speedup: float | None = None, **kw: Any):
-    """Open the robot at `url` (lirc://, serial://, dry:) as a `dm_env.Environment` (a `RobotEnv`).
+def make_robot_env(url: str, *, task: str = "scoring_test", perception: PerceptionSource | str | None = None,
+                   tracker: PerceptionSource | str | None = None, speedup: float | None = None, **kw: Any):
+    """Open the robot at `url` (serial://, socket://, lirc-dev://, lirc://, dry:) as a `dm_env.Environment`.
 
-    `perception` defaults to the emulator's served perception when the serial bridge is the emulator, and to the
-    operator console (stdin/stderr, also the fallback when perception is lost) otherwise. `speedup` divides the
-    action timing: 1.0 by default, and on the emulator the emulator's own (it says so in its PONG).
-    Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, clock, sleep, handle_sigterm`;
+    Errors are `tasks.hardware.errors` exceptions with one-line messages: `ConfigError` for bad input (a URL, an
+    option; `exit_status(e)` is 2), other `HardwareError`s for faults (a missing device; 3), with STOP sent wherever
+    a transmitter was open.
+
+    `perception` (a source, or "camera:DEVICE?calib=FILE") and `tracker` (a source, or "overhead:SOURCE?calib=FILE")
+    measure during episodes; with either, nobody types: the emulator (RESET) or the operator, told where to put the
+    ball (`sources.ResetPrompt`), only sets up each episode, and lost perception is an error. With neither, perception
+    is the emulator's served one on the emulator, and the operator console (also the fallback) otherwise. A source
+    object given as `perception` alone is used as it is. `speedup` divides the action timing: 1.0 by default, and on
+    the emulator the emulator's own (it says so in its PONG).
+    Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_sigterm`;
     environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`.
     """
     from tasks.hardware.robot_env import TASKS, RobotEnv
@@ -51,16 +64,32 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         raise TypeError(f"make_robot_env: unknown keyword(s) {unknown}; expected some of "
                         f"{sorted(_EXECUTOR_KW + _ENV_KW + _TRANSMITTER_KW)}")
     if task not in TASKS:
-        raise ValueError(f"task: expected one of {list(TASKS)}, got {task!r}")
+        raise ConfigError(f"task: expected one of {list(TASKS)}, got {task!r}")
     if speedup is not None and not (isinstance(speedup, int | float) and speedup > 0):
-        raise ValueError(f"speedup: expected a positive number, got {speedup!r}")
+        raise ConfigError(f"speedup: expected a positive number, got {speedup!r}")
+    from tasks.hardware import sources
+
+    for spec, option in ((perception, "--perception"), (tracker, "--tracker")):
+        if isinstance(spec, str):
+            sources.check_spec(spec, option)  # bad input is reported before any device is opened
     transmitter = _SharedLink.open(url, **{k: kw[k] for k in _TRANSMITTER_KW if k in kw})
     executor = None
+    opened: list[Any] = []
     try:
         if speedup is None:
             speedup = _advertised_speedup(getattr(transmitter, "identity", ""))
         env_kw = {k: kw[k] for k in _ENV_KW if k in kw}
-        if perception is None:
+        field = env_kw.get("field")
+        # A source object alone keeps its own resets (tests, custom set-ups); named sources and the tracker do not.
+        for spec in (tracker, perception if isinstance(perception, str) or tracker is not None else None):
+            if spec is not None:
+                opened.append(sources.open_source(spec, field=field) if isinstance(spec, str) else spec)
+        if opened:
+            measured = opened[0] if len(opened) == 1 else sources.Merged(opened)
+            emulated = getattr(transmitter, "is_emulator", False)
+            resetter = EmulatorPerception(transmitter) if emulated else sources.ResetPrompt(field=field)
+            perception = sources.ResetBy(resetter, measured)
+        elif perception is None:
             if getattr(transmitter, "is_emulator", False):
                 perception = EmulatorPerception(transmitter)
             else:
@@ -69,8 +98,18 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         executor = ActionExecutor(transmitter, speedup=speedup, **{k: kw[k] for k in _EXECUTOR_KW if k in kw})
         return RobotEnv(executor, perception, task=task, **env_kw)
     except BaseException:
+        for source in opened:
+            try:
+                source.close()
+            except Exception:  # noqa: BLE001 - the error that brought us here is the one to report
+                pass
         if executor is not None:
-            executor.close()
+            executor.close()  # sends STOP
+        else:
+            try:
+                transmitter.send(STOP)
+            except Exception:  # noqa: BLE001 - the error that brought us here is the one to report
+                pass
         transmitter.close()
         raise
 
@@ -97,10 +136,10 @@ class _SharedLink(Transmitter):
             entry[1] += 1
             return cls(url, entry[0])
 
-    def _send(self, command: str) -> None:
+    def _send(self, code: int) -> None:
         if self._closed:
             raise DeviceLostError(f"{self.url}: this handle is closed")
-        self._inner.send(command)
+        self._inner.send(code)
 
     def __getattr__(self, name: str) -> Any:  # identity, is_emulator, request, sent ...
         return getattr(self._inner, name)
@@ -130,8 +169,8 @@ def _advertised_speedup(identity: str) -> float:
 
 
 __all__ = [
-    "ACTIONS", "ActionExecutor", "CommandRefusedError", "DeviceLostError", "EmergencyStop", "EmulatorPerception",
+    "ACTIONS", "ActionExecutor", "CommandRefusedError", "ConfigError", "DeviceLostError", "EmergencyStop", "EmulatorPerception",
     "HardwareError", "Measurement", "OperatorAbort", "OperatorConsole", "OperatorQuit", "PerceptionError",
     "PerceptionSource", "TransmitTimeoutError", "TransmitterError", "UnknownCommandError", "WatchdogStop", "emergency_stop_all",
-    "make_robot_env", "open_transmitter",
+    "exit_status", "make_robot_env", "open_transmitter",
 ]

@@ -2,8 +2,14 @@
 
     python -m tasks.hardware.cli calibrate --robot URL --out calib.json [--repeats N]
     python -m tasks.hardware.cli emulator [--speedup K] [--seed S] [--perception pose|ego] [--fov DEG]
-    python -m tasks.hardware.cli send CMD --robot URL
+    python -m tasks.hardware.cli send CMD --robot URL   # CMD: a name (walk_forward, wake_up, noop) or a code (0xEF)
     python -m tasks.hardware.cli codes            # the command table and each frame's timing
+    python -m tasks.hardware.cli calibrate-field --camera SOURCE --out field.json [--corners "u,v ..."] [--camera-at X,Y,Z]
+    python -m tasks.hardware.cli markers --out DIR  # the ArUco markers to print (robot id 0, corners 1-4)
+    python -m tasks.hardware.cli battery --run DIR [--swapped]  # a learning run's robot time since the last swap
+
+Exit status: 0 done, 2 bad input (a URL, an option, a file; one line naming it), 3 a hardware fault (the device, the
+link, the camera; STOP has been sent where a transmitter was open), 1 stopped by the operator.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ import sys
 from typing import TextIO
 
 from tasks.hardware import ir
-from tasks.hardware.errors import HardwareError, OperatorAbort
+from tasks.hardware.errors import EXIT_BAD_INPUT, HardwareError, OperatorAbort, exit_status
 
 log = logging.getLogger(__name__)
 
@@ -54,10 +60,32 @@ def _parser() -> argparse.ArgumentParser:
                    help="serve the robot pose and ball (pose) or egocentric ball and posts (ego)")
     e.add_argument("--fov", type=_positive, default=None, help="ego: the ball is unseen beyond this field of view, deg")
     e.add_argument("--hold-tolerance", type=_positive, default=0.5, help="accepted relative error of a 3.2 s hold")
-    s = sub.add_parser("send", help="send one command")
-    s.add_argument("cmd", help=f"one of: {', '.join(ir.COMMANDS)}")
+    e.add_argument("--listen", metavar="HOST:PORT", default=None,
+                   help="serve on a TCP port (socket://HOST:PORT, as the Wi-Fi bridge) instead of a pty")
+    e.add_argument("--cameras", metavar="HOST:PORT", default=None,
+                   help="serve the overhead view (with the ArUco markers) and the head camera as MJPEG over HTTP: "
+                   "http://HOST:PORT/overhead.mjpg and /head.mjpg (port 0: any free one)")
+    e.add_argument("--variation", metavar="JSON", default=None,
+                   help='the simulated physics\' spreads (tasks.variation.Variation), e.g. \'{"friction": 0.2}\'')
+    e.add_argument("--sleep-after", type=_positive, default=None, metavar="S",
+                   help="the robot falls asleep after S seconds of robot time without a frame (default: never)")
+    s = sub.add_parser("send", help="send one command: a name or a raw code such as 0xEF")
+    s.add_argument("cmd", help=f"one of: {', '.join(ir.COMMANDS)}, or a code 0x80..0xFF")
     s.add_argument("--robot", required=True, help="transmitter URL")
     sub.add_parser("codes", help="print the command table with each frame's timing")
+    f = sub.add_parser("calibrate-field", help="the overhead camera's field homography, from corner markers or corners")
+    f.add_argument("--camera", required=True, help="an image file, or a camera index, device, video or stream URL")
+    f.add_argument("--out", required=True, help="field calibration JSON to write")
+    f.add_argument("--corners", default=None, help="the field's corners in pixels instead of markers: 'u,v u,v u,v u,v' "
+                   "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2)")
+    f.add_argument("--camera-at", default=None, metavar="X,Y,Z",
+                   help="the camera's position in the field frame, m (corrects the head marker's parallax)")
+    b = sub.add_parser("battery", help="the robot time since the last battery swap of a learning run")
+    b.add_argument("--run", required=True, help="the run folder (imitq train --out)")
+    b.add_argument("--swapped", action="store_true", help="fresh batteries: start the clock again")
+    m = sub.add_parser("markers", help="write the tracker's ArUco markers as PNG files to print")
+    m.add_argument("--out", required=True, help="folder to write marker_<id>.png into")
+    m.add_argument("--px", type=_count, default=600, help="marker side in pixels (default 600)")
     return p
 
 
@@ -78,33 +106,138 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
 
 
 def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
-    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
+    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer, TcpServer
     from tasks.hardware.executor import install_sigterm_handler
 
     if args.fov is not None and args.perception != "ego":
         raise ValueError("--fov applies to --perception ego only")
+    listen = _host_port(args.listen, "--listen") if args.listen is not None else None
+    cameras_at = _host_port(args.cameras, "--cameras") if args.cameras is not None else None
+    task_kw = {}
+    if args.variation is not None:
+        import json
+
+        from tasks.variation import Variation
+
+        try:
+            task_kw["variation"] = Variation.coerce(json.loads(args.variation))
+        except (json.JSONDecodeError, TypeError, ValueError) as e:
+            raise ValueError(f"--variation: expected a JSON object of tasks.variation.Variation fields: {e}") from None
     install_sigterm_handler()
-    backend = DmControlBackend(seed=args.seed, perception=args.perception, fov_deg=args.fov)
-    server = PtyServer(Emulator(backend, speedup=args.speedup, hold_tolerance=args.hold_tolerance))
+    cameras = None
+    if cameras_at is not None:
+        from tasks.hardware.sim_cameras import SimCameras
+
+        cameras = SimCameras()
+    backend = DmControlBackend(seed=args.seed, perception=args.perception, fov_deg=args.fov, cameras=cameras,
+                               **task_kw)
+    emulator = Emulator(backend, speedup=args.speedup, hold_tolerance=args.hold_tolerance)
+    emulator.sleep_after_s = args.sleep_after
+    server = PtyServer(emulator) if listen is None else TcpServer(emulator, *listen)
+    mjpeg = None
+    if cameras_at is not None:
+        mjpeg = emulator.serve_cameras(*cameras_at)
+        # A first scene to look at (and calibrate on), rendered in this thread: the one that serves the bridge.
+        emulator.handle("RESET scoring_test 0")
     try:
-        stdout.write(f"{server.path}\n")  # first line: the pty, for scripts
+        stdout.write(f"{getattr(server, 'path', server.url)}\n")  # first line: the pty (or URL), for scripts
         stdout.flush()
-        sys.stderr.write(f"emulator: robot on serial://{server.path} at speed-up {args.speedup:g}; Ctrl-C ends it\n")
+        sys.stderr.write(f"emulator: robot on {server.url} at speed-up {args.speedup:g}; Ctrl-C ends it\n")
+        if mjpeg is not None:
+            x, y, z = cameras.camera_xyz
+            sys.stderr.write(f"emulator: cameras at {mjpeg.url('overhead')} and {mjpeg.url('head')}; calibrate with "
+                             f"--camera {mjpeg.url('overhead')} --camera-at {x:g},{y:g},{z:g}\n")
         server.serve_forever()
     except KeyboardInterrupt:
         pass
     finally:
+        if mjpeg is not None:
+            mjpeg.stop()
         server.stop()
     return 0
+
+
+def _host_port(text: str, option: str) -> tuple[str, int]:
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 0 <= int(port) < 65536:
+        raise ValueError(f"{option}: expected HOST:PORT such as 127.0.0.1:7777, got {text!r}")
+    return host, int(port)
 
 
 def _send(args: argparse.Namespace, stdout: TextIO) -> int:
     from tasks.hardware.transmitters import open_transmitter
 
-    ir.command_code(args.cmd)  # a clear error before any device is opened
+    code = ir.parse_command(args.cmd)  # a clear error before any device is opened
     with open_transmitter(args.robot) as tx:
-        tx.send(args.cmd)
-    stdout.write(f"sent {args.cmd} ({ir.COMMANDS[args.cmd]:#04x}) via {args.robot}\n")
+        try:
+            tx.send(code)
+        except HardwareError:
+            if code != ir.COMMANDS[ir.STOP]:
+                _stop_quietly(tx)
+            raise
+    stdout.write(f"sent {ir.describe(code)} via {args.robot}\n")
+    return 0
+
+
+def _stop_quietly(tx: object) -> None:
+    # A command that failed may still have reached the robot: make sure it stands still before reporting.
+    try:
+        tx.send(ir.STOP)  # type: ignore[attr-defined]
+    except Exception as e:  # noqa: BLE001 - the first error is the one to report
+        log.warning("could not send STOP: %s", e)
+
+
+def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
+    from pathlib import Path
+
+    import cv2
+
+    from tasks.hardware import tracker
+    from tasks.hardware.errors import ConfigError
+
+    xyz = None
+    if args.camera_at is not None:
+        try:
+            xyz = tuple(float(v) for v in args.camera_at.split(","))
+        except ValueError:
+            xyz = ()
+        if len(xyz) != 3 or not xyz[2] > 0:
+            raise ConfigError(f"--camera-at: expected X,Y,Z in metres with Z > 0, got {args.camera_at!r}")
+    corners = tracker.parse_corners(args.corners) if args.corners is not None else None
+    if Path(args.camera).suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"):
+        frame = cv2.imread(args.camera)
+        if frame is None:
+            raise tracker.DeviceLostError(f"camera image {args.camera!r}: cannot be read")
+    else:
+        cap = tracker.open_capture(args.camera)
+        try:
+            frame = tracker.FrameReader(cap, live=tracker.is_live(args.camera), name=args.camera).latest()
+        finally:
+            cap.release()
+    size = (frame.shape[1], frame.shape[0])
+    if corners is not None:
+        calib = tracker.calibrate_from_corners(corners, size, camera=args.camera, camera_xyz=xyz)
+    else:
+        calib = tracker.calibrate_from_markers(frame, camera=args.camera, camera_xyz=xyz)
+    path = tracker.write_field_calibration(args.out, calib)
+    stdout.write(f"field homography from {calib.points} {calib.method} on {size[0]}x{size[1]} frames: "
+                 f"rms {calib.rms_m * 1000:.1f} mm; wrote {path}\n")
+    return 0
+
+
+def _markers(args: argparse.Namespace, stdout: TextIO) -> int:
+    from pathlib import Path
+
+    import cv2
+
+    from tasks.hardware import markers
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    for marker_id in (markers.ROBOT_MARKER_ID, *markers.CORNER_MARKER_IDS):
+        cv2.imwrite(str(out / f"marker_{marker_id}.png"), markers.marker_image(marker_id, args.px))
+    stdout.write(f"wrote markers {markers.ROBOT_MARKER_ID} (robot) and {list(markers.CORNER_MARKER_IDS)} (corners) "
+                 f"to {out}: print the robot's at 12 cm edge to edge\n")
     return 0
 
 
@@ -117,14 +250,14 @@ def _codes(stdout: TextIO) -> int:
 
 
 def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: TextIO | None = None) -> int:
-    """Run a subcommand; returns the exit status (2 for usage errors, 1 for hardware errors)."""
+    """Run a subcommand; returns the exit status (module doc: 2 bad input, 3 hardware fault, 1 operator stop)."""
     stdin = stdin if stdin is not None else sys.stdin
     stdout = stdout if stdout is not None else sys.stdout
     parser = _parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:
-        return int(e.code or 0)
+        return int(e.code or 0) and EXIT_BAD_INPUT
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     try:
@@ -134,13 +267,27 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
             return _emulator(args, stdout)
         if args.command == "send":
             return _send(args, stdout)
+        if args.command == "calibrate-field":
+            return _calibrate_field(args, stdout)
+        if args.command == "markers":
+            return _markers(args, stdout)
+        if args.command == "battery":
+            from tasks.hardware.progress import battery_swapped, read_battery
+
+            if args.swapped:
+                battery_swapped(args.run)
+            b = read_battery(args.run)
+            stdout.write(f"{args.run}: {b['robot_s'] / 60:.1f} min of robot time since the last swap "
+                         f"({b['swapped'] or 'the start'})\n")
+            return 0
         return _codes(stdout)
     except OperatorAbort as e:
         sys.stderr.write(f"stopped: {e}\n")
-        return 1
+        return exit_status(e)
     except (HardwareError, ValueError) as e:
-        sys.stderr.write(f"error: {e}\n")
-        return 2 if isinstance(e, ValueError) and not isinstance(e, HardwareError) else 1
+        status = exit_status(e)
+        sys.stderr.write(f"{'error' if status == EXIT_BAD_INPUT else 'hardware error'}: {e}\n")
+        return status
 
 
 if __name__ == "__main__":

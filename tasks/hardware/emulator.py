@@ -17,6 +17,19 @@ the STOP that ends it closes the action, and if the command was held 3.2 s (robo
 perception turns into an error. Repeats of the held command are accepted; another movement command during a hold, and
 the single-step commands, are refused with ERR (the simulation has no such primitive).
 
+Power: `noop` and `wake_up` are acknowledged and move nothing; `sleep`, or `sleep_after_s` of robot time without any
+frame, puts the robot to sleep, and a movement command then gets `ERR asleep ...` until `wake_up` (the real robot
+would ignore it silently; the error makes a missing keep-alive visible).
+
+Wires: `PtyServer` (a pseudo-terminal, Unix: `serial:///dev/pts/N`) and `TcpServer` (a loopback port, as an ESP32
+Wi-Fi bridge: `socket://127.0.0.1:PORT`).
+
+Cameras (`serve_cameras`, with a backend built with `cameras=SimCameras(...)`): after every RESET and macro action
+the views are rendered and published to an MJPEG server; then the STOP that ends an action is acknowledged only once
+the action is simulated and its frames published, as a real robot has finished moving when its STOP is answered.
+When the simulated episode has ended before the host noticed (the host's cameras judge goals and outs), the physics
+goes on with each further action until RESET, as the real world would.
+
 The simulation-facing code is `DmControlBackend` alone: swap it to follow the simulation's API.
 """
 
@@ -27,13 +40,14 @@ import json
 import logging
 import os
 import select
+import socket
 import threading
 import time
-import tty
 from collections.abc import Callable
 from typing import Any, Protocol
 
 from tasks.hardware import ir
+from tasks.hardware.errors import platform_error
 from tasks.hardware.executor import ACTIONS, HOLD_S
 from tasks.hardware.perception import Measurement
 
@@ -61,12 +75,13 @@ class DmControlBackend:
     """
 
     def __init__(self, seed: int = 0, *, perception: str = "pose", fov_deg: float | None = None,
-                 **task_kwargs: Any) -> None:
+                 cameras: Any = None, **task_kwargs: Any) -> None:
         if perception not in ("pose", "ego"):
             raise ValueError(f"perception: expected 'pose' or 'ego', got {perception!r}")
         if fov_deg is not None and not 0 < fov_deg <= 360:
             raise ValueError(f"fov_deg: expected a number in (0, 360], got {fov_deg!r}")
         self.seed, self.perception, self.fov_deg, self._task_kwargs = seed, perception, fov_deg, task_kwargs
+        self.cameras = cameras  # a tasks.hardware.sim_cameras.SimCameras: rendered views for the MJPEG server
         self._envs: dict[str, Any] = {}
         self._env: Any = None
         self._last: Any = None
@@ -88,8 +103,25 @@ class DmControlBackend:
         if self._env is None:
             raise RuntimeError("no episode: RESET first")
         if self._last.last():
-            raise RuntimeError(f"the episode is over ({self._env.task.outcome}): RESET first")
+            # The simulated episode ended (a goal, an out, a fall) before the host saw it: a real world goes on, so the
+            # physics does too (the task's own macro action, outside the episode's bookkeeping) until RESET.
+            task, physics = self._env.task, self._env.physics
+            task.before_step(action, physics)
+            physics.step()
+            task.after_step(physics)
+            return
         self._last = self._env.step(action)
+
+    def close(self) -> None:
+        """Release the cameras' rendering contexts (the serving thread calls it as it ends)."""
+        if self.cameras is not None:
+            self.cameras.close()
+
+    def frames(self) -> dict[str, Any]:
+        """The camera views of the current state (BGR images), or {} without cameras or an episode."""
+        if self.cameras is None or self._env is None:
+            return {}
+        return self.cameras.frames(self._env.physics)
 
     def measurement(self) -> Measurement:
         if self._env is None:
@@ -122,7 +154,13 @@ class Emulator:
             raise ValueError(f"hold_tolerance: expected a fraction in (0, 1), got {hold_tolerance!r}")
         self.backend, self.speedup, self.hold_s, self.hold_tolerance = backend, speedup, hold_s, hold_tolerance
         self._clock, self._sleep = clock, sleep
+        # Held while a request and the simulation work it starts run, so camera frames never show a half-done step.
+        self.lock = threading.RLock()
+        self.frame_store: Any = None  # a tasks.hardware.mjpeg.FrameStore to publish camera views to (serve_cameras)
         self._moving: tuple[str, float] | None = None
+        self.sleep_after_s: float | None = None
+        self.asleep = False
+        self._last_frame = clock()
         self.rejected_holds = 0
         self.last_hold_s: float | None = None
         self.executed: list[int] = []
@@ -148,6 +186,7 @@ class Emulator:
                 return "ERR syntax: RESET <task> <episode>", None
             self._moving = None
             self.backend.reset(words[1], int(words[2]))
+            self.publish_frames()
             return "OK RESET", None
         return f"ERR unknown-request {request}", None
 
@@ -161,9 +200,20 @@ class Emulator:
         if not ir.MIN_CODE <= code <= ir.MAX_CODE:
             return f"ERR bad-code {code:02X}: RoboSapien codes are 80..FF", None
         name = ir.CODE_NAMES.get(code)
+        now = self._clock()
+        idle = (now - self._last_frame) * self.speedup
+        if self.sleep_after_s is not None and self._moving is None and idle > self.sleep_after_s:
+            self.asleep = True
+        self._last_frame = now
+        if name in (ir.NOOP, ir.WAKE_UP, ir.SLEEP):
+            self.asleep = name == ir.SLEEP or (self.asleep and name == ir.NOOP)
+            self._transmit(code)
+            return f"OK {code:02X}", None
         if name is None or (name != ir.STOP and name not in ACTIONS):
             return f"ERR not-emulated {code:02X} ({name or 'no table entry'})", None
-        now = self._clock()
+        if self.asleep and name != ir.STOP:
+            return (f"ERR asleep: {name} ignored, the robot is asleep (no frame for {idle:.0f} s of robot time, or "
+                    "sleep); send wake_up"), None
         if name != ir.STOP:
             if self._moving is not None and self._moving[0] != name:
                 return f"ERR not-emulated {code:02X}: {name} while {self._moving[0]} is held (STOP first)", None
@@ -186,71 +236,152 @@ class Emulator:
         def run() -> None:
             self.backend.step(action)
             self.executed.append(action)
+            self.publish_frames()
 
         return f"OK {code:02X}", run
+
+    def serve_cameras(self, host: str = "127.0.0.1", port: int = 0, *, period_s: float = 0.1) -> Any:
+        """Start an MJPEG server of the backend's camera views (`/overhead.mjpg`, `/head.mjpg`); returns it."""
+        from tasks.hardware.mjpeg import FrameStore, MjpegServer
+
+        if getattr(self.backend, "cameras", None) is None:
+            raise ValueError("serve_cameras: the simulation backend has no cameras (DmControlBackend(cameras=...))")
+        with self.lock:
+            self.frame_store = FrameStore(self.lock)
+            self.publish_frames()
+        return MjpegServer(self.frame_store, host, port, period_s=period_s).start()
+
+    def publish_frames(self) -> None:
+        if self.frame_store is not None:
+            frames = self.backend.frames()
+            if frames:
+                self.frame_store.publish(frames)
 
     def _transmit(self, code: int) -> None:
         # The bridge acknowledges once the frame is out: 22-33 ms of IR at the robot's speed.
         self._sleep(ir.frame_duration_us(ir.encode(code)) * 1e-6 / self.speedup)
 
 
-class PtyServer:
-    """Serves an Emulator on a pseudo-terminal: `path` is the slave to open as a serial port."""
+class _LineServer:
+    """Answers the emulator's line protocol on one byte stream; subclasses provide the wire."""
 
     def __init__(self, emulator: Emulator) -> None:
         self.emulator = emulator
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)  # no echo, no line editing: a clean 8-bit line like a USB serial port
-        self.path = os.ttyname(self._slave)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.errors: list[str] = []
 
-    def serve_forever(self) -> None:
-        """Answer requests until `stop()` (or the master fails)."""
+    def _serve_stream(self, read: Callable[[], bytes | None], write: Callable[[bytes], None]) -> None:
+        """Serve lines from `read` (b"" = closed, None = nothing yet) until stop or end of stream."""
         buf = b""
         while not self._stop.is_set():
             try:
-                ready, _, _ = select.select([self._master], [], [], 0.05)
-                if not ready:
-                    continue
-                data = os.read(self._master, 4096)
+                data = read()
             except (OSError, ValueError):
-                break
+                return
+            if data is None:
+                continue
+            if not data:
+                return
             buf += data
             while b"\n" in buf:
                 raw, buf = buf.split(b"\n", 1)
-                self._answer(raw.decode("ascii", "replace").strip())
+                self._answer(raw.decode("ascii", "replace").strip(), write)
 
-    def _answer(self, line: str) -> None:
+    def _answer(self, line: str, write: Callable[[bytes], None]) -> None:
+        with self.emulator.lock:
+            self._answer_locked(line, write)
+
+    def _answer_locked(self, line: str, write: Callable[[bytes], None]) -> None:
         try:
             reply, work = self.emulator.handle(line)
         except Exception as e:  # noqa: BLE001 - a failing simulation must answer, not kill the bridge
             log.exception("emulator: %r failed", line)
             self.errors.append(f"{line}: {e}")
             reply, work = f"ERR sim-error {type(e).__name__}: {e}".replace("\n", " "), None
-        if reply is not None:
-            try:
-                os.write(self._master, reply.encode("ascii", "replace") + b"\n")
-            except OSError:
-                return
-        if work is not None:
-            try:
-                work()
-            except Exception as e:  # noqa: BLE001 - reported on the next PERCEIVE as well as logged
-                log.exception("emulator: macro action failed")
-                self.errors.append(f"step: {e}")
+        # A real robot has finished its action when its STOP is acknowledged; the simulation runs it on STOP. With
+        # cameras, the acknowledgement waits for it, so no frame the host reads afterwards shows the world before it.
+        if self.emulator.frame_store is not None:
+            self._work(work)
+            self._reply(reply, write)
+        else:
+            if self._reply(reply, write):
+                self._work(work)
 
-    def start(self) -> PtyServer:
+    def _reply(self, reply: str | None, write: Callable[[bytes], None]) -> bool:
+        if reply is None:
+            return True
+        try:
+            write(reply.encode("ascii", "replace") + b"\n")
+            return True
+        except OSError:
+            return False
+
+    def _work(self, work: Callable[[], None] | None) -> None:
+        if work is None:
+            return
+        try:
+            work()
+        except Exception as e:  # noqa: BLE001 - reported on the next PERCEIVE as well as logged
+            log.exception("emulator: macro action failed")
+            self.errors.append(f"step: {e}")
+
+    def serve_forever(self) -> None:
+        try:
+            self._serve()
+        finally:
+            close = getattr(self.emulator.backend, "close", None)
+            if close is not None:
+                close()  # in this thread: the one that rendered
+
+    def _serve(self) -> None:
+        raise NotImplementedError
+
+    def start(self) -> _LineServer:
         self._thread = threading.Thread(target=self.serve_forever, name="robosapien-emulator", daemon=True)
         self._thread.start()
         return self
 
-    def stop(self) -> None:
-        """Stop serving and close the pty (a connected client sees its device vanish)."""
+    def _join(self) -> None:
         self._stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(timeout=2.0)
+
+    def __enter__(self) -> _LineServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        raise NotImplementedError
+
+
+class PtyServer(_LineServer):
+    """Serves an Emulator on a pseudo-terminal: `path` is the slave to open as a serial port (Unix only)."""
+
+    def __init__(self, emulator: Emulator) -> None:
+        try:
+            import tty
+        except ImportError:  # pragma: no cover - Windows
+            raise platform_error("the emulator on a pseudo-terminal", "pty and tty (Unix); use TcpServer") from None
+        super().__init__(emulator)
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)  # no echo, no line editing: a clean 8-bit line like a USB serial port
+        self.path = os.ttyname(self._slave)
+        self.url = f"serial://{self.path}"
+
+    def _read(self) -> bytes | None:
+        ready, _, _ = select.select([self._master], [], [], 0.05)
+        return os.read(self._master, 4096) if ready else None
+
+    def _serve(self) -> None:
+        """Answer requests until `stop()` (or the master fails)."""
+        self._serve_stream(self._read, lambda b: os.write(self._master, b) and None)
+
+    def stop(self) -> None:
+        """Stop serving and close the pty (a connected client sees its device vanish)."""
+        self._join()
         for fd in (self._master, self._slave):
             try:
                 os.close(fd)
@@ -258,8 +389,46 @@ class PtyServer:
                 pass
         self._master = self._slave = -1
 
-    def __enter__(self) -> PtyServer:
-        return self.start()
 
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
+class TcpServer(_LineServer):
+    """Serves an Emulator on a TCP port, one client at a time, as the ESP32 Wi-Fi bridge does (`socket://HOST:PORT`).
+
+    `port=0` picks a free one; `address` is (host, port) once bound."""
+
+    def __init__(self, emulator: Emulator, host: str = "127.0.0.1", port: int = 0) -> None:
+        super().__init__(emulator)
+        self._sock = socket.create_server((host, port))
+        self._sock.settimeout(0.05)
+        self.address = self._sock.getsockname()[:2]
+        self.url = f"socket://{self.address[0]}:{self.address[1]}"
+        self._client: socket.socket | None = None
+
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            try:
+                conn, _ = self._sock.accept()
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            conn.settimeout(0.05)
+            self._client = conn
+
+            def read(c: socket.socket = conn) -> bytes | None:
+                try:
+                    return c.recv(4096)
+                except TimeoutError:
+                    return None
+
+            with conn:
+                self._serve_stream(read, conn.sendall)
+            self._client = None
+
+    def stop(self) -> None:
+        self._join()
+        for s in (self._client, self._sock):
+            if s is not None:
+                try:
+                    s.close()
+                except OSError:
+                    pass
