@@ -14,7 +14,7 @@ def test_models_and_hardware_files_are_real_paths():
     assert (assets.models_dir() / "scene.xml").is_file()
     conf = assets.hardware_path("lircd", "robosapien.lircd.conf")
     assert conf.is_file() and "begin remote" in conf.read_text()
-    assert assets.hardware_path("firmware", "robosapien_ir_bridge.ino").is_file()
+    assert assets.hardware_path("firmware", "robosapien_ir_bridge", "robosapien_ir_bridge.ino").is_file()
 
 
 def test_missing_data_file_names_package_and_file():

@@ -17,12 +17,11 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, TextIO
 
+from robosapien_io import atomic
 from tasks.hardware.errors import CalibrationError, OperatorQuit
 from tasks.hardware.executor import ACTIONS, ActionExecutor
 
@@ -99,17 +98,7 @@ def write_calibration(path: str | Path, calibration: dict[str, Any]) -> Path:
     path = Path(path)
     validate_calibration(calibration, str(path))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(calibration, f, indent=2)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic.write_json(path, calibration, sort_keys=False)
     return path
 
 

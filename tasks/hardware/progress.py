@@ -15,26 +15,18 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, TextIO
 
+from robosapien_io import atomic
 from tasks.hardware.executor import MACRO_ACTION_S
 
 BATTERY_FILE = "battery.json"
 
 
 def _write_atomic(path: Path, data: dict[str, Any]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic.write_json(path, data, sort_keys=False)
 
 
 def read_battery(run_dir: str | Path) -> dict[str, Any]:

@@ -33,8 +33,6 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
-import os
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -45,6 +43,7 @@ from urllib.parse import parse_qsl
 import cv2
 import numpy as np
 
+from robosapien_io import atomic
 from tasks.field import FieldParams
 from tasks.hardware import markers
 from tasks.hardware.errors import ConfigError, DeviceLostError, PerceptionError
@@ -148,17 +147,7 @@ def write_field_calibration(path: str | Path, calib: FieldCalibration) -> Path:
     """Write atomically: a temporary file in the same folder, then a rename (a crash leaves the old file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(calib.to_json(), f, indent=1)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic.write_json(path, calib.to_json(), sort_keys=False, indent=1)
     return path
 
 
