@@ -50,13 +50,14 @@ class SimCameras:
         # renders, and closes, in the thread that serves its bridge.
         self._renderers: dict[tuple[int, str], tuple[Any, Any]] = {}
         self._thread: int | None = None
+        self._head_lens: Any = None  # LensWarp of the head camera's lens, False for a pinhole one; made at first use
 
     @property
     def camera_xyz(self) -> tuple[float, float, float]:
         return (0.0, 0.0, self.camera_height_m)
 
     def _renderer(self, name: str, model: Any, width: int, height: int) -> Any:
-        import mujoco
+        from tasks import gl
 
         key = (id(model), name)  # one context per task's model (the emulator keeps one environment per task)
         if self._thread is None:
@@ -68,7 +69,7 @@ class SimCameras:
             model.vis.global_.fovy = self.fovy_deg
             model.vis.global_.offwidth = max(model.vis.global_.offwidth, width)
             model.vis.global_.offheight = max(model.vis.global_.offheight, height)
-            self._renderers[key] = (model, mujoco.Renderer(model, height, width))
+            self._renderers[key] = (model, gl.renderer(model, height=height, width=width))
         return self._renderers[key][1]
 
     def head_top(self, physics: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -125,8 +126,21 @@ class SimCameras:
     def head(self, physics: Any) -> np.ndarray:
         model, data = physics.model.ptr, physics.data.ptr
         w, h = self.head_size
-        renderer = self._renderer("head", model, w, h)
+        if self._head_lens is None:  # the robot's lens, as tasks.perception renders it (a wide pinhole, warped)
+            from tasks.perception.camera import from_mujoco
+            from tasks.perception.lens import LensWarp
+
+            intr = from_mujoco(model, HEAD_CAMERA, width=w, height=h).intrinsics
+            self._head_lens = LensWarp(intr) if any(intr.dist) else False
+        lens = self._head_lens
+        rw, rh = lens.render_size if lens else (w, h)
+        renderer = self._renderer("head", model, rw, rh)
         renderer.update_scene(data, camera=HEAD_CAMERA)
+        if lens:
+            from tasks.perception.lens import set_fovy
+
+            set_fovy(renderer.scene, lens.render_fovy_deg)
+            return cv2.cvtColor(lens.warp(renderer.render()), cv2.COLOR_RGB2BGR)
         return cv2.cvtColor(renderer.render(), cv2.COLOR_RGB2BGR)
 
     def frames(self, physics: Any) -> dict[str, np.ndarray]:

@@ -17,6 +17,17 @@ import numpy as np
 from tasks.perception.camera import Intrinsics
 
 
+def set_fovy(scene, fovy_deg: float) -> None:
+    """Give every GL camera of an updated `mujoco.MjvScene` the vertical field of view `fovy_deg`.
+
+    The GL camera's frustum, not the model, carries the field of view, so the model stays untouched (a wide pinhole
+    render for `LensWarp` is made this way).
+    """
+    for cam in scene.camera:
+        half = cam.frustum_near * math.tan(math.radians(0.5 * fovy_deg))
+        cam.frustum_top, cam.frustum_bottom = half, -half
+
+
 class LensWarp:
     """Maps a pinhole render (`render_size`, vertical field of view `render_fovy_deg`) onto `intrinsics`' image."""
 

@@ -40,7 +40,7 @@ from tasks.field import FieldParams  # noqa: E402
 from tasks.perception.camera import CameraConfigError, CameraModel, Upright, from_mujoco  # noqa: E402
 from tasks.perception.detect import Detections, DetectorConfig, detect  # noqa: E402
 from tasks.perception.ego import EgoMeasurement, EgoPoint, Limits, ego_measurement  # noqa: E402
-from tasks.perception.lens import LensWarp  # noqa: E402
+from tasks.perception.lens import LensWarp, set_fovy  # noqa: E402
 
 TARGETS = ("ball", "left_post", "right_post")
 ATTITUDES = ("nominal", "imu", "true")
@@ -173,10 +173,7 @@ class CameraPerception:
         """Set up `renderer` (this one, or another such as a segmentation renderer) with this camera's view."""
         renderer.update_scene(physics.data.ptr, camera=self.camera_name, scene_option=self._option)
         if self._fovy_override is not None:
-            # The GL camera's frustum, not the model, carries the field of view: the model stays untouched.
-            for cam in renderer.scene.camera:
-                half = cam.frustum_near * math.tan(math.radians(0.5 * self._fovy_override))
-                cam.frustum_top, cam.frustum_bottom = half, -half
+            set_fovy(renderer.scene, self._fovy_override)
 
     def attitude_of(self, physics: Any) -> dict[str, float]:
         """The trunk attitude the projection assumes: nominal (standing), IMU (roll and pitch) or true (and height)."""
