@@ -1,10 +1,13 @@
 """Linear Q-function over generic features, its gradient-descent Q-learning update, and the mirror symmetry (§2-3, §6).
 
-Q(s, a) = sum_i phi_i(c(s, a)) * (theta_shared[i] + theta_head(a)[i])
+Q(s, a) = sum_i phi_i(canon(s)) * theta_shared[i] + sum_i phi_i(c(s, a)) * theta_head(a)[i]
 
 - `theta_shared` are the 140 state-only generic features (their weights are shared by all actions; they estimate the
-  value of the situation), `theta_head(a)` the 140 features that also take the action into account: one weight vector
-  per *learned* action head. Both use the same generic features, so every input activates 2 x 140 generic features.
+  value of the situation and, as the paper says, "do not distinguish between the different possible next actions"):
+  every action reads and updates them at one state, the canonical one of {s, mirror(s)}, so the state-only part of
+  Q(s, .) is the same number for all four actions. `theta_head(a)` are the 140 features that also take the action
+  into account: one weight vector per *learned* action head, read at the state that head sees, c(s, a). Both use the
+  same generic features, so every input activates 2 x 140 generic features.
 - Symmetry (mirroring along the field's long axis): `c(s, a)` is the state the head sees. turn_right and turn_left share
   one head, turn_left seeing mirror(s), so Q(s, turn_left) == Q(mirror(s), turn_right) exactly. walk_forward and
   walk_backward are learned on one half of the state space only: they see the *canonical* one of {s, mirror(s)}
@@ -12,13 +15,13 @@ Q(s, a) = sum_i phi_i(c(s, a)) * (theta_shared[i] + theta_head(a)[i])
 
 Update (eq. 4, with a tile-coding style normalisation): for a transition (s, a, r, s'),
     delta = r + gamma * max_a' Q(s', a') - Q(s, a)          (just r - Q(s, a) if s' is terminal)
-    theta_w[i] += (eta / N) * delta * phi_i(c(s, a))         for w in {shared, head(a)}
+    theta_head(a)[i] += (eta / N) * delta * phi_i(c(s, a)),   theta_shared[i] += (eta / N) * delta * phi_i(canon(s))
 with N the number of active generic features of one input (280 for the paper's set: 140 shared + 140 head). As each
 generic feature's activations sum to 1, one update moves Q(s, a) by at most eta * delta (exactly eta * delta for
 inputs on grid points), which keeps eta = 0.2 meaningful independent of the feature count. This is the default,
 step_norm="generic". Off grid points the move is smaller (about 0.35 * eta * delta on average for the paper's set, as
 sum phi^2 < sum phi = 1 per generic feature); step_norm="l2" instead divides by the input's own squared norm,
-    theta_w[i] += eta * delta * phi_i / (n_w * sum_j phi_j^2)      (n_w = 2 with shared weights, else 1),
+    theta_w[i] += eta * delta * phi_w,i / (|phi(c(s, a))|^2 + |phi(canon(s))|^2)     (the second term with shared weights),
 the normalised-LMS form that moves Q(s, a) by exactly eta * delta for every input.
 
 The hot loops are numba kernels on cached (index, activation) arrays; they fall back to plain Python without numba.
@@ -151,14 +154,14 @@ def _enc_of(mode: int, canon: int) -> int:
 def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N803
     """Q(s, a) for every action of one state; idx/act are (n_enc, K), sums is (n_enc, C) scratch.
 
-    Only the (encoding, column) sums some action reads are computed: with the mirror, the non-canonical encoding
-    serves one turn action, so it needs 2 of the 4 columns. Each sum is accumulated in the same order whichever
-    columns are computed, so the values do not depend on this.
+    Only the (encoding, column) sums some action reads are computed: the shared column at the canonical encoding
+    only, and with the mirror the non-canonical encoding serves one turn action, so it needs 1 of the 4 columns. Each
+    sum is accumulated in the same order whichever columns are computed, so the values do not depend on this.
     """
     n_enc, k = idx.shape
     c = W.shape[1]
     for e in range(n_enc):
-        mask = 1 if use_shared else 0
+        mask = 1 if (use_shared and e == canon) else 0
         for a in range(cols.shape[0]):
             if _enc_of(modes[a], canon) == e:
                 mask |= 1 << cols[a]
@@ -182,7 +185,14 @@ def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N80
                     j0 = j
                 else:
                     j1 = j
-        if n_cols == 2:  # the mirrored encoding's shared + turn columns
+        if n_cols == 1:  # the non-canonical encoding's turn column
+            s0 = 0.0
+            for i in range(k):
+                row = np.uint32(idx[e, i])  # unsigned: no negative-index wraparound test per access
+                s0 += act[e, i] * W[row, j0]
+            sums[e, j0] = s0
+            continue
+        if n_cols == 2:
             s0 = s1 = 0.0
             for i in range(k):
                 row = np.uint32(idx[e, i])  # unsigned: no negative-index wraparound test per access
@@ -202,7 +212,7 @@ def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N80
         e = _enc_of(modes[a], canon)
         q = sums[e, cols[a]]
         if use_shared:
-            q += sums[e, 0]
+            q += sums[canon, 0]
         out[a] = q
 
 
@@ -217,21 +227,20 @@ def _best(q):
 
 
 @njit(cache=True, inline="always")
-def _gain(step: float, delta: float, sq: float, l2_norm: bool, use_shared: bool) -> float:
-    """The weight step per unit activation. l2: normalised LMS, which moves Q(s, a) by exactly step * delta."""
+def _gain(step: float, delta: float, sq: float, l2_norm: bool) -> float:
+    """The weight step per unit activation; `sq` is the squared norm of all the features the update moves.
+    l2: normalised LMS, which moves Q(s, a) by exactly step * delta."""
     if l2_norm:
-        return step * delta / (sq * (2.0 if use_shared else 1.0))
+        return step * delta / sq
     return step * delta
 
 
 @njit(cache=True, inline="always")
-def _update(W, idx, act, col, g, use_shared):  # noqa: N803
-    """theta[col] (and the shared column 0) += g * phi over one encoding's active pairs."""
+def _update(W, idx, act, col, g):  # noqa: N803
+    """theta[col] += g * phi over one encoding's active pairs."""
     for i in range(idx.shape[0]):
         row = np.uint32(idx[i])
         W[row, col] += g * act[i]
-        if use_shared:
-            W[row, 0] += g * act[i]
 
 
 @njit(cache=True)
@@ -259,19 +268,26 @@ def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, co
             best = _best(q_next)
             target = rewards[t] + gamma * best
         e = _enc_of(modes[a_t], canon[t])
+        ce = canon[t]
         col = cols[a_t]
         q = 0.0
         qs = 0.0
         sq = 0.0
+        sqs = 0.0
         for i in range(k):
             row = np.uint32(idx[t, e, i])
             q += act[t, e, i] * W[row, col]
-            if use_shared:
-                qs += act[t, e, i] * W[row, 0]
             sq += act[t, e, i] * act[t, e, i]
+        if use_shared:
+            for i in range(k):
+                row = np.uint32(idx[t, ce, i])
+                qs += act[t, ce, i] * W[row, 0]
+                sqs += act[t, ce, i] * act[t, ce, i]
         delta = target - (q + qs)
-        g = _gain(step, delta, sq, l2_norm, use_shared)
-        _update(W, idx[t, e], act[t, e], col, g, use_shared)
+        g = _gain(step, delta, sq + sqs, l2_norm)
+        _update(W, idx[t, e], act[t, e], col, g)
+        if use_shared:
+            _update(W, idx[t, ce], act[t, ce], 0, g)
         total += abs(delta)
         t += t_step
     return total
@@ -283,8 +299,9 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
     """Reversed replay, transitions t_from down to t_to + 1, reusing each state's Q sums (same updates as _replay).
 
     The sums of state t are computed once, before its own update, and then corrected analytically for that update:
-    adding g * phi_e* to a column changes the sum of encoding e by g * (phi_e . phi_e*), which is sqn[t, e*] for
-    e == e* and cross[t] (phi(s) . phi(mirror(s)), cached) otherwise. They are then exactly the sums state t needs as
+    adding g * phi_e* to a column (e* = c(s, a) for the head, canon(s) for the shared column) changes the sum of
+    encoding e by g * (phi_e . phi_e*), which is sqn[t, e] for e == e* and cross[t] (phi(s) . phi(mirror(s)), cached)
+    otherwise. They are then exactly the sums state t needs as
     the next state of transition t - 1, which saves one pass over the features per transition.
     """
     n_actions = cols.shape[0]
@@ -305,23 +322,26 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
             if not have_next:
                 _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, nxt, q_next)
             else:
+                c1 = canon[t + 1]
                 for a in range(n_actions):
-                    e = _enc_of(modes[a], canon[t + 1])
-                    q_next[a] = nxt[e, cols[a]] + (nxt[e, 0] if use_shared else 0.0)
+                    e = _enc_of(modes[a], c1)
+                    q_next[a] = nxt[e, cols[a]] + (nxt[c1, 0] if use_shared else 0.0)
             best = _best(q_next)
             target = rewards[t] + gamma * best
         _q_all(W, idx[t], act[t], canon[t], cols, modes, use_shared, cur, q_next)
         e_star = _enc_of(modes[a_t], canon[t])
+        ce = canon[t]
         col = cols[a_t]
-        q = cur[e_star, col] + (cur[e_star, 0] if use_shared else 0.0)
+        q = cur[e_star, col] + (cur[ce, 0] if use_shared else 0.0)
         delta = target - q
-        g = _gain(step, delta, sqn[t, e_star], l2_norm, use_shared)
-        _update(W, idx[t, e_star], act[t, e_star], col, g, use_shared)
+        g = _gain(step, delta, sqn[t, e_star] + (sqn[t, ce] if use_shared else 0.0), l2_norm)
+        _update(W, idx[t, e_star], act[t, e_star], col, g)
+        if use_shared:
+            _update(W, idx[t, ce], act[t, ce], 0, g)
         for e in range(n_enc):
-            ov = sqn[t, e] if e == e_star else cross[t]
-            cur[e, col] += g * ov
+            cur[e, col] += g * (sqn[t, e] if e == e_star else cross[t])
             if use_shared:
-                cur[e, 0] += g * ov
+                cur[e, 0] += g * (sqn[t, e] if e == ce else cross[t])
         for e in range(n_enc):
             for j in range(c):
                 nxt[e, j] = cur[e, j]
@@ -388,19 +408,24 @@ def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, st
             target = weight * target + (1.0 - weight) * one
         a_t = actions[t]
         e = _enc_of(modes[a_t], canon[t])
+        ce = canon[t]
         col = cols[a_t]
-        # as in _replay, but one accumulator for head and shared weights: kept so, since the recorded runs used it
         q = 0.0
         sq = 0.0
         for i in range(k_feat):
             row = np.uint32(idx[t, e, i])
             q += act[t, e, i] * W[row, col]
-            if use_shared:
-                q += act[t, e, i] * W[row, 0]
             sq += act[t, e, i] * act[t, e, i]
+        if use_shared:
+            for i in range(k_feat):
+                row = np.uint32(idx[t, ce, i])
+                q += act[t, ce, i] * W[row, 0]
+                sq += act[t, ce, i] * act[t, ce, i]
         delta = target - q
-        g = _gain(step, delta, sq, l2_norm, use_shared)
-        _update(W, idx[t, e], act[t, e], col, g, use_shared)
+        g = _gain(step, delta, sq, l2_norm)
+        _update(W, idx[t, e], act[t, e], col, g)
+        if use_shared:
+            _update(W, idx[t, ce], act[t, ce], 0, g)
         total += abs(delta)
     return total
 
@@ -502,8 +527,8 @@ class LinearQ:
         normalisation, and by exactly eta * delta with step_norm="l2" (only one weight vector moves here).
         """
         e = _enc_of(int(self.modes[action]), int(enc.canon[t]))
-        g = _gain(self.step_size(eta), float(delta), float(enc.sqn[t, e]), self.step_norm == "l2", False)
-        _update(self.W, enc.idx[t, e], enc.act[t, e], int(self.cols[action]), g, False)
+        g = _gain(self.step_size(eta), float(delta), float(enc.sqn[t, e]), self.step_norm == "l2")
+        _update(self.W, enc.idx[t, e], enc.act[t, e], int(self.cols[action]), g)
 
     def update_nstep(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                      eta: float, n: int, weight: float = 1.0, cut: bool = False) -> float:

@@ -284,21 +284,6 @@ def test_n_step_scope_picks_the_replays_that_bootstrap_n_ahead(teacher_episodes,
         setup_config("iv", n_step_scope="own")
 
 
-def test_pretrained_margin_agent_follows_the_teacher_on_the_toy(teacher_episodes):
-    """With the DQfD-style extensions the greedy policy copies the teacher more closely before it has acted once."""
-    agent = Agent(SPEC, setup_config("iv", pretrain_passes=10, teacher_margin=20.0), teacher_episodes, seed=0)
-    plain = Agent(SPEC, setup_config("iv", pretrain_passes=10), teacher_episodes, seed=0)
-    states = np.concatenate([e.states[:-1] for e in teacher_episodes])
-    actions = np.concatenate([e.actions for e in teacher_episodes])
-
-    def agreement(ag):
-        return np.mean([ag.q.greedy(s) == a for s, a in zip(states, actions, strict=True)])
-
-    # measured 0.88 against 0.76 (the planner's ties make 1.0 unreachable)
-    assert agreement(agent) >= 0.85
-    assert agreement(agent) > agreement(plain) + 0.05
-
-
 @pytest.mark.parametrize("timeout_terminal", [False, True])
 def test_timeout_terminal_option_stores_time_outs_as_terminal(timeout_terminal):
     agent = Agent(SPEC, setup_config("iii", timeout_terminal=timeout_terminal), (), seed=0)

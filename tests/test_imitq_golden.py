@@ -25,11 +25,11 @@ TRIALS = 6
 # name -> (setup, AgentConfig overrides): the paper's four setups and the candidate step-size rule
 RUNS = {"i": ("i", {}), "ii": ("ii", {}), "iii": ("iii", {}), "iv": ("iv", {}), "iv-l2": ("iv", {"step_norm": "l2"})}
 GOLDEN = {
-    "i": "3c81cb21b3edc42b052288e9d5252a2d2bb0aa6cd069e17a5c29acdffaafc8cc",
-    "ii": "405238a85c82fa0ed9da16ea5d3964106896afad1c7e8682ae2762fc13fac4f6",
-    "iii": "3f1468b524a0aa5a006c57069ef56bccf4324e935a285bfd17ccb7af3b78f080",
-    "iv": "75ec2019c15bb088b47b186dda47003ab1286a36f6e452d3085084eec29e6ffc",
-    "iv-l2": "87a7842bf7220638d7ea2d0560a1016289e6ea9d1cb5aea62661a6b2b1af8d95",
+    "i": "f4ea72d4abbb72388574be62c3fd676a397358c04fe81ff8345a8258709c06f5",
+    "ii": "0361224a906f012a187d7c99ec27cabb74f27a60d44acf38c12653a8eeb3e702",
+    "iii": "e5dbe83ea8936b3a656e34a315fa005f2d56001f0e2355d536da8416f7c67dd1",
+    "iv": "20199664ee6e06f88a64e976d6b5dbdf7aab8204c753ab47d7d794e4cc6a0e89",
+    "iv-l2": "e633369f72d776d966bbcabb48d2ef277999a701b11e48772c3f355a3e04a950",
 }
 
 

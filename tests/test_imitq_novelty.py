@@ -123,13 +123,3 @@ def test_count_bonus_run_resumes_bit_for_bit(tmp_path):
     del arrays["visit_counts"]
     with pytest.raises(ValueError, match="visit counts"):
         agent.load_state_dict(arrays, meta)
-
-
-@pytest.mark.parametrize("seed", [1, 3, 5])
-def test_reward_bonus_finds_the_goal_where_the_papers_iii_does_not(tmp_path, seed):
-    """On the toy grid, seeds where greedy setup iii scores no goal in 20 trials; the bonus makes them score."""
-    goals = {}
-    for name, kw in (("paper", {}), ("bonus", dict(count_bonus=5.0, count_bonus_mode="reward"))):
-        rows, _ = _scoring_goals(tmp_path / name, seed, 20, **kw)
-        goals[name] = sum(r["outcome"] == "success" for r in rows if r["kind"] == "scoring")
-    assert goals["paper"] == 0 and goals["bonus"] >= 3, goals

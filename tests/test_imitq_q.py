@@ -105,6 +105,39 @@ def test_symmetry_identities_hold_exactly(shared):
     assert len({tuple(q.q_values(s)) for s in states[50:60]}) == 10  # and Q does depend on the state
 
 
+def test_state_only_part_is_the_same_number_for_all_four_actions():
+    """Paper §6: the state-only features "do not distinguish between the different possible next actions"."""
+    q = soccer_q()
+    rng = np.random.default_rng(11)
+    spec = q.spec
+    q.W[...] = rng.normal(size=q.W.shape)
+    for _ in range(40):  # the updates of every action move the shared weights at the same canonical state
+        s = rng.uniform(spec.low, spec.high, (2, spec.dim))
+        q.update(q.encode(s), np.array([int(rng.integers(4))]), np.array([rng.normal(scale=5.0)]), False, 0.9, 0.2)
+    q.W[:, 1:] = 0.0  # keep the shared column alone
+    states = rng.uniform(spec.low, spec.high, (200, spec.dim))
+    states[:20, spec.mirror_half_index] = 0.0
+    values = np.stack([q.q_values(x) for x in states])
+    assert np.all(values == values[:, :1])  # bit for bit, on both halves and on the mirror plane
+    assert np.ptp(values[:, 0]) > 0.0  # and it is a function of the state
+
+
+def test_every_action_updates_the_shared_weights_at_the_canonical_state():
+    spec = grid_spec()
+    rng = np.random.default_rng(12)
+    s = rng.uniform(spec.low, spec.high, (2, spec.dim))
+    s[0, spec.mirror_half_index] = -abs(s[0, spec.mirror_half_index])  # mirror(s) is the canonical one
+    shared = []
+    for a in range(4):
+        q = soccer_q()
+        q.update(q.encode(s), np.array([a]), np.array([7.0]), True, 0.9, 0.2)
+        shared.append(q.W[:, 0].copy())
+    for w in shared[1:]:
+        np.testing.assert_array_equal(w, shared[0])
+    i, act = q.features.encode(spec.mirror(s[:1]))
+    assert np.all(shared[0][i[0][act[0] > 0]] > 0)  # the step went to the canonical (mirrored) state's features
+
+
 def test_symmetric_updates_stay_symmetric():
     q = soccer_q()
     rng = np.random.default_rng(4)
@@ -165,12 +198,60 @@ def test_kernel_matches_dense_numpy_reference():
     np.testing.assert_allclose(q.W, want, rtol=1e-10, atol=1e-12)
 
 
+def dense_soccer_reference(q: LinearQ, states, actions, rewards, terminal, gamma, eta):
+    """Independent numpy reversed replay with the soccer symmetry: the head of a sees c(s, a), the shared weights
+    the canonical state, with dense feature vectors and the default step (eta / N)."""
+    W = q.W.copy()  # noqa: N806
+    spec = q.spec
+
+    def dense(x):
+        i, a = q.features.encode(x[None])
+        phi = np.zeros(q.features.size)
+        np.add.at(phi, i[0], a[0])
+        return phi
+
+    canon = q.canonical_flags(states)
+    phi = [(dense(s), dense(spec.mirror(s))) for s in states]
+    heads = {0: 1, 1: 2, 2: 3, 3: 3}  # weight columns (0 is the shared one)
+
+    def seen(t, a):
+        return phi[t][canon[t]] if a in (0, 1) else phi[t][0] if a == 2 else phi[t][1]
+
+    def qv(t, a):
+        return seen(t, a) @ W[:, heads[a]] + phi[t][canon[t]] @ W[:, 0]
+
+    for t in reversed(range(len(actions))):
+        target = rewards[t] if terminal and t == len(actions) - 1 else rewards[t] + gamma * max(
+            qv(t + 1, b) for b in range(4))
+        a = int(actions[t])
+        delta = target - qv(t, a)
+        W[:, heads[a]] += eta / q.n_active_generic * delta * seen(t, a)
+        W[:, 0] += eta / q.n_active_generic * delta * phi[t][canon[t]]
+    return W
+
+
+def test_soccer_kernel_matches_dense_numpy_reference():
+    q = soccer_q()
+    spec = q.spec
+    rng = np.random.default_rng(13)
+    q.W[...] = rng.normal(scale=0.1, size=q.W.shape)
+    states = rng.uniform(spec.low, spec.high, (25, spec.dim))
+    states[3, spec.mirror_half_index] = 0.0
+    actions, rewards = rng.integers(0, 4, 24), rng.normal(size=24)
+    want = dense_soccer_reference(q, states, actions, rewards, True, 0.95, 0.5)
+    q.update(q.encode(states), actions, rewards, True, 0.95, 0.5)
+    np.testing.assert_allclose(q.W, want, rtol=1e-10, atol=1e-12)
+    assert set(q.canonical_flags(states)) == {0, 1}
+
+
 def test_l2_step_norm_moves_q_by_exactly_eta_delta():
     spec = grid_spec()
     q = LinearQ(spec, FeatureSet.from_spec(spec), ActionMap.soccer(True), step_norm="l2")
     s = np.random.default_rng(7).uniform(spec.low, spec.high, (2, spec.dim))
-    q.update(q.encode(s), np.array([1]), np.array([50.0]), True, 0.9, eta=0.2)
-    assert q.q_values(s[0])[1] == pytest.approx(10.0, rel=1e-9)
+    for a in range(4):  # turn_left's head sees mirror(s), the shared weights the canonical state
+        q.W[:] = 0.0
+        q.update(q.encode(s), np.array([a]), np.array([50.0]), True, 0.9, eta=0.2)
+        assert q.q_values(s[0])[a] == pytest.approx(10.0, rel=1e-9)
 
 
 def test_greedy_ties_go_to_lowest_index():
@@ -225,8 +306,9 @@ def test_cached_overlap_is_the_dot_product_of_state_and_mirror_features():
 
 @pytest.mark.parametrize("shared", [True, False])
 def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shared):
-    """Q(s, a) = phi(c(s, a)) . (theta_shared + theta_head(a)), c(s, a) being s, mirror(s) or the canonical one of the
-    two; checks the kernel's per-encoding column selection (the mirrored encoding computes only the columns it serves)."""
+    """Q(s, a) = phi(canon(s)) . theta_shared + phi(c(s, a)) . theta_head(a), c(s, a) being s, mirror(s) or the
+    canonical one of the two; checks the kernel's per-encoding column selection (the mirrored encoding computes only
+    the columns it serves)."""
     q = soccer_q(shared)
     rng = np.random.default_rng(8)
     q.W[...] = rng.normal(size=q.W.shape)
@@ -247,7 +329,8 @@ def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shar
         half = phi_m[t] if canon[t] else phi[t]
         seen = {0: half, 1: half, 2: phi[t], 3: phi_m[t]}  # forward, backward: canonical; right: s; left: mirror(s)
         heads = {0: 0, 1: 1, 2: 2, 3: 2}
-        want = [seen[a] @ (q.W[:, heads[a] + off] + (q.W[:, 0] if shared else 0.0)) for a in range(4)]
+        # the shared state-only weights are read at the canonical state for every action
+        want = [seen[a] @ q.W[:, heads[a] + off] + (half @ q.W[:, 0] if shared else 0.0) for a in range(4)]
         np.testing.assert_allclose(q.q_values(s), want, rtol=1e-12, atol=1e-9)
     assert canon.min() == 0 and canon.max() == 1  # both halves were exercised
 
