@@ -22,7 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def soccer_spec():
-    from imitq.cli import soccer_state_spec
+    from imitq.world import soccer_state_spec
 
     return soccer_state_spec()
 
@@ -58,39 +58,6 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
 
     rw, rc = timed(replay_all)
 
-    def replay_all_nstep() -> None:  # the --n-step 10 extension: one more Q evaluation per transition, no reuse
-        for it in items:
-            reverse_replay(q, it, cfg.gamma, cfg.eta, n_step=10)
-
-    replay_all_nstep()  # compile
-    nw, nc = timed(replay_all_nstep)
-
-    def replay_all_mix() -> None:  # --n-step 10 --n-step-weight 0.5: also the 1-step target's Q evaluation
-        for it in items:
-            reverse_replay(q, it, cfg.gamma, cfg.eta, n_step=10, n_step_weight=0.5)
-
-    mw, mc = timed(replay_all_mix)
-
-    def replay_all_cut() -> None:  # ... --n-step-cut: one more Q evaluation per transition, to judge the next state
-        for it in items:
-            reverse_replay(q, it, cfg.gamma, cfg.eta, n_step=10, n_step_weight=0.5, n_step_cut=True)
-
-    replay_all_cut()  # compile
-    cw, cc = timed(replay_all_cut)
-    from imitq.novelty import VisitCounts
-
-    visits = VisitCounts(q)
-    for it in items[: episodes // 2]:  # half the memory visited once, so the counts are not all zero
-        for t, a in enumerate(it.episode.actions):
-            visits.add(it.enc, t, int(a))
-
-    def replay_all_bonus() -> None:  # --count-bonus B --count-bonus-mode reward: each episode's bonus from the counts
-        for it in items:
-            ep = it.episode
-            r = ep.rewards + visits.bonus(10.0, it.enc, np.arange(len(ep)), ep.actions)
-            reverse_replay(q, it, cfg.gamma, cfg.eta, rewards=r)
-
-    xw, xc = timed(replay_all_bonus)
     # baseline, same run: plain numpy, vectorised over the whole memory: gather the weight rows of every cached
     # (state, encoding) and dot them with the activations -- the Q values of all actions of all stored states, i.e.
     # the memory traffic of the max_a' Q(s', a') half of each replayed transition, without any update.
@@ -128,10 +95,6 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
         "weights": int(q.W.size), "replay_transitions_per_s": replay_tps, "replay_transitions_per_cpu_s": replay_tps_cpu,
         "baseline_numpy_states_per_s": base_sps, "baseline_numpy_states_per_cpu_s": base_sps_cpu,
         "ratio_replay_vs_numpy": replay_tps_cpu / base_sps_cpu,
-        "replay_nstep10_transitions_per_cpu_s": n / nc, "replay_nstep10_transitions_per_s": n / nw,
-        "replay_mix_transitions_per_cpu_s": n / mc, "replay_mix_transitions_per_s": n / mw,
-        "replay_mix_cut_transitions_per_cpu_s": n / cc, "replay_mix_cut_transitions_per_s": n / cw,
-        "replay_bonus_transitions_per_cpu_s": n / xc, "replay_bonus_transitions_per_s": n / xw,
         "load_average_1min": os.getloadavg()[0],
         "encode_states_per_s": enc_sps, "online_learner_ms_per_action": online_ms,
         "cached_bytes_per_state": int(items[0].enc.nbytes / (length + 1)),
@@ -140,15 +103,16 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
 
 def bench_sim(trials: int, teacher_data: str | None, out: Path) -> dict:
     from imitq.agent import setup_config
-    from imitq.cli import _hand_coded, record_teacher_episodes
     from imitq.dataset import save_teacher_dataset
     from imitq.experiment import SCORING_ID, TRAINING_ID, ExperimentConfig, run_experiment
+    from imitq.teaching import record_teacher_episodes
+    from imitq.world import hand_coded
 
     out.mkdir(parents=True, exist_ok=True)
     if teacher_data is None:
         teacher_data = str(out / "teacher")
         if not (Path(teacher_data) / "data").is_dir():
-            eps = record_teacher_episodes(_hand_coded(), TRAINING_ID, SCORING_ID, 36, seed=0, progress=False)
+            eps = record_teacher_episodes(hand_coded(), TRAINING_ID, SCORING_ID, 36, seed=0, progress=False)
             save_teacher_dataset(teacher_data, eps, info={"teacher": "scripted"})
     cfg = ExperimentConfig(agent=setup_config("iv"), trials=trials, seed=0, teacher_data=teacher_data)
     run_dir = Path(tempfile.mkdtemp(prefix="bench-iv-", dir=out))
@@ -183,16 +147,6 @@ def main() -> None:
     print(f"baseline, numpy gather+einsum of all actions' Q for the same cached states (no update): "
           f"{r['baseline_numpy_states_per_cpu_s']:,.0f} states per CPU second -> replay/baseline ratio "
           f"{r['ratio_replay_vs_numpy']:.2f}")
-    print(f"n-step replay (--n-step 10): {r['replay_nstep10_transitions_per_cpu_s']:,.0f} transitions per CPU second "
-          f"-> {r['replay_nstep10_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f} of the one-step "
-          f"replay's; mixed with the 1-step target (--n-step-weight 0.5): "
-          f"{r['replay_mix_transitions_per_cpu_s']:,.0f} -> "
-          f"{r['replay_mix_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f}; mixed and cut "
-          f"(--n-step-cut): {r['replay_mix_cut_transitions_per_cpu_s']:,.0f} -> "
-          f"{r['replay_mix_cut_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f}")
-    print(f"one-step replay with the count bonus (--count-bonus-mode reward): "
-          f"{r['replay_bonus_transitions_per_cpu_s']:,.0f} transitions per CPU second -> "
-          f"{r['replay_bonus_transitions_per_cpu_s'] / r['replay_transitions_per_cpu_s']:.2f} of the plain replay's")
     print(f"feature encoding: {r['encode_states_per_s']:,.0f} states/s (state + mirror), online learner "
           f"{r['online_learner_ms_per_action']:.2f} ms/action, cache {r['cached_bytes_per_state']:,} B/state")
     if a.sim:

@@ -6,13 +6,11 @@ longest *dither*: a stretch in which the robot alternates two opposite actions (
 pair about where it began. For the first dither it also prints the state (ball angle and distance, goal angle) and
 the four Q values where it starts, and the action gap (best minus second-best Q).
 
-The policy is either a run folder / policy file (`--policy`), or an agent built from a teacher dataset alone, with the
-`imitq train` options for the extensions (`--pretrain-passes`, `--teacher-margin`, `--n-step`), as setup iv stands
-before its first episode:
+The policy is either a run folder / policy file (`--policy`), or setup iv's agent after `--passes` reversed replays of
+its memory, which holds only the teacher episodes (what its first episodes start from):
 
-    .venv/bin/python benchmarks/diag_greedy_loops.py --teacher-data logs/reproduce-full/teacher \
-        --pretrain-passes 10 --teacher-margin 20
-    .venv/bin/python benchmarks/diag_greedy_loops.py --policy logs/reproduce-full/runs/setup-iii_gamma0.98_seed1
+    .venv/bin/python benchmarks/diag_greedy_loops.py --teacher-data logs/teacher --passes 1
+    .venv/bin/python benchmarks/diag_greedy_loops.py --policy logs/reproduce/runs/setup-iii_gamma0.98_seed1
 
 About 10 s per policy on one core.
 """
@@ -45,9 +43,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--policy", help="run folder or policy file (else: an agent from --teacher-data)")
     ap.add_argument("--teacher-data", help="teacher dataset for the pre-trained agent")
-    ap.add_argument("--pretrain-passes", type=int, default=10)
-    ap.add_argument("--teacher-margin", type=float, default=20.0)
-    ap.add_argument("--n-step", type=int, default=1)
+    ap.add_argument("--passes", type=int, default=1, help="replays of the teacher-filled memory before acting")
     ap.add_argument("--gamma", type=float, default=0.98)
     ap.add_argument("--seed", type=int, default=0, help="reset seeds of the scoring episodes")
     args = ap.parse_args()
@@ -58,10 +54,10 @@ def main() -> None:
     import imitq
     import tasks  # noqa: F401  (registers the envs)
     from imitq.agent import Agent, setup_config
-    from imitq.cli import soccer_state_spec
     from imitq.dataset import load_teacher_episodes
     from imitq.envs import adapt
     from imitq.experiment import SCORING_ID, derive_seed, run_episode
+    from imitq.world import soccer_state_spec
     from tasks import state as S  # noqa: N812
     from tasks.behaviors import HandCodedPolicy
 
@@ -73,12 +69,12 @@ def main() -> None:
         if not args.teacher_data:
             ap.error("give --policy or --teacher-data")
         teacher = load_teacher_episodes(args.teacher_data, state_dim=spec.dim, n_actions=4)
-        cfg = setup_config("iv", gamma=args.gamma, pretrain_passes=args.pretrain_passes,
-                           teacher_margin=args.teacher_margin, n_step=args.n_step)
+        cfg = setup_config("iv", gamma=args.gamma)
         agent = Agent(spec, cfg, teacher, seed=0)
-        act, q_of = (lambda s: agent.act(s, greedy=True)), agent.q.q_values
-        label = (f"setup iv before its first episode, pretrain {args.pretrain_passes}, margin {args.teacher_margin:g}, "
-                 f"n-step {args.n_step}")
+        for _ in range(args.passes):
+            agent.memory.replay(agent.q, cfg.gamma, cfg.eta)
+        act, q_of = agent.q.greedy, agent.q.q_values
+        label = f"setup iv's agent after {args.passes} replays of its teacher-filled memory"
     env = adapt(gym.make(SCORING_ID))
     ia, idist, ig = S.INDEX["ball_angle"], S.INDEX["ball_dist"], S.INDEX["goal_angle"]
 

@@ -8,12 +8,13 @@ For each discount and each update rule it reports, after 1, 5, 10, 20 and 40 pas
 - `agree`: the share of the teacher's states where the greedy action is the teacher's action.
 
 Rules: `q` is the paper's Q-learning target r + gamma max_a' Q(s', a'); `sarsa` bootstraps from the teacher's next action
-instead (evaluation of the teacher's policy); `q+margin` is Q-learning followed by the `--teacher-margin` step.
+instead (evaluation of the teacher's policy). Where `q` climbs far above `return` and `sarsa` does not, the values run
+away through the max over actions the teacher never took (generalisation from the features), not through the step.
 Last, a ridge least-squares fit of the teacher's actions on the same features (one-vs-rest on one-hot targets, the states
 of the first 30 episodes, penalty 1) says whether the representation can express the teacher's policy at all: its
 agreement on the training states and on the remaining episodes' states, beside always answering the commonest action.
 
-    .venv/bin/python benchmarks/diag_teacher_replay.py --teacher-data logs/reproduce-full/teacher
+    .venv/bin/python benchmarks/diag_teacher_replay.py --teacher-data logs/teacher
 """
 
 from __future__ import annotations
@@ -24,9 +25,10 @@ import time
 import numpy as np
 
 from imitq.agent import build_q, setup_config
-from imitq.cli import soccer_state_spec
 from imitq.dataset import load_teacher_episodes
-from imitq.replay import EncodedEpisode, margin_step, reverse_replay
+from imitq.q import Encoded
+from imitq.replay import EncodedEpisode, reverse_replay
+from imitq.world import soccer_state_spec
 
 CHECKPOINTS = (1, 5, 10, 20, 40)
 
@@ -49,7 +51,8 @@ def sarsa_replay(q, item: EncodedEpisode, gamma: float, eta: float) -> None:
             target = ep.rewards[t] if ep.terminal else ep.rewards[t] + gamma * q.q_from_encoded(enc, t + 1).max()
         else:
             target = ep.rewards[t] + gamma * q.q_from_encoded(enc, t + 1)[int(ep.actions[t + 1])]
-        q.step_towards(enc, t, int(ep.actions[t]), float(target), eta)
+        sub = Encoded(enc.idx[t:t + 2], enc.act[t:t + 2], enc.canon[t:t + 2], enc.sqn[t:t + 2], enc.cross[t:t + 2])
+        q.update(sub, np.array([int(ep.actions[t])]), np.array([float(target)]), True, 0.0, eta, reverse=False)
 
 
 def measure(q, items: list[EncodedEpisode]) -> tuple[float, float]:
@@ -63,7 +66,7 @@ def measure(q, items: list[EncodedEpisode]) -> tuple[float, float]:
     return qmax / n, agree / n
 
 
-def run_rule(rule: str, gamma: float, episodes, spec, margin: float) -> list[tuple[int, float, float]]:
+def run_rule(rule: str, gamma: float, episodes, spec) -> list[tuple[int, float, float]]:
     cfg = setup_config("ii", gamma=gamma)
     q = build_q(spec, cfg)
     items = [EncodedEpisode.build(e, q) for e in episodes]
@@ -74,9 +77,6 @@ def run_rule(rule: str, gamma: float, episodes, spec, margin: float) -> list[tup
                 sarsa_replay(q, it, gamma, cfg.eta)
             else:
                 reverse_replay(q, it, gamma, cfg.eta)
-        if rule == "q+margin":
-            for it in items:
-                margin_step(q, it, margin, cfg.eta)
         if p in CHECKPOINTS:
             rows.append((p, *measure(q, items)))
     return rows
@@ -113,8 +113,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--teacher-data", required=True, metavar="DIR")
     ap.add_argument("--gammas", nargs="+", type=float, default=[0.98, 0.99, 1.0])
-    ap.add_argument("--rules", nargs="+", choices=("q", "sarsa", "q+margin"), default=["q", "sarsa", "q+margin"])
-    ap.add_argument("--margin", type=float, default=20.0)
+    ap.add_argument("--rules", nargs="+", choices=("q", "sarsa"), default=["q", "sarsa"])
     ap.add_argument("--train-episodes", type=int, default=30, help="episodes the least-squares fit sees")
     ap.add_argument("--ridge", type=float, default=1.0, help="penalty of the least-squares fit")
     args = ap.parse_args()
@@ -128,7 +127,7 @@ def main() -> None:
         print(f"{'rule':>9} {'passes':>6} {'mean max Q':>12} {'agree':>6}")
         for rule in args.rules:
             t0 = time.perf_counter()
-            for p, qmax, agree in run_rule(rule, gamma, episodes, spec, args.margin):
+            for p, qmax, agree in run_rule(rule, gamma, episodes, spec):
                 print(f"{rule:>9} {p:>6} {qmax:>12.0f} {agree:>6.0%}")
             print(f"{'':>9} ({time.perf_counter() - t0:.1f} s)")
     n_train = min(args.train_episodes, len(episodes) - 1)

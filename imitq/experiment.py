@@ -28,6 +28,7 @@ import numpy as np
 
 from imitq import atomic
 from imitq.agent import Agent, AgentConfig
+from imitq.callbacks import Callback, checked
 from imitq.envs import MACRO_ACTION_S, adapt
 from imitq.features import StateSpec
 from imitq.replay import Episode
@@ -52,9 +53,6 @@ class ExperimentConfig:
     teacher_data: str | None = None
     env_kwargs: dict = field(default_factory=dict)
     label: str = ""
-    # True: the scoring-test episodes act greedily, so with epsilon > 0 the success rate measures the policy and not its
-    # exploration; they are still learned from and stored, as in the paper (where epsilon is 0 and this changes nothing)
-    greedy_scoring: bool = False
 
     def __post_init__(self) -> None:
         if self.trials < 0:
@@ -78,11 +76,9 @@ def derive_seed(*parts: int) -> int:
     return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint32)[0])
 
 
-def _call(callbacks: Sequence[Any], name: str, *args: Any) -> None:
+def _call(callbacks: Sequence[Callback], name: str, *args: Any) -> None:
     for cb in callbacks:
-        fn = getattr(cb, name, None)
-        if fn is not None:
-            fn(*args)
+        getattr(cb, name)(*args)
 
 
 @dataclass
@@ -98,8 +94,9 @@ class EpisodeResult:
 def run_episode(env, choose: Callable[[np.ndarray], int], *, seed: int | None = None, options: dict | None = None,
                 max_steps: int = 1000, on_begin: Callable[[np.ndarray], None] | None = None,
                 on_transition: Callable[[int, float, np.ndarray, bool], None] | None = None,
-                callbacks: Sequence[Any] = (), raw_env: Any = None) -> EpisodeResult:
+                callbacks: Sequence[Callback] = (), raw_env: Any = None) -> EpisodeResult:
     """Run one episode with `choose(state) -> action`; times the env separately (reset + step = physics)."""
+    callbacks = checked(callbacks)
     t0 = time.perf_counter()
     s = env.reset(seed=seed, options=options)
     env_s = time.perf_counter() - t0
@@ -172,9 +169,10 @@ def _load_rows(path: Path) -> list[dict]:
 
 
 def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpec, *, train_env: Any = None,
-                   test_env: Any = None, teacher: Sequence[Episode] | None = None, callbacks: Sequence[Any] = (),
+                   test_env: Any = None, teacher: Sequence[Episode] | None = None, callbacks: Sequence[Callback] = (),
                    resume: bool = False, progress: bool = False) -> dict:
     """Run (or resume) one learning run; returns the summary also written to summary.json."""
+    callbacks = checked(callbacks)
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg_json = config.to_json()
@@ -225,7 +223,6 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
                    unit="trial", leave=False)
     try:
         for trial in trials:
-            agent.begin_trial(trial)
             for j, (kind, env) in enumerate((("training", train), ("scoring", test))):
                 ep_index = 2 * trial + j
                 if kind == "training":
@@ -236,8 +233,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
                     situation = None if options is None else options["position"]
                 _call(callbacks, "on_episode_start", trial, kind, ep_index, env.env)
                 t0 = time.perf_counter()
-                greedy = config.greedy_scoring and kind == "scoring"
-                res = run_episode(env, lambda s, g=greedy: agent.act(greedy=g), seed=seed, options=options,
+                res = run_episode(env, lambda s: agent.act(), seed=seed, options=options,
                                   max_steps=config.max_steps,
                                   on_begin=agent.begin_episode, on_transition=agent.observe, callbacks=callbacks,
                                   raw_env=env.env)
@@ -290,8 +286,9 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
 
 def evaluate_policy(env: Any, choose: Callable[[np.ndarray], int], episodes: int = 10, *, positions: int = 10,
                     seed: int = 0, reset: Callable[[], None] | None = None, max_steps: int = 1000,
-                    callbacks: Sequence[Any] = ()) -> dict:
+                    callbacks: Sequence[Callback] = ()) -> dict:
     """Run `episodes` greedy episodes (scoring positions 0, 1, ... in turn); success rate and mean durations."""
+    callbacks = checked(callbacks)
     env = adapt(env)
     results = []
     for k in range(episodes):
@@ -320,7 +317,7 @@ class ParentGone(RuntimeError):
     """A pool worker's parent (`imitq reproduce`) has died: the worker stops instead of running on unsupervised."""
 
 
-class _ParentWatch:
+class _ParentWatch(Callback):
     """Callback that stops a worker at the next episode once its parent is gone.
 
     Killing `reproduce` with a signal other than the terminal's Ctrl-C (which reaches the whole process group) leaves
@@ -337,7 +334,7 @@ class _ParentWatch:
         if os.getppid() != self.parent_pid:
             raise ParentGone(f"the parent process {self.parent_pid} is gone; stopping this worker")
 
-    def on_episode_start(self, *args: Any) -> None:
+    def on_episode_start(self, trial: int, kind: str, episode_index: int, env: Any) -> None:
         self.check()
 
 

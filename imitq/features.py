@@ -14,9 +14,11 @@ always return 2^n (index, activation) pairs so the batch arrays stay rectangular
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
+
+from imitq.declare import option, validate
 
 # Resolutions (intervals per dimension) of the paper's feature set. Measured on the simulation (setup iv, seed 0,
 # 30 trials; see imitq/README.md): 8/5 scored 14 of the last 15 scoring episodes against about 3 in 4 for 6/4 and 10/6,
@@ -113,24 +115,35 @@ class StateSpec:
 
 @dataclass(frozen=True)
 class FeatureConfig:
-    """Which generic features to build: every `subset_sizes`-subset of every representation's variables."""
+    """Which generic features to build: every `subset_sizes`-subset of every representation's variables, at the
+    resolution (intervals per dimension) of its size."""
 
-    subset_sizes: tuple[int, ...] = (2, 3)
-    resolutions: dict[int, int] = field(
-        default_factory=lambda: {1: 8, 2: DEFAULT_RESOLUTION_2D, 3: DEFAULT_RESOLUTION_3D}
-    )
+    subset_sizes: tuple[int, ...] = option((2, 3), "sizes of the variable subsets that get a generic feature (the "
+                                           "paper's 2 and 3)", low=1)
+    resolution_1d: int = option(8, "intervals per dimension of 1-D generic features", low=1)
+    resolution_2d: int = option(DEFAULT_RESOLUTION_2D, "intervals per dimension of 2-D generic features", low=1)
+    resolution_3d: int = option(DEFAULT_RESOLUTION_3D, "intervals per dimension of 3-D generic features", low=1)
+    unique_subsets: bool = option(False, "a variable subset that two minimal representations share gets one "
+                                  "generic feature, not two")
+    ego_range: float = option(0.0, "> 0: the feature range of the egocentric x/y variables (names ending in _ego) "
+                              "is [-R, R] m instead of the state's; 0: the state's ranges", low=0.0)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if max(self.subset_sizes) > 3:
+            raise ValueError(f"subset_sizes must be 1, 2 or 3, got {self.subset_sizes!r}")
 
     def resolution(self, n: int) -> int:
-        if n not in self.resolutions:
-            raise ValueError(f"FeatureConfig: no resolution for {n}-dimensional features (have {self.resolutions})")
-        return int(self.resolutions[n])
+        return (self.resolution_1d, self.resolution_2d, self.resolution_3d)[n - 1]
 
     def to_json(self) -> dict:
-        return {"subset_sizes": list(self.subset_sizes), "resolutions": {str(k): v for k, v in self.resolutions.items()}}
+        d = asdict(self)
+        d["subset_sizes"] = list(self.subset_sizes)
+        return d
 
     @classmethod
     def from_json(cls, d: dict) -> FeatureConfig:
-        return cls(tuple(int(x) for x in d["subset_sizes"]), {int(k): int(v) for k, v in d["resolutions"].items()})
+        return cls(**{**d, "subset_sizes": tuple(int(x) for x in d["subset_sizes"])})
 
 
 class FeatureSet:
@@ -177,13 +190,22 @@ class FeatureSet:
     def from_spec(cls, spec: StateSpec, config: FeatureConfig | None = None) -> FeatureSet:
         """The paper's set: a generic feature on every 2- and 3-subset of each minimal representation (7 x 20 = 140)."""
         config = config or FeatureConfig()
-        groups = []
+        groups, seen = [], set()
         for rep in spec.representations.values():
             for n in config.subset_sizes:
                 if n > len(rep):
                     raise ValueError(f"subset size {n} exceeds representation size {len(rep)}")
-                groups.extend((c, config.resolution(n)) for c in itertools.combinations(rep, n))
-        return cls(spec.low, spec.high, groups)
+                for c in itertools.combinations(rep, n):
+                    key = frozenset(c)
+                    if config.unique_subsets and key in seen:
+                        continue
+                    seen.add(key)
+                    groups.append((c, config.resolution(n)))
+        low, high = spec.low.copy(), spec.high.copy()
+        if config.ego_range > 0.0:
+            ego = [i for i, name in enumerate(spec.names) if name.endswith("_ego")]
+            low[ego], high[ego] = -config.ego_range, config.ego_range
+        return cls(low, high, groups)
 
     def encode(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Active feature indices (B, K) int32 and activations (B, K) float64 for a batch of states (B, D)."""

@@ -85,8 +85,10 @@ def _plot(groups: dict, key: str, ylabel: str, title: str, path: Path, label_of,
                 mean, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
         line, = ax.plot(x, mean, label=f"{label_of(gkey)} (n={len(runs)})")
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
-    if window:
+    n = max(_stack(runs, key).shape[1] for runs in groups.values())
+    if window and window <= n:
         ax.axvline(window, color="0.5", linestyle=":", linewidth=1)
+    ax.set_xlim(1, max(n, 2))  # the axis spans the trials run, not the paper's 200
     ax.set_xlabel("trial")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -174,11 +176,31 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
                            "success_rate_max": f"{np.max(sr[:, t]):.4f}", "success_duration_mean_s": f"{d_mean:.2f}"})
     atomic.write_csv(out / "curves.csv", list(curves[0]), curves)
     paths += [out / "summary.csv", out / "curves.csv"]
-    paths.append(write_report(out / "report.md", rows, window, extra_md))
+    paths.append(write_report(out / "report.md", rows, window, extra_md, what_you_see(groups)))
     return paths
 
 
-def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "") -> Path:
+def what_you_see(groups: dict) -> str:
+    """One paragraph on Fig. 2's ordering over the trials run: each setup's share of scoring successes (gamma 0.98),
+    and whether the paper's order holds (iv above ii, both above i and iii)."""
+    share = {}
+    for (setup, gamma), runs in groups.items():
+        if abs(gamma - 0.98) < 1e-9:
+            ok = np.concatenate([r["success"] for r in runs])
+            share[setup] = (int(ok.sum()), int(ok.size))
+    if not share:
+        return ""
+    n = max(len(r["success"]) for rs in groups.values() for r in rs)
+    parts = [f"{s} {a} of {b} ({100 * a / max(b, 1):.0f} %)" for s, (a, b) in sorted(share.items())]
+    text = f"What Fig. 2 shows (trials 1-{n}, gamma 0.98): scoring successes per setup, all seeds: " + ", ".join(parts)
+    if all(s in share for s in ("i", "ii", "iii", "iv")):
+        r = {s: a / max(b, 1) for s, (a, b) in share.items()}
+        holds = r["iv"] > r["ii"] > max(r["i"], r["iii"])
+        text += (". The paper's order, iv above ii and both above i and iii, " + ("holds." if holds else "does not hold."))
+    return text + "\n"
+
+
+def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", seen: str = "") -> Path:
     lines = ["# imitq results beside the paper", "",
              f"Success rate: goals over the last {window} scoring episodes, the history starting as {window} failures,",
              f"so before trial {window} the curve is capped at trial/{window}. 'raw first 20' is the plain share of",
@@ -193,6 +215,8 @@ def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "") 
                      f"| {r['sr@100']} | {r['sr@200']} | {r['sr_mean_late']} | {r['raw_first20']} "
                      f"| {r['raw_last50']} | {r['first_trial_sr>=0.9']} | {r['success_duration_final_s']} | {paper} |")
     lines += ["", f"Paper, Fig. 3: {PAPER_FIG3}.", f"Paper, §7.3: {PAPER_ROBOT}.", ""]
+    if seen:
+        lines += [seen]
     if extra_md:
         lines += [extra_md, ""]
     atomic.write_text(path, "\n".join(lines))

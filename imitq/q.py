@@ -29,11 +29,11 @@ The hot loops are numba kernels on cached (index, activation) arrays; they fall 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from imitq.config import STEP_NORMS
 from imitq.features import FeatureSet, StateSpec
 
 try:  # numba is a declared dependency; the fallback keeps the learner importable (slowly) without it
@@ -43,7 +43,6 @@ except ImportError:  # pragma: no cover
         return lambda f: f
 
 IDENTITY, MIRROR, HALF = 0, 1, 2
-STEP_NORMS = ("generic", "l2")
 MODE_NAMES = {"identity": IDENTITY, "mirror": MIRROR, "half": HALF}
 
 
@@ -351,85 +350,6 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
     return total
 
 
-@njit(cache=True)
-def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, cols, modes, use_shared,  # noqa: N803
-                  n, weight, l2_norm, cut):
-    """Reversed replay with n-step targets (an extension; n = 1 is the paper's rule, as `_replay_reverse`).
-
-    Transition t's n-step target is sum_{i<k} gamma^i r_{t+i} + gamma^k max_a Q(s_{t+k}, a) with k = min(n, T - t),
-    and no bootstrap term when s_{t+k} is the end of a terminal episode; Q is evaluated with the current weights, so
-    the updates of later transitions in the same pass are seen. The target used is weight * (n-step target) +
-    (1 - weight) * (1-step target), DQfD's pair of losses in one step. Returns the sum of |delta|.
-
-    cut=True truncates the sum at the first later state whose stored action is not greedy: k becomes the smallest
-    i >= 1 with Q(s_{t+i}, a_{t+i}) < max_a Q(s_{t+i}, a). This is n-step tree backup with the greedy target policy
-    (Watkins's cut), so the target no longer evaluates the older policy that chose the stored actions. State j is
-    judged when it is the next state of transition j - 1, i.e. after the updates of all transitions j onwards.
-    """
-    n_actions = cols.shape[0]
-    n_enc = idx.shape[1]
-    k_feat = idx.shape[2]
-    sums = np.empty((n_enc, W.shape[1]))
-    q_end = np.empty(n_actions)
-    q_one = np.empty(n_actions)  # with cut: Q(s_{t+1}, .), which the 1-step target and a cut at k = 1 reuse
-    n_tr = actions.shape[0]
-    total = 0.0
-    greedy_ok = np.ones(n_tr + 1, dtype=np.bool_)
-    for t in range(n_tr - 1, -1, -1):
-        k = min(n, n_tr - t)
-        have_one = cut and t + 1 < n_tr
-        if cut:
-            if have_one:
-                _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_one)
-                greedy_ok[t + 1] = q_one[actions[t + 1]] >= _best(q_one)
-            for i in range(1, k):
-                if not greedy_ok[t + i]:
-                    k = i
-                    break
-        target = 0.0
-        disc = 1.0
-        for i in range(k):
-            target += disc * rewards[t + i]
-            disc *= gamma
-        end = t + k
-        if not (end == n_tr and terminal_last):
-            if have_one and end == t + 1:
-                best = _best(q_one)
-            else:
-                _q_all(W, idx[end], act[end], canon[end], cols, modes, use_shared, sums, q_end)
-                best = _best(q_end)
-            target += disc * best
-        if weight < 1.0 and k > 1:
-            one = rewards[t]
-            if not (t + 1 == n_tr and terminal_last):
-                if not have_one:
-                    _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_one)
-                one += gamma * _best(q_one)
-            target = weight * target + (1.0 - weight) * one
-        a_t = actions[t]
-        e = _enc_of(modes[a_t], canon[t])
-        ce = canon[t]
-        col = cols[a_t]
-        q = 0.0
-        sq = 0.0
-        for i in range(k_feat):
-            row = np.uint32(idx[t, e, i])
-            q += act[t, e, i] * W[row, col]
-            sq += act[t, e, i] * act[t, e, i]
-        if use_shared:
-            for i in range(k_feat):
-                row = np.uint32(idx[t, ce, i])
-                q += act[t, ce, i] * W[row, 0]
-                sq += act[t, ce, i] * act[t, ce, i]
-        delta = target - q
-        g = _gain(step, delta, sq, l2_norm)
-        _update(W, idx[t, e], act[t, e], col, g)
-        if use_shared:
-            _update(W, idx[t, ce], act[t, ce], 0, g)
-        total += abs(delta)
-    return total
-
-
 class LinearQ:
     """Weights (features.size, C): column 0 the shared state-only weights (if enabled), then one column per head."""
 
@@ -456,16 +376,6 @@ class LinearQ:
     @property
     def n_actions(self) -> int:
         return self.action_map.n_actions
-
-    def fill(self, value: float) -> None:
-        """Set the weights so that Q(s, a) = `value` for every state and action.
-
-        Each generic feature's activations sum to 1 (clipped inputs included), and `n_active_generic` generic
-        features add up to one Q(s, a), so equal weights of value / n_active_generic give exactly that.
-        """
-        if not math.isfinite(value):
-            raise ValueError(f"initial Q value must be finite, got {value}")
-        self.W[:] = float(value) / self.n_active_generic
 
     def step_size(self, eta: float) -> float:
         """The constant factor of the update: eta / N ("generic") or eta itself ("l2", divided per input)."""
@@ -513,39 +423,6 @@ class LinearQ:
     def greedy(self, state: np.ndarray) -> int:
         """argmax_a Q(s, a), ties to the lowest action index."""
         return int(np.argmax(self.q_values(state)))
-
-    def step_towards(self, enc: Encoded, t: int, action: int, target: float, eta: float) -> float:
-        """One step of Q(s_t, action) towards a fixed `target`, with the TD update's step-size rule; returns |delta|."""
-        sub = Encoded(enc.idx[t:t + 2], enc.act[t:t + 2], enc.canon[t:t + 2], enc.sqn[t:t + 2], enc.cross[t:t + 2])
-        return self.update(sub, np.array([action]), np.array([target], dtype=np.float64), True, 0.0, eta,
-                           reverse=False)
-
-    def step_head(self, enc: Encoded, t: int, action: int, delta: float, eta: float) -> None:
-        """Move Q(s_t, action) by `delta` through its action head alone (the shared state weights stay put).
-
-        The step rule is the TD update's: Q(s_t, action) moves by (eta / N) * |phi|^2 * delta with the default
-        normalisation, and by exactly eta * delta with step_norm="l2" (only one weight vector moves here).
-        """
-        e = _enc_of(int(self.modes[action]), int(enc.canon[t]))
-        g = _gain(self.step_size(eta), float(delta), float(enc.sqn[t, e]), self.step_norm == "l2")
-        _update(self.W, enc.idx[t, e], enc.act[t, e], int(self.cols[action]), g)
-
-    def update_nstep(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
-                     eta: float, n: int, weight: float = 1.0, cut: bool = False) -> float:
-        """Reversed replay of one stored sequence with n-step targets, mixed with the 1-step target by `weight` and
-        cut at the first non-greedy stored action if `cut` (see `_replay_nstep`); sum |delta|."""
-        actions = np.asarray(actions, dtype=np.int64)
-        rewards = np.asarray(rewards, dtype=np.float64)
-        if len(enc) != actions.shape[0] + 1 or rewards.shape != actions.shape:
-            raise ValueError(f"sequence with {actions.shape[0]} actions needs {actions.shape[0] + 1} states and "
-                             f"{actions.shape[0]} rewards")
-        if n < 1:
-            raise ValueError(f"n-step replay needs n >= 1, got {n}")
-        if not 0.0 <= weight <= 1.0:
-            raise ValueError(f"n-step weight must be in [0, 1], got {weight}")
-        return float(_replay_nstep(self.W, enc.idx, enc.act, enc.canon, actions, rewards, bool(terminal_last),
-                                   float(gamma), self.step_size(eta), self.cols, self.modes, self.shared, int(n),
-                                   float(weight), self.step_norm == "l2", bool(cut)))
 
     def update(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                eta: float, reverse: bool = True, t_range: tuple[int, int] | None = None) -> float:

@@ -42,6 +42,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from imitq.callbacks import Callback
+
 EPISODE_FILTERS = ("all", "scoring", "training")
 _RRD_MAGIC = b"RRF2"
 _DEFAULT_WINDOW = 50
@@ -142,7 +144,7 @@ def _resolve_rrd(target: str, run_dir: Path) -> Path:
     return out
 
 
-class Recorder:
+class Recorder(Callback):
     """Experiment callback (see `imitq.experiment.run_experiment`) writing to one rerun recording stream.
 
     Every episode's summary is recorded; the world (robot, ball, state, actions) only for every `every`-th episode of

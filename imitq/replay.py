@@ -13,7 +13,7 @@ pass.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,63 +68,10 @@ class EncodedEpisode:
         return cls(episode, q.encode(episode.states))
 
 
-def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float, n_step: int = 1,
-                   n_step_weight: float = 1.0, n_step_cut: bool = False, rewards: np.ndarray | None = None) -> float:
-    """Replay one stored episode in temporally inverted order; returns the sum of |TD error|.
-
-    n_step > 1 (an extension, not the paper's) bootstraps n transitions ahead, as DQfD's n-step loss: the target leans
-    on a value discounted by gamma^n rather than gamma, so with a small step size a stretch that leads nowhere, such as
-    a dither between two states, loses its (over)estimated value faster. `n_step_weight` < 1 mixes in the 1-step
-    target, as DQfD trains on both. `n_step_cut` stops each n-step sum at the first later stored action that is not
-    greedy now (tree backup with the greedy policy), so the return is the current policy's, not the stored one's.
-    `rewards` replaces the stored rewards for this replay (an exploration bonus adds to them).
-    """
+def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float) -> float:
+    """Replay one stored episode in temporally inverted order; returns the sum of |TD error|."""
     ep = item.episode
-    r = ep.rewards if rewards is None else rewards
-    if n_step == 1:
-        return q.update(item.enc, ep.actions, r, ep.terminal, gamma, eta, reverse=True)
-    return q.update_nstep(item.enc, ep.actions, r, ep.terminal, gamma, eta, n_step, n_step_weight, n_step_cut)
-
-
-MARGIN_FORMS = ("value", "gap")
-
-
-def margin_step(q: LinearQ, item: EncodedEpisode, margin: float, eta: float, form: str = "value") -> int:
-    """Large-margin step on a demonstration (an extension, not in the paper; after DQfD's supervised loss).
-
-    Q-learning on successful demonstrations alone never sees the other actions' outcomes, so the max picks whichever
-    of them generalisation inflated; this keeps them below the demonstrated action a_E. For every state of the episode:
-
-    - form "value": every action a != a_E whose value is within `margin` of Q(s, a_E) takes one full step (shared and
-      head weights) of Q(s, a) towards Q(s, a_E) - margin. Lowering the shared weights lowers every action's value.
-    - form "gap": DQfD's loss max_a [Q(s, a) + margin * (a != a_E)] - Q(s, a_E), whose gradient cancels on the shared
-      state weights: if that max is some a* != a_E, the head of a* steps down and the head of a_E up, each by half the
-      violation, and the state value is left alone.
-
-    Returns the number of steps taken.
-    """
-    if form not in MARGIN_FORMS:
-        raise ValueError(f"margin form must be one of {MARGIN_FORMS}, got {form!r}")
-    ep, enc = item.episode, item.enc
-    steps = 0
-    for t in range(len(ep)):
-        qa = q.q_from_encoded(enc, t)
-        a_e = int(ep.actions[t])
-        if form == "gap":
-            lifted = qa + margin
-            lifted[a_e] = qa[a_e]
-            a_star = int(np.argmax(lifted))
-            if a_star != a_e and lifted[a_star] > qa[a_e]:
-                violation = float(lifted[a_star] - qa[a_e])
-                q.step_head(enc, t, a_star, -0.5 * violation, eta)
-                q.step_head(enc, t, a_e, 0.5 * violation, eta)
-                steps += 1
-            continue
-        for a in range(q.n_actions):
-            if a != a_e and qa[a] > qa[a_e] - margin:
-                q.step_towards(enc, t, a, float(qa[a_e] - margin), eta)
-                steps += 1
-    return steps
+    return q.update(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, reverse=True)
 
 
 class EpisodeMemory:
@@ -152,18 +99,10 @@ class EpisodeMemory:
     def count(self, source: str) -> int:
         return sum(1 for it in self._items if it.episode.source == source)
 
-    def replay(self, q: LinearQ, gamma: float, eta: float, n_step: int = 1, n_step_weight: float = 1.0,
-               n_step_teacher: int | None = None, n_step_cut: bool = False,
-               rewards_of: Callable[[EncodedEpisode], np.ndarray] | None = None) -> int:
-        """Reverse-replay every stored episode, oldest first; returns the number of transitions replayed.
-
-        Own episodes bootstrap `n_step` ahead, teacher episodes `n_step_teacher` ahead (default: `n_step` too).
-        `rewards_of(item)`, if given, supplies the rewards each episode is replayed with.
-        """
-        n_teacher = n_step if n_step_teacher is None else n_step_teacher
+    def replay(self, q: LinearQ, gamma: float, eta: float) -> int:
+        """Reverse-replay every stored episode, oldest first; returns the number of transitions replayed."""
         n = 0
         for it in self._items:
-            reverse_replay(q, it, gamma, eta, n_teacher if it.episode.source == "teacher" else n_step, n_step_weight,
-                           n_step_cut, rewards=None if rewards_of is None else rewards_of(it))
+            reverse_replay(q, it, gamma, eta)
             n += len(it.episode)
         return n

@@ -17,8 +17,9 @@ from imitq.figures import make_figures
 sys.path.insert(0, str(Path(__file__).parent))
 from test_imitq_toys import GridSoccerEnv, grid_spec  # noqa: E402
 
-CORE = ["imitq", "imitq.features", "imitq.q", "imitq.replay", "imitq.agent", "imitq.envs", "imitq.experiment",
-        "imitq.policy", "imitq.dataset", "imitq.figures", "imitq.atomic", "imitq.cli"]
+CORE = ["imitq", "imitq.declare", "imitq.config", "imitq.flags", "imitq.presets", "imitq.callbacks", "imitq.features",
+        "imitq.q", "imitq.replay", "imitq.agent", "imitq.envs", "imitq.experiment", "imitq.teaching", "imitq.reproduce",
+        "imitq.world", "imitq.policy", "imitq.dataset", "imitq.figures", "imitq.atomic", "imitq.cli"]
 
 
 def test_core_modules_do_not_import_the_simulator():
@@ -34,72 +35,84 @@ def test_core_modules_do_not_import_the_simulator():
     assert r.returncode == 0, r.stdout + r.stderr
 
 
-def test_cli_choices_are_the_agents():
-    """The parser spells these tuples out (so it imports no numba); they must stay the agent's."""
-    from imitq.agent import N_STEP_SCOPES
+def test_building_the_parser_imports_no_numba():
+    code = ("import sys\nfrom imitq.cli import build_parser\nbuild_parser()\n"
+            "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('numba', 'mujoco', 'dm_control', 'tasks'))\n"
+            "print(bad)\nsys.exit(1 if bad else 0)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def _sub(cmd: str):
     from imitq.cli import build_parser
-    from imitq.novelty import BONUS_MODES
 
-    for cmd in ("train", "reproduce"):
-        sub = next(a for a in build_parser()._actions if a.dest == "command").choices[cmd]
-        assert tuple(next(a for a in sub._actions if a.dest == "n_step_scope").choices) == N_STEP_SCOPES
-        assert tuple(next(a for a in sub._actions if a.dest == "count_bonus_mode").choices) == BONUS_MODES
+    return next(a for a in build_parser()._actions if a.dest == "command").choices[cmd]
 
 
-# Each agent option of train and reproduce at a value other than its default, and the AgentConfig field it must set.
+# the protocol options of `train` (not learner options); everything else it takes must be an AgentConfig field
+TRAIN_PROTOCOL = {"help", "trials", "seed", "out", "teacher_data", "window", "resume", "robot", "rerun", "rerun_every",
+                  "rerun_episodes", "preset"}
+
+
+def test_the_cli_exposes_every_agent_config_field_and_nothing_else():
+    from imitq.config import AgentConfig
+    from imitq.declare import leaf_fields
+    from imitq.flags import DEST_PREFIX
+
+    paths = {p for p, _ in leaf_fields(AgentConfig)}
+    train = _sub("train")
+    learner = {a.dest[len(DEST_PREFIX):].replace("__", ".") for a in train._actions if a.dest.startswith(DEST_PREFIX)}
+    assert learner == paths
+    assert {a.dest for a in train._actions if not a.dest.startswith(DEST_PREFIX)} == TRAIN_PROTOCOL
+    rep = _sub("reproduce")
+    rep_learner = {a.dest[len(DEST_PREFIX):].replace("__", ".") for a in rep._actions if a.dest.startswith(DEST_PREFIX)}
+    assert rep_learner == paths - {"setup", "gamma"}  # the grid sets those two
+
+
+# A value other than the default for every AgentConfig field, and the flags that set it.
 AGENT_ARGV = {
-    "--teacher-margin": ("7.5", "teacher_margin", 7.5), "--margin-episodes": ("successes", "margin_episodes", "successes"),
-    "--margin-form": ("gap", "margin_form", "gap"), "--timeout-terminal": (None, "timeout_terminal", True),
-    "--pretrain-passes": ("3", "pretrain_passes", 3), "--memory-size": ("12", "memory_size", 12),
-    "--n-step": ("4", "n_step", 4), "--n-step-weight": ("0.25", "n_step_weight", 0.25),
-    "--n-step-scope": ("teacher", "n_step_scope", "teacher"), "--n-step-cut": (None, "n_step_cut", True),
-    "--step-norm": ("l2", "step_norm", "l2"), "--no-state-features": (None, "shared_state_features", False),
-    "--q-init": ("-12.5", "q_init", -12.5), "--eta": ("0.1", "eta", 0.1), "--epsilon": ("0.05", "epsilon", 0.05),
-    "--epsilon-repeat": ("2.5", "epsilon_repeat", 2.5), "--epsilon-decay-trials": ("150", "epsilon_decay_trials", 150),
-    "--count-bonus": ("20", "count_bonus", 20.0), "--count-bonus-mode": ("reward", "count_bonus_mode", "reward"),
+    "setup": (["--setup", "iii"], "iii"), "gamma": (["--gamma", "0.9"], 0.9), "eta": (["--eta", "0.1"], 0.1),
+    "epsilon": (["--epsilon", "0.05"], 0.05), "step_norm": (["--step-norm", "l2"], "l2"),
+    "symmetry": (["--no-symmetry"], False), "shared_state_features": (["--no-shared-state-features"], False),
+    "features.subset_sizes": (["--subset-sizes", "1,2"], (1, 2)),
+    "features.resolution_1d": (["--resolution-1d", "4"], 4), "features.resolution_2d": (["--resolution-2d", "6"], 6),
+    "features.resolution_3d": (["--resolution-3d", "4"], 4),
+    "features.unique_subsets": (["--unique-subsets"], True), "features.ego_range": (["--ego-range", "4.5"], 4.5),
 }
 
 
-@pytest.mark.parametrize("cmd", ["train", "reproduce"])
-def test_every_agent_option_reaches_the_agent_config(cmd):
-    from imitq.agent import AgentConfig
-    from imitq.cli import _agent_overrides, _experiment_config, build_parser
+def test_every_flag_reaches_the_agent_config():
+    from imitq.cli import agent_from_args, build_parser
+    from imitq.config import AgentConfig
+    from imitq.declare import leaf_fields
 
-    argv = [cmd] + (["--setup", "iv", "--gamma", "0.9"] if cmd == "train" else [])
-    for flag, (value, _, _) in AGENT_ARGV.items():
-        argv += [flag] if value is None else [flag, value]
-    argv += ["--resolution", "6,4"]
-    cfg = _experiment_config("iv", 1, 0, 50, None, agent=_agent_overrides(build_parser().parse_args(argv))).agent
+    assert set(AGENT_ARGV) == {p for p, _ in leaf_fields(AgentConfig)}  # a new field needs a line here
+    argv = ["train"] + [x for flags, _ in AGENT_ARGV.values() for x in flags]
+    cfg = agent_from_args(build_parser().parse_args(argv))
     default = AgentConfig()
-    for flag, (_, name, want) in AGENT_ARGV.items():
-        assert getattr(default, name) != want, flag  # else the check below could not fail
-        assert getattr(cfg, name) == want, flag
-    assert cfg.features.resolutions == {1: 8, 2: 6, 3: 4}
-    assert cfg.gamma == (0.9 if cmd == "train" else 0.98)  # reproduce's grid sets gamma itself
-    args = build_parser().parse_args(argv + ["--greedy-scoring"])
-    assert _experiment_config("iv", 1, 0, 50, None, greedy_scoring=args.greedy_scoring).greedy_scoring is True
-    # and without the options, the setup's own values: the paper's
-    bare = build_parser().parse_args([cmd] + (["--setup", "iv"] if cmd == "train" else []))
-    assert _experiment_config("iv", 1, 0, 50, None, agent=_agent_overrides(bare)).agent == setup_config("iv")
+    for path, (_, want) in AGENT_ARGV.items():
+        obj, d = cfg, default
+        for part in path.split("."):
+            obj, d = getattr(obj, part), getattr(d, part)
+        assert d != want, path  # else the check below could not fail
+        assert obj == want, path
+    # and without the flags, the preset's (the paper's) values
+    assert agent_from_args(build_parser().parse_args(["train", "--setup", "iv"])) == setup_config("iv")
 
 
 @pytest.mark.parametrize("argv,match", [
-    (["train", "--setup", "v"], "invalid choice"),
+    (["train", "--setup", "v"], "setup must be one of i, ii, iii, iv, got 'v'"),
     (["train", "--setup", "i", "--trials", "-3"], "integer >= 0"),
-    (["train", "--setup", "i", "--gamma", "1.5"], r"\(0, 1\]"),
-    (["train", "--setup", "i", "--eta", "abc"], "expected a number"),
-    (["train", "--setup", "iv", "--teacher-margin", "-1"], "finite number >= 0"),
-    (["reproduce", "--teacher-margin", "inf"], "finite number >= 0"),
-    (["train", "--setup", "iv", "--memory-size", "0"], "positive integer"),
-    (["reproduce", "--n-step", "-2"], "positive integer"),
-    (["train", "--setup", "iii", "--n-step", "5", "--n-step-weight", "1.5"], r"\[0, 1\]"),
-    (["reproduce", "--n-step", "5", "--n-step-scope", "own"], "invalid choice"),
-    (["train", "--setup", "iii", "--q-init", "nan"], "finite number"),
-    (["reproduce", "--q-init", "big"], "expected a number"),
-    (["train", "--setup", "iii", "--epsilon", "0.1", "--epsilon-repeat", "1"], r"a number > 1"),
-    (["train", "--setup", "iii", "--count-bonus", "-1"], "finite number >= 0"),
-    (["reproduce", "--count-bonus", "5", "--count-bonus-mode", "both"], "invalid choice"),
-    (["train"], "--setup"),
+    (["train", "--setup", "i", "--gamma", "1.5"], r"gamma must be a number in \(0, 1\]"),
+    (["train", "--setup", "i", "--gamma", "nan"], r"gamma must be a number in \(0, 1\]"),
+    (["train", "--setup", "i", "--eta", "abc"], "--eta expects float"),
+    (["train", "--setup", "i", "--eta", "0"], "eta must be a finite number > 0"),
+    (["train", "--setup", "i", "--epsilon", "-0.1"], r"epsilon must be a number in \[0, 1\]"),
+    (["reproduce", "--step-norm", "l3"], "step_norm must be one of generic, l2, got 'l3'"),
+    (["reproduce", "--resolution-2d", "0"], "features.resolution_2d must be a finite number >= 1, got 0"),
+    (["reproduce", "--subset-sizes", "2,x"], "--subset-sizes expects tuple"),
+    (["train", "--setup", "i", "--preset", "dqfd"], "invalid choice"),
+    (["reproduce", "--gamma", "0.9"], "ambiguous option: --gamma"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),
 ])
@@ -107,7 +120,16 @@ def test_bad_arguments_exit_2(argv, match, capsys):
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
-    assert __import__("re").search(match, capsys.readouterr().err)
+    err = capsys.readouterr().err
+    assert __import__("re").search(match, err), err
+    assert "Traceback" not in err
+
+
+def test_train_without_setup_and_bad_combinations_exit_2(capsys):
+    assert main(["-q", "train"]) == 2
+    assert "train needs --setup" in capsys.readouterr().err
+    assert main(["-q", "train", "--setup", "i", "--subset-sizes", "2,4"]) == 2
+    assert "imitq: error: subset_sizes must be 1, 2 or 3" in capsys.readouterr().err
 
 
 def test_bad_inputs_give_clear_errors(tmp_path, capsys):

@@ -14,6 +14,7 @@ import pytest
 from dm_env import specs
 
 from imitq.agent import Agent, setup_config
+from imitq.callbacks import Callback
 from imitq.envs import adapt
 from imitq.experiment import ExperimentConfig, run_episode, run_experiment
 
@@ -59,8 +60,8 @@ def test_setups_match_the_paper():
     assert setup_config("ii").replay_teacher and not setup_config("ii").replay_own
     assert setup_config("iii").replay_own and not setup_config("iii").needs_teacher
     iv = setup_config("iv")
-    assert iv.replay_own and iv.prefill_teacher and not iv.replay_teacher and iv.memory_size == 36
-    with pytest.raises(ValueError, match="unknown setup"):
+    assert iv.replay_own and iv.prefill_teacher and not iv.replay_teacher
+    with pytest.raises(ValueError, match="setup must be one of"):
         setup_config("v")
     with pytest.raises(ValueError, match="gamma"):
         setup_config("i", gamma=1.5)
@@ -81,16 +82,6 @@ def test_run_folder_and_protocol(tmp_path, teacher_episodes):
     for x in r:
         assert x["outcome"] in ("success", "failure", "timeout")
         assert float(x["duration_s"]) == pytest.approx(3.6 * int(x["actions"]))
-
-
-@pytest.mark.parametrize("size", [24, 40])
-def test_memory_size_sets_when_the_teacher_leaves(tmp_path, teacher_episodes, size):
-    run(tmp_path, "iv", 22, teacher_episodes, memory_size=size)
-    # the newest min(size, 36) teacher episodes fill the memory; own episodes first fill what is left, then push them out
-    first = min(size, 36)
-    expected = [max(0, min(first, size - k)) for k in range(1, 45)]
-    assert [int(x["teacher_in_memory"]) for x in rows(tmp_path)] == expected
-
 
 
 def test_seeded_run_repeats_bit_for_bit(tmp_path, teacher_episodes):
@@ -135,7 +126,7 @@ def test_replay_counts_per_setup(teacher_episodes):
 
 
 def test_callbacks_are_called(tmp_path, teacher_episodes):
-    class Rec:
+    class Rec(Callback):
         def __init__(self):
             self.calls = []
 
@@ -154,7 +145,7 @@ def test_callbacks_are_called(tmp_path, teacher_episodes):
         def on_run_end(self):
             self.calls.append(("done",))
 
-    class OnlyEnd:
+    class OnlyEnd(Callback):  # the base class's hooks do nothing: only on_run_end is overridden
         def __init__(self):
             self.n = 0
 
@@ -169,6 +160,8 @@ def test_callbacks_are_called(tmp_path, teacher_episodes):
                    ("ep", 1, "scoring", 3)]
     ends = [c for c in rec.calls if c[0] == "end"]
     assert sum(c[3] for c in ends) == sum(1 for c in rec.calls if c[0] == "step")
+    with pytest.raises(TypeError, match="Callback"):
+        run(tmp_path / "bad", "i", 1, teacher_episodes, callbacks=(object(),))
 
 
 def test_imitation_and_memory_beat_plain_q_learning_on_the_toy(tmp_path, teacher_episodes):
@@ -226,97 +219,6 @@ def test_teacher_required_for_ii_and_iv(tmp_path):
         run(tmp_path, "ii", 1, None)
 
 
-@pytest.mark.parametrize("setup", ["ii", "iv"])
-def test_pretraining_is_the_setups_replays_before_the_first_episode(teacher_episodes, setup):
-    kw = {"teacher_margin": 5.0, "margin_episodes": "all"}
-    pre = Agent(SPEC, setup_config(setup, pretrain_passes=3, **kw), teacher_episodes, seed=0)
-    by_hand = Agent(SPEC, setup_config(setup, **kw), teacher_episodes, seed=0)
-    assert not by_hand.q.W.any()
-    for _ in range(3):
-        by_hand.after_episode(None)
-    assert pre.q.W.any()
-    np.testing.assert_array_equal(pre.q.W, by_hand.q.W)
-    assert pre.replayed_transitions == 3 * sum(len(e) for e in teacher_episodes)
-    assert len(pre.memory) == (36 if setup == "iv" else 0)  # pretraining stores nothing: the memory is untouched
-
-
-@pytest.mark.parametrize("setup", ["ii", "iv"])
-@pytest.mark.parametrize("cut", [False, True])
-def test_n_step_reaches_every_replay_of_the_setup(teacher_episodes, setup, cut):
-    from imitq.replay import reverse_replay
-
-    agent = Agent(SPEC, setup_config(setup, n_step=5, n_step_cut=cut), teacher_episodes, seed=0)
-    by_hand = Agent(SPEC, setup_config(setup), teacher_episodes, seed=0)
-    other = Agent(SPEC, setup_config(setup, n_step=5, n_step_cut=not cut), teacher_episodes, seed=0)
-    for ag in (agent, other):
-        ag.q.W[:, 1] = 1.0  # a head ahead of the others, so that some stored actions are not greedy
-        ag.after_episode(None)
-    by_hand.q.W[:, 1] = 1.0
-    items = by_hand.teacher if setup == "ii" else list(by_hand.memory)
-    for it in items:
-        reverse_replay(by_hand.q, it, 0.98, 0.2, n_step=5, n_step_cut=cut)
-    assert agent.q.W.any()
-    np.testing.assert_array_equal(agent.q.W, by_hand.q.W)
-    assert not np.array_equal(agent.q.W, other.q.W)
-    with pytest.raises(ValueError, match="n_step"):
-        setup_config(setup, n_step=0)
-
-
-@pytest.mark.parametrize("scope", ["teacher", "teacher_phase"])
-def test_n_step_scope_picks_the_replays_that_bootstrap_n_ahead(teacher_episodes, scope):
-    """"teacher": only teacher episodes bootstrap n ahead; "teacher_phase": every episode, until no teacher is left."""
-    from imitq.replay import EncodedEpisode, Episode, reverse_replay
-
-    agent = Agent(SPEC, setup_config("iv", n_step=5, n_step_scope=scope, memory_size=3), teacher_episodes, seed=0)
-    by_hand = Agent(SPEC, setup_config("iv", memory_size=3), teacher_episodes, seed=0)
-    for k in range(3):  # the memory holds 2, 1 and then 0 teacher episodes
-        e = teacher_episodes[k]
-        ep = Episode(e.states, e.actions, e.rewards, e.terminal, source="own")
-        agent.after_episode(EncodedEpisode.build(ep, agent.q))
-        by_hand.memory.add(EncodedEpisode.build(ep, by_hand.q))
-        teacher_left = by_hand.memory.count("teacher") > 0
-        for it in by_hand.memory:
-            n = (it.episode.source == "teacher") if scope == "teacher" else teacher_left
-            reverse_replay(by_hand.q, it, 0.98, 0.2, n_step=5 if n else 1)
-        np.testing.assert_array_equal(agent.q.W, by_hand.q.W)
-    assert agent.memory.count("teacher") == 0
-    with pytest.raises(ValueError, match="n_step_scope"):
-        setup_config("iv", n_step_scope="own")
-
-
-@pytest.mark.parametrize("timeout_terminal", [False, True])
-def test_timeout_terminal_option_stores_time_outs_as_terminal(timeout_terminal):
-    agent = Agent(SPEC, setup_config("iii", timeout_terminal=timeout_terminal), (), seed=0)
-    s = np.zeros(SPEC.dim)
-    agent.begin_episode(s)
-    agent.observe(2, -1.0, s, False)
-    ep = agent.end_episode(False, "timeout")
-    assert ep.terminal is timeout_terminal
-    assert next(iter(agent.memory)).episode.terminal is timeout_terminal
-    agent.begin_episode(s)
-    agent.observe(2, -1.0, s, False)
-    assert agent.end_episode(False, None).terminal is False  # only time-outs change
-
-
-def test_q_init_is_every_starting_value_and_survives_resume(tmp_path):
-    rng = np.random.default_rng(0)
-    states = rng.uniform(SPEC.low, SPEC.high, (20, SPEC.dim))
-    for q0 in (0.0, 60.0):
-        agent = Agent(SPEC, setup_config("iii", q_init=q0), (), seed=0)
-        np.testing.assert_allclose([agent.q.q_values(s) for s in states], q0, rtol=1e-12, atol=1e-12)
-    with pytest.raises(ValueError, match="q_init"):
-        setup_config("iii", q_init=float("inf"))
-    # a resumed optimistic run continues from its checkpoint, not from a fresh fill
-    run(tmp_path / "a", "iii", 4, (), q_init=60.0)
-    run(tmp_path / "b", "iii", 2, (), q_init=60.0)
-    run(tmp_path / "b", "iii", 4, (), resume=True, q_init=60.0)
-    assert json.loads((tmp_path / "b" / "config.json").read_text())["agent"]["q_init"] == 60.0
-    assert rows(tmp_path / "a") == rows(tmp_path / "b")
-    np.testing.assert_array_equal(weights(tmp_path / "a"), weights(tmp_path / "b"))
-    run(tmp_path / "c", "iii", 4, ())
-    assert not np.array_equal(weights(tmp_path / "a"), weights(tmp_path / "c"))
-
-
 def _by_hand_actions(seed: int, epsilon: float, mu: float, n: int, episode_len: int) -> list[int]:
     """epsilon-(z-)greedy draws as the agent must make them, for a Q whose greedy action is 0."""
     rng, out, left, rep = np.random.default_rng(seed), [], 0, 0
@@ -336,82 +238,6 @@ def _by_hand_actions(seed: int, epsilon: float, mu: float, n: int, episode_len: 
     return out
 
 
-@pytest.mark.parametrize("epsilon,mu", [(1.0, 2.0), (0.3, 1.5), (0.3, 0.0)])
-def test_epsilon_repeat_draws_runs_of_exploratory_actions(epsilon, mu):
-    agent = Agent(SPEC, setup_config("i", epsilon=epsilon, epsilon_repeat=mu), (), seed=4)
-    s = np.zeros(SPEC.dim)
-    got = []
-    for t in range(300):
-        if t % 60 == 0:
-            agent.begin_episode(s)
-        got.append(agent.act())
-    assert got == _by_hand_actions(4, epsilon, mu, 300, 60)
-    runs = [len(list(g)) for _, g in __import__("itertools").groupby(got)]
-    if mu > 0:
-        assert max(runs) >= 5  # the runs are there, so dropping them fails the test
-    # greedy calls inside a run neither follow nor end it
-    agent = Agent(SPEC, setup_config("i", epsilon=1.0, epsilon_repeat=1.2), (), seed=0)
-    agent.begin_episode(s)
-    first = agent.act()
-    while agent._repeat_left == 0:  # until a draw starts a run longer than one action
-        first = agent.act()
-    left = agent._repeat_left
-    assert agent.act(greedy=True) == 0 and agent._repeat_left == left
-    assert agent.act() == first
-
-
-@pytest.mark.parametrize("greedy_scoring", [False, True])
-def test_greedy_scoring_explores_in_training_episodes_only(tmp_path, monkeypatch, greedy_scoring):
-    calls: list[tuple[str, bool]] = []
-    kind = {"now": None}
-
-    class Track:
-        def on_episode_start(self, trial, k, *rest):
-            kind["now"] = k
-
-    real_act = Agent.act
-
-    def act(self, state=None, greedy=False):
-        calls.append((kind["now"], greedy))
-        return real_act(self, state, greedy)
-
-    monkeypatch.setattr(Agent, "act", act)
-    cfg = ExperimentConfig(agent=setup_config("iii", epsilon=0.5), trials=3, greedy_scoring=greedy_scoring)
-    run_experiment(cfg, tmp_path, SPEC, train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"),
-                   callbacks=[Track()])
-    assert {k for k, _ in calls} == {"training", "scoring"}
-    assert all(g == (greedy_scoring and k == "scoring") for k, g in calls)
-    assert json.loads((tmp_path / "config.json").read_text())["greedy_scoring"] is greedy_scoring
-
-
-def test_epsilon_decays_linearly_to_greedy_over_the_trials(tmp_path, monkeypatch):
-    agent = Agent(SPEC, setup_config("iii", epsilon=0.2, epsilon_decay_trials=10), (), seed=0)
-    for trial, eps in ((0, 0.2), (5, 0.1), (10, 0.0), (15, 0.0)):
-        agent.begin_trial(trial)
-        assert agent.epsilon == pytest.approx(eps, abs=1e-15)
-    constant = Agent(SPEC, setup_config("iii", epsilon=0.2), (), seed=0)
-    constant.begin_trial(150)
-    assert constant.epsilon == 0.2
-    # the experiment sets it each trial, resumed runs included
-    seen: dict[int, set[float]] = {}
-    now = {"trial": None}
-
-    class Track:
-        def on_episode_start(self, trial, *rest):
-            now["trial"] = trial
-
-    real_act = Agent.act
-
-    def act(self, state=None, greedy=False):
-        seen.setdefault(now["trial"], set()).add(self.epsilon)
-        return real_act(self, state, greedy)
-
-    monkeypatch.setattr(Agent, "act", act)
-    run(tmp_path, "iii", 2, (), callbacks=[Track()], epsilon=0.5, epsilon_decay_trials=4)
-    run(tmp_path, "iii", 5, (), callbacks=[Track()], resume=True, epsilon=0.5, epsilon_decay_trials=4)
-    assert seen == {0: {0.5}, 1: {0.375}, 2: {0.25}, 3: {0.125}, 4: {0.0}}
-
-
 def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_path):
     from imitq.experiment import ParentGone, _ParentWatch, run_job
 
@@ -424,7 +250,7 @@ def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_pat
     # a running one stops at its next episode (here the parent "dies" after trial 1) and resumes from its checkpoint
     watch = _ParentWatch(os.getppid())
 
-    class Orphan:
+    class Orphan(Callback):
         def on_episode_start(self, trial, *rest):
             if trial == 2:
                 watch.parent_pid = -1
@@ -435,20 +261,3 @@ def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_pat
     run(tmp_path / "r", "iii", 4, (), resume=True)
     run(tmp_path / "whole", "iii", 4, ())
     assert rows(tmp_path / "r") == rows(tmp_path / "whole")
-
-
-def test_margin_on_own_successes_only_when_asked(teacher_episodes):
-    """margin_episodes="successes" adds the agent's own successful episodes to the margin's episodes, nothing else."""
-    env = adapt(GridSoccerEnv("training"))
-    teacher = PlannerTeacher(env.env)
-    agents = {m: Agent(SPEC, setup_config("iv", teacher_margin=50.0, margin_episodes=m, memory_size=2),
-                       teacher_episodes, seed=0) for m in ("replayed", "successes")}
-    for outcome_wanted, same in (("timeout", True), ("success", False)):
-        for ag in agents.values():
-            ag.q.W[...] = 0.0
-            teacher.reset()
-            policy = teacher if outcome_wanted == "success" else (lambda s: 2)  # turning in place never scores
-            r = run_episode(env, policy, seed=3, on_begin=ag.begin_episode, on_transition=ag.observe)
-            assert r.outcome == outcome_wanted
-            ag.end_episode(r.episode.terminal, r.outcome)
-        assert np.array_equal(agents["replayed"].q.W, agents["successes"].q.W) is same, outcome_wanted

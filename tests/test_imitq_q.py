@@ -35,11 +35,10 @@ def tabular_update(Q, s, a, r, s1, term, alpha, gamma):  # noqa: N803
     Q[s, a] = Q[s, a] + alpha * (target - Q[s, a])
 
 
-@pytest.mark.parametrize("q0", [0.0, 250.0])  # 250: optimistic initial values (the `q_init` extension)
-def test_onehot_linear_q_equals_tabular_q_learning_exactly(q0):
+def test_onehot_linear_q_equals_tabular_q_learning_exactly():
     rng = np.random.default_rng(0)
     q = onehot_q()
-    q.fill(q0)
+    q0 = 0.0
     Q = np.full((N, 4), q0)  # noqa: N806
     alpha, gamma = 0.3, 0.9
     for _ in range(300):  # online, random transitions
@@ -335,20 +334,6 @@ def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shar
     assert canon.min() == 0 and canon.max() == 1  # both halves were exercised
 
 
-@pytest.mark.parametrize("shared", [True, False])
-def test_fill_gives_every_state_and_action_the_same_value(shared):
-    q = soccer_q(shared)
-    rng = np.random.default_rng(3)
-    q.W[...] = rng.normal(size=q.W.shape)
-    q.fill(-37.5)
-    span = q.spec.high - q.spec.low
-    states = rng.uniform(q.spec.low - 0.5 * span, q.spec.high + 0.5 * span, (60, q.spec.dim))  # clipped ones too
-    assert np.any(states < q.spec.low) and np.any(states > q.spec.high)
-    np.testing.assert_allclose(np.stack([q.q_values(s) for s in states]), -37.5, rtol=1e-12)
-    with pytest.raises(ValueError, match="finite"):
-        q.fill(float("nan"))
-
-
 def random_teacher_item(seed: int) -> tuple[LinearQ, np.ndarray, EncodedEpisode]:
     """A soccer Q with random weights and a random 8-step 'teacher' episode encoded for it."""
     q = soccer_q()
@@ -359,37 +344,6 @@ def random_teacher_item(seed: int) -> tuple[LinearQ, np.ndarray, EncodedEpisode]
     return q, states, item
 
 
-def test_margin_step_puts_the_teacher_action_on_top():
-    from imitq.replay import margin_step
-
-    q, states, item = random_teacher_item(9)
-    assert margin_step(q, item, 1.0, 0.2) > 0  # random weights: the teacher's action is not on top everywhere
-    for _ in range(200):
-        margin_step(q, item, 1.0, 0.2)
-    for t, a_e in enumerate(item.episode.actions):
-        qa = q.q_values(states[t])
-        others = [qa[a] for a in range(4) if a != a_e]
-        assert max(others) <= qa[a_e] - 0.9, (t, qa, a_e)  # every other action (nearly) the margin below
-    w = q.W.copy()
-    assert margin_step(q, item, 0.5, 0.2) == 0 and np.array_equal(q.W, w)  # a smaller margin: nothing left to do
-
-
-def test_gap_margin_step_moves_the_heads_only_and_opens_the_gap():
-    from imitq.replay import margin_step
-
-    q, states, item = random_teacher_item(11)
-    shared = q.W[:, 0].copy()
-    assert margin_step(q, item, 1.0, 0.2, form="gap") > 0
-    np.testing.assert_array_equal(q.W[:, 0], shared)  # DQfD's loss has no gradient on the state weights
-    for _ in range(300):
-        margin_step(q, item, 1.0, 0.2, form="gap")
-    for t, a_e in enumerate(item.episode.actions):
-        qa = q.q_values(states[t])
-        assert max(qa[a] for a in range(4) if a != a_e) <= qa[a_e] - 0.9, (t, qa, a_e)
-    with pytest.raises(ValueError, match="margin form"):
-        margin_step(q, item, 1.0, 0.2, form="hinge")
-
-
 def random_episode_item(seed: int, terminal: bool, t_len: int = 12) -> tuple[LinearQ, EncodedEpisode]:
     q = soccer_q()
     rng = np.random.default_rng(seed)
@@ -397,85 +351,3 @@ def random_episode_item(seed: int, terminal: bool, t_len: int = 12) -> tuple[Lin
     states = rng.uniform(q.spec.low, q.spec.high, (t_len + 1, q.spec.dim))
     ep = Episode(states, rng.integers(0, 4, t_len), rng.normal(size=t_len), terminal)
     return q, EncodedEpisode.build(ep, q)
-
-
-@pytest.mark.parametrize("terminal", [True, False])
-@pytest.mark.parametrize("step_norm", ["generic", "l2"])
-def test_one_step_nstep_kernel_is_the_papers_reverse_replay(terminal, step_norm):
-    qa, item = random_episode_item(3, terminal)
-    qb = LinearQ(qa.spec, qa.features, qa.action_map, step_norm=step_norm)
-    qa.step_norm = step_norm
-    qb.W[...] = qa.W
-    ep = item.episode
-    qa.update(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, reverse=True)
-    qb.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, 1)
-    np.testing.assert_allclose(qb.W, qa.W, rtol=1e-9, atol=1e-9)
-    qb.W[...] = qc_w = qa.W.copy()  # weight 0: a 10-step replay that uses only the 1-step target
-    qa.update(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, reverse=True)
-    qb.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, 10, weight=0.0)
-    np.testing.assert_allclose(qb.W, qa.W, rtol=1e-9, atol=1e-9)
-    assert not np.allclose(qa.W, qc_w)
-
-
-@pytest.mark.parametrize("terminal", [True, False])
-@pytest.mark.parametrize("weight", [1.0, 0.5])
-@pytest.mark.parametrize("cut", [False, True])
-def test_nstep_replay_matches_a_transition_by_transition_reference(terminal, weight, cut):
-    n, gamma, eta = 4, 0.9, 0.3
-    q, item = random_episode_item(5, terminal, t_len=24)
-    ref = LinearQ(q.spec, q.features, q.action_map)
-    ref.W[...] = q.W
-    ep, t_len = item.episode, len(item.episode)
-    greedy_ok = np.ones(t_len + 1, dtype=bool)
-    horizons = []
-
-    def nstep_target(t: int, k: int) -> float:
-        g = sum(gamma**i * ep.rewards[t + i] for i in range(k))
-        if not (t + k == t_len and terminal):
-            g += gamma**k * ref.q_from_encoded(item.enc, t + k).max()
-        return g
-
-    for t in reversed(range(t_len)):
-        k = min(n, t_len - t)
-        if cut:
-            if t + 1 < t_len:  # judged now, before transition t's own update
-                qn = ref.q_from_encoded(item.enc, t + 1)
-                greedy_ok[t + 1] = qn[ep.actions[t + 1]] >= qn.max()
-            k = next((i for i in range(1, k) if not greedy_ok[t + i]), k)
-        horizons.append(k)
-        target = weight * nstep_target(t, k) + (1 - weight) * nstep_target(t, 1)
-        ref.step_towards(item.enc, t, int(ep.actions[t]), float(target), eta)
-    reverse_replay(q, item, gamma, eta, n_step=n, n_step_weight=weight, n_step_cut=cut)
-    np.testing.assert_allclose(q.W, ref.W, rtol=1e-9, atol=1e-9)
-    assert not np.allclose(q.W, LinearQ(q.spec, q.features, q.action_map).W)
-    if cut:  # the random episode exercises both a cut sum and one that runs past a later state
-        assert 1 in horizons[4:] and max(horizons) > 1, horizons
-
-
-def test_cut_nstep_replay_is_one_step_off_policy_and_n_step_on_it():
-    xs = np.array([[0.0], [1.0]] * 10 + [[0.0]])
-    ep = Episode(xs, np.zeros(20, dtype=int), -np.ones(20), False)
-    for other, same_as in ((0.0, 10), (200.0, 1)):  # action 1 worth 200: the stored action 0 is never greedy
-        w = {}
-        for n, cut in ((1, False), (10, False), (10, True)):
-            q = onehot_q()
-            q.W[...] = 0.0
-            q.W[:2, 0], q.W[:2, 1] = 100.0, other
-            reverse_replay(q, EncodedEpisode.build(ep, q), 0.9, 0.2, n_step=n, n_step_cut=cut)
-            w[n, cut] = q.W.copy()
-        np.testing.assert_array_equal(w[10, True], w[same_as, False])
-        assert not np.array_equal(w[10, False], w[1, False])
-
-
-def test_nstep_replay_unlearns_an_overestimated_dither_faster():
-    # a time-out spent alternating between two states, whose values start far too high (100; the truth is -10)
-    xs = np.array([[0.0], [1.0]] * 10 + [[0.0]])
-    ep = Episode(xs, np.zeros(20, dtype=int), -np.ones(20), False)
-    after = {}
-    for n in (1, 10):
-        q = onehot_q()
-        q.W[...] = 0.0
-        q.W[:2, 0] = 100.0
-        reverse_replay(q, EncodedEpisode.build(ep, q), 0.9, 0.2, n_step=n)
-        after[n] = max(q.q_values(np.array([0.0]))[0], q.q_values(np.array([1.0]))[0])
-    assert after[10] < after[1] < 100.0, after

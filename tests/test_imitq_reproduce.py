@@ -1,4 +1,5 @@
-"""`imitq reproduce` end to end at a tiny size on the real simulation: the run grid, per-gamma trials, skip on rerun."""
+"""`imitq reproduce` end to end at a tiny size on the real simulation: the run grid, per-gamma trials, skip on rerun,
+and the backend seam."""
 
 from __future__ import annotations
 
@@ -19,12 +20,20 @@ def _rows(run_dir):
 def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     os.environ.setdefault("MUJOCO_GL", "egl")
     pytest.importorskip("tasks.gym_env", reason="the gymnasium soccer envs are not there yet")
-    from imitq.cli import reproduce
+    from imitq.experiment import run_jobs
+    from imitq.reproduce import reproduce
+
+    seen = []
+
+    def backend(jobs, n_workers, progress=True):  # the seam a cluster backend plugs into
+        seen.append(len(jobs))
+        return run_jobs(jobs, n_workers, progress=progress)
 
     out = tmp_path / "rep"
-    kw = dict(trials=2, seeds=1, jobs=1, teacher_episodes=2, progress=False, gammas=(0.97, 0.98),
-              setups=("i", "iv"), gamma_trials=1)
+    kw = dict(trials=2, seeds=1, jobs=1, teacher_episodes=2, progress=False, gammas=(0.97, 0.98), setups=("i", "iv"),
+              gamma_trials=1, backend=backend)
     report = reproduce(out, **kw)
+    assert seen == [3]
     runs = sorted(p.name for p in (out / "runs").iterdir())
     assert runs == ["setup-i_gamma0.98_seed0", "setup-iv_gamma0.97_seed0", "setup-iv_gamma0.98_seed0"]
     # Fig. 2 runs keep --trials, the extra gamma gets --gamma-trials; two episodes (training, scoring) per trial
@@ -32,7 +41,7 @@ def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     assert len(_rows(out / "runs" / "setup-iv_gamma0.97_seed0")) == 2
     assert json.loads((out / "runs" / "setup-iv_gamma0.97_seed0" / "config.json").read_text())["agent"]["gamma"] == 0.97
     text = report.read_text()
-    assert "| iv | 0.97 |" in text and "| i | 0.98 |" in text
+    assert "| iv | 0.97 |" in text and "| i | 0.98 |" in text and "What Fig. 2 shows (trials 1-2" in text
     assert (out / "fig2_success_rate.png").stat().st_size > 0 and (out / "fig3_duration.png").stat().st_size > 0
     # the teacher dataset is recorded once, under OUT/teacher, on training situations only (never the scoring test)
     teacher = json.loads((out / "teacher" / "imitq_teacher.json").read_text())["episodes"]
@@ -43,17 +52,16 @@ def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("metrics.csv")} == before
 
 
-def test_reproduce_without_gammas_runs_fig2_setups_only_with_the_agent_options(tmp_path):
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    pytest.importorskip("tasks.gym_env", reason="the gymnasium soccer envs are not there yet")
-    from imitq.cli import build_parser, reproduce
+def test_the_command_line_builds_the_grid_it_asks_for():
+    from imitq.cli import build_parser, reproduce_grid
+    from imitq.reproduce import QUICK, grid_jobs
 
-    assert build_parser().parse_args(["reproduce", "--gammas"]).gammas == []
-    out = tmp_path / "rep"
-    reproduce(out, trials=1, seeds=1, jobs=1, teacher_episodes=1, progress=False, gammas=(), setups=("iii",),
-              agent={"epsilon": 0.1, "epsilon_repeat": 2.0, "gamma": 0.5}, greedy_scoring=True)
-    assert sorted(p.name for p in (out / "runs").iterdir()) == ["setup-iii_gamma0.98_seed0"]
-    cfg = json.loads((out / "runs" / "setup-iii_gamma0.98_seed0" / "config.json").read_text())
-    agent = cfg["agent"]
-    assert cfg["greedy_scoring"] is True
-    assert (agent["epsilon"], agent["epsilon_repeat"], agent["gamma"]) == (0.1, 2.0, 0.98)  # the grid sets gamma
+    parse = build_parser().parse_args
+    quick = reproduce_grid(parse(["reproduce", "--quick"]))
+    assert {k: quick[k] for k in QUICK} == QUICK
+    grid = reproduce_grid(parse(["reproduce", "--gammas", "--setups", "iii", "--seeds", "2", "--first-seed", "100",
+                                 "--epsilon", "0.1", "--step-norm", "l2"]))
+    jobs = grid_jobs(__import__("pathlib").Path("out"), {}, "teacher", **grid)
+    assert [j["config"]["seed"] for j in jobs] == [100, 101]
+    agent = jobs[0]["config"]["agent"]
+    assert (agent["setup"], agent["gamma"], agent["epsilon"], agent["step_norm"]) == ("iii", 0.98, 0.1, "l2")

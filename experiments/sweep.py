@@ -1,0 +1,116 @@
+"""Run a grid of learner variants over seeds on the simulation, one run at a time, and print what each scored.
+
+    python experiments/sweep.py --teacher-data logs/teacher --out logs/sweep --setup iv --trials 30 --seeds 0-9 \\
+        --variant paper --variant l2:step_norm=l2 --variant unique:features.unique_subsets=true
+
+A variant is NAME or NAME:FIELD=VALUE,FIELD=VALUE with AgentConfig fields (features.FIELD for FeatureConfig ones);
+`paper` is the preset with no change. Finished runs are skipped, so the command continues where it stopped. The
+table gives, per variant over all seeds: scoring successes in trials 1-20 and 21-end, the first scoring goal per
+seed, the success rate at the last trial (the paper's window of 50) and the mean successful duration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+
+def parse_seeds(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        out.extend(range(int(lo), int(hi or lo) + 1))
+    return out
+
+
+def _value(text: str):
+    low = text.lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return text
+
+
+def variant_config(setup: str, gamma: float, spec_text: str):
+    from imitq.agent import setup_config
+
+    name, _, assigns = spec_text.partition(":")
+    agent = setup_config(setup, gamma=gamma)
+    feat: dict = {}
+    over: dict = {}
+    for item in filter(None, assigns.split(",")):
+        key, _, val = item.partition("=")
+        if key.startswith("features."):
+            feat[key.split(".", 1)[1]] = _value(val)
+        else:
+            over[key] = _value(val)
+    agent = replace(agent, **over)
+    if feat:
+        agent = replace(agent, features=replace(agent.features, **feat))
+    return name, agent
+
+
+def summarise(run_dir: Path) -> dict:
+    with open(run_dir / "metrics.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["kind"] == "scoring"]
+    goals = [r["outcome"] == "success" for r in rows]
+    first = next((int(r["trial"]) + 1 for r in rows if r["outcome"] == "success"), None)
+    return {"n": len(rows), "early": sum(goals[:20]), "late": sum(goals[20:]), "late_n": max(0, len(goals) - 20),
+            "first": first, "final_rate": float(rows[-1]["success_rate"]) if rows else 0.0,
+            "duration": float(rows[-1]["mean_success_duration_s"]) if rows else float("nan")}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--teacher-data", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--setup", default="iv", choices=("i", "ii", "iii", "iv"))
+    p.add_argument("--gamma", type=float, default=0.98)
+    p.add_argument("--trials", type=int, default=30)
+    p.add_argument("--seeds", default="0-4")
+    p.add_argument("--variant", action="append", default=[])
+    a = p.parse_args(argv)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from imitq.experiment import ExperimentConfig, run_job
+    from imitq.world import soccer_state_spec
+
+    spec = soccer_state_spec().to_json()
+    out = Path(a.out)
+    teacher = str(Path(a.teacher_data).resolve())
+    table = []
+    for text in a.variant or ["paper"]:
+        name, agent = variant_config(a.setup, a.gamma, text)
+        per_seed = []
+        for seed in parse_seeds(a.seeds):
+            cfg = ExperimentConfig(agent=agent, trials=a.trials, seed=seed, teacher_data=teacher, label=name)
+            run_dir = out / f"{a.setup}_g{a.gamma:g}_{name}" / f"seed{seed}"
+            res = run_job({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
+            s = summarise(run_dir)
+            s["seed"], s["wall_s"] = seed, res.get("timing", {}).get("total_s", float("nan"))
+            per_seed.append(s)
+            print(json.dumps({"variant": name, **s}), flush=True)
+        n_early = sum(min(20, s["n"]) for s in per_seed)
+        table.append((name, sum(s["early"] for s in per_seed), n_early, sum(s["late"] for s in per_seed),
+                      sum(s["late_n"] for s in per_seed), [s["first"] for s in per_seed],
+                      [round(s["final_rate"], 2) for s in per_seed],
+                      sum(s["duration"] for s in per_seed) / len(per_seed)))
+    print(f"\nsetup {a.setup}, gamma {a.gamma:g}, {a.trials} trials, seeds {a.seeds}")
+    print("| variant | scoring successes, trials 1-20 | trials 21-end | first goal per seed | success rate at the end "
+          "| mean successful duration (s) |")
+    print("|---|---|---|---|---|---|")
+    for name, e, en, late, ln, first, rate, dur in table:
+        print(f"| {name} | {e} of {en} | {late} of {ln} | {first} | {rate} | {dur:.1f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

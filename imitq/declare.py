@@ -1,0 +1,71 @@
+"""Declaring config options once: a dataclass field's default, help text and allowed values, and the checks and
+flattening that the configs (`imitq.config`, `imitq.features.FeatureConfig`) and the command line (`imitq.flags`)
+share. Standard library only."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import MISSING, field, fields, is_dataclass
+from typing import Any
+
+
+def option(default: Any, help: str, *, choices: tuple | None = None, low: float | None = None,  # noqa: A002
+           high: float | None = None, low_open: bool = False) -> Any:
+    """A config field: default, help text and allowed values (choices, or a range [low, high], (low, high] with
+    low_open). Numbers must be finite."""
+    return field(default=default, metadata={"help": help, "choices": choices, "low": low, "high": high,
+                                            "low_open": low_open})
+
+
+def allowed(meta: dict) -> str:
+    """The allowed values of a field, in words (for error messages and help)."""
+    if meta.get("choices"):
+        return "one of " + ", ".join(map(str, meta["choices"]))
+    lo, hi = meta.get("low"), meta.get("high")
+    if lo is not None and hi is not None:
+        return f"a number in {'(' if meta.get('low_open') else '['}{lo:g}, {hi:g}]"
+    if lo is not None:
+        return f"a finite number {'>' if meta.get('low_open') else '>='} {lo:g}"
+    return "a finite number"
+
+
+def check_value(name: str, meta: dict, value: Any) -> None:
+    """Raise ValueError("NAME must be ALLOWED, got VALUE") if `value` is not allowed for the field."""
+    ok = True
+    if meta.get("choices"):
+        ok = value in meta["choices"]
+    elif isinstance(value, bool):
+        ok = True
+    elif isinstance(value, (int, float)):
+        lo, hi = meta.get("low"), meta.get("high")
+        ok = math.isfinite(value)
+        if ok and lo is not None:
+            ok = value > lo if meta.get("low_open") else value >= lo
+        if ok and hi is not None:
+            ok = value <= hi
+    elif isinstance(value, tuple):
+        lo = meta.get("low")
+        ok = bool(value) and all(isinstance(v, int) and (lo is None or v >= lo) for v in value)
+    if not ok:
+        raise ValueError(f"{name} must be {allowed(meta)}, got {value!r}")
+
+
+def validate(obj: Any, prefix: str = "") -> None:
+    """Check every field of a config dataclass (and of nested ones) against its declaration."""
+    for f in fields(obj):
+        value = getattr(obj, f.name)
+        if is_dataclass(value):
+            validate(value, prefix=f"{prefix}{f.name}.")
+        elif "help" in f.metadata:
+            check_value(prefix + f.name, f.metadata, value)
+
+
+def leaf_fields(cls: type, prefix: str = "") -> list[tuple[str, Any]]:
+    """(dotted path, field) of every option of a config dataclass, nested ones flattened ("features.unique_subsets")."""
+    out: list[tuple[str, Any]] = []
+    for f in fields(cls):
+        if f.default_factory is not MISSING and is_dataclass(f.default_factory):
+            out.extend(leaf_fields(f.default_factory, prefix=f"{prefix}{f.name}."))
+        else:
+            out.append((prefix + f.name, f))
+    return out

@@ -1,0 +1,74 @@
+"""Command-line flags generated from the config dataclasses: one flag per option, help and checks from its field.
+
+A field `features.resolution_2d` becomes `--resolution-2d` (nested configs are flattened; their names are unique), a
+bool field `--NAME/--no-NAME`. Every flag defaults to None, meaning "the preset's value", so only the flags given on
+the command line override it. Standard library only, so building the parser imports no numba.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from imitq.declare import check_value, leaf_fields
+
+DEST_PREFIX = "cfg__"
+
+
+def flag_name(path: str) -> str:
+    return "--" + path.rsplit(".", 1)[-1].replace("_", "-")
+
+
+def _dest(path: str) -> str:
+    return DEST_PREFIX + path.replace(".", "__")
+
+
+def _parser_of(path: str, meta: dict, kind: type):
+    def parse(text: str) -> Any:
+        try:
+            if kind is tuple:
+                value: Any = tuple(int(x) for x in text.split(","))
+            elif kind is int:
+                value = int(text)
+            elif kind is float:
+                value = float(text)
+            else:
+                value = text
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag_name(path)} expects {kind.__name__} ({text!r})") from None
+        try:
+            check_value(path, meta, value)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        return value
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+def add_config_flags(parser: argparse.ArgumentParser, cls: type, *, exclude: tuple[str, ...] = (),
+                     title: str = "learner options") -> argparse._ArgumentGroup:
+    """One flag per option of `cls` (except the dotted paths in `exclude`), in their own argument group."""
+    group = parser.add_argument_group(title, f"{cls.__name__} fields; unset flags keep the preset's value")
+    for path, f in leaf_fields(cls):
+        if path in exclude:
+            continue
+        meta, default = f.metadata, f.default
+        text = f"{meta['help']} (default {default if not isinstance(default, tuple) else ','.join(map(str, default))})"
+        if isinstance(default, bool):
+            group.add_argument(flag_name(path), dest=_dest(path), action=argparse.BooleanOptionalAction, default=None,
+                               help=text)
+        else:
+            kind = type(default)
+            group.add_argument(flag_name(path), dest=_dest(path), type=_parser_of(path, meta, kind), default=None,
+                               choices=meta.get("choices"), help=text,
+                               metavar=None if meta.get("choices") else path.rsplit(".", 1)[-1].upper())
+    return group
+
+
+def config_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """{dotted path: value} of the config flags given on the command line."""
+    out = {}
+    for dest, value in vars(args).items():
+        if dest.startswith(DEST_PREFIX) and value is not None:
+            out[dest[len(DEST_PREFIX):].replace("__", ".")] = value
+    return out

@@ -1,0 +1,90 @@
+"""The paper's experiments as a grid of runs: Fig. 2 (setups i-iv at gamma 0.98) and Fig. 3 (setup iv by gamma).
+
+`grid_jobs` lists the runs as plain, picklable job dicts (`imitq.experiment.run_job` runs one); `reproduce` records the
+teacher dataset once, hands the jobs to a *backend* and writes the figures and the report. A backend is any callable
+`backend(jobs, n_workers, progress=bool) -> list of run results` (in job order); the default is the local process pool,
+`imitq.experiment.run_jobs`, and another (a cluster) plugs in by passing its own.
+
+Finished runs are skipped and interrupted ones resume, so the same command can simply be run again.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from imitq.presets import DEFAULT_PRESET, agent_config
+
+Backend = Callable[..., list[dict]]  # backend(jobs, n_workers, progress=bool) -> results in job order
+FIG2_GAMMA = 0.98
+FIG3_GAMMAS = (0.97, 0.98, 0.99, 1.0)
+SETUP_ORDER = ("i", "ii", "iii", "iv")
+# `reproduce --quick`: Fig. 2 only, at a size that runs in about 5 minutes on 2 cores (measured; see imitq/README.md)
+QUICK = {"setups": SETUP_ORDER, "gammas": (), "seeds": 2, "trials": 20, "window": 10}
+
+
+def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence[str] = SETUP_ORDER,
+              gammas: Sequence[float] = FIG3_GAMMAS, seeds: int = 5, first_seed: int = 0, trials: int = 200,
+              gamma_seeds: int | None = None, gamma_trials: int | None = None, window: int = 50,
+              preset: str = DEFAULT_PRESET, overrides: dict[str, Any] | None = None) -> list[dict]:
+    """One job per (setup, gamma, seed): Fig. 2's setups at gamma 0.98 with `seeds` seeds and `trials` trials, then
+    setup iv at each other gamma with `gamma_seeds` / `gamma_trials` (default the same). Seeds count from
+    `first_seed` (the held-out seeds start at 100). `overrides` (dotted AgentConfig paths) apply to every run;
+    the grid sets setup and gamma itself."""
+    from imitq.experiment import ExperimentConfig
+
+    over = {k: v for k, v in (overrides or {}).items() if k not in ("setup", "gamma")}
+    plan: dict[tuple[str, float], tuple[int, int]] = {(s, FIG2_GAMMA): (seeds, trials) for s in setups}
+    for g in gammas:
+        plan.setdefault(("iv", float(g)), (seeds if gamma_seeds is None else gamma_seeds,
+                                           trials if gamma_trials is None else gamma_trials))
+    jobs = []
+    for (setup, gamma), (n_seeds, n_trials) in plan.items():
+        agent = agent_config(setup, preset, {**over, "gamma": gamma})
+        for seed in range(first_seed, first_seed + n_seeds):
+            cfg = ExperimentConfig(agent=agent, trials=n_trials, seed=seed, window=window, teacher_data=teacher_data,
+                                   label=f"{setup}/g{gamma:g}/s{seed}")
+            jobs.append({"config": cfg.to_json(), "spec": spec_json,
+                         "run_dir": str(out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}")})
+    return jobs
+
+
+def ensure_teacher(out: Path, episodes: int, progress: bool = True) -> str:
+    """OUT/teacher, recorded with the hand-coded behaviour on training situations (seed 0) unless it is there."""
+    path = out / "teacher"
+    if not (path / "data" / "metadata.json").is_file():
+        from imitq.dataset import save_teacher_dataset
+        from imitq.teaching import record_teacher_episodes
+        from imitq.world import hand_coded, sim_ids
+
+        train_id, scoring_id = sim_ids()
+        eps = record_teacher_episodes(hand_coded(), train_id, scoring_id, episodes, seed=0, progress=progress)
+        save_teacher_dataset(path, eps, description="hand-coded teacher episodes", info={"teacher": "scripted", "seed": 0})
+    return str(path.resolve())
+
+
+def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = 36,
+              progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
+    """Teach (once), run the grid (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
+    from imitq.figures import make_figures
+    from imitq.world import soccer_state_spec
+
+    if backend is None:
+        from imitq.experiment import run_jobs as backend
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    teacher = str(Path(teacher_data).resolve()) if teacher_data else ensure_teacher(out, teacher_episodes, progress)
+    job_list = grid_jobs(out, soccer_state_spec().to_json(), teacher, **grid)
+    results = backend(job_list, jobs, progress=progress)
+    wall = time.perf_counter() - t0
+    env_s = sum(r["timing"]["env_s"] for r in results if "timing" in r)
+    learn_s = sum(r["timing"]["learner_s"] for r in results if "timing" in r)
+    n_trials = sorted({j["config"]["trials"] for j in job_list})
+    n_seeds = sorted({j["config"]["seed"] for j in job_list})
+    extra = (f"Run: {len(job_list)} runs x {'/'.join(map(str, n_trials))} trials, seeds {n_seeds[0]}-{n_seeds[-1]}, "
+             f"{jobs} worker processes, wall {wall:.0f} s; summed over runs: env (physics) {env_s:.0f} s, learner "
+             f"{learn_s:.0f} s ({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
+    make_figures([Path(j["run_dir"]) for j in job_list], out, extra_md=extra)
+    return out / "report.md"

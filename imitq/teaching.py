@@ -1,0 +1,63 @@
+"""Recording teacher episodes (paper §5): the successful episodes of a teacher policy, failures discarded."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from imitq.callbacks import Callback, checked
+from imitq.replay import Episode
+
+
+class TeachingError(RuntimeError):
+    """The teacher did not succeed often enough."""
+
+
+def record_teacher_episodes(teacher: Any, train_env: Any, test_env: Any, n: int, seed: int, scoring_first: int = 0,
+                            max_attempts: int | None = None, progress: bool = True,
+                            callbacks: Sequence[Callback] = ()) -> list[Episode]:
+    """Successful episodes of `teacher` (a callable state -> action, with an optional `reset()`): first the scoring
+    positions 0..scoring_first-1, then training situations with reset seeds derive_seed(seed, k, 4) for k = 0, 1, ...
+    until `n` successes (failures are discarded)."""
+    from imitq.envs import adapt
+    from imitq.experiment import derive_seed, run_episode
+
+    callbacks = checked(callbacks)
+    train, test = adapt(train_env), adapt(test_env)
+    max_attempts = max_attempts or 5 * n + 20
+    episodes: list[Episode] = []
+    attempts, k = 0, 0
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=n, desc="teacher episodes", unit="ep", leave=False)
+    plan = [("scoring", p) for p in range(min(scoring_first, n))]
+    while len(episodes) < n:
+        if attempts >= max_attempts:
+            raise TeachingError(f"the teacher succeeded in only {len(episodes)} of {attempts} episodes; wanted {n}")
+        if plan:
+            kind, pos = plan.pop(0)
+            env, rseed, options = test, derive_seed(seed, pos, 5), {"position": pos}
+            meta = {"kind": kind, "position": pos, "seed": rseed}
+        else:
+            env, rseed, options = train, derive_seed(seed, k, 4), None
+            meta = {"kind": "training", "seed": rseed}
+            k += 1
+        if hasattr(teacher, "reset"):
+            teacher.reset()
+        for cb in callbacks:
+            cb.on_episode_start(0, meta["kind"], attempts, env.env)
+        res = run_episode(env, teacher, seed=rseed, options=options, callbacks=callbacks, raw_env=env.env)
+        for cb in callbacks:
+            cb.on_episode_end(0, meta["kind"], attempts, res.outcome, res.ret, res.n_actions, res.duration_s, math.nan)
+        attempts += 1
+        if res.outcome == "success":
+            ep = res.episode
+            ep.source, ep.meta = "teacher", {**meta, "duration_s": res.duration_s}
+            episodes.append(ep)
+            if bar is not None:
+                bar.update(1)
+    if bar is not None:
+        bar.close()
+    return episodes

@@ -1,0 +1,63 @@
+"""The world the learner runs in: the only imitq module that knows `tasks` (imported lazily, by the CLI layer only).
+
+It turns the soccer observation contract (`tasks.state`) into a plain `StateSpec`, names the simulated tasks, and
+builds the robot environment, the hand-coded teacher and the keyboard teacher. Nothing here is imported by
+`import imitq` or by the learner's core modules.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from imitq.features import StateSpec
+
+
+class WorldError(Exception):
+    """A part of the world that is not available (an optional extra missing): one line for the user."""
+
+
+def soccer_state_spec() -> StateSpec:
+    """The imitq StateSpec of the soccer state (from tasks.state, plain data)."""
+    from tasks import state as S  # noqa: N812
+
+    return StateSpec(S.STATE_NAMES, S.STATE_LOW, S.STATE_HIGH, S.INDEX_GROUPS, S.MIRROR_PERM, S.MIRROR_SIGN,
+                     S.MIRROR_HALF_INDEX)
+
+
+def sim_ids() -> tuple[str, str]:
+    """The gymnasium ids of the simulated training and scoring tasks."""
+    from imitq.experiment import SCORING_ID, TRAINING_ID
+
+    return TRAINING_ID, SCORING_ID
+
+
+def robot_env(url: str, task: str) -> Any:
+    try:
+        from tasks.hardware import make_robot_env
+    except ImportError as exc:
+        raise WorldError(f"--robot needs tasks.hardware.make_robot_env, which is not available ({exc})") from exc
+    return make_robot_env(url, task=task)
+
+
+def hand_coded() -> Any:
+    try:
+        from tasks.behaviors import HandCodedPolicy
+    except ImportError as exc:
+        raise WorldError(f"the hand-coded behaviour (tasks.behaviors.HandCodedPolicy) is not available ({exc})") from exc
+    return HandCodedPolicy()
+
+
+def keyboard_teacher() -> Any:
+    try:
+        from tasks.hardware.teleop import KeyboardTeacher
+    except ImportError as exc:
+        raise WorldError(f"--teacher keyboard needs tasks.hardware.teleop.KeyboardTeacher ({exc})") from exc
+    return KeyboardTeacher()
+
+
+def world_logger() -> Any:
+    try:
+        from tasks.rerun_world import WorldLogger
+    except ImportError as exc:
+        raise WorldError(f"--rerun needs tasks.rerun_world.WorldLogger, which is not available ({exc})") from exc
+    return WorldLogger()
