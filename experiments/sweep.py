@@ -1,7 +1,7 @@
 """Run a grid of learner variants over seeds on the simulation, one run at a time, and print what each scored.
 
     python experiments/sweep.py --teacher-data logs/teacher --out logs/sweep --setup iv --trials 30 --seeds 0-9 \\
-        --variant paper --variant l2:step_norm=l2 --variant unique:features.unique_subsets=true
+        --variant paper --variant unique:features.unique_subsets=true --variant ego4:features.ego_range=4
 
 A variant is NAME or NAME:FIELD=VALUE,FIELD=VALUE with AgentConfig fields (features.FIELD for FeatureConfig ones);
 `paper` is the preset with no change. Finished runs are skipped, so the command continues where it stopped. The

@@ -34,7 +34,7 @@ def build_q(spec: StateSpec, config: AgentConfig, n_actions: int = 4) -> LinearQ
         amap = ActionMap.soccer(symmetry=True)
     else:
         amap = ActionMap.soccer(symmetry=False) if n_actions == 4 else ActionMap.plain(n_actions)
-    return LinearQ(spec, features, amap, shared=config.shared_state_features, step_norm=config.step_norm)
+    return LinearQ(spec, features, amap, shared=config.shared_state_features)
 
 
 class Agent:

@@ -22,7 +22,6 @@ SETUPS: dict[str, dict[str, bool]] = {
     "iv": {"replay_teacher": False, "replay_own": True, "prefill_teacher": True},
 }
 MEMORY_SIZE = 36  # the paper's episodic memory, and the number of teacher episodes
-STEP_NORMS = ("generic", "l2")
 
 
 @dataclass(frozen=True)
@@ -33,11 +32,8 @@ class AgentConfig:
                         "iv + own-episode replay with the memory starting as the teacher episodes",
                         choices=tuple(SETUPS))
     gamma: float = option(0.98, "discount factor", low=0.0, high=1.0, low_open=True)
-    eta: float = option(0.2, "step size of eq. 4", low=0.0, low_open=True)
+    eta: float = option(0.2, "step size of eq. 4: one update moves Q(s, a) by eta * delta", low=0.0, low_open=True)
     epsilon: float = option(0.0, "epsilon-greedy exploration", low=0.0, high=1.0)
-    step_norm: str = option("generic", "how eta is normalised: generic = eta / N, N the active generic features "
-                            "(280); l2 = eta / |phi|^2, so one update moves Q(s, a) by exactly eta * delta",
-                            choices=STEP_NORMS)
     symmetry: bool = option(True, "the mirror symmetry: one turn head for both turns, forward/backward learned on "
                             "one half of the state space")
     shared_state_features: bool = option(True, "the 140 state-only generic features shared by all actions "

@@ -13,16 +13,15 @@ Q(s, a) = sum_i phi_i(canon(s)) * theta_shared[i] + sum_i phi_i(c(s, a)) * theta
   walk_backward are learned on one half of the state space only: they see the *canonical* one of {s, mirror(s)}
   (the one with s[half_index] > 0; ties at 0 broken lexicographically), so Q(s, a) == Q(mirror(s), a) exactly.
 
-Update (eq. 4, with a tile-coding style normalisation): for a transition (s, a, r, s'),
+Update (eq. 4, eta = 0.2 read as the step of Q itself): for a transition (s, a, r, s'),
     delta = r + gamma * max_a' Q(s', a') - Q(s, a)          (just r - Q(s, a) if s' is terminal)
-    theta_head(a)[i] += (eta / N) * delta * phi_i(c(s, a)),   theta_shared[i] += (eta / N) * delta * phi_i(canon(s))
-with N the number of active generic features of one input (280 for the paper's set: 140 shared + 140 head). As each
-generic feature's activations sum to 1, one update moves Q(s, a) by at most eta * delta (exactly eta * delta for
-inputs on grid points), which keeps eta = 0.2 meaningful independent of the feature count. This is the default,
-step_norm="generic". Off grid points the move is smaller (about 0.35 * eta * delta on average for the paper's set, as
-sum phi^2 < sum phi = 1 per generic feature); step_norm="l2" instead divides by the input's own squared norm,
-    theta_w[i] += eta * delta * phi_w,i / (|phi(c(s, a))|^2 + |phi(canon(s))|^2)     (the second term with shared weights),
-the normalised-LMS form that moves Q(s, a) by exactly eta * delta for every input.
+    g = eta * delta / (|phi(c(s, a))|^2 + |phi(canon(s))|^2)   (the second term with shared weights)
+    theta_head(a)[i] += g * phi_i(c(s, a)),   theta_shared[i] += g * phi_i(canon(s))
+This is the normalised-LMS form of gradient descent: one update moves Q(s, a) by exactly eta * delta, whatever the
+input, as eq. 4 does for a table. (Dividing eta by the number of active generic features instead, as tile coding
+divides alpha by the number of tilings, moves Q(s, a) by eta * delta only on grid points and by about 0.35 * eta * delta
+for a typical input; it started setup iv at half the successes: docs/experiments.md.) With one-hot features |phi|^2 =
+1 and the update is tabular Q-learning exactly.
 
 The hot loops are numba kernels on cached (index, activation) arrays; they fall back to plain Python without numba.
 """
@@ -33,7 +32,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from imitq.config import STEP_NORMS
 from imitq.features import FeatureSet, StateSpec
 
 try:  # numba is a declared dependency; the fallback keeps the learner importable (slowly) without it
@@ -226,12 +224,10 @@ def _best(q):
 
 
 @njit(cache=True, inline="always")
-def _gain(step: float, delta: float, sq: float, l2_norm: bool) -> float:
-    """The weight step per unit activation; `sq` is the squared norm of all the features the update moves.
-    l2: normalised LMS, which moves Q(s, a) by exactly step * delta."""
-    if l2_norm:
-        return step * delta / sq
-    return step * delta
+def _gain(step: float, delta: float, sq: float) -> float:
+    """The weight step per unit activation; `sq` is the squared norm of all the features the update moves, so the
+    update moves Q(s, a) by exactly step * delta (normalised LMS)."""
+    return step * delta / sq
 
 
 @njit(cache=True, inline="always")
@@ -244,7 +240,7 @@ def _update(W, idx, act, col, g):  # noqa: N803
 
 @njit(cache=True)
 def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, cols, modes, use_shared,  # noqa: N803
-            t_from, t_to, t_step, l2_norm):
+            t_from, t_to, t_step):
     """Q-learning updates for transitions t = t_from, t_from + t_step, ... (excluding t_to); new TD error each.
 
     State t of the sequence is (idx[t], act[t], canon[t]); transition t goes from state t to state t + 1 with
@@ -283,7 +279,7 @@ def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, co
                 qs += act[t, ce, i] * W[row, 0]
                 sqs += act[t, ce, i] * act[t, ce, i]
         delta = target - (q + qs)
-        g = _gain(step, delta, sq + sqs, l2_norm)
+        g = _gain(step, delta, sq + sqs)
         _update(W, idx[t, e], act[t, e], col, g)
         if use_shared:
             _update(W, idx[t, ce], act[t, ce], 0, g)
@@ -294,7 +290,7 @@ def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, co
 
 @njit(cache=True)
 def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_last, gamma, step,  # noqa: N803
-                    cols, modes, use_shared, t_from, t_to, l2_norm):
+                    cols, modes, use_shared, t_from, t_to):
     """Reversed replay, transitions t_from down to t_to + 1, reusing each state's Q sums (same updates as _replay).
 
     The sums of state t are computed once, before its own update, and then corrected analytically for that update:
@@ -333,7 +329,7 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
         col = cols[a_t]
         q = cur[e_star, col] + (cur[ce, 0] if use_shared else 0.0)
         delta = target - q
-        g = _gain(step, delta, sqn[t, e_star] + (sqn[t, ce] if use_shared else 0.0), l2_norm)
+        g = _gain(step, delta, sqn[t, e_star] + (sqn[t, ce] if use_shared else 0.0))
         _update(W, idx[t, e_star], act[t, e_star], col, g)
         if use_shared:
             _update(W, idx[t, ce], act[t, ce], 0, g)
@@ -353,11 +349,7 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
 class LinearQ:
     """Weights (features.size, C): column 0 the shared state-only weights (if enabled), then one column per head."""
 
-    def __init__(self, spec: StateSpec, features: FeatureSet, action_map: ActionMap, shared: bool = True,
-                 step_norm: str = "generic"):
-        if step_norm not in STEP_NORMS:
-            raise ValueError(f"step_norm must be one of {STEP_NORMS}, got {step_norm!r}")
-        self.step_norm = step_norm
+    def __init__(self, spec: StateSpec, features: FeatureSet, action_map: ActionMap, shared: bool = True):
         if action_map.uses_mirror and not spec.has_mirror:
             raise ValueError("the action map uses the mirror symmetry but the StateSpec defines none")
         self.spec, self.features, self.action_map, self.shared = spec, features, action_map, bool(shared)
@@ -366,8 +358,6 @@ class LinearQ:
         self.modes = np.array(action_map.modes, dtype=np.int64)
         self.n_enc = 2 if action_map.uses_mirror else 1
         self.W = np.zeros((features.size, action_map.n_heads + off), dtype=np.float64)
-        # Active generic features per input: each shared and each head generic feature counts once.
-        self.n_active_generic = features.n_generic * (2 if self.shared else 1)
         self._sums = np.empty((self.n_enc, self.W.shape[1]))
         if spec.has_mirror:
             h = spec.mirror_half_index
@@ -376,10 +366,6 @@ class LinearQ:
     @property
     def n_actions(self) -> int:
         return self.action_map.n_actions
-
-    def step_size(self, eta: float) -> float:
-        """The constant factor of the update: eta / N ("generic") or eta itself ("l2", divided per input)."""
-        return float(eta) if self.step_norm == "l2" else float(eta) / self.n_active_generic
 
     def canonical_flags(self, states: np.ndarray) -> np.ndarray:
         """1 where mirror(s) is the canonical half-space representative of s, else 0 (exact, tie-free)."""
@@ -443,10 +429,10 @@ class LinearQ:
             t_from, t_to, t_step = hi - 1, lo - 1, -1
             if hi - lo > 1:
                 return float(_replay_reverse(self.W, enc.idx, enc.act, enc.canon, enc.sqn, enc.cross, actions, rewards,
-                                             bool(terminal_last), float(gamma), self.step_size(eta), self.cols,
-                                             self.modes, self.shared, t_from, t_to, self.step_norm == "l2"))
+                                             bool(terminal_last), float(gamma), float(eta), self.cols,
+                                             self.modes, self.shared, t_from, t_to))
         else:
             t_from, t_to, t_step = lo, hi, 1
         return float(_replay(self.W, enc.idx, enc.act, enc.canon, actions, rewards, bool(terminal_last),
-                             float(gamma), self.step_size(eta), self.cols, self.modes, self.shared,
-                             t_from, t_to, t_step, self.step_norm == "l2"))
+                             float(gamma), float(eta), self.cols, self.modes, self.shared,
+                             t_from, t_to, t_step))

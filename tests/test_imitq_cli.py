@@ -72,7 +72,7 @@ def test_the_cli_exposes_every_agent_config_field_and_nothing_else():
 # A value other than the default for every AgentConfig field, and the flags that set it.
 AGENT_ARGV = {
     "setup": (["--setup", "iii"], "iii"), "gamma": (["--gamma", "0.9"], 0.9), "eta": (["--eta", "0.1"], 0.1),
-    "epsilon": (["--epsilon", "0.05"], 0.05), "step_norm": (["--step-norm", "l2"], "l2"),
+    "epsilon": (["--epsilon", "0.05"], 0.05),
     "symmetry": (["--no-symmetry"], False), "shared_state_features": (["--no-shared-state-features"], False),
     "features.subset_sizes": (["--subset-sizes", "1,2"], (1, 2)),
     "features.resolution_1d": (["--resolution-1d", "4"], 4), "features.resolution_2d": (["--resolution-2d", "6"], 6),
@@ -108,7 +108,7 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--eta", "abc"], "--eta expects float"),
     (["train", "--setup", "i", "--eta", "0"], "eta must be a finite number > 0"),
     (["train", "--setup", "i", "--epsilon", "-0.1"], r"epsilon must be a number in \[0, 1\]"),
-    (["reproduce", "--step-norm", "l3"], "step_norm must be one of generic, l2, got 'l3'"),
+    (["reproduce", "--step-norm", "l2"], "unrecognized arguments: --step-norm"),
     (["reproduce", "--resolution-2d", "0"], "features.resolution_2d must be a finite number >= 1, got 0"),
     (["reproduce", "--subset-sizes", "2,x"], "--subset-sizes expects tuple"),
     (["train", "--setup", "i", "--preset", "dqfd"], "invalid choice"),

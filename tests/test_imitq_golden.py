@@ -13,23 +13,22 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imitq.agent import setup_config
 from imitq.envs import adapt
 from imitq.experiment import ExperimentConfig, run_episode, run_experiment
+from imitq.presets import PRESETS, agent_config
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_imitq_toys import GridSoccerEnv, PlannerTeacher, grid_spec  # noqa: E402
 
 TRIALS = 6
 
-# name -> (setup, AgentConfig overrides): the paper's four setups and the candidate step-size rule
-RUNS = {"i": ("i", {}), "ii": ("ii", {}), "iii": ("iii", {}), "iv": ("iv", {}), "iv-l2": ("iv", {"step_norm": "l2"})}
+# name -> (preset, setup): the paper's four setups under each preset kept
+RUNS = {"i": ("paper", "i"), "ii": ("paper", "ii"), "iii": ("paper", "iii"), "iv": ("paper", "iv")}
 GOLDEN = {
-    "i": "f4ea72d4abbb72388574be62c3fd676a397358c04fe81ff8345a8258709c06f5",
-    "ii": "0361224a906f012a187d7c99ec27cabb74f27a60d44acf38c12653a8eeb3e702",
-    "iii": "e5dbe83ea8936b3a656e34a315fa005f2d56001f0e2355d536da8416f7c67dd1",
-    "iv": "20199664ee6e06f88a64e976d6b5dbdf7aab8204c753ab47d7d794e4cc6a0e89",
-    "iv-l2": "e633369f72d776d966bbcabb48d2ef277999a701b11e48772c3f355a3e04a950",
+    "i": "5a5d3658a47b3d85dc2da18961f0a933b26de6630a001939eb4c809ab7036f53",
+    "ii": "0ec352e3831da21e0e513f48ba8e24ad28d87e3b259f5e521b2fa2f70dc51a16",
+    "iii": "9d35309194aafaee64a3a3b3eb0201dc0c7c9e8ec83b38cd0abb68987343e3a0",
+    "iv": "e633369f72d776d966bbcabb48d2ef277999a701b11e48772c3f355a3e04a950",
 }
 
 
@@ -48,8 +47,8 @@ def _teacher() -> list:
 
 
 def final_weights_sha256(tmp: Path, name: str) -> str:
-    setup, overrides = RUNS[name]
-    cfg = ExperimentConfig(agent=setup_config(setup, **overrides), trials=TRIALS, seed=3)
+    preset, setup = RUNS[name]
+    cfg = ExperimentConfig(agent=agent_config(setup, preset), trials=TRIALS, seed=3)
     run_experiment(cfg, tmp, grid_spec(), train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"),
                    teacher=_teacher())
     with np.load(tmp / "policy.npz") as z:
@@ -59,6 +58,7 @@ def final_weights_sha256(tmp: Path, name: str) -> str:
 
 def test_every_run_has_a_golden_value():
     assert sorted(GOLDEN) == sorted(RUNS)
+    assert {preset for preset, _ in RUNS.values()} == set(PRESETS)  # every preset kept is pinned
 
 
 @pytest.mark.parametrize("name", sorted(RUNS))

@@ -126,15 +126,17 @@ def test_every_action_updates_the_shared_weights_at_the_canonical_state():
     rng = np.random.default_rng(12)
     s = rng.uniform(spec.low, spec.high, (2, spec.dim))
     s[0, spec.mirror_half_index] = -abs(s[0, spec.mirror_half_index])  # mirror(s) is the canonical one
-    shared = []
-    for a in range(4):
-        q = soccer_q()
-        q.update(q.encode(s), np.array([a]), np.array([7.0]), True, 0.9, 0.2)
-        shared.append(q.W[:, 0].copy())
-    for w in shared[1:]:
-        np.testing.assert_array_equal(w, shared[0])
+    q = soccer_q()
     i, act = q.features.encode(spec.mirror(s[:1]))
-    assert np.all(shared[0][i[0][act[0] > 0]] > 0)  # the step went to the canonical (mirrored) state's features
+    phi = np.zeros(q.features.size)
+    np.add.at(phi, i[0], act[0])
+    for a in range(4):
+        q.W[:] = 0.0
+        q.update(q.encode(s), np.array([a]), np.array([7.0]), True, 0.9, 0.2)
+        w = q.W[:, 0]
+        # the step went along phi(canonical state) for every action (its size depends on the head's input norm)
+        np.testing.assert_allclose(w, (w @ phi) / (phi @ phi) * phi, rtol=1e-12, atol=1e-15)
+        assert w @ phi > 0
 
 
 def test_symmetric_updates_stay_symmetric():
@@ -179,9 +181,10 @@ def dense_reference(q: LinearQ, states, actions, rewards, terminal, gamma, eta):
         else:
             target = rewards[t] + gamma * max(qv(t + 1, b) for b in range(q.n_actions))
         delta = target - qv(t, actions[t])
-        W[:, actions[t] + off] += eta / q.n_active_generic * delta * phis[t]
+        g = eta * delta / ((2.0 if q.shared else 1.0) * (phis[t] @ phis[t]))  # Q(s, a) moves by eta * delta
+        W[:, actions[t] + off] += g * phis[t]
         if q.shared:
-            W[:, 0] += eta / q.n_active_generic * delta * phis[t]
+            W[:, 0] += g * phis[t]
     return W
 
 
@@ -199,7 +202,7 @@ def test_kernel_matches_dense_numpy_reference():
 
 def dense_soccer_reference(q: LinearQ, states, actions, rewards, terminal, gamma, eta):
     """Independent numpy reversed replay with the soccer symmetry: the head of a sees c(s, a), the shared weights
-    the canonical state, with dense feature vectors and the default step (eta / N)."""
+    the canonical state, with dense feature vectors and the normalised step."""
     W = q.W.copy()  # noqa: N806
     spec = q.spec
 
@@ -224,8 +227,9 @@ def dense_soccer_reference(q: LinearQ, states, actions, rewards, terminal, gamma
             qv(t + 1, b) for b in range(4))
         a = int(actions[t])
         delta = target - qv(t, a)
-        W[:, heads[a]] += eta / q.n_active_generic * delta * seen(t, a)
-        W[:, 0] += eta / q.n_active_generic * delta * phi[t][canon[t]]
+        g = eta * delta / (seen(t, a) @ seen(t, a) + phi[t][canon[t]] @ phi[t][canon[t]])
+        W[:, heads[a]] += g * seen(t, a)
+        W[:, 0] += g * phi[t][canon[t]]
     return W
 
 
@@ -243,9 +247,9 @@ def test_soccer_kernel_matches_dense_numpy_reference():
     assert set(q.canonical_flags(states)) == {0, 1}
 
 
-def test_l2_step_norm_moves_q_by_exactly_eta_delta():
+def test_one_update_moves_q_by_exactly_eta_delta():
     spec = grid_spec()
-    q = LinearQ(spec, FeatureSet.from_spec(spec), ActionMap.soccer(True), step_norm="l2")
+    q = LinearQ(spec, FeatureSet.from_spec(spec), ActionMap.soccer(True))
     s = np.random.default_rng(7).uniform(spec.low, spec.high, (2, spec.dim))
     for a in range(4):  # turn_left's head sees mirror(s), the shared weights the canonical state
         q.W[:] = 0.0
@@ -272,15 +276,13 @@ def test_bad_sequences_raise():
         LinearQ(q.spec, q.features, ActionMap.soccer(True))
 
 
-@pytest.mark.parametrize("step_norm", ["generic", "l2"])
-def test_fast_reverse_replay_equals_transition_by_transition_updates(step_norm):
+def test_fast_reverse_replay_equals_transition_by_transition_updates():
     spec = grid_spec()
     rng = np.random.default_rng(8)
     states = rng.uniform(spec.low, spec.high, (21, spec.dim))
     states[5, spec.mirror_half_index] = 0.0
     actions, rewards = rng.integers(0, 4, 20), rng.normal(size=20)
     qa, qb = soccer_q(), soccer_q()
-    qa.step_norm = qb.step_norm = step_norm
     qa.W[...] = qb.W[...] = rng.normal(size=qa.W.shape)
     enc = qa.encode(states)
     qa.update(enc, actions, rewards, True, 0.97, 0.3)  # one call: sums reused between transitions

@@ -60,8 +60,8 @@ def test_the_command_line_builds_the_grid_it_asks_for():
     quick = reproduce_grid(parse(["reproduce", "--quick"]))
     assert {k: quick[k] for k in QUICK} == QUICK
     grid = reproduce_grid(parse(["reproduce", "--gammas", "--setups", "iii", "--seeds", "2", "--first-seed", "100",
-                                 "--epsilon", "0.1", "--step-norm", "l2"]))
+                                 "--epsilon", "0.1", "--no-symmetry"]))
     jobs = grid_jobs(__import__("pathlib").Path("out"), {}, "teacher", **grid)
     assert [j["config"]["seed"] for j in jobs] == [100, 101]
     agent = jobs[0]["config"]["agent"]
-    assert (agent["setup"], agent["gamma"], agent["epsilon"], agent["step_norm"]) == ("iii", 0.98, 0.1, "l2")
+    assert (agent["setup"], agent["gamma"], agent["epsilon"], agent["symmetry"]) == ("iii", 0.98, 0.1, False)
