@@ -20,9 +20,9 @@ import numpy as np
 
 from imitq.declare import option, validate
 
-# Resolutions (intervals per dimension) of the paper's feature set. Measured on the simulation (setup iv, seed 0,
-# 30 trials; see imitq/README.md): 8/5 scored 14 of the last 15 scoring episodes against about 3 in 4 for 6/4 and 10/6,
-# and after one pass over the teacher episodes it inflates the start-state values least of the coarse settings.
+# Resolutions (intervals per dimension) of the paper's feature set, chosen on the simulation before the shared-feature
+# fix (setup iv, seed 0, 30 trials; docs/experiments.md): 8/5 scored 14 of its last 15 scoring episodes against about 3
+# in 4 for 6/4 and 10/6.
 DEFAULT_RESOLUTION_2D = 8
 DEFAULT_RESOLUTION_3D = 5
 
@@ -123,10 +123,6 @@ class FeatureConfig:
     resolution_1d: int = option(8, "intervals per dimension of 1-D generic features", low=1)
     resolution_2d: int = option(DEFAULT_RESOLUTION_2D, "intervals per dimension of 2-D generic features", low=1)
     resolution_3d: int = option(DEFAULT_RESOLUTION_3D, "intervals per dimension of 3-D generic features", low=1)
-    unique_subsets: bool = option(False, "a variable subset that two minimal representations share gets one "
-                                  "generic feature, not two")
-    ego_range: float = option(0.0, "> 0: the feature range of the egocentric x/y variables (names ending in _ego) "
-                              "is [-R, R] m instead of the state's; 0: the state's ranges", low=0.0)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -190,22 +186,15 @@ class FeatureSet:
     def from_spec(cls, spec: StateSpec, config: FeatureConfig | None = None) -> FeatureSet:
         """The paper's set: a generic feature on every 2- and 3-subset of each minimal representation (7 x 20 = 140)."""
         config = config or FeatureConfig()
-        groups, seen = [], set()
+        groups = []
+        # A subset two representations share gets a generic feature in each (17 of the soccer set's 140), as the
+        # paper builds them per representation; one feature per distinct subset started worse (docs/experiments.md).
         for rep in spec.representations.values():
             for n in config.subset_sizes:
                 if n > len(rep):
                     raise ValueError(f"subset size {n} exceeds representation size {len(rep)}")
-                for c in itertools.combinations(rep, n):
-                    key = frozenset(c)
-                    if config.unique_subsets and key in seen:
-                        continue
-                    seen.add(key)
-                    groups.append((c, config.resolution(n)))
-        low, high = spec.low.copy(), spec.high.copy()
-        if config.ego_range > 0.0:
-            ego = [i for i, name in enumerate(spec.names) if name.endswith("_ego")]
-            low[ego], high[ego] = -config.ego_range, config.ego_range
-        return cls(low, high, groups)
+                groups.extend((c, config.resolution(n)) for c in itertools.combinations(rep, n))
+        return cls(spec.low, spec.high, groups)
 
     def encode(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Active feature indices (B, K) int32 and activations (B, K) float64 for a batch of states (B, D)."""

@@ -77,7 +77,6 @@ AGENT_ARGV = {
     "features.subset_sizes": (["--subset-sizes", "1,2"], (1, 2)),
     "features.resolution_1d": (["--resolution-1d", "4"], 4), "features.resolution_2d": (["--resolution-2d", "6"], 6),
     "features.resolution_3d": (["--resolution-3d", "4"], 4),
-    "features.unique_subsets": (["--unique-subsets"], True), "features.ego_range": (["--ego-range", "4.5"], 4.5),
 }
 
 

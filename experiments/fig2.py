@@ -1,0 +1,44 @@
+"""Fig. 2 of the paper (setups i-iv at gamma 0.98) on held-out seeds, and the README's results table for it.
+
+    python experiments/fig2.py                                   # the full size: 10 seeds (100-109) x 200 trials
+    python experiments/fig2.py --seeds 3 --trials 40 --jobs 1    # the README's reduced run (its command is there)
+
+It runs `imitq reproduce --setups i ii iii iv --gammas --first-seed 100` with the given size into OUT (finished runs
+are skipped, so it continues where it stopped), then prints the table of `experiments/table.py`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from table import rows  # noqa: E402
+
+
+def main(argv: list[str] | None = None, setups=("i", "ii", "iii", "iv"), gammas=(), name: str = "fig2") -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--first-seed", type=int, default=100)
+    p.add_argument("--trials", type=int, default=200)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--setups", nargs="+", default=list(setups))
+    p.add_argument("--teacher-data", default=None)
+    p.add_argument("--out", default=f"logs/{name}")
+    a = p.parse_args(argv)
+    from imitq.cli import main as imitq
+
+    argv = ["-q", "reproduce", "--out", a.out, "--seeds", str(a.seeds), "--first-seed", str(a.first_seed),
+            "--trials", str(a.trials), "--jobs", str(a.jobs), "--setups", *a.setups, "--gammas", *map(str, gammas)]
+    if a.teacher_data:
+        argv += ["--teacher-data", a.teacher_data]
+    code = imitq(argv)
+    if code:
+        return code
+    print("\n".join(rows(sorted((Path(a.out) / "runs").iterdir()))))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

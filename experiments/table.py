@@ -1,0 +1,58 @@
+"""The README's results table from run folders: one row per (setup, gamma), the issue's criteria per seed.
+
+    python experiments/table.py logs/fig2/runs/*
+
+Columns: seeds and trials; scoring successes in trials 1-20 (all seeds, and per seed); in trials 100-200 (or 21 to
+the end for shorter runs); the seeds at >= 0.9 success rate (window 50) at the last trial; the first scoring goal per
+seed; the mean duration of the successful scoring episodes over all trials run and seeds.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+
+def load(run_dir: Path) -> tuple[tuple[str, float], dict]:
+    cfg = json.loads((run_dir / "config.json").read_text())
+    with open(run_dir / "metrics.csv", newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["kind"] == "scoring"]
+    ok = [r["outcome"] == "success" for r in rows]
+    durations = [float(r["duration_s"]) for r in rows if r["outcome"] == "success"]
+    return (cfg["agent"]["setup"], float(cfg["agent"]["gamma"])), {
+        "seed": cfg["seed"], "ok": ok, "durations": durations,
+        "final_rate": float(rows[-1]["success_rate"]) if rows else 0.0,
+        "first": next((k + 1 for k, v in enumerate(ok) if v), None)}
+
+
+def rows(run_dirs: list[Path]) -> list[str]:
+    groups: dict[tuple[str, float], list[dict]] = defaultdict(list)
+    for d in run_dirs:
+        if (d / "metrics.csv").is_file():
+            key, run = load(d)
+            groups[key].append(run)
+    out = ["| setup | gamma | seeds x trials | scoring successes, trials 1-20 | trials 100-200 (or 21-end) | seeds at "
+           ">= 0.9 at the end | first goal per seed | mean successful duration (s) |", "|---|---|---|---|---|---|---|---|"]
+    for (setup, gamma), runs in sorted(groups.items()):
+        runs.sort(key=lambda r: r["seed"])
+        n = min(len(r["ok"]) for r in runs)
+        lo = 99 if n >= 200 else 20
+        early = [sum(r["ok"][:20]) for r in runs]
+        late = [sum(r["ok"][lo:n]) for r in runs]
+        n_early, n_late = len(runs) * min(20, n), len(runs) * max(0, n - lo)
+        durs = [d for r in runs for d in r["durations"]]
+        late_txt = f"{100 * sum(late) / n_late:.1f} % ({sum(late)} of {n_late}; trials {lo + 1}-{n})" if n_late else "-"
+        dur_txt = f"{sum(durs) / len(durs):.1f}" if durs else "-"
+        out.append(f"| {setup} | {gamma:g} | {len(runs)} x {n} | {100 * sum(early) / n_early:.0f} % "
+                   f"({', '.join(map(str, early))} of {min(20, n)}) | {late_txt} | "
+                   f"{sum(r['final_rate'] >= 0.9 for r in runs)} of {len(runs)} | "
+                   f"{', '.join('-' if r['first'] is None else str(r['first']) for r in runs)} | "
+                   f"{dur_txt} |")
+    return out
+
+
+if __name__ == "__main__":
+    print("\n".join(rows([Path(p) for p in sys.argv[1:]])))
