@@ -69,6 +69,18 @@ def test_the_cli_exposes_every_agent_config_field_and_nothing_else():
     assert rep_learner == paths - {"setup", "gamma"}  # the grid sets those two
 
 
+def test_every_option_is_declared_with_help_and_checked_in_one_place():
+    from imitq.config import AgentConfig
+    from imitq.declare import leaf_fields
+
+    for path, f in leaf_fields(AgentConfig):
+        assert f.metadata.get("help"), path  # the flag's help text comes from the field
+    with pytest.raises(ValueError, match=r"resolution_3d must be a finite number >= 1, got 0"):
+        AgentConfig(features=__import__("imitq.features").features.FeatureConfig(resolution_3d=0))
+    with pytest.raises(ValueError, match=r"eta must be a finite number > 0, got -1"):
+        setup_config("iv", eta=-1.0)
+
+
 # A value other than the default for every AgentConfig field, and the flags that set it.
 AGENT_ARGV = {
     "setup": (["--setup", "iii"], "iii"), "gamma": (["--gamma", "0.9"], 0.9), "eta": (["--eta", "0.1"], 0.1),
