@@ -330,7 +330,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("reproduce", help="the paper's Fig. 2 and Fig. 3 over several seeds")
     r.add_argument("--quick", action="store_true",
-                   help="Fig. 2 only, 2 seeds x 20 trials with a 10-episode success window (about 5 min on 2 cores)")
+                   help="Fig. 2 only: one seed x 30 trials per setup with a 10-episode success window (a few minutes)")
     r.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: cores)")
     r.add_argument("--seeds", type=_positive_int, default=None, help="seeds per configuration (default 5)")
     r.add_argument("--first-seed", type=_nonneg_int, default=0,

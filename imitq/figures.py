@@ -181,22 +181,24 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
 
 
 def what_you_see(groups: dict) -> str:
-    """One paragraph on Fig. 2's ordering over the trials run: each setup's share of scoring successes (gamma 0.98),
-    and whether the paper's order holds (iv above ii, both above i and iii)."""
-    share = {}
+    """One paragraph on Fig. 2's ordering: where each setup's curve ends (gamma 0.98, mean over seeds) and its share
+    of scoring successes over the trials run, and whether the paper's order holds at the end of the curves (iv above
+    ii, both above i and iii)."""
+    end, share = {}, {}
     for (setup, gamma), runs in groups.items():
         if abs(gamma - 0.98) < 1e-9:
+            end[setup] = float(np.mean([r["success_rate"][-1] for r in runs]))
             ok = np.concatenate([r["success"] for r in runs])
             share[setup] = (int(ok.sum()), int(ok.size))
-    if not share:
+    if not end:
         return ""
     n = max(len(r["success"]) for rs in groups.values() for r in rs)
-    parts = [f"{s} {a} of {b} ({100 * a / max(b, 1):.0f} %)" for s, (a, b) in sorted(share.items())]
-    text = f"What Fig. 2 shows (trials 1-{n}, gamma 0.98): scoring successes per setup, all seeds: " + ", ".join(parts)
-    if all(s in share for s in ("i", "ii", "iii", "iv")):
-        r = {s: a / max(b, 1) for s, (a, b) in share.items()}
-        holds = r["iv"] > r["ii"] > max(r["i"], r["iii"])
-        text += (". The paper's order, iv above ii and both above i and iii, " + ("holds." if holds else "does not hold."))
+    parts = [f"{s} {end[s]:.2f} ({a} of {b} scoring episodes won)" for s, (a, b) in sorted(share.items())]
+    text = f"What Fig. 2 shows (trials 1-{n}, gamma 0.98): the success-rate curves end at " + ", ".join(parts)
+    if all(s in end for s in ("i", "ii", "iii", "iv")):
+        holds = end["iv"] > end["ii"] > max(end["i"], end["iii"])
+        text += (". The paper's order, iv above ii and both above i and iii, " + ("holds" if holds else "does not hold")
+                 + " at the end of the curves.")
     return text + "\n"
 
 

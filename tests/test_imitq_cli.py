@@ -173,3 +173,18 @@ def test_figures_and_report_from_runs(tmp_path):
     report = (out / "report.md").read_text()
     assert "| i | 0.98 | 2 | 3 |" in report and "| iii | 0.98 | 2 | 3 |" in report
     assert out / "summary.csv" in paths
+
+
+def test_the_report_says_whether_fig2s_order_holds():
+    import numpy as np
+
+    from imitq.figures import what_you_see
+
+    def runs(end: float) -> list[dict]:
+        return [{"success_rate": np.array([0.0, end]), "success": np.array([False, end > 0.5])}]
+
+    order = {("i", 0.98): runs(0.0), ("ii", 0.98): runs(0.6), ("iii", 0.98): runs(0.1), ("iv", 0.98): runs(0.9)}
+    assert "curves end at i 0.00 (0 of 2 scoring episodes won), ii 0.60" in what_you_see(order)
+    assert "holds at the end of the curves" in what_you_see(order)
+    swapped = {**order, ("ii", 0.98): runs(0.95)}
+    assert "does not hold" in what_you_see(swapped)
