@@ -180,25 +180,28 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
     return paths
 
 
+VISIBLE = 0.05  # the smallest difference of success rates that the report calls one setup above another
+
+
 def what_you_see(groups: dict) -> str:
-    """One paragraph on Fig. 2's ordering: where each setup's curve ends (gamma 0.98, mean over seeds) and its share
-    of scoring successes over the trials run, and whether the paper's order holds at the end of the curves (iv above
-    ii, both above i and iii)."""
-    end, share = {}, {}
-    for (setup, gamma), runs in groups.items():
-        if abs(gamma - 0.98) < 1e-9:
-            end[setup] = float(np.mean([r["success_rate"][-1] for r in runs]))
-            ok = np.concatenate([r["success"] for r in runs])
-            share[setup] = (int(ok.sum()), int(ok.size))
-    if not end:
+    """One paragraph on Fig. 2's ordering: each setup's success rate (gamma 0.98, mean over seeds) at the last trial
+    all its curves reach, its share of scoring successes up to there, and whether the paper's order holds at that
+    trial (iv above ii, both above i and iii)."""
+    fig2 = {setup: runs for (setup, gamma), runs in groups.items() if abs(gamma - 0.98) < 1e-9}
+    if not fig2:
         return ""
-    n = max(len(r["success"]) for rs in groups.values() for r in rs)
+    n = min(len(r["success_rate"]) for runs in fig2.values() for r in runs)
+    if n == 0:
+        return ""
+    end = {s: float(np.mean([r["success_rate"][n - 1] for r in runs])) for s, runs in fig2.items()}
+    share = {s: (int(sum(r["success"][:n].sum() for r in runs)), n * len(runs)) for s, runs in fig2.items()}
     parts = [f"{s} {end[s]:.2f} ({a} of {b} scoring episodes won)" for s, (a, b) in sorted(share.items())]
-    text = f"What Fig. 2 shows (trials 1-{n}, gamma 0.98): the success-rate curves end at " + ", ".join(parts)
+    text = f"What Fig. 2 shows (gamma 0.98): at trial {n}, the last all its curves reach, the success rates are " + (
+        ", ".join(parts))
     if all(s in end for s in ("i", "ii", "iii", "iv")):
-        holds = end["iv"] > end["ii"] > max(end["i"], end["iii"])
-        text += (". The paper's order, iv above ii and both above i and iii, " + ("holds" if holds else "does not hold")
-                 + " at the end of the curves.")
+        holds = end["iv"] - end["ii"] >= VISIBLE and end["ii"] - max(end["i"], end["iii"]) >= VISIBLE
+        text += (f". The paper's order, iv above ii and both above i and iii (each by at least {VISIBLE:g}), "
+                 f"{'holds' if holds else 'does not hold'} at trial {n}.")
     return text + "\n"
 
 
