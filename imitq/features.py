@@ -14,13 +14,15 @@ always return 2^n (index, activation) pairs so the batch arrays stay rectangular
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
-# Resolutions (intervals per dimension) of the paper's feature set. Measured on the simulation (setup iv, seed 0,
-# 30 trials; see imitq/README.md): 8/5 scored 14 of the last 15 scoring episodes against about 3 in 4 for 6/4 and 10/6,
-# and after one pass over the teacher episodes it inflates the start-state values least of the coarse settings.
+from imitq.declare import option, validate
+
+# Resolutions (intervals per dimension) of the paper's feature set, chosen on the simulation before the shared-feature
+# fix (setup iv, seed 0, 30 trials; docs/experiments.md): 8/5 scored 14 of its last 15 scoring episodes against about 3
+# in 4 for 6/4 and 10/6.
 DEFAULT_RESOLUTION_2D = 8
 DEFAULT_RESOLUTION_3D = 5
 
@@ -113,24 +115,31 @@ class StateSpec:
 
 @dataclass(frozen=True)
 class FeatureConfig:
-    """Which generic features to build: every `subset_sizes`-subset of every representation's variables."""
+    """Which generic features to build: every `subset_sizes`-subset of every representation's variables, at the
+    resolution (intervals per dimension) of its size."""
 
-    subset_sizes: tuple[int, ...] = (2, 3)
-    resolutions: dict[int, int] = field(
-        default_factory=lambda: {1: 8, 2: DEFAULT_RESOLUTION_2D, 3: DEFAULT_RESOLUTION_3D}
-    )
+    subset_sizes: tuple[int, ...] = option((2, 3), "sizes of the variable subsets that get a generic feature (the "
+                                           "paper's 2 and 3)", low=1)
+    resolution_1d: int = option(8, "intervals per dimension of 1-D generic features", low=1)
+    resolution_2d: int = option(DEFAULT_RESOLUTION_2D, "intervals per dimension of 2-D generic features", low=1)
+    resolution_3d: int = option(DEFAULT_RESOLUTION_3D, "intervals per dimension of 3-D generic features", low=1)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        if max(self.subset_sizes) > 3:
+            raise ValueError(f"subset_sizes must be 1, 2 or 3, got {self.subset_sizes!r}")
 
     def resolution(self, n: int) -> int:
-        if n not in self.resolutions:
-            raise ValueError(f"FeatureConfig: no resolution for {n}-dimensional features (have {self.resolutions})")
-        return int(self.resolutions[n])
+        return (self.resolution_1d, self.resolution_2d, self.resolution_3d)[n - 1]
 
     def to_json(self) -> dict:
-        return {"subset_sizes": list(self.subset_sizes), "resolutions": {str(k): v for k, v in self.resolutions.items()}}
+        d = asdict(self)
+        d["subset_sizes"] = list(self.subset_sizes)
+        return d
 
     @classmethod
     def from_json(cls, d: dict) -> FeatureConfig:
-        return cls(tuple(int(x) for x in d["subset_sizes"]), {int(k): int(v) for k, v in d["resolutions"].items()})
+        return cls(**{**d, "subset_sizes": tuple(int(x) for x in d["subset_sizes"])})
 
 
 class FeatureSet:
@@ -178,6 +187,8 @@ class FeatureSet:
         """The paper's set: a generic feature on every 2- and 3-subset of each minimal representation (7 x 20 = 140)."""
         config = config or FeatureConfig()
         groups = []
+        # A subset two representations share gets a generic feature in each (17 of the soccer set's 140), as the
+        # paper builds them per representation; one feature per distinct subset started worse (docs/experiments.md).
         for rep in spec.representations.values():
             for n in config.subset_sizes:
                 if n > len(rep):

@@ -85,8 +85,10 @@ def _plot(groups: dict, key: str, ylabel: str, title: str, path: Path, label_of,
                 mean, lo, hi = np.nanmean(y, 0), np.nanmin(y, 0), np.nanmax(y, 0)
         line, = ax.plot(x, mean, label=f"{label_of(gkey)} (n={len(runs)})")
         ax.fill_between(x, lo, hi, color=line.get_color(), alpha=0.2, linewidth=0)
-    if window:
+    n = max(_stack(runs, key).shape[1] for runs in groups.values())
+    if window and window <= n:
         ax.axvline(window, color="0.5", linestyle=":", linewidth=1)
+    ax.set_xlim(1, max(n, 2))  # the axis spans the trials run, not the paper's 200
     ax.set_xlabel("trial")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -174,11 +176,36 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
                            "success_rate_max": f"{np.max(sr[:, t]):.4f}", "success_duration_mean_s": f"{d_mean:.2f}"})
     atomic.write_csv(out / "curves.csv", list(curves[0]), curves)
     paths += [out / "summary.csv", out / "curves.csv"]
-    paths.append(write_report(out / "report.md", rows, window, extra_md))
+    paths.append(write_report(out / "report.md", rows, window, extra_md, what_you_see(groups)))
     return paths
 
 
-def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "") -> Path:
+VISIBLE = 0.05  # the smallest difference of success rates that the report calls one setup above another
+
+
+def what_you_see(groups: dict) -> str:
+    """One paragraph on Fig. 2's ordering: each setup's success rate (gamma 0.98, mean over seeds) at the last trial
+    all its curves reach, its share of scoring successes up to there, and whether the paper's order holds at that
+    trial (iv above ii, both above i and iii)."""
+    fig2 = {setup: runs for (setup, gamma), runs in groups.items() if abs(gamma - 0.98) < 1e-9}
+    if not fig2:
+        return ""
+    n = min(len(r["success_rate"]) for runs in fig2.values() for r in runs)
+    if n == 0:
+        return ""
+    end = {s: float(np.mean([r["success_rate"][n - 1] for r in runs])) for s, runs in fig2.items()}
+    share = {s: (int(sum(r["success"][:n].sum() for r in runs)), n * len(runs)) for s, runs in fig2.items()}
+    parts = [f"{s} {end[s]:.2f} ({a} of {b} scoring episodes won)" for s, (a, b) in sorted(share.items())]
+    text = f"What Fig. 2 shows (gamma 0.98): at trial {n}, the last all its curves reach, the success rates are " + (
+        ", ".join(parts))
+    if all(s in end for s in ("i", "ii", "iii", "iv")):
+        holds = end["iv"] - end["ii"] >= VISIBLE and end["ii"] - max(end["i"], end["iii"]) >= VISIBLE
+        text += (f". The paper's order, iv above ii and both above i and iii (each by at least {VISIBLE:g}), "
+                 f"{'holds' if holds else 'does not hold'} at trial {n}.")
+    return text + "\n"
+
+
+def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", seen: str = "") -> Path:
     lines = ["# imitq results beside the paper", "",
              f"Success rate: goals over the last {window} scoring episodes, the history starting as {window} failures,",
              f"so before trial {window} the curve is capped at trial/{window}. 'raw first 20' is the plain share of",
@@ -193,6 +220,8 @@ def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "") 
                      f"| {r['sr@100']} | {r['sr@200']} | {r['sr_mean_late']} | {r['raw_first20']} "
                      f"| {r['raw_last50']} | {r['first_trial_sr>=0.9']} | {r['success_duration_final_s']} | {paper} |")
     lines += ["", f"Paper, Fig. 3: {PAPER_FIG3}.", f"Paper, §7.3: {PAPER_ROBOT}.", ""]
+    if seen:
+        lines += [seen]
     if extra_md:
         lines += [extra_md, ""]
     atomic.write_text(path, "\n".join(lines))

@@ -1,32 +1,33 @@
 """Linear Q-function over generic features, its gradient-descent Q-learning update, and the mirror symmetry (§2-3, §6).
 
-Q(s, a) = sum_i phi_i(c(s, a)) * (theta_shared[i] + theta_head(a)[i])
+Q(s, a) = sum_i phi_i(canon(s)) * theta_shared[i] + sum_i phi_i(c(s, a)) * theta_head(a)[i]
 
 - `theta_shared` are the 140 state-only generic features (their weights are shared by all actions; they estimate the
-  value of the situation), `theta_head(a)` the 140 features that also take the action into account: one weight vector
-  per *learned* action head. Both use the same generic features, so every input activates 2 x 140 generic features.
+  value of the situation and, as the paper says, "do not distinguish between the different possible next actions"):
+  every action reads and updates them at one state, the canonical one of {s, mirror(s)}, so the state-only part of
+  Q(s, .) is the same number for all four actions. `theta_head(a)` are the 140 features that also take the action
+  into account: one weight vector per *learned* action head, read at the state that head sees, c(s, a). Both use the
+  same generic features, so every input activates 2 x 140 generic features.
 - Symmetry (mirroring along the field's long axis): `c(s, a)` is the state the head sees. turn_right and turn_left share
   one head, turn_left seeing mirror(s), so Q(s, turn_left) == Q(mirror(s), turn_right) exactly. walk_forward and
   walk_backward are learned on one half of the state space only: they see the *canonical* one of {s, mirror(s)}
   (the one with s[half_index] > 0; ties at 0 broken lexicographically), so Q(s, a) == Q(mirror(s), a) exactly.
 
-Update (eq. 4, with a tile-coding style normalisation): for a transition (s, a, r, s'),
+Update (eq. 4, eta = 0.2 read as the step of Q itself): for a transition (s, a, r, s'),
     delta = r + gamma * max_a' Q(s', a') - Q(s, a)          (just r - Q(s, a) if s' is terminal)
-    theta_w[i] += (eta / N) * delta * phi_i(c(s, a))         for w in {shared, head(a)}
-with N the number of active generic features of one input (280 for the paper's set: 140 shared + 140 head). As each
-generic feature's activations sum to 1, one update moves Q(s, a) by at most eta * delta (exactly eta * delta for
-inputs on grid points), which keeps eta = 0.2 meaningful independent of the feature count. This is the default,
-step_norm="generic". Off grid points the move is smaller (about 0.35 * eta * delta on average for the paper's set, as
-sum phi^2 < sum phi = 1 per generic feature); step_norm="l2" instead divides by the input's own squared norm,
-    theta_w[i] += eta * delta * phi_i / (n_w * sum_j phi_j^2)      (n_w = 2 with shared weights, else 1),
-the normalised-LMS form that moves Q(s, a) by exactly eta * delta for every input.
+    g = eta * delta / (|phi(c(s, a))|^2 + |phi(canon(s))|^2)   (the second term with shared weights)
+    theta_head(a)[i] += g * phi_i(c(s, a)),   theta_shared[i] += g * phi_i(canon(s))
+This is the normalised-LMS form of gradient descent: one update moves Q(s, a) by exactly eta * delta, whatever the
+input, as eq. 4 does for a table. (Dividing eta by the number of active generic features instead, as tile coding
+divides alpha by the number of tilings, moves Q(s, a) by eta * delta only on grid points and by about 0.35 * eta * delta
+for a typical input; it started setup iv at half the successes: docs/experiments.md.) With one-hot features |phi|^2 =
+1 and the update is tabular Q-learning exactly.
 
 The hot loops are numba kernels on cached (index, activation) arrays; they fall back to plain Python without numba.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,7 +41,6 @@ except ImportError:  # pragma: no cover
         return lambda f: f
 
 IDENTITY, MIRROR, HALF = 0, 1, 2
-STEP_NORMS = ("generic", "l2")
 MODE_NAMES = {"identity": IDENTITY, "mirror": MIRROR, "half": HALF}
 
 
@@ -151,14 +151,14 @@ def _enc_of(mode: int, canon: int) -> int:
 def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N803
     """Q(s, a) for every action of one state; idx/act are (n_enc, K), sums is (n_enc, C) scratch.
 
-    Only the (encoding, column) sums some action reads are computed: with the mirror, the non-canonical encoding
-    serves one turn action, so it needs 2 of the 4 columns. Each sum is accumulated in the same order whichever
-    columns are computed, so the values do not depend on this.
+    Only the (encoding, column) sums some action reads are computed: the shared column at the canonical encoding
+    only, and with the mirror the non-canonical encoding serves one turn action, so it needs 1 of the 4 columns. Each
+    sum is accumulated in the same order whichever columns are computed, so the values do not depend on this.
     """
     n_enc, k = idx.shape
     c = W.shape[1]
     for e in range(n_enc):
-        mask = 1 if use_shared else 0
+        mask = 1 if (use_shared and e == canon) else 0
         for a in range(cols.shape[0]):
             if _enc_of(modes[a], canon) == e:
                 mask |= 1 << cols[a]
@@ -182,7 +182,14 @@ def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N80
                     j0 = j
                 else:
                     j1 = j
-        if n_cols == 2:  # the mirrored encoding's shared + turn columns
+        if n_cols == 1:  # the non-canonical encoding's turn column
+            s0 = 0.0
+            for i in range(k):
+                row = np.uint32(idx[e, i])  # unsigned: no negative-index wraparound test per access
+                s0 += act[e, i] * W[row, j0]
+            sums[e, j0] = s0
+            continue
+        if n_cols == 2:
             s0 = s1 = 0.0
             for i in range(k):
                 row = np.uint32(idx[e, i])  # unsigned: no negative-index wraparound test per access
@@ -202,7 +209,7 @@ def _q_all(W, idx, act, canon, cols, modes, use_shared, sums, out):  # noqa: N80
         e = _enc_of(modes[a], canon)
         q = sums[e, cols[a]]
         if use_shared:
-            q += sums[e, 0]
+            q += sums[canon, 0]
         out[a] = q
 
 
@@ -217,26 +224,23 @@ def _best(q):
 
 
 @njit(cache=True, inline="always")
-def _gain(step: float, delta: float, sq: float, l2_norm: bool, use_shared: bool) -> float:
-    """The weight step per unit activation. l2: normalised LMS, which moves Q(s, a) by exactly step * delta."""
-    if l2_norm:
-        return step * delta / (sq * (2.0 if use_shared else 1.0))
-    return step * delta
+def _gain(step: float, delta: float, sq: float) -> float:
+    """The weight step per unit activation; `sq` is the squared norm of all the features the update moves, so the
+    update moves Q(s, a) by exactly step * delta (normalised LMS)."""
+    return step * delta / sq
 
 
 @njit(cache=True, inline="always")
-def _update(W, idx, act, col, g, use_shared):  # noqa: N803
-    """theta[col] (and the shared column 0) += g * phi over one encoding's active pairs."""
+def _update(W, idx, act, col, g):  # noqa: N803
+    """theta[col] += g * phi over one encoding's active pairs."""
     for i in range(idx.shape[0]):
         row = np.uint32(idx[i])
         W[row, col] += g * act[i]
-        if use_shared:
-            W[row, 0] += g * act[i]
 
 
 @njit(cache=True)
 def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, cols, modes, use_shared,  # noqa: N803
-            t_from, t_to, t_step, l2_norm):
+            t_from, t_to, t_step):
     """Q-learning updates for transitions t = t_from, t_from + t_step, ... (excluding t_to); new TD error each.
 
     State t of the sequence is (idx[t], act[t], canon[t]); transition t goes from state t to state t + 1 with
@@ -259,19 +263,26 @@ def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, co
             best = _best(q_next)
             target = rewards[t] + gamma * best
         e = _enc_of(modes[a_t], canon[t])
+        ce = canon[t]
         col = cols[a_t]
         q = 0.0
         qs = 0.0
         sq = 0.0
+        sqs = 0.0
         for i in range(k):
             row = np.uint32(idx[t, e, i])
             q += act[t, e, i] * W[row, col]
-            if use_shared:
-                qs += act[t, e, i] * W[row, 0]
             sq += act[t, e, i] * act[t, e, i]
+        if use_shared:
+            for i in range(k):
+                row = np.uint32(idx[t, ce, i])
+                qs += act[t, ce, i] * W[row, 0]
+                sqs += act[t, ce, i] * act[t, ce, i]
         delta = target - (q + qs)
-        g = _gain(step, delta, sq, l2_norm, use_shared)
-        _update(W, idx[t, e], act[t, e], col, g, use_shared)
+        g = _gain(step, delta, sq + sqs)
+        _update(W, idx[t, e], act[t, e], col, g)
+        if use_shared:
+            _update(W, idx[t, ce], act[t, ce], 0, g)
         total += abs(delta)
         t += t_step
     return total
@@ -279,12 +290,13 @@ def _replay(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, co
 
 @njit(cache=True)
 def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_last, gamma, step,  # noqa: N803
-                    cols, modes, use_shared, t_from, t_to, l2_norm):
+                    cols, modes, use_shared, t_from, t_to):
     """Reversed replay, transitions t_from down to t_to + 1, reusing each state's Q sums (same updates as _replay).
 
     The sums of state t are computed once, before its own update, and then corrected analytically for that update:
-    adding g * phi_e* to a column changes the sum of encoding e by g * (phi_e . phi_e*), which is sqn[t, e*] for
-    e == e* and cross[t] (phi(s) . phi(mirror(s)), cached) otherwise. They are then exactly the sums state t needs as
+    adding g * phi_e* to a column (e* = c(s, a) for the head, canon(s) for the shared column) changes the sum of
+    encoding e by g * (phi_e . phi_e*), which is sqn[t, e] for e == e* and cross[t] (phi(s) . phi(mirror(s)), cached)
+    otherwise. They are then exactly the sums state t needs as
     the next state of transition t - 1, which saves one pass over the features per transition.
     """
     n_actions = cols.shape[0]
@@ -305,23 +317,26 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
             if not have_next:
                 _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, nxt, q_next)
             else:
+                c1 = canon[t + 1]
                 for a in range(n_actions):
-                    e = _enc_of(modes[a], canon[t + 1])
-                    q_next[a] = nxt[e, cols[a]] + (nxt[e, 0] if use_shared else 0.0)
+                    e = _enc_of(modes[a], c1)
+                    q_next[a] = nxt[e, cols[a]] + (nxt[c1, 0] if use_shared else 0.0)
             best = _best(q_next)
             target = rewards[t] + gamma * best
         _q_all(W, idx[t], act[t], canon[t], cols, modes, use_shared, cur, q_next)
         e_star = _enc_of(modes[a_t], canon[t])
+        ce = canon[t]
         col = cols[a_t]
-        q = cur[e_star, col] + (cur[e_star, 0] if use_shared else 0.0)
+        q = cur[e_star, col] + (cur[ce, 0] if use_shared else 0.0)
         delta = target - q
-        g = _gain(step, delta, sqn[t, e_star], l2_norm, use_shared)
-        _update(W, idx[t, e_star], act[t, e_star], col, g, use_shared)
+        g = _gain(step, delta, sqn[t, e_star] + (sqn[t, ce] if use_shared else 0.0))
+        _update(W, idx[t, e_star], act[t, e_star], col, g)
+        if use_shared:
+            _update(W, idx[t, ce], act[t, ce], 0, g)
         for e in range(n_enc):
-            ov = sqn[t, e] if e == e_star else cross[t]
-            cur[e, col] += g * ov
+            cur[e, col] += g * (sqn[t, e] if e == e_star else cross[t])
             if use_shared:
-                cur[e, 0] += g * ov
+                cur[e, 0] += g * (sqn[t, e] if e == ce else cross[t])
         for e in range(n_enc):
             for j in range(c):
                 nxt[e, j] = cur[e, j]
@@ -331,88 +346,10 @@ def _replay_reverse(W, idx, act, canon, sqn, cross, actions, rewards, terminal_l
     return total
 
 
-@njit(cache=True)
-def _replay_nstep(W, idx, act, canon, actions, rewards, terminal_last, gamma, step, cols, modes, use_shared,  # noqa: N803
-                  n, weight, l2_norm, cut):
-    """Reversed replay with n-step targets (an extension; n = 1 is the paper's rule, as `_replay_reverse`).
-
-    Transition t's n-step target is sum_{i<k} gamma^i r_{t+i} + gamma^k max_a Q(s_{t+k}, a) with k = min(n, T - t),
-    and no bootstrap term when s_{t+k} is the end of a terminal episode; Q is evaluated with the current weights, so
-    the updates of later transitions in the same pass are seen. The target used is weight * (n-step target) +
-    (1 - weight) * (1-step target), DQfD's pair of losses in one step. Returns the sum of |delta|.
-
-    cut=True truncates the sum at the first later state whose stored action is not greedy: k becomes the smallest
-    i >= 1 with Q(s_{t+i}, a_{t+i}) < max_a Q(s_{t+i}, a). This is n-step tree backup with the greedy target policy
-    (Watkins's cut), so the target no longer evaluates the older policy that chose the stored actions. State j is
-    judged when it is the next state of transition j - 1, i.e. after the updates of all transitions j onwards.
-    """
-    n_actions = cols.shape[0]
-    n_enc = idx.shape[1]
-    k_feat = idx.shape[2]
-    sums = np.empty((n_enc, W.shape[1]))
-    q_end = np.empty(n_actions)
-    q_one = np.empty(n_actions)  # with cut: Q(s_{t+1}, .), which the 1-step target and a cut at k = 1 reuse
-    n_tr = actions.shape[0]
-    total = 0.0
-    greedy_ok = np.ones(n_tr + 1, dtype=np.bool_)
-    for t in range(n_tr - 1, -1, -1):
-        k = min(n, n_tr - t)
-        have_one = cut and t + 1 < n_tr
-        if cut:
-            if have_one:
-                _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_one)
-                greedy_ok[t + 1] = q_one[actions[t + 1]] >= _best(q_one)
-            for i in range(1, k):
-                if not greedy_ok[t + i]:
-                    k = i
-                    break
-        target = 0.0
-        disc = 1.0
-        for i in range(k):
-            target += disc * rewards[t + i]
-            disc *= gamma
-        end = t + k
-        if not (end == n_tr and terminal_last):
-            if have_one and end == t + 1:
-                best = _best(q_one)
-            else:
-                _q_all(W, idx[end], act[end], canon[end], cols, modes, use_shared, sums, q_end)
-                best = _best(q_end)
-            target += disc * best
-        if weight < 1.0 and k > 1:
-            one = rewards[t]
-            if not (t + 1 == n_tr and terminal_last):
-                if not have_one:
-                    _q_all(W, idx[t + 1], act[t + 1], canon[t + 1], cols, modes, use_shared, sums, q_one)
-                one += gamma * _best(q_one)
-            target = weight * target + (1.0 - weight) * one
-        a_t = actions[t]
-        e = _enc_of(modes[a_t], canon[t])
-        col = cols[a_t]
-        # as in _replay, but one accumulator for head and shared weights: kept so, since the recorded runs used it
-        q = 0.0
-        sq = 0.0
-        for i in range(k_feat):
-            row = np.uint32(idx[t, e, i])
-            q += act[t, e, i] * W[row, col]
-            if use_shared:
-                q += act[t, e, i] * W[row, 0]
-            sq += act[t, e, i] * act[t, e, i]
-        delta = target - q
-        g = _gain(step, delta, sq, l2_norm, use_shared)
-        _update(W, idx[t, e], act[t, e], col, g, use_shared)
-        total += abs(delta)
-    return total
-
-
 class LinearQ:
     """Weights (features.size, C): column 0 the shared state-only weights (if enabled), then one column per head."""
 
-    def __init__(self, spec: StateSpec, features: FeatureSet, action_map: ActionMap, shared: bool = True,
-                 step_norm: str = "generic"):
-        if step_norm not in STEP_NORMS:
-            raise ValueError(f"step_norm must be one of {STEP_NORMS}, got {step_norm!r}")
-        self.step_norm = step_norm
+    def __init__(self, spec: StateSpec, features: FeatureSet, action_map: ActionMap, shared: bool = True):
         if action_map.uses_mirror and not spec.has_mirror:
             raise ValueError("the action map uses the mirror symmetry but the StateSpec defines none")
         self.spec, self.features, self.action_map, self.shared = spec, features, action_map, bool(shared)
@@ -421,8 +358,6 @@ class LinearQ:
         self.modes = np.array(action_map.modes, dtype=np.int64)
         self.n_enc = 2 if action_map.uses_mirror else 1
         self.W = np.zeros((features.size, action_map.n_heads + off), dtype=np.float64)
-        # Active generic features per input: each shared and each head generic feature counts once.
-        self.n_active_generic = features.n_generic * (2 if self.shared else 1)
         self._sums = np.empty((self.n_enc, self.W.shape[1]))
         if spec.has_mirror:
             h = spec.mirror_half_index
@@ -431,20 +366,6 @@ class LinearQ:
     @property
     def n_actions(self) -> int:
         return self.action_map.n_actions
-
-    def fill(self, value: float) -> None:
-        """Set the weights so that Q(s, a) = `value` for every state and action.
-
-        Each generic feature's activations sum to 1 (clipped inputs included), and `n_active_generic` generic
-        features add up to one Q(s, a), so equal weights of value / n_active_generic give exactly that.
-        """
-        if not math.isfinite(value):
-            raise ValueError(f"initial Q value must be finite, got {value}")
-        self.W[:] = float(value) / self.n_active_generic
-
-    def step_size(self, eta: float) -> float:
-        """The constant factor of the update: eta / N ("generic") or eta itself ("l2", divided per input)."""
-        return float(eta) if self.step_norm == "l2" else float(eta) / self.n_active_generic
 
     def canonical_flags(self, states: np.ndarray) -> np.ndarray:
         """1 where mirror(s) is the canonical half-space representative of s, else 0 (exact, tie-free)."""
@@ -489,39 +410,6 @@ class LinearQ:
         """argmax_a Q(s, a), ties to the lowest action index."""
         return int(np.argmax(self.q_values(state)))
 
-    def step_towards(self, enc: Encoded, t: int, action: int, target: float, eta: float) -> float:
-        """One step of Q(s_t, action) towards a fixed `target`, with the TD update's step-size rule; returns |delta|."""
-        sub = Encoded(enc.idx[t:t + 2], enc.act[t:t + 2], enc.canon[t:t + 2], enc.sqn[t:t + 2], enc.cross[t:t + 2])
-        return self.update(sub, np.array([action]), np.array([target], dtype=np.float64), True, 0.0, eta,
-                           reverse=False)
-
-    def step_head(self, enc: Encoded, t: int, action: int, delta: float, eta: float) -> None:
-        """Move Q(s_t, action) by `delta` through its action head alone (the shared state weights stay put).
-
-        The step rule is the TD update's: Q(s_t, action) moves by (eta / N) * |phi|^2 * delta with the default
-        normalisation, and by exactly eta * delta with step_norm="l2" (only one weight vector moves here).
-        """
-        e = _enc_of(int(self.modes[action]), int(enc.canon[t]))
-        g = _gain(self.step_size(eta), float(delta), float(enc.sqn[t, e]), self.step_norm == "l2", False)
-        _update(self.W, enc.idx[t, e], enc.act[t, e], int(self.cols[action]), g, False)
-
-    def update_nstep(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
-                     eta: float, n: int, weight: float = 1.0, cut: bool = False) -> float:
-        """Reversed replay of one stored sequence with n-step targets, mixed with the 1-step target by `weight` and
-        cut at the first non-greedy stored action if `cut` (see `_replay_nstep`); sum |delta|."""
-        actions = np.asarray(actions, dtype=np.int64)
-        rewards = np.asarray(rewards, dtype=np.float64)
-        if len(enc) != actions.shape[0] + 1 or rewards.shape != actions.shape:
-            raise ValueError(f"sequence with {actions.shape[0]} actions needs {actions.shape[0] + 1} states and "
-                             f"{actions.shape[0]} rewards")
-        if n < 1:
-            raise ValueError(f"n-step replay needs n >= 1, got {n}")
-        if not 0.0 <= weight <= 1.0:
-            raise ValueError(f"n-step weight must be in [0, 1], got {weight}")
-        return float(_replay_nstep(self.W, enc.idx, enc.act, enc.canon, actions, rewards, bool(terminal_last),
-                                   float(gamma), self.step_size(eta), self.cols, self.modes, self.shared, int(n),
-                                   float(weight), self.step_norm == "l2", bool(cut)))
-
     def update(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray, terminal_last: bool, gamma: float,
                eta: float, reverse: bool = True, t_range: tuple[int, int] | None = None) -> float:
         """Q-learning over the transitions of one stored sequence (states enc[0..T], T actions); sum |delta|.
@@ -541,10 +429,10 @@ class LinearQ:
             t_from, t_to, t_step = hi - 1, lo - 1, -1
             if hi - lo > 1:
                 return float(_replay_reverse(self.W, enc.idx, enc.act, enc.canon, enc.sqn, enc.cross, actions, rewards,
-                                             bool(terminal_last), float(gamma), self.step_size(eta), self.cols,
-                                             self.modes, self.shared, t_from, t_to, self.step_norm == "l2"))
+                                             bool(terminal_last), float(gamma), float(eta), self.cols,
+                                             self.modes, self.shared, t_from, t_to))
         else:
             t_from, t_to, t_step = lo, hi, 1
         return float(_replay(self.W, enc.idx, enc.act, enc.canon, actions, rewards, bool(terminal_last),
-                             float(gamma), self.step_size(eta), self.cols, self.modes, self.shared,
-                             t_from, t_to, t_step, self.step_norm == "l2"))
+                             float(gamma), float(eta), self.cols, self.modes, self.shared,
+                             t_from, t_to, t_step))

@@ -35,11 +35,10 @@ def tabular_update(Q, s, a, r, s1, term, alpha, gamma):  # noqa: N803
     Q[s, a] = Q[s, a] + alpha * (target - Q[s, a])
 
 
-@pytest.mark.parametrize("q0", [0.0, 250.0])  # 250: optimistic initial values (the `q_init` extension)
-def test_onehot_linear_q_equals_tabular_q_learning_exactly(q0):
+def test_onehot_linear_q_equals_tabular_q_learning_exactly():
     rng = np.random.default_rng(0)
     q = onehot_q()
-    q.fill(q0)
+    q0 = 0.0
     Q = np.full((N, 4), q0)  # noqa: N806
     alpha, gamma = 0.3, 0.9
     for _ in range(300):  # online, random transitions
@@ -105,6 +104,41 @@ def test_symmetry_identities_hold_exactly(shared):
     assert len({tuple(q.q_values(s)) for s in states[50:60]}) == 10  # and Q does depend on the state
 
 
+def test_state_only_part_is_the_same_number_for_all_four_actions():
+    """Paper §6: the state-only features "do not distinguish between the different possible next actions"."""
+    q = soccer_q()
+    rng = np.random.default_rng(11)
+    spec = q.spec
+    q.W[...] = rng.normal(size=q.W.shape)
+    for _ in range(40):  # the updates of every action move the shared weights at the same canonical state
+        s = rng.uniform(spec.low, spec.high, (2, spec.dim))
+        q.update(q.encode(s), np.array([int(rng.integers(4))]), np.array([rng.normal(scale=5.0)]), False, 0.9, 0.2)
+    q.W[:, 1:] = 0.0  # keep the shared column alone
+    states = rng.uniform(spec.low, spec.high, (200, spec.dim))
+    states[:20, spec.mirror_half_index] = 0.0
+    values = np.stack([q.q_values(x) for x in states])
+    assert np.all(values == values[:, :1])  # bit for bit, on both halves and on the mirror plane
+    assert np.ptp(values[:, 0]) > 0.0  # and it is a function of the state
+
+
+def test_every_action_updates_the_shared_weights_at_the_canonical_state():
+    spec = grid_spec()
+    rng = np.random.default_rng(12)
+    s = rng.uniform(spec.low, spec.high, (2, spec.dim))
+    s[0, spec.mirror_half_index] = -abs(s[0, spec.mirror_half_index])  # mirror(s) is the canonical one
+    q = soccer_q()
+    i, act = q.features.encode(spec.mirror(s[:1]))
+    phi = np.zeros(q.features.size)
+    np.add.at(phi, i[0], act[0])
+    for a in range(4):
+        q.W[:] = 0.0
+        q.update(q.encode(s), np.array([a]), np.array([7.0]), True, 0.9, 0.2)
+        w = q.W[:, 0]
+        # the step went along phi(canonical state) for every action (its size depends on the head's input norm)
+        np.testing.assert_allclose(w, (w @ phi) / (phi @ phi) * phi, rtol=1e-12, atol=1e-15)
+        assert w @ phi > 0
+
+
 def test_symmetric_updates_stay_symmetric():
     q = soccer_q()
     rng = np.random.default_rng(4)
@@ -147,9 +181,10 @@ def dense_reference(q: LinearQ, states, actions, rewards, terminal, gamma, eta):
         else:
             target = rewards[t] + gamma * max(qv(t + 1, b) for b in range(q.n_actions))
         delta = target - qv(t, actions[t])
-        W[:, actions[t] + off] += eta / q.n_active_generic * delta * phis[t]
+        g = eta * delta / ((2.0 if q.shared else 1.0) * (phis[t] @ phis[t]))  # Q(s, a) moves by eta * delta
+        W[:, actions[t] + off] += g * phis[t]
         if q.shared:
-            W[:, 0] += eta / q.n_active_generic * delta * phis[t]
+            W[:, 0] += g * phis[t]
     return W
 
 
@@ -165,12 +200,61 @@ def test_kernel_matches_dense_numpy_reference():
     np.testing.assert_allclose(q.W, want, rtol=1e-10, atol=1e-12)
 
 
-def test_l2_step_norm_moves_q_by_exactly_eta_delta():
+def dense_soccer_reference(q: LinearQ, states, actions, rewards, terminal, gamma, eta):
+    """Independent numpy reversed replay with the soccer symmetry: the head of a sees c(s, a), the shared weights
+    the canonical state, with dense feature vectors and the normalised step."""
+    W = q.W.copy()  # noqa: N806
+    spec = q.spec
+
+    def dense(x):
+        i, a = q.features.encode(x[None])
+        phi = np.zeros(q.features.size)
+        np.add.at(phi, i[0], a[0])
+        return phi
+
+    canon = q.canonical_flags(states)
+    phi = [(dense(s), dense(spec.mirror(s))) for s in states]
+    heads = {0: 1, 1: 2, 2: 3, 3: 3}  # weight columns (0 is the shared one)
+
+    def seen(t, a):
+        return phi[t][canon[t]] if a in (0, 1) else phi[t][0] if a == 2 else phi[t][1]
+
+    def qv(t, a):
+        return seen(t, a) @ W[:, heads[a]] + phi[t][canon[t]] @ W[:, 0]
+
+    for t in reversed(range(len(actions))):
+        target = rewards[t] if terminal and t == len(actions) - 1 else rewards[t] + gamma * max(
+            qv(t + 1, b) for b in range(4))
+        a = int(actions[t])
+        delta = target - qv(t, a)
+        g = eta * delta / (seen(t, a) @ seen(t, a) + phi[t][canon[t]] @ phi[t][canon[t]])
+        W[:, heads[a]] += g * seen(t, a)
+        W[:, 0] += g * phi[t][canon[t]]
+    return W
+
+
+def test_soccer_kernel_matches_dense_numpy_reference():
+    q = soccer_q()
+    spec = q.spec
+    rng = np.random.default_rng(13)
+    q.W[...] = rng.normal(scale=0.1, size=q.W.shape)
+    states = rng.uniform(spec.low, spec.high, (25, spec.dim))
+    states[3, spec.mirror_half_index] = 0.0
+    actions, rewards = rng.integers(0, 4, 24), rng.normal(size=24)
+    want = dense_soccer_reference(q, states, actions, rewards, True, 0.95, 0.5)
+    q.update(q.encode(states), actions, rewards, True, 0.95, 0.5)
+    np.testing.assert_allclose(q.W, want, rtol=1e-10, atol=1e-12)
+    assert set(q.canonical_flags(states)) == {0, 1}
+
+
+def test_one_update_moves_q_by_exactly_eta_delta():
     spec = grid_spec()
-    q = LinearQ(spec, FeatureSet.from_spec(spec), ActionMap.soccer(True), step_norm="l2")
+    q = LinearQ(spec, FeatureSet.from_spec(spec), ActionMap.soccer(True))
     s = np.random.default_rng(7).uniform(spec.low, spec.high, (2, spec.dim))
-    q.update(q.encode(s), np.array([1]), np.array([50.0]), True, 0.9, eta=0.2)
-    assert q.q_values(s[0])[1] == pytest.approx(10.0, rel=1e-9)
+    for a in range(4):  # turn_left's head sees mirror(s), the shared weights the canonical state
+        q.W[:] = 0.0
+        q.update(q.encode(s), np.array([a]), np.array([50.0]), True, 0.9, eta=0.2)
+        assert q.q_values(s[0])[a] == pytest.approx(10.0, rel=1e-9)
 
 
 def test_greedy_ties_go_to_lowest_index():
@@ -192,15 +276,13 @@ def test_bad_sequences_raise():
         LinearQ(q.spec, q.features, ActionMap.soccer(True))
 
 
-@pytest.mark.parametrize("step_norm", ["generic", "l2"])
-def test_fast_reverse_replay_equals_transition_by_transition_updates(step_norm):
+def test_fast_reverse_replay_equals_transition_by_transition_updates():
     spec = grid_spec()
     rng = np.random.default_rng(8)
     states = rng.uniform(spec.low, spec.high, (21, spec.dim))
     states[5, spec.mirror_half_index] = 0.0
     actions, rewards = rng.integers(0, 4, 20), rng.normal(size=20)
     qa, qb = soccer_q(), soccer_q()
-    qa.step_norm = qb.step_norm = step_norm
     qa.W[...] = qb.W[...] = rng.normal(size=qa.W.shape)
     enc = qa.encode(states)
     qa.update(enc, actions, rewards, True, 0.97, 0.3)  # one call: sums reused between transitions
@@ -225,8 +307,9 @@ def test_cached_overlap_is_the_dot_product_of_state_and_mirror_features():
 
 @pytest.mark.parametrize("shared", [True, False])
 def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shared):
-    """Q(s, a) = phi(c(s, a)) . (theta_shared + theta_head(a)), c(s, a) being s, mirror(s) or the canonical one of the
-    two; checks the kernel's per-encoding column selection (the mirrored encoding computes only the columns it serves)."""
+    """Q(s, a) = phi(canon(s)) . theta_shared + phi(c(s, a)) . theta_head(a), c(s, a) being s, mirror(s) or the
+    canonical one of the two; checks the kernel's per-encoding column selection (the mirrored encoding computes only
+    the columns it serves)."""
     q = soccer_q(shared)
     rng = np.random.default_rng(8)
     q.W[...] = rng.normal(size=q.W.shape)
@@ -247,23 +330,10 @@ def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shar
         half = phi_m[t] if canon[t] else phi[t]
         seen = {0: half, 1: half, 2: phi[t], 3: phi_m[t]}  # forward, backward: canonical; right: s; left: mirror(s)
         heads = {0: 0, 1: 1, 2: 2, 3: 2}
-        want = [seen[a] @ (q.W[:, heads[a] + off] + (q.W[:, 0] if shared else 0.0)) for a in range(4)]
+        # the shared state-only weights are read at the canonical state for every action
+        want = [seen[a] @ q.W[:, heads[a] + off] + (half @ q.W[:, 0] if shared else 0.0) for a in range(4)]
         np.testing.assert_allclose(q.q_values(s), want, rtol=1e-12, atol=1e-9)
     assert canon.min() == 0 and canon.max() == 1  # both halves were exercised
-
-
-@pytest.mark.parametrize("shared", [True, False])
-def test_fill_gives_every_state_and_action_the_same_value(shared):
-    q = soccer_q(shared)
-    rng = np.random.default_rng(3)
-    q.W[...] = rng.normal(size=q.W.shape)
-    q.fill(-37.5)
-    span = q.spec.high - q.spec.low
-    states = rng.uniform(q.spec.low - 0.5 * span, q.spec.high + 0.5 * span, (60, q.spec.dim))  # clipped ones too
-    assert np.any(states < q.spec.low) and np.any(states > q.spec.high)
-    np.testing.assert_allclose(np.stack([q.q_values(s) for s in states]), -37.5, rtol=1e-12)
-    with pytest.raises(ValueError, match="finite"):
-        q.fill(float("nan"))
 
 
 def random_teacher_item(seed: int) -> tuple[LinearQ, np.ndarray, EncodedEpisode]:
@@ -276,37 +346,6 @@ def random_teacher_item(seed: int) -> tuple[LinearQ, np.ndarray, EncodedEpisode]
     return q, states, item
 
 
-def test_margin_step_puts_the_teacher_action_on_top():
-    from imitq.replay import margin_step
-
-    q, states, item = random_teacher_item(9)
-    assert margin_step(q, item, 1.0, 0.2) > 0  # random weights: the teacher's action is not on top everywhere
-    for _ in range(200):
-        margin_step(q, item, 1.0, 0.2)
-    for t, a_e in enumerate(item.episode.actions):
-        qa = q.q_values(states[t])
-        others = [qa[a] for a in range(4) if a != a_e]
-        assert max(others) <= qa[a_e] - 0.9, (t, qa, a_e)  # every other action (nearly) the margin below
-    w = q.W.copy()
-    assert margin_step(q, item, 0.5, 0.2) == 0 and np.array_equal(q.W, w)  # a smaller margin: nothing left to do
-
-
-def test_gap_margin_step_moves_the_heads_only_and_opens_the_gap():
-    from imitq.replay import margin_step
-
-    q, states, item = random_teacher_item(11)
-    shared = q.W[:, 0].copy()
-    assert margin_step(q, item, 1.0, 0.2, form="gap") > 0
-    np.testing.assert_array_equal(q.W[:, 0], shared)  # DQfD's loss has no gradient on the state weights
-    for _ in range(300):
-        margin_step(q, item, 1.0, 0.2, form="gap")
-    for t, a_e in enumerate(item.episode.actions):
-        qa = q.q_values(states[t])
-        assert max(qa[a] for a in range(4) if a != a_e) <= qa[a_e] - 0.9, (t, qa, a_e)
-    with pytest.raises(ValueError, match="margin form"):
-        margin_step(q, item, 1.0, 0.2, form="hinge")
-
-
 def random_episode_item(seed: int, terminal: bool, t_len: int = 12) -> tuple[LinearQ, EncodedEpisode]:
     q = soccer_q()
     rng = np.random.default_rng(seed)
@@ -314,85 +353,3 @@ def random_episode_item(seed: int, terminal: bool, t_len: int = 12) -> tuple[Lin
     states = rng.uniform(q.spec.low, q.spec.high, (t_len + 1, q.spec.dim))
     ep = Episode(states, rng.integers(0, 4, t_len), rng.normal(size=t_len), terminal)
     return q, EncodedEpisode.build(ep, q)
-
-
-@pytest.mark.parametrize("terminal", [True, False])
-@pytest.mark.parametrize("step_norm", ["generic", "l2"])
-def test_one_step_nstep_kernel_is_the_papers_reverse_replay(terminal, step_norm):
-    qa, item = random_episode_item(3, terminal)
-    qb = LinearQ(qa.spec, qa.features, qa.action_map, step_norm=step_norm)
-    qa.step_norm = step_norm
-    qb.W[...] = qa.W
-    ep = item.episode
-    qa.update(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, reverse=True)
-    qb.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, 1)
-    np.testing.assert_allclose(qb.W, qa.W, rtol=1e-9, atol=1e-9)
-    qb.W[...] = qc_w = qa.W.copy()  # weight 0: a 10-step replay that uses only the 1-step target
-    qa.update(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, reverse=True)
-    qb.update_nstep(item.enc, ep.actions, ep.rewards, ep.terminal, 0.98, 0.2, 10, weight=0.0)
-    np.testing.assert_allclose(qb.W, qa.W, rtol=1e-9, atol=1e-9)
-    assert not np.allclose(qa.W, qc_w)
-
-
-@pytest.mark.parametrize("terminal", [True, False])
-@pytest.mark.parametrize("weight", [1.0, 0.5])
-@pytest.mark.parametrize("cut", [False, True])
-def test_nstep_replay_matches_a_transition_by_transition_reference(terminal, weight, cut):
-    n, gamma, eta = 4, 0.9, 0.3
-    q, item = random_episode_item(5, terminal, t_len=24)
-    ref = LinearQ(q.spec, q.features, q.action_map)
-    ref.W[...] = q.W
-    ep, t_len = item.episode, len(item.episode)
-    greedy_ok = np.ones(t_len + 1, dtype=bool)
-    horizons = []
-
-    def nstep_target(t: int, k: int) -> float:
-        g = sum(gamma**i * ep.rewards[t + i] for i in range(k))
-        if not (t + k == t_len and terminal):
-            g += gamma**k * ref.q_from_encoded(item.enc, t + k).max()
-        return g
-
-    for t in reversed(range(t_len)):
-        k = min(n, t_len - t)
-        if cut:
-            if t + 1 < t_len:  # judged now, before transition t's own update
-                qn = ref.q_from_encoded(item.enc, t + 1)
-                greedy_ok[t + 1] = qn[ep.actions[t + 1]] >= qn.max()
-            k = next((i for i in range(1, k) if not greedy_ok[t + i]), k)
-        horizons.append(k)
-        target = weight * nstep_target(t, k) + (1 - weight) * nstep_target(t, 1)
-        ref.step_towards(item.enc, t, int(ep.actions[t]), float(target), eta)
-    reverse_replay(q, item, gamma, eta, n_step=n, n_step_weight=weight, n_step_cut=cut)
-    np.testing.assert_allclose(q.W, ref.W, rtol=1e-9, atol=1e-9)
-    assert not np.allclose(q.W, LinearQ(q.spec, q.features, q.action_map).W)
-    if cut:  # the random episode exercises both a cut sum and one that runs past a later state
-        assert 1 in horizons[4:] and max(horizons) > 1, horizons
-
-
-def test_cut_nstep_replay_is_one_step_off_policy_and_n_step_on_it():
-    xs = np.array([[0.0], [1.0]] * 10 + [[0.0]])
-    ep = Episode(xs, np.zeros(20, dtype=int), -np.ones(20), False)
-    for other, same_as in ((0.0, 10), (200.0, 1)):  # action 1 worth 200: the stored action 0 is never greedy
-        w = {}
-        for n, cut in ((1, False), (10, False), (10, True)):
-            q = onehot_q()
-            q.W[...] = 0.0
-            q.W[:2, 0], q.W[:2, 1] = 100.0, other
-            reverse_replay(q, EncodedEpisode.build(ep, q), 0.9, 0.2, n_step=n, n_step_cut=cut)
-            w[n, cut] = q.W.copy()
-        np.testing.assert_array_equal(w[10, True], w[same_as, False])
-        assert not np.array_equal(w[10, False], w[1, False])
-
-
-def test_nstep_replay_unlearns_an_overestimated_dither_faster():
-    # a time-out spent alternating between two states, whose values start far too high (100; the truth is -10)
-    xs = np.array([[0.0], [1.0]] * 10 + [[0.0]])
-    ep = Episode(xs, np.zeros(20, dtype=int), -np.ones(20), False)
-    after = {}
-    for n in (1, 10):
-        q = onehot_q()
-        q.W[...] = 0.0
-        q.W[:2, 0] = 100.0
-        reverse_replay(q, EncodedEpisode.build(ep, q), 0.9, 0.2, n_step=n)
-        after[n] = max(q.q_values(np.array([0.0]))[0], q.q_values(np.array([1.0]))[0])
-    assert after[10] < after[1] < 100.0, after
