@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from imitq.backends import BACKENDS
 from imitq.config import AgentConfig
 from imitq.flags import add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
@@ -48,8 +49,53 @@ def _sim_ids() -> tuple[str, str]:
     return _world("sim_ids")
 
 
-def _robot_env(url: str, task: str) -> Any:
-    return _world("robot_env", url, task)
+def _robot_env(args: argparse.Namespace, task: str) -> Any:
+    return _world("robot_env", args.robot, task, args.perception, args.tracker)
+
+
+def _sim_options(args: argparse.Namespace) -> dict[str, Any]:
+    """`--perception` / `--variation` for the simulated envs ({} on the robot, where the world is real)."""
+    if getattr(args, "robot", None):
+        if args.variation is not None:
+            raise CliError("--variation changes the simulated physics; it has no meaning with --robot")
+        return {}
+    if getattr(args, "tracker", None) is not None:
+        raise CliError("--tracker measures a real robot: it needs --robot URL")
+    return _world("sim_env_options", args.perception, args.variation)
+
+
+def _env(args: argparse.Namespace, task: str) -> Any:
+    """The `task` ("training" or "scoring_test") env of a command line: the robot's, or the simulation's (a gymnasium
+    id, made under `--perception` / `--variation`)."""
+    if args.robot:
+        return _robot_env(args, task)
+    opts = _sim_options(args)
+    train_id, scoring_id = _sim_ids()
+    env_id = scoring_id if task == "scoring_test" else train_id
+    if not opts:
+        return env_id
+    from imitq.envs import adapt
+
+    return adapt(env_id, **opts)
+
+
+def _sim_envs(args: argparse.Namespace) -> tuple[Any, Any]:
+    """The training and scoring envs of a command line."""
+    return _env(args, "training"), _env(args, "scoring_test")
+
+
+def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
+    """What the robot senses and the physics it meets (in the simulation), or the robot to run on."""
+    g = p.add_argument_group("world")
+    g.add_argument("--perception", metavar="MODE",
+                   help="simulation: ground_truth (default) or camera (head camera + world model); with --robot: "
+                        "camera:DEVICE?calib=FILE")
+    g.add_argument("--variation", metavar="NAME|FILE",
+                   help="a reality-gap preset of tasks.variation.PRESETS or a JSON file of Variation fields")
+    if robot:
+        g.add_argument("--robot", metavar="URL", help="run on the robot (serial://, socket://, lirc-dev://, lirc://, "
+                                                      "dry:; tasks.hardware.make_robot_env)")
+        g.add_argument("--tracker", metavar="SPEC", help="with --robot: an overhead tracker, overhead:SOURCE?calib=FILE")
 
 
 def _hand_coded() -> Any:
@@ -105,10 +151,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
-    if args.robot:
-        train_env, test_env = _robot_env(args.robot, "training"), _robot_env(args.robot, "scoring_test")
-    else:
-        train_env, test_env = _sim_ids()
+    train_env, test_env = _sim_envs(args)
+    env_ids = (None, None) if args.robot else _sim_ids()
     callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."))
     for cb in callbacks:
         cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
@@ -122,7 +166,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
             cb.on_run_end()
     save_teacher_dataset(out, eps, description=f"{len(eps)} successful {args.teacher} teacher episodes",
                          info={"teacher": args.teacher, "seed": args.seed, "scoring_first": args.scoring_first,
-                               "robot": args.robot})
+                               "robot": args.robot, "env_kwargs": _sim_options(args)},
+                         env_id=env_ids[0], eval_env_id=env_ids[1])
     mean_len = sum(len(e) for e in eps) / len(eps)
     print(f"wrote {len(eps)} teacher episodes (mean {mean_len:.1f} actions) to {out}")
     return 0
@@ -153,17 +198,21 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise CliError(f"setup {agent.setup} needs --teacher-data DIR (create it with `imitq teach --out DIR`)")
     try:
         cfg = ExperimentConfig(agent=agent, trials=args.trials, seed=args.seed, window=args.window,
-                               teacher_data=str(Path(args.teacher_data).resolve()) if args.teacher_data else None)
+                               teacher_data=str(Path(args.teacher_data).resolve()) if args.teacher_data else None,
+                               env_kwargs=_sim_options(args))
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     out = Path(args.out) if args.out else DEFAULT_LOGS / f"setup-{agent.setup}_seed{args.seed}"
     spec = _world("soccer_state_spec")
     envs: dict[str, Any] = {}
+    callbacks = _recorder(args, out)
     if args.robot:
-        envs = {"train_env": _robot_env(args.robot, "training"), "test_env": _robot_env(args.robot, "scoring_test")}
+        train_env, test_env = _sim_envs(args)
+        envs = {"train_env": train_env, "test_env": test_env}
+        callbacks.append(_world("trial_progress"))
     try:
-        summary = run_experiment(cfg, out, spec, callbacks=_recorder(args, out), resume=args.resume,
-                                 progress=not args.quiet, **envs)
+        summary = run_experiment(cfg, out, spec, callbacks=callbacks, resume=args.resume, progress=not args.quiet,
+                                 **envs)
     except (TeacherDataError, FileExistsError, ValueError) as exc:
         raise CliError(str(exc)) from exc
     print(f"{out}: success rate {summary['final_success_rate']:.2f} over the last {args.window} scoring episodes, "
@@ -186,11 +235,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise CliError(str(exc)) from exc
         choose, reset = pol.act, None
     task = {"scoring_test": "scoring_test", "training": "training"}[args.task]
-    if args.robot:
-        env = _robot_env(args.robot, task)
-    else:
-        train_id, scoring_id = _sim_ids()
-        env = scoring_id if task == "scoring_test" else train_id
+    env = _env(args, task)
     out_dir = Path(args.out) if args.out else Path(".")
     callbacks = _recorder(args, out_dir)
     for cb in callbacks:
@@ -238,10 +283,16 @@ def reproduce_grid(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from imitq.backends import BackendError, make_backend
     from imitq.presets import agent_config
     from imitq.reproduce import reproduce
 
     grid = reproduce_grid(args)
+    grid["env_kwargs"] = _sim_options(args)
+    try:
+        backend = make_backend(args.backend, args.address)
+    except BackendError as exc:
+        raise CliError(str(exc)) from exc
     try:  # a bad combination fails here, before any run starts
         for setup in grid["setups"]:
             agent_config(setup, grid["preset"], grid["overrides"])
@@ -249,8 +300,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from exc
     default_out = "reproduce-quick" if args.quick else "reproduce"
     out = Path(args.out) if args.out else DEFAULT_LOGS / default_out
-    report = reproduce(out, jobs=args.jobs or os.cpu_count() or 1, teacher_data=args.teacher_data,
-                       teacher_episodes=args.teacher_episodes, progress=not args.quiet, **grid)
+    try:
+        report = reproduce(out, jobs=args.jobs or os.cpu_count() or 1, teacher_data=args.teacher_data,
+                           teacher_episodes=args.teacher_episodes, progress=not args.quiet, backend=backend, **grid)
+    except BackendError as exc:
+        raise CliError(str(exc)) from exc
     print(f"report: {report}")
     seen = [line for line in report.read_text().splitlines() if line.startswith("What Fig. 2 shows")]
     if seen:
@@ -295,7 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--teacher", choices=("scripted", "keyboard"), default="scripted")
     t.add_argument("--scoring-first", type=_nonneg_int, default=0,
                    help="first record the scoring positions 0..N-1 (default 0: training situations only)")
-    t.add_argument("--robot", metavar="URL", help="teach on the robot (tasks.hardware.make_robot_env)")
+    _add_world(t)
     _add_rerun(t)
     t.set_defaults(func=cmd_teach)
 
@@ -306,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
     tr.add_argument("--window", type=_positive_int, default=50, help="success-rate window (robot: 20)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
-    tr.add_argument("--robot", metavar="URL", help="learn on the robot")
+    _add_world(tr)
     _add_rerun(tr)
     _add_preset(tr)
     add_config_flags(tr, AgentConfig)
@@ -319,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=0)
     ev.add_argument("--json", action="store_true")
     ev.add_argument("--out", help="folder for recordings (with --rerun)")
-    ev.add_argument("--robot", metavar="URL")
+    _add_world(ev)
     _add_rerun(ev)
     ev.set_defaults(func=cmd_evaluate)
 
@@ -331,7 +385,12 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="the paper's Fig. 2 and Fig. 3 over several seeds")
     r.add_argument("--quick", action="store_true",
                    help="Fig. 2 only: one seed x 30 trials per setup with a 10-episode success window (a few minutes)")
-    r.add_argument("--jobs", type=_positive_int, default=None, help="worker processes (default: cores)")
+    r.add_argument("--jobs", type=_positive_int, default=None, help="local worker processes (default: cores)")
+    r.add_argument("--backend", choices=BACKENDS, default="local",
+                   help="where the runs execute: local worker processes, or one Ray task (1 CPU) per run")
+    r.add_argument("--address", metavar="ADDR",
+                   help="with --backend ray: the cluster's address (e.g. HEAD:6379, from `ray start --head`); "
+                        "default: a local Ray instance")
     r.add_argument("--seeds", type=_positive_int, default=None, help="seeds per configuration (default 5)")
     r.add_argument("--first-seed", type=_nonneg_int, default=0,
                    help="the first seed (default 0; the README's held-out results use 100)")
@@ -345,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=_positive_int, default=None,
                    help="trials per extra-gamma run (default --trials)")
+    _add_world(r, robot=False)
     _add_preset(r)
     add_config_flags(r, AgentConfig, exclude=("setup", "gamma"), title="learner options (the grid sets setup, gamma)")
     r.set_defaults(func=cmd_reproduce)
@@ -385,9 +445,11 @@ def main(argv: list[str] | None = None) -> int:
         hardware = sys.modules.get("tasks.hardware.errors")
         if hardware is None or not isinstance(exc, hardware.HardwareError):
             raise
-        kind = "stopped by the operator" if isinstance(exc, hardware.OperatorAbort) else "hardware error"
+        status = hardware.exit_status(exc)  # 2 bad input (a URL, a calibration file), 3 a fault, or the operator's
+        kind = {hardware.EXIT_BAD_INPUT: "error", hardware.EXIT_OPERATOR: "stopped by the operator"}.get(status,
+                                                                                                        "hardware error")
         print(f"imitq: {kind}: {exc}", file=sys.stderr)
-        return 3
+        return status
 
 
 if __name__ == "__main__":

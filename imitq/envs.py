@@ -7,6 +7,7 @@ outcome, sim_time)`. This module imports gymnasium lazily and never imports the 
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 from typing import Any
 
@@ -90,7 +91,11 @@ class DmEnvAdapter:
         self.n_actions = int(n)
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
-        ts = self.env.reset()
+        position = (options or {}).get("position")
+        if position is not None and "position" in inspect.signature(self.env.reset).parameters:
+            ts = self.env.reset(position=int(position))  # the scoring position k, so a resumed run keeps its order
+        else:
+            ts = self.env.reset()
         return _state_of(ts.observation)
 
     def _outcome(self, ts: Any) -> str | None:

@@ -168,6 +168,11 @@ def _load_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+def _env_name(given: Any, env_id: str) -> str:
+    """What a policy file records as its environment: the gymnasium id, or the class of an env object given."""
+    return env_id if given is None else type(getattr(given, "env", given)).__name__
+
+
 def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpec, *, train_env: Any = None,
                    test_env: Any = None, teacher: Sequence[Episode] | None = None, callbacks: Sequence[Callback] = (),
                    resume: bool = False, progress: bool = False) -> dict:
@@ -273,7 +278,10 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
     from imitq.policy import save_policy
 
     save_policy(run_dir / "policy", agent.q, config.agent.gamma,
-                info={"setup": config.agent.setup, "seed": config.seed, "trials": config.trials})
+                info={"setup": config.agent.setup, "seed": config.seed, "trials": config.trials,
+                      "trained_on": {"train_env": _env_name(train_env, config.train_env),
+                                     "test_env": _env_name(test_env, config.test_env),
+                                     "env_kwargs": config.env_kwargs}})
     summary = {
         "trials": config.trials, "setup": config.agent.setup, "gamma": config.agent.gamma, "seed": config.seed,
         "final_success_rate": prog.success_rate, "mean_success_duration_s": prog.mean_success_duration,
@@ -359,39 +367,3 @@ def run_job(job: dict) -> dict:
     summary = run_experiment(cfg, run_dir, spec, resume=resume, progress=False,
                              callbacks=() if watch is None else (watch,))
     return {"run_dir": str(run_dir), **summary}
-
-
-def _pool_job(job: dict) -> dict:
-    """`run_job` in a pool worker: an orphaned worker exits (it would otherwise wait on the pool's pipes forever)."""
-    import os
-
-    try:
-        return run_job(job)
-    except ParentGone:
-        os._exit(3)
-
-
-def run_jobs(jobs: Sequence[dict], n_workers: int, progress: bool = True) -> list[dict]:
-    """Run jobs in `n_workers` spawned processes (1: in this process); results in job order."""
-    from tqdm import tqdm
-
-    results: list[dict | None] = [None] * len(jobs)
-    bar = tqdm(total=len(jobs), desc="runs", unit="run", disable=not progress)
-    if n_workers <= 1:
-        for i, j in enumerate(jobs):
-            results[i] = run_job(j)
-            bar.update(1)
-    else:
-        import multiprocessing as mp
-        import os
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        # spawn, not fork: the parent may hold MuJoCo/numba state and threads that a fork would copy half-way
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=mp.get_context("spawn")) as pool:
-            me = os.getpid()
-            futs = {pool.submit(_pool_job, {**j, "parent_pid": me}): i for i, j in enumerate(jobs)}
-            for f in as_completed(futs):
-                results[futs[f]] = f.result()
-                bar.update(1)
-    bar.close()
-    return [r for r in results if r is not None]

@@ -3,7 +3,7 @@
 `grid_jobs` lists the runs as plain, picklable job dicts (`imitq.experiment.run_job` runs one); `reproduce` records the
 teacher dataset once, hands the jobs to a *backend* and writes the figures and the report. A backend is any callable
 `backend(jobs, n_workers, progress=bool) -> list of run results` (in job order); the default is the local process pool,
-`imitq.experiment.run_jobs`, and another (a cluster) plugs in by passing its own.
+`imitq.backends.run_local`; `imitq.backends.make_backend("ray", address)` runs the same jobs on a Ray cluster.
 
 Finished runs are skipped and interrupted ones resume, so the same command can simply be run again.
 """
@@ -29,7 +29,8 @@ QUICK = {"setups": SETUP_ORDER, "gammas": (), "seeds": 1, "trials": 30, "window"
 def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence[str] = SETUP_ORDER,
               gammas: Sequence[float] = FIG3_GAMMAS, seeds: int = 5, first_seed: int = 0, trials: int = 200,
               gamma_seeds: int | None = None, gamma_trials: int | None = None, window: int = 50,
-              preset: str = DEFAULT_PRESET, overrides: dict[str, Any] | None = None) -> list[dict]:
+              preset: str = DEFAULT_PRESET, overrides: dict[str, Any] | None = None,
+              env_kwargs: dict[str, Any] | None = None) -> list[dict]:
     """One job per (setup, gamma, seed): Fig. 2's setups at gamma 0.98 with `seeds` seeds and `trials` trials, then
     setup iv at each other gamma with `gamma_seeds` / `gamma_trials` (default the same). Seeds count from
     `first_seed` (the held-out seeds start at 100). `overrides` (dotted AgentConfig paths) apply to every run;
@@ -46,23 +47,31 @@ def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence
         agent = agent_config(setup, preset, {**over, "gamma": gamma})
         for seed in range(first_seed, first_seed + n_seeds):
             cfg = ExperimentConfig(agent=agent, trials=n_trials, seed=seed, window=window, teacher_data=teacher_data,
-                                   label=f"{setup}/g{gamma:g}/s{seed}")
+                                   env_kwargs=dict(env_kwargs or {}), label=f"{setup}/g{gamma:g}/s{seed}")
             jobs.append({"config": cfg.to_json(), "spec": spec_json,
                          "run_dir": str(out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}")})
     return jobs
 
 
-def ensure_teacher(out: Path, episodes: int, progress: bool = True) -> str:
-    """OUT/teacher, recorded with the hand-coded behaviour on training situations (seed 0) unless it is there."""
+def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: dict[str, Any] | None = None) -> str:
+    """OUT/teacher, recorded with the hand-coded behaviour on training situations (seed 0) unless it is there, under
+    the same conditions (`env_kwargs`: perception, variation) as the grid's runs."""
+    from imitq.dataset import has_teacher_dataset
+
     path = out / "teacher"
-    if not (path / "data" / "metadata.json").is_file():
+    if not has_teacher_dataset(path):
         from imitq.dataset import save_teacher_dataset
+        from imitq.envs import adapt
         from imitq.teaching import record_teacher_episodes
         from imitq.world import hand_coded, sim_ids
 
         train_id, scoring_id = sim_ids()
-        eps = record_teacher_episodes(hand_coded(), train_id, scoring_id, episodes, seed=0, progress=progress)
-        save_teacher_dataset(path, eps, description="hand-coded teacher episodes", info={"teacher": "scripted", "seed": 0})
+        kw = dict(env_kwargs or {})
+        eps = record_teacher_episodes(hand_coded(), adapt(train_id, **kw), adapt(scoring_id, **kw), episodes, seed=0,
+                                      progress=progress)
+        save_teacher_dataset(path, eps, description="hand-coded teacher episodes",
+                             info={"teacher": "scripted", "seed": 0, "env_kwargs": kw},
+                             env_id=train_id, eval_env_id=scoring_id)
     return str(path.resolve())
 
 
@@ -73,10 +82,11 @@ def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teac
     from imitq.world import soccer_state_spec
 
     if backend is None:
-        from imitq.experiment import run_jobs as backend
+        from imitq.backends import run_local as backend
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    teacher = str(Path(teacher_data).resolve()) if teacher_data else ensure_teacher(out, teacher_episodes, progress)
+    teacher = (str(Path(teacher_data).resolve()) if teacher_data
+               else ensure_teacher(out, teacher_episodes, progress, grid.get("env_kwargs")))
     job_list = grid_jobs(out, soccer_state_spec().to_json(), teacher, **grid)
     results = backend(job_list, jobs, progress=progress)
     wall = time.perf_counter() - t0

@@ -31,12 +31,50 @@ def sim_ids() -> tuple[str, str]:
     return TRAINING_ID, SCORING_ID
 
 
-def robot_env(url: str, task: str) -> Any:
+def sim_env_options(perception: str | None = None, variation: str | None = None) -> dict[str, Any]:
+    """The simulated envs' keywords for `--perception MODE` and `--variation NAME|FILE`, checked, as plain data.
+
+    The variation is resolved to its fields (`tasks.variation.Variation`), so a run's config.json, its policy file
+    and a teacher dataset record exactly the conditions they came from. Ground truth and nominal physics add nothing.
+    """
+    opts: dict[str, Any] = {}
+    if perception is not None:
+        from tasks.soccer import PERCEPTION_MODES
+
+        if perception not in PERCEPTION_MODES:
+            raise WorldError(f"--perception: expected one of {', '.join(PERCEPTION_MODES)} in the simulation "
+                             f"(camera:DEVICE?calib=FILE is for --robot), got {perception!r}")
+        if perception != "ground_truth":
+            opts["perception"] = perception
+    if variation is not None:
+        from dataclasses import asdict
+
+        from tasks.variation import Variation, load_variation
+
+        try:
+            fields = asdict(load_variation(variation))
+        except ValueError as exc:
+            raise WorldError(f"--variation: {exc}") from exc
+        if fields != asdict(Variation()):
+            opts["variation"] = fields
+    return opts
+
+
+def robot_env(url: str, task: str, perception: str | None = None, tracker: str | None = None) -> Any:
+    """The robot at `url` as a dm_env (`tasks.hardware.make_robot_env`); `perception` "camera:DEVICE?calib=FILE"
+    and `tracker` "overhead:SOURCE?calib=FILE" measure the state, so nobody types during an episode."""
     try:
         from tasks.hardware import make_robot_env
     except ImportError as exc:
         raise WorldError(f"--robot needs tasks.hardware.make_robot_env, which is not available ({exc})") from exc
-    return make_robot_env(url, task=task)
+    return make_robot_env(url, task=task, perception=perception, tracker=tracker)
+
+
+def trial_progress() -> Any:
+    """The robot protocol's per-trial progress line (trial, success rate, battery time)."""
+    from tasks.hardware.progress import TrialProgress
+
+    return TrialProgress()
 
 
 def hand_coded() -> Any:

@@ -20,14 +20,14 @@ def _rows(run_dir):
 def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     os.environ.setdefault("MUJOCO_GL", "egl")
     pytest.importorskip("tasks.gym_env", reason="the gymnasium soccer envs are not there yet")
-    from imitq.experiment import run_jobs
+    from imitq.backends import run_local
     from imitq.reproduce import reproduce
 
     seen = []
 
     def backend(jobs, n_workers, progress=True):  # the seam a cluster backend plugs into
         seen.append(len(jobs))
-        return run_jobs(jobs, n_workers, progress=progress)
+        return run_local(jobs, n_workers, progress=progress)
 
     out = tmp_path / "rep"
     kw = dict(trials=2, seeds=1, jobs=1, teacher_episodes=2, progress=False, gammas=(0.97, 0.98), setups=("i", "iv"),

@@ -1,0 +1,76 @@
+"""Where a grid's runs execute (imitq.backends): the local pool stops at the first error, and Ray gives the same files."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+
+def _grid(out: Path, teacher: str, **kw) -> list[dict]:
+    from imitq.reproduce import grid_jobs
+    from imitq.world import soccer_state_spec
+
+    return grid_jobs(out, soccer_state_spec().to_json(), teacher, **kw)
+
+
+@pytest.fixture(scope="module")
+def teacher(tmp_path_factory) -> str:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from imitq.reproduce import ensure_teacher
+
+    return ensure_teacher(tmp_path_factory.mktemp("teach"), 2, progress=False)
+
+
+def test_unknown_backend_and_a_stray_address_are_one_line_errors():
+    from imitq.backends import BackendError, make_backend
+
+    with pytest.raises(BackendError, match="expected one of local, ray"):
+        make_backend("dask")
+    with pytest.raises(BackendError, match="needs --backend ray"):
+        make_backend("local", "127.0.0.1:6379")
+
+
+def test_the_command_line_names_a_bad_backend_in_one_line(capsys):
+    from imitq.cli import main
+
+    assert main(["reproduce", "--address", "127.0.0.1:1", "--out", "unused"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["imitq: error: --address is a Ray cluster's address: it needs --backend ray"]
+
+
+def test_the_local_pool_stops_queued_runs_at_the_first_error(tmp_path, teacher):
+    from imitq.backends import run_local
+
+    good = _grid(tmp_path, teacher, setups=("i",), gammas=(), seeds=3, trials=3)
+    bad = dict(good[0], config={**good[0]["config"], "trials": -1}, run_dir=str(tmp_path / "bad"))  # ValueError
+    t0 = time.perf_counter()
+    with pytest.raises(ValueError, match="trials must be >= 0"):
+        run_local([bad, *good], n_workers=2, progress=False)
+    assert time.perf_counter() - t0 < 120
+    # the last queued run never started: the error stopped the pool instead of waiting for every run
+    assert not (Path(good[-1]["run_dir"]) / "metrics.csv").exists()
+
+
+def test_ray_runs_the_grid_into_the_same_files_as_the_local_pool(tmp_path, teacher):
+    ray = pytest.importorskip("ray", reason="Ray is an optional extra (pip install '.[ray]')")
+    from imitq.backends import make_backend, run_local
+
+    kw = dict(setups=("i", "iv"), gammas=(), seeds=1, trials=2)
+    local = run_local(_grid(tmp_path / "local", teacher, **kw), 1, progress=False)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = make_backend("ray")(_grid(tmp_path / "ray", teacher, **kw), 2, progress=False)
+        assert ray.is_initialized()  # a running instance is used, not shut down
+        # resume by folder: a finished run is skipped on a second call, on Ray as locally
+        again = make_backend("ray")(_grid(tmp_path / "ray", teacher, **kw), 2, progress=False)
+    finally:
+        ray.shutdown()
+    assert [r["final_success_rate"] for r in remote] == [r["final_success_rate"] for r in local]
+    assert all(r.get("skipped") for r in again)
+    for name in ("setup-i_gamma0.98_seed0", "setup-iv_gamma0.98_seed0"):
+        for f in ("metrics.csv", "policy.npz"):
+            a, b = tmp_path / "local" / "runs" / name / f, tmp_path / "ray" / "runs" / name / f
+            assert a.read_bytes() == b.read_bytes(), (name, f)
