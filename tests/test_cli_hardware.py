@@ -10,3 +10,31 @@ def test_lost_serial_device_exits_with_a_clear_error(tmp_path):
     assert out.returncode == 3
     assert "imitq: hardware error:" in out.stderr and "ttyNOPE" in out.stderr
     assert "Traceback" not in out.stderr
+
+
+def _imitq(*args: str):
+    return subprocess.run([sys.executable, "-m", "imitq.cli", *args], capture_output=True, text=True, timeout=120)
+
+
+def test_an_unknown_url_scheme_is_bad_input_in_one_line():
+    out = _imitq("evaluate", "--policy", "handcoded", "--robot", "ftp://nowhere")
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("imitq: error:") and "ftp" in lines[0], out.stderr
+
+
+def test_world_options_are_checked_in_one_line_before_anything_runs(tmp_path):
+    bad_file = tmp_path / "gap.json"
+    bad_file.write_text('{"friction": "lots"}')
+    cases = [
+        (("evaluate", "--policy", "handcoded", "--perception", "lidar"), "--perception: expected one of"),
+        (("evaluate", "--policy", "handcoded", "--variation", "moon"), "--variation:"),
+        (("evaluate", "--policy", "handcoded", "--variation", str(bad_file)), "friction"),
+        (("evaluate", "--policy", "handcoded", "--tracker", "overhead:0"), "--tracker measures a real robot"),
+        (("train", "--setup", "i", "--robot", "dry:", "--variation", "ball", "--out", str(tmp_path / "r")),
+         "--variation changes the simulated physics"),
+    ]
+    for args, message in cases:
+        out = _imitq(*args)
+        lines = out.stderr.strip().splitlines()
+        assert out.returncode == 2 and len(lines) == 1 and message in lines[0], (args, out.stderr)
