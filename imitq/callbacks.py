@@ -2,7 +2,8 @@
 
 `run_experiment`, `evaluate_policy` and the teacher recording call, in this order: `on_run_start` once, then per
 episode `on_episode_start`, `on_step` after every executed action and `on_episode_end`, and `on_run_end` once (also
-after an error). The rerun recorder (`imitq.recording.Recorder`) and the pool's parent watch are callbacks.
+after an error). The rerun recorder (`imitq.recording.Recorder`) and the pool's parent watch are callbacks; `Hooks`
+wraps an object that has some of these methods but cannot subclass `Callback`.
 """
 
 from __future__ import annotations
@@ -38,3 +39,15 @@ def checked(callbacks: Sequence[Any]) -> tuple[Callback, ...]:
         if not isinstance(cb, Callback):
             raise TypeError(f"callbacks must subclass imitq.callbacks.Callback, got {type(cb).__name__}")
     return out
+
+
+class Hooks(Callback):
+    """A `Callback` made of another object's same-named methods, for hook objects that cannot subclass `Callback`
+    (the robot's `tasks.hardware.progress.TrialProgress`: `tasks` never imports imitq)."""
+
+    def __init__(self, obj: Any) -> None:
+        self.obj = obj
+        for name in ("on_run_start", "on_episode_start", "on_step", "on_episode_end", "on_run_end"):
+            hook = getattr(obj, name, None)
+            if hook is not None:
+                setattr(self, name, hook)

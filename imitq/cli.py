@@ -84,6 +84,13 @@ def _sim_envs(args: argparse.Namespace) -> tuple[Any, Any]:
     return _env(args, "training"), _env(args, "scoring_test")
 
 
+def _close(*envs: Any) -> None:
+    """Close the env objects a command made (the robot: STOP, then release the link); ids need nothing."""
+    for env in envs:
+        if not isinstance(env, str):
+            env.close()
+
+
 def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
     """What the robot senses and the physics it meets (in the simulation), or the robot to run on."""
     g = p.add_argument_group("world")
@@ -164,6 +171,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
     finally:
         for cb in callbacks:
             cb.on_run_end()
+        _close(train_env, test_env)
     save_teacher_dataset(out, eps, description=f"{len(eps)} successful {args.teacher} teacher episodes",
                          info={"teacher": args.teacher, "seed": args.seed, "scoring_first": args.scoring_first,
                                "robot": args.robot, "env_kwargs": _sim_options(args)},
@@ -215,6 +223,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                                  **envs)
     except (TeacherDataError, FileExistsError, ValueError) as exc:
         raise CliError(str(exc)) from exc
+    finally:
+        _close(*envs.values())
     print(f"{out}: success rate {summary['final_success_rate']:.2f} over the last {args.window} scoring episodes, "
           f"mean successful duration {summary['mean_success_duration_s']:.1f} s")
     return 0
@@ -246,6 +256,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     finally:
         for cb in callbacks:
             cb.on_run_end()
+        _close(env)
     res["policy"], res["task"] = args.policy, task
     if args.json:
         print(json.dumps(res, indent=2, allow_nan=True))

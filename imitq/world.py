@@ -72,9 +72,10 @@ def robot_env(url: str, task: str, perception: str | None = None, tracker: str |
 
 def trial_progress() -> Any:
     """The robot protocol's per-trial progress line (trial, success rate, battery time)."""
+    from imitq.callbacks import Hooks
     from tasks.hardware.progress import TrialProgress
 
-    return TrialProgress()
+    return Hooks(TrialProgress())
 
 
 def hand_coded() -> Any:

@@ -113,27 +113,28 @@ def test_a_stream_that_stops_is_a_hardware_fault(rig):
 
 @pytest.mark.slow
 @pytest.mark.skipif(HandCodedPolicy is None, reason="tasks.behaviors.HandCodedPolicy is not there yet")
-def test_handcoded_scores_through_the_camera_chain(tmp_path):
-    positions = [0, 4] if SMALL else list(range(10))
+def test_handcoded_scores_through_the_camera_chain(tmp_path, capsys):
+    """`imitq evaluate --policy handcoded --robot serial://PTY --tracker overhead:http://127.0.0.1:PORT/...`."""
+    import json
+
+    from imitq.cli import main as imitq_main
+
+    episodes = 2 if SMALL else 10
     rig = Rig(tmp_path)
-    env = make_robot_env(rig.line.url, task="scoring_test", tracker=rig.tracker_spec())
-    policy = HandCodedPolicy()
-    outcomes, steps = [], []
     try:
-        for k in positions:
-            ts = env.reset(position=k)
-            while not ts.last():
-                ts = env.step(policy(ts.observation["state"]))
-            outcomes.append(env.outcome)
-            steps.append(env.steps)
+        capsys.readouterr()
+        assert imitq_main(["-q", "evaluate", "--policy", "handcoded", "--robot", rig.line.url, "--tracker",
+                           rig.tracker_spec(), "--episodes", str(episodes), "--json"]) == 0
+        res = json.loads(capsys.readouterr().out)
     finally:
-        env.close()
         rig.close()
+    outcomes = [r["outcome"] for r in res["results"]]
     goals = outcomes.count("success")
-    print(f"camera chain: {goals}/{len(positions)} goals, {outcomes}, steps {steps}")
+    print(f"camera chain: {goals}/{episodes} goals, {outcomes}, mean {res['mean_duration_s']:.1f} s")
     # No ground truth reached the host: the emulator was never asked what it knows.
     assert not any(line.startswith("PERCEIVE") for line in rig.emulator.received)
-    assert goals >= (len(positions) if SMALL else 9), outcomes
+    assert [r["situation"] for r in res["results"]] == list(range(episodes))  # the scoring positions, in order
+    assert goals >= (episodes if SMALL else 9), outcomes
 
 
 def test_the_head_camera_from_a_spec_measures_the_posts(rig, tmp_path):

@@ -45,6 +45,7 @@ def test_progress_line_and_battery_clock(tmp_path):
 def test_trials_alternate_and_resume_after_a_crash(tmp_path):
     imitq_cli = pytest.importorskip("imitq.cli")
     from imitq.agent import setup_config
+    from imitq.callbacks import Hooks
     from imitq.experiment import ExperimentConfig, run_experiment
 
     emulator = Emulator(DmControlBackend(seed=0), speedup=SPEEDUP, hold_tolerance=0.9)
@@ -60,7 +61,7 @@ def test_trials_alternate_and_resume_after_a_crash(tmp_path):
             try:
                 cfg = ExperimentConfig(agent=setup_config("iii"), trials=trials, seed=0, window=20)
                 summary = run_experiment(cfg, run, imitq_cli.soccer_state_spec(), train_env=train, test_env=test,
-                                         callbacks=[progress], resume=resume)
+                                         callbacks=[Hooks(progress)], resume=resume)
             finally:
                 train.close()
                 test.close()
