@@ -236,6 +236,13 @@ class SoccerTask(base.Task):
                     if pos_sd > 0:
                         xy = xy + self.random.normal(0.0, pos_sd, 2)
                     seen[f"{name}_ego"] = xy
+            if ego.line_points is not None and len(ego.line_points):
+                pts = ego.line_points  # one camera error for the whole frame's markings
+                if head_sd > 0:
+                    pts = pts @ _rot(self.random.normal(0.0, head_sd)).T
+                if pos_sd > 0:
+                    pts = pts + self.random.normal(0.0, pos_sd, 2)
+                seen["line_points_ego"] = pts
             wm.update(**seen)
         else:
             # Noisy field-frame measurements of the robot and the ball, as an overhead tracker gives them.

@@ -70,6 +70,7 @@ class EgoMeasurement:
     left_post: EgoPoint | None
     right_post: EgoPoint | None
     unlabelled_posts: int = 0  # posts seen that could not be told left or right
+    line_points: np.ndarray | None = None  # (n, 2) ground points of the white field markings (lines.py)
 
 
 def ball_ego(det: Detections, cam: CameraModel, ball_radius: float, limits: Limits = Limits(),

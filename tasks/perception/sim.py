@@ -28,6 +28,7 @@ distorted image (lens.py); `update_scene` + `warp` do the same for another rende
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -41,9 +42,11 @@ from tasks.perception.camera import CameraConfigError, CameraModel, Upright, fro
 from tasks.perception.detect import Detections, DetectorConfig, detect  # noqa: E402
 from tasks.perception.ego import EgoMeasurement, EgoPoint, Limits, ego_measurement  # noqa: E402
 from tasks.perception.lens import LensWarp  # noqa: E402
+from tasks.perception.lines import LineConfig, line_points  # noqa: E402
 
 TARGETS = ("ball", "left_post", "right_post")
 ATTITUDES = ("nominal", "imu", "true")
+_LINES = LineConfig()
 
 
 @dataclass
@@ -97,7 +100,7 @@ class CameraPerception:
     def __init__(self, physics: Any, *, camera: str = "head_cam", width: int = 320, height: int = 240,
                  fovy_deg: float | None = None, shadows: bool = False, attitude: str = "nominal",
                  detector: DetectorConfig | None = None, limits: Limits | None = None, field: FieldParams | None = None,
-                 ball_prior_xy: tuple[float, float] = (0.0, 0.0)) -> None:
+                 ball_prior_xy: tuple[float, float] = (0.0, 0.0), lines: LineConfig | None = _LINES) -> None:
         if attitude not in ATTITUDES:
             raise ValueError(f"CameraPerception attitude: expected one of {list(ATTITUDES)}, got {attitude!r}")
         model = physics.model.ptr
@@ -110,6 +113,7 @@ class CameraPerception:
         self.attitude = attitude
         self.detector = detector or DetectorConfig()
         self.limits = limits or Limits()
+        self.lines = lines  # None: the field markings are not detected
         self.field = field or FieldParams()
         self.ball_radius = float(physics.named.model.geom_size["ball"][0])
         self.ball_prior_xy = np.asarray(ball_prior_xy, dtype=np.float64)
@@ -210,6 +214,8 @@ class CameraPerception:
         ego = ego_measurement(det, self.camera, ball_radius=self.ball_radius, post_radius=self.field.post_radius,
                               goal_width=self.field.goal_width, limits=self.limits, predicted_posts=predicted,
                               goal_normal=normal, **attitude)
+        if self.lines is not None:
+            ego = dataclasses.replace(ego, line_points=line_points(img, self.camera, self.lines, **attitude))
         self.last_frame, self.last_detections, self.last_ego = img, det, ego
         return ego
 

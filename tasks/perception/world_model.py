@@ -38,6 +38,7 @@ import numpy as np
 
 from tasks import state as state_lib
 from tasks.field import FieldParams
+from tasks.perception.lines import FieldLines
 
 # The four primitives' displacement in the robot's frame at the action's start: (dx m, dy m, dyaw rad) mean and
 # standard deviation, from the primitive table of models/robosapien/README.md (`python -m tasks.calibrate --n 100`,
@@ -73,6 +74,13 @@ class WorldModelParams:
     heel_x: float = -0.05  # ... and the heels' (12 cm feet)
     push_ahead: float = 0.035  # a pushed ball's centre ends this far ahead of the toes' end position (its radius)
     body_half_width: float = 0.06  # a ball centre this close sideways and behind the toes' front would be in the feet
+    # Field lines and the centre circle (tasks/perception/lines.py): each matched ground point is a 1-D fix, its
+    # distance to the marking's centre line (a 5 cm line: 1.4 cm uniform across it, plus the projection's error).
+    field_lines: bool = True
+    line_sd: float = 0.02  # a line point's standard deviation, plus ...
+    line_sd_per_m: float = 0.02  # ... this much per metre of range
+    line_independent: float = 8.0  # the points of one frame share its attitude error: they count as this many
+    line_gate: float = 0.25  # m: a point farther from every marking is not matched (nor beyond 3 sd of its residual)
     kidnap_after: int = 2  # consecutive frames with both posts rejected before the pose is re-initialised
     initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
     unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
@@ -97,6 +105,7 @@ class WorldModel:
         self.field = field or FieldParams()
         self.params = params or WorldModelParams()
         self.posts = post_positions(self.field)  # (left, right) on the goal line, as the state takes them
+        self.lines = FieldLines(self.field)  # the markings' map
         self.reset()
 
     # -- lifecycle ---------------------------------------------------------------------------------------------------
@@ -125,7 +134,7 @@ class WorldModel:
 
     # -- the one entry point -------------------------------------------------------------------------------------------
     def update(self, *, odometry: int | None = None, ball_ego: Any = None, left_post_ego: Any = None,
-               right_post_ego: Any = None, robot_pose_field: Any = None, ball_field: Any = None,
+               right_post_ego: Any = None, line_points_ego: Any = None, robot_pose_field: Any = None, ball_field: Any = None,
                robot_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0)),
                ball_field_sd: float = 0.02) -> None:
         """One filter step: the macro action executed since the last step (`odometry`, an action index, or None),
@@ -140,6 +149,8 @@ class WorldModel:
                                                                   (right_post_ego, self.posts[1])) if z is not None]
         if posts:
             self._update_posts(posts)
+        if line_points_ego is not None and self.params.field_lines and len(line_points_ego):
+            self._update_lines(np.asarray(line_points_ego, dtype=np.float64).reshape(-1, 2))
         if ball_field is not None:
             self._update_ball(np.asarray(ball_field, dtype=np.float64), np.eye(2) * ball_field_sd**2)
         elif ball_ego is not None:
@@ -234,6 +245,23 @@ class WorldModel:
             self._rejected_pairs += 1
             if self._rejected_pairs >= p.kidnap_after:
                 self._relocalise(posts[0][0], posts[1][0])
+
+    def _update_lines(self, pts: np.ndarray) -> None:
+        """Point-to-line and point-to-circle fixes from the white markings' ground points (lines.py)."""
+        p = self.params
+        resid, h, idx = self.lines.residuals(self.pose, pts, p.line_gate)
+        if len(resid) == 0:
+            return
+        rng = np.hypot(pts[idx, 0], pts[idx, 1])
+        sd = (p.line_sd + p.line_sd_per_m * rng) * math.sqrt(max(len(resid) / p.line_independent, 1.0))
+        pred_var = np.einsum("ni,ij,nj->n", h, self.pose_cov, h) + sd**2
+        ok = np.abs(resid) <= 3.0 * np.sqrt(pred_var)
+        if not np.any(ok):
+            self.rejections += 1
+            return
+        h, nu, r = h[ok], -resid[ok], sd[ok] ** 2
+        s = h @ self.pose_cov @ h.T + np.diag(r)
+        self._kalman_pose(nu, h, s)
 
     def _relocalise(self, left_ego: np.ndarray, right_ego: np.ndarray) -> None:
         from tasks.hardware.robot_env import pose_from_posts
