@@ -1,12 +1,14 @@
 """Perception judged by what the robot does with it: the hand-coded behaviour on the scoring test, per sensing mode.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_closed_loop.py [--seeds 10,11,12,13,14] [--conditions ...]
+        [--task scoring_test|training] [--episodes 20]
 
-Conditions (each the ten scoring-test positions per seed, interleaved position by position so that a busy machine
-slows all of them alike):
+Conditions (each the ten scoring-test positions per seed, or `--episodes` training situations per seed, the same
+situations for every condition, interleaved episode by episode so that a busy machine slows all of them alike):
 - `ground_truth`: the simulator's state (the baseline of every ratio);
 - `camera`: `perception="camera"`: one head-camera frame per macro action, detections fused by the world model
   (tasks/perception/world_model.py) with the executed action's odometry; the simulator's pose is not used;
+- `camera_posts_only`: the same, with the world model's field-line and centre-circle fixes switched off;
 - `noise`: the `measurement_noise` preset (5 cm, 0.08 rad) on field-frame measurements of the robot and the ball, as an
   overhead tracker gives them, fused by the same world model;
 - `camera_noise`: the camera with the `camera_noise` preset on its egocentric detections.
@@ -14,7 +16,9 @@ A condition without randomness (ground truth, camera) is the same for every seed
 
 Prints per condition: successes, mean successful duration and its ratio to ground truth, wall time per macro action
 and its ratio to ground truth; for camera conditions the split of that time into physics, rendering, detection and
-filter; and the cost of one filter step on synthetic measurements against one rendering, measured in the same run.
+filter; the localisation error along the episodes (the belief's pose against the simulator's, every macro action; for
+camera conditions also over the actions after which no post was in view); and the cost of one filter step on
+synthetic measurements against one rendering, measured in the same run.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ import os
 import sys
 import time
 from collections import defaultdict
+from dataclasses import replace
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -37,9 +42,11 @@ from tasks.perception.world_model import WorldModel  # noqa: E402
 CONDITIONS = {
     "ground_truth": {},
     "camera": {"perception": "camera"},
+    "camera_posts_only": {"perception": "camera"},
     "noise": {"variation": "measurement_noise"},
     "camera_noise": {"perception": "camera", "variation": "camera_noise"},
 }
+WORLD_MODEL = {"camera_posts_only": {"field_lines": False}}  # world-model parameters that differ from the defaults
 POSITIONS = 10
 
 
@@ -66,15 +73,34 @@ def _instrument(env, clock: dict[str, float]) -> None:
         wm.predict = _timed(wm.predict, clock, "filter")
 
 
+def _localisation_error(env, out: dict[str, list[float]]) -> None:
+    """The belief's pose error now (cm, deg), read against the simulator's pose (the benchmark's ground truth)."""
+    wm = env.task.world_model
+    if wm is None:
+        return
+    truth = env.physics.robot_pose()
+    pos = 100.0 * float(np.hypot(*(wm.pose[:2] - truth[:2])))
+    head = abs(math.degrees(math.remainder(float(wm.pose[2] - truth[2]), 2.0 * math.pi)))
+    out["pos"].append(pos)
+    out["head"].append(head)
+    ego = env.task.camera.last_ego if env.task.camera is not None else None
+    if ego is not None and ego.left_post is None and ego.right_post is None:
+        out["pos_blind"].append(pos)
+        out["head_blind"].append(head)
+
+
 def filter_step_cost(n: int = 2000, seed: int = 0) -> float:
-    """Seconds per world-model step (odometry, a ball and two posts) on synthetic measurements."""
+    """Seconds per world-model step (odometry, a ball, two posts and 40 points of the halfway line) on synthetic
+    measurements."""
     rng = np.random.default_rng(seed)
     wm = WorldModel()
     wm.reset(robot_pose=(-0.6, 0.0, 0.0))
     zs = rng.normal(0.0, 0.02, (n, 6)) + np.array([0.5, 0.1, 2.8, 0.75, 2.8, -0.75])
+    line = np.stack([np.full(40, 0.6), np.linspace(-1.0, 1.0, 40)], axis=1)  # the halfway line, 0.6 m ahead
     start = time.perf_counter()
     for k in range(n):
-        wm.update(odometry=int(k % 4 == 2) * 2, ball_ego=zs[k, :2], left_post_ego=zs[k, 2:4], right_post_ego=zs[k, 4:])
+        wm.update(odometry=int(k % 4 == 2) * 2, ball_ego=zs[k, :2], left_post_ego=zs[k, 2:4], right_post_ego=zs[k, 4:],
+                  line_points_ego=line + rng.normal(0.0, 0.015, line.shape))
         if k % 50 == 0:
             wm.reset(robot_pose=(-0.6, 0.0, 0.0))
     return (time.perf_counter() - start) / n
@@ -84,7 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="10,11,12,13,14", help="comma-separated seeds (0-9 were used for tuning)")
     ap.add_argument("--conditions", default="ground_truth,camera,noise", help=f"some of {list(CONDITIONS)}")
+    ap.add_argument("--task", default="scoring_test", choices=["scoring_test", "training"])
+    ap.add_argument("--episodes", type=int, default=20, help="training situations per seed (--task training)")
     args = ap.parse_args(argv)
+    if args.episodes <= 0:
+        print(f"bench_closed_loop: --episodes must be positive, got {args.episodes}", file=sys.stderr)
+        return 2
     try:
         seeds = [int(s) for s in args.seeds.split(",")]
     except ValueError:
@@ -99,23 +130,31 @@ def main(argv: list[str] | None = None) -> int:
     durations: dict[str, list[float]] = defaultdict(list)
     episodes: dict[str, int] = defaultdict(int)
     clocks: dict[str, dict[str, float]] = {c: defaultdict(float) for c in conditions}
+    loc: dict[str, dict[str, list[float]]] = {c: defaultdict(list) for c in conditions}
+    training = args.task == "training"
     for i, seed in enumerate(seeds):
         envs = {}
         for c in conditions:
             deterministic = "variation" not in CONDITIONS[c]
-            if deterministic and i > 0:
+            if deterministic and i > 0 and not training:
                 continue
-            envs[c] = tasks.load("scoring_test", seed=seed, **CONDITIONS[c])
-        for pos in range(POSITIONS):
+            envs[c] = tasks.load(args.task, seed=seed, **CONDITIONS[c])
+        for pos in range(args.episodes if training else POSITIONS):
             for c, env in envs.items():
-                env.task.select_position(pos)
+                if training:
+                    env.task.random.seed(1000 * seed + pos)  # the same situation (and noise) for every condition
+                else:
+                    env.task.select_position(pos)
                 policy = HandCodedPolicy()
                 clock = clocks[c]
                 ts = env.reset()
                 if not getattr(env, "_timed", False):  # the camera and world model exist after the first reset
                     _instrument(env, clock)
                     env._timed = True
+                    if c in WORLD_MODEL:
+                        env.task.world_model.params = replace(env.task.world_model.params, **WORLD_MODEL[c])
                 while not ts.last():
+                    _localisation_error(env, loc[c])
                     a = policy(ts.observation["state"])
                     t = time.perf_counter()
                     ts = env.step(a)
@@ -127,7 +166,9 @@ def main(argv: list[str] | None = None) -> int:
     base = clocks["ground_truth"]
     base_wall = base["step"] / base["actions"]
     base_dur = float(np.mean(durations["ground_truth"])) if durations["ground_truth"] else math.nan
-    print(f"scoring test, hand-coded behaviour; seeds {seeds} (randomless conditions on seed {seeds[0]} only)")
+    where = f"{args.episodes} training situations per seed" if training else "scoring test"
+    print(f"{where}, hand-coded behaviour; seeds {seeds} (randomless conditions on seed {seeds[0]} only)"
+          if not training else f"{where}, hand-coded behaviour; seeds {seeds}")
     print("| condition | success | mean successful duration (s) | duration / ground truth | wall per action (ms) | "
           "wall / ground truth |")
     print("|---|---|---|---|---|---|")
@@ -137,6 +178,17 @@ def main(argv: list[str] | None = None) -> int:
         wall = clock["step"] / clock["actions"]
         print(f"| {c} | {len(ok)}/{n} | {mean:.1f} | {mean / base_dur:.2f} | {1e3 * wall:.1f} | "
               f"{wall / base_wall:.2f} |")
+    print("| condition | position error median / p90 (cm) | heading error median / p90 (deg) | "
+          "with no post in view: position / heading p90 (share of actions) |")
+    print("|---|---|---|---|")
+    for c in conditions:
+        e = {k: np.asarray(v) for k, v in loc[c].items()}
+        if "pos" not in e:
+            continue
+        blind = f"{np.percentile(e['pos_blind'], 90):.1f} / {np.percentile(e['head_blind'], 90):.1f} " \
+                f"({len(e['pos_blind']) / len(e['pos']):.0%})" if len(e.get("pos_blind", [])) else "-"
+        print(f"| {c} | {np.median(e['pos']):.1f} / {np.percentile(e['pos'], 90):.1f} | "
+              f"{np.median(e['head']):.1f} / {np.percentile(e['head'], 90):.1f} | {blind} |")
     for c in conditions:
         clock = clocks[c]
         if "render" not in clock:
