@@ -204,3 +204,33 @@ def test_statistics_over_random_views():
         a = np.array(e)
         assert np.median(a[:, 0]) <= 3.0 and np.median(a[:, 1]) <= 0.10, (name, np.median(a, axis=0))
         assert np.mean((a[:, 0] <= 10) & (a[:, 1] <= 0.3)) >= 0.9, name  # precision
+
+
+def test_the_field_lines_seen_lie_on_the_map():
+    """The white points of rendered frames, projected at the true pose, lie on the markings (a 5 cm line: within
+    its half-width and a little for the pixel grid)."""
+    from tasks.perception.lines import FieldLines
+
+    env = tasks.load("training", seed=3)
+    env.reset()
+    cp = CameraPerception(env.physics)
+    lines = FieldLines()
+    n_seen = 0
+    for action in (None, 3, 3, 0, 2):
+        if action is not None:
+            env.step(action)
+        ego = cp.ego_measurements(env.physics)
+        pts = ego.line_points
+        assert pts is not None
+        r, _, idx = lines.residuals(env.physics.robot_pose(), pts, gate=1.0)
+        assert len(idx) == len(pts) and (len(r) == 0 or np.abs(r).max() < 0.04)
+        n_seen += len(pts)
+    cp.close()
+    assert n_seen >= 40
+
+
+def test_the_camera_renders_without_multisampling_and_leaves_the_model_as_it_was(training):
+    env, _ = training
+    samples = env.physics.model.vis.quality.offsamples
+    with CameraPerception(env.physics):
+        assert env.physics.model.vis.quality.offsamples == samples

@@ -20,10 +20,11 @@ sighting of an episode the ball is assumed at `ball_prior_xy` (the centre spot) 
 (the field is known), with age inf and confidence 0. A new episode (simulated time going back) or `reset()` clears it.
 
 Rendering: `mujoco.Renderer` offscreen at 320 x 240 by default, shadows off (about 10x faster on the CPU renderer, see
-the README), with the robot's own visual geoms drawn, so its arms and body occlude what is behind them. The camera is
-the model's `head_cam`; `fovy_deg` renders it with another vertical field of view without touching the model. A lens
-with distortion (the model's `head_cam_dist`) is rendered as a wider pinhole view at `render_size` and warped into the
-distorted image (lens.py); `update_scene` + `warp` do the same for another renderer (the benchmark's segmentation).
+the README) and multisampling off (about 2x), with the robot's own visual geoms drawn, so its arms and body occlude
+what is behind them. The camera is the model's `head_cam`; `fovy_deg` renders it with another vertical field of view
+without touching the model. A lens with distortion (the model's `head_cam_dist`) is rendered as a wider pinhole view
+at `render_size` and warped into the distorted image (lens.py); `update_scene` + `warp` do the same for another
+renderer (the benchmark's segmentation).
 """
 
 from __future__ import annotations
@@ -100,7 +101,8 @@ class CameraPerception:
     def __init__(self, physics: Any, *, camera: str = "head_cam", width: int = 320, height: int = 240,
                  fovy_deg: float | None = None, shadows: bool = False, attitude: str = "nominal",
                  detector: DetectorConfig | None = None, limits: Limits | None = None, field: FieldParams | None = None,
-                 ball_prior_xy: tuple[float, float] = (0.0, 0.0), lines: LineConfig | None = _LINES) -> None:
+                 ball_prior_xy: tuple[float, float] = (0.0, 0.0), lines: LineConfig | None = _LINES,
+                 multisample: bool = False) -> None:
         if attitude not in ATTITUDES:
             raise ValueError(f"CameraPerception attitude: expected one of {list(ATTITUDES)}, got {attitude!r}")
         model = physics.model.ptr
@@ -124,11 +126,19 @@ class CameraPerception:
             raise CameraConfigError(
                 f"CameraPerception: a {rw}x{rh} render exceeds the model's offscreen buffer "
                 f"{model.vis.global_.offwidth}x{model.vis.global_.offheight} (<visual><global offwidth/offheight>)")
+        # Multisampling is the model's <visual><quality offsamples> (4 by default), read when the GL context is made:
+        # on the CPU renderer it doubles the render's cost (25.6 against 12.1 ms measured here, 2026-12-16) and
+        # detection does not need anti-aliased edges, so this camera's context is made without it (the model's
+        # setting is restored at once: other renderers, a video's, keep it).
+        samples = model.vis.quality.offsamples
+        model.vis.quality.offsamples = samples if multisample else 0
         try:
             self._renderer = gl.renderer(model, height=rh, width=rw)
         except Exception as e:  # no GL backend: name the usual fix
             raise RuntimeError(f"CameraPerception: cannot create an offscreen renderer ({e}); set MUJOCO_GL=egl (or "
                                "osmesa) before importing mujoco") from e
+        finally:
+            model.vis.quality.offsamples = samples
         self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = bool(shadows)
         self._option = mujoco.MjvOption()
         self._option.sitegroup[:] = 0  # sites are markers, not things a camera sees

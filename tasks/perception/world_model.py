@@ -12,7 +12,9 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   robot's frame, with its calibrated spread (scaled by `odometry_inflation`, and at least `odometry_floor`, since
   primitives near the ball vary more than the table's) as process noise: `PRIMITIVE_ODOMETRY`, the table of
   models/robosapien/README.md. Correction:
-  each labelled goal post seen egocentrically is a range-and-bearing fix on a known landmark; an overhead tracker's
+  each labelled goal post seen egocentrically is a range-and-bearing fix on a known landmark; each ground point of the
+  white field markings (`line_points_ego`, tasks/perception/lines.py) is a 1-D fix, its distance to the nearest
+  marking of the map (a boundary line, the halfway line, the centre circle); an overhead tracker's
   field-frame pose is a direct fix (`robot_pose_field`). Measurements outside a 99.9 % Mahalanobis gate are rejected;
   after `kidnap_after` consecutive frames whose two posts are both rejected, the pose is re-initialised from those
   two posts (a kidnapped robot: picked up and put down elsewhere, or an odometry failure).
