@@ -83,9 +83,6 @@ class WorldModelParams:
     line_sd_per_m: float = 0.02  # ... this much per metre of range
     line_independent: float = 8.0  # the points of one frame share its attitude error: they count as this many
     line_gate: float = 0.25  # m: a point farther from every marking is not matched (nor beyond 3 sd of its residual)
-    # A frame whose white points mostly match no marking sees something else (a net from inside the goal, the belief
-    # far off): none of its points is used.
-    line_min_matched: float = 0.5
     kidnap_after: int = 2  # consecutive frames with both posts rejected before the pose is re-initialised
     initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
     unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
@@ -261,7 +258,7 @@ class WorldModel:
         sd = (p.line_sd + p.line_sd_per_m * rng) * math.sqrt(max(len(resid) / p.line_independent, 1.0))
         pred_var = np.einsum("ni,ij,nj->n", h, self.pose_cov, h) + sd**2
         ok = np.abs(resid) <= 3.0 * np.sqrt(pred_var)
-        if np.count_nonzero(ok) < p.line_min_matched * len(pts):
+        if not np.any(ok):
             self.rejections += 1
             return
         h, nu, r = h[ok], -resid[ok], sd[ok] ** 2
