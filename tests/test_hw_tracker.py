@@ -263,7 +263,8 @@ def test_factory_with_a_tracker_prompts_only_for_resets(calib, monkeypatch):
     monkeypatch.setattr("sys.stderr", prompts)
     start = draw((-0.6, 0.0, 0.0), (0.4, 0.3))
     out = draw((-0.4, 0.0, 0.0), (0.5, FIELD.half_width + 0.1))
-    env = make_robot_env("dry:", tracker=_tracker([start, start, out, out], calib), hold_s=0.01, pause_s=0.0,
+    frames = [start, start, start, out, out]  # the first one is the reset prompt's live view
+    env = make_robot_env("dry:", tracker=_tracker(frames, calib), hold_s=0.01, pause_s=0.0,
                          watchdog_s=None, handle_sigterm=False)
     from tasks.soccer import SCORING_BALL_ANGLES_DEG
 
@@ -271,10 +272,31 @@ def test_factory_with_a_tracker_prompts_only_for_resets(calib, monkeypatch):
     phi = math.radians(SCORING_BALL_ANGLES_DEG[0])
     r = FIELD.centre_circle_radius
     assert f"place the ball at position 1 of 10 ({r * math.cos(phi):+.2f}, {r * math.sin(phi):+.2f}) m" \
-        in prompts.getvalue()
+        in prompts.getvalue() and "(live view: " in prompts.getvalue()
     ts = env.step(0)
     assert ts.last() and env.outcome == "failure" and typed.read() == ""
     env.close()
+
+
+def test_the_reset_prompt_shows_where_the_ball_goes_in_the_live_view(calib, monkeypatch, tmp_path):
+    import io
+
+    from tasks.hardware.sources import ResetPrompt
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    frame = draw((-0.6, 0.0, 0.0), (0.4, 0.3))
+    tracker = _tracker([frame, frame], calib)
+    out = io.StringIO()
+    prompt = ResetPrompt(io.StringIO("\n"), out, FIELD, live_view=tracker.live_view, view_path=str(tmp_path / "v.png"))
+    prompt.reset("scoring_test", 3)
+    assert f"(live view: {tmp_path / 'v.png'})" in out.getvalue() and "position 4 of 10" in out.getvalue()
+    shown = cv2.imread(str(tmp_path / "v.png"))
+    ball = prompt.targets("scoring_test", 3)["ball"]
+    u, v = np.round(calib.to_image(np.array([ball]))[0]).astype(int)
+    ring = max(6, shown.shape[0] // 60)
+    assert (shown[v, u + ring] == 255).all() and not (frame[v, u + ring] == 255).all()  # the ring is drawn in
+    assert shown[v, u].tolist() == frame[v, u].tolist()  # its centre leaves the floor visible
 
 
 def test_merged_sources_take_each_piece_from_whoever_measured_it():

@@ -87,7 +87,9 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         if opened:
             measured = opened[0] if len(opened) == 1 else sources.Merged(opened)
             emulated = getattr(transmitter, "is_emulator", False)
-            resetter = EmulatorPerception(transmitter) if emulated else sources.ResetPrompt(field=field)
+            view = next((getattr(s, "live_view", None) for s in opened if hasattr(s, "live_view")), None)
+            resetter = (EmulatorPerception(transmitter) if emulated
+                        else sources.ResetPrompt(field=field, live_view=view))
             perception = sources.ResetBy(resetter, measured)
         elif perception is None:
             if getattr(transmitter, "is_emulator", False):

@@ -12,7 +12,9 @@ takes its place.
 from __future__ import annotations
 
 import math
+import os
 import sys
+import tempfile
 from typing import Any, TextIO
 
 from tasks.field import FieldParams
@@ -117,24 +119,36 @@ class ResetPrompt:
     """The operator's only job with cameras: put robot and ball where the next episode starts, then press Enter."""
 
     def __init__(self, input: TextIO | None = None, output: TextIO | None = None,
-                 field: FieldParams | None = None) -> None:
+                 field: FieldParams | None = None, live_view: Any = None, view_path: str | None = None) -> None:
         self._in = input if input is not None else sys.stdin
         self._out = output if output is not None else sys.stderr
         self.field = field or FieldParams()
+        # An overhead tracker's `live_view(targets, path)`: the camera's frame with where robot and ball go drawn in.
+        self.live_view = live_view
+        self.view_path = view_path or os.path.join(tempfile.gettempdir(), "robosapien-reset.png")
+
+    def targets(self, task: str, episode: int) -> dict[str, tuple[float, float]]:
+        """Where the ball and the robot go (field m); nothing fixed for a training situation."""
+        if task != "scoring_test":
+            return {}
+        from tasks.soccer import SCORING_BALL_ANGLES_DEG  # the simulation's ten positions: one declaration
+
+        phi = math.radians(SCORING_BALL_ANGLES_DEG[episode % len(SCORING_BALL_ANGLES_DEG)])
+        r = self.field.centre_circle_radius
+        return {"ball": (r * math.cos(phi), r * math.sin(phi)), "robot": (-r, 0.0)}
 
     def where(self, task: str, episode: int) -> str:
         if task != "scoring_test":
             return f"[{task} situation {episode + 1}] place the robot and the ball anywhere on the field"
-        from tasks.soccer import SCORING_BALL_ANGLES_DEG  # the simulation's ten positions: one declaration
-
-        k = episode % len(SCORING_BALL_ANGLES_DEG)
-        r = self.field.centre_circle_radius
-        phi = math.radians(SCORING_BALL_ANGLES_DEG[k])
+        (bx, by), (rx, ry) = self.targets(task, episode).values()
+        k = episode % 10
         return (f"[scoring_test episode {episode + 1}] place the ball at position {k + 1} of 10 "
-                f"({r * math.cos(phi):+.2f}, {r * math.sin(phi):+.2f}) m, the robot at ({-r:+.2f}, +0.00) m facing "
-                "the goal")
+                f"({bx:+.2f}, {by:+.2f}) m, the robot at ({rx:+.2f}, {ry:+.2f}) m facing the goal")
 
     def reset(self, task: str, episode: int) -> None:
+        if self.live_view is not None:
+            shown = self.live_view(self.targets(task, episode), self.view_path)
+            self._out.write(f"(live view: {shown})\n")
         self._out.write(self.where(task, episode) + ", then press Enter (q quits): ")
         self._out.flush()
         line = self._in.readline()

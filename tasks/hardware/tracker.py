@@ -33,6 +33,8 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -378,6 +380,33 @@ class OverheadTracker:
         area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
         tilt = math.degrees(math.acos(min(1.0, area / self.marker_size_m ** 2)))
         return FrameView((float(centre[0]), float(centre[1]), heading), tilt, ball, found, near)
+
+    def live_view(self, targets: dict[str, tuple[float, float]], path: str | Path) -> Path:
+        """The newest frame with where things should go (`targets`, field m: "ball", "robot") drawn as white rings and
+        what is seen now (the ball in orange, the robot's marker in green), written to `path` (PNG, atomically) and, where
+        a display exists, shown in a window. For the operator at the reset prompt."""
+        frame = self.reader.latest().copy()
+        seen = self.view(frame)
+        h = frame.shape[0]
+        radius = max(6, h // 60)
+        for name, xy in targets.items():
+            u, v = self.calibration.to_image(np.array([xy]))[0]
+            cv2.circle(frame, (round(u), round(v)), radius, (255, 255, 255), max(2, radius // 4))
+            cv2.putText(frame, name, (round(u) + radius, round(v) - radius), cv2.FONT_HERSHEY_SIMPLEX, h / 1000,
+                        (255, 255, 255), 2)
+        if seen.ball_xy is not None:
+            u, v = self.calibration.to_image(np.array([seen.ball_xy]))[0]
+            cv2.circle(frame, (round(u), round(v)), radius // 2, (0, 140, 255), -1)
+        if seen.marker_px is not None:
+            cv2.polylines(frame, [np.round(seen.marker_px).astype(np.int32)], True, (0, 255, 0), 2)
+        ok, png = cv2.imencode(".png", frame)
+        if not ok:  # pragma: no cover - OpenCV always encodes a BGR image
+            raise PerceptionError(f"{self.name}: the live view could not be encoded")
+        path = atomic.write_bytes(path, png.tobytes())
+        if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or sys.platform in ("win32", "darwin"):
+            cv2.imshow("robosapien: reset", frame)
+            cv2.waitKey(1)
+        return path
 
     # -- PerceptionSource -------------------------------------------------------------------------------------------
     def reset(self, task: str, episode: int) -> None:
