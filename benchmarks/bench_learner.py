@@ -22,7 +22,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def soccer_spec():
-    from imitq.world import soccer_state_spec
+    from imitq.cli_world import soccer_state_spec
 
     return soccer_state_spec()
 
@@ -103,10 +103,10 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
 
 def bench_sim(trials: int, teacher_data: str | None, out: Path) -> dict:
     from imitq.agent import setup_config
+    from imitq.cli_world import hand_coded
     from imitq.dataset import save_teacher_dataset
     from imitq.experiment import SCORING_ID, TRAINING_ID, ExperimentConfig, run_experiment
     from imitq.teaching import record_teacher_episodes
-    from imitq.world import hand_coded
 
     out.mkdir(parents=True, exist_ok=True)
     if teacher_data is None:

@@ -54,10 +54,10 @@ def main() -> None:
     import imitq
     import tasks  # noqa: F401  (registers the envs)
     from imitq.agent import Agent, setup_config
+    from imitq.cli_world import soccer_state_spec
     from imitq.dataset import load_teacher_episodes
     from imitq.envs import adapt
     from imitq.experiment import SCORING_ID, derive_seed, run_episode
-    from imitq.world import soccer_state_spec
     from tasks import state as S  # noqa: N812
     from tasks.behaviors import HandCodedPolicy
 

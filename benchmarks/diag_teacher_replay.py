@@ -25,10 +25,10 @@ import time
 import numpy as np
 
 from imitq.agent import build_q, setup_config
+from imitq.cli_world import soccer_state_spec
 from imitq.dataset import load_teacher_episodes
 from imitq.q import Encoded
 from imitq.replay import EncodedEpisode, reverse_replay
-from imitq.world import soccer_state_spec
 
 CHECKPOINTS = (1, 5, 10, 20, 40)
 

@@ -80,8 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--variant", action="append", default=[])
     a = p.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from imitq.cli_world import soccer_state_spec
     from imitq.experiment import ExperimentConfig, run_job
-    from imitq.world import soccer_state_spec
 
     spec = soccer_state_spec().to_json()
     out = Path(a.out)

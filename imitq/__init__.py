@@ -1,7 +1,7 @@
 """imitq: linear Q-learning over generic features, with imitation and episodic memory (the learner).
 
 The core knows numpy and the dm_env / gymnasium interfaces only; it never imports mujoco, dm_control or `tasks`
-(only `imitq.world`, which the command line imports lazily inside the subcommands that need the world).
+(only `imitq.cli_world`, which the command line imports lazily inside the subcommands that need the world).
 """
 
 from __future__ import annotations

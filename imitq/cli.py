@@ -9,7 +9,7 @@
     imitq hardware   the robot tools (tasks.hardware.cli)
 
 The learner's options are generated from `imitq.config.AgentConfig` (`imitq.flags`); the world (`tasks`) is wired in
-`imitq.world`, the teacher recording is `imitq.teaching`, the run grid `imitq.reproduce`.
+`imitq.cli_world`, the teacher recording is `imitq.teaching`, the run grid `imitq.reproduce`.
 """
 
 from __future__ import annotations
@@ -22,10 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from imitq.backends import BACKENDS
+from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
 from imitq.config import AgentConfig
 from imitq.flags import add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
-from imitq.world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
 
 DEFAULT_LOGS = Path("logs")
 SETUP_CHOICES = ("i", "ii", "iii", "iv")
@@ -36,8 +36,8 @@ class CliError(Exception):
 
 
 def _world(name: str, *args: Any) -> Any:
-    """A part of the world from `imitq.world`, its WorldError as a CliError."""
-    from imitq import world
+    """A part of the world from `imitq.cli_world`, its WorldError as a CliError."""
+    from imitq import cli_world as world
 
     try:
         return getattr(world, name)(*args)

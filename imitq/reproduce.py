@@ -60,10 +60,10 @@ def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: 
 
     path = out / "teacher"
     if not has_teacher_dataset(path):
+        from imitq.cli_world import hand_coded, sim_ids
         from imitq.dataset import save_teacher_dataset
         from imitq.envs import adapt
         from imitq.teaching import record_teacher_episodes
-        from imitq.world import hand_coded, sim_ids
 
         train_id, scoring_id = sim_ids()
         kw = dict(env_kwargs or {})
@@ -78,8 +78,8 @@ def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: 
 def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = 36,
               progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
     """Teach (once), run the grid (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
+    from imitq.cli_world import soccer_state_spec
     from imitq.figures import make_figures
-    from imitq.world import soccer_state_spec
 
     if backend is None:
         from imitq.backends import run_local as backend

@@ -10,8 +10,8 @@ import pytest
 
 
 def _grid(out: Path, teacher: str, **kw) -> list[dict]:
+    from imitq.cli_world import soccer_state_spec
     from imitq.reproduce import grid_jobs
-    from imitq.world import soccer_state_spec
 
     return grid_jobs(out, soccer_state_spec().to_json(), teacher, **kw)
 

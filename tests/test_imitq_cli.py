@@ -19,7 +19,7 @@ from test_imitq_toys import GridSoccerEnv, grid_spec  # noqa: E402
 
 CORE = ["imitq", "imitq.declare", "imitq.config", "imitq.flags", "imitq.presets", "imitq.callbacks", "imitq.features",
         "imitq.q", "imitq.replay", "imitq.agent", "imitq.envs", "imitq.experiment", "imitq.teaching", "imitq.reproduce",
-        "imitq.world", "imitq.policy", "imitq.dataset", "imitq.figures", "imitq.atomic", "imitq.cli"]
+        "imitq.cli_world", "imitq.policy", "imitq.dataset", "imitq.figures", "imitq.atomic", "imitq.cli"]
 
 
 def test_core_modules_do_not_import_the_simulator():

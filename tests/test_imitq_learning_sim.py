@@ -30,9 +30,9 @@ def sim(tmp_path_factory):
     os.environ.setdefault("MUJOCO_GL", "egl")
     behaviors = pytest.importorskip("tasks.behaviors", reason="tasks.behaviors (the hand-coded teacher) is not there yet")
     pytest.importorskip("tasks.gym_env", reason="the gymnasium soccer envs are not there yet")
+    from imitq.cli_world import sim_ids, soccer_state_spec
     from imitq.dataset import load_teacher_episodes, save_teacher_dataset
     from imitq.teaching import record_teacher_episodes
-    from imitq.world import sim_ids, soccer_state_spec
 
     tmp = tmp_path_factory.mktemp("learning_sim")
     spec = soccer_state_spec()
