@@ -4,7 +4,7 @@
     imitq train      one learning run (setup i-iv) into a run folder
     imitq evaluate   success rate and mean duration of a policy file or the hand-coded behaviour
     imitq figures    Fig. 2 / Fig. 3 style figures and a report from run folders
-    imitq reproduce  the paper's experiments (Fig. 2 and Fig. 3) over several seeds, in a process pool
+    imitq reproduce  the paper's experiments (Fig. 2 and Fig. 3) over several seeds, in a process pool or on Ray
     imitq view       open a rerun recording
     imitq hardware   the robot tools (tasks.hardware.cli)
 
