@@ -187,3 +187,30 @@ def test_a_fallen_simulated_robot_is_seen_fallen():
     assert up.fallen is False and np.hypot(*(np.array(up.robot_pose[:2]) - truth[:2])) < 0.02
     down = tracker.measure()
     assert down.fallen is True and down.outcome == "fall"
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(SMALL, reason="trains a setup-iv policy first (about 3 minutes); full size only")
+def test_a_setup_iv_policy_scores_through_the_camera_chain(tmp_path, capsys):
+    """The same command with a learned policy: teach, train setup iv in the simulation, then play it on the emulator
+    through the overhead tracker (no ground truth, no typing)."""
+    import json
+
+    from imitq.cli import main as imitq_main
+
+    teacher, run = tmp_path / "teacher", tmp_path / "iv"
+    assert imitq_main(["-q", "teach", "--episodes", "36", "--out", str(teacher)]) == 0
+    assert imitq_main(["-q", "train", "--setup", "iv", "--trials", "60", "--teacher-data", str(teacher),
+                       "--out", str(run)]) == 0
+    rig = Rig(tmp_path)
+    try:
+        capsys.readouterr()
+        assert imitq_main(["-q", "evaluate", "--policy", str(run), "--robot", rig.line.url, "--tracker",
+                           rig.tracker_spec(), "--episodes", "10", "--json"]) == 0
+        res = json.loads(capsys.readouterr().out)
+    finally:
+        rig.close()
+    outcomes = [r["outcome"] for r in res["results"]]
+    print(f"camera chain, setup iv: {outcomes.count('success')}/10 goals, mean {res['mean_duration_s']:.1f} s")
+    assert not any(line.startswith("PERCEIVE") for line in rig.emulator.received)
+    assert outcomes.count("success") >= 9, outcomes
