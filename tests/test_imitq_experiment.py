@@ -19,24 +19,14 @@ from imitq.envs import adapt
 from imitq.experiment import ExperimentConfig, run_episode, run_experiment
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_imitq_toys import GridSoccerEnv, PlannerTeacher, grid_spec  # noqa: E402
+from test_imitq_toys import GridSoccerEnv, grid_spec, planner_episodes  # noqa: E402
 
 SPEC = grid_spec()
 
 
 @pytest.fixture(scope="module")
 def teacher_episodes():
-    env = adapt(GridSoccerEnv("training"))
-    teacher = PlannerTeacher(env.env)
-    eps, seed = [], 100
-    while len(eps) < 36:
-        teacher.reset()
-        r = run_episode(env, teacher, seed=seed)
-        seed += 1
-        if r.outcome == "success":
-            r.episode.source = "teacher"
-            eps.append(r.episode)
-    return eps
+    return planner_episodes(36)
 
 
 def run(tmp: Path, setup: str, trials: int, teacher, seed: int = 0, resume: bool = False, callbacks=(), **agent_kw):

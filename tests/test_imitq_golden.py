@@ -13,12 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from imitq.envs import adapt
-from imitq.experiment import ExperimentConfig, run_episode, run_experiment
+from imitq.experiment import ExperimentConfig, run_experiment
 from imitq.presets import PRESETS, agent_config
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_imitq_toys import GridSoccerEnv, PlannerTeacher, grid_spec  # noqa: E402
+from test_imitq_toys import GridSoccerEnv, grid_spec, planner_episodes  # noqa: E402
 
 TRIALS = 6
 
@@ -33,17 +32,7 @@ GOLDEN = {
 
 
 def _teacher() -> list:
-    env = adapt(GridSoccerEnv("training"))
-    teacher = PlannerTeacher(env.env)
-    eps, seed = [], 100
-    while len(eps) < 12:
-        teacher.reset()
-        r = run_episode(env, teacher, seed=seed)
-        seed += 1
-        if r.outcome == "success":
-            r.episode.source = "teacher"
-            eps.append(r.episode)
-    return eps
+    return planner_episodes(12)
 
 
 def final_weights_sha256(tmp: Path, name: str) -> str:

@@ -177,6 +177,24 @@ class PlannerTeacher:
 
 
 # -- checks of the toys ---------------------------------------------------------------------------------------------
+def planner_episodes(n: int, first_seed: int = 100) -> list:
+    """`n` successful planner-teacher episodes on the toy grid's training situations, reset seeds from `first_seed`."""
+    from imitq.envs import adapt
+    from imitq.experiment import run_episode
+
+    env = adapt(GridSoccerEnv("training"))
+    teacher = PlannerTeacher(env.env)
+    eps, seed = [], first_seed
+    while len(eps) < n:
+        teacher.reset()
+        r = run_episode(env, teacher, seed=seed)
+        seed += 1
+        if r.outcome == "success":
+            r.episode.source = "teacher"
+            eps.append(r.episode)
+    return eps
+
+
 def test_toys_pass_gymnasium_checker():
     check_env(GridSoccerEnv("training"), skip_render_check=True)
     check_env(ChainEnv(), skip_render_check=True)
