@@ -31,6 +31,7 @@ class BehaviourParams:
     behind: float = 0.22  # the robot lines up this far behind the ball, on the goal-ball line
     arrive: float = 0.10  # a waypoint counts as reached within this distance
     clearance: float = 0.30  # radius of the detour around the ball
+    orbit_step: float = math.radians(90.0)  # the detour point lies this far further round the ball than the robot
     pass_distance: float = 0.16  # a straight path passing closer than this to the ball is blocked
     too_close: float = 0.13  # a ball this close that is not lined up: step back first
     foot_reach: float = 0.07  # a ball this far sideways still meets a foot
@@ -81,9 +82,15 @@ class HandCodedPolicy:
         behind = ball - u * p.behind
         target = behind
         if along > -p.behind and _segment_distance(np.zeros(2), behind, ball) < p.pass_distance:
-            # The ball blocks the way: detour round it on the robot's side.
-            side = perp * (1.0 if across >= 0 else -1.0)
-            detour = ball + side * p.clearance
+            # The ball blocks the way: go round it on the robot's side, aiming at the point of the circle of radius
+            # `clearance` that lies `orbit_step` further round the ball (towards the behind point) than the robot.
+            # A fixed point beside the ball is reached in a step or overshot, and near it the robot turned back and
+            # forth; a point that moves on with the robot makes every step progress round the ball.
+            rel = -ball  # the robot, seen from the ball
+            side = 1.0 if across >= 0 else -1.0
+            round_angle = abs(math.atan2(float(rel @ perp), float(rel @ u)))  # 0: between ball and goal, pi: behind
+            aim = side * max(math.pi / 2, min(round_angle + p.orbit_step, math.pi))
+            detour = ball + p.clearance * (math.cos(aim) * u + math.sin(aim) * perp)
             if np.hypot(*detour) > p.arrive:
                 target = detour
         if target is behind and np.hypot(*behind) < p.arrive:
