@@ -1,6 +1,7 @@
 """Simulation speed: env.step against raw mj_step on the same model, and the 2-core vector path against one core.
 
-    python benchmarks/bench_sim.py [--actions 200] [--scenes-only]
+    python benchmarks/bench_sim.py [--actions 200] [--scenes-only] [--stages]
+    valgrind --tool=callgrind --toggle-collect=mj_step python benchmarks/bench_sim.py --steps-only scene --actions 40
 
 Prints, from one run (the machine is shared and noisy, so only same-run ratios mean much):
 - macro actions/s of the robot alone (`models/robosapien/scene.xml`), the soccer scene, and a frozen copy of the scene
@@ -8,6 +9,12 @@ Prints, from one run (the machine is shared and noisy, so only same-run ratios m
   the ratios scene/robot (target >= 0.85) and scene/reference; then the profile: the same for variants of the scene
   that take one part away (the ball's contacts, the ball's dofs, the goals, the field lines), which says where the gap
   to the robot alone goes. CPU time, best of interleaved repetitions, against the load of other processes;
+- with --stages, MuJoCo's own timers (`mjData.timer`, microseconds per physics step by pipeline stage, least of
+  interleaved repetitions) for the robot alone, the scene and the reference, with the mean contact count, constraint
+  rows and solver iterations (summed over the constraint islands) per step: which stage the scene makes grow;
+- with --steps-only MODEL, nothing but the same macro actions stepped with `mj_step` (no timing, no output but the
+  final trunk position), so that callgrind counts the instructions of the physics alone: a measure the machine's load
+  does not move, where timings on a shared machine scatter by a few per cent;
 - raw `mj_step` physics steps/s (a Python loop setting the same gait controls each step);
 - `env.step` physics steps/s and macro actions/s, and their ratio to raw (target >= 0.9);
 - `mujoco.rollout` over a batch of worlds with 2 threads against 1 thread;
@@ -113,6 +120,69 @@ def print_scene_rates(n_actions: int) -> None:
     print(f"ratio scene / reference scene          : {scene / ref:7.3f}")
 
 
+# The models the scene is compared with, by the name --steps-only takes.
+def _compared_models() -> dict[str, Path]:
+    return {"robot": ROBOT_SCENE, "scene": _ROOT / "models" / "scene.xml", "reference": REFERENCE_SCENE}
+
+
+_STAGES = ("STEP", "POSITION", "POS_KINEMATICS", "POS_INERTIA", "POS_COLLISION", "COL_BROAD", "COL_NARROW", "POS_MAKE",
+           "POS_PROJECT", "VELOCITY", "ACTUATION", "CONSTRAINT", "ADVANCE")
+
+
+class _StageProfile:
+    """Per-stage microseconds per step (MuJoCo's timers) and the solver's per-step load over a fixed gait."""
+
+    def __init__(self, model: mujoco.MjModel, n_actions: int) -> None:
+        self.model, self.data = model, mujoco.MjData(model)
+        self.ctrls = [gait.macro_ctrl(model, a) for a in range(4)]
+        self.acts = _actions(n_actions)
+        self.us = np.full(len(_STAGES), np.inf)
+        self.load: dict[str, float] = {}
+
+    def run(self) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, 0)  # also zeroes the timers
+        counts = np.zeros(4)  # contacts, constraint rows, solver iterations, islands
+        first = not self.load
+        for a in self.acts:
+            for row in self.ctrls[a]:
+                d.ctrl[:] = row
+                mujoco.mj_step(m, d)
+                if first:  # the same deterministic trajectory every repetition: count it once
+                    counts += d.ncon, d.nefc, d.solver_niter[:max(d.nisland, 1)].sum(), d.nisland
+        n = len(self.acts) * len(self.ctrls[0])
+        if first:
+            self.load = dict(zip(("contacts", "constraint rows", "solver iterations", "islands"), counts / n, strict=True))
+        # Timers are wall-clock: the least of interleaved repetitions is the one the other processes disturbed least.
+        us = [1e6 * d.timer[getattr(mujoco.mjtTimer, f"mjTIMER_{s}")].duration / n for s in _STAGES]
+        self.us = np.minimum(self.us, us)
+
+
+def print_stage_profile(n_actions: int, reps: int = 7) -> None:
+    profiles = {name: _StageProfile(mujoco.MjModel.from_xml_path(str(path)), n_actions)
+                for name, path in _compared_models().items()}
+    for _ in range(reps):
+        for prof in profiles.values():
+            prof.run()
+    print(f"{'per physics step':24s}" + "".join(f"{name:>12s}" for name in profiles))
+    for key in next(iter(profiles.values())).load:
+        print(f"{key:24s}" + "".join(f"{p.load[key]:12.2f}" for p in profiles.values()))
+    for i, stage in enumerate(_STAGES):
+        print(f"{stage.lower() + ' (us)':24s}" + "".join(f"{p.us[i]:12.3f}" for p in profiles.values()))
+
+
+def steps_only(name: str, n_actions: int) -> None:
+    model = mujoco.MjModel.from_xml_path(str(_compared_models()[name]))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, 0)
+    ctrls = [gait.macro_ctrl(model, a) for a in range(4)]
+    for a in _actions(n_actions):
+        for row in ctrls[a]:
+            data.ctrl[:] = row
+            mujoco.mj_step(model, data)
+    print(f"{name}: trunk at {np.round(data.qpos[:3], 4)} after {n_actions} macro actions")
+
+
 def _actions(n: int, seed: int = 0) -> np.ndarray:
     # Forward-heavy, like the behaviour; the episode restarts whenever it ends.
     return np.random.default_rng(seed).choice(4, size=n, p=[0.55, 0.1, 0.175, 0.175])
@@ -187,11 +257,21 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--actions", type=int, default=200, help="macro actions per measurement")
     parser.add_argument("--scenes-only", action="store_true", help="only the robot / scene / reference comparison")
+    parser.add_argument("--stages", action="store_true", help="also MuJoCo's per-stage timers for the three models")
+    parser.add_argument("--steps-only", choices=sorted(_compared_models()),
+                        help="only step this model through --actions macro actions (for callgrind)")
     args = parser.parse_args()
+    if args.steps_only:
+        if args.actions < 1:
+            parser.error(f"--actions: expected at least 1, got {args.actions}")
+        steps_only(args.steps_only, args.actions)
+        return
     if args.actions < 16:
         parser.error(f"--actions: expected at least 16, got {args.actions}")
     n = args.actions
     print_scene_rates(max(4, n // 20))
+    if args.stages:
+        print_stage_profile(max(4, n // 20))
     if args.scenes_only:
         return
     model = tasks.load("training").physics.model
