@@ -50,6 +50,14 @@ PERCEPTION_MODES = ("ground_truth", "camera")
 # ball at one of ten points spread evenly over the goal-side half of the circle, at these angles (deg, from +x).
 SCORING_BALL_ANGLES_DEG = tuple(-90.0 + 180.0 * (k + 0.5) / 10 for k in range(10))  # -81, -63, ..., 81
 
+
+def scoring_situation(field: FieldParams, k: int) -> tuple[tuple[float, float, float], tuple[float, float]]:
+    """The scoring test's position k: the robot's start pose (x, y, heading) and the ball's (x, y), field frame."""
+    rad = field.centre_circle_radius
+    phi = math.radians(SCORING_BALL_ANGLES_DEG[k])
+    return (-rad, 0.0, 0.0), (rad * math.cos(phi), rad * math.sin(phi))
+
+
 # Training situations: ball uniform in this box (m), robot at a uniform bearing 0.35-1.5 m from the ball, any heading.
 TRAINING_BALL_X = (-1.0, 1.8)
 TRAINING_BALL_Y = (-1.2, 1.2)
@@ -302,9 +310,7 @@ class ScoringTest(SoccerTask):
     def _situation(self) -> tuple[tuple[float, float, float], tuple[float, float]]:
         self.position = self._next
         self._next = (self._next + 1) % len(SCORING_BALL_ANGLES_DEG)
-        rad = self._field.centre_circle_radius
-        phi = math.radians(SCORING_BALL_ANGLES_DEG[self.position])
-        return (-rad, 0.0, 0.0), (rad * math.cos(phi), rad * math.sin(phi))
+        return scoring_situation(self._field, self.position)
 
 
 class Training(SoccerTask):

@@ -9,6 +9,7 @@ import urllib.error
 import urllib.request
 
 import cv2
+import numpy as np
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -23,6 +24,7 @@ from tasks.hardware.tracker import load_field_calibration, open_tracker  # noqa:
 SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
 SPEEDUP = 40.0
 HOLD_TOLERANCE = 0.9  # see tests/test_hw_emulator.py: a loaded CI machine reads a STOP late
+HEAD_POSITIONS, HEAD_POSITIONS_SMALL = (0, 4, 8), (4,)  # scoring positions of the head-camera closed-loop test
 
 try:
     from tasks.behaviors import HandCodedPolicy
@@ -214,3 +216,62 @@ def test_a_setup_iv_policy_scores_through_the_camera_chain(tmp_path, capsys):
     print(f"camera chain, setup iv: {outcomes.count('success')}/10 goals, mean {res['mean_duration_s']:.1f} s")
     assert not any(line.startswith("PERCEIVE") for line in rig.emulator.received)
     assert outcomes.count("success") >= 9, outcomes
+
+
+def _head_camera_episodes(tmp_path, positions, **world_model) -> tuple[list[str], list[str], np.ndarray]:
+    """The scoring test through the emulator's head-camera MJPEG stream alone (CameraSource, the robot environment's
+    world model, the hand-coded behaviour): the robot's outcomes, the simulation's, and the belief's position error
+    (m) after every action."""
+    import json
+    from dataclasses import replace
+
+    from tasks.hardware.transmitters import open_transmitter
+    from tasks.perception.camera import from_mujoco
+    from tasks.perception.world_model import WorldModel, WorldModelParams
+
+    cameras = SimCameras(views=("head",))
+    backend = DmControlBackend(seed=0, cameras=cameras)
+    emulator = Emulator(backend, speedup=SPEEDUP, hold_tolerance=HOLD_TOLERANCE)
+    line = PtyServer(emulator).start()
+    mjpeg = emulator.serve_cameras()
+    try:
+        with open_transmitter(line.url) as tx:
+            assert tx.request("RESET scoring_test 0", timeout=60) == "OK RESET"
+        calib = tmp_path / "head.json"
+        calib.write_text(json.dumps(from_mujoco(backend._env.physics.model.ptr).intrinsics.to_dict()))
+        wm = WorldModel(params=replace(WorldModelParams(), **world_model))
+        env = make_robot_env(line.url, perception=f"camera:{mjpeg.url('head')}?calib={calib}", world_model=wm,
+                             watchdog_s=None)
+        seen, truth, errors = [], [], []
+        try:
+            for k in positions:
+                policy = HandCodedPolicy()
+                ts = env.reset(position=k)
+                while not ts.last():
+                    ts = env.step(policy(ts.observation["state"]))
+                    errors.append(np.hypot(*(backend._env.physics.robot_pose()[:2] - wm.pose[:2])))
+                seen.append(env.outcome)
+                truth.append(backend._env.task.outcome)
+        finally:
+            env.close()
+    finally:
+        mjpeg.stop()
+        line.stop()
+    assert not any(m.startswith("PERCEIVE") for m in emulator.received)  # no ground truth reached the host
+    return seen, truth, np.asarray(errors)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(HandCodedPolicy is None, reason="tasks.behaviors.HandCodedPolicy is not there yet")
+def test_the_head_cameras_line_points_localise_the_robot_in_the_closed_loop(tmp_path):
+    """The robot's own camera alone, through the real-camera code: the field markings' points (CameraSource ->
+    Measurement.line_points_ego -> the world model) keep the belief's position error well below the posts-only one,
+    and the robot scores (a small version of benchmarks/bench_hw_head_camera.py)."""
+    positions = HEAD_POSITIONS_SMALL if SMALL else HEAD_POSITIONS
+    seen, truth, with_lines = _head_camera_episodes(tmp_path, positions)
+    _, _, posts_only = _head_camera_episodes(tmp_path, positions, field_lines=False)
+    p90, p90_posts = np.percentile(with_lines, 90), np.percentile(posts_only, 90)
+    print(f"head camera, positions {positions}: {seen} (simulation: {truth}); position error p90 {100 * p90:.1f} cm "
+          f"with line points, {100 * p90_posts:.1f} cm posts only")
+    assert truth == ["success"] * len(positions) and seen == truth
+    assert p90 < 0.5 * p90_posts and p90 < 0.04

@@ -247,6 +247,44 @@ def test_measurement_validation():
         Measurement.from_json('{"ball": [1, 2]}')
     m = M(ball_ego=(0.1, 0.2), fallen=False, outcome="none", time_s=3.6)
     assert Measurement.from_json(m.to_json()) == m
+    # The field markings' ground points: any (n, 2) sequence of finite numbers, none (None) or an empty frame (()).
+    lines = Measurement(line_points_ego=np.array([[0.5, 0.1], [0.6, -0.2]]))
+    assert lines.line_points_ego == ((0.5, 0.1), (0.6, -0.2))
+    assert Measurement.from_json(lines.to_json()) == lines and Measurement(line_points_ego=[]).line_points_ego == ()
+    for bad in ([[0.5, 0.1, 0.0]], [[0.5, float("inf")]], 3.0, [0.5, 0.1]):
+        with pytest.raises(ValueError, match="line_points_ego"):
+            Measurement(line_points_ego=bad)
+
+
+def test_a_world_model_fuses_odometry_posts_and_line_points():
+    """With a world model the pose is predicted from the executed action and corrected by what the camera sees: a
+    walk forward with no post in view still moves the robot, and a line point fixes its distance to the halfway line."""
+    from tasks.perception.world_model import PRIMITIVE_ODOMETRY, WorldModel
+
+    def ego(p, pose):
+        d = np.asarray(p) - np.asarray(pose[:2])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return (c * d[0] + s * d[1], -s * d[0] + c * d[1])
+
+    start = (-0.6, 0.0, 0.0)  # the scoring test's start: known to the world model at reset
+    left, right = post_positions(FieldParams())
+    # Ahead of the robot after one walk (0.126 m): the halfway line (x = 0), 6 cm further than the odometry says.
+    truth = (-0.6 + PRIMITIVE_ODOMETRY[0][0][0] + 0.06, 0.0, 0.0)
+    halfway = [ego((0.0, y), truth) for y in np.linspace(-0.4, 0.4, 9)]
+    first = Measurement(ball_ego=(0.5, 0.0), left_post_ego=ego(left, start), right_post_ego=ego(right, start))
+    blind = Measurement(ball_ego=(0.3, 0.0))
+    seen_lines = Measurement(ball_ego=(0.3, 0.0), line_points_ego=halfway)
+    for lines, want_x in ((None, -0.6 + PRIMITIVE_ODOMETRY[0][0][0]), (seen_lines, truth[0])):
+        wm = WorldModel()
+        env, _ = _env(Scripted(first, lines or blind, blind, blind, blind), world_model=wm)
+        env.reset()
+        s = env.step(0).observation["state"]
+        assert s[INDEX["robot_x"]] == pytest.approx(want_x, abs=0.015), lines
+        assert np.allclose(s, wm.state())
+        # A lost post is predicted, not stale: the episode goes on without a fallback.
+        for _ in range(3):
+            env.step(2)
+        assert env.estimate_age_s["robot"] == pytest.approx((4 if lines is None else 3) * 3.6)
 
 
 def test_make_robot_env_configuration_errors():

@@ -160,3 +160,30 @@ def test_camera_source_errors(tmp_path):
         src.read()
     with pytest.raises(ValueError, match="flush: expected an integer"):
         CameraSource(0, intr, flush=-1)
+
+
+def test_camera_source_delivers_the_simulated_cameras_line_points(tmp_path):
+    """The same white-marking detection as the simulated camera (tasks/perception/lines.py), through the calibration's
+    intrinsics, distortion and the model's mounting: the same ground points from the same frame, on the markings."""
+    from tasks.perception.lines import FieldLines, line_points
+
+    ph, camera = _write_sim_frames(tmp_path / "frames", 1)
+    calib = tmp_path / "calib.json"
+    calib.write_text(json.dumps(camera.intrinsics.to_dict()))  # the lens's distortion included; mounting: the model's
+    src = CameraSource(str(tmp_path / "frames" / "frame_%03d.png"), calib)
+    try:
+        m = src.measure()
+    finally:
+        src.close()
+    frame = cv2.cvtColor(cv2.imread(str(tmp_path / "frames" / "frame_000.png")), cv2.COLOR_BGR2RGB)
+    want = line_points(frame, camera)
+    assert len(want) >= 10 and m.line_points_ego is not None
+    np.testing.assert_allclose(np.array(m.line_points_ego), want, atol=1e-9)
+    resid, _, idx = FieldLines(tasks.field.FieldParams()).residuals(ph.robot_pose(), want, gate=0.25)
+    assert len(idx) == len(want) and np.abs(resid).max() < 0.03  # at the true pose, within a line's width
+    # Switched off, the source measures no line points (the world model then localises from the posts alone).
+    src = CameraSource(str(tmp_path / "frames" / "frame_%03d.png"), calib, lines=None)
+    try:
+        assert src.measure().line_points_ego is None
+    finally:
+        src.close()

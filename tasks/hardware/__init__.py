@@ -41,7 +41,8 @@ _TRANSMITTER_KW = ("timeout", "retries", "retry_delay", "boot_wait")
 
 
 def make_robot_env(url: str, *, task: str = "scoring_test", perception: PerceptionSource | str | None = None,
-                   tracker: PerceptionSource | str | None = None, speedup: float | None = None, **kw: Any):
+                   tracker: PerceptionSource | str | None = None, speedup: float | None = None,
+                   world_model: Any = None, **kw: Any):
     """Open the robot at `url` (serial://, socket://, lirc-dev://, lirc://, dry:) as a `dm_env.Environment`.
 
     Errors are `tasks.hardware.errors` exceptions with one-line messages: `ConfigError` for bad input (a URL, an
@@ -54,6 +55,10 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
     is the emulator's served one on the emulator, and the operator console (also the fallback) otherwise. A source
     object given as `perception` alone is used as it is. `speedup` divides the action timing: 1.0 by default, and on
     the emulator the emulator's own (it says so in its PONG).
+    `world_model`: a `tasks.perception.world_model.WorldModel` that fuses the measurements with the executed actions'
+    odometry (posts, field lines, centre circle; see `RobotEnv`); by default a new one where `perception` is the head
+    camera's spec ("camera:..."), which sees the pose only through them; False (or None elsewhere) holds the last
+    measurement instead.
     Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_sigterm`;
     environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`.
     """
@@ -80,6 +85,11 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
             speedup = _advertised_speedup(getattr(transmitter, "identity", ""))
         env_kw = {k: kw[k] for k in _ENV_KW if k in kw}
         field = env_kw.get("field")
+        wm = None if world_model is False else world_model
+        if world_model is None and isinstance(perception, str) and perception.startswith("camera:"):
+            from tasks.perception.world_model import WorldModel  # numpy only
+
+            wm = WorldModel(field)
         # A source object alone keeps its own resets (tests, custom set-ups); named sources and the tracker do not.
         for spec in (tracker, perception if isinstance(perception, str) or tracker is not None else None):
             if spec is not None:
@@ -98,7 +108,7 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
                 perception = OperatorConsole()
                 env_kw.setdefault("fallback", perception)
         executor = ActionExecutor(transmitter, speedup=speedup, **{k: kw[k] for k in _EXECUTOR_KW if k in kw})
-        return RobotEnv(executor, perception, task=task, **env_kw)
+        return RobotEnv(executor, perception, task=task, world_model=wm, **env_kw)
     except BaseException:
         for source in opened:
             try:

@@ -6,6 +6,8 @@ A source supplies whatever it can measure, each piece optional:
 - `ball_xy`: the ball in the field frame;
 - `ball_ego`, `left_post_ego`, `right_post_ego`: egocentric (x ahead, y left, m), e.g. from the head camera. Both posts
   fix the robot's pose (the posts' field positions are known), so a camera alone is enough;
+- `line_points_ego`: egocentric ground points (x ahead, y left, m) of the white field markings a head camera sees
+  (tasks/perception/lines.py), the world model's line and centre-circle fixes;
 - `fallen` and `outcome` where the source can tell (None = it cannot).
 
 Sources here: `OperatorConsole` (prompts on a terminal; the test and fallback source) and `EmulatorPerception` (the
@@ -40,6 +42,18 @@ def _vector(name: str, value: Any, n: int) -> tuple[float, ...] | None:
     return out
 
 
+def _points(name: str, value: Any) -> tuple[tuple[float, float], ...] | None:
+    if value is None:
+        return None
+    try:
+        pts = tuple(_vector(name, p, 2) for p in value)
+    except TypeError:
+        raise ValueError(f"Measurement.{name}: expected a list of [x, y] points, got {value!r}") from None
+    except ValueError as e:
+        raise ValueError(f"{e} (in a list of [x, y] points)") from None
+    return pts
+
+
 @dataclass(frozen=True)
 class Measurement:
     """One step's measurements; every field is optional (None = not measured / not seen)."""
@@ -49,6 +63,7 @@ class Measurement:
     ball_ego: tuple[float, float] | None = None
     left_post_ego: tuple[float, float] | None = None
     right_post_ego: tuple[float, float] | None = None
+    line_points_ego: tuple[tuple[float, float], ...] | None = None  # the field markings' ground points; () = none seen
     fallen: bool | None = None
     outcome: str | None = None
     time_s: float | None = None  # the source's own time stamp (the emulator's simulated time)
@@ -57,6 +72,7 @@ class Measurement:
         for name, n in (("robot_pose", 3), ("ball_xy", 2), ("ball_ego", 2), ("left_post_ego", 2),
                         ("right_post_ego", 2)):
             object.__setattr__(self, name, _vector(name, getattr(self, name), n))
+        object.__setattr__(self, "line_points_ego", _points("line_points_ego", self.line_points_ego))
         if self.fallen is not None and not isinstance(self.fallen, bool):
             raise ValueError(f"Measurement.fallen: expected true, false or null, got {self.fallen!r}")
         if self.outcome not in _OUTCOMES:

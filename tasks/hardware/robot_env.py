@@ -12,6 +12,13 @@ age (robot seconds) is in `env.estimate_age_s`. Older than `max_age_s` (default 
 episode, it is asked of the `fallback` source (the operator console on a real robot) or else raises PerceptionError:
 the robot is already stopped, since every action ends with STOP before anything is measured.
 
+With a `world_model` (`tasks.perception.world_model.WorldModel`; `make_robot_env` gives one to a head camera), every
+measurement and the executed action's odometry go through it instead: the pose is predicted from the primitive and
+corrected by the posts, the field lines and the centre circle, the ball is predicted (pushed when walked into) and
+corrected when seen, and the state is computed from the belief. The scoring test's start pose is known (the operator or
+the emulator puts the robot there, as a referee would), a training situation's is not. A lost target is then predicted,
+not stale: only a pose or a ball never measured in the episode goes to the `fallback`.
+
 Outcomes: a source that can tell (the emulator, the operator) reports them; otherwise they are detected from the ball
 estimate with the simulation's rules, and confirmed by the `confirm_outcome` of the source or of the fallback where
 they have one (the operator console).
@@ -28,7 +35,7 @@ from dm_env import specs
 
 from tasks.field import FieldParams
 from tasks.hardware.errors import EmergencyStop, PerceptionError
-from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor
+from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor, action_name
 from tasks.hardware.perception import Measurement, PerceptionSource
 from tasks.rules import ball_event
 from tasks.state import STATE_DIM, compute_state
@@ -65,7 +72,7 @@ class RobotEnv(dm_env.Environment):
     def __init__(self, executor: ActionExecutor, perception: PerceptionSource, *, task: str = "scoring_test",
                  field: FieldParams | None = None, time_limit_s: float = TIME_LIMIT_S,
                  max_age_s: float = 3 * MACRO_ACTION_S, fallback: PerceptionSource | None = None,
-                 owns_transmitter: bool = True) -> None:
+                 owns_transmitter: bool = True, world_model: Any = None) -> None:
         if task not in TASKS:
             raise ValueError(f"task: expected one of {list(TASKS)}, got {task!r}")
         if not time_limit_s > 0:
@@ -79,6 +86,8 @@ class RobotEnv(dm_env.Environment):
         self.task, self.field = task, field or FieldParams()
         self.time_limit_s, self.max_age_s = float(time_limit_s), float(max_age_s)
         self._owns_transmitter = owns_transmitter
+        self.world_model = world_model  # tasks.perception.world_model.WorldModel, or None: hold the last measurement
+        self._odometry: int | None = None  # the action executed since the last measurement, for the world model
         self._posts = post_positions(self.field)
         self.episode = -1
         self.situation = -1
@@ -116,6 +125,14 @@ class RobotEnv(dm_env.Environment):
     # -- perception fusion ------------------------------------------------------------------------------------------
     def _take(self, m: Measurement) -> None:
         now = self.elapsed_s
+        if self.world_model is not None:
+            wm = self.world_model
+            wm.update_from(m, odometry=self._odometry)
+            self._odometry = None  # each executed action enters the odometry once
+            for key, value, age in (("robot", wm.pose, wm.pose_age), ("ball", wm.ball, wm.ball_age)):
+                if math.isfinite(age):  # measured in this episode (or known at its start): predicted from then on
+                    self._est[key] = (value.copy(), now - age * MACRO_ACTION_S)
+            return
         pose = m.robot_pose
         if pose is None and m.left_post_ego is not None and m.right_post_ego is not None:
             pose = pose_from_posts(np.array(m.left_post_ego), np.array(m.right_post_ego), self.field)
@@ -132,6 +149,8 @@ class RobotEnv(dm_env.Environment):
 
     def _stale(self) -> list[str]:
         now = self.elapsed_s
+        if self.world_model is not None:  # a belief is predicted, never stale; it needs a first measurement
+            return [k for k in ("robot", "ball") if k not in self._est]
         return [k for k in ("robot", "ball") if k not in self._est or now - self._est[k][1] > self.max_age_s]
 
     def _observe(self) -> Measurement:
@@ -152,8 +171,11 @@ class RobotEnv(dm_env.Environment):
                 f"perception lost: no {' and no '.join(stale)} estimate within {self.max_age_s:.1f} s of robot time "
                 "(the robot is stopped; give the environment a fallback source, e.g. OperatorConsole)")
         self.last_measurement = m
-        pose, ball = self._est["robot"][0], self._est["ball"][0]
-        self._state = compute_state(pose[:2], pose[2], ball, self._posts[0], self._posts[1])
+        if self.world_model is not None:
+            self._state = self.world_model.state()
+        else:
+            pose, ball = self._est["robot"][0], self._est["ball"][0]
+            self._state = compute_state(pose[:2], pose[2], ball, self._posts[0], self._posts[1])
         return m
 
     def _event(self, m: Measurement) -> str | None:
@@ -196,6 +218,14 @@ class RobotEnv(dm_env.Environment):
         self.situation, self._next_situation = self._next_situation, self._next_situation + 1
         self.steps, self.outcome, self._est = 0, None, {}
         self.perception.reset(self.task, self.situation)
+        if self.world_model is not None:
+            start = None
+            if self.task == "scoring_test":
+                from tasks.soccer import SCORING_BALL_ANGLES_DEG, scoring_situation  # the simulation's: one declaration
+
+                start = scoring_situation(self.field, self.situation % len(SCORING_BALL_ANGLES_DEG))[0]
+            self.world_model.reset(robot_pose=start)
+            self._odometry = None
         self._observe()
         self._needs_reset = False
         return dm_env.restart(self._obs())
@@ -204,6 +234,7 @@ class RobotEnv(dm_env.Environment):
         if self._needs_reset:
             return self.reset()
         self.executor.tick()
+        self._odometry = ACTIONS.index(action_name(action))
         try:
             self.executor.execute(action)
         except EmergencyStop:

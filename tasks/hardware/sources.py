@@ -11,7 +11,7 @@ takes its place.
 
 from __future__ import annotations
 
-import math
+import dataclasses
 import os
 import sys
 import tempfile
@@ -22,6 +22,8 @@ from tasks.hardware.errors import ConfigError, OperatorQuit
 from tasks.hardware.perception import EVENTS, Measurement, PerceptionSource
 
 PREFIXES = ("camera:", "overhead:")
+# The measured pieces Merged takes from the first source that has them: every field but the events.
+_PIECES = tuple(f.name for f in dataclasses.fields(Measurement) if f.name not in ("fallen", "outcome"))
 
 
 def check_spec(spec: str, option: str) -> None:
@@ -80,7 +82,7 @@ class Merged:
     def measure(self) -> Measurement:
         parts = [s.measure() for s in self.sources]
         kw: dict[str, Any] = {}
-        for name in ("robot_pose", "ball_xy", "ball_ego", "left_post_ego", "right_post_ego", "time_s"):
+        for name in _PIECES:
             kw[name] = next((getattr(m, name) for m in parts if getattr(m, name) is not None), None)
         falls = [m.fallen for m in parts if m.fallen is not None]
         kw["fallen"] = any(falls) if falls else None
@@ -131,11 +133,10 @@ class ResetPrompt:
         """Where the ball and the robot go (field m); nothing fixed for a training situation."""
         if task != "scoring_test":
             return {}
-        from tasks.soccer import SCORING_BALL_ANGLES_DEG  # the simulation's ten positions: one declaration
+        from tasks.soccer import SCORING_BALL_ANGLES_DEG, scoring_situation  # the simulation's: one declaration
 
-        phi = math.radians(SCORING_BALL_ANGLES_DEG[episode % len(SCORING_BALL_ANGLES_DEG)])
-        r = self.field.centre_circle_radius
-        return {"ball": (r * math.cos(phi), r * math.sin(phi)), "robot": (-r, 0.0)}
+        robot, ball = scoring_situation(self.field, episode % len(SCORING_BALL_ANGLES_DEG))
+        return {"ball": ball, "robot": robot[:2]}
 
     def where(self, task: str, episode: int) -> str:
         if task != "scoring_test":

@@ -7,9 +7,11 @@
     env = make_robot_env("serial:///dev/ttyUSB0", perception=src, fallback=OperatorConsole())
 
 `CameraSource` implements `tasks.hardware.perception.PerceptionSource`: each `measure()` takes the newest frame (older,
-buffered frames are dropped first: the robot walked while they were taken), finds the ball and the posts and returns a
-`Measurement` with `ball_ego`, `left_post_ego` and `right_post_ego` (None where not seen); the robot environment fixes
-the pose from the two posts and holds what is missing. It knows no pose of its own, so a single post cannot be told left
+buffered frames are dropped first: the robot walked while they were taken), finds the ball, the posts and the white
+field markings and returns a `Measurement` with `ball_ego`, `left_post_ego`, `right_post_ego` (None where not seen) and
+`line_points_ego` (the markings' ground points, found by the simulated camera's own code, tasks/perception/lines.py,
+through this calibration's intrinsics, distortion and mounting); the robot environment's world model fuses them with
+the executed actions' odometry. It knows no pose of its own, so a single post cannot be told left
 from right and is left out, and two posts are labelled as seen from the field side of the goal line.
 
 The calibration file is JSON: `image_size` [w, h], `camera_matrix` 3x3, `dist_coeffs` (OpenCV order), and optionally
@@ -20,6 +22,7 @@ The calibration file is JSON: `image_size` [w, h], `camera_matrix` 3x3, `dist_co
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import sys
 from collections.abc import Callable
@@ -31,12 +34,15 @@ import numpy as np
 
 from robosapien_io import atomic
 from tasks.field import FieldParams
-from tasks.hardware.errors import PerceptionError
+from tasks.hardware.errors import DeviceLostError, PerceptionError
 from tasks.hardware.perception import Measurement
+from tasks.hardware.tracker import FrameReader, is_live
 from tasks.perception.camera import CameraConfigError, CameraModel, Extrinsics, Intrinsics, Upright, read_json
 from tasks.perception.detect import DetectorConfig, FrameError, detect
 from tasks.perception.ego import EgoMeasurement, Limits, ego_measurement
+from tasks.perception.lines import LineConfig, line_points
 
+_LINES = LineConfig()  # the simulated camera's defaults (tasks/perception/sim.py)
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 _CALIB_KEYS = {"image_size", "camera_matrix", "dist_coeffs", "extrinsics", "detector", "rms_px", "images_used",
                "images_rejected", "board", "square_m", "created"}
@@ -75,11 +81,13 @@ class CameraSource:
     `device`: a camera index, or anything VideoCapture opens (a URL, a video file, an image pattern like
     "frames/%03d.png"). `calibration`: a calibration JSON path, or Intrinsics. `capture` builds the capture object
     (injectable for tests; default cv2.VideoCapture). `flush`: buffered frames dropped before each measurement.
+    `lines`: the white markings' detection (the simulated camera's defaults), or None to measure no line points.
     """
 
     def __init__(self, device: int | str, calibration: str | Path | Intrinsics, *, extrinsics: Extrinsics | None = None,
                  detector: DetectorConfig | None = None, limits: Limits | None = None, field: FieldParams | None = None,
-                 capture: Callable[[Any], Any] | None = None, flush: int = 0, read_attempts: int = 3) -> None:
+                 capture: Callable[[Any], Any] | None = None, flush: int = 0, read_attempts: int = 3,
+                 lines: LineConfig | None = _LINES) -> None:
         if isinstance(calibration, Intrinsics):
             intr, ex_file, det_file = calibration, None, None
         else:
@@ -93,6 +101,7 @@ class CameraSource:
         self.extrinsics = extrinsics or ex_file or model_extrinsics()
         self.detector = detector or det_file or DetectorConfig()
         self.limits = limits or Limits()
+        self.lines = lines
         self.field = field or FieldParams()
         self.flush, self.read_attempts = flush, read_attempts
         self._camera: CameraModel | None = None
@@ -103,6 +112,8 @@ class CameraSource:
         if self._cap is None or not self._cap.isOpened():
             raise PerceptionError(f"camera {self.device!r}: cannot be opened (no such device, URL or file, or it is in "
                                   "use)")
+        self._reader = FrameReader(self._cap, live=True, name=f"camera {self.device!r}",
+                                   read_attempts=read_attempts) if is_live(self.device) else None
 
     def _model_for(self, width: int, height: int) -> CameraModel:
         cam = self._camera
@@ -122,7 +133,14 @@ class CameraSource:
             self._cap.grab()
         problem = "no frame"
         for _ in range(self.read_attempts):
-            ok, frame = self._cap.read()
+            if self._reader is not None:
+                # A live camera or stream: the frames queued while the robot walked are dropped (the tracker's reader).
+                try:
+                    ok, frame = True, self._reader.latest()
+                except DeviceLostError as e:
+                    raise PerceptionError(str(e)) from None
+            else:
+                ok, frame = self._cap.read()
             if not ok or frame is None:
                 continue
             if frame.ndim == 2:
@@ -137,11 +155,14 @@ class CameraSource:
         raise PerceptionError(f"camera {self.device!r}: {problem} after {self.read_attempts} attempt(s)")
 
     def ego(self, image: np.ndarray) -> EgoMeasurement:
-        """Egocentric ball and posts in an RGB frame."""
+        """Egocentric ball, posts and field-marking points in an RGB frame."""
         cam = self._model_for(image.shape[1], image.shape[0])
         det = detect(image, self.detector, self._upright)
-        return ego_measurement(det, cam, ball_radius=self.field.ball_radius, post_radius=self.field.post_radius,
-                               goal_width=self.field.goal_width, limits=self.limits)
+        ego = ego_measurement(det, cam, ball_radius=self.field.ball_radius, post_radius=self.field.post_radius,
+                              goal_width=self.field.goal_width, limits=self.limits)
+        if self.lines is None:
+            return ego
+        return dataclasses.replace(ego, line_points=line_points(image, cam, self.lines))
 
     # -- PerceptionSource --------------------------------------------------------------------------------------------
     def reset(self, task: str, episode: int) -> None:
@@ -153,7 +174,8 @@ class CameraSource:
         self.last_frame, self.last_ego = img, ego
         return Measurement(ball_ego=None if ego.ball is None else ego.ball.xy,
                            left_post_ego=None if ego.left_post is None else ego.left_post.xy,
-                           right_post_ego=None if ego.right_post is None else ego.right_post.xy)
+                           right_post_ego=None if ego.right_post is None else ego.right_post.xy,
+                           line_points_ego=None if ego.line_points is None else ego.line_points)
 
     def close(self) -> None:
         if self._cap is not None:

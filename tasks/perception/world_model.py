@@ -165,8 +165,8 @@ class WorldModel:
             return getattr(measurement, name, None)
 
         self.update(odometry=odometry, ball_ego=get("ball_ego"), left_post_ego=get("left_post_ego"),
-                    right_post_ego=get("right_post_ego"), robot_pose_field=get("robot_pose"),
-                    ball_field=get("ball_xy"))
+                    right_post_ego=get("right_post_ego"), line_points_ego=get("line_points_ego"),
+                    robot_pose_field=get("robot_pose"), ball_field=get("ball_xy"))
 
     # -- prediction ------------------------------------------------------------------------------------------------
     def predict(self, action: int) -> None:

@@ -1,0 +1,130 @@
+"""The scoring test through the emulator's head-camera stream: the world model with field-line points against posts only.
+
+    MUJOCO_GL=egl .venv/bin/python benchmarks/bench_hw_head_camera.py [--positions 10] [--speedup 40] [--seed 0]
+        [--conditions lines,posts_only]
+
+The whole real-robot chain with the robot's own camera and nothing else: the emulator renders the head camera (the
+wide-angle lens) after every action and serves it as MJPEG; `make_robot_env(perception="camera:URL?calib=FILE")` reads
+it with `tasks.perception.real.CameraSource` (the calibration file holds the simulated lens's intrinsics and
+distortion), which finds the ball, the posts and the field markings' ground points; the robot environment's world
+model fuses them with the executed actions' odometry; the hand-coded behaviour acts on the belief; its IR codes go over
+the pty to the emulated robot. No ground truth reaches the host (no PERCEIVE), and goals are the belief's (the ball
+estimate crossing the goal line), as on a robot with no overhead camera.
+
+Conditions (the same emulator seed, run one after the other):
+- `lines`: the world model as `make_robot_env` builds it for a head camera (posts, lines and centre circle);
+- `posts_only`: the same world model with its line and centre-circle fixes off (`WorldModelParams.field_lines`), so
+  the pose comes from the posts and odometry alone (the baseline of the ratios).
+
+Printed per condition: the goals the robot saw and the goals the simulation scored, the mean robot seconds of the
+simulation's goals, the belief's position and heading error against the simulation after every action (median and
+90th percentile), wall time; then the ratios lines / posts only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from dataclasses import replace
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+CONDITIONS = {"lines": {}, "posts_only": {"field_lines": False}}  # world-model parameters that differ from the defaults
+
+
+def run(condition: str, positions: int, speedup: float, seed: int) -> dict:
+    from tasks.behaviors import HandCodedPolicy
+    from tasks.hardware import make_robot_env
+    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
+    from tasks.hardware.executor import MACRO_ACTION_S
+    from tasks.hardware.sim_cameras import SimCameras
+    from tasks.hardware.transmitters import open_transmitter
+    from tasks.perception.camera import from_mujoco
+    from tasks.perception.world_model import WorldModel, WorldModelParams
+
+    cams = SimCameras(views=("head",))
+    backend = DmControlBackend(seed=seed, cameras=cams)
+    emulator = Emulator(backend, speedup=speedup, hold_tolerance=0.9)
+    server = PtyServer(emulator).start()
+    mjpeg = emulator.serve_cameras()
+    tmp = tempfile.TemporaryDirectory()
+    try:
+        with open_transmitter(server.url) as tx:  # the first frames come with the first RESET
+            tx.request("RESET scoring_test 0", timeout=60)
+        calib = os.path.join(tmp.name, "head.json")
+        model = backend._envs["scoring_test"].physics.model.ptr
+        with open(calib, "w") as f:
+            json.dump(from_mujoco(model, "head_cam").intrinsics.to_dict(), f)
+        wm = WorldModel(params=replace(WorldModelParams(), **CONDITIONS[condition]))
+        env = make_robot_env(server.url, task="scoring_test", perception=f"camera:{mjpeg.url('head')}?calib={calib}",
+                             world_model=wm, watchdog_s=None)
+        outcomes, sim_outcomes, misses, true_goal_steps, pos_err, head_err = [], [], [], [], [], []
+        t0 = time.perf_counter()
+        for k in range(positions):
+            policy = HandCodedPolicy()
+            ts = env.reset(position=k)
+            while not ts.last():
+                ts = env.step(policy(ts.observation["state"]))
+                truth = backend._env.physics.robot_pose()
+                pos_err.append(100.0 * math.dist(truth[:2], wm.pose[:2]))
+                head_err.append(abs(math.degrees(math.remainder(float(wm.pose[2] - truth[2]), 2 * math.pi))))
+            outcomes.append(env.outcome)
+            sim_outcomes.append(backend._env.task.outcome)
+            if backend._env.task.outcome == "success":
+                true_goal_steps.append(env.steps)
+            elif env.outcome == "success":  # a goal the belief saw and the simulation did not (yet)
+                ball = backend._env.physics.ball_position()
+                misses.append(f"position {k}: ball believed at ({wm.ball[0]:.3f}, {wm.ball[1]:.3f}) m, "
+                              f"at ({ball[0]:.3f}, {ball[1]:.3f}) m")
+        wall = time.perf_counter() - t0
+        env.close()
+    finally:
+        mjpeg.stop()
+        server.stop()
+        tmp.cleanup()
+    return {"condition": condition, "episodes": positions, "outcomes": outcomes, "sim_outcomes": sim_outcomes,
+            "misses": misses,
+            "seen_goals": outcomes.count("success"), "goals": len(true_goal_steps),
+            "s_per_goal": float(np.mean(true_goal_steps)) * MACRO_ACTION_S if true_goal_steps else math.nan,
+            "pos_median_cm": float(np.median(pos_err)), "pos_p90_cm": float(np.percentile(pos_err, 90)),
+            "head_median_deg": float(np.median(head_err)), "head_p90_deg": float(np.percentile(head_err, 90)),
+            "wall_s": wall}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--positions", type=int, default=10)
+    p.add_argument("--speedup", type=float, default=40.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--conditions", default="lines,posts_only", help=f"some of {list(CONDITIONS)}")
+    a = p.parse_args(argv)
+    conditions = a.conditions.split(",")
+    if not conditions or any(c not in CONDITIONS for c in conditions) or not 1 <= a.positions <= 10:
+        print(f"bench_hw_head_camera: --conditions must be some of {list(CONDITIONS)} and --positions 1..10, got "
+              f"{a.conditions!r}, {a.positions}", file=sys.stderr)
+        return 2
+    res = {c: run(c, a.positions, a.speedup, a.seed) for c in conditions}
+    for r in res.values():
+        print(f"{r['condition']:10s} goals {r['goals']}/{r['episodes']} (seen by the robot {r['seen_goals']})  "
+              f"{r['s_per_goal']:.1f} s/goal  position error median {r['pos_median_cm']:.1f} cm p90 "
+              f"{r['pos_p90_cm']:.1f} cm  heading median {r['head_median_deg']:.1f} p90 {r['head_p90_deg']:.1f} deg  "
+              f"wall {r['wall_s']:.0f} s\n  the simulation's outcomes {r['sim_outcomes']}")
+        for line in r["misses"]:
+            print(f"  a goal the simulation did not score: {line}")
+    if "lines" in res and "posts_only" in res:
+        li, po = res["lines"], res["posts_only"]
+        print(f"ratio lines/posts only: goals {li['goals'] / max(po['goals'], 1):.2f}  s/goal "
+              f"{li['s_per_goal'] / po['s_per_goal']:.2f}  position p90 {li['pos_p90_cm'] / po['pos_p90_cm']:.2f}  "
+              f"heading p90 {li['head_p90_deg'] / po['head_p90_deg']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
