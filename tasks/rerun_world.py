@@ -10,7 +10,7 @@ Entity layout (noun paths, as in rerun's examples):
 | `world/robot/<body>/<geom>`   | the robot's visual geoms, in their body's frame        | static          |
 | `world/robot/<body>`          | the body's pose in the world (Transform3D)             | per sample      |
 | `world/ball/<geom>`, `world/ball` | the ball's geometry, then its pose                 | static / sample |
-| `world/robot/<head>/head_cam` | pinhole + head-camera images (only with `camera=True`) | per frame       |
+| `world/robot/<head>/head_cam` | pinhole + the robot's view (lens warped; `camera=True`) | per frame       |
 | `action`                      | the macro action being executed (TextLog)              | per action      |
 | `world/robot/trunk/action_label` | the same, as a label floating above the robot       | per action      |
 | `reward`, `return`            | reward of each action and the running episode return   | per action      |
@@ -274,7 +274,8 @@ class WorldLogger:
         self._model: mujoco.MjModel | None = None
         self._scratch: mujoco.MjData | None = None
         self._layout: _Layout | None = None
-        self._renderer: Any = None
+        self._head: Any = None  # tasks.perception.sim.CameraPerception: the robot's own view, lens and all
+        self._physics: Any = None  # the bound model's physics, which the head camera is built from
         self._cam_entity: str | None = None
         self._label_entity: str | None = None
         self._action_names = _action_names()
@@ -325,9 +326,9 @@ class WorldLogger:
         self._model = model
         self._scratch = mujoco.MjData(model)
         self._layout = layout(model, self.robot_root, self.ball)
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if self._head is not None:
+            self._head.close()
+            self._head = None
 
     # -- static --------------------------------------------------------------------------------------------------
 
@@ -336,6 +337,7 @@ class WorldLogger:
         physics = unwrap_env(env).physics
         model = _raw_model(physics)
         self._bind_model(model)
+        self._physics = physics
         key = (model.nbody, model.ngeom, model.geom_size.tobytes(), model.geom_pos.tobytes(), model.geom_type.tobytes())
         if key in self._static_keys:
             return
@@ -363,6 +365,18 @@ class WorldLogger:
         self._log("reward", rr.SeriesPoints(names="reward", markers="circle"), static=True)
         self._log("return", rr.SeriesLines(names="return"), static=True)
 
+    def head_camera(self) -> Any:
+        """The robot's head camera as its perception renders it (`tasks.perception.sim.CameraPerception` at
+        `camera_size`, the lens's distortion included): the logged frames are its frames."""
+        if self._head is None:
+            if self._physics is None:
+                raise RuntimeError("WorldLogger: log_static or log_reset first")
+            from tasks.perception.sim import CameraPerception  # OpenCV: only with camera=True
+
+            w, h = self.camera_size
+            self._head = CameraPerception(self._physics, camera=self.camera_name, width=w, height=h)
+        return self._head
+
     def _log_camera_static(self, model: mujoco.MjModel) -> None:
         cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, self.camera_name)
         if cam < 0:
@@ -371,12 +385,18 @@ class WorldLogger:
         assert lay is not None
         paths = dict(zip(lay.dynamic + lay.static, lay.dynamic_paths + lay.static_paths, strict=True))
         self._cam_entity = f"{paths[int(model.cam_bodyid[cam])]}/{_part(self.camera_name)}"
-        w, h = self.camera_size
-        focal = 0.5 * h / np.tan(0.5 * np.deg2rad(float(model.cam_fovy[cam])))
+        intr = self.head_camera().camera.intrinsics
         self._log(self._cam_entity, rr.Transform3D(translation=model.cam_pos[cam], quaternion=_xyzw(model.cam_quat[cam])),
                   static=True)
+        # The logged images are the robot's view: the wide-angle lens's distorted image (tasks/perception/lens.py).
+        # rerun's Pinhole has no distortion model, so it carries the lens's camera matrix (its centre focal length and
+        # principal point, the `Intrinsics` detection undistorts with): rays and 3D points line up with the image near
+        # its centre and drift outwards towards its edges (barrel distortion: the image shows less there than a pinhole
+        # of that focal length would; about 122 degrees across against the pinhole's 110 at 320x240). The principal point
+        # moves by half a pixel: rerun's pixel (0, 0) is the top-left pixel's corner, the project's its centre.
         # MuJoCo cameras look along -z with y up: rerun's RUB.
-        self._log(self._cam_entity, rr.Pinhole(focal_length=float(focal), width=w, height=h, camera_xyz=rr.ViewCoordinates.RUB,
+        self._log(self._cam_entity, rr.Pinhole(focal_length=[intr.fx, intr.fy], principal_point=[intr.cx + 0.5, intr.cy + 0.5],
+                                               width=intr.width, height=intr.height, camera_xyz=rr.ViewCoordinates.RUB,
                                                image_plane_distance=0.3), static=True)
 
     # -- per episode ---------------------------------------------------------------------------------------------
@@ -392,6 +412,7 @@ class WorldLogger:
             self.end_episode(None)
         base = unwrap_env(env)
         self._bind_model(_raw_model(base.physics))
+        self._physics = base.physics
         self._episode = int(episode_index)
         self._offset = 0.0 if not np.isfinite(self._clock) else self._clock + 1.0 / self.rate_hz
         self._local_last = -np.inf
@@ -479,9 +500,9 @@ class WorldLogger:
         if self._in_episode:
             self.end_episode(None)
         self.flush()
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        if self._head is not None:
+            self._head.close()
+            self._head = None
 
     def _label(self, action: Any) -> str:
         try:
@@ -547,13 +568,8 @@ class WorldLogger:
         assert self._model is not None and self._scratch is not None
         if self._cam_entity is None:
             self._log_camera_static(self._model)
-        if self._renderer is None:
-            w, h = self.camera_size
-            self._renderer = gl.renderer(self._model, height=h, width=w)
-            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         mujoco.mj_camlight(self._model, self._scratch)
-        self._renderer.update_scene(self._scratch, camera=self.camera_name)
-        blob = _jpeg(self._renderer.render())
+        blob = _jpeg(self.head_camera().render_data(self._scratch))
         self._send(self._cam_entity, [rr.TimeColumn("sim_time", duration=[t]),
                                       rr.TimeColumn("episode", sequence=[self._episode])],
                    rr.EncodedImage.columns(blob=[blob], media_type=["image/jpeg"]))

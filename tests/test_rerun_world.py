@@ -20,8 +20,9 @@ from tasks.rerun_world import WorldLogger, record_episode
 from tasks.state import STATE_NAMES
 from tests.rrd_helpers import assert_views_show_data, private_home, read, view_queries  # noqa: F401 (fixture)
 
-# A small robot in the project's conventions (trunk with a free joint, visual/collision classes, a head camera), a
-# static goal whose only geoms are collision geoms, a plane and a ball: every geom type the scene uses.
+# A small robot in the project's conventions (trunk with a free joint, visual/collision classes, a head camera, the
+# standing keyframe `home` the camera's extrinsics refer to), a static goal whose only geoms are collision geoms, a
+# plane and a ball: every geom type the scene uses.
 XML = """
 <mujoco model="rerun_test">
   <option timestep="0.005"/>
@@ -67,6 +68,7 @@ XML = """
       <geom name="ball" type="sphere" size="0.0325" mass="0.057" rgba="1 0.45 0 1"/>
     </body>
   </worldbody>
+  <keyframe><key name="home"/></keyframe>
   <actuator>
     <position name="l_hip_act" joint="l_hip" kp="5"/>
     <position name="r_hip_act" joint="r_hip" kp="5"/>
@@ -428,3 +430,42 @@ def test_record_episode_with_head_camera_views(tmp_path: Path) -> None:
     assert bytes(blobs[0][:2]) == b"\xff\xd8"  # JPEG
     assert_views_show_data(path, set(data))
     assert any(origin.endswith("head_cam") for origin, _ in view_queries(path))
+
+
+def test_the_logged_head_camera_image_is_the_robots_view(tmp_path: Path) -> None:
+    """`head_cam` shows what the robot's perception sees (the wide-angle lens's warped frame, CameraPerception), not a
+    plain pinhole render, and its Pinhole carries the lens's camera matrix."""
+    import cv2
+
+    tasks = pytest.importorskip("tasks")
+    from tasks.perception.sim import CameraPerception
+
+    env = tasks.load("scoring_test", seed=0, position=2)
+    path = tmp_path / "view.rrd"
+    rec = open_stream(path)
+    logger = WorldLogger(rec, camera=True)
+    logger.log_static(env)
+    env.reset()
+    logger.log_reset(env, 0)
+    physics = env.physics
+    with CameraPerception(physics) as cp:
+        want = [cp.render(physics)]  # the reset state: the first logged frame
+        ts = env.step(0)
+        want.append(cp.render(physics))  # the state after the action: the last one
+        intr = cp.camera.intrinsics
+    with mujoco.Renderer(physics.model.ptr, 240, 320) as plain:  # what was logged before: the model's pinhole
+        plain.update_scene(physics.data.ptr, camera="head_cam")
+        pinhole = plain.render()
+    logger.log_step(env, 0, ts.reward, ts.observation["state"])
+    logger.close()
+    close_stream(rec)
+    data = read(path)
+    cam = data["world/robot/head/head_cam"]
+    _, blobs = series(cam, "EncodedImage:blob")
+    for blob, frame in zip((blobs[0], blobs[-1]), want, strict=True):
+        assert bytes(blob) == bytes(rerun_world._jpeg(frame))  # the perception's frame, byte for byte as the JPEG encodes it
+    got = cv2.cvtColor(cv2.imdecode(np.frombuffer(bytes(blobs[-1]), np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    assert got.shape == pinhole.shape and np.abs(got.astype(np.int16) - pinhole).mean() > 10.0  # not the pinhole's
+    rb = next(c for c in cam if c.is_static and "Pinhole:image_from_camera" in c.to_record_batch().schema.names)
+    k = np.asarray(rb.to_record_batch().column("Pinhole:image_from_camera").to_pylist()[0]).reshape(3, 3).T
+    np.testing.assert_allclose(k, [[intr.fx, 0, intr.cx + 0.5], [0, intr.fy, intr.cy + 0.5], [0, 0, 1]], rtol=1e-6)

@@ -175,8 +175,15 @@ class CameraPerception:
             raise RuntimeError("CameraPerception: closed")
         if physics.model.ptr is not self._model:
             raise ValueError("CameraPerception: this physics has another model than the one it was built for")
+        return self.render_data(physics.data.ptr)
+
+    def render_data(self, data: mujoco.MjData) -> np.ndarray:
+        """The frame of any `MjData` of this camera's model (kinematics and `mj_camlight` done): what the robot sees
+        in that state (a recording's scratch state, say)."""
+        if self._renderer is None:
+            raise RuntimeError("CameraPerception: closed")
         r = self._renderer
-        self.update_scene(r, physics)
+        self._update_scene(r, data)
         return self.warp(r.render())
 
     def warp(self, render: np.ndarray, nearest: bool = False) -> np.ndarray:
@@ -185,7 +192,10 @@ class CameraPerception:
 
     def update_scene(self, renderer: mujoco.Renderer, physics: Any) -> None:
         """Set up `renderer` (this one, or another such as a segmentation renderer) with this camera's view."""
-        renderer.update_scene(physics.data.ptr, camera=self.camera_name, scene_option=self._option)
+        self._update_scene(renderer, physics.data.ptr)
+
+    def _update_scene(self, renderer: mujoco.Renderer, data: mujoco.MjData) -> None:
+        renderer.update_scene(data, camera=self.camera_name, scene_option=self._option)
         if self._fovy_override is not None:
             set_fovy(renderer.scene, self._fovy_override)
 
