@@ -9,6 +9,8 @@ situations for every condition, interleaved episode by episode so that a busy ma
 - `camera`: `perception="camera"`: one head-camera frame per macro action, detections fused by the world model
   (tasks/perception/world_model.py) with the executed action's odometry; the simulator's pose is not used;
 - `camera_posts_only`: the same, with the world model's field-line and centre-circle fixes switched off;
+- `camera_no_blue`, `camera_posts_only_no_blue`: the two above without the own (blue) goal's posts as landmarks
+  (the yellow posts only);
 - `noise`: the `measurement_noise` preset (5 cm, 0.08 rad) on field-frame measurements of the robot and the ball, as an
   overhead tracker gives them, fused by the same world model;
 - `camera_noise`: the camera with the `camera_noise` preset on its egocentric detections.
@@ -17,7 +19,7 @@ A condition without randomness (ground truth, camera) is the same for every seed
 Prints per condition: successes, mean successful duration and its ratio to ground truth, wall time per macro action
 and its ratio to ground truth; for camera conditions the split of that time into physics, rendering, detection and
 filter; the localisation error along the episodes (the belief's pose against the simulator's, every macro action; for
-camera conditions also over the actions after which no post was in view); and the cost of one filter step on
+camera conditions also over the actions after which no yellow post was in view); and the cost of one filter step on
 synthetic measurements against one rendering, measured in the same run.
 """
 
@@ -43,10 +45,16 @@ CONDITIONS = {
     "ground_truth": {},
     "camera": {"perception": "camera"},
     "camera_posts_only": {"perception": "camera"},
+    "camera_no_blue": {"perception": "camera"},
+    "camera_posts_only_no_blue": {"perception": "camera"},
     "noise": {"variation": "measurement_noise"},
     "camera_noise": {"perception": "camera", "variation": "camera_noise"},
 }
-WORLD_MODEL = {"camera_posts_only": {"field_lines": False}}  # world-model parameters that differ from the defaults
+WORLD_MODEL = {  # world-model parameters that differ from the defaults
+    "camera_posts_only": {"field_lines": False},
+    "camera_no_blue": {"own_goal_posts": False},
+    "camera_posts_only_no_blue": {"field_lines": False, "own_goal_posts": False},
+}
 POSITIONS = 10
 
 
@@ -179,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {c} | {len(ok)}/{n} | {mean:.1f} | {mean / base_dur:.2f} | {1e3 * wall:.1f} | "
               f"{wall / base_wall:.2f} |")
     print("| condition | position error median / p90 (cm) | heading error median / p90 (deg) | "
-          "with no post in view: position / heading p90 (share of actions) |")
+          "with no yellow post in view: position / heading p90 (share of actions) |")
     print("|---|---|---|---|")
     for c in conditions:
         e = {k: np.asarray(v) for k, v in loc[c].items()}

@@ -235,7 +235,7 @@ class SoccerTask(base.Task):
                 prior[2] = np.nan
             ego = self.camera.ego_measurements(physics, prior_pose=prior)
             seen = {}
-            for name in ("ball", "left_post", "right_post"):
+            for name in ("ball", "left_post", "right_post", "own_left_post", "own_right_post"):
                 point = getattr(ego, name)
                 if point is not None:
                     xy = np.asarray(point.xy, dtype=np.float64)

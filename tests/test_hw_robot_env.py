@@ -113,6 +113,20 @@ def test_camera_style_measurements_give_the_same_state():
                       right_post_ego=(s[INDEX["right_post_x_ego"]], s[INDEX["right_post_y_ego"]]))
     env, _ = _env(Scripted(ego))
     assert np.allclose(env.reset().observation["state"], s, atol=1e-9)
+    # The own (blue) goal's posts place the robot the same way (its map posts: tasks/field.py's own goal).
+    own_left, own_right = post_positions(field, "own_goal")
+    np.testing.assert_allclose([own_left, own_right], [[-2.25, -0.75], [-2.25, 0.75]])
+    c, si = math.cos(pose[2]), math.sin(pose[2])
+
+    def ego_of(p):
+        d = np.asarray(p) - np.array(pose[:2])
+        return (c * d[0] + si * d[1], -si * d[0] + c * d[1])
+
+    blue = Measurement(ball_ego=ego.ball_ego, own_left_post_ego=ego_of(own_left), own_right_post_ego=ego_of(own_right))
+    env, _ = _env(Scripted(blue))
+    assert np.allclose(env.reset().observation["state"], s, atol=1e-9)
+    with pytest.raises(ValueError, match="goal: expected one of"):
+        post_positions(field, "blue")
 
 
 @pytest.mark.parametrize("event, reward", [("success", 999.0), ("failure", -401.0), ("fall", -401.0)])

@@ -187,3 +187,29 @@ def test_camera_source_delivers_the_simulated_cameras_line_points(tmp_path):
         assert src.measure().line_points_ego is None
     finally:
         src.close()
+
+
+def test_camera_source_measures_the_own_goals_posts(tmp_path):
+    """Facing the own (blue) goal, the real-camera path finds its posts with the same detector, and they place the
+    robot (`pose_from_posts` on the own goal's map posts)."""
+    env = tasks.load("training", seed=0)
+    env.reset()
+    ph = env.physics
+    ph.place_robot(-1.0, 0.3, math.radians(170))
+    ph.forward()
+    (tmp_path / "frames").mkdir()
+    with CameraPerception(ph) as cp:
+        cv2.imwrite(str(tmp_path / "frames" / "frame_000.png"), cv2.cvtColor(cp.render(ph), cv2.COLOR_RGB2BGR))
+        intr = cp.camera.intrinsics
+    src = CameraSource(str(tmp_path / "frames" / "frame_%03d.png"), intr)
+    try:
+        m = src.measure()
+    finally:
+        src.close()
+    assert m.left_post_ego is None and m.right_post_ego is None
+    assert m.own_left_post_ego is not None and m.own_right_post_ego is not None
+    x, y, h = pose_from_posts(np.array(m.own_left_post_ego), np.array(m.own_right_post_ego), tasks.field.FieldParams(),
+                              "own_goal")
+    pose = ph.robot_pose()
+    assert (x, y) == pytest.approx(tuple(pose[:2]), abs=0.1)
+    assert abs(math.remainder(h - pose[2], 2 * math.pi)) < math.radians(3)

@@ -234,3 +234,22 @@ def test_the_camera_renders_without_multisampling_and_leaves_the_model_as_it_was
     samples = env.physics.model.vis.quality.offsamples
     with CameraPerception(env.physics):
         assert env.physics.model.vis.quality.offsamples == samples
+
+
+def test_the_own_goals_blue_posts_are_detected_and_labelled(training):
+    """Facing the own goal, the same post detector finds its blue posts (the yellow ones are behind the robot), labelled
+    left and right as an attacker facing that goal sees them, with the belief's prior and without one."""
+    env, cp = training
+    ph = env.physics
+    own_left, own_right = ph.post_positions("own_goal")
+    for x, y, heading in ((-1.0, 0.2, math.pi), (-0.6, -0.5, math.radians(160)), (-1.5, 0.6, math.radians(-150))):
+        ph.place_robot(x, y, heading)
+        ph.forward()
+        pose = ph.robot_pose()
+        for prior in (None, np.array([x, y, np.nan])):  # the true pose, then no heading (labels from the field side)
+            ego = cp.ego_measurements(ph, prior_pose=prior)
+            assert ego.left_post is None and ego.right_post is None
+            for name, truth in (("own_left_post", own_left), ("own_right_post", own_right)):
+                got = getattr(ego, name)
+                assert got is not None, (x, y, heading, name, prior)
+                assert _close(np.array(got.xy), _ego(truth, pose)), (x, y, heading, name, got.xy)

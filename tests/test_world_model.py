@@ -156,3 +156,30 @@ def test_camera_mode_never_reads_the_simulators_pose():
     wm = env.task.world_model
     assert wm.pose_age == 0  # the posts corrected the pose on the way
     assert np.allclose(ts.observation["state"], wm.state())
+
+
+def test_the_own_goals_posts_fix_the_pose_too():
+    """Facing away from the yellow goal, the blue posts (the map's own-goal posts, from FieldParams) correct the pose;
+    a kidnapped robot facing them recovers; with `own_goal_posts` off they are ignored."""
+    from dataclasses import replace
+
+    from tasks.perception.world_model import WorldModelParams
+
+    rng = np.random.default_rng(5)
+    truth = np.array([-1.0, 0.3, math.pi - 0.2])
+    np.testing.assert_allclose(WorldModel().own_posts, [[-2.25, -0.75], [-2.25, 0.75]])
+    for own, kidnapped in ((True, False), (True, True), (False, False)):
+        wm = WorldModel(params=replace(WorldModelParams(), own_goal_posts=own))
+        start = (-0.6, 0.0, 0.0) if kidnapped else (-0.9, 0.4, math.pi - 0.15)
+        wm.reset(robot_pose=start)
+        if not kidnapped:  # 14 cm and 3 deg off, within what the prior allows for
+            wm.pose_cov = np.diag([0.15**2, 0.15**2, math.radians(8) ** 2])
+        for _ in range(6):
+            left, right = (_ego(p, truth) + rng.normal(0, 0.02, 2) for p in wm.own_posts)
+            wm.update(own_left_post_ego=left, own_right_post_ego=right)
+        error = np.hypot(*(wm.pose[:2] - truth[:2]))
+        if own:
+            assert error < 0.05 and abs(wm.pose[2] - truth[2]) < math.radians(3), (kidnapped, wm.pose)
+            assert wm.kidnaps == int(kidnapped)
+        else:
+            assert np.allclose(wm.pose, start) and wm.rejections == 0  # not even looked at

@@ -6,6 +6,8 @@ A source supplies whatever it can measure, each piece optional:
 - `ball_xy`: the ball in the field frame;
 - `ball_ego`, `left_post_ego`, `right_post_ego`: egocentric (x ahead, y left, m), e.g. from the head camera. Both posts
   fix the robot's pose (the posts' field positions are known), so a camera alone is enough;
+- `own_left_post_ego`, `own_right_post_ego`: the own (blue) goal's posts, egocentric, left and right as an attacker
+  facing that goal sees them; both fix the pose as well;
 - `line_points_ego`: egocentric ground points (x ahead, y left, m) of the white field markings a head camera sees
   (tasks/perception/lines.py), the world model's line and centre-circle fixes;
 - `fallen` and `outcome` where the source can tell (None = it cannot).
@@ -63,6 +65,8 @@ class Measurement:
     ball_ego: tuple[float, float] | None = None
     left_post_ego: tuple[float, float] | None = None
     right_post_ego: tuple[float, float] | None = None
+    own_left_post_ego: tuple[float, float] | None = None  # the own (blue) goal's posts
+    own_right_post_ego: tuple[float, float] | None = None
     line_points_ego: tuple[tuple[float, float], ...] | None = None  # the field markings' ground points; () = none seen
     fallen: bool | None = None
     outcome: str | None = None
@@ -70,7 +74,7 @@ class Measurement:
 
     def __post_init__(self) -> None:
         for name, n in (("robot_pose", 3), ("ball_xy", 2), ("ball_ego", 2), ("left_post_ego", 2),
-                        ("right_post_ego", 2)):
+                        ("right_post_ego", 2), ("own_left_post_ego", 2), ("own_right_post_ego", 2)):
             object.__setattr__(self, name, _vector(name, getattr(self, name), n))
         object.__setattr__(self, "line_points_ego", _points("line_points_ego", self.line_points_ego))
         if self.fallen is not None and not isinstance(self.fallen, bool):

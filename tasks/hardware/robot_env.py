@@ -46,15 +46,24 @@ STEP_REWARD = -1.0
 EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
 
 
-def post_positions(field: FieldParams) -> tuple[np.ndarray, np.ndarray]:
-    """Field positions of the opponent goal's left (+y) and right (-y) posts: (2.25, +-0.75) m by default."""
-    return (np.array([field.half_length, 0.5 * field.goal_width]),
-            np.array([field.half_length, -0.5 * field.goal_width]))
+GOALS = ("opponent_goal", "own_goal")  # the MJCF's goal bodies (tasks/field.py): yellow, attacked; blue, defended
 
 
-def pose_from_posts(left_ego: np.ndarray, right_ego: np.ndarray, field: FieldParams) -> tuple[float, float, float]:
-    """The robot pose that puts the two posts, known in the field, where the robot sees them (egocentric)."""
-    lw, rw = post_positions(field)
+def post_positions(field: FieldParams, goal: str = "opponent_goal") -> tuple[np.ndarray, np.ndarray]:
+    """Field positions of a goal's left and right posts on its goal line, as an attacker facing that goal sees them
+    (tasks/field.py): the opponent goal's at (2.25, +0.75) and (2.25, -0.75) m by default, the own goal's at
+    (-2.25, -0.75) and (-2.25, +0.75) m."""
+    if goal not in GOALS:
+        raise ValueError(f"goal: expected one of {list(GOALS)}, got {goal!r}")
+    side = 1.0 if goal == "opponent_goal" else -1.0
+    return (np.array([side * field.half_length, side * 0.5 * field.goal_width]),
+            np.array([side * field.half_length, -side * 0.5 * field.goal_width]))
+
+
+def pose_from_posts(left_ego: np.ndarray, right_ego: np.ndarray, field: FieldParams,
+                    goal: str = "opponent_goal") -> tuple[float, float, float]:
+    """The robot pose that puts a goal's two posts, known in the field, where the robot sees them (egocentric)."""
+    lw, rw = post_positions(field, goal)
     le, re = np.asarray(left_ego, float), np.asarray(right_ego, float)
     dw, de = rw - lw, re - le
     if np.hypot(*de) < 1e-6:
@@ -136,6 +145,8 @@ class RobotEnv(dm_env.Environment):
         pose = m.robot_pose
         if pose is None and m.left_post_ego is not None and m.right_post_ego is not None:
             pose = pose_from_posts(np.array(m.left_post_ego), np.array(m.right_post_ego), self.field)
+        elif pose is None and m.own_left_post_ego is not None and m.own_right_post_ego is not None:
+            pose = pose_from_posts(np.array(m.own_left_post_ego), np.array(m.own_right_post_ego), self.field, "own_goal")
         if pose is not None:
             self._est["robot"] = (np.array(pose, dtype=np.float64), now)
         ball = m.ball_xy

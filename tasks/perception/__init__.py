@@ -1,4 +1,4 @@
-"""Head-camera perception: the orange ball and the yellow goal's posts, from rendered or real frames.
+"""Head-camera perception: the orange ball, both goals' posts and the field lines, from rendered or real frames.
 
 - `camera`: intrinsics, extrinsics (camera pose in the trunk frame), projection onto the ground plane;
 - `detect`: colour segmentation and blob analysis (OpenCV);

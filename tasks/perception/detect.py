@@ -1,13 +1,14 @@
-"""Colour segmentation and blob analysis: the orange ball and the yellow goal's posts in one RGB frame.
+"""Colour segmentation and blob analysis: the orange ball and both goals' posts (yellow and blue) in one RGB frame.
 
 Ball: the pixels in the ball's HSV range, grouped into 8-connected blobs; the roundest sizeable blob wins. Its centre
 and radius come from the blob's moments, or, where the blob is cut by the image border, from a circle fitted to its
 contour away from the border.
 
-Posts: the pixels in the goal's HSV range, opened with a vertical line so that only vertical structures taller than
-`post_min_height` survive (the crossbar, thin fringes around the ball and noise go). Each blob's columns are split where
-the blob's lowest row jumps (a crossbar that survives the opening joins the posts into one blob; the posts reach lower
-than it), and each part that is taller than it is wide is a post, measured at its bottom: where it meets the carpet.
+Posts: the pixels in a goal's HSV range (the opponent goal's yellow, the own goal's blue: the same detector for both),
+opened with a vertical line so that only vertical structures taller than `post_min_height` survive (the crossbar, thin
+fringes around the ball and noise go). Each blob's columns are split where the blob's lowest row jumps (a crossbar that
+survives the opening joins the posts into one blob; the posts reach lower than it), and each part that is taller than
+it is wide is a post, measured at its bottom: where it meets the carpet.
 
 All coordinates are pixels with (0, 0) the centre of the top-left pixel (tasks/perception/camera.py).
 """
@@ -57,12 +58,17 @@ class ColorRange:
         return cv2.inRange(hsv, (self.h_lo, *lo), (179, *hi)) | cv2.inRange(hsv, (0, *lo), (self.h_hi, *hi))
 
 
+_RANGES = ("ball", "goal", "own_goal")  # DetectorConfig's colour ranges
+
+
 @dataclass(frozen=True)
 class DetectorConfig:
-    """Colour ranges and blob limits. Defaults fit the simulation's materials (orange ball hue ~14, yellow ~26)."""
+    """Colour ranges and blob limits. Defaults fit the simulation's materials (orange ball hue ~14, yellow ~26, blue
+    ~112; the carpet's green is 60-89 and the robot's blue visor is behind the lens)."""
 
     ball: ColorRange = ColorRange(4, 21, 120, 50)
-    goal: ColorRange = ColorRange(22, 40, 120, 50)
+    goal: ColorRange = ColorRange(22, 40, 120, 50)  # the opponent goal (yellow)
+    own_goal: ColorRange = ColorRange(100, 125, 120, 50)  # the own goal (blue)
     ball_min_area: int = 4  # px: about 2.2 px across, a ball some 3-4 m away at 320x240 and fovy 60
     ball_min_fill: float = 0.45  # blob area / area of the circle fitted to it
     post_min_height: int = 6  # px: the vertical opening's length
@@ -71,7 +77,7 @@ class DetectorConfig:
     post_jump: int = 4  # px: a change of the lowest row between neighbouring columns that splits a blob
 
     def __post_init__(self) -> None:
-        for name in ("ball", "goal"):
+        for name in _RANGES:
             if not isinstance(getattr(self, name), ColorRange):
                 raise ValueError(f"DetectorConfig.{name} must be a ColorRange, got {getattr(self, name)!r}")
         for name in ("ball_min_area", "post_min_height", "post_min_width", "post_jump"):
@@ -96,7 +102,7 @@ class DetectorConfig:
             raise ValueError(f"{where}: unknown field(s) {unknown}; expected some of {sorted(known)}")
         kw = dict(data)
         try:
-            for name in ("ball", "goal"):
+            for name in _RANGES:
                 if name in kw:
                     if not isinstance(kw[name], dict):
                         raise ValueError(f"{name} must be an object with h_lo, h_hi, s_min, v_min[, s_max, v_max]")
@@ -130,9 +136,10 @@ class PostBlob:
 @dataclass(frozen=True)
 class Detections:
     ball: BallBlob | None
-    posts: tuple[PostBlob, ...]  # left to right in the image
+    posts: tuple[PostBlob, ...]  # the opponent goal's, left to right in the image
     width: int
     height: int
+    own_posts: tuple[PostBlob, ...] = ()  # the own goal's, left to right
 
 
 def check_frame(image: Any, where: str = "frame") -> np.ndarray:
@@ -207,6 +214,8 @@ def _ball(mask: np.ndarray, cfg: DetectorConfig) -> BallBlob | None:
 
 
 def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> list[PostBlob]:
+    if not cv2.countNonZero(mask):  # no goal colour in view: skip the level view's remap
+        return []
     if upright is not None:
         mask = (upright.warp(mask) > 127).astype(np.uint8) * 255
         inside = upright.footprint
@@ -257,7 +266,7 @@ def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> li
 
 
 def detect(image: Any, config: DetectorConfig | None = None, upright: Upright | None = None) -> Detections:
-    """Find the ball and the goal posts in an RGB frame (H x W x 3, uint8).
+    """Find the ball and both goals' posts in an RGB frame (H x W x 3, uint8).
 
     `upright` (the camera's level view, tasks/perception/camera.py) makes tilted posts vertical before they are looked
     for; without it the camera is taken to be level. Post positions are given in the frame's own pixels either way.
@@ -267,4 +276,5 @@ def detect(image: Any, config: DetectorConfig | None = None, upright: Upright | 
     hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
     ball = _ball(cfg.ball.mask(hsv), cfg)
     posts = _posts(cfg.goal.mask(hsv), cfg, upright)
-    return Detections(ball, tuple(posts), img.shape[1], img.shape[0])
+    own = _posts(cfg.own_goal.mask(hsv), cfg, upright)
+    return Detections(ball, tuple(posts), img.shape[1], img.shape[0], tuple(own))

@@ -8,6 +8,9 @@ post radius further along the ray. The state's post positions are the goal-line 
 (tasks/physics.py `post_positions`), so where the goal's orientation is known (a prior heading), the axis is moved back
 to the goal line; otherwise the near edge itself is reported (at most one post radius off).
 
+Both goals' posts go through the same steps, each goal with its own prediction and goal-line normal (the own, blue,
+goal's posts are told from the opponent's, yellow, ones by their colour).
+
 Labels: with a predicted pair of ego post positions (from a pose estimate and the field map), the detected posts are
 matched to the prediction by bearing. Without one, two posts are labelled as seen from the field side of the goal line
 (the left post has the larger bearing) and a single post cannot be labelled, so it is dropped.
@@ -21,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tasks.perception.camera import CameraModel
-from tasks.perception.detect import Detections
+from tasks.perception.detect import Detections, PostBlob
 
 
 @dataclass(frozen=True)
@@ -71,6 +74,9 @@ class EgoMeasurement:
     right_post: EgoPoint | None
     unlabelled_posts: int = 0  # posts seen that could not be told left or right
     line_points: np.ndarray | None = None  # (n, 2) ground points of the white field markings (lines.py)
+    # The own (blue) goal's posts, left and right as an attacker facing that goal sees them (tasks/field.py).
+    own_left_post: EgoPoint | None = None
+    own_right_post: EgoPoint | None = None
 
 
 def ball_ego(det: Detections, cam: CameraModel, ball_radius: float, limits: Limits = Limits(),
@@ -101,10 +107,10 @@ def ball_ego(det: Detections, cam: CameraModel, ball_radius: float, limits: Limi
 _SAME_BEARING = math.radians(1.5)  # the two posts are this close in bearing only in line, where one hides the other
 
 
-def _post_points(det: Detections, cam: CameraModel, post_radius: float, limits: Limits,
+def _post_points(blobs: tuple[PostBlob, ...], cam: CameraModel, post_radius: float, limits: Limits,
                  goal_normal: np.ndarray | None, **attitude: float) -> list[EgoPoint]:
     found: list[tuple[float, np.ndarray, EgoPoint]] = []
-    for p in det.posts:
+    for p in blobs:
         if not p.foot_visible:
             continue
         near = cam.ground_points(np.array([p.u, p.v_bottom]), plane_z=0.0, **attitude)
@@ -176,13 +182,18 @@ def label_posts(points: list[EgoPoint], predicted: tuple[np.ndarray, np.ndarray]
 
 def ego_measurement(det: Detections, cam: CameraModel, *, ball_radius: float, post_radius: float, goal_width: float,
                     limits: Limits = Limits(), predicted_posts: tuple[np.ndarray, np.ndarray] | None = None,
-                    goal_normal: np.ndarray | None = None, **attitude: float) -> EgoMeasurement:
-    """Everything one frame tells: the ball and the labelled posts in the ego frame."""
+                    goal_normal: np.ndarray | None = None,
+                    predicted_own_posts: tuple[np.ndarray, np.ndarray] | None = None,
+                    own_goal_normal: np.ndarray | None = None, **attitude: float) -> EgoMeasurement:
+    """Everything one frame tells: the ball and both goals' labelled posts in the ego frame (the own goal's with its
+    own prediction and normal)."""
     ball = ball_ego(det, cam, ball_radius, limits, **attitude)
-    posts = _post_points(det, cam, post_radius, limits, goal_normal, **attitude)
-    left, right, unlabelled = label_posts(posts, predicted_posts, goal_width, limits.label_gate_deg)
-    if left is not None and left.confidence < limits.min_confidence:
-        left = None
-    if right is not None and right.confidence < limits.min_confidence:
-        right = None
-    return EgoMeasurement(ball, left, right, unlabelled)
+    labelled, unlabelled = [], 0
+    for blobs, predicted, normal in ((det.posts, predicted_posts, goal_normal),
+                                     (det.own_posts, predicted_own_posts, own_goal_normal)):
+        points = _post_points(blobs, cam, post_radius, limits, normal, **attitude)
+        left, right, n = label_posts(points, predicted, goal_width, limits.label_gate_deg)
+        labelled += [p if p is not None and p.confidence >= limits.min_confidence else None for p in (left, right)]
+        unlabelled += n
+    left, right, own_left, own_right = labelled
+    return EgoMeasurement(ball, left, right, unlabelled, own_left_post=own_left, own_right_post=own_right)

@@ -7,12 +7,13 @@
     env = make_robot_env("serial:///dev/ttyUSB0", perception=src, fallback=OperatorConsole())
 
 `CameraSource` implements `tasks.hardware.perception.PerceptionSource`: each `measure()` takes the newest frame (older,
-buffered frames are dropped first: the robot walked while they were taken), finds the ball, the posts and the white
-field markings and returns a `Measurement` with `ball_ego`, `left_post_ego`, `right_post_ego` (None where not seen) and
-`line_points_ego` (the markings' ground points, found by the simulated camera's own code, tasks/perception/lines.py,
-through this calibration's intrinsics, distortion and mounting); the robot environment's world model fuses them with
-the executed actions' odometry. It knows no pose of its own, so a single post cannot be told left
-from right and is left out, and two posts are labelled as seen from the field side of the goal line.
+buffered frames are dropped first: the robot walked while they were taken), finds the ball, both goals' posts (yellow
+and blue, one detector) and the white field markings, and returns a `Measurement` with `ball_ego`, `left_post_ego`,
+`right_post_ego`, `own_left_post_ego`, `own_right_post_ego` (None where not seen) and `line_points_ego` (the markings'
+ground points, found by the simulated camera's own code, tasks/perception/lines.py, through this calibration's
+intrinsics, distortion and mounting); the robot environment's world model fuses them with the executed actions'
+odometry. It knows no pose of its own, so a single post cannot be told left from right and is left out, and two posts
+are labelled as seen from the field side of their goal line.
 
 The calibration file is JSON: `image_size` [w, h], `camera_matrix` 3x3, `dist_coeffs` (OpenCV order), and optionally
 `extrinsics` (position_trunk_m, pitch_down_deg, yaw_deg, roll_deg, trunk_height_m; default: the model's `head_cam`) and
@@ -175,6 +176,8 @@ class CameraSource:
         return Measurement(ball_ego=None if ego.ball is None else ego.ball.xy,
                            left_post_ego=None if ego.left_post is None else ego.left_post.xy,
                            right_post_ego=None if ego.right_post is None else ego.right_post.xy,
+                           own_left_post_ego=None if ego.own_left_post is None else ego.own_left_post.xy,
+                           own_right_post_ego=None if ego.own_right_post is None else ego.own_right_post.xy,
                            line_points_ego=None if ego.line_points is None else ego.line_points)
 
     def close(self) -> None:

@@ -12,7 +12,8 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   robot's frame, with its calibrated spread (scaled by `odometry_inflation`, and at least `odometry_floor`, since
   primitives near the ball vary more than the table's) as process noise: `PRIMITIVE_ODOMETRY`, the table of
   models/robosapien/README.md. Correction:
-  each labelled goal post seen egocentrically is a range-and-bearing fix on a known landmark; each ground point of the
+  each labelled goal post seen egocentrically (the opponent goal's yellow ones and the own goal's blue ones) is a
+  range-and-bearing fix on a known landmark; each ground point of the
   white field markings (`line_points_ego`, tasks/perception/lines.py) is a 1-D fix, its distance to the nearest
   marking of the map (a boundary line, the halfway line, the centre circle); an overhead tracker's
   field-frame pose is a direct fix (`robot_pose_field`). Measurements outside a 99.9 % Mahalanobis gate are rejected;
@@ -83,6 +84,7 @@ class WorldModelParams:
     line_sd_per_m: float = 0.02  # ... this much per metre of range
     line_independent: float = 8.0  # the points of one frame share its attitude error: they count as this many
     line_gate: float = 0.25  # m: a point farther from every marking is not matched (nor beyond 3 sd of its residual)
+    own_goal_posts: bool = True  # the own (blue) goal's posts as landmarks too
     kidnap_after: int = 2  # consecutive frames with both posts rejected before the pose is re-initialised
     initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
     unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
@@ -107,6 +109,7 @@ class WorldModel:
         self.field = field or FieldParams()
         self.params = params or WorldModelParams()
         self.posts = post_positions(self.field)  # (left, right) on the goal line, as the state takes them
+        self.own_posts = post_positions(self.field, "own_goal")  # the own goal's, as an attacker facing it sees them
         self.lines = FieldLines(self.field)  # the markings' map
         self.reset()
 
@@ -129,14 +132,15 @@ class WorldModel:
             self.ball_cov = np.eye(2) * p.ball_sd**2
         self.ball_age = 0 if ball_xy is not None else math.inf  # actions since the ball was last measured
         self.pose_age = 0 if robot_pose is not None else math.inf
-        self._rejected_pairs = 0
+        self._rejected_pairs = {"opponent_goal": 0, "own_goal": 0}  # per goal: consecutive frames, both posts refused
         self._ball_rejected = False
         self.rejections = 0  # measurements the gates refused, in this episode
         self.kidnaps = 0  # re-initialisations from the posts, in this episode
 
     # -- the one entry point -------------------------------------------------------------------------------------------
     def update(self, *, odometry: int | None = None, ball_ego: Any = None, left_post_ego: Any = None,
-               right_post_ego: Any = None, line_points_ego: Any = None, robot_pose_field: Any = None, ball_field: Any = None,
+               right_post_ego: Any = None, own_left_post_ego: Any = None, own_right_post_ego: Any = None,
+               line_points_ego: Any = None, robot_pose_field: Any = None, ball_field: Any = None,
                robot_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0)),
                ball_field_sd: float = 0.02) -> None:
         """One filter step: the macro action executed since the last step (`odometry`, an action index, or None),
@@ -147,10 +151,13 @@ class WorldModel:
             self.predict(int(odometry))
         if robot_pose_field is not None:
             self._update_pose_direct(np.asarray(robot_pose_field, dtype=np.float64), np.asarray(robot_pose_sd))
-        posts = [(np.asarray(z, dtype=np.float64), m) for z, m in ((left_post_ego, self.posts[0]),
-                                                                  (right_post_ego, self.posts[1])) if z is not None]
-        if posts:
-            self._update_posts(posts)
+        goals = [("opponent_goal", (left_post_ego, right_post_ego), self.posts)]
+        if self.params.own_goal_posts:
+            goals.append(("own_goal", (own_left_post_ego, own_right_post_ego), self.own_posts))
+        for goal, seen, landmarks in goals:
+            posts = [(np.asarray(z, dtype=np.float64), m) for z, m in zip(seen, landmarks, strict=True) if z is not None]
+            if posts:
+                self._update_posts(posts, goal)
         if line_points_ego is not None and self.params.field_lines and len(line_points_ego):
             self._update_lines(np.asarray(line_points_ego, dtype=np.float64).reshape(-1, 2))
         if ball_field is not None:
@@ -165,7 +172,8 @@ class WorldModel:
             return getattr(measurement, name, None)
 
         self.update(odometry=odometry, ball_ego=get("ball_ego"), left_post_ego=get("left_post_ego"),
-                    right_post_ego=get("right_post_ego"), line_points_ego=get("line_points_ego"),
+                    right_post_ego=get("right_post_ego"), own_left_post_ego=get("own_left_post_ego"),
+                    own_right_post_ego=get("own_right_post_ego"), line_points_ego=get("line_points_ego"),
                     robot_pose_field=get("robot_pose"), ball_field=get("ball_xy"))
 
     # -- prediction ------------------------------------------------------------------------------------------------
@@ -223,7 +231,7 @@ class WorldModel:
         h = np.array([[-c, -s, z[1]], [s, -c, -z[0]]])
         return z, h
 
-    def _update_posts(self, posts: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    def _update_posts(self, posts: list[tuple[np.ndarray, np.ndarray]], goal: str = "opponent_goal") -> None:
         p = self.params
         zs, hs, rs = [], [], []
         for z, landmark in posts:
@@ -240,13 +248,13 @@ class WorldModel:
         d2 = float(nu @ np.linalg.solve(s, nu))
         if d2 <= (_GATE_2D if len(posts) == 1 else _GATE_4D):
             self._kalman_pose(nu, h, s)
-            self._rejected_pairs = 0
+            self._rejected_pairs[goal] = 0
             return
         self.rejections += 1
         if len(posts) == 2:
-            self._rejected_pairs += 1
-            if self._rejected_pairs >= p.kidnap_after:
-                self._relocalise(posts[0][0], posts[1][0])
+            self._rejected_pairs[goal] += 1
+            if self._rejected_pairs[goal] >= p.kidnap_after:
+                self._relocalise(posts[0][0], posts[1][0], goal)
 
     def _update_lines(self, pts: np.ndarray) -> None:
         """Point-to-line and point-to-circle fixes from the white markings' ground points (lines.py)."""
@@ -265,14 +273,14 @@ class WorldModel:
         s = h @ self.pose_cov @ h.T + np.diag(r)
         self._kalman_pose(nu, h, s)
 
-    def _relocalise(self, left_ego: np.ndarray, right_ego: np.ndarray) -> None:
+    def _relocalise(self, left_ego: np.ndarray, right_ego: np.ndarray, goal: str) -> None:
         from tasks.hardware.robot_env import pose_from_posts
 
-        self.pose = np.array(pose_from_posts(left_ego, right_ego, self.field))
+        self.pose = np.array(pose_from_posts(left_ego, right_ego, self.field, goal))
         dist = 0.5 * float(np.hypot(*left_ego) + np.hypot(*right_ego))
         sd = self.params.post_sd + self.params.post_sd_per_m * dist
         self.pose_cov = np.diag([sd**2, sd**2, (sd / max(self.field.goal_width, 1e-6)) ** 2 * 2.0])
-        self._rejected_pairs = 0
+        self._rejected_pairs[goal] = 0
         self.kidnaps += 1
         self.pose_age = 0
 
