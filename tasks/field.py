@@ -66,6 +66,19 @@ def _v(*xs: float) -> str:
     return " ".join(_f(x) for x in xs)
 
 
+GOALS = {"opponent_goal": +1, "own_goal": -1}  # the goals' bodies and their side: x = side * half_length
+
+
+def goal_posts(p: FieldParams, goal: str = "opponent_goal") -> tuple[tuple[float, float], tuple[float, float]]:
+    """A goal's left and right post points on its goal line (x, y), "left" as seen by an attacker facing that goal:
+    the MJCF's `<goal>_left_post` / `<goal>_right_post` sites, the posts' axes one post radius behind them."""
+    if goal not in GOALS:
+        raise ValueError(f"goal: expected one of {list(GOALS)}, got {goal!r}")
+    side = GOALS[goal]
+    x0, gw = side * p.half_length, 0.5 * p.goal_width
+    return (x0, side * gw), (x0, -side * gw)
+
+
 def _goal(name: str, side: int, p: FieldParams, material: str) -> list[str]:
     """A goal on the goal line at x = side * half_length, opening towards the field centre."""
     x0 = side * p.half_length
@@ -73,8 +86,7 @@ def _goal(name: str, side: int, p: FieldParams, material: str) -> list[str]:
     back = x0 + side * (gd + nt)
     mid = x0 + side * 0.5 * gd
     lines = [f'    <body name="{name}" pos="0 0 0">']
-    for post, y in (("left", gw if side > 0 else -gw), ("right", -gw if side > 0 else gw)):
-        # "left" is left as seen by an attacker facing this goal.
+    for post, (_, y) in zip(("left", "right"), goal_posts(p, name), strict=True):
         lines.append(
             f'      <geom name="{name}_{post}_post" class="goal_post" material="{material}" '
             f'pos="{_v(x0 + side * pr, y, 0.5 * gh)}" size="{_v(pr, 0.5 * gh)}"/>'
@@ -141,8 +153,8 @@ def field_xml(p: FieldParams = FieldParams()) -> str:
         f'    <geom name="carpet" type="plane" size="{_v(hl + m, hw + m, 0.05)}" material="carpet" '
         f'friction="{_v(p.carpet_friction, 0.005, 0.0001)}"/>',
         *lines_xml,
-        *_goal("opponent_goal", +1, p, "goal_yellow"),
-        *_goal("own_goal", -1, p, "goal_blue"),
+        *_goal("opponent_goal", GOALS["opponent_goal"], p, "goal_yellow"),
+        *_goal("own_goal", GOALS["own_goal"], p, "goal_blue"),
         f'    <body name="ball" pos="{_v(0.3, 0, p.ball_radius)}">',
         # Damping on a free joint acts on all six dofs; the ball has no other joint to carry it.
         f'      <joint name="ball_root" type="free" damping="{_f(p.ball_damping)}"/>',

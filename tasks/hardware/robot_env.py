@@ -33,7 +33,7 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from tasks.field import FieldParams
+from tasks.field import FieldParams, goal_posts
 from tasks.hardware.errors import EmergencyStop, PerceptionError
 from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor, action_name
 from tasks.hardware.perception import Measurement, PerceptionSource
@@ -46,18 +46,12 @@ STEP_REWARD = -1.0
 EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
 
 
-GOALS = ("opponent_goal", "own_goal")  # the MJCF's goal bodies (tasks/field.py): yellow, attacked; blue, defended
-
-
 def post_positions(field: FieldParams, goal: str = "opponent_goal") -> tuple[np.ndarray, np.ndarray]:
     """Field positions of a goal's left and right posts on its goal line, as an attacker facing that goal sees them
-    (tasks/field.py): the opponent goal's at (2.25, +0.75) and (2.25, -0.75) m by default, the own goal's at
+    (`tasks.field.goal_posts`): the opponent goal's at (2.25, +0.75) and (2.25, -0.75) m by default, the own goal's at
     (-2.25, -0.75) and (-2.25, +0.75) m."""
-    if goal not in GOALS:
-        raise ValueError(f"goal: expected one of {list(GOALS)}, got {goal!r}")
-    side = 1.0 if goal == "opponent_goal" else -1.0
-    return (np.array([side * field.half_length, side * 0.5 * field.goal_width]),
-            np.array([side * field.half_length, -side * 0.5 * field.goal_width]))
+    left, right = goal_posts(field, goal)
+    return np.array(left), np.array(right)
 
 
 def pose_from_posts(left_ego: np.ndarray, right_ego: np.ndarray, field: FieldParams,
