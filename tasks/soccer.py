@@ -230,10 +230,7 @@ class SoccerTask(base.Task):
             wm.predict(action)
         if self.camera is not None:
             # One frame per macro action, taken standing after the pause; its posts are labelled with the belief.
-            prior = wm.pose.copy()
-            if wm.pose_sd[2] > math.radians(30.0):
-                prior[2] = np.nan
-            ego = self.camera.ego_measurements(physics, prior_pose=prior)
+            ego = self.camera.ego_measurements(physics, prior_pose=wm.prior_pose())
             seen = {}
             for name in ("ball", "left_post", "right_post", "own_left_post", "own_right_post"):
                 point = getattr(ego, name)

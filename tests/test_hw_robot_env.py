@@ -347,3 +347,29 @@ def test_positions_cycle_and_can_be_selected():
     train, _ = _env(Scripted(), task="training")
     with pytest.raises(ValueError, match="scoring test"):
         train.select_position(1)
+
+
+def test_the_world_models_prediction_labels_the_cameras_posts():
+    """Before each measurement a source that labels what it sees with a pose (`set_prior`, the head camera) gets the
+    world model's prediction: the pose after the executed action's odometry (no heading while it is unknown)."""
+    from tasks.perception.world_model import PRIMITIVE_ODOMETRY, WorldModel
+
+    class Camera(Scripted):
+        def __init__(self, *m):
+            super().__init__(*m)
+            self.priors = []
+
+        def set_prior(self, pose):
+            self.priors.append(np.array(pose))
+
+    seen = Measurement(ball_ego=(0.5, 0.0))
+    cam = Camera(seen, seen)
+    env, _ = _env(cam, world_model=WorldModel())
+    env.reset()
+    env.step(0)
+    np.testing.assert_allclose(cam.priors[0], (-0.6, 0.0, 0.0))  # the scoring test's start
+    np.testing.assert_allclose(cam.priors[1][:2], (-0.6 + PRIMITIVE_ODOMETRY[0][0][0], 0.0), atol=1e-3)
+    cam = Camera(Measurement(ball_ego=(0.5, 0.0), robot_pose=(0.0, 0.0, 0.0)))
+    env, _ = _env(cam, task="training", world_model=WorldModel())
+    env.reset()
+    assert np.isnan(cam.priors[0][2])  # a training situation's start is not known

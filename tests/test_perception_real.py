@@ -213,3 +213,32 @@ def test_camera_source_measures_the_own_goals_posts(tmp_path):
     pose = ph.robot_pose()
     assert (x, y) == pytest.approx(tuple(pose[:2]), abs=0.1)
     assert abs(math.remainder(h - pose[2], 2 * math.pi)) < math.radians(3)
+
+
+def test_camera_source_labels_a_single_post_with_the_world_models_prior(tmp_path):
+    """Without a pose a single post cannot be told left from right (it is left out); with the robot environment's
+    predicted pose (`set_prior`, as the simulated camera uses its belief) it is labelled and measured."""
+    env = tasks.load("training", seed=0)
+    env.reset()
+    ph = env.physics
+    ph.place_robot(1.0, -0.2, math.radians(-45))  # the right post in view, the left one out of it
+    ph.forward()
+    (tmp_path / "frames").mkdir()
+    with CameraPerception(ph) as cp:
+        img = cv2.cvtColor(cp.render(ph), cv2.COLOR_RGB2BGR)
+        intr = cp.camera.intrinsics
+    for k in range(2):
+        cv2.imwrite(str(tmp_path / "frames" / f"frame_{k:03d}.png"), img)
+    src = CameraSource(str(tmp_path / "frames" / "frame_%03d.png"), intr)
+    try:
+        blind = src.measure()
+        assert blind.left_post_ego is None and blind.right_post_ego is None and src.last_ego.unlabelled_posts == 1
+        src.set_prior((1.05, -0.17, math.radians(-42)))  # a prediction a few cm and degrees off
+        m = src.measure()
+    finally:
+        src.close()
+    pose = ph.robot_pose()
+    truth = _ego(ph.post_positions()[1], pose)
+    assert m.left_post_ego is None and m.right_post_ego is not None
+    assert abs(np.hypot(*m.right_post_ego) / np.hypot(*truth) - 1) < 0.05
+    assert math.degrees(abs(math.atan2(m.right_post_ego[1], m.right_post_ego[0]) - math.atan2(truth[1], truth[0]))) < 2

@@ -159,6 +159,15 @@ class RobotEnv(dm_env.Environment):
         return [k for k in ("robot", "ball") if k not in self._est or now - self._est[k][1] > self.max_age_s]
 
     def _observe(self) -> Measurement:
+        wm = self.world_model
+        if wm is not None:
+            # Predict first: the executed action's odometry gives the pose the camera labels its posts with.
+            if self._odometry is not None:
+                wm.predict(self._odometry)
+                self._odometry = None
+            set_prior = getattr(self.perception, "set_prior", None)
+            if set_prior is not None:
+                set_prior(wm.prior_pose())
         m = self.perception.measure()
         self._take(m)
         stale = self._stale()

@@ -67,6 +67,13 @@ def open_source(spec: str, *, field: FieldParams | None = None) -> PerceptionSou
         raise ConfigError(str(e)) from None
 
 
+def _set_prior(source: Any, pose: Any) -> None:
+    """Hand a source the predicted pose, where it labels what it sees with one (`CameraSource.set_prior`)."""
+    set_prior = getattr(source, "set_prior", None)
+    if set_prior is not None:
+        set_prior(pose)
+
+
 class Merged:
     """Several sources as one (see the module doc)."""
 
@@ -78,6 +85,10 @@ class Merged:
     def reset(self, task: str, episode: int) -> None:
         for s in self.sources:
             s.reset(task, episode)
+
+    def set_prior(self, pose: Any) -> None:
+        for s in self.sources:
+            _set_prior(s, pose)
 
     def measure(self) -> Measurement:
         parts = [s.measure() for s in self.sources]
@@ -104,6 +115,9 @@ class ResetBy:
     def reset(self, task: str, episode: int) -> None:
         self.resetter.reset(task, episode)
         self.source.reset(task, episode)
+
+    def set_prior(self, pose: Any) -> None:
+        _set_prior(self.source, pose)
 
     def measure(self) -> Measurement:
         return self.source.measure()

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tasks.field import GOALS, FieldParams, goal_posts
 from tasks.perception.camera import CameraModel
 from tasks.perception.detect import Detections, PostBlob
 
@@ -178,6 +179,23 @@ def label_posts(points: list[EgoPoint], predicted: tuple[np.ndarray, np.ndarray]
         b = EgoPoint(b.xy, b.confidence * factor, b.pixel)
         return a, b, 0
     return None, None, 1
+
+
+def post_priors(pose: np.ndarray | None, field: FieldParams) -> dict[str, tuple[np.ndarray, np.ndarray] | np.ndarray]:
+    """`ego_measurement`'s labelling priors from a pose estimate (x, y, heading; None or a NaN heading: no prior): both
+    goals' map posts (tasks.field.goal_posts) seen from it, and the ego normals from their goal lines into the field."""
+    if pose is None or not np.isfinite(pose[2]):
+        return {}
+    pose = np.asarray(pose, dtype=np.float64)
+    c, s = math.cos(float(pose[2])), math.sin(float(pose[2]))
+    to_ego = np.array([[c, s], [-s, c]])
+    out: dict[str, tuple[np.ndarray, np.ndarray] | np.ndarray] = {}
+    for goal, posts_key, normal_key in (("opponent_goal", "predicted_posts", "goal_normal"),
+                                        ("own_goal", "predicted_own_posts", "own_goal_normal")):
+        left, right = (to_ego @ (np.asarray(p) - pose[:2]) for p in goal_posts(field, goal))
+        out[posts_key] = (left, right)
+        out[normal_key] = to_ego @ np.array([-float(GOALS[goal]), 0.0])  # the goal line's normal into the field
+    return out
 
 
 def ego_measurement(det: Detections, cam: CameraModel, *, ball_radius: float, post_radius: float, goal_width: float,

@@ -12,8 +12,9 @@ and blue, one detector) and the white field markings, and returns a `Measurement
 `right_post_ego`, `own_left_post_ego`, `own_right_post_ego` (None where not seen) and `line_points_ego` (the markings'
 ground points, found by the simulated camera's own code, tasks/perception/lines.py, through this calibration's
 intrinsics, distortion and mounting); the robot environment's world model fuses them with the executed actions'
-odometry. It knows no pose of its own, so a single post cannot be told left from right and is left out, and two posts
-are labelled as seen from the field side of their goal line.
+odometry. The posts are labelled with the world model's predicted pose (`set_prior`, as the simulated camera labels
+them with its belief); without one a single post cannot be told left from right and is left out, and two posts are
+labelled as seen from the field side of their goal line.
 
 The calibration file is JSON: `image_size` [w, h], `camera_matrix` 3x3, `dist_coeffs` (OpenCV order), and optionally
 `extrinsics` (position_trunk_m, pitch_down_deg, yaw_deg, roll_deg, trunk_height_m; default: the model's `head_cam`) and
@@ -40,7 +41,7 @@ from tasks.hardware.perception import Measurement
 from tasks.hardware.tracker import FrameReader, is_live
 from tasks.perception.camera import CameraConfigError, CameraModel, Extrinsics, Intrinsics, Upright, read_json
 from tasks.perception.detect import DetectorConfig, FrameError, detect
-from tasks.perception.ego import EgoMeasurement, Limits, ego_measurement
+from tasks.perception.ego import EgoMeasurement, Limits, ego_measurement, post_priors
 from tasks.perception.lines import LineConfig, line_points
 
 _LINES = LineConfig()  # the simulated camera's defaults (tasks/perception/sim.py)
@@ -109,6 +110,7 @@ class CameraSource:
         self._upright: Upright | None = None
         self.last_frame: np.ndarray | None = None
         self.last_ego: EgoMeasurement | None = None
+        self.prior_pose: np.ndarray | None = None  # set_prior: labels the posts; None: from the field side
         self._cap = (capture or cv2.VideoCapture)(self.device)
         if self._cap is None or not self._cap.isOpened():
             raise PerceptionError(f"camera {self.device!r}: cannot be opened (no such device, URL or file, or it is in "
@@ -155,23 +157,29 @@ class CameraSource:
                 problem = str(e)
         raise PerceptionError(f"camera {self.device!r}: {problem} after {self.read_attempts} attempt(s)")
 
-    def ego(self, image: np.ndarray) -> EgoMeasurement:
-        """Egocentric ball, posts and field-marking points in an RGB frame."""
+    def ego(self, image: np.ndarray, prior_pose: Any = None) -> EgoMeasurement:
+        """Egocentric ball, posts and field-marking points in an RGB frame; `prior_pose` (x, y, heading, a world
+        model's prediction) labels the posts as the simulated camera's belief does (None: from the field side)."""
         cam = self._model_for(image.shape[1], image.shape[0])
         det = detect(image, self.detector, self._upright)
         ego = ego_measurement(det, cam, ball_radius=self.field.ball_radius, post_radius=self.field.post_radius,
-                              goal_width=self.field.goal_width, limits=self.limits)
+                              goal_width=self.field.goal_width, limits=self.limits,
+                              **post_priors(prior_pose, self.field))
         if self.lines is None:
             return ego
         return dataclasses.replace(ego, line_points=line_points(image, cam, self.lines))
 
     # -- PerceptionSource --------------------------------------------------------------------------------------------
     def reset(self, task: str, episode: int) -> None:
-        self.last_frame, self.last_ego = None, None
+        self.last_frame, self.last_ego, self.prior_pose = None, None, None
+
+    def set_prior(self, pose: Any) -> None:
+        """The pose the next measurement's posts are labelled with (the robot environment's world model sets it)."""
+        self.prior_pose = None if pose is None else np.asarray(pose, dtype=np.float64)
 
     def measure(self) -> Measurement:
         img = self.read()
-        ego = self.ego(img)
+        ego = self.ego(img, self.prior_pose)
         self.last_frame, self.last_ego = img, ego
         return Measurement(ball_ego=None if ego.ball is None else ego.ball.xy,
                            left_post_ego=None if ego.left_post is None else ego.left_post.xy,

@@ -41,7 +41,7 @@ from tasks import gl  # noqa: E402
 from tasks.field import FieldParams  # noqa: E402
 from tasks.perception.camera import CameraConfigError, CameraModel, Upright, from_mujoco  # noqa: E402
 from tasks.perception.detect import Detections, DetectorConfig, detect  # noqa: E402
-from tasks.perception.ego import EgoMeasurement, EgoPoint, Limits, ego_measurement  # noqa: E402
+from tasks.perception.ego import EgoMeasurement, EgoPoint, Limits, ego_measurement, post_priors  # noqa: E402
 from tasks.perception.lens import LensWarp, set_fovy  # noqa: E402
 from tasks.perception.lines import LineConfig, line_points  # noqa: E402
 
@@ -218,23 +218,12 @@ class CameraPerception:
         """
         img = self.render(physics) if image is None else image
         pose = physics.robot_pose() if prior_pose is None else np.asarray(prior_pose, dtype=np.float64)
-        left, right = physics.post_positions()
-        own_left, own_right = physics.post_positions("own_goal")
-        if np.isfinite(pose[2]):
-            to_ego = _rot2(-float(pose[2]))
-            predicted = (to_ego @ (left - pose[:2]), to_ego @ (right - pose[:2]))
-            normal = to_ego @ np.array([-1.0, 0.0])  # from the opponent goal's line into the field
-            predicted_own = (to_ego @ (own_left - pose[:2]), to_ego @ (own_right - pose[:2]))
-            own_normal = to_ego @ np.array([1.0, 0.0])  # from the own goal's line into the field
-        else:
-            predicted = normal = predicted_own = own_normal = None
+        priors = post_priors(pose, self.field)
         attitude = self.attitude_of(physics)
         upright = Upright(self.camera, **attitude) if attitude else self._upright
         det = detect(img, self.detector, upright)
         ego = ego_measurement(det, self.camera, ball_radius=self.ball_radius, post_radius=self.field.post_radius,
-                              goal_width=self.field.goal_width, limits=self.limits, predicted_posts=predicted,
-                              goal_normal=normal, predicted_own_posts=predicted_own, own_goal_normal=own_normal,
-                              **attitude)
+                              goal_width=self.field.goal_width, limits=self.limits, **priors, **attitude)
         if self.lines is not None:
             ego = dataclasses.replace(ego, line_points=line_points(img, self.camera, self.lines, **attitude))
         self.last_frame, self.last_detections, self.last_ego = img, det, ego

@@ -86,6 +86,7 @@ class WorldModelParams:
     line_gate: float = 0.25  # m: a point farther from every marking is not matched (nor beyond 3 sd of its residual)
     own_goal_posts: bool = True  # the own (blue) goal's posts as landmarks too
     kidnap_after: int = 2  # consecutive frames with both posts rejected before the pose is re-initialised
+    prior_heading_sd: float = math.radians(30.0)  # a less certain heading labels no posts (`prior_pose`)
     initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
     unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
     unknown_ball_sd: float = 1.5
@@ -342,6 +343,14 @@ class WorldModel:
 
     def state(self) -> np.ndarray:
         return state_lib.compute_state(**self.measurements())
+
+    def prior_pose(self) -> np.ndarray:
+        """The pose that labels a camera's posts (x, y, heading): the belief, with a NaN heading while the heading is
+        unknown (its standard deviation above `prior_heading_sd`), so that posts are labelled without a prior."""
+        prior = self.pose.copy()
+        if self.pose_sd[2] > self.params.prior_heading_sd:
+            prior[2] = np.nan
+        return prior
 
     def ball_ego(self) -> np.ndarray:
         return _rot(self.pose[2]).T @ (self.ball - self.pose[:2])
