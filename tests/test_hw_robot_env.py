@@ -113,6 +113,20 @@ def test_camera_style_measurements_give_the_same_state():
                       right_post_ego=(s[INDEX["right_post_x_ego"]], s[INDEX["right_post_y_ego"]]))
     env, _ = _env(Scripted(ego))
     assert np.allclose(env.reset().observation["state"], s, atol=1e-9)
+    # The own (blue) goal's posts place the robot the same way (its map posts: tasks/field.py's own goal).
+    own_left, own_right = post_positions(field, "own_goal")
+    np.testing.assert_allclose([own_left, own_right], [[-2.25, -0.75], [-2.25, 0.75]])
+    c, si = math.cos(pose[2]), math.sin(pose[2])
+
+    def ego_of(p):
+        d = np.asarray(p) - np.array(pose[:2])
+        return (c * d[0] + si * d[1], -si * d[0] + c * d[1])
+
+    blue = Measurement(ball_ego=ego.ball_ego, own_left_post_ego=ego_of(own_left), own_right_post_ego=ego_of(own_right))
+    env, _ = _env(Scripted(blue))
+    assert np.allclose(env.reset().observation["state"], s, atol=1e-9)
+    with pytest.raises(ValueError, match="goal: expected one of"):
+        post_positions(field, "blue")
 
 
 @pytest.mark.parametrize("event, reward", [("success", 999.0), ("failure", -401.0), ("fall", -401.0)])
@@ -247,6 +261,44 @@ def test_measurement_validation():
         Measurement.from_json('{"ball": [1, 2]}')
     m = M(ball_ego=(0.1, 0.2), fallen=False, outcome="none", time_s=3.6)
     assert Measurement.from_json(m.to_json()) == m
+    # The field markings' ground points: any (n, 2) sequence of finite numbers, none (None) or an empty frame (()).
+    lines = Measurement(line_points_ego=np.array([[0.5, 0.1], [0.6, -0.2]]))
+    assert lines.line_points_ego == ((0.5, 0.1), (0.6, -0.2))
+    assert Measurement.from_json(lines.to_json()) == lines and Measurement(line_points_ego=[]).line_points_ego == ()
+    for bad in ([[0.5, 0.1, 0.0]], [[0.5, float("inf")]], 3.0, [0.5, 0.1]):
+        with pytest.raises(ValueError, match="line_points_ego"):
+            Measurement(line_points_ego=bad)
+
+
+def test_a_world_model_fuses_odometry_posts_and_line_points():
+    """With a world model the pose is predicted from the executed action and corrected by what the camera sees: a
+    walk forward with no post in view still moves the robot, and a line point fixes its distance to the halfway line."""
+    from tasks.perception.world_model import PRIMITIVE_ODOMETRY, WorldModel
+
+    def ego(p, pose):
+        d = np.asarray(p) - np.asarray(pose[:2])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        return (c * d[0] + s * d[1], -s * d[0] + c * d[1])
+
+    start = (-0.6, 0.0, 0.0)  # the scoring test's start: known to the world model at reset
+    left, right = post_positions(FieldParams())
+    # Ahead of the robot after one walk (0.126 m): the halfway line (x = 0), 6 cm further than the odometry says.
+    truth = (-0.6 + PRIMITIVE_ODOMETRY[0][0][0] + 0.06, 0.0, 0.0)
+    halfway = [ego((0.0, y), truth) for y in np.linspace(-0.4, 0.4, 9)]
+    first = Measurement(ball_ego=(0.5, 0.0), left_post_ego=ego(left, start), right_post_ego=ego(right, start))
+    blind = Measurement(ball_ego=(0.3, 0.0))
+    seen_lines = Measurement(ball_ego=(0.3, 0.0), line_points_ego=halfway)
+    for lines, want_x in ((None, -0.6 + PRIMITIVE_ODOMETRY[0][0][0]), (seen_lines, truth[0])):
+        wm = WorldModel()
+        env, _ = _env(Scripted(first, lines or blind, blind, blind, blind), world_model=wm)
+        env.reset()
+        s = env.step(0).observation["state"]
+        assert s[INDEX["robot_x"]] == pytest.approx(want_x, abs=0.015), lines
+        assert np.allclose(s, wm.state())
+        # A lost post is predicted, not stale: the episode goes on without a fallback.
+        for _ in range(3):
+            env.step(2)
+        assert env.estimate_age_s["robot"] == pytest.approx((4 if lines is None else 3) * 3.6)
 
 
 def test_make_robot_env_configuration_errors():
@@ -295,3 +347,29 @@ def test_positions_cycle_and_can_be_selected():
     train, _ = _env(Scripted(), task="training")
     with pytest.raises(ValueError, match="scoring test"):
         train.select_position(1)
+
+
+def test_the_world_models_prediction_labels_the_cameras_posts():
+    """Before each measurement a source that labels what it sees with a pose (`set_prior`, the head camera) gets the
+    world model's prediction: the pose after the executed action's odometry (no heading while it is unknown)."""
+    from tasks.perception.world_model import PRIMITIVE_ODOMETRY, WorldModel
+
+    class Camera(Scripted):
+        def __init__(self, *m):
+            super().__init__(*m)
+            self.priors = []
+
+        def set_prior(self, pose):
+            self.priors.append(np.array(pose))
+
+    seen = Measurement(ball_ego=(0.5, 0.0))
+    cam = Camera(seen, seen)
+    env, _ = _env(cam, world_model=WorldModel())
+    env.reset()
+    env.step(0)
+    np.testing.assert_allclose(cam.priors[0], (-0.6, 0.0, 0.0))  # the scoring test's start
+    np.testing.assert_allclose(cam.priors[1][:2], (-0.6 + PRIMITIVE_ODOMETRY[0][0][0], 0.0), atol=1e-3)
+    cam = Camera(Measurement(ball_ego=(0.5, 0.0), robot_pose=(0.0, 0.0, 0.0)))
+    env, _ = _env(cam, task="training", world_model=WorldModel())
+    env.reset()
+    assert np.isnan(cam.priors[0][2])  # a training situation's start is not known

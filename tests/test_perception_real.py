@@ -160,3 +160,85 @@ def test_camera_source_errors(tmp_path):
         src.read()
     with pytest.raises(ValueError, match="flush: expected an integer"):
         CameraSource(0, intr, flush=-1)
+
+
+def test_camera_source_delivers_the_simulated_cameras_line_points(tmp_path):
+    """The same white-marking detection as the simulated camera (tasks/perception/lines.py), through the calibration's
+    intrinsics, distortion and the model's mounting: the same ground points from the same frame, on the markings."""
+    from tasks.perception.lines import FieldLines, line_points
+
+    ph, camera = _write_sim_frames(tmp_path / "frames", 1)
+    calib = tmp_path / "calib.json"
+    calib.write_text(json.dumps(camera.intrinsics.to_dict()))  # the lens's distortion included; mounting: the model's
+    src = CameraSource(str(tmp_path / "frames" / "frame_%03d.png"), calib)
+    try:
+        m = src.measure()
+    finally:
+        src.close()
+    frame = cv2.cvtColor(cv2.imread(str(tmp_path / "frames" / "frame_000.png")), cv2.COLOR_BGR2RGB)
+    want = line_points(frame, camera)
+    assert len(want) >= 10 and m.line_points_ego is not None
+    np.testing.assert_allclose(np.array(m.line_points_ego), want, atol=1e-9)
+    resid, _, idx = FieldLines(tasks.field.FieldParams()).residuals(ph.robot_pose(), want, gate=0.25)
+    assert len(idx) == len(want) and np.abs(resid).max() < 0.03  # at the true pose, within a line's width
+    # Switched off, the source measures no line points (the world model then localises from the posts alone).
+    src = CameraSource(str(tmp_path / "frames" / "frame_%03d.png"), calib, lines=None)
+    try:
+        assert src.measure().line_points_ego is None
+    finally:
+        src.close()
+
+
+def test_camera_source_measures_the_own_goals_posts(tmp_path):
+    """Facing the own (blue) goal, the real-camera path finds its posts with the same detector, and they place the
+    robot (`pose_from_posts` on the own goal's map posts)."""
+    env = tasks.load("training", seed=0)
+    env.reset()
+    ph = env.physics
+    ph.place_robot(-1.0, 0.3, math.radians(170))
+    ph.forward()
+    (tmp_path / "frames").mkdir()
+    with CameraPerception(ph) as cp:
+        cv2.imwrite(str(tmp_path / "frames" / "frame_000.png"), cv2.cvtColor(cp.render(ph), cv2.COLOR_RGB2BGR))
+        intr = cp.camera.intrinsics
+    src = CameraSource(str(tmp_path / "frames" / "frame_%03d.png"), intr)
+    try:
+        m = src.measure()
+    finally:
+        src.close()
+    assert m.left_post_ego is None and m.right_post_ego is None
+    assert m.own_left_post_ego is not None and m.own_right_post_ego is not None
+    x, y, h = pose_from_posts(np.array(m.own_left_post_ego), np.array(m.own_right_post_ego), tasks.field.FieldParams(),
+                              "own_goal")
+    pose = ph.robot_pose()
+    assert (x, y) == pytest.approx(tuple(pose[:2]), abs=0.1)
+    assert abs(math.remainder(h - pose[2], 2 * math.pi)) < math.radians(3)
+
+
+def test_camera_source_labels_a_single_post_with_the_world_models_prior(tmp_path):
+    """Without a pose a single post cannot be told left from right (it is left out); with the robot environment's
+    predicted pose (`set_prior`, as the simulated camera uses its belief) it is labelled and measured."""
+    env = tasks.load("training", seed=0)
+    env.reset()
+    ph = env.physics
+    ph.place_robot(1.0, -0.2, math.radians(-45))  # the right post in view, the left one out of it
+    ph.forward()
+    (tmp_path / "frames").mkdir()
+    with CameraPerception(ph) as cp:
+        img = cv2.cvtColor(cp.render(ph), cv2.COLOR_RGB2BGR)
+        intr = cp.camera.intrinsics
+    for k in range(2):
+        cv2.imwrite(str(tmp_path / "frames" / f"frame_{k:03d}.png"), img)
+    src = CameraSource(str(tmp_path / "frames" / "frame_%03d.png"), intr)
+    try:
+        blind = src.measure()
+        assert blind.left_post_ego is None and blind.right_post_ego is None and src.last_ego.unlabelled_posts == 1
+        src.set_prior((1.05, -0.17, math.radians(-42)))  # a prediction a few cm and degrees off
+        m = src.measure()
+    finally:
+        src.close()
+    pose = ph.robot_pose()
+    truth = _ego(ph.post_positions()[1], pose)
+    assert m.left_post_ego is None and m.right_post_ego is not None
+    assert abs(np.hypot(*m.right_post_ego) / np.hypot(*truth) - 1) < 0.05
+    assert math.degrees(abs(math.atan2(m.right_post_ego[1], m.right_post_ego[0]) - math.atan2(truth[1], truth[0]))) < 2

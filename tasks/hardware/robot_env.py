@@ -12,6 +12,13 @@ age (robot seconds) is in `env.estimate_age_s`. Older than `max_age_s` (default 
 episode, it is asked of the `fallback` source (the operator console on a real robot) or else raises PerceptionError:
 the robot is already stopped, since every action ends with STOP before anything is measured.
 
+With a `world_model` (`tasks.perception.world_model.WorldModel`; `make_robot_env` gives one to a head camera), every
+measurement and the executed action's odometry go through it instead: the pose is predicted from the primitive and
+corrected by the posts, the field lines and the centre circle, the ball is predicted (pushed when walked into) and
+corrected when seen, and the state is computed from the belief. The scoring test's start pose is known (the operator or
+the emulator puts the robot there, as a referee would), a training situation's is not. A lost target is then predicted,
+not stale: only a pose or a ball never measured in the episode goes to the `fallback`.
+
 Outcomes: a source that can tell (the emulator, the operator) reports them; otherwise they are detected from the ball
 estimate with the simulation's rules, and confirmed by the `confirm_outcome` of the source or of the fallback where
 they have one (the operator console).
@@ -26,9 +33,9 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from tasks.field import FieldParams
+from tasks.field import FieldParams, goal_posts
 from tasks.hardware.errors import EmergencyStop, PerceptionError
-from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor
+from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor, action_name
 from tasks.hardware.perception import Measurement, PerceptionSource
 from tasks.rules import ball_event
 from tasks.state import STATE_DIM, compute_state
@@ -39,15 +46,18 @@ STEP_REWARD = -1.0
 EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
 
 
-def post_positions(field: FieldParams) -> tuple[np.ndarray, np.ndarray]:
-    """Field positions of the opponent goal's left (+y) and right (-y) posts: (2.25, +-0.75) m by default."""
-    return (np.array([field.half_length, 0.5 * field.goal_width]),
-            np.array([field.half_length, -0.5 * field.goal_width]))
+def post_positions(field: FieldParams, goal: str = "opponent_goal") -> tuple[np.ndarray, np.ndarray]:
+    """Field positions of a goal's left and right posts on its goal line, as an attacker facing that goal sees them
+    (`tasks.field.goal_posts`): the opponent goal's at (2.25, +0.75) and (2.25, -0.75) m by default, the own goal's at
+    (-2.25, -0.75) and (-2.25, +0.75) m."""
+    left, right = goal_posts(field, goal)
+    return np.array(left), np.array(right)
 
 
-def pose_from_posts(left_ego: np.ndarray, right_ego: np.ndarray, field: FieldParams) -> tuple[float, float, float]:
-    """The robot pose that puts the two posts, known in the field, where the robot sees them (egocentric)."""
-    lw, rw = post_positions(field)
+def pose_from_posts(left_ego: np.ndarray, right_ego: np.ndarray, field: FieldParams,
+                    goal: str = "opponent_goal") -> tuple[float, float, float]:
+    """The robot pose that puts a goal's two posts, known in the field, where the robot sees them (egocentric)."""
+    lw, rw = post_positions(field, goal)
     le, re = np.asarray(left_ego, float), np.asarray(right_ego, float)
     dw, de = rw - lw, re - le
     if np.hypot(*de) < 1e-6:
@@ -65,7 +75,7 @@ class RobotEnv(dm_env.Environment):
     def __init__(self, executor: ActionExecutor, perception: PerceptionSource, *, task: str = "scoring_test",
                  field: FieldParams | None = None, time_limit_s: float = TIME_LIMIT_S,
                  max_age_s: float = 3 * MACRO_ACTION_S, fallback: PerceptionSource | None = None,
-                 owns_transmitter: bool = True) -> None:
+                 owns_transmitter: bool = True, world_model: Any = None) -> None:
         if task not in TASKS:
             raise ValueError(f"task: expected one of {list(TASKS)}, got {task!r}")
         if not time_limit_s > 0:
@@ -79,6 +89,8 @@ class RobotEnv(dm_env.Environment):
         self.task, self.field = task, field or FieldParams()
         self.time_limit_s, self.max_age_s = float(time_limit_s), float(max_age_s)
         self._owns_transmitter = owns_transmitter
+        self.world_model = world_model  # tasks.perception.world_model.WorldModel, or None: hold the last measurement
+        self._odometry: int | None = None  # the action executed since the last measurement, for the world model
         self._posts = post_positions(self.field)
         self.episode = -1
         self.situation = -1
@@ -116,9 +128,19 @@ class RobotEnv(dm_env.Environment):
     # -- perception fusion ------------------------------------------------------------------------------------------
     def _take(self, m: Measurement) -> None:
         now = self.elapsed_s
+        if self.world_model is not None:
+            wm = self.world_model
+            wm.update_from(m, odometry=self._odometry)
+            self._odometry = None  # each executed action enters the odometry once
+            for key, value, age in (("robot", wm.pose, wm.pose_age), ("ball", wm.ball, wm.ball_age)):
+                if math.isfinite(age):  # measured in this episode (or known at its start): predicted from then on
+                    self._est[key] = (value.copy(), now - age * MACRO_ACTION_S)
+            return
         pose = m.robot_pose
         if pose is None and m.left_post_ego is not None and m.right_post_ego is not None:
             pose = pose_from_posts(np.array(m.left_post_ego), np.array(m.right_post_ego), self.field)
+        elif pose is None and m.own_left_post_ego is not None and m.own_right_post_ego is not None:
+            pose = pose_from_posts(np.array(m.own_left_post_ego), np.array(m.own_right_post_ego), self.field, "own_goal")
         if pose is not None:
             self._est["robot"] = (np.array(pose, dtype=np.float64), now)
         ball = m.ball_xy
@@ -132,9 +154,20 @@ class RobotEnv(dm_env.Environment):
 
     def _stale(self) -> list[str]:
         now = self.elapsed_s
+        if self.world_model is not None:  # a belief is predicted, never stale; it needs a first measurement
+            return [k for k in ("robot", "ball") if k not in self._est]
         return [k for k in ("robot", "ball") if k not in self._est or now - self._est[k][1] > self.max_age_s]
 
     def _observe(self) -> Measurement:
+        wm = self.world_model
+        if wm is not None:
+            # Predict first: the executed action's odometry gives the pose the camera labels its posts with.
+            if self._odometry is not None:
+                wm.predict(self._odometry)
+                self._odometry = None
+            set_prior = getattr(self.perception, "set_prior", None)
+            if set_prior is not None:
+                set_prior(wm.prior_pose())
         m = self.perception.measure()
         self._take(m)
         stale = self._stale()
@@ -152,8 +185,11 @@ class RobotEnv(dm_env.Environment):
                 f"perception lost: no {' and no '.join(stale)} estimate within {self.max_age_s:.1f} s of robot time "
                 "(the robot is stopped; give the environment a fallback source, e.g. OperatorConsole)")
         self.last_measurement = m
-        pose, ball = self._est["robot"][0], self._est["ball"][0]
-        self._state = compute_state(pose[:2], pose[2], ball, self._posts[0], self._posts[1])
+        if self.world_model is not None:
+            self._state = self.world_model.state()
+        else:
+            pose, ball = self._est["robot"][0], self._est["ball"][0]
+            self._state = compute_state(pose[:2], pose[2], ball, self._posts[0], self._posts[1])
         return m
 
     def _event(self, m: Measurement) -> str | None:
@@ -196,6 +232,14 @@ class RobotEnv(dm_env.Environment):
         self.situation, self._next_situation = self._next_situation, self._next_situation + 1
         self.steps, self.outcome, self._est = 0, None, {}
         self.perception.reset(self.task, self.situation)
+        if self.world_model is not None:
+            start = None
+            if self.task == "scoring_test":
+                from tasks.soccer import SCORING_BALL_ANGLES_DEG, scoring_situation  # the simulation's: one declaration
+
+                start = scoring_situation(self.field, self.situation % len(SCORING_BALL_ANGLES_DEG))[0]
+            self.world_model.reset(robot_pose=start)
+            self._odometry = None
         self._observe()
         self._needs_reset = False
         return dm_env.restart(self._obs())
@@ -204,6 +248,7 @@ class RobotEnv(dm_env.Environment):
         if self._needs_reset:
             return self.reset()
         self.executor.tick()
+        self._odometry = ACTIONS.index(action_name(action))
         try:
             self.executor.execute(action)
         except EmergencyStop:

@@ -41,7 +41,7 @@ from tasks import gl  # noqa: E402
 from tasks.field import FieldParams  # noqa: E402
 from tasks.perception.camera import CameraConfigError, CameraModel, Upright, from_mujoco  # noqa: E402
 from tasks.perception.detect import Detections, DetectorConfig, detect  # noqa: E402
-from tasks.perception.ego import EgoMeasurement, EgoPoint, Limits, ego_measurement  # noqa: E402
+from tasks.perception.ego import EgoMeasurement, EgoPoint, Limits, ego_measurement, post_priors  # noqa: E402
 from tasks.perception.lens import LensWarp, set_fovy  # noqa: E402
 from tasks.perception.lines import LineConfig, line_points  # noqa: E402
 
@@ -175,8 +175,15 @@ class CameraPerception:
             raise RuntimeError("CameraPerception: closed")
         if physics.model.ptr is not self._model:
             raise ValueError("CameraPerception: this physics has another model than the one it was built for")
+        return self.render_data(physics.data.ptr)
+
+    def render_data(self, data: mujoco.MjData) -> np.ndarray:
+        """The frame of any `MjData` of this camera's model (kinematics and `mj_camlight` done): what the robot sees
+        in that state (a recording's scratch state, say)."""
+        if self._renderer is None:
+            raise RuntimeError("CameraPerception: closed")
         r = self._renderer
-        self.update_scene(r, physics)
+        self._update_scene(r, data)
         return self.warp(r.render())
 
     def warp(self, render: np.ndarray, nearest: bool = False) -> np.ndarray:
@@ -185,7 +192,10 @@ class CameraPerception:
 
     def update_scene(self, renderer: mujoco.Renderer, physics: Any) -> None:
         """Set up `renderer` (this one, or another such as a segmentation renderer) with this camera's view."""
-        renderer.update_scene(physics.data.ptr, camera=self.camera_name, scene_option=self._option)
+        self._update_scene(renderer, physics.data.ptr)
+
+    def _update_scene(self, renderer: mujoco.Renderer, data: mujoco.MjData) -> None:
+        renderer.update_scene(data, camera=self.camera_name, scene_option=self._option)
         if self._fovy_override is not None:
             set_fovy(renderer.scene, self._fovy_override)
 
@@ -208,19 +218,12 @@ class CameraPerception:
         """
         img = self.render(physics) if image is None else image
         pose = physics.robot_pose() if prior_pose is None else np.asarray(prior_pose, dtype=np.float64)
-        left, right = physics.post_positions()
-        if np.isfinite(pose[2]):
-            to_ego = _rot2(-float(pose[2]))
-            predicted = (to_ego @ (left - pose[:2]), to_ego @ (right - pose[:2]))
-            normal = to_ego @ np.array([-1.0, 0.0])  # from the opponent goal's line into the field
-        else:
-            predicted = normal = None
+        priors = post_priors(pose, self.field)
         attitude = self.attitude_of(physics)
         upright = Upright(self.camera, **attitude) if attitude else self._upright
         det = detect(img, self.detector, upright)
         ego = ego_measurement(det, self.camera, ball_radius=self.ball_radius, post_radius=self.field.post_radius,
-                              goal_width=self.field.goal_width, limits=self.limits, predicted_posts=predicted,
-                              goal_normal=normal, **attitude)
+                              goal_width=self.field.goal_width, limits=self.limits, **priors, **attitude)
         if self.lines is not None:
             ego = dataclasses.replace(ego, line_points=line_points(img, self.camera, self.lines, **attitude))
         self.last_frame, self.last_detections, self.last_ego = img, det, ego
