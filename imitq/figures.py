@@ -184,24 +184,27 @@ VISIBLE = 0.05  # the smallest difference of success rates that the report calls
 
 
 def what_you_see(groups: dict) -> str:
-    """One paragraph on Fig. 2's ordering: each setup's success rate (gamma 0.98, mean over seeds) at the last trial
-    all its curves reach, its share of scoring successes up to there, and whether the paper's order holds at that
-    trial (iv above ii, both above i and iii)."""
+    """One paragraph on Fig. 2's ordering: each setup's mean success rate (gamma 0.98, mean over seeds) over the second
+    half of the trials all its curves reach, its share of scoring successes up to there, and whether the paper's order
+    holds there (iv above ii, both above i and iii). A half, not the last trial: one point of a short window's curve
+    swings by 1/window with every episode."""
     fig2 = {setup: runs for (setup, gamma), runs in groups.items() if abs(gamma - 0.98) < 1e-9}
     if not fig2:
         return ""
     n = min(len(r["success_rate"]) for runs in fig2.values() for r in runs)
     if n == 0:
         return ""
-    end = {s: float(np.mean([r["success_rate"][n - 1] for r in runs])) for s, runs in fig2.items()}
+    lo = n // 2  # the second half: trials lo+1 .. n
+    level = {s: float(np.mean([r["success_rate"][lo:n].mean() for r in runs])) for s, runs in fig2.items()}
     share = {s: (int(sum(r["success"][:n].sum() for r in runs)), n * len(runs)) for s, runs in fig2.items()}
-    parts = [f"{s} {end[s]:.2f} ({a} of {b} scoring episodes won)" for s, (a, b) in sorted(share.items())]
-    text = f"What Fig. 2 shows (gamma 0.98): at trial {n}, the last all its curves reach, the success rates are " + (
-        ", ".join(parts))
-    if all(s in end for s in ("i", "ii", "iii", "iv")):
-        holds = end["iv"] - end["ii"] >= VISIBLE and end["ii"] - max(end["i"], end["iii"]) >= VISIBLE
+    parts = [f"{s} {level[s]:.2f} ({a} of {b} scoring episodes won in trials 1-{n})" for s, (a, b) in sorted(share.items())]
+    span = f"trials {lo + 1}-{n}"
+    text = (f"What Fig. 2 shows (gamma 0.98): over {span}, the second half of what all its curves reach, the mean "
+            "success rates are " + ", ".join(parts))
+    if all(s in level for s in ("i", "ii", "iii", "iv")):
+        holds = level["iv"] - level["ii"] >= VISIBLE and level["ii"] - max(level["i"], level["iii"]) >= VISIBLE
         text += (f". The paper's order, iv above ii and both above i and iii (each by at least {VISIBLE:g}), "
-                 f"{'holds' if holds else 'does not hold'} at trial {n}.")
+                 f"{'holds' if holds else 'does not hold'} over {span}.")
     return text + "\n"
 
 

@@ -21,8 +21,8 @@ Backend = Callable[..., list[dict]]  # backend(jobs, n_workers, progress=bool) -
 FIG2_GAMMA = 0.98
 FIG3_GAMMAS = (0.97, 0.98, 0.99, 1.0)
 SETUP_ORDER = ("i", "ii", "iii", "iv")
-# `reproduce --quick`: Fig. 2 only, one seed of each setup for 30 trials with a 10-episode success window: 263 s on
-# one loaded core, teacher recording included (imitq/README.md, Results, where it also says what it does not show)
+# `reproduce --quick`: Fig. 2 only, one seed of each setup for 30 trials with a 10-episode success window: 203 s on
+# one core, teacher recording included (imitq/README.md, Results, says what it shows and how far one seed goes)
 QUICK = {"setups": SETUP_ORDER, "gammas": (), "seeds": 1, "trials": 30, "window": 10}
 
 

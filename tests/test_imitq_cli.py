@@ -184,10 +184,16 @@ def test_the_report_says_whether_fig2s_order_holds():
         return [{"success_rate": np.array([0.0, end]), "success": np.array([False, end > 0.5])}]
 
     order = {("i", 0.98): runs(0.0), ("ii", 0.98): runs(0.6), ("iii", 0.98): runs(0.1), ("iv", 0.98): runs(0.9)}
-    assert "at trial 2, the last all its curves reach, the success rates are i 0.00 (0 of 2 scoring episodes won), " \
-           "ii 0.60" in what_you_see(order)
-    assert "holds at trial 2" in what_you_see(order)
+    assert "over trials 2-2, the second half of what all its curves reach, the mean success rates are i 0.00 (0 of 2 " \
+           "scoring episodes won in trials 1-2), ii 0.60" in what_you_see(order)
+    assert "holds over trials 2-2" in what_you_see(order)
     swapped = {**order, ("ii", 0.98): runs(0.95)}
     assert "does not hold" in what_you_see(swapped)
     longer = {**order, ("iv", 0.98): [{"success_rate": np.array([0.0, 0.0, 1.0]), "success": np.array([0, 0, 1]) > 0}]}
-    assert "does not hold at trial 2" in what_you_see(longer)  # compared where every curve has a value
+    assert "does not hold over trials 2-2" in what_you_see(longer)  # compared where every curve has a value
+    # the second half, not the last point: iii's late burst does not put it above ii
+    half = {**order, ("ii", 0.98): [{"success_rate": np.array([0.0, 0.8, 0.8, 0.8]), "success": np.ones(4) > 0}],
+            ("iii", 0.98): [{"success_rate": np.array([0.0, 0.0, 0.1, 0.9]), "success": np.ones(4) > 0}],
+            ("iv", 0.98): [{"success_rate": np.array([0.0, 1.0, 1.0, 1.0]), "success": np.ones(4) > 0}],
+            ("i", 0.98): [{"success_rate": np.zeros(4), "success": np.zeros(4) > 0}]}
+    assert "holds over trials 3-4" in what_you_see(half)
