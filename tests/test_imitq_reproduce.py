@@ -42,7 +42,7 @@ def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     assert json.loads((out / "runs" / "setup-iv_gamma0.97_seed0" / "config.json").read_text())["agent"]["gamma"] == 0.97
     text = report.read_text()
     assert "| iv | 0.97 |" in text and "| i | 0.98 |" in text
-    assert "What Fig. 2 shows (gamma 0.98): at trial 2, the last all its curves reach" in text
+    assert "What Fig. 2 shows (gamma 0.98): over trials 2-2, the second half of what all its curves reach" in text
     assert (out / "fig2_success_rate.png").stat().st_size > 0 and (out / "fig3_duration.png").stat().st_size > 0
     # the teacher dataset is recorded once, under OUT/teacher, on training situations only (never the scoring test)
     from imitq.dataset import load_teacher_episodes
