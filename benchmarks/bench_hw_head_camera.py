@@ -9,7 +9,7 @@ it with `tasks.perception.real.CameraSource` (the calibration file holds the sim
 distortion), which finds the ball, the posts and the field markings' ground points; the robot environment's world
 model fuses them with the executed actions' odometry; the hand-coded behaviour acts on the belief; its IR codes go over
 the pty to the emulated robot. No ground truth reaches the host (no PERCEIVE), and goals are the belief's (the ball
-estimate crossing the goal line), as on a robot with no overhead camera.
+estimate past the goal line by two standard deviations), as on a robot with no overhead camera.
 
 Conditions (the same emulator seed, run one after the other):
 - `lines`: the world model as `make_robot_env` builds it for a head camera (posts, lines and centre circle);

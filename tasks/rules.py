@@ -5,6 +5,8 @@ numpy only, so the hardware side can use them without MuJoCo.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tasks.field import FieldParams
@@ -29,10 +31,13 @@ def ball_out(ball_xy: np.ndarray, field: FieldParams) -> np.ndarray:
     return beyond & ~ball_in_goal(ball_xy, field)
 
 
-def ball_event(ball_xy: np.ndarray, field: FieldParams) -> str | None:
-    """"success", "failure" or None for one ball position."""
-    if ball_in_goal(ball_xy, field):
+def ball_event(ball_xy: np.ndarray, field: FieldParams, margin: float = 0.0) -> str | None:
+    """"success", "failure" or None for one ball position. With `margin` (m, for an estimate: a multiple of its standard
+    deviation) an event is called only if it holds for every ball within `margin` of the position on each axis."""
+    x, y = (float(v) for v in np.asarray(ball_xy, dtype=np.float64)[:2])
+    if ball_in_goal(np.array([x - margin, abs(y) + margin]), field):
         return "success"
-    if ball_out(ball_xy, field):
+    if ball_out(np.array([math.copysign(max(abs(x) - margin, 0.0), x), math.copysign(max(abs(y) - margin, 0.0), y)]),
+                field) and not ball_in_goal(np.array([x + margin, max(abs(y) - margin, 0.0)]), field):
         return "failure"
     return None

@@ -29,3 +29,12 @@ def test_batched_and_exclusive():
     goal, out = ball_in_goal(grid, F), ball_out(grid, F)
     assert goal.shape == grid.shape[:-1] and goal.any() and out.any()
     assert not (goal & out).any()
+
+
+def test_a_margin_calls_an_event_only_when_it_holds_around_the_estimate():
+    just_in, just_out = np.array([2.30, 0.0]), np.array([0.0, 1.54])
+    assert ball_event(just_in, F) == "success" and ball_event(just_in, F, margin=0.03) is None
+    assert ball_event(np.array([2.40, 0.0]), F, margin=0.03) == "success"
+    assert ball_event(np.array([2.40, 0.70]), F, margin=0.03) is None  # the side net is within the margin
+    assert ball_event(just_out, F) == "failure" and ball_event(just_out, F, margin=0.02) is None
+    assert ball_event(np.array([0.0, 1.60]), F, margin=0.02) == "failure"

@@ -20,7 +20,8 @@ the emulator puts the robot there, as a referee would), a training situation's i
 not stale: only a pose or a ball never measured in the episode goes to the `fallback`.
 
 Outcomes: a source that can tell (the emulator, the operator) reports them; otherwise they are detected from the ball
-estimate with the simulation's rules, and confirmed by the `confirm_outcome` of the source or of the fallback where
+estimate with the simulation's rules (with a world model, only where they hold for the ball within two standard
+deviations of the belief), and confirmed by the `confirm_outcome` of the source or of the fallback where
 they have one (the operator console).
 """
 
@@ -197,7 +198,10 @@ class RobotEnv(dm_env.Environment):
             return "fall"
         if m.outcome is not None:  # the source can tell
             return None if m.outcome == "none" else m.outcome
-        event = ball_event(self._est["ball"][0], self.field)
+        # A belief calls an event only where it holds for the ball within two standard deviations: a ball believed just
+        # over the line is often still short of it.
+        margin = 2.0 * self.world_model.ball_sd if self.world_model is not None else 0.0
+        event = ball_event(self._est["ball"][0], self.field, margin)
         # A camera cannot be sure of a goal: the operator (the source itself, or the fallback console) confirms.
         confirm = getattr(self.perception, "confirm_outcome", None) or getattr(self.fallback, "confirm_outcome", None)
         if event is not None and confirm is not None:
