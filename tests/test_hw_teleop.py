@@ -116,3 +116,21 @@ def test_console_and_teacher_share_one_terminal():
     finally:
         teacher.close()
         os.close(w)
+
+
+def test_a_stop_during_an_action_never_reaches_the_next_prompt():
+    # The handler still runs when the controller, its action aborted, is already at the next prompt.
+    handling = threading.Event()
+
+    def slow_handler():
+        handling.set()
+        time.sleep(0.3)
+
+    teacher, w = _pipe_teacher(on_emergency=slow_handler)
+    os.write(w, b" ")  # no prompt waits: an action is running
+    assert handling.wait(2.0)
+    os.write(w, b"d")
+    try:
+        assert teacher(None) == 2 and teacher.emergencies == 1
+    finally:
+        os.close(w)

@@ -90,9 +90,12 @@ class KeyboardTeacher:
             if self._line_mode.is_set():
                 self._keys.put(key)  # typing a line for the console: a space is a space (Ctrl-C stops there)
             elif key == STOP_KEY:
+                # Whether a prompt was waiting is read at the key press: once the handler has aborted an action, the
+                # controller may already be at its next prompt, which this STOP must not reach.
+                waiting = self._waiting.is_set()
                 self.emergencies += 1
                 self._on_emergency()  # from this thread: STOP must not wait for the controller
-                if self._waiting.is_set():  # during an action the aborted step is the whole effect
+                if waiting:  # during an action the aborted step is the whole effect
                     self._keys.put(STOP_KEY)
             elif key not in _IGNORED:
                 self._keys.put(key.lower())
