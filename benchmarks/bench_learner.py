@@ -105,14 +105,14 @@ def bench_sim(trials: int, teacher_data: str | None, out: Path) -> dict:
     from imitq.agent import setup_config
     from imitq.cli_world import hand_coded
     from imitq.dataset import save_teacher_dataset
-    from imitq.experiment import SCORING_ID, TRAINING_ID, ExperimentConfig, run_experiment
+    from imitq.experiment import TRAINING_ID, ExperimentConfig, run_experiment
     from imitq.teaching import record_teacher_episodes
 
     out.mkdir(parents=True, exist_ok=True)
     if teacher_data is None:
         teacher_data = str(out / "teacher")
         if not (Path(teacher_data) / "data").is_dir():
-            eps = record_teacher_episodes(hand_coded(), TRAINING_ID, SCORING_ID, 36, seed=0, progress=False)
+            eps = record_teacher_episodes(hand_coded(), TRAINING_ID, 36, seed=0, progress=False)
             save_teacher_dataset(teacher_data, eps, info={"teacher": "scripted"})
     cfg = ExperimentConfig(agent=setup_config("iv"), trials=trials, seed=0, teacher_data=teacher_data)
     run_dir = Path(tempfile.mkdtemp(prefix="bench-iv-", dir=out))

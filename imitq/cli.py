@@ -158,22 +158,22 @@ def cmd_teach(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
-    train_env, test_env = _sim_envs(args)
+    train_env = _env(args, "training")
     env_ids = (None, None) if args.robot else _sim_ids()
     callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."))
     for cb in callbacks:
         cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
     try:
-        eps = record_teacher_episodes(teacher, train_env, test_env, args.episodes, args.seed,
-                                      scoring_first=args.scoring_first, progress=not args.quiet, callbacks=callbacks)
+        eps = record_teacher_episodes(teacher, train_env, args.episodes, args.seed, progress=not args.quiet,
+                                      callbacks=callbacks)
     except TeachingError as exc:
         raise CliError(str(exc)) from exc
     finally:
         for cb in callbacks:
             cb.on_run_end()
-        _close(train_env, test_env)
+        _close(train_env)
     save_teacher_dataset(out, eps, description=f"{len(eps)} successful {args.teacher} teacher episodes",
-                         info={"teacher": args.teacher, "seed": args.seed, "scoring_first": args.scoring_first,
+                         info={"teacher": args.teacher, "seed": args.seed,
                                "robot": args.robot, "env_kwargs": _sim_options(args)},
                          env_id=env_ids[0], eval_env_id=env_ids[1])
     mean_len = sum(len(e) for e in eps) / len(eps)
@@ -358,8 +358,6 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--episodes", type=_positive_int, default=36)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--teacher", choices=("scripted", "keyboard"), default="scripted")
-    t.add_argument("--scoring-first", type=_nonneg_int, default=0,
-                   help="first record the scoring positions 0..N-1 (default 0: training situations only)")
     _add_world(t)
     _add_rerun(t)
     t.set_defaults(func=cmd_teach)

@@ -67,8 +67,7 @@ def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: 
 
         train_id, scoring_id = sim_ids()
         kw = dict(env_kwargs or {})
-        eps = record_teacher_episodes(hand_coded(), adapt(train_id, **kw), adapt(scoring_id, **kw), episodes, seed=0,
-                                      progress=progress)
+        eps = record_teacher_episodes(hand_coded(), adapt(train_id, **kw), episodes, seed=0, progress=progress)
         save_teacher_dataset(path, eps, description="hand-coded teacher episodes",
                              info={"teacher": "scripted", "seed": 0, "env_kwargs": kw},
                              env_id=train_id, eval_env_id=scoring_id)

@@ -14,17 +14,18 @@ class TeachingError(RuntimeError):
     """The teacher did not succeed often enough."""
 
 
-def record_teacher_episodes(teacher: Any, train_env: Any, test_env: Any, n: int, seed: int, scoring_first: int = 0,
-                            max_attempts: int | None = None, progress: bool = True,
-                            callbacks: Sequence[Callback] = ()) -> list[Episode]:
-    """Successful episodes of `teacher` (a callable state -> action, with an optional `reset()`): first the scoring
-    positions 0..scoring_first-1, then training situations with reset seeds derive_seed(seed, k, 4) for k = 0, 1, ...
-    until `n` successes (failures are discarded)."""
+def record_teacher_episodes(teacher: Any, train_env: Any, n: int, seed: int, max_attempts: int | None = None,
+                            progress: bool = True, callbacks: Sequence[Callback] = ()) -> list[Episode]:
+    """Successful episodes of `teacher` (a callable state -> action, with an optional `reset()`) on training situations
+    with reset seeds derive_seed(seed, k, 4) for k = 0, 1, ... until `n` successes (failures are discarded).
+
+    Never the scoring test's positions: demonstrating those first (10 of the 36) started setup iv no faster
+    (docs/experiments.md)."""
     from imitq.envs import adapt
     from imitq.experiment import derive_seed, run_episode
 
     callbacks = checked(callbacks)
-    train, test = adapt(train_env), adapt(test_env)
+    env = adapt(train_env)
     max_attempts = max_attempts or 5 * n + 20
     episodes: list[Episode] = []
     attempts, k = 0, 0
@@ -32,23 +33,17 @@ def record_teacher_episodes(teacher: Any, train_env: Any, test_env: Any, n: int,
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=n, desc="teacher episodes", unit="ep", leave=False)
-    plan = [("scoring", p) for p in range(min(scoring_first, n))]
     while len(episodes) < n:
         if attempts >= max_attempts:
             raise TeachingError(f"the teacher succeeded in only {len(episodes)} of {attempts} episodes; wanted {n}")
-        if plan:
-            kind, pos = plan.pop(0)
-            env, rseed, options = test, derive_seed(seed, pos, 5), {"position": pos}
-            meta = {"kind": kind, "position": pos, "seed": rseed}
-        else:
-            env, rseed, options = train, derive_seed(seed, k, 4), None
-            meta = {"kind": "training", "seed": rseed}
-            k += 1
+        rseed = derive_seed(seed, k, 4)
+        meta = {"kind": "training", "seed": rseed}
+        k += 1
         if hasattr(teacher, "reset"):
             teacher.reset()
         for cb in callbacks:
             cb.on_episode_start(0, meta["kind"], attempts, env.env)
-        res = run_episode(env, teacher, seed=rseed, options=options, callbacks=callbacks, raw_env=env.env)
+        res = run_episode(env, teacher, seed=rseed, callbacks=callbacks, raw_env=env.env)
         for cb in callbacks:
             cb.on_episode_end(0, meta["kind"], attempts, res.outcome, res.ret, res.n_actions, res.duration_s, math.nan)
         attempts += 1

@@ -36,7 +36,7 @@ def sim(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("learning_sim")
     spec = soccer_state_spec()
-    eps = record_teacher_episodes(behaviors.HandCodedPolicy(), *sim_ids(), 36, seed=0, progress=False)
+    eps = record_teacher_episodes(behaviors.HandCodedPolicy(), sim_ids()[0], 36, seed=0, progress=False)
     save_teacher_dataset(tmp / "teacher", eps, info={"teacher": "scripted"})
     teacher = load_teacher_episodes(tmp / "teacher", state_dim=spec.dim, n_actions=4)
     assert len(teacher) == 36 and all(e.outcome == "success" for e in teacher)
