@@ -17,7 +17,7 @@ class TeachingError(RuntimeError):
 def record_teacher_episodes(teacher: Any, train_env: Any, n: int, seed: int, max_attempts: int | None = None,
                             progress: bool = True, callbacks: Sequence[Callback] = ()) -> list[Episode]:
     """Successful episodes of `teacher` (a callable state -> action, with an optional `reset()`) on training situations
-    with reset seeds derive_seed(seed, k, 4) for k = 0, 1, ... until `n` successes (failures are discarded).
+    with reset seeds derive_seed(seed, k, 4) for attempts k = 0, 1, ... until `n` successes (failures are discarded).
 
     Never the scoring test's positions: demonstrating those first (10 of the 36) started setup iv no faster
     (docs/experiments.md)."""
@@ -28,7 +28,7 @@ def record_teacher_episodes(teacher: Any, train_env: Any, n: int, seed: int, max
     env = adapt(train_env)
     max_attempts = max_attempts or 5 * n + 20
     episodes: list[Episode] = []
-    attempts, k = 0, 0
+    attempts = 0
     bar = None
     if progress:
         from tqdm import tqdm
@@ -36,9 +36,8 @@ def record_teacher_episodes(teacher: Any, train_env: Any, n: int, seed: int, max
     while len(episodes) < n:
         if attempts >= max_attempts:
             raise TeachingError(f"the teacher succeeded in only {len(episodes)} of {attempts} episodes; wanted {n}")
-        rseed = derive_seed(seed, k, 4)
+        rseed = derive_seed(seed, attempts, 4)
         meta = {"kind": "training", "seed": rseed}
-        k += 1
         if hasattr(teacher, "reset"):
             teacher.reset()
         for cb in callbacks:
