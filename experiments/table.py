@@ -3,8 +3,11 @@
     python experiments/table.py logs/fig2/runs/*
 
 Columns: seeds and trials; scoring successes in trials 1-20 (all seeds, and per seed); in trials 100-200 (or 21 to
-the end for shorter runs); the seeds at >= 0.9 success rate (window 50) at the last trial; the first scoring goal per
-seed; the mean duration of the successful scoring episodes over all trials run and seeds.
+the end for shorter runs); the success rate that the paper plots (goals over the last 50 scoring episodes, the history
+starting as 50 failures) at trials 50 and 70, mean over seeds and range: trial 50 is the first point of the paper's
+curve that counts real episodes only, which is where Fig. 2 reads "about 90 % almost at once", and trial 70 is where
+it reads "stable near 100 %"; the seeds at >= 0.9 at the last trial; the first scoring goal per seed; the mean
+duration of the successful scoring episodes over all trials run and seeds.
 """
 
 from __future__ import annotations
@@ -21,11 +24,20 @@ def load(run_dir: Path) -> tuple[tuple[str, float], dict]:
     with open(run_dir / "metrics.csv", newline="") as f:
         rows = [r for r in csv.DictReader(f) if r["kind"] == "scoring"]
     ok = [r["outcome"] == "success" for r in rows]
+    rates = [float(r["success_rate"]) for r in rows]
     durations = [float(r["duration_s"]) for r in rows if r["outcome"] == "success"]
     return (cfg["agent"]["setup"], float(cfg["agent"]["gamma"])), {
-        "seed": cfg["seed"], "ok": ok, "durations": durations,
+        "seed": cfg["seed"], "ok": ok, "rates": rates, "durations": durations,
         "final_rate": float(rows[-1]["success_rate"]) if rows else 0.0,
         "first": next((k + 1 for k, v in enumerate(ok) if v), None)}
+
+
+def rate_at(runs: list[dict], trial: int) -> str:
+    """The plotted success rate at `trial` (1-based): mean over the seeds, and its range."""
+    if min(len(r["rates"]) for r in runs) < trial:
+        return "-"
+    v = [r["rates"][trial - 1] for r in runs]
+    return f"{sum(v) / len(v):.2f} ({min(v):.2f}-{max(v):.2f})"
 
 
 def rows(run_dirs: list[Path]) -> list[str]:
@@ -34,8 +46,9 @@ def rows(run_dirs: list[Path]) -> list[str]:
         if (d / "metrics.csv").is_file():
             key, run = load(d)
             groups[key].append(run)
-    out = ["| setup | gamma | seeds x trials | scoring successes, trials 1-20 | trials 100-200 (or 21-end) | seeds at "
-           ">= 0.9 at the end | first goal per seed | mean successful duration (s) |", "|---|---|---|---|---|---|---|---|"]
+    out = ["| setup | gamma | seeds x trials | scoring successes, trials 1-20 | trials 100-200 (or 21-end) | success "
+           "rate at trial 50 | at trial 70 | seeds at >= 0.9 at the end | first goal per seed | mean successful "
+           "duration (s) |", "|---|---|---|---|---|---|---|---|---|---|"]
     for (setup, gamma), runs in sorted(groups.items()):
         runs.sort(key=lambda r: r["seed"])
         n = min(len(r["ok"]) for r in runs)
@@ -47,7 +60,7 @@ def rows(run_dirs: list[Path]) -> list[str]:
         late_txt = f"{100 * sum(late) / n_late:.1f} % ({sum(late)} of {n_late}; trials {lo + 1}-{n})" if n_late else "-"
         dur_txt = f"{sum(durs) / len(durs):.1f}" if durs else "-"
         out.append(f"| {setup} | {gamma:g} | {len(runs)} x {n} | {100 * sum(early) / n_early:.0f} % "
-                   f"({', '.join(map(str, early))} of {min(20, n)}) | {late_txt} | "
+                   f"({', '.join(map(str, early))} of {min(20, n)}) | {late_txt} | {rate_at(runs, 50)} | {rate_at(runs, 70)} | "
                    f"{sum(r['final_rate'] >= 0.9 for r in runs)} of {len(runs)} | "
                    f"{', '.join('-' if r['first'] is None else str(r['first']) for r in runs)} | "
                    f"{dur_txt} |")

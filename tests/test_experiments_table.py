@@ -1,0 +1,62 @@
+"""experiments/table.py: the README's results rows computed from run folders (metrics.csv + config.json)."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+from pathlib import Path
+
+from imitq.experiment import _Progress
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _table():
+    spec = importlib.util.spec_from_file_location("table", ROOT / "experiments" / "table.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _run(tmp: Path, seed: int, outcomes: list[str]) -> Path:
+    """A run folder whose scoring episodes have `outcomes`, its success rate kept by the experiment's own window."""
+    d = tmp / f"seed{seed}"
+    d.mkdir()
+    (d / "config.json").write_text(json.dumps({"seed": seed, "agent": {"setup": "iv", "gamma": 0.98}}))
+    prog = _Progress(50, 50)
+    with open(d / "metrics.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, ["trial", "kind", "outcome", "duration_s", "success_rate"])
+        w.writeheader()
+        for t, o in enumerate(outcomes):
+            w.writerow({"trial": t, "kind": "training", "outcome": "timeout", "duration_s": 300, "success_rate": 0})
+            prog.add("scoring", o, 100.0 + t)
+            w.writerow({"trial": t, "kind": "scoring", "outcome": o, "duration_s": 100.0 + t,
+                        "success_rate": prog.success_rate})
+    return d
+
+
+def test_rows_count_trials_and_read_the_papers_window(tmp_path):
+    table = _table()
+    # seed 1: goals from trial 11 on; seed 2: goals from trial 31 on (80 trials each)
+    a = _run(tmp_path, 1, ["timeout"] * 10 + ["success"] * 70)
+    b = _run(tmp_path, 2, ["failure"] * 30 + ["success"] * 50)
+    out = table.rows([a, b])
+    assert len(out) == 3
+    cells = [c.strip() for c in out[2].strip("|").split("|")]
+    assert cells[:3] == ["iv", "0.98", "2 x 80"]
+    assert cells[3] == "25 % (10, 0 of 20)"
+    assert cells[4] == "91.7 % (110 of 120; trials 21-80)"
+    # window 50 starting as 50 failures: at trial 50, 40 and 20 goals; at trial 70, 50 and 40 of the last 50
+    assert cells[5] == "0.60 (0.40-0.80)"
+    assert cells[6] == "0.90 (0.80-1.00)"
+    assert cells[7] == "2 of 2"
+    assert cells[8] == "11, 31"
+    durations = [100.0 + t for t in range(10, 80)] + [100.0 + t for t in range(30, 80)]
+    assert cells[9] == f"{sum(durations) / len(durations):.1f}"
+
+
+def test_short_runs_have_no_trial_50_or_70(tmp_path):
+    out = _table().rows([_run(tmp_path, 3, ["success"] * 40)])
+    cells = [c.strip() for c in out[2].strip("|").split("|")]
+    assert cells[5] == cells[6] == "-"
