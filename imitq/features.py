@@ -20,9 +20,9 @@ import numpy as np
 
 from imitq.declare import option, validate
 
-# Resolutions (intervals per dimension) of the paper's feature set, chosen on the simulation before the shared-feature
-# fix (setup iv, seed 0, 30 trials; docs/experiments.md): 8/5 scored 14 of its last 15 scoring episodes against about 3
-# in 4 for 6/4 and 10/6.
+# Resolutions (intervals per dimension) of the paper's feature set, which the paper leaves open. Chosen by measurement
+# (docs/experiments.md): before the shared-feature fix 8/5 beat 6/4 and 10/6 (setup iv, seed 0, 30 trials); on the
+# fixed learner it beat 12/8 and 16/10 (setup iv, tuning seeds 0-9, 125 against 103 and 93 of 200 in trials 1-20).
 DEFAULT_RESOLUTION_2D = 8
 DEFAULT_RESOLUTION_3D = 5
 
