@@ -14,7 +14,7 @@ Last, a ridge least-squares fit of the teacher's actions on the same features (o
 of the first 30 episodes, penalty 1) says whether the representation can express the teacher's policy at all: its
 agreement on the training states and on the remaining episodes' states, beside always answering the commonest action.
 
-    .venv/bin/python benchmarks/diag_teacher_replay.py --teacher-data logs/teacher
+    .venv/bin/python benchmarks/diag_teacher_replay.py --teacher-data logs/teacher [--etas 0.2 0.1 0.05]
 """
 
 from __future__ import annotations
@@ -66,8 +66,8 @@ def measure(q, items: list[EncodedEpisode]) -> tuple[float, float]:
     return qmax / n, agree / n
 
 
-def run_rule(rule: str, gamma: float, episodes, spec) -> list[tuple[int, float, float]]:
-    cfg = setup_config("ii", gamma=gamma)
+def run_rule(rule: str, gamma: float, episodes, spec, eta: float | None = None) -> list[tuple[int, float, float]]:
+    cfg = setup_config("ii", gamma=gamma, eta=eta)
     q = build_q(spec, cfg)
     items = [EncodedEpisode.build(e, q) for e in episodes]
     rows = []
@@ -114,6 +114,8 @@ def main() -> None:
     ap.add_argument("--teacher-data", required=True, metavar="DIR")
     ap.add_argument("--gammas", nargs="+", type=float, default=[0.98, 0.99, 1.0])
     ap.add_argument("--rules", nargs="+", choices=("q", "sarsa"), default=["q", "sarsa"])
+    ap.add_argument("--etas", nargs="+", type=float, default=[0.2],
+                    help="step sizes to replay with (the paper's 0.2; smaller ones slow a runaway but do not stop it)")
     ap.add_argument("--train-episodes", type=int, default=30, help="episodes the least-squares fit sees")
     ap.add_argument("--ridge", type=float, default=1.0, help="penalty of the least-squares fit")
     args = ap.parse_args()
@@ -124,12 +126,13 @@ def main() -> None:
     for gamma in args.gammas:
         ret = np.mean(np.concatenate([discounted_returns(e.rewards, gamma) for e in episodes]))
         print(f"\ngamma {gamma:g}: teacher's mean discounted return from its states {ret:.0f}")
-        print(f"{'rule':>9} {'passes':>6} {'mean max Q':>12} {'agree':>6}")
+        print(f"{'rule':>9} {'eta':>5} {'passes':>6} {'mean max Q':>12} {'agree':>6}")
         for rule in args.rules:
-            t0 = time.perf_counter()
-            for p, qmax, agree in run_rule(rule, gamma, episodes, spec):
-                print(f"{rule:>9} {p:>6} {qmax:>12.0f} {agree:>6.0%}")
-            print(f"{'':>9} ({time.perf_counter() - t0:.1f} s)")
+            for eta in args.etas:
+                t0 = time.perf_counter()
+                for p, qmax, agree in run_rule(rule, gamma, episodes, spec, eta):
+                    print(f"{rule:>9} {eta:>5g} {p:>6} {qmax:>12.0f} {agree:>6.0%}")
+                print(f"{'':>9} ({time.perf_counter() - t0:.1f} s)")
     n_train = min(args.train_episodes, len(episodes) - 1)
     tr, te, common = lstsq_agreement(episodes, spec, n_train, args.ridge)
     print(f"\nridge fit ({args.ridge:g}) of the teacher's actions on the features: agrees on {tr:.0%} of the {n_train} "
