@@ -1,7 +1,7 @@
 """Fig. 2 of the paper (setups i-iv at gamma 0.98) on held-out seeds, and the README's results table for it.
 
-    python experiments/fig2.py                                   # the full size: 10 seeds (100-109) x 200 trials
-    python experiments/fig2.py --seeds 3 --trials 40 --jobs 1    # the README's reduced run (its command is there)
+    python experiments/fig2.py --teacher-data logs/teacher       # the README's rows: 10 seeds (100-109) x 200 trials
+    python experiments/fig2.py --seeds 3 --trials 40 --jobs 1    # a smaller check
 
 It runs `imitq reproduce --setups i ii iii iv --gammas --first-seed 100` with the given size into OUT (finished runs
 are skipped, so it continues where it stopped), then prints the table of `experiments/table.py`.

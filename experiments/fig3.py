@@ -1,7 +1,7 @@
 """Fig. 3 of the paper (setup iv at gamma 0.97 / 0.98 / 0.99 / 1.0) on held-out seeds, and its README table.
 
-    python experiments/fig3.py                                   # the full size: 10 seeds (100-109) x 200 trials
-    python experiments/fig3.py --seeds 3 --trials 40 --jobs 1    # the README's reduced run
+    python experiments/fig3.py --teacher-data logs/teacher       # the README's rows: 10 seeds (100-109) x 200 trials
+    python experiments/fig3.py --seeds 3 --trials 40 --jobs 1    # a smaller check
 
 The same as experiments/fig2.py with `--setups iv --gammas 0.97 0.98 0.99 1.0`.
 """
