@@ -12,23 +12,20 @@ duration of the successful scoring episodes over all trials run and seeds.
 
 from __future__ import annotations
 
-import csv
-import json
 import sys
 from collections import defaultdict
 from pathlib import Path
 
+from imitq.figures import load_run
+
 
 def load(run_dir: Path) -> tuple[tuple[str, float], dict]:
-    cfg = json.loads((run_dir / "config.json").read_text())
-    with open(run_dir / "metrics.csv", newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["kind"] == "scoring"]
-    ok = [r["outcome"] == "success" for r in rows]
-    rates = [float(r["success_rate"]) for r in rows]
-    durations = [float(r["duration_s"]) for r in rows if r["outcome"] == "success"]
-    return (cfg["agent"]["setup"], float(cfg["agent"]["gamma"])), {
-        "seed": cfg["seed"], "ok": ok, "rates": rates, "durations": durations,
-        "final_rate": float(rows[-1]["success_rate"]) if rows else 0.0,
+    """One run's scoring episodes, through the figures' own reader (`imitq.figures.load_run`)."""
+    r = load_run(run_dir)
+    ok, rates = r["success"].tolist(), r["success_rate"].tolist()
+    return (r["setup"], r["gamma"]), {
+        "seed": r["seed"], "ok": ok, "rates": rates, "durations": r["episode_duration"][r["success"]].tolist(),
+        "final_rate": rates[-1] if rates else 0.0,
         "first": next((k + 1 for k, v in enumerate(ok) if v), None)}
 
 

@@ -26,13 +26,15 @@ def _run(tmp: Path, seed: int, outcomes: list[str]) -> Path:
     (d / "config.json").write_text(json.dumps({"seed": seed, "agent": {"setup": "iv", "gamma": 0.98}}))
     prog = _Progress(50, 50)
     with open(d / "metrics.csv", "w", newline="") as f:
-        w = csv.DictWriter(f, ["trial", "kind", "outcome", "duration_s", "success_rate"])
+        w = csv.DictWriter(f, ["trial", "kind", "outcome", "duration_s", "success_rate", "mean_success_duration_s"])
         w.writeheader()
         for t, o in enumerate(outcomes):
-            w.writerow({"trial": t, "kind": "training", "outcome": "timeout", "duration_s": 300, "success_rate": 0})
+            w.writerow({"trial": t, "kind": "training", "outcome": "timeout", "duration_s": 300, "success_rate": 0,
+                        "mean_success_duration_s": "nan"})
             prog.add("scoring", o, 100.0 + t)
             w.writerow({"trial": t, "kind": "scoring", "outcome": o, "duration_s": 100.0 + t,
-                        "success_rate": prog.success_rate})
+                        "success_rate": prog.success_rate,
+                        "mean_success_duration_s": prog.mean_success_duration})
     return d
 
 
