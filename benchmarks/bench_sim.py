@@ -5,10 +5,12 @@
 
 Prints, from one run (the machine is shared and noisy, so only same-run ratios mean much):
 - macro actions/s of the robot alone (`models/robosapien/scene.xml`), the soccer scene, and a frozen copy of the scene
-  as of 2026-12-16 (`benchmarks/reference/`), each run natively as env.step does (one rollout per macro action), with
-  the ratios scene/robot (target >= 0.85) and scene/reference; then the profile: the same for variants of the scene
-  that take one part away (the ball's contacts, the ball's dofs, the goals, the field lines), which says where the gap
-  to the robot alone goes. CPU time, best of interleaved repetitions, against the load of other processes;
+  as of 2026-12-16 (`benchmarks/reference/`), each run natively as env.step does (one rollout per macro action, the
+  sensor stage skipped), with the ratios scene/robot (target >= 0.85) and scene/reference; the reference copy also as
+  env.step ran it on 2026-12-16 (sensors in every step), the baseline for "faster than then"; then the profile: the
+  same for variants of the scene that take one part away (the ball's contacts, the ball's dofs, the goals, the field
+  lines), which says where the gap to the robot alone goes. CPU time, best of interleaved repetitions, against the
+  load of other processes;
 - with --stages, MuJoCo's own timers (`mjData.timer`, microseconds per physics step by pipeline stage, least of
   interleaved repetitions) for the robot alone, the scene and the reference, with the mean contact count, constraint
   rows and solver iterations (summed over the constraint islands) per step: which stage the scene makes grow;
@@ -36,6 +38,7 @@ import numpy as np
 import tasks
 from tasks import gait
 from tasks.gym_env import SoccerEnv, make_vector_env
+from tasks.physics import sensors_skipped
 
 _ROOT = Path(__file__).resolve().parent.parent
 ROBOT_SCENE = _ROOT / "models" / "robosapien" / "scene.xml"
@@ -70,8 +73,11 @@ PROFILE_VARIANTS: dict[str, Callable[[mujoco.MjSpec], None]] = {
 }
 
 
-def _macro_runner(model: mujoco.MjModel, n_actions: int) -> Callable[[], float]:
-    """A closure timing `n_actions` macro actions run as env.step runs them: one native rollout each, chained."""
+def _macro_runner(model: mujoco.MjModel, n_actions: int, skip_sensors: bool = True) -> Callable[[], float]:
+    """A closure timing `n_actions` macro actions run as env.step runs them: one native rollout each, chained.
+
+    `skip_sensors=False` runs them as env.step did until 2026-12-16, with the sensor stage in every physics step.
+    """
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
     mujoco.mj_forward(model, data)
@@ -85,12 +91,16 @@ def _macro_runner(model: mujoco.MjModel, n_actions: int) -> Callable[[], float]:
         # One MjData and no thread pool: the rollout runs on this thread, so CPU time is this model's alone.
         state = start.copy()
         t0 = time.process_time()
-        for a in acts:
-            states, _ = mujoco.rollout.rollout(model, data, state, ctrls[a])
-            state = states[0, -1]
+        with sensors_skipped([model] if skip_sensors else []):  # as `MacroRunner` runs a macro action
+            for a in acts:
+                states, _ = mujoco.rollout.rollout(model, data, state, ctrls[a])
+                state = states[0, -1]
         return n_actions / (time.process_time() - t0)
 
     return run
+
+
+_AS_BEFORE = "reference, sensors every step"  # the scene as env.step stepped it on 2026-12-16
 
 
 def scene_rates(n_actions: int, reps: int = 9) -> dict[str, float]:
@@ -104,6 +114,7 @@ def scene_rates(n_actions: int, reps: int = 9) -> dict[str, float]:
         edit(spec)
         models[f"scene, {name}"] = spec.compile()
     runners = {name: _macro_runner(m, n_actions) for name, m in models.items()}
+    runners[_AS_BEFORE] = _macro_runner(models["reference scene (2026-12-16)"], n_actions, skip_sensors=False)
     best = dict.fromkeys(runners, 0.0)
     for _ in range(reps):  # interleaved, so drift in the machine's load hits every model alike
         for name, run in runners.items():
@@ -116,8 +127,9 @@ def print_scene_rates(n_actions: int) -> None:
     robot, scene, ref = rates["robot alone"], rates["soccer scene"], rates["reference scene (2026-12-16)"]
     for name, r in rates.items():
         print(f"{name:38s}: {r:7.1f} macro actions/s   x{r / robot:.3f} of the robot alone")
-    print(f"ratio scene / robot alone              : {scene / robot:7.3f}   (target >= 0.85)")
-    print(f"ratio scene / reference scene          : {scene / ref:7.3f}")
+    print(f"{'ratio scene / robot alone':38s}: {scene / robot:7.3f}   (target >= 0.85)")
+    print(f"{'ratio scene / reference scene':38s}: {scene / ref:7.3f}")
+    print(f"{'ratio scene / reference as then':38s}: {scene / rates[_AS_BEFORE]:7.3f}")
 
 
 # The models the scene is compared with, by the name --steps-only takes.
@@ -133,6 +145,7 @@ class _StageProfile:
     """Per-stage microseconds per step (MuJoCo's timers) and the solver's per-step load over a fixed gait."""
 
     def __init__(self, model: mujoco.MjModel, n_actions: int) -> None:
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR  # as `MacroRunner` runs a macro action
         self.model, self.data = model, mujoco.MjData(model)
         self.ctrls = [gait.macro_ctrl(model, a) for a in range(4)]
         self.acts = _actions(n_actions)
@@ -173,6 +186,7 @@ def print_stage_profile(n_actions: int, reps: int = 7) -> None:
 
 def steps_only(name: str, n_actions: int) -> None:
     model = mujoco.MjModel.from_xml_path(str(_compared_models()[name]))
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR  # as `MacroRunner` runs a macro action
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, 0)
     ctrls = [gait.macro_ctrl(model, a) for a in range(4)]

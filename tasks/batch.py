@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from tasks.gym_env import SoccerEnv
+from tasks.physics import sensors_skipped
 
 
 class SoccerVectorEnv(gym.vector.VectorEnv):
@@ -89,8 +90,9 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         ctrls = np.stack([t.plan(int(actions[i]), p) for t, p, i in zip(tasks_, physics, worlds, strict=True)])
         starts = np.stack([t.runner.begin(p).copy() for t, p in zip(tasks_, physics, strict=True)])
         warm = np.stack([p.data.qacc_warmstart for p in physics])
-        states, _ = self._pool.rollout([p.model.ptr for p in physics], self._datas, starts, ctrls[:, :-1],
-                                       initial_warmstart=warm)
+        models = [p.model.ptr for p in physics]
+        with sensors_skipped(models):
+            states, _ = self._pool.rollout(models, self._datas, starts, ctrls[:, :-1], initial_warmstart=warm)
         for task, ctrl, st in zip(tasks_, ctrls, states, strict=True):
             task.adopt(ctrl, st)  # each runner kept its world's start state from begin(), for the divergence check
 

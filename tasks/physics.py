@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterable, Iterator
+
 import mujoco
 import mujoco.rollout
 import numpy as np
@@ -15,6 +18,25 @@ _FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _DIVERGED = {int(mujoco.mjtWarning.mjWARN_BADQPOS): "QPOS", int(mujoco.mjtWarning.mjWARN_BADQVEL): "QVEL",
              int(mujoco.mjtWarning.mjWARN_BADQACC): "QACC"}
 TRAJECTORY_RATE_HZ = 50.0  # sampling rate of `last_trajectory`, in simulated time
+
+
+@contextlib.contextmanager
+def sensors_skipped(models: Iterable[mujoco.MjModel]) -> Iterator[None]:
+    """Skip the sensor stage on `models` for the duration of a macro action's rollout.
+
+    Nothing reads a rollout's per-step sensor values: the live data's `mj_forward` after each macro action computes
+    the sensors the caller sees. The stage (its accelerometer needs `mj_rnePostConstraint`) is about 6 % of a physics
+    step, and skipping it leaves the trajectory bit-identical, because sensors feed nothing back into the dynamics.
+    """
+    unique = list({id(m): m for m in models}.values())  # a model shared by several worlds is toggled once
+    saved = [m.opt.disableflags for m in unique]
+    for m in unique:
+        m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
+    try:
+        yield
+    finally:
+        for m, flags in zip(unique, saved, strict=True):
+            m.opt.disableflags = flags
 
 
 class SoccerPhysics(engine.Physics):
@@ -118,8 +140,9 @@ class MacroRunner:
         n = ctrl.shape[0]
         if self._out is None or self._out.shape[1] != n:
             self._out = np.empty((1, n, self._nstate))
-        mujoco.rollout.rollout(self._model, self._scratch, state0, ctrl[None], state=self._out,
-                               initial_warmstart=physics.data.qacc_warmstart[None])
+        with sensors_skipped([self._model]):
+            mujoco.rollout.rollout(self._model, self._scratch, state0, ctrl[None], state=self._out,
+                                   initial_warmstart=physics.data.qacc_warmstart[None])
         # The warm start keeps the next solve identical to a stepped loop.
         return self.finish(physics, self._out[0], ctrl, warmstart=self._scratch.qacc_warmstart)
 

@@ -145,6 +145,43 @@ def test_macro_runner_matches_python_loop():
     np.testing.assert_allclose(physics.data.qpos, ref.data.qpos, atol=1e-8)
 
 
+def test_skipping_sensors_in_the_rollout_changes_nothing_a_caller_sees():
+    import mujoco
+    import mujoco.rollout
+
+    from tasks import gait
+
+    env = tasks.load("scoring_test", seed=0)
+    env.reset()
+    physics = env.physics
+    model = physics.model.ptr
+    flags = model.opt.disableflags
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    start = np.empty(mujoco.mj_stateSize(model, full))
+    mujoco.mj_getState(model, physics.data.ptr, start, full)
+    warm = physics.data.qacc_warmstart.copy()
+    env.step(0)
+    assert model.opt.disableflags == flags  # the sensor stage is back on after the macro action
+    # The same macro action rolled out with the sensor stage on: the same states, to the bit.
+    ctrl = gait.macro_ctrl(model, 0)
+    ref, _ = mujoco.rollout.rollout(model, mujoco.MjData(model), start, ctrl[None], initial_warmstart=warm[None])
+    after = np.empty_like(start)
+    mujoco.mj_getState(model, physics.data.ptr, after, full)
+    np.testing.assert_array_equal(after, ref[0, -1])
+    # And the live data's sensors are those of the state the robot is in (not zeros, not the start's).
+    fresh = mujoco.MjData(model)
+    mujoco.mj_setState(model, fresh, after, full)
+    fresh.ctrl[:] = physics.data.ctrl
+    mujoco.mj_forward(model, fresh)
+    acc = model.sensor("trunk_acc")
+    kinematic = np.ones(model.nsensordata, bool)
+    kinematic[acc.adr[0] : acc.adr[0] + acc.dim[0]] = False
+    assert np.any(physics.data.sensordata[kinematic] != 0)
+    np.testing.assert_allclose(physics.data.sensordata[kinematic], fresh.sensordata[kinematic], rtol=0, atol=1e-12)
+    # The accelerometer reads the constraint solver's answer, which depends on its warm start: close, not equal.
+    np.testing.assert_allclose(physics.data.sensordata[~kinematic], fresh.sensordata[~kinematic], atol=1e-3)
+
+
 def test_variation_scales_the_model():
     env = tasks.load("training", seed=0, variation={"ball_mass": 0.5, "actuator_strength": 0.3})
     nominal = tasks.load("training", seed=0)
