@@ -18,7 +18,8 @@ Prints, from one run (the machine is shared and noisy, so only same-run ratios m
   final trunk position), so that callgrind counts the instructions of the physics alone: a measure the machine's load
   does not move, where timings on a shared machine scatter by a few per cent;
 - raw `mj_step` physics steps/s (a Python loop setting the same gait controls each step);
-- `env.step` physics steps/s and macro actions/s, and their ratio to raw (target >= 0.9);
+- `env.step` physics steps/s and macro actions/s, and their ratio to raw (target >= 0.9); each the best of three
+  interleaved runs;
 - `mujoco.rollout` over a batch of worlds with 2 threads against 1 thread;
 - the batched vector env (`tasks.batch.SoccerVectorEnv`, one rollout over 8 worlds) with 1 and 2 threads, and
   gymnasium's AsyncVectorEnv over 2 processes, against one env, in macro actions/s (target >= 1.7x with 2 threads).
@@ -291,8 +292,11 @@ def main() -> None:
     model = tasks.load("training").physics.model
     print(f"model: nq={model.nq} nv={model.nv} nu={model.nu} timestep={model.opt.timestep * 1e3:.1f} ms, "
           f"{round(gait.MACRO_DURATION / model.opt.timestep)} physics steps per macro action")
-    raw = raw_mj_step(n)
-    env_sps, env_aps = env_step(n)
+    raw = env_sps = env_aps = 0.0
+    for _ in range(3):  # the best of three interleaved runs each: one pass scatters by 10-20 % on a shared machine
+        raw = max(raw, raw_mj_step(n))
+        sps, aps = env_step(n)
+        env_sps, env_aps = max(env_sps, sps), max(env_aps, aps)
     print(f"raw mj_step loop       : {raw:10.0f} physics steps/s")
     print(f"env.step (rollout)     : {env_sps:10.0f} physics steps/s = {env_aps:6.1f} macro actions/s "
           f"({env_aps * gait.MACRO_DURATION:.0f}x real time)")
