@@ -23,6 +23,7 @@ from mujoco import rollout
 from robosapien_io import atomic
 from tasks.assets import model_path
 from tasks.gait import ACTION_NAMES, MACRO_DURATION, GaitParams, macro_ctrl
+from tasks.physics import sensors_skipped
 
 FALL_TILT_DEG = 45.0
 TABLE_BEGIN = "<!-- primitive-table:begin -->"
@@ -92,7 +93,8 @@ def run_macros(
     model: mujoco.MjModel, datas: list[mujoco.MjData], states: np.ndarray, ctrls: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Roll out one macro action per row; returns (final states (b, nstate), max trunk tilt in deg (b,))."""
-    traj, _ = rollout.rollout(model, datas, states, ctrls)
+    with sensors_skipped([model]):  # only the states are read
+        traj, _ = rollout.rollout(model, datas, states, ctrls)
     root = _root_qpos_slice(model)
     quats = traj[:, :, root.start + 3 : root.stop]
     return traj[:, -1].copy(), tilt_deg(quats).max(axis=1)
