@@ -98,6 +98,13 @@ def main() -> None:
     p.add_argument("--variation", type=json.loads, default=None)
     p.add_argument("--policy", default=None, help="imitq run folder or policy file (default: the hand-coded one)")
     a = p.parse_args()
+    if a.policy is not None:  # a bad path is one line here, before any emulator or link starts
+        from imitq.policy import PolicyFileError
+
+        try:
+            _policy(a.policy)
+        except PolicyFileError as exc:
+            p.error(f"--policy: {exc}")
     base = run(a.positions, a.speedup, a.seed, a.variation, cameras=False, policy_path=a.policy)
     chain = run(a.positions, a.speedup, a.seed, a.variation, cameras=True, policy_path=a.policy)
     for name, r in (("ground truth", base), ("camera chain", chain)):

@@ -150,7 +150,12 @@ def main() -> None:
     print(f"feature encoding: {r['encode_states_per_s']:,.0f} states/s (state + mirror), online learner "
           f"{r['online_learner_ms_per_action']:.2f} ms/action, cache {r['cached_bytes_per_state']:,} B/state")
     if a.sim:
-        res["sim"] = bench_sim(a.trials, a.teacher_data, Path(a.out))
+        from imitq.dataset import TeacherDataError
+
+        try:
+            res["sim"] = bench_sim(a.trials, a.teacher_data, Path(a.out))
+        except TeacherDataError as exc:
+            p.error(f"--teacher-data: {exc}")
         s = res["sim"]
         print(f"setup iv on the simulation, {s['trials']} trials: wall {s['wall_s']:.1f} s, physics {s['env_s']:.1f} s, "
               f"learner {s['learner_s']:.1f} s -> {100 * s['outside_physics_share']:.1f} % outside physics "

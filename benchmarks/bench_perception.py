@@ -35,6 +35,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
+from robosapien_io import atomic  # noqa: E402
 from tasks.perception.sim import TARGETS, CameraPerception  # noqa: E402
 
 SMALL = os.environ.get("ROBOSAPIEN_SMALL", "") not in ("", "0")
@@ -96,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.frames < 1 or args.actions < 0:
         ap.error("--frames must be >= 1 and --actions >= 0")
+    if args.json and not args.json.parent.is_dir():  # found out now, not after the whole benchmark
+        ap.error(f"--json: no such folder: {args.json.parent}")
 
     cv2.setNumThreads(1)
     env = tasks.load("training", seed=args.seed)
@@ -211,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: {platform.machine()} {platform.processor() or ''} {os.cpu_count()} cpus, python "
           f"{platform.python_version()}, mujoco {mujoco.__version__}, opencv {cv2.__version__}")
     if args.json:
-        args.json.write_text(json.dumps({"figures": figures, "render_fps": render_fps, "shadow_fps": shadow_fps,
+        atomic.write_text(args.json, json.dumps({"figures": figures, "render_fps": render_fps, "shadow_fps": shadow_fps,
                                          "detect_fps": detect_fps, "frames": len(frames),
                                          "scoring_positions_seen": sum(seen), "args": vars(args) | {
                                              "json": str(args.json)}}, indent=2, default=float) + "\n")

@@ -55,20 +55,27 @@ def main() -> None:
     import tasks  # noqa: F401  (registers the envs)
     from imitq.agent import Agent, setup_config
     from imitq.cli_world import soccer_state_spec
-    from imitq.dataset import load_teacher_episodes
+    from imitq.dataset import TeacherDataError, load_teacher_episodes
     from imitq.envs import adapt
     from imitq.experiment import SCORING_ID, derive_seed, run_episode
+    from imitq.policy import PolicyFileError
     from tasks import state as S  # noqa: N812
     from tasks.behaviors import HandCodedPolicy
 
     spec = soccer_state_spec()
     if args.policy:
-        policy = imitq.load_policy(args.policy)
+        try:
+            policy = imitq.load_policy(args.policy)
+        except PolicyFileError as exc:
+            ap.error(f"--policy: {exc}")
         act, q_of, label = policy.act, policy.q_values, args.policy
     else:
         if not args.teacher_data:
             ap.error("give --policy or --teacher-data")
-        teacher = load_teacher_episodes(args.teacher_data, state_dim=spec.dim, n_actions=4)
+        try:
+            teacher = load_teacher_episodes(args.teacher_data, state_dim=spec.dim, n_actions=4)
+        except TeacherDataError as exc:
+            ap.error(f"--teacher-data: {exc}")
         cfg = setup_config("iv", gamma=args.gamma)
         agent = Agent(spec, cfg, teacher, seed=0)
         for _ in range(args.passes):

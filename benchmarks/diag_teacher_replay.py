@@ -26,7 +26,7 @@ import numpy as np
 
 from imitq.agent import build_q, setup_config
 from imitq.cli_world import soccer_state_spec
-from imitq.dataset import load_teacher_episodes
+from imitq.dataset import TeacherDataError, load_teacher_episodes
 from imitq.q import Encoded
 from imitq.replay import EncodedEpisode, reverse_replay
 
@@ -121,7 +121,10 @@ def main() -> None:
     args = ap.parse_args()
 
     spec = soccer_state_spec()
-    episodes = load_teacher_episodes(args.teacher_data, state_dim=spec.dim)
+    try:
+        episodes = load_teacher_episodes(args.teacher_data, state_dim=spec.dim)
+    except TeacherDataError as exc:
+        ap.error(f"--teacher-data: {exc}")
     print(f"{len(episodes)} teacher episodes, {sum(len(e) for e in episodes)} transitions")
     for gamma in args.gammas:
         ret = np.mean(np.concatenate([discounted_returns(e.rewards, gamma) for e in episodes]))

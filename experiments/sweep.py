@@ -22,9 +22,12 @@ from pathlib import Path
 
 def parse_seeds(text: str) -> list[int]:
     out: list[int] = []
-    for part in text.split(","):
-        lo, _, hi = part.partition("-")
-        out.extend(range(int(lo), int(hi or lo) + 1))
+    try:
+        for part in text.split(","):
+            lo, _, hi = part.partition("-")
+            out.extend(range(int(lo), int(hi or lo) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seeds like 0-4 or 0,2,5, got {text!r}") from None
     return out
 
 
@@ -44,6 +47,8 @@ def variant_config(setup: str, gamma: float, spec_text: str):
     from imitq.agent import setup_config
 
     name, _, assigns = spec_text.partition(":")
+    if not name or "=" in name:
+        raise ValueError(f"bad variant {spec_text!r}")
     agent = setup_config(setup, gamma=gamma)
     feat: dict = {}
     over: dict = {}
@@ -76,24 +81,31 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--setup", default="iv", choices=("i", "ii", "iii", "iv"))
     p.add_argument("--gamma", type=float, default=0.98)
     p.add_argument("--trials", type=int, default=30)
-    p.add_argument("--seeds", default="0-4")
+    p.add_argument("--seeds", default="0-4", type=parse_seeds)
     p.add_argument("--variant", action="append", default=[])
     a = p.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     from imitq.cli_world import soccer_state_spec
+    from imitq.dataset import TeacherDataError
     from imitq.experiment import ExperimentConfig, run_job
 
     spec = soccer_state_spec().to_json()
     out = Path(a.out)
     teacher = str(Path(a.teacher_data).resolve())
     table = []
-    for text in a.variant or ["paper"]:
-        name, agent = variant_config(a.setup, a.gamma, text)
+    try:  # every variant is built before the first run, so a typo costs no run
+        variants = [variant_config(a.setup, a.gamma, text) for text in a.variant or ["paper"]]
+    except (TypeError, ValueError) as exc:
+        p.error(f"--variant: {exc} (expected NAME or NAME:FIELD=VALUE,...)")
+    for name, agent in variants:
         per_seed = []
-        for seed in parse_seeds(a.seeds):
+        for seed in a.seeds:
             cfg = ExperimentConfig(agent=agent, trials=a.trials, seed=seed, teacher_data=teacher, label=name)
             run_dir = out / f"{a.setup}_g{a.gamma:g}_{name}" / f"seed{seed}"
-            res = run_job({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
+            try:
+                res = run_job({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
+            except TeacherDataError as exc:  # before the first trial: nothing of this run is lost
+                p.error(f"--teacher-data: {exc}")
             s = summarise(run_dir)
             s["seed"], s["wall_s"] = seed, res.get("timing", {}).get("total_s", float("nan"))
             per_seed.append(s)
@@ -103,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
                       sum(s["late_n"] for s in per_seed), [s["first"] for s in per_seed],
                       [round(s["final_rate"], 2) for s in per_seed],
                       sum(s["duration"] for s in per_seed) / len(per_seed)))
-    print(f"\nsetup {a.setup}, gamma {a.gamma:g}, {a.trials} trials, seeds {a.seeds}")
+    print(f"\nsetup {a.setup}, gamma {a.gamma:g}, {a.trials} trials, seeds {', '.join(map(str, a.seeds))}")
     print("| variant | scoring successes, trials 1-20 | trials 21-end | first goal per seed | success rate at the end "
           "| mean successful duration (s) |")
     print("|---|---|---|---|---|---|")

@@ -64,5 +64,16 @@ def rows(run_dirs: list[Path]) -> list[str]:
     return out
 
 
+def main(argv: list[str]) -> int:
+    paths = [Path(p) for p in argv]
+    missing = [str(p) for p in paths if not p.exists()]
+    if missing or not any((p / "metrics.csv").is_file() for p in paths):
+        why = f"no such path: {missing[0]}" if missing else f"no run folder (one with metrics.csv) among {len(paths)} paths"
+        print(f"table.py: error: {why}; usage: python experiments/table.py RUN_DIR [RUN_DIR ...]", file=sys.stderr)
+        return 2
+    print("\n".join(rows(paths)))
+    return 0
+
+
 if __name__ == "__main__":
-    print("\n".join(rows([Path(p) for p in sys.argv[1:]])))
+    sys.exit(main(sys.argv[1:]))

@@ -295,6 +295,7 @@ def reproduce_grid(args: argparse.Namespace) -> dict[str, Any]:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from imitq.backends import BackendError, make_backend
+    from imitq.dataset import TeacherDataError
     from imitq.presets import agent_config
     from imitq.reproduce import reproduce
 
@@ -316,6 +317,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                            teacher_episodes=args.teacher_episodes, progress=not args.quiet, backend=backend, **grid)
     except BackendError as exc:
         raise CliError(str(exc)) from exc
+    except TeacherDataError as exc:
+        raise CliError(f"--teacher-data: {exc}") from exc
     print(f"report: {report}")
     seen = [line for line in report.read_text().splitlines() if line.startswith("What Fig. 2 shows")]
     if seen:

@@ -82,11 +82,16 @@ def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teac
 
     if backend is None:
         from imitq.backends import run_local as backend
+    spec = soccer_state_spec()
+    if teacher_data:  # read it once here, so a bad path or format fails before anything is written (TeacherDataError)
+        from imitq.dataset import load_teacher_episodes
+
+        load_teacher_episodes(teacher_data, state_dim=spec.dim, n_actions=4)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     teacher = (str(Path(teacher_data).resolve()) if teacher_data
                else ensure_teacher(out, teacher_episodes, progress, grid.get("env_kwargs")))
-    job_list = grid_jobs(out, soccer_state_spec().to_json(), teacher, **grid)
+    job_list = grid_jobs(out, spec.to_json(), teacher, **grid)
     results = backend(job_list, jobs, progress=progress)
     wall = time.perf_counter() - t0
     env_s = sum(r["timing"]["env_s"] for r in results if "timing" in r)

@@ -62,3 +62,15 @@ def test_short_runs_have_no_trial_50_or_70(tmp_path):
     out = _table().rows([_run(tmp_path, 3, ["success"] * 40)])
     cells = [c.strip() for c in out[2].strip("|").split("|")]
     assert cells[5] == cells[6] == "-"
+
+
+def test_paths_that_hold_no_run_are_one_line_and_exit_2(tmp_path, capsys):
+    table = _table()
+    assert table.main([str(tmp_path / "missing")]) == 2
+    assert table.main([str(tmp_path)]) == 2  # a folder, but not a run
+    err = capsys.readouterr().err.splitlines()
+    assert err == [line for line in err if line.startswith("table.py: error: ")] and len(err) == 2
+    assert "missing" in err[0] and "metrics.csv" in err[1]
+    _run(tmp_path, 0, ["success"])
+    assert table.main([str(tmp_path / "seed0"), str(tmp_path)]) == 0  # a glob may also match non-run entries
+    assert "| iv | 0.98 | 1 x 1 |" in capsys.readouterr().out

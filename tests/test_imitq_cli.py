@@ -155,6 +155,12 @@ def test_bad_inputs_give_clear_errors(tmp_path, capsys):
             "--out", str(tmp_path / "r2")]
     assert main(argv) == 2
     assert "not a Minari dataset" in capsys.readouterr().err
+    # reproduce reads the dataset before any run: setup i, which needs no teacher, must not run first for minutes
+    out = tmp_path / "grid"
+    assert main(["-q", "reproduce", "--quick", "--jobs", "1", "--teacher-data", str(tmp_path / "t"),
+                 "--out", str(out)]) == 2
+    assert "imitq: error: --teacher-data: " in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_figures_and_report_from_runs(tmp_path):

@@ -1,0 +1,40 @@
+"""experiments/sweep.py: a typo in the grid is one line and exit 2 before any run starts."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _sweep():
+    spec = importlib.util.spec_from_file_location("sweep", ROOT / "experiments" / "sweep.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_seed_ranges():
+    assert _sweep().parse_seeds("0-2,5") == [0, 1, 2, 5]
+
+
+@pytest.mark.parametrize(("extra", "match"), [
+    (["--seeds", "zz"], "--seeds: expected seeds like 0-4"),
+    (["--variant", "x:bogus=1"], "--variant: AgentConfig"),
+    (["--variant", "x:features.nope=2"], "--variant: FeatureConfig"),
+    (["--variant", "gamma=0.9"], "--variant: bad variant"),
+    (["--teacher-data", "MISSING"], "--teacher-data: teacher dataset not found"),
+])
+def test_bad_grids_exit_2_before_any_run(tmp_path, capsys, extra, match):
+    out = tmp_path / "sweep"
+    argv = ["--teacher-data", str(tmp_path / "no-teacher"), "--out", str(out), "--trials", "1", "--seeds", "0"]
+    argv += [str(tmp_path / a) if a == "MISSING" else a for a in extra]
+    with pytest.raises(SystemExit) as exc:
+        _sweep().main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert ": error: " in err[-1] and match in err[-1]  # argparse names the program after sys.argv[0]
+    assert not any(out.rglob("metrics.csv"))  # no run got as far as a trial
