@@ -153,10 +153,14 @@ def _nonneg_int(text: str) -> int:
 
 # -- teach ------------------------------------------------------------------------------------------------------------
 def cmd_teach(args: argparse.Namespace) -> int:
-    from imitq.dataset import save_teacher_dataset
+    from imitq.dataset import TeacherDataError, check_replaceable, save_teacher_dataset
     from imitq.teaching import TeachingError, record_teacher_episodes
 
     out = Path(args.out)
+    try:  # before any episode: a robot's teaching session is not to be lost to a bad --out
+        check_replaceable(out)
+    except TeacherDataError as exc:
+        raise CliError(f"--out: {exc}") from exc
     teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
     train_env = _env(args, "training")
     env_ids = (None, None) if args.robot else _sim_ids()

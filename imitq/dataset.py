@@ -31,8 +31,6 @@ from __future__ import annotations
 import importlib
 import json
 import os
-import shutil
-import tempfile
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -92,6 +90,14 @@ def _infos(ep: Episode) -> dict[str, list]:
             "reset_seed": [_NONE if seed is None else int(seed)] * n}
 
 
+def check_replaceable(path: str | Path) -> None:
+    """Raise TeacherDataError unless writing a dataset at `path` loses nothing: it is absent, an empty folder, or a
+    teacher dataset (which the new one replaces)."""
+    p = Path(path)
+    if p.exists() and not has_teacher_dataset(p) and not (p.is_dir() and not any(p.iterdir())):
+        raise TeacherDataError(f"{p} exists and is not a teacher dataset: not replaced (choose another path)")
+
+
 def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_actions: int = 4,
                          description: str = "teacher episodes", info: dict | None = None,
                          env_id: str | None = None, eval_env_id: str | None = None,
@@ -111,8 +117,8 @@ def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_act
     ds_id = dataset_id(teacher)
     dim = episodes[0].states.shape[1]
     path = Path(path).resolve()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    check_replaceable(path)
+    env_spec, eval_spec = _env_spec(env_id), _env_spec(eval_env_id)
     buffers = []
     for k, ep in enumerate(episodes):
         n = len(ep)
@@ -124,38 +130,28 @@ def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_act
         buffers.append(EpisodeBuffer(id=k, seed=ep.meta.get("seed"), observations=ep.states.astype(np.float64),
                                      actions=ep.actions.astype(np.int64), rewards=ep.rewards.astype(np.float64),
                                      terminations=term, truncations=trunc, infos=_infos(ep)))
-    env_spec, eval_spec = _env_spec(env_id), _env_spec(eval_env_id)
     old = os.environ.get("MINARI_DATASETS_PATH")
-    os.environ["MINARI_DATASETS_PATH"] = str(staging)
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # minari warns about an unset author email
-            minari.create_dataset_from_buffers(
-                ds_id, buffers, env=env_spec, eval_env=eval_spec,
-                # with an env, its spaces are the dataset's (minari reads them from the env it makes)
-                observation_space=None if env_spec else gymnasium.spaces.Box(-np.inf, np.inf, (dim,), np.float64),
-                action_space=None if env_spec else gymnasium.spaces.Discrete(n_actions),
-                algorithm_name=teacher, author=author, code_permalink=code_permalink or _code_permalink(),
-                description=description, data_format="arrow",
-            )
-        meta = {"format": "imitq-teacher", "version": 2, "dataset_id": ds_id, "n_episodes": len(episodes),
-                "state_dim": dim, **info}
-        atomic.write_json(staging / ds_id / INFO_FILE, meta)
-        backup = None
-        if path.exists():
-            backup = path.with_name(f".{path.name}.old")
-            if backup.exists():
-                shutil.rmtree(backup)
-            path.rename(backup)
-        staging.rename(path)
-        if backup is not None:
-            shutil.rmtree(backup, ignore_errors=True)
+        with atomic.replacing_dir(path) as staging:
+            os.environ["MINARI_DATASETS_PATH"] = str(staging)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # minari warns about an unset author email
+                minari.create_dataset_from_buffers(
+                    ds_id, buffers, env=env_spec, eval_env=eval_spec,
+                    # with an env, its spaces are the dataset's (minari reads them from the env it makes)
+                    observation_space=None if env_spec else gymnasium.spaces.Box(-np.inf, np.inf, (dim,), np.float64),
+                    action_space=None if env_spec else gymnasium.spaces.Discrete(n_actions),
+                    algorithm_name=teacher, author=author, code_permalink=code_permalink or _code_permalink(),
+                    description=description, data_format="arrow",
+                )
+            meta = {"format": "imitq-teacher", "version": 2, "dataset_id": ds_id, "n_episodes": len(episodes),
+                    "state_dim": dim, **info}
+            atomic.write_json(staging / ds_id / INFO_FILE, meta)
     finally:
         if old is None:
             os.environ.pop("MINARI_DATASETS_PATH", None)
         else:
             os.environ["MINARI_DATASETS_PATH"] = old
-        shutil.rmtree(staging, ignore_errors=True)
     return path
 
 

@@ -179,6 +179,8 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
     """Run (or resume) one learning run; returns the summary also written to summary.json."""
     callbacks = checked(callbacks)
     run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise FileExistsError(f"{run_dir} is a file, not a run folder; choose a new folder")
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg_json = config.to_json()
     cfg_path = run_dir / "config.json"

@@ -10,6 +10,8 @@ share a temporary file; the last rename wins.
     write_npz(path, arrays)
     with replacing(path) as tmp:        # for libraries that write to a file name themselves (matplotlib, OpenCV)
         fig.savefig(tmp)
+    with replacing_dir(path) as tmp:    # for libraries that write a whole folder (Minari)
+        write_dataset_into(tmp)
 """
 
 from __future__ import annotations
@@ -20,11 +22,13 @@ import io
 import json
 import os
 import secrets
+import shutil
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
 _NEW_FILE_MODE = 0o666  # before the umask, as open() uses
+_NEW_DIR_MODE = 0o777  # before the umask, as os.mkdir uses (tempfile.mkdtemp would give 0o700 whatever the umask)
 
 
 def _temp_name(path: Path) -> Path:
@@ -90,6 +94,46 @@ def replacing(path: str | os.PathLike) -> Iterator[Path]:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+@contextlib.contextmanager
+def replacing_dir(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a new empty folder beside `path`; on a clean exit everything in it is fsynced and it takes `path`'s place.
+
+    The folder gets the permissions of any new folder (0o777 less the umask), the files whatever their writer gives.
+    An existing `path` is renamed aside, the new folder renamed in, and the old one deleted: a crash between the two
+    renames leaves the old folder as `.<name>.<random>.old` beside it. On an error the new folder is removed and `path`
+    is untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
+    tmp.mkdir(mode=_NEW_DIR_MODE)
+    try:
+        yield tmp
+        for p in sorted(tmp.rglob("*"), key=lambda p: len(p.parts), reverse=True):  # contents before their folders
+            if p.is_dir():
+                _fsync_dir(p)
+            else:
+                _fsync_file(p)
+        _fsync_dir(tmp)
+        old = path.with_name(f".{path.name}.{secrets.token_hex(6)}.old") if path.exists() else None
+        if old is not None:
+            path.rename(old)
+        try:
+            tmp.rename(path)
+        except BaseException:
+            if old is not None:
+                old.rename(path)
+            raise
+        _fsync_dir(path.parent)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if old is not None and old.is_dir():
+        shutil.rmtree(old)
+    elif old is not None:
+        old.unlink()
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:

@@ -97,3 +97,34 @@ def test_concurrent_writers_use_distinct_temp_files(tmp_path):
 
 def test_imitq_atomic_is_the_shared_writer():
     assert imitq_atomic.write_json is atomic.write_json and imitq_atomic.write_npz is atomic.write_npz
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX permissions")
+def test_a_replaced_folder_gets_the_umask_and_replaces_the_old_one_whole(tmp_path, monkeypatch):
+    target = tmp_path / "dataset"
+    target.mkdir()
+    (target / "old.txt").write_text("old")
+    synced = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (synced.append(stat.S_ISDIR(os.fstat(fd).st_mode)), real(fd))[1])
+    old = os.umask(0o027)
+    try:
+        with atomic.replacing_dir(target) as tmp:
+            (tmp / "sub").mkdir()
+            (tmp / "sub" / "new.txt").write_text("new")
+    finally:
+        os.umask(old)
+    assert _mode(target) == 0o750
+    assert sorted(p.name for p in target.rglob("*")) == ["new.txt", "sub"]
+    assert synced[0] is False and synced.count(False) == 1 and synced[-1] is True  # the file, then its folders
+    assert [p.name for p in tmp_path.iterdir()] == ["dataset"]
+
+
+def test_a_failed_folder_write_keeps_the_old_folder(tmp_path):
+    target = tmp_path / "dataset"
+    target.mkdir()
+    (target / "old.txt").write_text("old")
+    with pytest.raises(RuntimeError), atomic.replacing_dir(target) as tmp:
+        (tmp / "half.txt").write_text("half")
+        raise RuntimeError("the writer failed")
+    assert (target / "old.txt").read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["dataset"]

@@ -161,6 +161,12 @@ def test_bad_inputs_give_clear_errors(tmp_path, capsys):
                  "--out", str(out)]) == 2
     assert "imitq: error: --teacher-data: " in capsys.readouterr().err
     assert not out.exists()
+    precious = tmp_path / "notes.txt"  # teach checks --out before recording, and never replaces what is not a dataset
+    precious.write_text("mine")
+    assert main(["-q", "teach", "--episodes", "1", "--out", str(precious)]) == 2
+    assert "imitq: error: --out: " in capsys.readouterr().err and precious.read_text() == "mine"
+    assert main(["-q", "train", "--setup", "i", "--trials", "1", "--out", str(precious)]) == 2
+    assert "is a file, not a run folder" in capsys.readouterr().err and precious.read_text() == "mine"
 
 
 def test_figures_and_report_from_runs(tmp_path):

@@ -148,3 +148,26 @@ def test_has_teacher_dataset(teacher_root, tmp_path):
     assert not has_teacher_dataset(tmp_path / "nothing")
     (tmp_path / "empty").mkdir()
     assert not has_teacher_dataset(tmp_path / "empty")
+
+
+@pytest.mark.skipif(os.name != "posix", reason="POSIX permissions")
+def test_writing_loses_nothing_and_honours_the_umask(tmp_path):
+    precious = tmp_path / "notes.txt"
+    precious.write_text("mine")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "a.txt").write_text("mine too")
+    for path in (precious, other):
+        with pytest.raises(TeacherDataError, match="not a teacher dataset: not replaced"):
+            save_teacher_dataset(path, _episodes(), info={"teacher": "scripted"})
+    assert precious.read_text() == "mine" and (other / "a.txt").read_text() == "mine too"
+    old = os.umask(0o022)
+    try:
+        root = save_teacher_dataset(tmp_path / "ds", _episodes(), info={"teacher": "scripted"})
+        save_teacher_dataset(root, _episodes()[:1], info={"teacher": "scripted"})  # a dataset is replaced
+    finally:
+        os.umask(old)
+    assert len(load_teacher_episodes(root)) == 1
+    folders = [root, *[p for p in root.rglob("*") if p.is_dir()]]
+    assert {oct(p.stat().st_mode & 0o777) for p in folders} == {oct(0o755)}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "notes.txt", "other"]  # no staging or .old left
