@@ -40,6 +40,8 @@ def test_progress_line_and_battery_clock(tmp_path):
     out = io.StringIO()
     assert main(["battery", "--run", str(tmp_path)], stdout=out) == 0 and "1.8 min" in out.getvalue()
     assert main(["battery", "--run", str(tmp_path), "--swapped"], stdout=io.StringIO()) == 0
+    assert main(["battery", "--run", str(tmp_path / "typo")], stdout=io.StringIO()) == 2  # not a clock at 0.0
+    assert not (tmp_path / "typo").exists()
     assert read_battery(tmp_path)["robot_s"] == 0.0 and read_battery(tmp_path)["swapped"]
     battery_swapped(tmp_path)
     assert read_battery(tmp_path)["robot_s"] == 0.0

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from pathlib import Path
 from typing import TextIO
 
 from tasks.hardware import ir
@@ -274,8 +275,10 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
         if args.command == "battery":
             from tasks.hardware.progress import battery_swapped, read_battery
 
-            if args.swapped:
+            if args.swapped:  # may come before the run's first trial: it makes the folder
                 battery_swapped(args.run)
+            elif not Path(args.run).is_dir():
+                raise ValueError(f"--run {args.run}: no such run folder (pass --swapped to start its battery clock)")
             b = read_battery(args.run)
             stdout.write(f"{args.run}: {b['robot_s'] / 60:.1f} min of robot time since the last swap "
                          f"({b['swapped'] or 'the start'})\n")
