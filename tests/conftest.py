@@ -1,7 +1,19 @@
-"""Shared test setup: headless rendering, and the size knob for slow tests."""
+"""Shared test setup: headless rendering, the size knob for slow tests, and a loader for the experiment scripts."""
 
+import importlib.util
 import os
+from pathlib import Path
+from types import ModuleType
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 SMALL = os.environ.get("ROBOSAPIEN_SMALL", "") not in ("", "0")
+
+
+def experiment_script(name: str) -> ModuleType:
+    """`experiments/<name>.py` as a module (the folder is scripts, not a package)."""
+    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

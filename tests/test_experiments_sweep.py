@@ -2,19 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.conftest import experiment_script
 
 
 def _sweep():
-    spec = importlib.util.spec_from_file_location("sweep", ROOT / "experiments" / "sweep.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return experiment_script("sweep")
 
 
 def test_seed_ranges():

@@ -3,20 +3,15 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import json
 from pathlib import Path
 
 from imitq.experiment import _Progress
-
-ROOT = Path(__file__).resolve().parents[1]
+from tests.conftest import experiment_script
 
 
 def _table():
-    spec = importlib.util.spec_from_file_location("table", ROOT / "experiments" / "table.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return experiment_script("table")
 
 
 def _run(tmp: Path, seed: int, outcomes: list[str]) -> Path:
