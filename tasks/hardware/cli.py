@@ -227,16 +227,15 @@ def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
 
 
 def _markers(args: argparse.Namespace, stdout: TextIO) -> int:
-    from pathlib import Path
-
     import cv2
 
+    from robosapien_io import atomic
     from tasks.hardware import markers
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     for marker_id in (markers.ROBOT_MARKER_ID, *markers.CORNER_MARKER_IDS):
-        cv2.imwrite(str(out / f"marker_{marker_id}.png"), markers.marker_image(marker_id, args.px))
+        with atomic.replacing(out / f"marker_{marker_id}.png") as tmp:
+            cv2.imwrite(str(tmp), markers.marker_image(marker_id, args.px))
     stdout.write(f"wrote markers {markers.ROBOT_MARKER_ID} (robot) and {list(markers.CORNER_MARKER_IDS)} (corners) "
                  f"to {out}: print the robot's at 12 cm edge to edge\n")
     return 0
