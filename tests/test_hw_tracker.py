@@ -321,3 +321,19 @@ def test_merged_sources_take_each_piece_from_whoever_measured_it():
     m = Merged([a, b]).measure()
     assert m.robot_pose == (0, 0, 0) and m.ball_ego == (0.3, 0.1) and m.outcome == "success" and m.fallen is False
     assert Merged([Fixed(Measurement())]).measure().outcome is None
+
+
+def test_markers_command_writes_each_marker_whole(tmp_path):
+    import io
+
+    from tasks.hardware import markers
+    from tasks.hardware.cli import main
+
+    assert main(["markers", "--out", str(tmp_path / "print"), "--px", "200"], stdout=io.StringIO()) == 0
+    files = sorted((tmp_path / "print").iterdir())
+    assert [f.name for f in files] == [f"marker_{i}.png" for i in sorted((markers.ROBOT_MARKER_ID,
+                                                                           *markers.CORNER_MARKER_IDS))]
+    for f in files:  # each file is that marker's own image, whole (no temporary name left behind)
+        img = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
+        marker_id = int(f.stem.split("_")[1])
+        np.testing.assert_array_equal(img, markers.marker_image(marker_id, 200))
