@@ -28,14 +28,13 @@ def sensors_skipped(models: Iterable[mujoco.MjModel]) -> Iterator[None]:
     the sensors the caller sees. The stage (its accelerometer needs `mj_rnePostConstraint`) is about 6 % of a physics
     step, and skipping it leaves the trajectory bit-identical, because sensors feed nothing back into the dynamics.
     """
-    unique = list({id(m): m for m in models}.values())  # a model shared by several worlds is toggled once
-    saved = [m.opt.disableflags for m in unique]
-    for m in unique:
+    saved = [(m, m.opt.disableflags) for m in models]
+    for m, _ in saved:
         m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
     try:
         yield
     finally:
-        for m, flags in zip(unique, saved, strict=True):
+        for m, flags in reversed(saved):  # in reverse, so a model listed twice ends with its first, original flags
             m.opt.disableflags = flags
 
 

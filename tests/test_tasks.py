@@ -245,3 +245,16 @@ def test_camera_perception_observation_is_close_to_ground_truth():
 def test_timing_jitter_limit():
     with pytest.raises(ValueError, match="timing_jitter must be <= 0.125"):
         tasks.load("training", variation={"timing_jitter": 0.2})
+
+
+def test_sensor_skip_restores_a_model_listed_twice():
+    import mujoco
+
+    from tasks.physics import sensors_skipped
+
+    model = tasks.load("training", seed=0).physics.model.ptr
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART  # a flag of the caller's own, kept
+    flags = model.opt.disableflags
+    with sensors_skipped([model, model]):
+        assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
+    assert model.opt.disableflags == flags
