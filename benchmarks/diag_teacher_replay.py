@@ -114,8 +114,8 @@ def main() -> None:
     ap.add_argument("--teacher-data", required=True, metavar="DIR")
     ap.add_argument("--gammas", nargs="+", type=float, default=[0.98, 0.99, 1.0])
     ap.add_argument("--rules", nargs="+", choices=("q", "sarsa"), default=["q", "sarsa"])
-    ap.add_argument("--etas", nargs="+", type=float, default=[0.2],
-                    help="step sizes to replay with (the paper's 0.2; smaller ones slow a runaway but do not stop it)")
+    ap.add_argument("--etas", nargs="+", type=float, default=[setup_config("ii").eta],
+                    help="step sizes to replay with (default: the paper's; smaller ones slow a runaway but do not stop it)")
     ap.add_argument("--train-episodes", type=int, default=30, help="episodes the least-squares fit sees")
     ap.add_argument("--ridge", type=float, default=1.0, help="penalty of the least-squares fit")
     args = ap.parse_args()

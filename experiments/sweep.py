@@ -1,9 +1,10 @@
 """Run a grid of learner variants over seeds on the simulation, one run at a time, and print what each scored.
 
     python experiments/sweep.py --teacher-data logs/teacher --out logs/sweep --setup iv --trials 30 --seeds 0-9 \\
-        --variant paper --variant unique:features.unique_subsets=true --variant ego4:features.ego_range=4
+        --variant paper --variant res12:features.resolution_1d=12,features.resolution_2d=12,features.resolution_3d=8
 
-A variant is NAME or NAME:FIELD=VALUE,FIELD=VALUE with AgentConfig fields (features.FIELD for FeatureConfig ones);
+A variant is NAME or NAME:FIELD=VALUE,FIELD=VALUE with AgentConfig fields (features.FIELD for FeatureConfig ones,
+as `imitq.config.with_overrides` takes them);
 `paper` is the preset with no change. Finished runs are skipped, so the command continues where it stopped. The
 table gives, per variant over all seeds: scoring successes in trials 1-20 and 21-end, the first scoring goal per
 seed, the success rate at the last trial (the paper's window of 50) and the mean successful duration.
@@ -16,7 +17,6 @@ import csv
 import json
 import os
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 
@@ -44,24 +44,13 @@ def _value(text: str):
 
 
 def variant_config(setup: str, gamma: float, spec_text: str):
-    from imitq.agent import setup_config
+    from imitq.config import setup_config, with_overrides
 
     name, _, assigns = spec_text.partition(":")
     if not name or "=" in name:
         raise ValueError(f"bad variant {spec_text!r}")
-    agent = setup_config(setup, gamma=gamma)
-    feat: dict = {}
-    over: dict = {}
-    for item in filter(None, assigns.split(",")):
-        key, _, val = item.partition("=")
-        if key.startswith("features."):
-            feat[key.split(".", 1)[1]] = _value(val)
-        else:
-            over[key] = _value(val)
-    agent = replace(agent, **over)
-    if feat:
-        agent = replace(agent, features=replace(agent.features, **feat))
-    return name, agent
+    over = dict(item.partition("=")[::2] for item in filter(None, assigns.split(",")))
+    return name, with_overrides(setup_config(setup, gamma=gamma), {k: _value(v) for k, v in over.items()})
 
 
 def summarise(run_dir: Path) -> dict:
@@ -86,10 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     from imitq.cli_world import soccer_state_spec
-    from imitq.dataset import TeacherDataError
+    from imitq.dataset import TeacherDataError, load_teacher_episodes
     from imitq.experiment import ExperimentConfig, run_job
 
-    spec = soccer_state_spec().to_json()
+    spec = soccer_state_spec()
     out = Path(a.out)
     teacher = str(Path(a.teacher_data).resolve())
     table = []
@@ -97,15 +86,16 @@ def main(argv: list[str] | None = None) -> int:
         variants = [variant_config(a.setup, a.gamma, text) for text in a.variant or ["paper"]]
     except (TypeError, ValueError) as exc:
         p.error(f"--variant: {exc} (expected NAME or NAME:FIELD=VALUE,...)")
+    try:  # then read the dataset once, as `imitq reproduce` does, so a bad dataset fails before any run
+        load_teacher_episodes(teacher, state_dim=spec.dim, n_actions=4)
+    except TeacherDataError as exc:
+        p.error(f"--teacher-data: {exc}")
     for name, agent in variants:
         per_seed = []
         for seed in a.seeds:
             cfg = ExperimentConfig(agent=agent, trials=a.trials, seed=seed, teacher_data=teacher, label=name)
             run_dir = out / f"{a.setup}_g{a.gamma:g}_{name}" / f"seed{seed}"
-            try:
-                res = run_job({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec})
-            except TeacherDataError as exc:  # before the first trial: nothing of this run is lost
-                p.error(f"--teacher-data: {exc}")
+            res = run_job({"config": cfg.to_json(), "run_dir": str(run_dir), "spec": spec.to_json()})
             s = summarise(run_dir)
             s["seed"], s["wall_s"] = seed, res.get("timing", {}).get("total_s", float("nan"))
             per_seed.append(s)
