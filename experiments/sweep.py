@@ -4,7 +4,7 @@
         --variant paper --variant res12:features.resolution_1d=12,features.resolution_2d=12,features.resolution_3d=8
 
 A variant is NAME or NAME:FIELD=VALUE,FIELD=VALUE with AgentConfig fields (features.FIELD for FeatureConfig ones,
-as `imitq.config.with_overrides` takes them);
+as `imitq.config.with_overrides` takes them; each VALUE is parsed as its flag would be, `imitq.flags.parse_option`);
 `paper` is the preset with no change. Finished runs are skipped, so the command continues where it stopped. The
 table gives, per variant over all seeds: scoring successes in trials 1-20 and 21-end, the first scoring goal per
 seed, the success rate at the last trial (the paper's window of 50) and the mean successful duration.
@@ -31,26 +31,16 @@ def parse_seeds(text: str) -> list[int]:
     return out
 
 
-def _value(text: str):
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for cast in (int, float):
-        try:
-            return cast(text)
-        except ValueError:
-            pass
-    return text
-
-
 def variant_config(setup: str, gamma: float, spec_text: str):
-    from imitq.config import setup_config, with_overrides
+    from imitq.config import AgentConfig, setup_config, with_overrides
+    from imitq.flags import parse_option
 
     name, _, assigns = spec_text.partition(":")
     if not name or "=" in name:
         raise ValueError(f"bad variant {spec_text!r}")
     over = dict(item.partition("=")[::2] for item in filter(None, assigns.split(",")))
-    return name, with_overrides(setup_config(setup, gamma=gamma), {k: _value(v) for k, v in over.items()})
+    return name, with_overrides(setup_config(setup, gamma=gamma),
+                                {k: parse_option(AgentConfig, k, v) for k, v in over.items()})
 
 
 def summarise(run_dir: Path) -> dict:

@@ -23,7 +23,7 @@ def _dest(path: str) -> str:
     return DEST_PREFIX + path.replace(".", "__")
 
 
-def _parser_of(path: str, meta: dict, kind: type):
+def _parser_of(path: str, meta: dict, kind: type, label: str | None = None):
     def parse(text: str) -> Any:
         try:
             if kind is tuple:
@@ -35,7 +35,7 @@ def _parser_of(path: str, meta: dict, kind: type):
             else:
                 value = text
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag_name(path)} expects {kind.__name__} ({text!r})") from None
+            raise argparse.ArgumentTypeError(f"{label or flag_name(path)} expects {kind.__name__} ({text!r})") from None
         try:
             check_value(path, meta, value)
         except ValueError as exc:
@@ -43,6 +43,22 @@ def _parser_of(path: str, meta: dict, kind: type):
         return value
     parse.__name__ = kind.__name__  # argparse names the type in its messages
     return parse
+
+
+def parse_option(cls: type, path: str, text: str) -> Any:
+    """`text` as option `path` of `cls` takes it on the command line (its declared type, checked); a path that `cls`
+    does not declare comes back as it is, for the config itself to reject with its own message."""
+    found = dict(leaf_fields(cls)).get(path)
+    if found is None:
+        return text
+    if isinstance(found.default, bool):
+        if text.lower() not in ("true", "false"):
+            raise ValueError(f"{path} expects true or false, got {text!r}")
+        return text.lower() == "true"
+    try:
+        return _parser_of(path, found.metadata, type(found.default), label=path)(text)
+    except argparse.ArgumentTypeError as exc:
+        raise ValueError(str(exc)) from None
 
 
 def add_config_flags(parser: argparse.ArgumentParser, cls: type, *, exclude: tuple[str, ...] = (),

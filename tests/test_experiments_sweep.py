@@ -32,3 +32,11 @@ def test_bad_grids_exit_2_before_any_run(tmp_path, capsys, extra, match):
     err = capsys.readouterr().err.strip().splitlines()
     assert ": error: " in err[-1] and match in err[-1]  # argparse names the program after sys.argv[0]
     assert not any(out.rglob("metrics.csv"))  # no run got as far as a trial
+
+
+def test_variant_values_take_their_declared_types():
+    _, agent = _sweep().variant_config("iv", 0.98, "v:gamma=1,symmetry=false,features.resolution_1d=12")
+    assert agent.gamma == 1.0 and isinstance(agent.gamma, float) and agent.symmetry is False
+    assert agent.features.resolution_1d == 12
+    with pytest.raises(ValueError, match="features.resolution_1d expects int"):
+        _sweep().variant_config("iv", 0.98, "v:features.resolution_1d=1.5")
