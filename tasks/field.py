@@ -92,15 +92,19 @@ def _goal(name: str, side: int, p: FieldParams, material: str) -> list[str]:
             f'pos="{_v(x0 + side * pr, y, 0.5 * gh)}" size="{_v(pr, 0.5 * gh)}"/>'
         )
         lines.append(f'      <site name="{name}_{post}_post" pos="{_v(x0, y, 0)}" size="0.02" rgba="1 0 0 0"/>')
+    # The crossbar and the net's roof are out of reach (the robot is 34.8 cm tall, the ball only rolls): they render
+    # but do not collide, which keeps them out of the collision search of every physics step.
+    out_of_reach = 'contype="0" conaffinity="0"'
     lines += [
         f'      <geom name="{name}_crossbar" class="goal_post" material="{material}" '
-        f'pos="{_v(x0 + side * pr, 0, gh)}" zaxis="0 1 0" size="{_v(pr, gw)}"/>',
+        f'pos="{_v(x0 + side * pr, 0, gh)}" zaxis="0 1 0" size="{_v(pr, gw)}" {out_of_reach}/>',
         f'      <geom name="{name}_net_back" class="net" pos="{_v(back, 0, 0.5 * gh)}" size="{_v(nt, gw + nt, 0.5 * gh)}"/>',
         f'      <geom name="{name}_net_left" class="net" pos="{_v(mid, gw + nt, 0.5 * gh)}" '
         f'size="{_v(0.5 * gd, nt, 0.5 * gh)}"/>',
         f'      <geom name="{name}_net_right" class="net" pos="{_v(mid, -gw - nt, 0.5 * gh)}" '
         f'size="{_v(0.5 * gd, nt, 0.5 * gh)}"/>',
-        f'      <geom name="{name}_net_top" class="net" pos="{_v(mid, 0, gh + nt)}" size="{_v(0.5 * gd, gw, nt)}"/>',
+        f'      <geom name="{name}_net_top" class="net" pos="{_v(mid, 0, gh + nt)}" size="{_v(0.5 * gd, gw, nt)}" '
+        f'{out_of_reach}/>',
         "    </body>",
     ]
     return lines

@@ -37,22 +37,22 @@
       <site name="opponent_goal_left_post" pos="2.25 0.75 0" size="0.02" rgba="1 0 0 0"/>
       <geom name="opponent_goal_right_post" class="goal_post" material="goal_yellow" pos="2.29 -0.75 0.45" size="0.04 0.45"/>
       <site name="opponent_goal_right_post" pos="2.25 -0.75 0" size="0.02" rgba="1 0 0 0"/>
-      <geom name="opponent_goal_crossbar" class="goal_post" material="goal_yellow" pos="2.29 0 0.9" zaxis="0 1 0" size="0.04 0.75"/>
+      <geom name="opponent_goal_crossbar" class="goal_post" material="goal_yellow" pos="2.29 0 0.9" zaxis="0 1 0" size="0.04 0.75" contype="0" conaffinity="0"/>
       <geom name="opponent_goal_net_back" class="net" pos="2.76 0 0.45" size="0.01 0.76 0.45"/>
       <geom name="opponent_goal_net_left" class="net" pos="2.5 0.76 0.45" size="0.25 0.01 0.45"/>
       <geom name="opponent_goal_net_right" class="net" pos="2.5 -0.76 0.45" size="0.25 0.01 0.45"/>
-      <geom name="opponent_goal_net_top" class="net" pos="2.5 0 0.91" size="0.25 0.75 0.01"/>
+      <geom name="opponent_goal_net_top" class="net" pos="2.5 0 0.91" size="0.25 0.75 0.01" contype="0" conaffinity="0"/>
     </body>
     <body name="own_goal" pos="0 0 0">
       <geom name="own_goal_left_post" class="goal_post" material="goal_blue" pos="-2.29 -0.75 0.45" size="0.04 0.45"/>
       <site name="own_goal_left_post" pos="-2.25 -0.75 0" size="0.02" rgba="1 0 0 0"/>
       <geom name="own_goal_right_post" class="goal_post" material="goal_blue" pos="-2.29 0.75 0.45" size="0.04 0.45"/>
       <site name="own_goal_right_post" pos="-2.25 0.75 0" size="0.02" rgba="1 0 0 0"/>
-      <geom name="own_goal_crossbar" class="goal_post" material="goal_blue" pos="-2.29 0 0.9" zaxis="0 1 0" size="0.04 0.75"/>
+      <geom name="own_goal_crossbar" class="goal_post" material="goal_blue" pos="-2.29 0 0.9" zaxis="0 1 0" size="0.04 0.75" contype="0" conaffinity="0"/>
       <geom name="own_goal_net_back" class="net" pos="-2.76 0 0.45" size="0.01 0.76 0.45"/>
       <geom name="own_goal_net_left" class="net" pos="-2.5 0.76 0.45" size="0.25 0.01 0.45"/>
       <geom name="own_goal_net_right" class="net" pos="-2.5 -0.76 0.45" size="0.25 0.01 0.45"/>
-      <geom name="own_goal_net_top" class="net" pos="-2.5 0 0.91" size="0.25 0.75 0.01"/>
+      <geom name="own_goal_net_top" class="net" pos="-2.5 0 0.91" size="0.25 0.75 0.01" contype="0" conaffinity="0"/>
     </body>
     <body name="ball" pos="0.3 0 0.0325">
       <joint name="ball_root" type="free" damping="0.002"/>
