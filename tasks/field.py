@@ -35,8 +35,10 @@ class FieldParams:
     ball_mass: float = 0.057
     ball_sliding_friction: float = 0.8
     ball_torsional_friction: float = 0.005
-    ball_rolling_friction: float = 0.002  # m; about 0.4 m/s^2 of rolling deceleration, a carpet
-    ball_damping: float = 0.002  # N s/m on the ball's free joint: air drag and carpet pile
+    ball_rolling_friction: float = 0.002  # m; alone, about 0.4 m/s^2 of rolling deceleration, a carpet
+    # N s/m (and N m s/rad: MuJoCo damps all six dofs of the free joint alike) for air drag and carpet pile; on the
+    # rotational dofs it dominates the rolling friction, and a ball rolling at 0.8 m/s stops within 5 cm
+    ball_damping: float = 0.002
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
