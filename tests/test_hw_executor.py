@@ -162,6 +162,33 @@ def test_watchdog_stays_quiet_while_the_controller_ticks():
     ex.close()
 
 
+def test_a_late_emergency_thread_cannot_stop_the_next_action(monkeypatch):
+    """The emergency's STOP goes out with its flag: the operator's thread, however late it runs on after setting the
+    flag (here its log call takes 0.3 s), cannot land that STOP inside the action started after clearing it."""
+    import tasks.hardware.executor as executor
+
+    logged = threading.Event()
+
+    def slow_warning(*args, **kwargs):
+        time.sleep(0.3)
+        logged.set()
+
+    monkeypatch.setattr(executor.log, "warning", slow_warning)
+    tx = DryTransmitter()
+    ex = ActionExecutor(tx, hold_s=5.0, pause_s=0.0, watchdog_s=None, handle_sigterm=False)
+    operator = threading.Thread(target=ex.emergency_stop)
+    threading.Timer(0.1, operator.start).start()
+    with pytest.raises(EmergencyStop):
+        ex.execute(0)
+    ex.clear_emergency()
+    ex.hold_s = 1.0  # generous: the log call ends 0.3 s into it, even on a loaded machine
+    ex.execute(1)  # starts while the operator's thread is still in its log call
+    assert logged.is_set()
+    operator.join()
+    assert tx.sent[-2:] == ["walk_backward", "stop"], tx.sent
+    ex.close()
+
+
 def test_emergency_stop_from_another_thread():
     tx = DryTransmitter()
     ex = ActionExecutor(tx, hold_s=5.0, watchdog_s=None, handle_sigterm=False)

@@ -156,8 +156,9 @@ class ActionExecutor:
                     and self._clock() - self._last_tick > self.watchdog_s:
                 log.error("watchdog: no tick for %.2f s while %s: sending STOP", self.watchdog_s, self._moving)
                 self.watchdog_trips += 1
-                self._tripped.set()
-                self._safe_stop()
+                with self._send_lock:  # flag and STOP together (`emergency_stop` says why)
+                    self._tripped.set()
+                    self._safe_stop()
                 self.tick()  # one STOP per stall
             elif self._keepalive_wall is not None and self._clock() - self._last_sent >= self._keepalive_wall:
                 self._keep_alive()
@@ -203,9 +204,13 @@ class ActionExecutor:
 
     def emergency_stop(self) -> None:
         """Send STOP at once and refuse further actions until `clear_emergency()` (the hold in progress aborts)."""
-        self._estop.set()
+        # The flag and its STOP under one hold of the send lock: the action thread sees the flag at once, but can send
+        # nothing (its own STOP, or after `clear_emergency()` the next action) before this STOP is out. Otherwise a
+        # late STOP from this thread could cut the next action short while the executor believes it is moving.
+        with self._send_lock:
+            self._estop.set()
+            self._safe_stop()
         log.warning("emergency stop")
-        self._safe_stop()
 
     @property
     def emergency(self) -> bool:
