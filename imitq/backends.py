@@ -1,9 +1,11 @@
 """Where a grid's runs execute: worker processes on this machine (`local`), or tasks on a Ray cluster (`ray`).
 
-A backend takes the grid's job dicts (plain, picklable data; `imitq.experiment.run_job` runs one) and returns the
-results in job order. A run's outputs live in its own folder, written atomically and resumed by folder, so a grid
-that stopped half-way is simply run again, on either backend, and gives the same files. On the first failing run
-both backends stop the queued and running runs at once and raise that run's error.
+A backend takes the grid's job dicts (plain, picklable data) and returns the results in job order. A job's `kind`
+(`JOB_KINDS`; "run" when absent) names the function that carries it out, and its `after` lists the indices of earlier
+jobs it must wait for: the runs that learn from the teacher wait for the job that records it, while the other runs
+start at once. A run's outputs live in its own folder, written atomically and resumed by folder, so a grid that
+stopped half-way is simply run again, on either backend, and gives the same files. On the first failing job both
+backends stop the queued and running jobs at once and raise that job's error.
 
 Ray is an optional extra (`pip install "robosapien-soccer[ray]"`). Without an address a local Ray instance is started
 for the grid; with `--address ADDR` the runs go to a cluster started with `ray start --head` (README, "Sweeps on a
@@ -44,43 +46,78 @@ def make_backend(name: str = "local", address: str | None = None) -> Backend:
     return backend
 
 
-def _job(job: dict) -> dict:
-    """`run_job` in a worker; imported here so that a worker needs nothing but this module's name."""
-    from imitq.experiment import ParentGone, run_job
+# What a job's "kind" names: (module, function) of what carries it out, imported in the worker, so that a worker
+# needs nothing but this module's name.
+JOB_KINDS = {"run": ("imitq.experiment", "run_job"), "teacher": ("imitq.reproduce", "record_teacher")}
 
+
+def _job(job: dict, *_after: Any) -> dict:
+    """Carry out one job in a worker (`_after`: the results of the jobs it waited for, which Ray passes in)."""
+    import importlib
+
+    from imitq.experiment import ParentGone
+
+    module, name = JOB_KINDS[job.get("kind", "run")]
     try:
-        return run_job(job)
+        return getattr(importlib.import_module(module), name)(job)
     except ParentGone:
         os._exit(3)  # an orphaned pool worker: its parent is gone, nobody waits for the result
 
 
-def _indexed(item: tuple[int, dict]) -> tuple[int, dict]:
-    return item[0], _job(item[1])
+def _after(jobs: Sequence[dict]) -> list[list[int]]:
+    """Each job's `after` indices, checked: an unknown kind or a wait on a later job (a cycle) is a programming error."""
+    out = []
+    for i, job in enumerate(jobs):
+        if job.get("kind", "run") not in JOB_KINDS:
+            raise ValueError(f"job {i}: kind must be one of {', '.join(JOB_KINDS)}, got {job.get('kind')!r}")
+        after = [int(d) for d in job.get("after", ())]
+        if any(not 0 <= d < i for d in after):
+            raise ValueError(f"job {i}: after must list earlier jobs (0..{i - 1}), got {after}")
+        out.append(after)
+    return out
 
 
 def run_local(jobs: Sequence[dict], n_workers: int = 1, progress: bool = True) -> list[dict]:
-    """Run the jobs in `n_workers` spawned processes (1: in this process); results in job order."""
+    """Run the jobs in `n_workers` spawned processes (1: in this process, in job order); results in job order.
+
+    A free worker takes the first queued job whose `after` jobs have finished, so a job that waits never holds a worker.
+    """
     from tqdm import tqdm
 
+    after = _after(jobs)
     results: list[Any] = [None] * len(jobs)
-    with tqdm(total=len(jobs), desc="runs", unit="run", disable=not progress) as bar:
+    with tqdm(total=len(jobs), desc="jobs", unit="job", disable=not progress) as bar:
         if n_workers <= 1 or len(jobs) <= 1:
-            for i, job in enumerate(jobs):
+            for i, job in enumerate(jobs):  # job order already puts every job after the ones it waits for
                 results[i] = _job(job)
                 bar.update(1)
             return results
         import multiprocessing as mp
+        import queue
 
         # spawn, not fork: the parent may hold MuJoCo/numba state and threads that a fork would copy half-way. One
-        # run per process (maxtasksperchild=1), and each run stops at its next episode if this process dies.
-        me = os.getpid()
-        pool = mp.get_context("spawn").Pool(min(n_workers, len(jobs)), maxtasksperchild=1)
+        # job per process (maxtasksperchild=1), and each run stops at its next episode if this process dies.
+        me, n = os.getpid(), min(n_workers, len(jobs))
+        finished: queue.SimpleQueue = queue.SimpleQueue()  # (index, error or None, result), as jobs end
+        waiting, done, running = list(range(len(jobs))), set(), 0
+        pool = mp.get_context("spawn").Pool(n, maxtasksperchild=1)
         try:
-            for i, res in pool.imap_unordered(_indexed, [(i, {**j, "parent_pid": me}) for i, j in enumerate(jobs)]):
+            while waiting or running:
+                for i in [i for i in waiting if done.issuperset(after[i])][: n - running]:
+                    waiting.remove(i)
+                    running += 1
+                    pool.apply_async(_job, ({**jobs[i], "parent_pid": me},),
+                                     callback=lambda res, i=i: finished.put((i, None, res)),
+                                     error_callback=lambda exc, i=i: finished.put((i, exc, None)))
+                i, exc, res = finished.get()
+                running -= 1
+                if exc is not None:
+                    raise exc
                 results[i] = res
+                done.add(i)
                 bar.update(1)
         except BaseException:
-            pool.terminate()  # the first error stops the queued and running runs; their folders resume next time
+            pool.terminate()  # the first error stops the queued and running jobs; their folders resume next time
             raise
         else:
             pool.close()
@@ -105,11 +142,13 @@ def run_ray(jobs: Sequence[dict], address: str | None = None, progress: bool = T
             raise BackendError(f"--address {address}: cannot reach a Ray cluster there ({exc})") from exc
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(_job)
-        refs = [task.remote(job) for job in jobs]
+        refs: list[Any] = []
+        for job, after in zip(jobs, _after(jobs), strict=True):  # Ray starts a task once the refs it is given are ready
+            refs.append(task.remote(job, *(refs[d] for d in after)))
         where = {ref: i for i, ref in enumerate(refs)}
         results: list[Any] = [None] * len(jobs)
         pending = list(refs)
-        with tqdm(total=len(jobs), desc="runs", unit="run", disable=not progress) as bar:
+        with tqdm(total=len(jobs), desc="jobs", unit="job", disable=not progress) as bar:
             while pending:
                 (done,), pending = ray.wait(pending, num_returns=1)
                 try:

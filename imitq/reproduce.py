@@ -1,9 +1,11 @@
 """The paper's experiments as a grid of runs: Fig. 2 (setups i-iv at gamma 0.98) and Fig. 3 (setup iv by gamma).
 
-`grid_jobs` lists the runs as plain, picklable job dicts (`imitq.experiment.run_job` runs one); `reproduce` records the
-teacher dataset once, hands the jobs to a *backend* and writes the figures and the report. A backend is any callable
-`backend(jobs, n_workers, progress=bool) -> list of run results` (in job order); the default is the local process pool,
-`imitq.backends.run_local`; `imitq.backends.make_backend("ray", address)` runs the same jobs on a Ray cluster.
+`grid_jobs` lists the runs as plain, picklable job dicts (`imitq.experiment.run_job` runs one); `reproduce` puts the
+job that records the teacher dataset first (the runs that learn from it wait for it, the others start at once), hands
+the jobs to a *backend* and writes the figures and the report. A backend is any callable
+`backend(jobs, n_workers, progress=bool) -> list of results` (in job order) that honours each job's `kind` and `after`
+(`imitq.backends`); the default is the local process pool, `imitq.backends.run_local`;
+`imitq.backends.make_backend("ray", address)` runs the same jobs on a Ray cluster.
 
 Finished runs are skipped and interrupted ones resume, so the same command can simply be run again.
 """
@@ -74,10 +76,27 @@ def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: 
     return str(path.resolve())
 
 
+def record_teacher(job: dict) -> dict:
+    """A grid's teacher job (`kind` "teacher", run by a backend like the runs): `ensure_teacher` in a worker."""
+    return {"teacher": ensure_teacher(Path(job["out"]), job["episodes"], progress=False, env_kwargs=job["env_kwargs"])}
+
+
+def with_teacher_job(out: Path, runs: list[dict], episodes: int, env_kwargs: dict[str, Any] | None) -> list[dict]:
+    """The job that records OUT/teacher, then `runs`, those that learn from the teacher waiting for it (`after`).
+
+    The runs that need no teacher (setups i and iii) start while it is recorded, instead of every worker idling."""
+    from imitq.experiment import ExperimentConfig
+
+    teacher = {"kind": "teacher", "out": str(out), "episodes": episodes, "env_kwargs": dict(env_kwargs or {})}
+    return [teacher, *({**j, "after": [0]} if ExperimentConfig.from_json(j["config"]).agent.needs_teacher else j
+                       for j in runs)]
+
+
 def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = 36,
               progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
     """Teach (once), run the grid (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
     from imitq.cli_world import soccer_state_spec
+    from imitq.dataset import has_teacher_dataset
     from imitq.figures import make_figures
 
     if backend is None:
@@ -89,10 +108,11 @@ def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teac
         load_teacher_episodes(teacher_data, state_dim=spec.dim, n_actions=4)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    teacher = (str(Path(teacher_data).resolve()) if teacher_data
-               else ensure_teacher(out, teacher_episodes, progress, grid.get("env_kwargs")))
+    teacher = str(Path(teacher_data).resolve()) if teacher_data else str((out / "teacher").resolve())
     job_list = grid_jobs(out, spec.to_json(), teacher, **grid)
-    results = backend(job_list, jobs, progress=progress)
+    queued = (job_list if teacher_data or has_teacher_dataset(out / "teacher")
+              else with_teacher_job(out, job_list, teacher_episodes, grid.get("env_kwargs")))
+    results = backend(queued, jobs, progress=progress)[len(queued) - len(job_list):]
     wall = time.perf_counter() - t0
     env_s = sum(r["timing"]["env_s"] for r in results if "timing" in r)
     learn_s = sum(r["timing"]["learner_s"] for r in results if "timing" in r)

@@ -1,4 +1,5 @@
-"""Where a grid's runs execute (imitq.backends): the local pool stops at the first error, and Ray gives the same files."""
+"""Where a grid's runs execute (imitq.backends): the local pool stops at the first error, a run that learns from the
+teacher waits for the job that records it, and Ray gives the same files."""
 
 from __future__ import annotations
 
@@ -54,21 +55,52 @@ def test_the_local_pool_stops_queued_runs_at_the_first_error(tmp_path, teacher):
     assert not (Path(good[-1]["run_dir"]) / "metrics.csv").exists()
 
 
+def test_a_job_may_wait_only_for_an_earlier_job_of_a_known_kind():
+    from imitq.backends import run_local
+
+    with pytest.raises(ValueError, match=r"job 0: after must list earlier jobs \(0..-1\), got \[1\]"):
+        run_local([{"after": [1]}, {}], n_workers=2, progress=False)
+    with pytest.raises(ValueError, match="job 1: kind must be one of run, teacher, got 'sweep'"):
+        run_local([{}, {"kind": "sweep"}], n_workers=2, progress=False)
+
+
+def test_the_runs_that_learn_from_the_teacher_wait_for_its_recording_and_the_others_do_not(tmp_path):
+    from imitq.backends import run_local
+    from imitq.dataset import load_teacher_episodes
+    from imitq.reproduce import with_teacher_job
+
+    teacher = str((tmp_path / "teacher").resolve())
+    runs = _grid(tmp_path, teacher, setups=("iv", "i"), gammas=(), seeds=1, trials=1)
+    jobs = with_teacher_job(tmp_path, runs, 2, None)
+    assert [(j.get("kind", "run"), j.get("after", [])) for j in jobs] == [("teacher", []), ("run", [0]), ("run", [])]
+    # Two workers: the teacher and run i (the first job that waits for nothing) start together; run iv, next in the
+    # queue, reads the dataset, and would fail if it started beside the recording.
+    results = run_local(jobs, n_workers=2, progress=False)
+    assert results[0] == {"teacher": teacher} and len(load_teacher_episodes(teacher)) == 2
+    assert [r["trials"] for r in results[1:]] == [1, 1]
+
+
 def test_ray_runs_the_grid_into_the_same_files_as_the_local_pool(tmp_path, teacher):
     ray = pytest.importorskip("ray", reason="Ray is an optional extra (pip install '.[ray]')")
     from imitq.backends import make_backend, run_local
 
-    kw = dict(setups=("i", "iv"), gammas=(), seeds=1, trials=2)
+    kw = dict(setups=("iv", "i"), gammas=(), seeds=1, trials=2)
     local = run_local(_grid(tmp_path / "local", teacher, **kw), 1, progress=False)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    # On Ray the teacher is recorded by a task too, and run iv's task waits for it (the same 2 episodes, seed 0)
+    from imitq.reproduce import with_teacher_job
+
+    own = str((tmp_path / "ray" / "teacher").resolve())
     try:
-        remote = make_backend("ray")(_grid(tmp_path / "ray", teacher, **kw), 2, progress=False)
+        remote = make_backend("ray")(with_teacher_job(tmp_path / "ray", _grid(tmp_path / "ray", own, **kw), 2, None), 2,
+                                     progress=False)
         assert ray.is_initialized()  # a running instance is used, not shut down
         # resume by folder: a finished run is skipped on a second call, on Ray as locally
-        again = make_backend("ray")(_grid(tmp_path / "ray", teacher, **kw), 2, progress=False)
+        again = make_backend("ray")(_grid(tmp_path / "ray", own, **kw), 2, progress=False)
     finally:
         ray.shutdown()
-    assert [r["final_success_rate"] for r in remote] == [r["final_success_rate"] for r in local]
+    assert remote[0] == {"teacher": own}
+    assert [r["final_success_rate"] for r in remote[1:]] == [r["final_success_rate"] for r in local]
     assert all(r.get("skipped") for r in again)
     for name in ("setup-i_gamma0.98_seed0", "setup-iv_gamma0.98_seed0"):
         for f in ("metrics.csv", "policy.npz"):

@@ -26,14 +26,15 @@ def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     seen = []
 
     def backend(jobs, n_workers, progress=True):  # the seam a cluster backend plugs into
-        seen.append(len(jobs))
+        seen.append([(j.get("kind", "run"), j.get("after", [])) for j in jobs])
         return run_local(jobs, n_workers, progress=progress)
 
     out = tmp_path / "rep"
     kw = dict(trials=2, seeds=1, jobs=1, teacher_episodes=2, progress=False, gammas=(0.97, 0.98), setups=("i", "iv"),
               gamma_trials=1, backend=backend)
     report = reproduce(out, **kw)
-    assert seen == [3]
+    # the teacher is recorded by the first job, which the two runs of setup iv (imitation) wait for, and run i does not
+    assert seen == [[("teacher", []), ("run", []), ("run", [0]), ("run", [0])]]
     runs = sorted(p.name for p in (out / "runs").iterdir())
     assert runs == ["setup-i_gamma0.98_seed0", "setup-iv_gamma0.97_seed0", "setup-iv_gamma0.98_seed0"]
     # Fig. 2 runs keep --trials, the extra gamma gets --gamma-trials; two episodes (training, scoring) per trial
@@ -53,6 +54,7 @@ def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     before = {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("metrics.csv")}
     reproduce(out, **kw)
     assert {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("metrics.csv")} == before
+    assert seen[-1] == [("run", [])] * 3  # the dataset is there: no teacher job, nothing waits
 
 
 def test_the_command_line_builds_the_grid_it_asks_for():
