@@ -47,10 +47,12 @@ class Agent:
         self.rng = np.random.default_rng(seed)
         if config.needs_teacher and not teacher:
             raise ValueError(f"setup {config.setup} needs teacher episodes, none given")
-        self.teacher = [EncodedEpisode.build(self._checked(e, "teacher"), self.q) for e in teacher]
+        # The paper's 36 teacher episodes: a larger dataset gives its first 36, so ii replays the same episodes that
+        # iv's memory starts with (a smaller one gives all it has)
+        self.teacher = [EncodedEpisode.build(self._checked(e, "teacher"), self.q) for e in list(teacher)[:MEMORY_SIZE]]
         self.memory = EpisodeMemory(MEMORY_SIZE)
         if config.prefill_teacher:
-            self.memory.extend(self.teacher[-MEMORY_SIZE:])
+            self.memory.extend(self.teacher)
         self.replayed_transitions = 0
         self._states: list[np.ndarray] = []
         self._encs: list[Encoded] = []

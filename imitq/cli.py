@@ -247,6 +247,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             pol = load_policy(args.policy)
         except PolicyFileError as exc:
             raise CliError(str(exc)) from exc
+        world = _world("soccer_state_spec")
+        if pol.q.spec.names != world.names:
+            raise CliError(f"--policy {args.policy}: trained on a state of {pol.q.spec.dim} variables "
+                           f"({', '.join(pol.q.spec.names[:3])}, ...), the soccer world's has {world.dim} "
+                           f"({', '.join(world.names[:3])}, ...)")
         choose, reset = pol.act, None
     task = {"scoring_test": "scoring_test", "training": "training"}[args.task]
     env = _env(args, task)
@@ -309,11 +314,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         backend = make_backend(args.backend, args.address)
     except BackendError as exc:
         raise CliError(str(exc)) from exc
-    try:  # a bad combination fails here, before any run starts
+    try:  # a bad combination fails here, before any run starts or any folder is made
         for setup in grid["setups"]:
             agent_config(setup, grid["preset"], grid["overrides"])
     except (TypeError, ValueError) as exc:
         raise CliError(str(exc)) from exc
+    for gamma in grid["gammas"]:  # Fig. 3's extra discounts, each a setup iv run
+        try:
+            agent_config("iv", grid["preset"], {**grid["overrides"], "gamma": gamma})
+        except (TypeError, ValueError) as exc:
+            raise CliError(f"--gammas {gamma:g}: {exc}") from exc
     default_out = "reproduce-quick" if args.quick else "reproduce"
     out = Path(args.out) if args.out else DEFAULT_LOGS / default_out
     try:
@@ -323,6 +333,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from exc
     except TeacherDataError as exc:
         raise CliError(f"--teacher-data: {exc}") from exc
+    except (FileExistsError, ValueError) as exc:  # a run folder that cannot be reused or resumed, named in the message
+        raise CliError(str(exc)) from exc
     print(f"report: {report}")
     seen = [line for line in report.read_text().splitlines() if line.startswith("What Fig. 2 shows")]
     if seen:

@@ -18,6 +18,7 @@ import csv
 import json
 import math
 import time
+import zipfile
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
@@ -168,6 +169,40 @@ def _load_rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+_CHECKPOINT_META = "checkpoint_meta"  # the key of checkpoint.json's content inside checkpoint.npz
+
+
+def _load_checkpoint(run_dir: Path) -> tuple[dict, dict[str, np.ndarray], list[dict]]:
+    """The checkpoint's metadata and arrays, and the metrics rows of the trials it completed; ValueError naming the
+    folder when any of them cannot be read."""
+    ck_npz = run_dir / "checkpoint.npz"
+    try:
+        with np.load(ck_npz, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        # The metadata inside the npz came from the same atomic write as the weights. checkpoint.json (written after
+        # it, for people and tools) is read only for checkpoints that predate the embedded copy.
+        meta = (json.loads(str(arrays.pop(_CHECKPOINT_META))) if _CHECKPOINT_META in arrays
+                else json.loads((run_dir / "checkpoint.json").read_text()))
+        missing = {"trials_done", "agent", "progress"} - set(meta) if isinstance(meta, dict) else {"a JSON object"}
+        if missing:
+            raise KeyError(f"expected {', '.join(sorted(missing))}")
+        done = int(meta["trials_done"])
+        rows = [r for r in _load_rows(run_dir / "metrics.csv") if int(r["trial"]) < done]
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{run_dir}: cannot resume, unreadable checkpoint or metrics ({exc}); "
+                         "start the run in a new folder") from exc
+    return meta, arrays, rows
+
+
+def config_difference(cfg_path: Path, cfg_json: dict) -> list[str]:
+    """The fields, `trials` aside, in which the run configuration at `cfg_path` differs from `cfg_json`."""
+    try:  # through the dataclass, so options added since the run started compare at their defaults
+        old = ExperimentConfig.from_json(json.loads(cfg_path.read_text())).to_json()
+    except (OSError, TypeError, KeyError, ValueError) as exc:
+        raise ValueError(f"{cfg_path}: unreadable run configuration ({exc})") from exc
+    return sorted(k for k in set(old) | set(cfg_json) if k != "trials" and old.get(k) != cfg_json.get(k))
+
+
 def _env_name(given: Any, env_id: str) -> str:
     """What a policy file records as its environment: the gymnasium id, or the class of an env object given."""
     return env_id if given is None else type(getattr(given, "env", given)).__name__
@@ -186,12 +221,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
     cfg_path = run_dir / "config.json"
     ck_json, ck_npz = run_dir / "checkpoint.json", run_dir / "checkpoint.npz"
     if resume and cfg_path.is_file():
-        old = json.loads(cfg_path.read_text())
-        try:  # through the dataclass, so options added since the run started compare at their defaults
-            old = ExperimentConfig.from_json(old).to_json()
-        except (TypeError, KeyError, ValueError) as exc:
-            raise ValueError(f"{cfg_path}: cannot resume, unreadable configuration ({exc})") from exc
-        diff = sorted(k for k in set(old) | set(cfg_json) if k != "trials" and old.get(k) != cfg_json.get(k))
+        diff = config_difference(cfg_path, cfg_json)
         if diff:
             raise ValueError(f"{cfg_path}: cannot resume, the configuration differs in {diff}")
     elif not resume and (ck_json.exists() or (run_dir / "metrics.csv").exists()):
@@ -210,13 +240,14 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
     prog = _Progress(config.window, config.duration_window)
     rows: list[dict] = []
     start_trial = 0
-    if resume and ck_json.is_file():
-        meta = json.loads(ck_json.read_text())
-        with np.load(ck_npz, allow_pickle=False) as z:
-            agent.load_state_dict({k: z[k] for k in z.files}, meta["agent"])
-        prog.load(meta["progress"])
+    if resume and (ck_npz.is_file() or ck_json.is_file()):
+        meta, arrays, rows = _load_checkpoint(run_dir)
         start_trial = int(meta["trials_done"])
-        rows = [r for r in _load_rows(run_dir / "metrics.csv") if int(r["trial"]) < start_trial]
+        if start_trial > config.trials:
+            raise ValueError(f"{run_dir}: cannot resume to {config.trials} trials, the run has done {start_trial} "
+                             "already; ask for at least that many, or choose a new folder")
+        agent.load_state_dict(arrays, meta["agent"])
+        prog.load(meta["progress"])
 
     _call(callbacks, "on_run_start", cfg_json, run_dir)
     timing = {"env_s": 0.0, "learner_s": 0.0, "total_s": 0.0, "episodes": 0, "actions": 0}
@@ -265,8 +296,11 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
             # metrics first, then the checkpoint that says they are complete: a crash in between only repeats a trial
             atomic.write_csv(run_dir / "metrics.csv", METRICS_FIELDS, rows)
             arrays, ameta = agent.state_dict()
-            atomic.write_npz(ck_npz, arrays)
-            atomic.write_json(ck_json, {"trials_done": trial + 1, "agent": ameta, "progress": prog.to_json()})
+            meta = {"trials_done": trial + 1, "agent": ameta, "progress": prog.to_json()}
+            # The metadata goes inside the npz too: weights, RNG, memory and progress then come from one atomic write,
+            # and a crash between the two files cannot resume one trial's weights with another's RNG and memory.
+            atomic.write_npz(ck_npz, {**arrays, _CHECKPOINT_META: np.array(json.dumps(meta))})
+            atomic.write_json(ck_json, meta)
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(success=f"{prog.success_rate:.2f}")
@@ -359,6 +393,12 @@ def run_job(job: dict) -> dict:
     os.environ.setdefault("MUJOCO_GL", "egl")
     cfg = ExperimentConfig.from_json(job["config"])
     run_dir = Path(job["run_dir"])
+    cfg_path = run_dir / "config.json"
+    if cfg_path.is_file():  # a grid names its folders by setup, gamma and seed: the rest must match to reuse one
+        diff = config_difference(cfg_path, cfg.to_json())
+        if diff:
+            raise ValueError(f"{run_dir} holds a run whose configuration differs in {diff}; "
+                             "give the grid another --out, or remove the folder")
     done = run_dir / "summary.json"
     if done.is_file():
         summary = json.loads(done.read_text())

@@ -167,6 +167,19 @@ def test_bad_inputs_give_clear_errors(tmp_path, capsys):
     assert "imitq: error: --out: " in capsys.readouterr().err and precious.read_text() == "mine"
     assert main(["-q", "train", "--setup", "i", "--trials", "1", "--out", str(precious)]) == 2
     assert "is a file, not a run folder" in capsys.readouterr().err and precious.read_text() == "mine"
+    # Fig. 3's discounts are checked before the teacher is recorded or any folder made
+    assert main(["-q", "reproduce", "--gammas", "0.97", "1.5", "--out", str(out)]) == 2
+    assert "imitq: error: --gammas 1.5: gamma must be a number in (0, 1], got 1.5" in capsys.readouterr().err
+    assert not out.exists()
+    # a policy trained on another state (the toy's 9 variables) is refused before any episode
+    from imitq.agent import setup_config
+    from imitq.experiment import ExperimentConfig, run_experiment
+
+    run_experiment(ExperimentConfig(agent=setup_config("i"), trials=0), tmp_path / "toy", grid_spec(),
+                   train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"))
+    assert main(["-q", "evaluate", "--policy", str(tmp_path / "toy"), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "trained on a state of 9 variables" in err and "the soccer world's has 27" in err, err
 
 
 def test_figures_and_report_from_runs(tmp_path):

@@ -98,6 +98,47 @@ def test_resume_continues_exactly(tmp_path, teacher_episodes):
         run(part, "iv", 6, teacher_episodes, seed=1, epsilon=0.3, resume=True)
 
 
+def test_a_crash_between_the_two_checkpoint_files_resumes_exactly(tmp_path, teacher_episodes):
+    import shutil
+
+    full, three, crashed = tmp_path / "full", tmp_path / "three", tmp_path / "crashed"
+    run(full, "iv", 6, teacher_episodes, seed=1, epsilon=0.1)
+    run(three, "iv", 3, teacher_episodes, seed=1, epsilon=0.1)
+    run(crashed, "iv", 4, teacher_episodes, seed=1, epsilon=0.1)
+    # trial 4 wrote its metrics and checkpoint.npz, and the process died before checkpoint.json: that file is
+    # still trial 3's (the first three trials are the same in both runs)
+    shutil.copy(three / "checkpoint.json", crashed / "checkpoint.json")
+    (crashed / "summary.json").unlink()
+    s = run(crashed, "iv", 6, teacher_episodes, seed=1, epsilon=0.1, resume=True)
+    assert s["resumed_from_trial"] == 4
+    assert (full / "metrics.csv").read_bytes() == (crashed / "metrics.csv").read_bytes()
+    np.testing.assert_array_equal(weights(full), weights(crashed))
+
+
+def test_a_resume_that_cannot_continue_names_the_folder(tmp_path, teacher_episodes):
+    part = tmp_path / "part"
+    run(part, "iv", 3, teacher_episodes, seed=1)
+    with pytest.raises(ValueError, match=r"part: cannot resume to 2 trials, the run has done 3 already"):
+        run(part, "iv", 2, teacher_episodes, seed=1, resume=True)
+    (part / "checkpoint.npz").write_bytes(b"PK\x03\x04 truncated")
+    with pytest.raises(ValueError, match=r"part: cannot resume, unreadable checkpoint or metrics"):
+        run(part, "iv", 6, teacher_episodes, seed=1, resume=True)
+
+
+def test_a_grid_does_not_reuse_a_folder_that_holds_another_configuration(tmp_path):
+    from imitq.experiment import run_job
+
+    cfg = ExperimentConfig(agent=setup_config("i"), trials=2)
+    job = {"config": cfg.to_json(), "run_dir": str(tmp_path), "spec": SPEC.to_json()}
+    other = ExperimentConfig(agent=setup_config("i", eta=0.05), trials=2)
+    (tmp_path / "config.json").write_text(json.dumps(other.to_json()))
+    (tmp_path / "summary.json").write_text(json.dumps({"trials": 2}))
+    with pytest.raises(ValueError, match=r"holds a run whose configuration differs in \['agent'\]"):
+        run_job(job)
+    (tmp_path / "config.json").write_text(json.dumps(cfg.to_json()))  # the same configuration: finished, skipped
+    assert run_job(job)["skipped"]
+
+
 def test_replay_counts_per_setup(teacher_episodes):
     env = adapt(GridSoccerEnv("training"))
     teacher_len = sum(len(e) for e in teacher_episodes)
@@ -113,6 +154,13 @@ def test_replay_counts_per_setup(teacher_episodes):
         expected = {"i": 0, "ii": 3 * teacher_len, "iii": own,
                     "iv": own + sum(sum(len(e) for e in teacher_episodes[k + 1:]) for k in range(3))}[setup]
         assert agent.replayed_transitions == expected, setup
+
+
+def test_ii_and_iv_learn_from_the_same_first_36_episodes_of_a_larger_teacher_set():
+    episodes = planner_episodes(40)
+    ii, iv = (Agent(SPEC, setup_config(s), episodes, seed=0) for s in ("ii", "iv"))
+    assert [t.episode for t in ii.teacher] == episodes[:36]
+    assert [t.episode for t in iv.memory] == episodes[:36]
 
 
 def test_callbacks_are_called(tmp_path, teacher_episodes):
