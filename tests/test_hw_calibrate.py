@@ -120,6 +120,37 @@ def test_cli_calibrate(tmp_path):
     assert load_calibration(path)["walk_backward"]["dx"] == pytest.approx(-0.09)
 
 
+def test_cli_calibrate_checks_its_out_file_before_the_robot_walks(tmp_path, capsys):
+    stdin = io.StringIO(_answers())
+    assert main(["calibrate", "--robot", "dry:", "--out", str(tmp_path), "--repeats", "2", "--speedup", "1000"],
+                stdin=stdin, stdout=io.StringIO()) == 2
+    assert f"error: --out {tmp_path}: is a folder; give a file name" in capsys.readouterr().err
+    assert stdin.tell() == 0  # no measurement was asked for
+
+
+def test_cli_ctrl_c_is_the_operators_stop(tmp_path, capsys):
+    class CtrlC(io.StringIO):  # the operator presses Ctrl-C at the first measurement prompt
+        def readline(self, *args):
+            raise KeyboardInterrupt
+
+    out = tmp_path / "calib.json"
+    assert main(["calibrate", "--robot", "dry:", "--out", str(out), "--repeats", "2", "--speedup", "1000"],
+                stdin=CtrlC(), stdout=io.StringIO()) == 1
+    assert capsys.readouterr().err.strip().splitlines() == ["stopped: interrupted"] and not out.exists()
+
+
+def test_cli_a_port_in_use_is_one_line(capsys):
+    import socket
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["emulator", "--listen", f"127.0.0.1:{port}"], stdout=io.StringIO()) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "in use" in err[0], err
+
+
 def test_cli_send_and_codes():
     out = io.StringIO()
     assert main(["send", "walk_forward", "--robot", "dry:"], stdout=out) == 0

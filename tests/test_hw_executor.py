@@ -162,6 +162,38 @@ def test_watchdog_stays_quiet_while_the_controller_ticks():
     ex.close()
 
 
+def test_a_slow_stop_on_the_link_is_no_stall():
+    """A STOP that takes longer than the watchdog's limit to go out (a serial retry, a slow lircd) holds the action
+    thread without a tick; the watchdog must not take that for a hung controller and abort the finished action."""
+    class SlowStopTx(DryTransmitter):
+        def _send(self, code: int) -> None:
+            if code == ir.COMMANDS["stop"]:
+                time.sleep(0.8)
+            super()._send(code)
+
+    tx = SlowStopTx()
+    ex = ActionExecutor(tx, hold_s=0.3, pause_s=0.5, watchdog_s=0.3, handle_sigterm=False)
+    ex.execute(0)
+    assert tx.sent == ["walk_forward", "stop"] and ex.watchdog_trips == 0 and ex.actions_done == 1
+    ex.close()
+
+
+def test_no_move_goes_out_after_an_emergency_stop_in_the_last_slice_of_a_wait():
+    t = FakeTime()
+
+    def sleep(dt: float) -> None:
+        t.sleep(dt)
+        if t.now >= 1.0 and not ex.emergency:  # the operator's stop lands in the slice that ends at the first repeat
+            ex.emergency_stop()
+
+    tx = DryTransmitter(clock=t.clock)
+    ex = ActionExecutor(tx, repeat_every_s=1.0, clock=t.clock, sleep=sleep, watchdog_s=None, handle_sigterm=False)
+    with pytest.raises(EmergencyStop):
+        ex.execute(0)
+    assert tx.sent == ["walk_forward", "stop", "stop"]  # the emergency's STOP and the one on the way out: no repeat
+    ex.close()
+
+
 def test_a_late_emergency_thread_cannot_stop_the_next_action(monkeypatch):
     """The emergency's STOP goes out with its flag: the operator's thread, however late it runs on after setting the
     flag (here its log call takes 0.3 s), cannot land that STOP inside the action started after clearing it."""

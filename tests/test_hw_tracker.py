@@ -299,6 +299,31 @@ def test_the_reset_prompt_shows_where_the_ball_goes_in_the_live_view(calib, monk
     assert shown[v, u].tolist() == frame[v, u].tolist()  # its centre leaves the floor visible
 
 
+def test_the_live_view_without_windows_in_opencv_still_writes_the_view(calib, monkeypatch, tmp_path):
+    """The project installs opencv-python-headless: on an operator's desktop (DISPLAY set) `cv2.imshow` raises, and
+    the reset prompt must go on with the PNG instead of ending the run with a traceback."""
+    calls = []
+
+    def imshow(*args):  # what the headless build does
+        calls.append(args[0])
+        raise cv2.error("OpenCV(4.10.0) window.cpp:1301: error: (-2:Unspecified error) The function is not implemented")
+
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.setattr(cv2, "imshow", imshow)
+    frame = draw((-0.6, 0.0, 0.0), (0.4, 0.3))
+    tracker = _tracker([frame] * 4, calib)
+    for name in ("a.png", "b.png"):
+        assert Path(tracker.live_view({"ball": (0.4, 0.3)}, tmp_path / name)).is_file()
+    assert calls == ["robosapien: reset"]  # tried once, then the PNG alone
+
+
+def test_a_camera_index_is_a_live_source():
+    from tasks.hardware.tracker import is_live
+
+    assert is_live(0) and is_live("0") and is_live("/dev/video2") and is_live("http://pi:8080/stream.mjpg")
+    assert not is_live("field.mp4") and not is_live("frames/0001.png")
+
+
 def test_merged_sources_take_each_piece_from_whoever_measured_it():
     from tasks.hardware.perception import Measurement
     from tasks.hardware.sources import Merged
@@ -328,8 +353,11 @@ def test_markers_command_writes_each_marker_whole(tmp_path):
 
     from tasks.hardware import markers
     from tasks.hardware.cli import main
+    from tasks.hardware.tracker import MARKER_SIZE_M
 
-    assert main(["markers", "--out", str(tmp_path / "print"), "--px", "200"], stdout=io.StringIO()) == 0
+    out = io.StringIO()
+    assert main(["markers", "--out", str(tmp_path / "print"), "--px", "200"], stdout=out) == 0
+    assert f"at {MARKER_SIZE_M * 100:g} cm edge to edge" in out.getvalue() and "at 8 cm" in out.getvalue()
     files = sorted((tmp_path / "print").iterdir())
     assert [f.name for f in files] == [f"marker_{i}.png" for i in sorted((markers.ROBOT_MARKER_ID,
                                                                            *markers.CORNER_MARKER_IDS))]

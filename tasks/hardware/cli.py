@@ -95,6 +95,7 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
     from tasks.hardware.executor import ActionExecutor
     from tasks.hardware.transmitters import open_transmitter
 
+    _check_writable(Path(args.out), "--out")  # before the robot walks for minutes, not after
     with open_transmitter(args.robot) as tx, ActionExecutor(tx, speedup=args.speedup) as ex:
         calib = run_calibration(ex, repeats=args.repeats, input=stdin, output=stdout, robot=args.robot)
     path = write_calibration(args.out, calib)
@@ -104,6 +105,20 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
                      f"dyaw {m['dyaw']:+.1f}+-{sd['dyaw']:.1f} deg\n")
     stdout.write(f"wrote {path}\n")
     return 0
+
+
+def _check_writable(path: Path, flag: str) -> None:
+    """ValueError naming `flag` unless a file can be written at `path` (its folder is made if missing)."""
+    import os
+
+    if path.is_dir():
+        raise ValueError(f"{flag} {path}: is a folder; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ValueError(f"{flag} {path}: cannot make its folder ({e.strerror})") from None
+    if not os.access(path.parent, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise ValueError(f"{flag} {path}: not writable")
 
 
 def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
@@ -236,8 +251,10 @@ def _markers(args: argparse.Namespace, stdout: TextIO) -> int:
     for marker_id in (markers.ROBOT_MARKER_ID, *markers.CORNER_MARKER_IDS):
         with atomic.replacing(out / f"marker_{marker_id}.png") as tmp:
             cv2.imwrite(str(tmp), markers.marker_image(marker_id, args.px))
+    from tasks.hardware.tracker import MARKER_SIZE_M
+
     stdout.write(f"wrote markers {markers.ROBOT_MARKER_ID} (robot) and {list(markers.CORNER_MARKER_IDS)} (corners) "
-                 f"to {out}: print the robot's at 12 cm edge to edge\n")
+                 f"to {out}: print the robot's black square at {MARKER_SIZE_M * 100:g} cm edge to edge\n")
     return 0
 
 
@@ -286,10 +303,16 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
     except OperatorAbort as e:
         sys.stderr.write(f"stopped: {e}\n")
         return exit_status(e)
+    except KeyboardInterrupt:  # Ctrl-C is the operator's stop too (STOP went out on the executor's way out)
+        sys.stderr.write("stopped: interrupted\n")
+        return exit_status(OperatorAbort())
     except (HardwareError, ValueError) as e:
         status = exit_status(e)
         sys.stderr.write(f"{'error' if status == EXIT_BAD_INPUT else 'hardware error'}: {e}\n")
         return status
+    except OSError as e:  # a port in use, a folder that cannot be written: the machine's setup, not the robot
+        sys.stderr.write(f"error: {e}\n")
+        return EXIT_BAD_INPUT
 
 
 if __name__ == "__main__":

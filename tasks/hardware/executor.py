@@ -150,13 +150,20 @@ class ActionExecutor:
         """The command the robot is executing (sent, not yet stopped), or None."""
         return self._moving
 
+    def _stalled(self) -> bool:
+        return self.watchdog_s is not None and self._moving is not None \
+            and self._clock() - self._last_tick > self.watchdog_s
+
     def _watch(self) -> None:
         while not self._closed.wait(self._guard_period):
-            if self.watchdog_s is not None and self._moving is not None \
-                    and self._clock() - self._last_tick > self.watchdog_s:
-                log.error("watchdog: no tick for %.2f s while %s: sending STOP", self.watchdog_s, self._moving)
-                self.watchdog_trips += 1
+            if self._stalled():
                 with self._send_lock:  # flag and STOP together (`emergency_stop` says why)
+                    # Asked again under the lock: a frame or STOP that was still going out on a slow link held the
+                    # action thread, which is no stall (`_send` ticks once it is out, and STOP clears `_moving`).
+                    if not self._stalled():
+                        continue
+                    log.error("watchdog: no tick for %.2f s while %s: sending STOP", self.watchdog_s, self._moving)
+                    self.watchdog_trips += 1
                     self._tripped.set()
                     self._safe_stop()
                 self.tick()  # one STOP per stall
@@ -222,18 +229,26 @@ class ActionExecutor:
     # -- actions ----------------------------------------------------------------------------------------------------
     def _send(self, command: str) -> None:
         with self._send_lock:
+            if command != ir.STOP:  # under the lock: an emergency STOP that went out first is never followed by a move
+                self._check_stops()
             self.transmitter.send(command)
             self._moving = None if command == ir.STOP else command
             self._last_sent = self._clock()
+            self.tick()
+
+    def _check_stops(self) -> None:
+        if self._estop.is_set():
+            raise EmergencyStop("emergency stop during an action")
+        if self._tripped.is_set():
+            # The robot stopped while we were away: the action is not what was asked for, so say so.
+            self._tripped.clear()
+            raise WatchdogStop(f"the watchdog sent STOP after {self.watchdog_s} s without a tick")
 
     def _wait_until(self, deadline: float) -> None:
-        while (now := self._clock()) < deadline:
-            if self._estop.is_set():
-                raise EmergencyStop("emergency stop during an action")
-            if self._tripped.is_set():
-                # The robot stopped while we were away: the action is not what was asked for, so say so.
-                self._tripped.clear()
-                raise WatchdogStop(f"the watchdog sent STOP after {self.watchdog_s} s without a tick")
+        while True:
+            self._check_stops()  # also after the last slice, before the caller's next frame
+            if (now := self._clock()) >= deadline:
+                return
             self.tick()
             self._sleep(min(self._slice, deadline - now))
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import logging
 import math
 import os
 import sys
@@ -52,6 +53,8 @@ from tasks.hardware.errors import ConfigError, DeviceLostError, PerceptionError
 from tasks.hardware.perception import Measurement
 from tasks.perception.detect import ColorRange
 from tasks.rules import ball_event
+
+log = logging.getLogger(__name__)
 
 SCHEMA = "robosapien-field-calibration/1"
 _CALIB_KEYS = {"schema", "image_size", "homography", "method", "rms_m", "points", "camera", "camera_xyz", "created"}
@@ -219,7 +222,8 @@ def parse_corners(text: str) -> list[tuple[float, float]]:
 # -- frames ----------------------------------------------------------------------------------------------------------
 def is_live(source: int | str) -> bool:
     """A camera or a stream (frames queue up while nobody reads), as opposed to a file read at its own pace."""
-    return isinstance(source, int) or "://" in str(source) or str(source).startswith("/dev/")
+    text = str(source)  # a camera index often arrives as text ("overhead:0?calib=...")
+    return isinstance(source, int) or text.isdigit() or "://" in text or text.startswith("/dev/")
 
 
 def open_capture(source: int | str, *, timeout_s: float = 5.0) -> Any:
@@ -325,6 +329,7 @@ class OverheadTracker:
         self._checked_size = False
         self.last_frame: np.ndarray | None = None
         self.last_view: FrameView | None = None
+        self._window = True  # the live view also opens a window, where OpenCV has windows
 
     # -- one frame --------------------------------------------------------------------------------------------------
     def _check_size(self, frame: np.ndarray) -> None:
@@ -403,9 +408,15 @@ class OverheadTracker:
         if not ok:  # pragma: no cover - OpenCV always encodes a BGR image
             raise PerceptionError(f"{self.name}: the live view could not be encoded")
         path = atomic.write_bytes(path, png.tobytes())
-        if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or sys.platform in ("win32", "darwin"):
-            cv2.imshow("robosapien: reset", frame)
-            cv2.waitKey(1)
+        if self._window and (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+                             or sys.platform in ("win32", "darwin")):
+            try:
+                cv2.imshow("robosapien: reset", frame)
+                cv2.waitKey(1)
+            except cv2.error as exc:  # the project's opencv-python-headless has no windows: the PNG is the view
+                self._window = False
+                log.warning("no live-view window (%s); the view is written to %s", str(exc).strip().splitlines()[-1],
+                            path)
         return path
 
     # -- PerceptionSource -------------------------------------------------------------------------------------------
