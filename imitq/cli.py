@@ -176,6 +176,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
         for cb in callbacks:
             cb.on_run_end()
         _close(train_env)
+        if args.teacher == "keyboard":
+            teacher.close()  # the terminal back in its normal mode, whatever ended the session
     save_teacher_dataset(out, eps, description=f"{len(eps)} successful {args.teacher} teacher episodes",
                          info={"teacher": args.teacher, "seed": args.seed,
                                "robot": args.robot, "env_kwargs": _sim_options(args)},

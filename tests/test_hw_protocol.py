@@ -45,6 +45,9 @@ def test_progress_line_and_battery_clock(tmp_path):
     assert read_battery(tmp_path)["robot_s"] == 0.0 and read_battery(tmp_path)["swapped"]
     battery_swapped(tmp_path)
     assert read_battery(tmp_path)["robot_s"] == 0.0
+    # the swaps above came while `p`'s run was live (at a reset prompt): its next episode counts from them
+    p.on_episode_end(1, "training", 2, "failure", -410.0, 5, 18.0, 1.0)
+    assert read_battery(tmp_path)["robot_s"] == pytest.approx(5 * MACRO_ACTION_S)
 
 
 @pytest.mark.slow

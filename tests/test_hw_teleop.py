@@ -118,6 +118,40 @@ def test_console_and_teacher_share_one_terminal():
         os.close(w)
 
 
+def test_the_reset_prompt_and_the_teacher_share_one_terminal():
+    from tasks.hardware.sources import ResetPrompt
+
+    stops = []
+    teacher, w = _pipe_teacher(on_emergency=lambda: stops.append(1))
+    prompt = ResetPrompt(teacher._in, io.StringIO())
+    try:
+        os.write(w, b"w")
+        assert teacher(None) == 0
+        # "ready " then Enter at the prompt: the space is text, and the Enter reaches the prompt, not the teacher
+        threading.Timer(0.1, os.write, (w, b"ready \n")).start()
+        done = threading.Thread(target=prompt.reset, args=("training", 0), daemon=True)
+        done.start()
+        done.join(5.0)
+        assert not done.is_alive() and stops == []
+        os.write(w, b"d")
+        assert teacher(None) == 2
+    finally:
+        teacher.close()
+        os.close(w)
+
+
+def test_a_closed_teacher_leaves_later_keys_alone():
+    stops = []
+    teacher, w = _pipe_teacher(on_emergency=lambda: stops.append(1))
+    os.write(w, b"w")
+    assert teacher(None) == 0
+    teacher.close()
+    os.write(w, b" ")  # typed after the session: not an emergency stop of whatever runs next
+    teacher._reader.join(2.0)
+    os.close(w)
+    assert stops == [] and not teacher._reader.is_alive()
+
+
 def test_a_stop_during_an_action_never_reaches_the_next_prompt():
     # The handler still runs when the controller, its action aborted, is already at the next prompt.
     handling = threading.Event()

@@ -206,6 +206,9 @@ def test_missing_camera(tmp_path):
     write_field_calibration(cal, calibrate_from_markers(draw(), FIELD))
     with pytest.raises(DeviceLostError, match="cannot be opened"):
         open_tracker(f"overhead:{tmp_path}/nothing.avi?calib={cal}")
+    for bad in ("inf", "0", "nan"):  # checked before any camera is opened
+        with pytest.raises(ConfigError, match="timeout: expected a finite number of seconds > 0"):
+            open_tracker(f"overhead:{tmp_path}/nothing.avi?calib={cal}&timeout={bad}")
 
 
 def test_the_robot_environment_needs_no_operator(calib):

@@ -74,6 +74,10 @@ class TrialProgress:
 
     def on_episode_end(self, trial: int, kind: str, episode: int, outcome: str, ret: float, n_actions: int,
                        duration_s: float, success_rate: float, *rest: Any) -> None:
+        if self.run_dir is not None:
+            battery = read_battery(self.run_dir)
+            if battery["swapped"] != self._swapped:  # `battery --swapped` ran meanwhile (at a reset prompt, say)
+                self.robot_s, self._swapped = battery["robot_s"], battery["swapped"]
         self.robot_s += n_actions * MACRO_ACTION_S
         if self.run_dir is not None:
             _write_atomic(self.run_dir / BATTERY_FILE, {"robot_s": self.robot_s, "swapped": self._swapped})

@@ -166,7 +166,10 @@ class ResetPrompt:
             self._out.write(f"(live view: {shown})\n")
         self._out.write(self.where(task, episode) + ", then press Enter (q quits): ")
         self._out.flush()
-        line = self._in.readline()
+        from tasks.hardware.teleop import active_reader  # a keyboard teacher on this stream owns its reading
+
+        teacher = active_reader(self._in)  # through it, Enter and q are text here, and space is no emergency stop
+        line = teacher.read_line(self._out) if teacher is not None else self._in.readline()
         if not line or line.strip().lower() == "q":
             raise OperatorQuit("operator: quit at the reset prompt")
 

@@ -56,6 +56,7 @@ class KeyboardTeacher:
         self._line_depth = 0
         self.emergencies = 0
         self._restore: Callable[[], None] | None = None
+        self._closed = threading.Event()
         self._cbreak()
         self._reader = threading.Thread(target=self._read_keys, name="keyboard-teacher", daemon=True)
         self._reader.start()
@@ -86,6 +87,8 @@ class KeyboardTeacher:
                 key = ""
             if not key:
                 self._keys.put(_EOF)
+                return
+            if self._closed.is_set():  # a key typed after the session: not an action, and no emergency stop
                 return
             if self._line_mode.is_set():
                 self._keys.put(key)  # typing a line for the console: a space is a space (Ctrl-C stops there)
@@ -184,7 +187,8 @@ class KeyboardTeacher:
                 show.flush()
 
     def close(self) -> None:
-        """Give the terminal back its normal mode."""
+        """Give the terminal back its normal mode; keys typed from now on are left alone."""
+        self._closed.set()
         if self in _ACTIVE:
             _ACTIVE.remove(self)
         if self._restore is not None:

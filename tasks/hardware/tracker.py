@@ -503,8 +503,8 @@ def open_tracker(spec: str, *, field: FieldParams | None = None, capture: Any = 
                      ("fall_tilt", "fall_tilt_deg"), ("fall_frames", "fall_frames"), ("frames", "frames")):
         if key in params:
             kw[arg] = params[key]
-    if "timeout" in params and not params["timeout"] > 0:
-        raise ConfigError(f"--tracker: timeout: expected seconds > 0, got {params['timeout']!r}")
+    if "timeout" in params and not 0 < params["timeout"] < math.inf:
+        raise ConfigError(f"--tracker: timeout: expected a finite number of seconds > 0, got {params['timeout']!r}")
     cap = capture if capture is not None else open_capture(source, timeout_s=params.get("timeout", 5.0))
     try:
         return OverheadTracker(cap, calib, live=is_live(source), name=f"camera {source!r}", field=field, **kw)
