@@ -225,7 +225,10 @@ def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_acti
             info = json.loads((folder / INFO_FILE).read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise TeacherDataError(f"{folder / INFO_FILE}: not valid JSON ({exc})") from exc
-    legacy = info.get("episodes", [])
+    legacy = info.get("episodes", []) if isinstance(info, dict) else None
+    if not isinstance(legacy, list) or not all(isinstance(m, dict) for m in legacy):
+        raise TeacherDataError(f"{folder / INFO_FILE}: expected a JSON object whose 'episodes' (if any) is a list of "
+                               "objects; re-record the dataset with `imitq teach --out DIR`")
     episodes = []
     for k, ep in enumerate(raw):
         obs = np.asarray(ep.observations, dtype=np.float64)

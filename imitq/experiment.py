@@ -246,8 +246,12 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         if start_trial > config.trials:
             raise ValueError(f"{run_dir}: cannot resume to {config.trials} trials, the run has done {start_trial} "
                              "already; ask for at least that many, or choose a new folder")
-        agent.load_state_dict(arrays, meta["agent"])
-        prog.load(meta["progress"])
+        try:
+            agent.load_state_dict(arrays, meta["agent"])
+            prog.load(meta["progress"])
+        except (IndexError, KeyError, TypeError) as exc:  # e.g. a teacher episode the dataset no longer holds
+            raise ValueError(f"{run_dir}: cannot resume, the checkpoint does not fit this run's agent or teacher "
+                             f"data ({type(exc).__name__}: {exc})") from exc
 
     _call(callbacks, "on_run_start", cfg_json, run_dir)
     timing = {"env_s": 0.0, "learner_s": 0.0, "total_s": 0.0, "episodes": 0, "actions": 0}

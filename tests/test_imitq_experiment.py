@@ -123,6 +123,10 @@ def test_a_resume_that_cannot_continue_names_the_folder(tmp_path, teacher_episod
     (part / "checkpoint.npz").write_bytes(b"PK\x03\x04 truncated")
     with pytest.raises(ValueError, match=r"part: cannot resume, unreadable checkpoint or metrics"):
         run(part, "iv", 6, teacher_episodes, seed=1, resume=True)
+    few = tmp_path / "few"  # its memory holds teacher episodes 2-35, which a 2-episode teacher set does not have
+    run(few, "iv", 1, teacher_episodes, seed=1)
+    with pytest.raises(ValueError, match=r"few: cannot resume, the checkpoint does not fit this run's agent or teacher"):
+        run(few, "iv", 2, teacher_episodes[:2], seed=1, resume=True)
 
 
 def test_a_grid_does_not_reuse_a_folder_that_holds_another_configuration(tmp_path):

@@ -130,6 +130,15 @@ def test_a_dataset_of_the_previous_version_still_loads(tmp_path):
     assert back[0].meta["position"] == 3
 
 
+def test_a_teacher_info_file_of_the_wrong_shape_is_a_clear_error(tmp_path):
+    root = tmp_path / "teacher"
+    save_teacher_dataset(root, _episodes(), info={"teacher": "scripted"}, env_id=TRAINING_ID, eval_env_id=SCORING_ID)
+    info = next(root.rglob("imitq_teacher.json"))
+    info.write_text("[1, 2]")
+    with pytest.raises(TeacherDataError, match=r"imitq_teacher.json: expected a JSON object"):
+        load_teacher_episodes(root)
+
+
 def test_several_datasets_under_one_root_need_a_choice(tmp_path):
     save_teacher_dataset(tmp_path / "a", _episodes(9), info={"teacher": "scripted"})
     other = tmp_path / "a" / "robosapien" / "teacher-other-v0"
