@@ -105,6 +105,34 @@ def test_localisation_recovers_from_a_kidnapped_pose():
     assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.05 and abs(wm.pose[2] - truth[2]) < math.radians(3)
 
 
+def _marking_points_seen(wm, pose):
+    """Exact ground points of the halfway line and the centre circle in view (0.25-2.5 m, +-60 deg), ego frame."""
+    f, r = wm.field, wm.field.centre_circle_radius
+    world = [(0.0, y) for y in np.linspace(-f.half_width, f.half_width, 60)]
+    world += [(r * math.cos(a), r * math.sin(a)) for a in np.linspace(-math.pi, math.pi, 60, endpoint=False)]
+    ego = np.array([_ego(p, pose) for p in world])
+    dist, bearing = np.hypot(ego[:, 0], ego[:, 1]), np.arctan2(ego[:, 1], ego[:, 0])
+    return ego[(dist > 0.25) & (dist < 2.5) & (np.abs(bearing) < math.radians(60))]
+
+
+def test_an_unknown_start_is_placed_by_two_posts_not_by_field_lines_alone():
+    """From "anywhere" every line point has some nearest marking: linearised at a wrong belief, lines alone locked the
+    pose onto a wrong one with a centimetre spread. They wait for a pose; a goal's two posts give one."""
+    rng = np.random.default_rng(5)
+    wm = WorldModel()
+    for _ in range(10):
+        truth = np.array([rng.uniform(-1.2, -0.2), rng.uniform(-0.8, 0.8), rng.uniform(-1.0, 1.0)])
+        pts = _marking_points_seen(wm, truth)
+        wm.reset()
+        for _ in range(5):
+            wm.update(line_points_ego=pts)
+        assert wm.pose_sd[2] > math.radians(30) and wm.pose_sd[0] > 0.5  # still honest: unknown
+        left, right = (_ego(p, truth) for p in wm.posts)
+        wm.update(left_post_ego=left, right_post_ego=right, line_points_ego=pts)
+        assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.05 and abs(wm.pose[2] - truth[2]) < math.radians(3)
+        assert wm.kidnaps == 0  # an initialisation, not a kidnap
+
+
 def test_an_overhead_trackers_measurements_enter_in_the_field_frame():
     rng = np.random.default_rng(4)
     wm = WorldModel()

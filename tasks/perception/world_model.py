@@ -16,7 +16,9 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   range-and-bearing fix on a known landmark; each ground point of the
   white field markings (`line_points_ego`, tasks/perception/lines.py) is a 1-D fix, its distance to the nearest
   marking of the map (a boundary line, the halfway line, the centre circle); an overhead tracker's
-  field-frame pose is a direct fix (`robot_pose_field`). Measurements outside a 99.9 % Mahalanobis gate are rejected;
+  field-frame pose is a direct fix (`robot_pose_field`). While the heading is unknown (its standard deviation above
+  `prior_heading_sd`: a start "anywhere"), posts and lines are not linearised at the belief: a goal's two posts
+  initialise the pose, and nothing else but a direct fix moves it. Measurements outside a 99.9 % Mahalanobis gate are rejected;
   after `kidnap_after` consecutive frames whose two posts are both rejected, the pose is re-initialised from those
   two posts (a kidnapped robot: picked up and put down elsewhere, or an odometry failure).
 - **Ball** (x, y in the field frame). Prediction: the ball stays where it is unless the robot walks into it: when a
@@ -232,8 +234,19 @@ class WorldModel:
         h = np.array([[-c, -s, z[1]], [s, -c, -z[0]]])
         return z, h
 
+    def _heading_known(self) -> bool:
+        # The pose fixes below are linearised at the belief: from an unknown heading (a start "anywhere") they would
+        # pull it onto whichever pose fits the linearisation, with a confidence it does not have. Within an episode
+        # from a known start the heading stays known: 2 deg, plus at most 3 deg per action, stays under 30 deg for
+        # the 83 actions of 300 s.
+        return bool(self.pose_sd[2] <= self.params.prior_heading_sd)
+
     def _update_posts(self, posts: list[tuple[np.ndarray, np.ndarray]], goal: str = "opponent_goal") -> None:
         p = self.params
+        if not self._heading_known():
+            if len(posts) == 2:  # a goal's two posts give the whole pose, with no prior needed
+                self._relocalise(posts[0][0], posts[1][0], goal, kidnap=False)
+            return
         zs, hs, rs = [], [], []
         for z, landmark in posts:
             pred, h = self._post_model(landmark)
@@ -260,6 +273,8 @@ class WorldModel:
     def _update_lines(self, pts: np.ndarray) -> None:
         """Point-to-line and point-to-circle fixes from the white markings' ground points (lines.py)."""
         p = self.params
+        if not self._heading_known():  # a point's nearest marking means nothing without a pose
+            return
         resid, h, idx = self.lines.residuals(self.pose, pts, p.line_gate)
         if len(resid) == 0:
             return
@@ -274,7 +289,7 @@ class WorldModel:
         s = h @ self.pose_cov @ h.T + np.diag(r)
         self._kalman_pose(nu, h, s)
 
-    def _relocalise(self, left_ego: np.ndarray, right_ego: np.ndarray, goal: str) -> None:
+    def _relocalise(self, left_ego: np.ndarray, right_ego: np.ndarray, goal: str, kidnap: bool = True) -> None:
         from tasks.hardware.robot_env import pose_from_posts
 
         self.pose = np.array(pose_from_posts(left_ego, right_ego, self.field, goal))
@@ -282,7 +297,7 @@ class WorldModel:
         sd = self.params.post_sd + self.params.post_sd_per_m * dist
         self.pose_cov = np.diag([sd**2, sd**2, (sd / max(self.field.goal_width, 1e-6)) ** 2 * 2.0])
         self._rejected_pairs[goal] = 0
-        self.kidnaps += 1
+        self.kidnaps += kidnap
         self.pose_age = 0
 
     def _kalman_pose(self, nu: np.ndarray, h: np.ndarray, s: np.ndarray) -> None:
