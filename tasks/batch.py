@@ -44,6 +44,7 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         self._datas = [mujoco.MjData(model) for _ in range(min(nthread, num_envs))]
         self._pool = mujoco.rollout.Rollout(nthread=len(self._datas))
         self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._started = False
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
@@ -56,9 +57,12 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
             obs.append(o)
             infos = self._add_info(infos, info, i)
         self._needs_reset[:] = False
+        self._started = True
         return np.stack(obs), infos
 
     def step(self, actions):
+        if not self._started:
+            raise gym.error.ResetNeeded("call reset() before step()")
         actions = np.asarray(actions)
         if actions.shape != (self.num_envs,):
             raise ValueError(f"step: expected {self.num_envs} actions, got shape {actions.shape}")
@@ -73,7 +77,7 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
             if self._needs_reset[i]:
                 obs[i], info = env.reset()
             else:
-                obs[i], rewards[i], terminated[i], truncated[i], info = env.step(int(actions[i]))
+                obs[i], rewards[i], terminated[i], truncated[i], info = env.step(actions[i])
             infos = self._add_info(infos, info, i)
         self._needs_reset = terminated | truncated
         return obs, rewards, terminated, truncated, infos
@@ -82,8 +86,8 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         """Run the chosen worlds' macro actions in one rollout and hand each task its states."""
         if not worlds:
             return
-        for i in worlds:
-            if not self.single_action_space.contains(int(actions[i])):
+        for i in worlds:  # the element itself, as a single env checks it: 1.7 is refused, not truncated
+            if not self.single_action_space.contains(actions[i]):
                 raise ValueError(f"action must be an int in [0, {self.single_action_space.n}), got {actions[i]!r}")
         tasks_ = [self.envs[i].task for i in worlds]
         physics = [self.envs[i].physics for i in worlds]

@@ -34,7 +34,7 @@ class SoccerEnv(gym.Env):
     3 right_post_angle, 4 goal_dist, 5 goal_angle, 6-7 post distances, 8-15 egocentric x/y of ball, goal centre and posts,
     16-18 robot x, y, heading, 19-20 ball x, y, 21 sqrt_ball_dist, 22 sqrt_goal_dist, 23 ball_goal_dist,
     24 ball_goal_angle, 25 goal_aperture, 26 approach_angle. Distances in m, angles in rad. Bounds are the feature
-    ranges `tasks.state.STATE_LOW/HIGH`, widened to +-inf where a value can leave them (the robot may walk off the pitch).
+    ranges `tasks.state.STATE_LOW/HIGH`, widened to +-50 m where a value can leave them (the robot may walk off the pitch).
 
     ## Rewards
 
@@ -90,6 +90,7 @@ class SoccerEnv(gym.Env):
         self._viewer = None  # mujoco.viewer.Handle, for render_mode="human"
         self.action_space = gym.spaces.Discrete(len(ACTION_NAMES))
         self.observation_space = gym.spaces.Box(low=_OBS_LOW, high=_OBS_HIGH, dtype=np.float64)
+        self._needs_reset = True
 
     @property
     def dm_env(self):
@@ -105,29 +106,37 @@ class SoccerEnv(gym.Env):
         return self._env.task
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
         task = self._env.task
+        # Every option is checked before anything changes: a refused reset leaves the env as it was.
+        options = dict(options or {})
+        position = options.pop("position", None)
+        if options:
+            raise ValueError(f"unknown reset option(s) {sorted(options)}; expected 'position'")
+        if position is not None:
+            if not isinstance(task, soccer.ScoringTest):
+                raise ValueError("reset option 'position' is only for RoboSapien/ScoringTest-v0")
+            position = soccer.ScoringTest.checked_position(position)
+        super().reset(seed=seed)
         if seed is not None:
             # The task owns its RNG; re-seeding it (and restarting the scoring cycle) makes a seeded reset repeat.
             task._random = np.random.RandomState(seed)
             if isinstance(task, soccer.ScoringTest):
                 task.select_position(0)
-        options = dict(options or {})
-        if "position" in options:
-            if not isinstance(task, soccer.ScoringTest):
-                raise ValueError("reset option 'position' is only for RoboSapien/ScoringTest-v0")
-            task.select_position(options.pop("position"))
-        if options:
-            raise ValueError(f"unknown reset option(s) {sorted(options)}; expected 'position'")
+        if position is not None:
+            task.select_position(position)
         ts = self._env.reset()
+        self._needs_reset = False
         if self.render_mode == "human":
             self.render()
         return ts.observation["state"].copy(), self._info(None)
 
     def step(self, action):
+        if self._needs_reset:  # dm_control would reset silently here, using up a situation and random draws
+            raise gym.error.ResetNeeded("call reset() first: the episode has ended, or has not started")
         if not self.action_space.contains(action):
             raise ValueError(f"action must be an int in [0, {self.action_space.n}), got {action!r}")
         ts = self._env.step(int(action))
+        self._needs_reset = ts.last()
         outcome = self._env.task.outcome if ts.last() else None
         terminated = bool(ts.last() and ts.discount == 0.0)
         truncated = bool(ts.last() and not terminated)

@@ -173,6 +173,7 @@ class SoccerTask(base.Task):
         self._last_action = None
         self.physics_scales = self._scaler.apply(physics.model.ptr, physics.data.ptr, self._variation, self.random,
                                                   self._draw)
+        self._adopted = None  # a batch's rollout left from an episode that ended in an error is not this one's
         robot, ball = self._situation()
         physics.place_robot(*robot)
         physics.place_ball(*ball)
@@ -299,10 +300,15 @@ class ScoringTest(SoccerTask):
         if position is not None:
             self.select_position(position)
 
-    def select_position(self, k: int) -> None:
+    @staticmethod
+    def checked_position(k: Any) -> int:
+        """`k` as a scoring-test position, or ValueError."""
         if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k < len(SCORING_BALL_ANGLES_DEG):
             raise ValueError(f"scoring_test position must be an int in [0, {len(SCORING_BALL_ANGLES_DEG)}), got {k!r}")
-        self._next = int(k)
+        return int(k)
+
+    def select_position(self, k: int) -> None:
+        self._next = self.checked_position(k)
 
     def _situation(self) -> tuple[tuple[float, float, float], tuple[float, float]]:
         self.position = self._next
@@ -317,11 +323,16 @@ class Training(SoccerTask):
         f, rng = self._field, self.random
         xmax, ymax = f.half_length + f.margin - TRAINING_ROBOT_BOX, f.half_width + f.margin - TRAINING_ROBOT_BOX
         bx, by = rng.uniform(*TRAINING_BALL_X), rng.uniform(*TRAINING_BALL_Y)
-        while True:  # rejection sampling keeps the robot on the carpet; it ends quickly (most draws are inside)
+        for _ in range(10_000):  # rejection sampling keeps the robot on the carpet; most draws are inside
             dist, bearing = rng.uniform(*TRAINING_ROBOT_DIST), rng.uniform(-math.pi, math.pi)
             rx, ry = bx + dist * math.cos(bearing), by + dist * math.sin(bearing)
             if abs(rx) < xmax and abs(ry) < ymax:
                 break
+        else:  # only a field too small for the situations' ranges gets here
+            raise ValueError(f"training situations need a robot {TRAINING_ROBOT_DIST} m from a ball in x "
+                             f"{TRAINING_BALL_X}, y {TRAINING_BALL_Y} and on the carpet; this field "
+                             f"(half-length {f.half_length} m, half-width {f.half_width} m, margin {f.margin} m) has "
+                             "no room for that")
         heading = rng.uniform(-math.pi, math.pi)
         return (rx, ry, heading), (bx, by)
 

@@ -258,3 +258,11 @@ def test_sensor_skip_restores_a_model_listed_twice():
     with sensors_skipped([model, model]):
         assert model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR
     assert model.opt.disableflags == flags
+
+
+def test_a_field_too_small_for_training_situations_is_an_error_not_a_hang():
+    from tasks.field import FieldParams
+
+    env = tasks.load("training", field=FieldParams(width=0.4, goal_width=0.2, margin=0.0))
+    with pytest.raises(ValueError, match="no room for that"):
+        env.reset()

@@ -81,6 +81,25 @@ def test_info_and_options():
         env.reset(options={"position": 10})
     with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"speed": 2})
+    # a refused reset changes nothing: neither the seed nor the scoring cycle
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match="unknown reset option"):
+        env.reset(seed=5, options={"position": 7, "bogus": 1})
+    assert env.reset()[1]["position"] == 1
+
+
+def test_step_needs_a_reset_before_the_first_and_after_the_last_action():
+    from tasks.gym_env import SoccerEnv
+
+    env = SoccerEnv("scoring_test", time_limit=3.6)
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step(0)
+    env.reset(seed=0)
+    *_, truncated, _ = env.step(0)
+    assert truncated
+    with pytest.raises(gym.error.ResetNeeded):  # dm_control would have reset silently, using up position 1
+        env.step(0)
+    assert env.reset()[1]["position"] == 1
 
 
 def test_truncation_is_timeout():
@@ -142,6 +161,10 @@ def test_vector_env_bad_actions():
         venv.step(np.array([0]))
     with pytest.raises(ValueError, match="action must be"):
         venv.step(np.array([0, 7]))
+    with pytest.raises(ValueError, match="action must be"):  # refused, as a single env refuses it, not truncated
+        venv.step(np.array([1.7, 0.2]))
+    with pytest.raises(gym.error.ResetNeeded):
+        make_vector_env("training", num_envs=2).step(np.array([0, 0]))
     with pytest.raises(ValueError, match="backend"):
         make_vector_env("training", backend="threads")
 
