@@ -74,6 +74,8 @@ def test_calibration_errors(tmp_path):
         cv2.imwrite(str(blank / f"b{k}.png"), np.full((120, 160), 200, np.uint8))
     with pytest.raises(CameraConfigError, match=r"found in 0 of 3 images.*check --board"):
         calibrate(blank, min_images=2)
+    with pytest.raises(CameraConfigError, match=r"found in 0 of 3 images"):  # OpenCV needs one view, whatever is asked
+        calibrate(blank, min_images=0)
     cv2.imwrite(str(blank / "b9.png"), np.full((100, 160), 200, np.uint8))
     with pytest.raises(CameraConfigError, match="b9.png is 160x100"):
         calibrate(blank)
@@ -160,6 +162,44 @@ def test_camera_source_errors(tmp_path):
         src.read()
     with pytest.raises(ValueError, match="flush: expected an integer"):
         CameraSource(0, intr, flush=-1)
+
+
+def test_a_stalled_stream_is_found_in_seconds_not_half_a_minute():
+    """A loopback MJPEG server sends 30 frames and then keeps the connection open without sending more (a camera
+    that hangs): the head camera's source opens streams with the tracker's 5 s time-outs (OpenCV's default is 30 s)."""
+    import socket
+    import threading
+    import time
+
+    ok, jpg = cv2.imencode(".jpg", np.full((240, 320, 3), 60, np.uint8))
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    done = threading.Event()
+
+    def serve():
+        conn, _ = server.accept()
+        conn.recv(4096)
+        conn.sendall(b"HTTP/1.0 200 OK\r\nContent-Type: multipart/x-mixed-replace; boundary=frame\r\n\r\n")
+        for _ in range(30):
+            conn.sendall(b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n" % len(jpg)
+                         + jpg.tobytes() + b"\r\n")
+            time.sleep(0.03)
+        done.wait(60)
+        conn.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    t0 = time.monotonic()
+    src = CameraSource(f"http://127.0.0.1:{server.getsockname()[1]}/stream.mjpg", Intrinsics.from_fovy(320, 240, 60.0))
+    try:
+        with pytest.raises(PerceptionError, match="the stream stopped"):
+            for _ in range(200):
+                src.measure()
+        assert time.monotonic() - t0 < 20.0
+    finally:
+        done.set()
+        src.close()
+        server.close()
 
 
 def test_camera_source_delivers_the_simulated_cameras_line_points(tmp_path):

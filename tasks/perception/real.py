@@ -38,7 +38,7 @@ from robosapien_io import atomic
 from tasks.field import FieldParams
 from tasks.hardware.errors import DeviceLostError, PerceptionError
 from tasks.hardware.perception import Measurement
-from tasks.hardware.tracker import FrameReader, is_live
+from tasks.hardware.tracker import FrameReader, is_live, open_capture
 from tasks.perception.camera import CameraConfigError, CameraModel, Extrinsics, Intrinsics, Upright, read_json
 from tasks.perception.detect import DetectorConfig, FrameError, detect
 from tasks.perception.ego import EgoMeasurement, Limits, ego_measurement, post_priors
@@ -111,7 +111,14 @@ class CameraSource:
         self.last_frame: np.ndarray | None = None
         self.last_ego: EgoMeasurement | None = None
         self.prior_pose: np.ndarray | None = None  # set_prior: labels the posts; None: from the field side
-        self._cap = (capture or cv2.VideoCapture)(self.device)
+        if capture is None:  # with the tracker's open and read time-outs, so a stalled stream is found in seconds
+            try:
+                self._cap = open_capture(self.device)
+            except DeviceLostError as e:
+                raise PerceptionError(f"camera {self.device!r}: cannot be opened (no such device, URL or file, or it "
+                                      "is in use)") from e
+        else:
+            self._cap = capture(self.device)
         if self._cap is None or not self._cap.isOpened():
             raise PerceptionError(f"camera {self.device!r}: cannot be opened (no such device, URL or file, or it is in "
                                   "use)")
@@ -243,7 +250,7 @@ def calibrate(images: str | Path, board: tuple[int, int] = (9, 6), square_m: flo
         obj.append(grid)
         img_pts.append(corners)
         used.append(f.name)
-    if len(used) < min_images:
+    if len(used) < max(min_images, 1):  # OpenCV needs at least one view of the board
         raise CameraConfigError(
             f"calibration: the {cols}x{rows} board was found in {len(used)} of {len(files)} images in {folder}, "
             f"need at least {min_images} (not found in: {', '.join(rejected[:10])}"
