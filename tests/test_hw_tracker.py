@@ -320,6 +320,43 @@ def test_the_live_view_without_windows_in_opencv_still_writes_the_view(calib, mo
     assert calls == ["robosapien: reset"]  # tried once, then the PNG alone
 
 
+class _Camera:
+    """A live camera on a simulated clock: a frame every 1/fps s, queued until grabbed; a grab decodes for 2 ms."""
+
+    def __init__(self, fps: float, queued: int) -> None:
+        self.fps, self.now, self.grabbed, self.last = fps, queued / fps, 0, -1
+
+    def get(self, prop: int) -> float:
+        return self.fps if prop == cv2.CAP_PROP_FPS else 0.0
+
+    def grab(self) -> bool:
+        arrived = math.floor(self.now * self.fps + 1e-9)  # frames 0..arrived are out of the camera
+        if arrived <= self.last:  # none waiting: wait for the next one
+            self.now = (self.last + 1) / self.fps
+            arrived = self.last + 1
+        self.last += 1
+        self.now += 0.002
+        self.grabbed += 1
+        return True
+
+    def retrieve(self):
+        return True, np.full((4, 4, 3), self.last, np.uint8)
+
+    def clock(self) -> float:
+        return self.now
+
+
+@pytest.mark.parametrize("fps", [15.0, 30.0, 60.0, 90.0])
+def test_the_newest_frame_comes_within_a_few_frames_at_any_frame_rate(fps):
+    from tasks.hardware.tracker import FrameReader
+
+    cam = _Camera(fps, queued=4)
+    reader = FrameReader(cam, live=True, clock=cam.clock)
+    frame = reader.latest()
+    assert cam.grabbed <= 4 + 3, cam.grabbed  # the queue, then one or two fresh frames (at 60 fps it drained 200)
+    assert frame[0, 0, 0] == cam.last and cam.now - cam.last / fps < 0.0025  # the one that just came in
+
+
 def test_a_camera_index_is_a_live_source():
     from tasks.hardware.tracker import is_live
 

@@ -238,12 +238,23 @@ def open_capture(source: int | str, *, timeout_s: float = 5.0) -> Any:
     return cap
 
 
+def _reported_fps(cap: Any) -> float | None:
+    """The frame rate a capture reports, where it is a plausible camera's (streams may report 0 or 90000)."""
+    try:
+        fps = float(cap.get(cv2.CAP_PROP_FPS))
+    except Exception:  # noqa: BLE001 - a capture-like object without properties (tests, adapters) reports nothing
+        return None
+    return fps if 1.0 <= fps <= 240.0 else None
+
+
 class FrameReader:
     """The newest frame of a capture: a live source's queued frames are dropped first.
 
     A grab that returns at once (decoding included) is a frame that was already waiting; one that waits longer than
     `live_s`, and well longer than the quickest grab (decoding alone), is fresh (a 30 fps camera waits up to 33 ms,
-    decoding a frame takes a few ms). Files
+    decoding a frame takes a few ms). A camera that reports a faster frame rate waits less for a fresh frame, so
+    there the limit is half its frame period: at 60 fps a fresh frame comes within 16.7 ms, and a fixed 25 ms would
+    take every frame for a queued one and drain `max_drop` frames (seconds) before each measurement. Files
     are read in order. Failing reads, `read_attempts` in a row, mean the stream stopped: `DeviceLostError`.
     """
 
@@ -251,6 +262,10 @@ class FrameReader:
                  read_attempts: int = 3, clock: Callable[[], float] = time.monotonic) -> None:
         self.cap, self.live, self.name = cap, live, name
         self.live_s, self.max_drop, self.read_attempts, self._clock = live_s, max_drop, read_attempts, clock
+        if live:
+            fps = _reported_fps(cap)
+            if fps is not None:
+                self.live_s = min(self.live_s, 0.5 / fps)
 
     def _grab(self) -> bool:
         for _ in range(self.read_attempts):
