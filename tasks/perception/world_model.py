@@ -18,9 +18,10 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   marking of the map (a boundary line, the halfway line, the centre circle); an overhead tracker's
   field-frame pose is a direct fix (`robot_pose_field`). While the heading is unknown (its standard deviation above
   `prior_heading_sd`: a start "anywhere"), posts and lines are not linearised at the belief: a goal's two posts
-  initialise the pose, and nothing else but a direct fix moves it. Measurements outside a 99.9 % Mahalanobis gate are rejected;
-  after `kidnap_after` consecutive frames whose two posts are both rejected, the pose is re-initialised from those
-  two posts (a kidnapped robot: picked up and put down elsewhere, or an odometry failure).
+  initialise the pose, and nothing else but a direct fix moves it. Post and ball fixes outside a 99.9 % Mahalanobis
+  gate are rejected (a line point, beyond 3 standard deviations of its own residual); after `kidnap_after` frames
+  whose two posts of one goal are both rejected, with no fix of that goal accepted between them, the pose is
+  re-initialised from those two posts (a kidnapped robot: picked up and put down elsewhere, or an odometry failure).
 - **Ball** (x, y in the field frame). Prediction: the ball stays where it is unless the robot walks into it: when a
   forward walk's swept corridor (the feet's width, from the toes to the toes' end position) contains the ball's
   estimate, the ball is pushed to just ahead of the toes' end position, with a large spread along the walk and a
