@@ -81,8 +81,14 @@ class SoccerEnv(gym.Env):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         if render_mode == "human":
             _require_display()
+        for key, value in (("width", width), ("height", height)):
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"{key} must be a positive number of pixels, got {value!r}")
         self._task_name = task
         self._env = soccer.SUITE[task](seed=None, time_limit=time_limit, variation=variation, **task_kwargs)
+        cameras = [self._env.physics.model.camera(i).name for i in range(self._env.physics.model.ncam)]
+        if camera not in cameras:
+            raise ValueError(f"camera must be one of the scene's cameras {cameras}, got {camera!r}")
         self.render_mode = render_mode
         self._render_size = (int(height), int(width))
         self._camera = camera

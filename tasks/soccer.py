@@ -82,6 +82,7 @@ def get_model_and_assets(field: FieldParams | None = None) -> tuple[str, dict[st
 
 def load_physics(xml_path: str | Path | None = None, field: FieldParams | None = None) -> SoccerPhysics:
     """Physics of the soccer scene, or of another MJCF file holding the same named bodies."""
+    _check_field(field)
     if xml_path is None:
         return SoccerPhysics.from_xml_string(*get_model_and_assets(field))
     path = Path(xml_path)
@@ -91,6 +92,11 @@ def load_physics(xml_path: str | Path | None = None, field: FieldParams | None =
         return SoccerPhysics.from_xml_path(str(path))
     except Exception as err:  # mujoco raises a bare ValueError with the parser's message
         raise ValueError(f"malformed MJCF {path}: {err}") from err
+
+
+def _check_field(field: Any) -> None:
+    if field is not None and not isinstance(field, FieldParams):
+        raise ValueError(f"field must be a tasks.field.FieldParams, got {type(field).__name__}")
 
 
 # -- factories ---------------------------------------------------------------------------------------------------------
@@ -134,8 +140,11 @@ class SoccerTask(base.Task):
         self.camera = None  # tasks.perception.sim.CameraPerception, built with the physics
         self.world_model = None  # tasks.perception.world_model.WorldModel: camera mode, or noisy measurements
         self._last_action: int | None = None
-        if not (isinstance(time_limit, int | float) and time_limit > 0):
+        if isinstance(time_limit, bool) or not (isinstance(time_limit, int | float) and 0 < time_limit < math.inf):
             raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
+        _check_field(field)
+        if gait_params is not None and not isinstance(gait_params, gait.GaitParams):
+            raise ValueError(f"gait_params must be a tasks.gait.GaitParams, got {type(gait_params).__name__}")
         self.time_limit = float(time_limit)
         self._field = field or FieldParams()
         self._variation = Variation.coerce(variation)

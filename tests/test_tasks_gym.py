@@ -127,6 +127,16 @@ def test_bad_kwargs():
         SoccerEnv("penalty")
     with pytest.raises(ValueError, match="variation.friction"):
         gym.make("RoboSapien/Training-v0", variation={"friction": 2.0})
+    with pytest.raises(ValueError, match="width must be a positive number of pixels, got 0"):
+        SoccerEnv("scoring_test", render_mode="rgb_array", width=0)
+    with pytest.raises(ValueError, match=r"camera must be one of the scene's cameras \[.*'overview'.*\], got 'nope'"):
+        SoccerEnv("scoring_test", camera="nope")
+    with pytest.raises(ValueError, match="field must be a tasks.field.FieldParams, got dict"):
+        SoccerEnv("training", field={"half_length": 3.0})
+    with pytest.raises(ValueError, match="gait_params must be a tasks.gait.GaitParams, got dict"):
+        SoccerEnv("training", gait_params={"tip": 0.2})
+    with pytest.raises(ValueError, match="time_limit must be a positive number of seconds, got True"):
+        SoccerEnv("training", time_limit=True)
 
 
 @pytest.mark.parametrize("backend", ["rollout", "async"])
