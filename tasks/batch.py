@@ -47,7 +47,7 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         self._started = False
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, int) else seed
+        seeds = [int(seed) + i for i in range(self.num_envs)] if isinstance(seed, int | np.integer) else seed
         seeds = seeds if seeds is not None else [None] * self.num_envs
         if len(seeds) != self.num_envs:
             raise ValueError(f"reset: expected {self.num_envs} seeds, got {len(seeds)}")

@@ -148,6 +148,8 @@ def test_vector_env_matches_single(backend):
     obs, _ = venv.reset(seed=[10, 11, 12])
     ref = np.stack([env.reset(seed=10 + i)[0] for i, env in enumerate(singles)])
     np.testing.assert_array_equal(obs, ref)
+    if backend == "rollout":  # one seed, numpy's or Python's, gives seed + i (gymnasium's own vector envs want int)
+        np.testing.assert_array_equal(venv.reset(seed=np.int64(10))[0], ref)
     rng = np.random.default_rng(0)
     for step in range(4):  # the third step times every world out; the fourth resets them
         actions = rng.integers(0, 4, 3)
