@@ -96,6 +96,13 @@ def test_bad_calibration_file(tmp_path):
         load_calibration(p)
     with pytest.raises(CameraConfigError, match="calibration file not found"):
         CameraSource(0, tmp_path / "nope.json")
+    # a lens whose image radius turns back inside the image (a strong negative k1) would fold two rays onto one pixel
+    k = [[260.0, 0.0, 159.5], [0.0, 260.0, 119.5], [0.0, 0.0, 1.0]]
+    p.write_text(json.dumps({"image_size": [320, 240], "camera_matrix": k, "dist_coeffs": [-0.9, 0.0, 0.0, 0.0]}))
+    with pytest.raises(CameraConfigError, match=r"calib.json: distortion .* is not monotonic"):
+        load_calibration(p)
+    p.write_text(json.dumps({"image_size": [320, 240], "camera_matrix": k, "dist_coeffs": [-0.3, 0.1, 0.0, 0.0]}))
+    assert load_calibration(p)[0].dist == (-0.3, 0.1, 0.0, 0.0)  # a webcam's barrel distortion is fine
 
 
 def _write_sim_frames(folder, n_frames: int = 2):

@@ -39,7 +39,7 @@ from tasks.field import FieldParams
 from tasks.hardware.errors import DeviceLostError, PerceptionError
 from tasks.hardware.perception import Measurement
 from tasks.hardware.tracker import FrameReader, is_live, open_capture
-from tasks.perception.camera import CameraConfigError, CameraModel, Extrinsics, Intrinsics, Upright, read_json
+from tasks.perception.camera import CameraConfigError, CameraModel, Extrinsics, Intrinsics, Upright, check_monotonic, read_json
 from tasks.perception.detect import DetectorConfig, FrameError, detect
 from tasks.perception.ego import EgoMeasurement, Limits, ego_measurement, post_priors
 from tasks.perception.lines import LineConfig, line_points
@@ -69,6 +69,8 @@ def load_calibration(path: str | Path) -> tuple[Intrinsics, Extrinsics | None, D
     if unknown:
         raise CameraConfigError(f"{where}: unknown field(s) {unknown}; expected some of {sorted(_CALIB_KEYS)}")
     intr = Intrinsics.from_dict(data, where)
+    if intr.dist:  # as for the simulated lens: a model that folds inside the image would map two rays to one pixel
+        check_monotonic(intr.dist, min(89.0, intr.max_ray_angle_deg() + 1.0), where)
     ex = Extrinsics.from_dict(data["extrinsics"], f"{where}: extrinsics") if "extrinsics" in data else None
     try:
         det = DetectorConfig.from_dict(data["detector"], f"{where}: detector") if "detector" in data else None
