@@ -240,6 +240,28 @@ def test_idle_executor_sends_the_keepalive_and_not_while_moving():
     assert off.sent == ["stop"]  # only the one from close()
 
 
+def test_an_idle_executor_on_a_shared_link_sends_no_keepalive_into_the_others_action():
+    """The learner's training and scoring envs share one link to the robot, an executor each: the idle one's
+    keep-alive must wait while the other's frames keep the robot awake, not land between its command and STOP."""
+    from tasks.hardware import _SharedLink
+
+    a, b = _SharedLink.open("dry:"), _SharedLink.open("dry:")
+    inner = a._inner
+    try:
+        with ActionExecutor(b, watchdog_s=None, keepalive_s=0.15, handle_sigterm=False) as idle, \
+                ActionExecutor(a, hold_s=0.8, pause_s=0.0, watchdog_s=None, keepalive_s=None,
+                               handle_sigterm=False) as busy:
+            time.sleep(0.3)  # both idle at first: keep-alives go out
+            start = len(inner.sent)
+            busy.execute(0)
+            during = inner.sent[start:]
+            assert during[0] == "walk_forward" and during[-1] == "stop" and "noop" not in during, during
+            assert idle.keepalives_sent >= 1
+    finally:
+        a.close()
+        b.close()
+
+
 @pytest.mark.parametrize("keepalive", [True, False])
 def test_keepalive_keeps_the_emulated_robot_awake_between_episodes(keepalive):
     # Margins for a loaded machine: the robot sleeps after 1.5 s without a frame, the keep-alive goes every 0.3 s.

@@ -13,6 +13,7 @@ emulator, calibration and safety.
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 from tasks.hardware.errors import (
@@ -31,7 +32,7 @@ from tasks.hardware.errors import (
     exit_status,
 )
 from tasks.hardware.executor import ACTIONS, ActionExecutor, emergency_stop_all
-from tasks.hardware.ir import STOP
+from tasks.hardware.ir import COMMANDS, STOP
 from tasks.hardware.perception import EmulatorPerception, Measurement, OperatorConsole, PerceptionSource
 from tasks.hardware.transmitters import Transmitter, open_transmitter
 
@@ -126,6 +127,9 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         raise
 
 
+_MOVES = frozenset(COMMANDS[name] for name in ACTIONS)
+
+
 class _SharedLink(Transmitter):
     """One open transmitter per URL in a process, shared by reference count.
 
@@ -134,6 +138,7 @@ class _SharedLink(Transmitter):
     """
 
     _open: dict[str, list[Any]] = {}  # url -> [transmitter, users]
+    _last: dict[str, tuple[float, int]] = {}  # url -> (time.monotonic(), code) of the last frame any user sent
     _lock = threading.Lock()
 
     def __init__(self, url: str, inner: Transmitter) -> None:
@@ -152,6 +157,19 @@ class _SharedLink(Transmitter):
         if self._closed:
             raise DeviceLostError(f"{self.url}: this handle is closed")
         self._inner.send(code)
+        _SharedLink._last[self.url] = (time.monotonic(), code)
+
+    @property
+    def last_frame_at(self) -> float | None:
+        """When any user of this link last sent a frame (`time.monotonic()`): an idle user's keep-alive waits for it."""
+        last = _SharedLink._last.get(self.url)
+        return None if last is None else last[0]
+
+    @property
+    def link_moving(self) -> bool:
+        """Whether the link's last frame, from any user, started a macro action that no STOP has ended yet."""
+        last = _SharedLink._last.get(self.url)
+        return last is not None and last[1] in _MOVES
 
     def __getattr__(self, name: str) -> Any:  # identity, is_emulator, request, sent ...
         return getattr(self._inner, name)

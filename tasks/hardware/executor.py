@@ -177,6 +177,12 @@ class ActionExecutor:
         try:
             if self._moving is not None or self._estop.is_set() or self._closed.is_set():
                 return
+            # A link shared with another executor (the learner's training and scoring envs on one robot): that one's
+            # frames keep the robot awake too, and a NOOP now could land in the middle of its action.
+            shared = getattr(self.transmitter, "last_frame_at", None)
+            if getattr(self.transmitter, "link_moving", False) or (
+                    shared is not None and time.monotonic() - shared < self._keepalive_wall):
+                return
             self.transmitter.send(ir.NOOP)
             self.keepalives_sent += 1
         except Exception as e:  # noqa: BLE001 - a background keep-alive must not kill the thread; the next action reports
