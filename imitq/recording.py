@@ -43,6 +43,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from imitq.callbacks import Callback
+from imitq.envs import MACRO_ACTION_S
 
 EPISODE_FILTERS = ("all", "scoring", "training")
 _RRD_MAGIC = b"RRF2"
@@ -181,6 +182,17 @@ class Recorder(Callback):
         self._success_durations = deque(maxlen=self._window)
         text = json.dumps(cfg, indent=2, sort_keys=True, default=str)
         self.stream.log("experiment/config", rr.TextDocument(text, media_type=rr.MediaType.TEXT), static=True)
+        # A resumed run: pick up where the earlier part left off, so that the same trials are drawn (0, every, ...),
+        # the duration curve matches metrics.csv, and this part's timelines start after the earlier part's.
+        prior = _completed_rows(Path(run_dir)) if run_dir is not None else []
+        for row in prior:
+            self._seen[row["kind"]] = self._seen.get(row["kind"], 0) + 1
+            if row["kind"] == "scoring" and row["outcome"] == "success":
+                self._success_durations.append(float(row["duration_s"]))
+        resume = getattr(self.world_logger, "continue_after", None)
+        if prior and callable(resume):
+            n = sum(int(r["actions"]) for r in prior)
+            resume(n * MACRO_ACTION_S + len(prior), n)  # past the end even if every earlier episode was drawn
         for name in ("success_rate", "duration_s"):
             self.stream.log(f"curves/{self._setup}/{self._seed}/{name}",
                             rr.SeriesLines(names=f"{self._setup} {self._seed}"), static=True)
@@ -291,6 +303,16 @@ def _send_curves(stream: rr.RecordingStream, prefix: str, scoring: Sequence[dict
     if ok.any():
         stream.send_columns(f"{prefix}/duration_s", indexes=[rr.TimeColumn("trial", sequence=trials[ok])],
                             columns=rr.Scalars.columns(scalars=dur[ok]))
+
+
+def _completed_rows(run_dir: Path) -> list[dict[str, str]]:
+    """The metrics.csv rows of the trials a run folder's checkpoint says are done; none for a new run."""
+    try:
+        done = int(json.loads((run_dir / "checkpoint.json").read_text())["trials_done"])
+        with open(run_dir / "metrics.csv", newline="") as f:
+            return [r for r in csv.DictReader(f) if int(r["trial"]) < done]
+    except (OSError, ValueError, KeyError, TypeError):
+        return []
 
 
 def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: int = 10, episodes: str = "all",

@@ -295,6 +295,12 @@ class WorldLogger:
         """Write to `recording` from now on (the experiment recorder calls this)."""
         self.recording = recording
 
+    def continue_after(self, sim_time: float, n_actions: int) -> None:
+        """Start this recording's timelines after `sim_time` and action `n_actions`: the part of a resumed run, which
+        shares the earlier part's recording id, then plays after it instead of over it."""
+        self._clock = max(self._clock, float(sim_time))
+        self._n_actions = max(self._n_actions, int(n_actions))
+
     def blueprint(self) -> rrb.ContainerLike:
         """The episode layout: the 3D world (and the head camera) beside reward, state and action views."""
         world: Any = rrb.Spatial3DView(name="world", origin="world")
@@ -571,6 +577,7 @@ class WorldLogger:
         mujoco.mj_camlight(self._model, self._scratch)
         blob = _jpeg(self.head_camera().render_data(self._scratch))
         self._send(self._cam_entity, [rr.TimeColumn("sim_time", duration=[t]),
+                                      rr.TimeColumn("action", sequence=[self._n_actions]),
                                       rr.TimeColumn("episode", sequence=[self._episode])],
                    rr.EncodedImage.columns(blob=[blob], media_type=["image/jpeg"]))
 

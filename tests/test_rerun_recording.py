@@ -237,6 +237,32 @@ def test_run_experiment_with_the_recorder(tmp_path: Path) -> None:
     assert len(labels) == sum(int(r["actions"]) for r in rows)
 
 
+def test_a_resumed_run_draws_the_same_trials_and_plays_after_the_earlier_part(tmp_path: Path) -> None:
+    pytest.importorskip("tasks")
+    experiment = pytest.importorskip("imitq.experiment")
+    from imitq.agent import AgentConfig
+    from imitq.cli import soccer_state_spec
+    from tasks.rerun_world import WorldLogger
+
+    run_dir = tmp_path / "run"
+
+    def run(trials: int, resume: bool) -> None:
+        cfg = experiment.ExperimentConfig(agent=AgentConfig(setup="i"), trials=trials, seed=0, max_steps=2)
+        rec = make_recorder("run.rrd", run_dir=run_dir, every=2, world_logger=WorldLogger())
+        experiment.run_experiment(cfg, run_dir, soccer_state_spec(), callbacks=[rec], resume=resume)
+
+    run(1, False)
+    run(3, True)  # trials 1 and 2, into run.part1.rrd
+    t0, ep0 = series(read(run_dir / "run.rrd")["world/ball"], "episode", "sim_time")
+    t1, ep1 = series(read(run_dir / "run.part1.rrd")["world/ball"], "episode", "sim_time")
+    # every 2nd trial of each kind, counted over the whole run: trial 0, then trial 2 (episodes 4, 5), not trial 1
+    assert sorted(set(ep0)) == [0, 1] and sorted(set(ep1)) == [4, 5]
+    assert t1.min() > t0.max()  # both parts share the run's recording id: the second plays after the first
+    a0, _ = series(read(run_dir / "run.rrd")["action"], "TextLog:text", "action")
+    a1, _ = series(read(run_dir / "run.part1.rrd")["action"], "TextLog:text", "action")
+    assert a1.min() > a0.max()
+
+
 # -- curves from finished runs -----------------------------------------------------------------------------------------
 
 

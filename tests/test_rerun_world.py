@@ -315,6 +315,8 @@ def test_head_camera_frames(tmp_path: Path) -> None:
     t, blobs = series(cam, "EncodedImage:blob")
     assert t.size == 1 + int(MACRO * 5.0)  # the reset frame, then one every 0.2 s
     assert all(len(b) > 100 for b in blobs)
+    # on the `action` timeline too, as every other world entity, so the view is not empty when it is selected
+    assert all("action" in c.to_record_batch().schema.names for c in cam if not c.is_static)
 
 
 def test_bad_trajectory_and_env_errors(tmp_path: Path) -> None:
