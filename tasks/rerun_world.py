@@ -677,7 +677,23 @@ def record_episode(env: Any, policy: Any, path: str | Path, *, seed: int | None 
     rec = rr.RecordingStream(app_id, recording_id=str(uuid.uuid5(uuid.NAMESPACE_URL, f"{p.name}:{seed}")))
     rec.set_log_time_enabled(False)
     logger = WorldLogger(rec, camera=camera)
-    rec.save(p, default_blueprint=rrb.Blueprint(logger.blueprint(), collapse_panels=True))
+    # Written beside `path` and renamed over it once complete: an error or Ctrl-C leaves an earlier file as it was.
+    with atomic.replacing(p) as tmp:
+        rec.save(tmp, default_blueprint=rrb.Blueprint(logger.blueprint(), collapse_panels=True))
+        try:
+            base, stills, outcome, n = _play(env, act, logger, seed, max_actions, png is not None)
+        finally:
+            logger.close()
+            rec.flush()
+            rec.disconnect()  # the footer: the file is complete (and closed) before it is renamed
+    if png is not None:
+        render_stills(_raw_model(base.physics), stills, Path(png), title=f"{p.name}: {outcome or 'cut'} after {n} actions")
+    return p
+
+
+def _play(env: Any, act: Callable[[Any], Any], logger: WorldLogger, seed: int | None, max_actions: int | None,
+          stills_wanted: bool) -> tuple[Any, list[tuple[float, np.ndarray, str]], Any, int]:
+    """`record_episode`'s episode: reset, then act until the env ends it or `max_actions`; logs every action."""
     gym = hasattr(env, "observation_space") and hasattr(env, "action_space")
     if gym:
         obs, info = env.reset(seed=seed)
@@ -692,7 +708,7 @@ def record_episode(env: Any, policy: Any, path: str | Path, *, seed: int | None 
     logger.log_reset(env, 0)
     base = unwrap_env(env)
     stills: list[tuple[float, np.ndarray, str]] = []
-    if png is not None:
+    if stills_wanted:
         stills.append((_physics_time(base.physics), _raw_data(base.physics).qpos.copy(), "start"))
     outcome = None
     n = 0
@@ -707,7 +723,7 @@ def record_episode(env: Any, policy: Any, path: str | Path, *, seed: int | None 
             obs, reward, info, done = ts.observation, ts.reward or 0.0, {}, ts.last()
         n += 1
         logger.log_step(env, action, float(reward), _observation_state(obs), info)
-        if png is not None:
+        if stills_wanted:
             traj = getattr(base.task, "last_trajectory", None) or {}
             label = logger._label(action)
             for t, q in zip(traj.get("time", ()), traj.get("qpos", ()), strict=False):
@@ -718,12 +734,7 @@ def record_episode(env: Any, policy: Any, path: str | Path, *, seed: int | None 
         if done:
             break
     logger.end_episode(str(outcome) if outcome is not None else ("truncated" if n == max_actions else None))
-    logger.close()
-    rec.flush()
-    rec.disconnect()
-    if png is not None:
-        render_stills(_raw_model(base.physics), stills, Path(png), title=f"{p.name}: {outcome or 'cut'} after {n} actions")
-    return p
+    return base, stills, outcome, n
 
 
 def render_stills(model: mujoco.MjModel, samples: list[tuple[float, np.ndarray, str]], path: Path, *,

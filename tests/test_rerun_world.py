@@ -380,6 +380,25 @@ def test_record_episode_dm_control_soccer(tmp_path: Path) -> None:
     assert len(states) == 2
 
 
+def test_an_interrupted_recording_leaves_the_earlier_file_whole(tmp_path: Path) -> None:
+    tasks = pytest.importorskip("tasks")
+    path = record_episode(tasks.load("scoring_test", seed=0), lambda s: 0, tmp_path / "episode.rrd", seed=0,
+                          max_actions=1)
+    before = path.read_bytes()
+    calls = []
+
+    def operator_presses_ctrl_c(state):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return 2
+
+    with pytest.raises(KeyboardInterrupt):
+        record_episode(tasks.load("scoring_test", seed=0), operator_presses_ctrl_c, path, seed=0, max_actions=5)
+    assert path.read_bytes() == before and sorted(f.name for f in tmp_path.iterdir()) == ["episode.rrd"]
+    assert "world/ball" in read(path)  # still a readable recording
+
+
 def test_record_episode_gymnasium(tmp_path: Path) -> None:
     gym = pytest.importorskip("gymnasium")
     pytest.importorskip("tasks")
