@@ -109,7 +109,7 @@ def _hand_coded() -> Any:
     return _world("hand_coded")
 
 
-def _recorder(args: argparse.Namespace, run_dir: Path) -> list[Any]:
+def _recorder(args: argparse.Namespace, run_dir: Path, key: str = "") -> list[Any]:
     target = getattr(args, "rerun", None)
     if not target:
         return []
@@ -120,7 +120,7 @@ def _recorder(args: argparse.Namespace, run_dir: Path) -> list[Any]:
     world = _world("world_logger")
     try:
         return [make_recorder(target, run_dir=run_dir, every=args.rerun_every, episodes=args.rerun_episodes,
-                              world_logger=world)]
+                              world_logger=world, key=key)]
     except ValueError as exc:
         raise CliError(str(exc)) from exc
 
@@ -164,7 +164,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
     teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
     train_env = _env(args, "training")
     env_ids = (None, None) if args.robot else _sim_ids()
-    callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."))
+    callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."),
+                          key=f"teach {out.name} {args.teacher} seed={args.seed}")
     for cb in callbacks:
         cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
     try:
@@ -258,7 +259,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     task = {"scoring_test": "scoring_test", "training": "training"}[args.task]
     env = _env(args, task)
     out_dir = Path(args.out) if args.out else Path(".")
-    callbacks = _recorder(args, out_dir)
+    callbacks = _recorder(args, out_dir, key=f"evaluate {args.policy} {args.task} seed={args.seed}")
     for cb in callbacks:
         cb.on_run_start({"command": "evaluate", "policy": args.policy}, out_dir)
     try:

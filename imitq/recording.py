@@ -169,6 +169,7 @@ class Recorder(Callback):
         self._window = _DEFAULT_WINDOW
         self._success_durations: deque[float] = deque(maxlen=_DEFAULT_WINDOW)
         self._rows: list[dict[str, Any]] = []
+        self._episodes = 0  # summaries recorded by this recorder
         self._closed = False
         # A caller that never reaches on_run_end (an exception, Ctrl-C) still gets a complete file.
         atexit.register(self.close)
@@ -242,6 +243,7 @@ class Recorder(Callback):
         row["mean_success_duration_s"] = (float(np.mean(self._success_durations)) if self._success_durations
                                           else math.nan)
         self._rows.append(row)
+        self._episodes += 1
         # Buffer the summaries and write them column-wise: after each fully recorded episode (live viewers see the
         # curves move with the film) or every `every` episodes at the latest.
         if self._recording or len(self._rows) >= self.every:
@@ -274,6 +276,10 @@ class Recorder(Callback):
         if self.server is not None:
             stop_server(self.server)
             self.server = None
+        if self.path is not None and self._episodes == 0:
+            # A command that stopped before its first episode (a bad --out, a folder that already holds a run):
+            # no recording file, rather than a stub that takes the next part's name.
+            self.path.unlink(missing_ok=True)
         self._closed = True
         atexit.unregister(self.close)
 
@@ -316,7 +322,7 @@ def _completed_rows(run_dir: Path) -> list[dict[str, str]]:
 
 
 def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: int = 10, episodes: str = "all",
-                  world_logger: Any = None) -> Recorder:
+                  world_logger: Any = None, key: str = "") -> Recorder:
     """A rerun recorder callback for `run_experiment`.
 
     `target`: an `.rrd` path (relative paths go under `run_dir`; an existing file is kept and `<stem>.part<k>.rrd`
@@ -332,7 +338,9 @@ def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: i
     if episodes not in EPISODE_FILTERS:
         raise ValueError(f"rerun episodes must be one of {', '.join(EPISODE_FILTERS)}, got {episodes!r}")
     run_dir = Path(run_dir)
-    recording_id = str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitq:{run_dir.resolve()}"))
+    # The run folder names the recording, so a resumed run's part joins it; `key` tells apart the commands that share
+    # a folder without being one run (evaluations of different policies into one folder).
+    recording_id = str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitq:{run_dir.resolve()}" + (f":{key}" if key else "")))
     stream = rr.RecordingStream(app_id, recording_id=recording_id)
     # Logged time is simulated time: no wall-clock timeline, so seeded runs give the same recording.
     stream.set_log_time_enabled(False)

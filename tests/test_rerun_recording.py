@@ -74,12 +74,26 @@ def test_relative_paths_go_under_run_dir_and_never_overwrite(tmp_path: Path) -> 
     run_dir = tmp_path / "run"
     first = make_recorder("rec/run.rrd", run_dir=run_dir)
     first.on_run_start({"setup": "i", "seed": 1}, run_dir)
+    first.on_episode_end(0, "scoring", 1, "timeout", -84.0, 84, 302.4, 0.0)
     first.on_run_end()
     assert (run_dir / "rec" / "run.rrd").is_file()
     second = make_recorder("rec/run.rrd", run_dir=run_dir)
     second.on_run_end()
     assert second.description.endswith("run.part1.rrd")
     assert (run_dir / "rec" / "run.rrd").stat().st_size > 0
+    # a command that ended before its first episode (a bad --out, say) leaves no stub part behind
+    assert not (run_dir / "rec" / "run.part1.rrd").exists()
+
+
+def test_commands_sharing_a_folder_are_separate_recordings_and_a_resumed_run_is_one(tmp_path: Path) -> None:
+    def rid(key: str, name: str) -> str:
+        rec = make_recorder(name, run_dir=tmp_path, key=key)
+        rec.on_run_end()
+        return rec.stream.get_recording_id()
+
+    a, b = rid("evaluate runs/a seed=0", "a.rrd"), rid("evaluate runs/b seed=0", "b.rrd")
+    assert a != b  # two policies evaluated into one folder: the viewer must not merge them
+    assert rid("", "run.rrd") == rid("", "run2.rrd")  # a run's parts: one recording, by its folder
 
 
 def test_view_checks_the_file_before_starting_a_viewer(tmp_path: Path) -> None:
