@@ -68,9 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     cols = columns()
     chosen = list(cols) if args.columns is None else args.columns.split(",")
     unknown = [c for c in chosen if c not in cols]
-    if unknown or args.situations < 0:
-        print(f"bench_transfer: --columns must be some of {list(cols)} and --situations >= 0, got {args.columns!r}, "
-              f"{args.situations}", file=sys.stderr)
+    if unknown or "ground_truth" not in chosen or args.situations < 0:
+        print(f"bench_transfer: --columns must include ground_truth and be some of {list(cols)}, and --situations "
+              f">= 0; got {args.columns!r}, {args.situations}", file=sys.stderr)
         return 2
     rows: dict[str, object] = {"hand-coded": HandCodedPolicy()}
     for spec in args.policy:
@@ -89,11 +89,25 @@ def main(argv: list[str] | None = None) -> int:
           f"{args.situations} training situations; seed {args.seed}")
     print("| controller | " + " | ".join(chosen) + " |")
     print("|---|" + "---|" * len(chosen))
+    ratios: dict[str, list[str]] = {}
     for name, policy in rows.items():
         cells = [cell(policy, cols[c], args.situations, args.seed) for c in chosen]
         text = [f"{r['scoring']}/10, {r['duration']:.0f} s; {100 * r['training']:.0f} %" for r in cells]
         print(f"| {name} | " + " | ".join(text) + " |", flush=True)
+        gt = cells[chosen.index("ground_truth")]
+        ratios[name] = [f"{_ratio(r['scoring'], gt['scoring'])}, {_ratio(r['duration'], gt['duration'])}; "
+                        f"{_ratio(r['training'], gt['training'])}" for r in cells]
+    print("\nratios to the row's ground-truth column (the same run): scoring successes, mean successful duration; "
+          "training success")
+    print("| controller | " + " | ".join(chosen) + " |")
+    print("|---|" + "---|" * len(chosen))
+    for name, text in ratios.items():
+        print(f"| {name} | " + " | ".join(text) + " |")
     return 0
+
+
+def _ratio(value: float, baseline: float) -> str:
+    return f"{value / baseline:.2f}" if baseline and math.isfinite(value) and math.isfinite(baseline) else "-"
 
 
 if __name__ == "__main__":
