@@ -132,6 +132,8 @@ def main() -> int:
             + ("  PASS" if passed else "  FAIL")
         )
     print(f"falls: {coarse['falls']} at dt, {fine['falls']} at dt/2")
+    worst = max(ACTION_NAMES, key=lambda name: float(np.max(rel[name])))
+    print(f"largest change of a primitive's mean displacement: {100 * float(np.max(rel[worst])):.1f}% ({worst})")
     print(f"convergence overall: {'PASS' if ok else 'FAIL'} (threshold {100 * THRESHOLD:.0f}%)")
 
     push_dt, push_half = ball_push(dt), ball_push(dt / 2)
