@@ -1,4 +1,4 @@
-"""Simulation speed: env.step against raw mj_step on the same model, and the 2-core vector path against one core.
+"""Simulation speed: env.step against the raw physics of its macro actions, and 2 cores against one.
 
     python benchmarks/bench_sim.py [--actions 200] [--scenes-only] [--stages]
     valgrind --tool=callgrind --toggle-collect=mj_step python benchmarks/bench_sim.py --steps-only scene --actions 40
@@ -17,9 +17,10 @@ Prints, from one run (the machine is shared and noisy, so only same-run ratios m
 - with --steps-only MODEL, nothing but the same macro actions stepped with `mj_step` (no timing, no output but the
   final trunk position), so that callgrind counts the instructions of the physics alone: a measure the machine's load
   does not move, where timings on a shared machine scatter by a few per cent;
-- raw `mj_step` physics steps/s (a Python loop setting the same gait controls each step);
-- `env.step` physics steps/s and macro actions/s, and their ratio to raw (target >= 0.9); each the best of three
-  interleaved runs;
+- raw physics steps/s: the macro actions env.step runs, replayed from their start states as native rollouts with
+  the sensors skipped, as env.step runs them, but without the task, trajectory and observation;
+- `env.step` physics steps/s and macro actions/s, and their ratio to raw (target >= 0.9: the env's own overhead at
+  most 10 %); each the best of three interleaved runs;
 - `mujoco.rollout` over a batch of worlds with 2 threads against 1 thread;
 - the batched vector env (`tasks.batch.SoccerVectorEnv`, one rollout over 8 worlds) with 1 and 2 threads, and
   gymnasium's AsyncVectorEnv over 2 processes, against one env, in macro actions/s (target >= 1.7x with 2 threads).
@@ -203,19 +204,38 @@ def _actions(n: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).choice(4, size=n, p=[0.55, 0.1, 0.175, 0.175])
 
 
-def raw_mj_step(n_actions: int) -> float:
+def macro_starts(n_actions: int) -> tuple[mujoco.MjModel, list[tuple[np.ndarray, np.ndarray, int]]]:
+    """The start state, warm start and action of each macro action `env_step` runs (untimed), to replay them raw."""
     env = tasks.load("training", seed=0)
     env.reset()
     model, data = env.physics.model.ptr, env.physics.data.ptr
-    ctrls = [gait.macro_ctrl(model, a) for a in range(4)]
-    steps = 0
-    start = time.perf_counter()
+    full = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    starts = []
     for a in _actions(n_actions):
-        for row in ctrls[a]:
-            data.ctrl[:] = row
-            mujoco.mj_step(model, data)
-        steps += len(ctrls[a])
-    return steps / (time.perf_counter() - start)
+        state = np.empty(mujoco.mj_stateSize(model, full))
+        mujoco.mj_getState(model, data, state, full)
+        starts.append((state, data.qacc_warmstart.copy(), int(a)))
+        if env.step(int(a)).last():
+            env.reset()
+    return model, starts
+
+
+def raw_rollout(model: mujoco.MjModel, starts: list[tuple[np.ndarray, np.ndarray, int]]) -> float:
+    """The physics alone of the macro actions env.step runs: each replayed from its start state as one native rollout
+    with the sensors skipped, as env.step runs it, but without the task, trajectory and observation. The baseline of
+    env.step's own overhead: the same physics, the same episodes (resets included)."""
+    ctrls = [gait.macro_ctrl(model, a) for a in range(4)]
+    scratch = mujoco.MjData(model)
+    out = {len(c): np.empty((1, len(c), starts[0][0].size)) for c in ctrls}
+    steps = 0
+    with sensors_skipped([model]):
+        start = time.perf_counter()
+        for state, warm, a in starts:
+            ctrl = ctrls[a]
+            mujoco.rollout.rollout(model, scratch, state, ctrl[None], state=out[len(ctrl)], initial_warmstart=warm[None])
+            steps += len(ctrl)
+        elapsed = time.perf_counter() - start
+    return steps / elapsed
 
 
 def env_step(n_actions: int) -> tuple[float, float]:
@@ -293,11 +313,12 @@ def main() -> None:
     print(f"model: nq={model.nq} nv={model.nv} nu={model.nu} timestep={model.opt.timestep * 1e3:.1f} ms, "
           f"{round(gait.MACRO_DURATION / model.opt.timestep)} physics steps per macro action")
     raw = env_sps = env_aps = 0.0
+    replay = macro_starts(n)
     for _ in range(3):  # the best of three interleaved runs each: one pass scatters by 10-20 % on a shared machine
-        raw = max(raw, raw_mj_step(n))
+        raw = max(raw, raw_rollout(*replay))
         sps, aps = env_step(n)
         env_sps, env_aps = max(env_sps, sps), max(env_aps, aps)
-    print(f"raw mj_step loop       : {raw:10.0f} physics steps/s")
+    print(f"raw rollout (physics)  : {raw:10.0f} physics steps/s")
     print(f"env.step (rollout)     : {env_sps:10.0f} physics steps/s = {env_aps:6.1f} macro actions/s "
           f"({env_aps * gait.MACRO_DURATION:.0f}x real time)")
     print(f"ratio env/raw          : {env_sps / raw:10.2f}   (target >= 0.9)")
