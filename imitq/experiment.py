@@ -194,6 +194,14 @@ def _load_checkpoint(run_dir: Path) -> tuple[dict, dict[str, np.ndarray], list[d
     return meta, arrays, rows
 
 
+def completed_rows(run_dir: Path) -> list[dict]:
+    """The metrics.csv rows of the trials the run folder's checkpoint says are done: none for a new run (no
+    checkpoint); ValueError naming the folder for one that cannot be read."""
+    if not ((run_dir / "checkpoint.npz").is_file() or (run_dir / "checkpoint.json").is_file()):
+        return []
+    return _load_checkpoint(run_dir)[2]
+
+
 def config_difference(cfg_path: Path, cfg_json: dict) -> list[str]:
     """The fields, `trials` aside, in which the run configuration at `cfg_path` differs from `cfg_json`."""
     try:  # through the dataclass, so options added since the run started compare at their defaults

@@ -312,12 +312,13 @@ def _send_curves(stream: rr.RecordingStream, prefix: str, scoring: Sequence[dict
 
 
 def _completed_rows(run_dir: Path) -> list[dict[str, str]]:
-    """The metrics.csv rows of the trials a run folder's checkpoint says are done; none for a new run."""
+    """`imitq.experiment.completed_rows` (the checkpoint the run resumes from); none where it cannot be read, since
+    the run itself then stops with that error."""
+    from imitq.experiment import completed_rows
+
     try:
-        done = int(json.loads((run_dir / "checkpoint.json").read_text())["trials_done"])
-        with open(run_dir / "metrics.csv", newline="") as f:
-            return [r for r in csv.DictReader(f) if int(r["trial"]) < done]
-    except (OSError, ValueError, KeyError, TypeError):
+        return completed_rows(run_dir)
+    except ValueError:
         return []
 
 

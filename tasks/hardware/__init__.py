@@ -185,6 +185,7 @@ class _SharedLink(Transmitter):
                 if entry[1] > 0:
                     return
                 del self._open[self.url]
+                _SharedLink._last.pop(self.url, None)  # a link opened later starts with no frame of this one's
         self._inner.close()
 
 
