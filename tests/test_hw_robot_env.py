@@ -14,8 +14,9 @@ from tasks.hardware import make_robot_env
 from tasks.hardware.errors import OperatorQuit, PerceptionError
 from tasks.hardware.executor import ActionExecutor, emergency_stop_all
 from tasks.hardware.perception import Measurement, OperatorConsole
-from tasks.hardware.robot_env import RobotEnv, pose_from_posts, post_positions
+from tasks.hardware.robot_env import RobotEnv
 from tasks.hardware.transmitters import DryTransmitter
+from tasks.perception.posts import pose_from_posts, post_positions
 from tasks.state import INDEX, compute_state
 
 
@@ -101,6 +102,22 @@ def test_pose_from_posts_inverts_the_egocentric_posts():
         x, y, h = pose_from_posts(np.array(le), np.array(re), field)
         assert (x, y) == pytest.approx(pose[:2], abs=1e-9)
         assert math.remainder(h - pose[2], 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_pose_from_posts_refuses_two_posts_seen_at_one_place():
+    with pytest.raises(PerceptionError, match="same place"):
+        pose_from_posts(np.array([1.0, 0.2]), np.array([1.0, 0.2]), FieldParams())
+
+
+def test_the_world_model_loads_without_the_hardware_adapter():
+    # The simulation's camera mode builds a world model; it must not drag the IR adapter (threads, links) along.
+    import subprocess
+    import sys
+
+    code = ("import sys; from tasks.perception.world_model import WorldModel; WorldModel(); "
+            "print(sorted(m for m in sys.modules if m.startswith('tasks.hardware')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
 
 
 def test_camera_style_measurements_give_the_same_state():

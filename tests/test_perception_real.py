@@ -12,8 +12,8 @@ import pytest
 import tasks
 from tasks.hardware.errors import PerceptionError
 from tasks.hardware.perception import Measurement, PerceptionSource
-from tasks.hardware.robot_env import pose_from_posts
 from tasks.perception.camera import CameraConfigError, Intrinsics
+from tasks.perception.posts import pose_from_posts
 from tasks.perception.real import CameraSource, calibrate, load_calibration, main
 from tasks.perception.sim import CameraPerception
 

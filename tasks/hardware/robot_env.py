@@ -34,10 +34,11 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
-from tasks.field import FieldParams, goal_posts
+from tasks.field import FieldParams
 from tasks.hardware.errors import EmergencyStop, PerceptionError
 from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor, action_name
 from tasks.hardware.perception import Measurement, PerceptionSource
+from tasks.perception.posts import pose_from_posts, post_positions
 from tasks.rules import ball_event
 from tasks.state import STATE_DIM, compute_state
 
@@ -45,29 +46,6 @@ TASKS = ("scoring_test", "training")
 TIME_LIMIT_S = 300.0
 STEP_REWARD = -1.0
 EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
-
-
-def post_positions(field: FieldParams, goal: str = "opponent_goal") -> tuple[np.ndarray, np.ndarray]:
-    """Field positions of a goal's left and right posts on its goal line, as an attacker facing that goal sees them
-    (`tasks.field.goal_posts`): the opponent goal's at (2.25, +0.75) and (2.25, -0.75) m by default, the own goal's at
-    (-2.25, -0.75) and (-2.25, +0.75) m."""
-    left, right = goal_posts(field, goal)
-    return np.array(left), np.array(right)
-
-
-def pose_from_posts(left_ego: np.ndarray, right_ego: np.ndarray, field: FieldParams,
-                    goal: str = "opponent_goal") -> tuple[float, float, float]:
-    """The robot pose that puts a goal's two posts, known in the field, where the robot sees them (egocentric)."""
-    lw, rw = post_positions(field, goal)
-    le, re = np.asarray(left_ego, float), np.asarray(right_ego, float)
-    dw, de = rw - lw, re - le
-    if np.hypot(*de) < 1e-6:
-        raise PerceptionError("pose from posts: the two posts were measured at the same place")
-    heading = math.atan2(dw[1], dw[0]) - math.atan2(de[1], de[0])
-    c, s = math.cos(heading), math.sin(heading)
-    rot = np.array([[c, -s], [s, c]])
-    xy = 0.5 * ((lw - rot @ le) + (rw - rot @ re))
-    return float(xy[0]), float(xy[1]), math.atan2(s, c)
 
 
 class RobotEnv(dm_env.Environment):

@@ -3,6 +3,8 @@
 - `camera`: intrinsics, extrinsics (camera pose in the trunk frame), projection onto the ground plane;
 - `detect`: colour segmentation and blob analysis (OpenCV);
 - `ego`: detections to egocentric ball and post positions, post labels, confidences;
+- `posts`: a goal's two posts on the map, and the robot pose a sighting of both fixes;
+- `world_model`: the belief over the robot's pose and the ball, fused from measurements and odometry;
 - `sim`: `CameraPerception(physics)`, the simulated head camera as the tasks' measurement source;
 - `real`: `CameraSource`, a `cv2.VideoCapture` camera as the robot environment's `PerceptionSource`, and the
   checkerboard calibration command (`python -m tasks.perception.real calibrate ...`).

@@ -56,6 +56,7 @@ import numpy as np
 from tasks import state as state_lib
 from tasks.field import FieldParams
 from tasks.perception.lines import FieldLines
+from tasks.perception.posts import pose_from_posts, post_positions
 
 # The four primitives' displacement in the robot's frame at the action's start: (dx m, dy m, dyaw rad) mean and
 # standard deviation, from the primitive table of models/robosapien/README.md (`python -m tasks.calibrate --n 100`,
@@ -124,8 +125,6 @@ class WorldModel:
     """Belief over the robot's pose and the ball's position (see the module docstring)."""
 
     def __init__(self, field: FieldParams | None = None, params: WorldModelParams | None = None) -> None:
-        from tasks.hardware.robot_env import post_positions  # the map's post points (numpy only)
-
         self.field = field or FieldParams()
         self.params = params or WorldModelParams()
         self.posts = post_positions(self.field)  # (left, right) on the goal line, as the state takes them
@@ -328,8 +327,6 @@ class WorldModel:
         self._kalman_pose(nu, h, s)
 
     def _relocalise(self, left_ego: np.ndarray, right_ego: np.ndarray, goal: str, kidnap: bool = True) -> None:
-        from tasks.hardware.robot_env import pose_from_posts
-
         self.pose = np.array(pose_from_posts(left_ego, right_ego, self.field, goal))
         dist = 0.5 * float(np.hypot(*left_ego) + np.hypot(*right_ego))
         sd = self.params.post_sd + self.params.post_sd_per_m * dist
