@@ -134,7 +134,7 @@ def _hand_coded() -> Any:
     return _world("hand_coded")
 
 
-def _recorder(args: argparse.Namespace, run_dir: Path, key: str = "") -> list[Any]:
+def _recorder(args: argparse.Namespace, run_dir: Path, *, resumable: bool) -> list[Any]:
     target = getattr(args, "rerun", None)
     if not target:
         return []
@@ -145,7 +145,7 @@ def _recorder(args: argparse.Namespace, run_dir: Path, key: str = "") -> list[An
     world = _world("world_logger")
     try:
         return [make_recorder(target, run_dir=run_dir, every=args.rerun_every, episodes=args.rerun_episodes,
-                              world_logger=world, key=key)]
+                              world_logger=world, resumable=resumable)]
     except ValueError as exc:
         raise CliError(str(exc)) from exc
 
@@ -196,8 +196,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
     teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
     train_env = _env(args, "training")
     env_ids = (None, None) if args.robot else _sim_ids()
-    callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."),
-                          key=f"teach {out.name} {args.teacher} seed={args.seed}")
+    # A teaching session is never resumed, so it is a recording of its own, apart from earlier ones in the folder.
+    callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."), resumable=False)
     for cb in callbacks:
         cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
     try:
@@ -254,7 +254,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else DEFAULT_LOGS / f"setup-{agent.setup}_seed{args.seed}"
     spec = _world("soccer_state_spec")
     envs: dict[str, Any] = {}
-    callbacks = _recorder(args, out)
+    callbacks = _recorder(args, out, resumable=True)  # a resumed run continues its recording
     if args.robot:
         train_env, test_env = _sim_envs(args)
         envs = {"train_env": train_env, "test_env": test_env}
@@ -294,7 +294,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     task = args.task
     env = _env(args, task)
     out_dir = Path(args.out) if args.out else Path(".")
-    callbacks = _recorder(args, out_dir, key=f"evaluate {args.policy} {args.task} seed={args.seed}")
+    callbacks = _recorder(args, out_dir, resumable=False)  # evaluations into one folder are separate recordings
     for cb in callbacks:
         cb.on_run_start({"command": "evaluate", "policy": args.policy}, out_dir)
     try:

@@ -322,15 +322,33 @@ def _completed_rows(run_dir: Path) -> list[dict[str, str]]:
         return []
 
 
+def recording_id(run_dir: Path, path: Path | None = None, *, resumable: bool = True) -> str:
+    """The rerun recording id of a recorder: the viewer shows the files and streams that share an id as one recording.
+
+    `resumable` (a run that a later command may resume, `imitq train`): the run folder's id, since the folder holds
+    that one run, so a resumed run's parts join one recording. Otherwise (a one-off command, `imitq teach` or
+    `imitq evaluate`) the id of the file it writes, `path`, which no later command overwrites, so two commands recording
+    into one folder stay apart. Both are derived, not drawn: a seeded command repeated at the same place writes the same
+    recording. A one-off command streaming to a viewer (`path` None) has no such name and gets a fresh id; a live
+    stream leaves no file to repeat.
+    """
+    if resumable:
+        return str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitq:{Path(run_dir).resolve()}"))
+    if path is not None:
+        return str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitq-file:{Path(path).resolve()}"))
+    return str(uuid.uuid4())
+
+
 def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: int = 10, episodes: str = "all",
-                  world_logger: Any = None, key: str = "") -> Recorder:
+                  world_logger: Any = None, resumable: bool = True) -> Recorder:
     """A rerun recorder callback for `run_experiment`.
 
     `target`: an `.rrd` path (relative paths go under `run_dir`; an existing file is kept and `<stem>.part<k>.rrd`
     written beside it), `"spawn"` (start a native viewer) or `"serve"` (a `rerun --serve-web` child process bound to
     127.0.0.1: gRPC plus web viewer, address printed, no browser opened, stopped when the recorder closes).
     `every`: draw every N-th episode of each kind in full; `episodes`: which kinds to draw ("all", "scoring",
-    "training"). `world_logger`: e.g. `tasks.rerun_world.WorldLogger()`.
+    "training"). `world_logger`: e.g. `tasks.rerun_world.WorldLogger()`. `resumable`: whether the run folder names the
+    recording (a run that may be resumed) or the file does (a one-off command); see `recording_id`.
     """
     if not isinstance(target, str) or not target:
         raise ValueError(f"rerun target must be an .rrd path, 'spawn' or 'serve', got {target!r}")
@@ -339,34 +357,31 @@ def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: i
     if episodes not in EPISODE_FILTERS:
         raise ValueError(f"rerun episodes must be one of {', '.join(EPISODE_FILTERS)}, got {episodes!r}")
     run_dir = Path(run_dir)
-    # The run folder names the recording, so a resumed run's part joins it; `key` tells apart the commands that share
-    # a folder without being one run (evaluations of different policies into one folder).
-    recording_id = str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitq:{run_dir.resolve()}" + (f":{key}" if key else "")))
-    stream = rr.RecordingStream(app_id, recording_id=recording_id)
+    if target not in ("spawn", "serve") and not target.endswith(".rrd"):
+        raise ValueError(f"unknown rerun target {target!r}: expected a path ending in .rrd, 'spawn' or 'serve'")
+    # The file is chosen first: a one-off command's recording is named by it.
+    path = _resolve_rrd(target, run_dir) if target.endswith(".rrd") else None
+    stream = rr.RecordingStream(app_id, recording_id=recording_id(run_dir, path, resumable=resumable))
     # Logged time is simulated time: no wall-clock timeline, so seeded runs give the same recording.
     stream.set_log_time_enabled(False)
     blueprint = _blueprint(world_logger)
-    path: Path | None = None
     server: subprocess.Popen | None = None
-    if target == "spawn":
+    if path is not None:
+        stream.save(path, default_blueprint=blueprint)
+        description = str(path)
+    elif target == "spawn":
         require_display("--rerun spawn", "record a file (--rerun run.rrd) or serve it (--rerun serve)")
         try:  # rerun-sdk's own binary: rr.spawn alone looks for `rerun` on PATH, which an unactivated venv lacks
             rr.spawn(recording=stream, default_blueprint=blueprint, executable_path=rerun_binary())
         except RuntimeError as exc:
             raise ValueError(f"--rerun spawn: the rerun viewer did not start ({str(exc).splitlines()[0]})") from None
         description = "a spawned rerun viewer"
-    elif target == "serve":
+    else:  # serve
         server, uri, web = start_server()
         stream.connect_grpc(uri, default_blueprint=blueprint)
         description = f"rerun server {uri}, web viewer {web}"
         print(f"rerun: open the web viewer at {web} (native viewer: rerun {uri}); it stops when the run ends",
               file=sys.stderr)
-    elif target.endswith(".rrd"):
-        path = _resolve_rrd(target, run_dir)
-        stream.save(path, default_blueprint=blueprint)
-        description = str(path)
-    else:
-        raise ValueError(f"unknown rerun target {target!r}: expected a path ending in .rrd, 'spawn' or 'serve'")
     recorder = Recorder(stream, every=every, episodes=episodes, world_logger=world_logger, description=description,
                         path=path)
     if target == "serve":

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
+from rerun.chunk import RrdReader
 
 from imitq import recording
 from imitq.recording import log_curves, make_recorder, view
@@ -86,14 +87,15 @@ def test_relative_paths_go_under_run_dir_and_never_overwrite(tmp_path: Path) -> 
 
 
 def test_commands_sharing_a_folder_are_separate_recordings_and_a_resumed_run_is_one(tmp_path: Path) -> None:
-    def rid(key: str, name: str) -> str:
-        rec = make_recorder(name, run_dir=tmp_path, key=key)
+    def rid(name: str, resumable: bool) -> str:
+        rec = make_recorder(name, run_dir=tmp_path, resumable=resumable)
         rec.on_run_end()
         return rec.stream.get_recording_id()
 
-    a, b = rid("evaluate runs/a seed=0", "a.rrd"), rid("evaluate runs/b seed=0", "b.rrd")
-    assert a != b  # two policies evaluated into one folder: the viewer must not merge them
-    assert rid("", "run.rrd") == rid("", "run2.rrd")  # a run's parts: one recording, by its folder
+    a, b = rid("a.rrd", False), rid("b.rrd", False)
+    assert a != b  # two evaluations into one folder: the viewer must not merge them
+    assert rid("a.rrd", False) == a  # derived from the file, not drawn
+    assert rid("run.rrd", True) == rid("run2.rrd", True)  # a run's parts: one recording, by its folder
 
 
 def test_view_checks_the_file_before_starting_a_viewer(tmp_path: Path) -> None:
@@ -413,3 +415,28 @@ def test_serve_binds_loopback_only_and_stops(tmp_path: Path, monkeypatch: pytest
     finally:
         rec.on_run_end()
     assert server.poll() is not None, "the server must stop with the recorder"
+
+
+def test_two_teach_sessions_into_one_folder_are_two_recordings(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """The same teach command twice (a redone session replaces the dataset): the second recording goes to
+    teach.part1.rrd and must not merge into the first in the viewer, yet repeating it in a fresh folder repeats it."""
+    pytest.importorskip("tasks.behaviors")
+    cli = pytest.importorskip("imitq.cli")
+
+    def teach(folder: Path) -> None:
+        argv = ["-q", "teach", "--episodes", "1", "--seed", "0", "--out", str(folder / "teacher"), "--rerun",
+                "teach.rrd", "--rerun-every", "1"]
+        assert cli.main(argv) == 0, capsys.readouterr().err
+
+    def rid(path: Path) -> str:
+        (store,) = RrdReader(path).recordings()
+        return store.recording_id
+
+    teach(tmp_path / "a")
+    teach(tmp_path / "a")
+    first, second = rid(tmp_path / "a" / "teach.rrd"), rid(tmp_path / "a" / "teach.part1.rrd")
+    assert first != second
+    # The id is derived, not drawn: the same command into a fresh folder of the same name gives the same recording.
+    (tmp_path / "a").rename(tmp_path / "old")
+    teach(tmp_path / "a")
+    assert rid(tmp_path / "a" / "teach.rrd") == first
