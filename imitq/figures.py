@@ -10,6 +10,7 @@ import csv
 import json
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,10 @@ PAPER = {
 }
 PAPER_FIG3 = "lower gamma -> shorter successful episodes (0.97 fastest, 1.0 slowest); success rate about equal"
 PAPER_ROBOT = "learned policy 153 s vs hand-coded 173 s on the real robot (10/10 scoring episodes)"
+# The figures make_figures draws: file name, then title
+FIG2 = ("fig2_success_rate.png", "Fig. 2: imitation and memory")
+FIG3 = ("fig3_duration.png", "Fig. 3: discount factor")
+FIGURES = (FIG2, FIG3)
 
 
 class FigureError(ValueError):
@@ -143,7 +148,10 @@ def summary_rows(groups: dict) -> list[dict]:
 
 
 def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Path]:
-    """fig2_success_rate.png (all configurations), fig3_duration.png (setup iv by gamma), summary.csv, report.md."""
+    """fig2_success_rate.png (all configurations), fig3_duration.png (setup iv by gamma), summary.csv, report.md.
+
+    A figure these runs do not make (Fig. 3 without two gammas of setup iv) is removed from `out`, where an earlier
+    call may have left it, and the report says it is not drawn."""
     if not run_dirs:
         raise FigureError("no run folders given")
     runs = [load_run(Path(d)) for d in run_dirs]
@@ -160,14 +168,17 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
     paths = []
     fig2 = {k: v for k, v in groups.items() if abs(k[1] - 0.98) < 1e-9} or groups
     paths.append(_plot(fig2, "success_rate", f"success rate (last {window} scoring episodes)",
-                       "Fig. 2: imitation and memory", out / "fig2_success_rate.png",
-                       lambda k: f"setup {k[0]}", window))
+                       FIG2[1], out / FIG2[0], lambda k: f"setup {k[0]}", window))
     fig3 = {k: v for k, v in groups.items() if k[0] == "iv"}
     if len({k[1] for k in fig3}) > 1 or len(groups) == 1:
         fig3 = fig3 or groups
         paths.append(_plot(fig3, "duration", "mean duration of last 50 successful episodes (s)",
-                           "Fig. 3: discount factor", out / "fig3_duration.png",
-                           lambda k: f"setup {k[0]}, gamma {k[1]:g}", None))
+                           FIG3[1], out / FIG3[0], lambda k: f"setup {k[0]}, gamma {k[1]:g}", None))
+    drawn = [fig for fig in FIGURES if out / fig[0] in paths]
+    for name, _ in (fig for fig in FIGURES if fig not in drawn):
+        # An earlier grid's figure, of other runs: left beside this summary and report, it would contradict them.
+        # The runs it was drawn from are kept, so it can be drawn again.
+        (out / name).unlink(missing_ok=True)
     rows = summary_rows(groups)
     atomic.write_csv(out / "summary.csv", list(rows[0]), rows)
     curves = []
@@ -182,7 +193,7 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
                            "success_rate_max": f"{np.max(sr[:, t]):.4f}", "success_duration_mean_s": f"{d_mean:.2f}"})
     atomic.write_csv(out / "curves.csv", list(curves[0]), curves)
     paths += [out / "summary.csv", out / "curves.csv"]
-    paths.append(write_report(out / "report.md", rows, window, extra_md, what_you_see(groups)))
+    paths.append(write_report(out / "report.md", rows, window, extra_md, what_you_see(groups), drawn))
     return paths
 
 
@@ -214,7 +225,10 @@ def what_you_see(groups: dict) -> str:
     return text + "\n"
 
 
-def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", seen: str = "") -> Path:
+def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", seen: str = "",
+                 figures: Sequence[tuple[str, str]] = ()) -> Path:
+    """report.md: the summary table beside the paper, then `seen` (`what_you_see`), links to `figures` ((file name
+    beside the report, title) of those drawn), a line saying so where Fig. 3 is not among them, and `extra_md`."""
     lines = ["# imitq results beside the paper", "",
              f"Success rate: goals over the last {window} scoring episodes, the history starting as {window} failures,",
              f"so before trial {window} the curve is capped at trial/{window}. 'raw first 20' is the plain share of",
@@ -231,6 +245,10 @@ def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", 
     lines += ["", f"Paper, Fig. 3: {PAPER_FIG3}.", f"Paper, §7.3: {PAPER_ROBOT}.", ""]
     if seen:
         lines += [seen]
+    for name, title in figures:
+        lines += [f"![{title}]({name})", ""]
+    if FIG3 not in figures:
+        lines += ["Fig. 3 is not drawn: these runs hold setup iv at fewer than two discounts (gammas).", ""]
     if extra_md:
         lines += [extra_md, ""]
     atomic.write_text(path, "\n".join(lines))

@@ -325,6 +325,36 @@ def test_figures_and_report_from_runs(tmp_path):
     assert out / "summary.csv" in paths
 
 
+def _fake_run(path: Path, setup: str, gamma: float, rates: list[float]) -> Path:
+    """A finished run folder (config.json, metrics.csv) with the given scoring success rates, without any physics."""
+    import csv
+    import json
+
+    path.mkdir(parents=True)
+    (path / "config.json").write_text(json.dumps({"agent": {"setup": setup, "gamma": gamma}, "seed": 0, "window": 2}))
+    with open(path / "metrics.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=("trial", "kind", "outcome", "duration_s", "success_rate",
+                                           "mean_success_duration_s"))
+        w.writeheader()
+        for trial, rate in enumerate(rates):
+            w.writerow({"trial": trial, "kind": "scoring", "outcome": "success", "duration_s": 80.0,
+                        "success_rate": rate, "mean_success_duration_s": 80.0})
+    return path
+
+
+def test_a_grid_without_fig3_leaves_no_earlier_fig3_in_its_folder(tmp_path):
+    out = tmp_path / "fig"
+    fig2 = [_fake_run(tmp_path / s, s, 0.98, [0.5, 1.0]) for s in ("i", "iv")]
+    make_figures([*fig2, _fake_run(tmp_path / "iv_97", "iv", 0.97, [0.5, 1.0])], out)
+    assert (out / "fig3_duration.png").is_file()
+    assert "](fig3_duration.png)" in (out / "report.md").read_text()
+    paths = make_figures(fig2, out)  # the same folder again, now without other gammas: no Fig. 3
+    assert not (out / "fig3_duration.png").exists() and out / "fig3_duration.png" not in paths
+    report = (out / "report.md").read_text()
+    assert "](fig2_success_rate.png)" in report and "fig3_duration.png" not in report
+    assert "Fig. 3 is not drawn" in report
+
+
 def test_the_report_says_whether_fig2s_order_holds():
     import numpy as np
 
