@@ -44,6 +44,7 @@ import rerun.blueprint as rrb
 
 from imitq.callbacks import Callback
 from imitq.envs import MACRO_ACTION_S
+from robosapien_io.rrd import new_recording
 
 EPISODE_FILTERS = ("all", "scoring", "training")
 _RRD_MAGIC = b"RRF2"
@@ -129,19 +130,16 @@ def _resolve_rrd(target: str, run_dir: Path) -> Path:
     path = Path(target).expanduser()
     if not path.is_absolute():
         path = Path(run_dir) / path
-    if path.exists() and path.is_dir():
-        raise ValueError(f"rerun target {target!r}: {path} is a directory, expected an .rrd file path")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"rerun target {target!r}: cannot create the folder {path.parent}: {exc}") from exc
     # A resumed run keeps the earlier file and writes the next part; both share the run's recording id, so the viewer
     # shows them as one recording.
-    k = 1
-    out = path
-    while out.exists():
-        out = path.with_name(f"{path.stem}.part{k}.rrd")
-        k += 1
+    try:
+        out = new_recording(path, parts=True)
+    except ValueError as exc:
+        raise ValueError(f"rerun target {target!r}: {exc}") from None
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"rerun target {target!r}: cannot create the folder {out.parent}: {exc}") from exc
     return out
 
 

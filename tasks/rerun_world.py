@@ -39,6 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from robosapien_io import atomic
+from robosapien_io.rrd import check_name, new_recording
 from tasks import gl
 
 ACTION_FALLBACK_NAMES = ("walk_forward", "walk_backward", "turn_right", "turn_left")
@@ -644,11 +645,7 @@ def _policy_fn(policy: Any) -> Callable[[np.ndarray], Any]:
 
 
 def _rrd_path(path: str | Path) -> Path:
-    p = Path(path)
-    if p.suffix != ".rrd":
-        raise ValueError(f"recording path must end in .rrd, got {str(p)!r}")
-    if p.is_dir():
-        raise ValueError(f"recording path {str(p)!r} is a directory")
+    p = check_name(path)
     try:
         p.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -798,10 +795,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-actions", type=int, default=None)
     parser.add_argument("--camera", action="store_true", help="also log head-camera images (slow)")
     parser.add_argument("--png", default=None, help="also render four stills of the episode into this PNG")
-    parser.add_argument("--out", default="logs/episode.rrd", help="the .rrd file to write")
+    parser.add_argument("--out", default="logs/episode.rrd",
+                        help="the .rrd file to write (default %(default)s); an existing file is refused, not replaced")
     args = parser.parse_args(argv)
     if args.max_actions is not None and args.max_actions < 0:  # a negative cap recorded an empty episode
         parser.error(f"--max-actions must be >= 0, got {args.max_actions}")
+    try:  # before the episode is set up: a recording is never overwritten (imitq's recorder keeps earlier files too)
+        new_recording(args.out)
+    except (FileExistsError, ValueError) as exc:
+        parser.error(str(exc))
 
     kwargs = {"position": args.position} if args.position is not None and args.task == "scoring_test" else {}
     try:

@@ -435,11 +435,13 @@ def test_command_line_records_and_renders_stills(tmp_path: Path, capsys: pytest.
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     _, labels = series(read(out)["action"], "TextLog:text")
     assert labels == ["walk_forward"]
-    with pytest.raises(SystemExit):
-        rerun_world.main(["--policy", "sometimes", "--out", str(out)])
+    capsys.readouterr()
+    with pytest.raises(SystemExit):  # a new --out: `out` itself would be refused before the policy is looked at
+        rerun_world.main(["--policy", "sometimes", "--out", str(tmp_path / "new.rrd")])
+    assert "error: --policy must be handcoded, random or 0-3, got 'sometimes'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         rerun_world.main(["--policy", "0", "--out", str(tmp_path / "ep.txt")])
-    capsys.readouterr()
+    assert "must end in .rrd" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:  # a ball slot outside the ten: the usage and one line, not a traceback
         rerun_world.main(["--position", "12", "--out", str(tmp_path / "p.rrd")])
     assert exc.value.code == 2
@@ -448,6 +450,25 @@ def test_command_line_records_and_renders_stills(tmp_path: Path, capsys: pytest.
         rerun_world.main(["--max-actions", "-1", "--out", str(tmp_path / "m.rrd")])
     assert exc.value.code == 2 and "error: --max-actions must be >= 0, got -1" in capsys.readouterr().err
     assert not (tmp_path / "m.rrd").exists()
+
+
+def test_command_line_refuses_an_existing_recording_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    tasks = pytest.importorskip("tasks")
+    out = tmp_path / "ep.rrd"
+    out.write_bytes(b"RRF2 an earlier recording")
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("the episode was set up although --out names an existing file")
+
+    monkeypatch.setattr(tasks, "load", no_work)
+    with pytest.raises(SystemExit) as exc:
+        rerun_world.main(["--policy", "0", "--max-actions", "1", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2
+    assert f"error: {out} already exists and is not overwritten; choose another name or delete it\n" in err
+    assert err.count("error:") == 1 and "Traceback" not in err
+    assert out.read_bytes() == b"RRF2 an earlier recording" and sorted(f.name for f in tmp_path.iterdir()) == ["ep.rrd"]
 
 
 def test_record_episode_with_head_camera_views(tmp_path: Path) -> None:

@@ -1,0 +1,36 @@
+"""Names of new rerun recordings (.rrd files), shared by `tasks` and `imitq`: an existing recording is never
+overwritten. A new one takes the next free part name beside it (`imitq train --rerun`: a resumed run's next part) or
+is refused (`python -m tasks.rerun_world --out`). Only paths are checked here; nothing is created."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+SUFFIX = ".rrd"
+
+
+def check_name(path: str | os.PathLike) -> Path:
+    """`path` as a Path if it can name a recording file: it ends in .rrd and is not a folder; else ValueError."""
+    p = Path(path)
+    if p.suffix != SUFFIX:
+        raise ValueError(f"{p}: a rerun recording's path must end in {SUFFIX}")
+    if p.is_dir():
+        raise ValueError(f"{p} is a directory, expected an {SUFFIX} file path")
+    return p
+
+
+def new_recording(path: str | os.PathLike, *, parts: bool = False) -> Path:
+    """The file a new recording asked for at `path` is written to (`check_name`'s checks first).
+
+    An existing file is kept: with `parts` the first free `<stem>.part<k>.rrd` beside it is returned, otherwise
+    FileExistsError names it and what to do instead."""
+    p = check_name(path)
+    if not p.exists():
+        return p
+    if not parts:
+        raise FileExistsError(f"{p} already exists and is not overwritten; choose another name or delete it")
+    k = 1
+    while (part := p.with_name(f"{p.stem}.part{k}{SUFFIX}")).exists():
+        k += 1
+    return part
