@@ -53,14 +53,15 @@ def test_protocol_answers(protocol):
     emu, _ = protocol
     assert emu.handle("PING")[0] == "PONG robosapien-emulator 2 speedup=1"
     assert emu.handle("SEND zz")[0].startswith("ERR ? syntax")
-    assert emu.handle("SEND")[0].startswith("ERR ? syntax")
+    assert emu.handle("SEND ")[0].startswith("ERR ? syntax")
     assert emu.handle("SEND 7F")[0].startswith("ERR 7F bad-code")
     assert emu.handle("SEND A6")[0] == "ERR A6 not-emulated (step_forward)"
     assert emu.handle("SEND 81")[0] == "ERR 81 not-emulated (no table entry)"
     assert emu.handle("SEND 8E") == ("OK 8E", None)  # STOP while standing: harmless
     assert emu.handle("RESET scoring_test")[0].startswith("ERR syntax")
     assert emu.handle("FLY")[0] == "ERR unknown-request FLY"
-    assert emu.handle("   ") == (None, None)
+    assert emu.handle("") == emu.handle("\r") == (None, None)
+    assert emu.handle("   ")[0] == "ERR unknown-request    "  # the sketch answers a blank line that is not empty
 
 
 def test_a_held_command_becomes_one_macro_action(protocol):

@@ -14,11 +14,12 @@ from pathlib import Path
 import pytest
 
 from tasks.hardware import ir, make_robot_env, transmitters
-from tasks.hardware.emulator import Emulator, TcpServer
+from tasks.hardware.emulator import Emulator, TcpServer, _LineServer
 from tasks.hardware.errors import CommandRefusedError, ConfigError, DeviceLostError, exit_status
 from tasks.hardware.executor import ActionExecutor
 from tasks.hardware.transmitters import (
     BRIDGE_NAME,
+    EMULATOR_NAME,
     LIRC_CAN_SEND_PULSE,
     LIRC_CAN_SET_SEND_CARRIER,
     LIRC_GET_FEATURES,
@@ -119,19 +120,19 @@ def test_emulator_send_refusals_echo_the_code():
     assert emu.handle("PING")[0] == f"PONG robosapien-emulator {PROTOCOL_VERSION} speedup=1"
     assert protocol_version(emu.handle("PING")[0][5:]) == PROTOCOL_VERSION
     refusals = {
-        "SEND 7f": "ERR 7F bad-code: RoboSapien codes are 80..FF",  # echoed as the sketch does: upper case
+        "SEND 7f": "ERR 7F bad-code outside 80..FF",  # echoed as the sketch does: upper case
         "SEND C4": "ERR C4 not-emulated (no table entry)",
-        "SEND zz": "ERR ? syntax: 'zz' is not two hex digits",
-        "SEND 186": "ERR ? syntax: '186' is not two hex digits",
-        "SEND": "ERR ? syntax: SEND <two hex digits>",
-        "SEND 86 8E": "ERR ? syntax: SEND <two hex digits>",
+        "SEND zz": "ERR ? syntax SEND needs two hex digits, got zz",
+        "SEND 186": "ERR ? syntax SEND needs two hex digits, got 186",
+        "SEND ": "ERR ? syntax SEND needs two hex digits, got ",
+        "SEND 86 8E": "ERR ? syntax SEND needs two hex digits, got 86 8E",
     }
     for request, reply in refusals.items():
         assert emu.handle(request)[0] == reply and is_send_refusal(reply), request
     assert emu.handle("SEND 86")[0] == "OK 86"
     assert emu.handle("SEND 88")[0].startswith("ERR 88 not-emulated: turn_left while walk_forward is held")
-    # other requests' refusals stay bare, and are not taken for a SEND's
-    for request in ("FLY", "RESET training"):
+    # other requests' refusals stay bare, and are not taken for a SEND's ("SEND" alone is no SEND to the sketch)
+    for request in ("FLY", "RESET training", "SEND", "send 86"):
         assert emu.handle(request)[0].startswith("ERR ") and not is_send_refusal(emu.handle(request)[0])
 
 
@@ -359,6 +360,7 @@ def test_bridge_sketch_agrees_with_the_host():
     identity = _define(sketch, "BRIDGE_IDENTITY")
     assert identity == f"{BRIDGE_NAME} {PROTOCOL_VERSION}" and protocol_version(identity) == PROTOCOL_VERSION
     assert _define(sketch, "NO_CODE") == NO_CODE
+    assert f"#define MAX_LINE {transmitters.MAX_LINE}\n" in sketch  # the emulator reads lines as long
     code = re.sub(r"(?m)^\s*//.*$", "", sketch)  # whole-line comments; a literal may hold "//" (socket://)
     assert [lit for lit in re.findall(r'"([^"\n]*)"', code) if BRIDGE_NAME in lit] == [identity]
     assert 'out.println(F("PONG " BRIDGE_IDENTITY));' in code
@@ -390,6 +392,13 @@ struct Print {
   template <typename T> void println(T s) { print(s); println(); }
 };
 static void sendFrame(uint8_t code) { std::printf("# frame %02X\r\n", code); }
+// Arduino's Stream as far as the sketch's feed() uses it: the bytes of one read from the wire.
+struct Stream {
+  const char *data = "";
+  std::size_t len = 0, pos = 0;
+  int available() { return static_cast<int>(len - pos); }
+  int read() { return pos < len ? static_cast<unsigned char>(data[pos++]) : -1; }
+};
 """
 _ARDUINO_MAIN = r"""
 int main() {
@@ -404,20 +413,52 @@ int main() {
 """
 
 
-@pytest.mark.skipif(shutil.which("g++") is None, reason="no C++ compiler")
+# The sketch's line reader (feed) around its handler, fed one byte per read as a slow serial line delivers them: after
+# each '\n' a marker line (never a reply: those end in "\r\n") ends the answer to that line.
+_FEED_MAIN = r"""
+int main() {
+  std::string input;
+  for (int c; (c = std::getchar()) != EOF;) input += static_cast<char>(c);
+  LineReader reader;
+  for (char byte : input) {
+    Stream in;
+    in.data = &byte;
+    in.len = 1;
+    Print out;
+    feed(reader, in, out);
+    std::fwrite(out.text.data(), 1, out.text.size(), stdout);
+    if (byte == '\n') std::fputs("-- next\n", stdout);
+  }
+}
+"""
+_NEXT = b"-- next\n"
+needs_gxx = pytest.mark.skipif(shutil.which("g++") is None, reason="no C++ compiler")
+
+
+def _compile_sketch(tmp_path: Path, main: str, *, upto: str) -> Path:
+    """The sketch's code from hexDigit up to `upto`, with its protocol defines and line buffer, compiled for this
+    machine against stand-ins for Arduino's Print and Stream, with `main`; returns the executable."""
+    sketch = SKETCH.read_text()
+    defines = "\n".join(f'#define {name} "{_define(sketch, name)}"' for name in ("BRIDGE_IDENTITY", "NO_CODE"))
+    [max_line] = re.findall(r"^#define MAX_LINE ([0-9]+)$", sketch, re.M)
+    [reader] = re.findall(r"^struct LineReader \{$.*?^\};$", sketch, re.M | re.S)
+    code = "static int hexDigit" + sketch.split("static int hexDigit", 1)[1].split(upto, 1)[0]
+    source = tmp_path / "bridge.cpp"
+    source.write_text("\n".join([_ARDUINO_STUB, defines, f"#define MAX_LINE {max_line}", reader, code, main]))
+    binary = tmp_path / "bridge"
+    subprocess.run(["g++", "-std=c++17", "-Wall", "-Werror", "-o", str(binary), str(source)], check=True,
+                   capture_output=True, timeout=120)
+    return binary
+
+
+@needs_gxx
 def test_bridge_sketch_replies_as_the_host_reads_them(tmp_path):
     # The sketch's request handler (hexDigit, refuseSend, handle), compiled for this machine against a stand-in for
     # Arduino's Print, answers the protocol's requests; the replies are read with the host's own rules.
-    sketch = SKETCH.read_text()
-    defines = "\n".join(f'#define {name} "{_define(sketch, name)}"' for name in ("BRIDGE_IDENTITY", "NO_CODE"))
-    handler = "static int hexDigit" + sketch.split("static int hexDigit", 1)[1].split("static void feed", 1)[0]
-    source = tmp_path / "bridge.cpp"
-    source.write_text(_ARDUINO_STUB + defines + "\n" + handler + _ARDUINO_MAIN)
-    subprocess.run(["g++", "-std=c++17", "-Wall", "-Werror", "-o", str(tmp_path / "bridge"), str(source)], check=True,
-                   capture_output=True, timeout=120)
+    bridge = _compile_sketch(tmp_path, _ARDUINO_MAIN, upto="static void feed")
     requests = ["PING", "SEND 86", "SEND 8e", "SEND 7F", "SEND zz", "SEND 8", "SEND 186", "SEND ", "FLY"]
-    run = subprocess.run([str(tmp_path / "bridge")], input="\n".join(requests) + "\n", capture_output=True, text=True,
-                         timeout=10, check=True)
+    run = subprocess.run([str(bridge)], input="\n".join(requests) + "\n", capture_output=True, text=True, timeout=10,
+                         check=True)
     replies = [line for line in run.stdout.splitlines() if not line.startswith("# frame")]
     assert replies == [f"PONG {BRIDGE_NAME} {PROTOCOL_VERSION}", "OK 86", "OK 8E", "ERR 7F bad-code outside 80..FF",
                        "ERR ? syntax SEND needs two hex digits, got zz", "ERR ? syntax SEND needs two hex digits, got 8",
@@ -428,6 +469,64 @@ def test_bridge_sketch_replies_as_the_host_reads_them(tmp_path):
         assert is_send_refusal(reply) and reply.split(" ")[1] == send_echo(request[5:]), request
     assert not is_send_refusal(replies[-1])
     assert run.stdout.count("# frame") == 2  # only the two good codes went out
+
+
+# Request lines, good and bad, of every kind the bridge reads, as the bytes before their '\n'. Good SENDs are those the
+# emulator acknowledges whatever the simulation's state (STOP, no-op, wake-up, a walk held and stopped): the codes it
+# has no primitive for, a second movement during a hold and a robot asleep are its own refusals, and PERCEIVE and
+# RESET its own requests, none of which the sketch can have.
+_DIFF_REQUESTS = [
+    # PING, and what is not quite PING
+    b"PING", b"PING\r", b"PI\rNG", b"ping", b"Ping", b"PING ", b" PING", b"\tPING", b"PING x", b"PING\x00 x",
+    # SEND that transmits
+    b"SEND 8E", b"SEND 8e\r", b"SEND ef", b"SEND B1", b"SEND 86", b"SEND 86\r\r", b"SEND 8E", b"SEND 8E\x00 x",
+    # SEND that does not
+    b"send 8E", b"Send 8E", b"SEND  8E", b"SEND\t8E", b"SEND 8E ", b"SEND 8E\t", b" SEND 8E", b"SEND 8E 86",
+    b"SEND 8E86", b"SEND", b"SEND ", b"SEND 8", b"SEND 186", b"SEND zz", b"SEND 8g", b"SEND 0x86", b"SEND +8",
+    b"SEND 7F", b"SEND 7f", b"SEND 00", b"SEND \xe98",
+    # empty, blank and unknown lines (the emulator's own requests in lower case are unknown to both)
+    b"", b"\r", b" ", b"\t", b"FLY", b"fly high", b"OK 8E", b"PONG", b"perceive", b"reset training 0", b"FL\x00Y",
+    b"FLY\xe9",
+    # long lines: 32 characters are read, a 33rd makes the line too long ('\r' is not counted); the next line is read
+    b"SEND " + b"8" * 27, b"X" * 32, b"X" * 32 + b"\r", b"X" * 33, b"SEND 8E" + b" " * 26, b"P" * 100, b"SEND 8E",
+]
+
+
+def _emulator_answers(data: bytes) -> list[bytes]:
+    """What the emulator's line server writes for `data` read one byte at a time, split as _FEED_MAIN splits the
+    sketch's; each frame it transmits is written as the sketch's stand-in does, and its PONG names the bridge (the
+    identity is the one reply meant to differ)."""
+    out = bytearray()
+    emulator = Emulator(Steps(), speedup=1.0, clock=FakeClock(), sleep=lambda dt: None)
+    emulator._transmit = lambda code: out.extend(b"# frame %02X\r\n" % code)
+    rest, last = iter(data), b""
+
+    def read() -> bytes:
+        nonlocal last
+        if last == b"\n":  # the line before has been answered
+            out.extend(_NEXT)
+        byte = next(rest, None)
+        last = b"" if byte is None else bytes([byte])
+        return last
+
+    _LineServer(emulator)._serve_stream(read, out.extend)
+    emulated, bridge = (f"PONG {name} {PROTOCOL_VERSION}".encode() for name in (EMULATOR_NAME, BRIDGE_NAME))
+    return bytes(out).replace(emulated + b" speedup=1\r\n", bridge + b"\r\n").split(_NEXT)
+
+
+@needs_gxx
+def test_emulator_answers_every_line_as_the_bridge_sketch(tmp_path):
+    # The emulator stands in for the board, so each line gets the sketch's answer byte for byte ("\r\n" included) and
+    # the same frames: the sketch's line reader and handler, compiled, against the emulator's line server.
+    bridge = _compile_sketch(tmp_path, _FEED_MAIN, upto="void setup()")
+    data = b"".join(line + b"\n" for line in _DIFF_REQUESTS) + b"PING"  # a line never ended is never answered
+    sketch = subprocess.run([str(bridge)], input=data, capture_output=True, timeout=10, check=True).stdout.split(_NEXT)
+    emulated = _emulator_answers(data)
+    assert len(sketch) == len(emulated) == len(_DIFF_REQUESTS) + 1 and sketch[-1] == b""
+    differ = [(line, want, got) for line, want, got in zip([*_DIFF_REQUESTS, b"PING"], sketch, emulated, strict=True)
+              if want != got]
+    assert not differ, "\n".join(f"{line!r}: sketch {want!r}, emulator {got!r}" for line, want, got in differ)
+    assert sum(answer.count(b"# frame") for answer in sketch) == 9  # the nine good SENDs only
 
 
 @pytest.mark.parametrize("hang_up", [True, False])

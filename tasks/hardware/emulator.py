@@ -5,7 +5,10 @@
 prints the pty's path on its first stdout line; `make_robot_env("serial://<path>")` then runs the whole chain: policy
 -> environment -> transmitter -> wire -> emulated robot -> perception -> policy.
 
-It speaks the bridge's line protocol (README) and adds three requests of its own:
+It speaks the bridge's line protocol (README) and reads each line as the sketch does, byte for byte: every '\\r'
+dropped, an empty line unanswered, one over 32 characters `ERR too-long`, requests case-sensitive with exactly one
+space (`send 86`, `SEND  86` and `SEND 86 ` are refused as the board refuses them), replies ending in "\\r\\n"
+(tests/test_hw_links.py feeds the compiled sketch and the emulator the same bytes). It adds requests of its own:
     PERCEIVE            -> MEAS {json Measurement, plus "rejected_holds" and "last_hold_s"}
     RESET <task> <k>    -> OK RESET        (episode k of scoring_test | training; position k % 10 in the scoring test)
     PING                -> PONG robosapien-emulator 2 speedup=<K>   (2: the bridge protocol's version)
@@ -40,6 +43,7 @@ import dataclasses
 import json
 import logging
 import os
+import re
 import select
 import socket
 import threading
@@ -51,12 +55,17 @@ from tasks.hardware import ir
 from tasks.hardware.errors import platform_error
 from tasks.hardware.executor import ACTIONS, HOLD_S
 from tasks.hardware.perception import Measurement
-from tasks.hardware.transmitters import EMULATOR_NAME, ERR, NO_CODE, PROTOCOL_VERSION, send_echo
+from tasks.hardware.transmitters import EMULATOR_NAME, ERR, MAX_LINE, NO_CODE, PROTOCOL_VERSION, send_echo
 
 log = logging.getLogger(__name__)
 
 IDENTITY = f"{EMULATOR_NAME} {PROTOCOL_VERSION}"
 SIM_OUTCOMES = {None: "none", "success": "success", "failure": "failure", "fall": "fall", "timeout": "none"}
+# The sketch's own refusals, word for word: the emulator stands in for the board, so a host must see what a board says.
+TOO_LONG = f"{ERR} too-long"
+UNKNOWN_REQUEST = f"{ERR} unknown-request"
+SEND_SYNTAX = "syntax SEND needs two hex digits, got"
+BAD_CODE = "bad-code outside 80..FF"
 
 
 class SimBackend(Protocol):
@@ -169,22 +178,28 @@ class Emulator:
         self.received: list[str] = []
 
     def handle(self, line: str) -> tuple[str | None, Callable[[], None] | None]:
-        """Answer one request line; returns (reply, work to do after the reply is on the wire)."""
-        words = line.split()
-        if not words:
+        """Answer one line (what came before its '\\n', a character a byte) as the sketch's reader and handler do;
+        returns (reply, work to do after the reply is on the wire)."""
+        kept = line.replace("\r", "")  # the reader drops every '\r', not only the one before '\n'
+        if len(kept) > MAX_LINE:
+            return TOO_LONG, None
+        if not kept:
             return None, None
-        self.received.append(line)
-        request = words[0].upper()
+        request = reader_request(line)
+        self.received.append(request)
+        # Exact, case-sensitive matches, as the sketch's strcmp and strncmp: a host that sends "ping" or "SEND  86"
+        # is refused here as it would be by the board.
         if request == "PING":
             return f"PONG {IDENTITY} speedup={self.speedup:g}", None
-        if request == "SEND":
-            return self._send(words[1:])
+        if request.startswith("SEND "):
+            return self._send(request[5:])
         if request == "PERCEIVE":
             data = dataclasses.asdict(self.backend.measurement())
             data.update(rejected_holds=self.rejected_holds, last_hold_s=self.last_hold_s)
             return "MEAS " + json.dumps(data, separators=(",", ":")), None
-        if request == "RESET":
-            if len(words) != 3 or not words[2].isdigit():
+        if request == "RESET" or request.startswith("RESET "):
+            words = request.split(" ")
+            if len(words) != 3 or not words[1] or not re.fullmatch(r"[0-9]+", words[2]):
                 return "ERR syntax: RESET <task> <episode>", None
             # The count is the episode's: a hold rejected before (a manual `send`, an earlier run on this emulator)
             # must not fail the next run's first measurement.
@@ -192,16 +207,16 @@ class Emulator:
             self.backend.reset(words[1], int(words[2]))
             self.publish_frames()
             return "OK RESET", None
-        return f"ERR unknown-request {request}", None
+        return f"{UNKNOWN_REQUEST} {request}", None  # the whole line, as the sketch echoes it
 
-    def _send(self, args: list[str]) -> tuple[str, Callable[[], None] | None]:
-        if len(args) != 1:
-            return refuse_send(args, "syntax: SEND <two hex digits>"), None
-        if send_echo(args[0]) == NO_CODE:  # the sketch's rule: exactly two hex digits
-            return refuse_send(args, f"syntax: {args[0]!r} is not two hex digits"), None
-        code = int(args[0], 16)
+    def _send(self, arg: str) -> tuple[str, Callable[[], None] | None]:
+        """`SEND <arg>`: `arg` is all that follows the one space, so a second argument or a trailing space is part
+        of it and makes it no code, as in the sketch."""
+        if send_echo(arg) == NO_CODE:  # the sketch's rule: exactly two hex digits
+            return refuse_send(arg, f"{SEND_SYNTAX} {arg}"), None
+        code = int(arg, 16)
         if not ir.MIN_CODE <= code <= ir.MAX_CODE:
-            return refuse_send(args, "bad-code: RoboSapien codes are 80..FF"), None
+            return refuse_send(arg, BAD_CODE), None
         name = ir.CODE_NAMES.get(code)
         now = self._clock()
         idle = (now - self._last_frame) * self.speedup
@@ -213,13 +228,13 @@ class Emulator:
             self._transmit(code)
             return f"OK {code:02X}", None
         if name is None or (name != ir.STOP and name not in ACTIONS):
-            return refuse_send(args, f"not-emulated ({name or 'no table entry'})"), None
+            return refuse_send(arg, f"not-emulated ({name or 'no table entry'})"), None
         if self.asleep and name != ir.STOP:
-            return refuse_send(args, f"asleep: {name} ignored, the robot is asleep (no frame for {idle:.0f} s of robot "
+            return refuse_send(arg, f"asleep: {name} ignored, the robot is asleep (no frame for {idle:.0f} s of robot "
                                      "time, or sleep); send wake_up"), None
         if name != ir.STOP:
             if self._moving is not None and self._moving[0] != name:
-                return refuse_send(args, f"not-emulated: {name} while {self._moving[0]} is held (STOP first)"), None
+                return refuse_send(arg, f"not-emulated: {name} while {self._moving[0]} is held (STOP first)"), None
             if self._moving is None:
                 self._moving = (name, now)
             self._transmit(code)
@@ -265,10 +280,15 @@ class Emulator:
         self._sleep(ir.frame_duration_us(ir.encode(code)) * 1e-6 / self.speedup)
 
 
-def refuse_send(args: list[str], reason: str) -> str:
-    """The refusal of `SEND <args>`: `ERR <hh> <reason>`, echoing the code (or NO_CODE when it is not one), so the
+def refuse_send(arg: str, reason: str) -> str:
+    """The refusal of `SEND <arg>`: `ERR <hh> <reason>`, echoing the code (or NO_CODE when it is not one), so the
     host can tell it from a late refusal of an earlier SEND."""
-    return f"{ERR} {send_echo(args[0] if len(args) == 1 else '')} {reason}"
+    return f"{ERR} {send_echo(arg)} {reason}"
+
+
+def reader_request(line: str) -> str:
+    """What the sketch's handler is given for `line`: its reader drops every '\\r', and a NUL ends the C string."""
+    return line.replace("\r", "").split("\0", 1)[0]
 
 
 class _LineServer:
@@ -295,7 +315,9 @@ class _LineServer:
             buf += data
             while b"\n" in buf:
                 raw, buf = buf.split(b"\n", 1)
-                self._answer(raw.decode("ascii", "replace").strip(), write)
+                # One character a byte, nothing stripped: the sketch keeps a line's bytes as they came, spaces, tabs and
+                # all, and echoes them in its refusals.
+                self._answer(raw.decode("latin-1"), write)
 
     def _answer(self, line: str, write: Callable[[bytes], None]) -> None:
         with self.emulator.lock:
@@ -308,10 +330,10 @@ class _LineServer:
             log.exception("emulator: %r failed", line)
             self.errors.append(f"{line}: {e}")
             reason = f"sim-error {type(e).__name__}: {e}".replace("\n", " ")
-            words = line.split()
+            request = reader_request(line)
             # A SEND's refusal echoes its code, whatever refused it; other requests' refusals are bare.
-            sent = bool(words) and words[0].upper() == "SEND"
-            reply, work = (refuse_send(words[1:], reason) if sent else f"{ERR} {reason}"), None
+            sent = request.startswith("SEND ")
+            reply, work = (refuse_send(request[5:], reason) if sent else f"{ERR} {reason}"), None
         # A real robot has finished its action when its STOP is acknowledged; the simulation runs it on STOP. With
         # cameras, the acknowledgement waits for it, so no frame the host reads afterwards shows the world before it.
         if self.emulator.frame_store is not None:
@@ -325,7 +347,8 @@ class _LineServer:
         if reply is None:
             return True
         try:
-            write(reply.encode("ascii", "replace") + b"\n")
+            # Arduino's println ends a line with "\r\n": a host must cope with the '\r' on the board, so here too.
+            write(reply.encode("latin-1", "replace") + b"\r\n")
             return True
         except OSError:
             return False

@@ -59,6 +59,7 @@ BRIDGE_NAME = "robosapien-ir-bridge"
 EMULATOR_NAME = "robosapien-emulator"
 ERR = "ERR"
 NO_CODE = "?"  # what a SEND refusal echoes when SEND's argument is not two hex digits (it names no code)
+MAX_LINE = 32  # the longest request line the bridge reads ('\r' not counted); a longer one gets ERR too-long
 SKETCH = "tasks/hardware/firmware/robosapien_ir_bridge/robosapien_ir_bridge.ino"
 _CODE = re.compile(r"[0-9A-Fa-f]{2}")
 
