@@ -1,15 +1,16 @@
 // RoboSapien IR bridge: one sketch for AVR (Uno, Nano), ESP32, ESP8266 and RP2040 boards, on the Arduino-IRremote
-// library (4.x: Library Manager, "IRremote" by shirriff, z3t0, ArminJo). Not compiled or flashed by this project's
-// tests: the emulator (tasks/hardware/emulator.py) speaks the same protocol and is what CI runs.
+// library (4.x: Library Manager, "IRremote" by shirriff, z3t0, ArminJo). Not built for a board or flashed by this
+// project's tests: its line reader and request handler are compiled for the test machine, and the emulator
+// (tasks/hardware/emulator.py), which is what CI runs, is checked to answer every line as they do.
 //
 // Line protocol (115200 baud 8N1 on USB serial, or TCP port 7777 with WIFI_BRIDGE on an ESP32/ESP8266; ASCII, one
-// request -> one reply, lines end with '\n', a '\r' before it is ignored; lines from the bridge that start with '#'
-// are log lines the host skips):
+// request -> one reply, lines end with '\n', every '\r' is dropped, an empty line gets no reply, requests are
+// case-sensitive and spaced exactly as below; lines from the bridge that start with '#' are log lines the host skips):
 //   PING        -> PONG robosapien-ir-bridge 2   (2: the protocol's version, BRIDGE_IDENTITY below)
 //   SEND <hh>   -> OK <hh>             after the frame has been transmitted (hh: two hex digits, 80..FF)
 //               -> ERR <hh> bad-code   outside 80..FF
 //               -> ERR ? syntax <...>  the argument is not two hex digits, so there is no code to echo
-//   other       -> ERR unknown-request <word>               ERR too-long      line over 32 characters
+//   other       -> ERR unknown-request <the whole line>     ERR too-long      line over 32 characters
 // Both SEND replies echo the code (in upper case), so the host tells a late reply to an earlier, interrupted SEND from
 // the reply to its current one. Protocol 1 refused a SEND with a bare "ERR <reason>"; the host still drives such a
 // bridge, with a warning to re-flash this sketch.
