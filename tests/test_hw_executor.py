@@ -14,10 +14,11 @@ from pathlib import Path
 import pytest
 
 from tasks.hardware import ir
-from tasks.hardware.emulator import Emulator, PtyServer
+from tasks.hardware.emulator import Emulator, PtyServer, TcpServer
 from tasks.hardware.errors import EmergencyStop, TransmitterError, WatchdogStop
 from tasks.hardware.executor import SIGTERM_EXIT_CODE, ActionExecutor, emergency_stop_all
-from tasks.hardware.transmitters import DryTransmitter
+from tasks.hardware.transmitters import DryTransmitter, SerialTransmitter, open_transmitter
+from tests.test_hw_transmitters import FakeBridge
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -175,6 +176,184 @@ def test_a_slow_stop_on_the_link_is_no_stall():
     ex = ActionExecutor(tx, hold_s=0.3, pause_s=0.5, watchdog_s=0.3, handle_sigterm=False)
     ex.execute(0)
     assert tx.sent == ["walk_forward", "stop"] and ex.watchdog_trips == 0 and ex.actions_done == 1
+    ex.close()
+
+
+class DeafBridge:
+    """The IR bridge on a pty that stops answering when `drop()` is called (a hung or unpowered bridge): each try of a
+    request then times out, and STOP, being idempotent, is tried `retries + 1` times."""
+
+    def __init__(self) -> None:
+        self.deaf = threading.Event()
+        self.fake = FakeBridge(self._script)
+
+    def _script(self, line: str) -> str | None:
+        if self.deaf.is_set():
+            return None
+        return "PONG robosapien-ir-bridge 2" if line == "PING" else f"OK {line.split()[1]}"
+
+    def open(self) -> SerialTransmitter:
+        return SerialTransmitter(self.fake.path, timeout=0.3, retries=2, retry_delay=0.02, boot_wait=0.5)
+
+    def drop(self) -> None:
+        self.deaf.set()
+
+    def stops_after_drop(self) -> int | None:
+        return self.fake.lines.count("SEND 8E")  # nothing answered before the drop sent STOP
+
+    def close(self) -> None:
+        self.fake.close()
+
+
+class StoppedEmulator:
+    """The emulator on a loopback port (the Wi-Fi bridge) whose server is stopped: the socket drops, every reconnect is
+    refused, and STOP is given up after `retries` tries of `retries` reconnects each."""
+
+    def __init__(self) -> None:
+        self.server = TcpServer(Emulator(backend=None, speedup=1.0)).start()
+
+    def open(self) -> SerialTransmitter:
+        return open_transmitter(f"{self.server.url}?timeout=0.3&retries=2&retry_delay=0.15&boot_wait=0.5")
+
+    def drop(self) -> None:
+        self.server.stop()
+
+    def stops_after_drop(self) -> int | None:
+        return None  # nothing reaches a stopped server
+
+    def close(self) -> None:
+        self.server.stop()
+
+
+STOP_BUDGET_S = 0.9  # both links above: 3 tries of 0.3 s, or 2 x 2 reconnects 0.15 s apart (measured 0.9 s)
+
+
+@pytest.mark.parametrize("link", [DeafBridge, StoppedEmulator])
+@pytest.mark.parametrize("repeat_every_s", [None, 0.4], ids=["stop-at-the-end-fails", "a-repeat-fails"])
+def test_a_lost_link_is_one_error_after_the_transmitters_retries_not_a_watchdog_trip(link, repeat_every_s):
+    """The link drops 0.5 s into a 1 s hold. The controller's next send fails (the STOP that ends the hold, or the
+    repeat at 0.8 s), and its STOP is retried by the transmitter for longer than `watchdog_s`: the controller is busy,
+    not stalled. One STOP from the action thread, one at close; no watchdog trip; the error after one retry budget."""
+    wire = link()
+    tx = wire.open()
+    controller = threading.current_thread()
+    stops: list[tuple[threading.Thread, float]] = []
+    send = tx.send
+
+    def spy(command: str | int) -> None:
+        if command == ir.STOP:
+            stops.append((threading.current_thread(), time.monotonic()))
+        send(command)
+
+    tx.send = spy
+    ex = ActionExecutor(tx, hold_s=1.0, pause_s=0.0, repeat_every_s=repeat_every_s, watchdog_s=0.3, keepalive_s=None,
+                        handle_sigterm=False)
+    lost: list[float] = []
+    timer = threading.Timer(0.5, lambda: (lost.append(time.monotonic()), wire.drop()))
+    try:
+        timer.start()
+        with pytest.raises(TransmitterError) as error:
+            ex.execute(0)
+        failed_at = time.monotonic()
+        assert not isinstance(error.value, WatchdogStop)
+        assert [t for t, _ in stops] == [controller], stops
+        time.sleep(0.5)  # more than watchdog_s with nobody ticking: still no STOP from the watchdog
+        assert len(stops) == 1 and ex.watchdog_trips == 0
+        ex.close()
+        closed_at = time.monotonic()
+    finally:
+        timer.join()
+        ex.close()
+        tx.close()
+        wire.close()
+    assert [t for t, _ in stops] == [controller, controller]  # the action's STOP, and the last one at close
+    assert ex.watchdog_trips == 0
+    if (wire_stops := wire.stops_after_drop()) is not None:
+        assert wire_stops == 2 * (tx.retries + 1)
+    # The controller's send after the loss: the hold's STOP at 1.0 s, or the repeat at 0.8 s and its 0.3 s time-out.
+    lead = 0.5 if repeat_every_s is None else 0.6
+    assert failed_at - lost[0] < lead + 1.5 * STOP_BUDGET_S, "the error came after a second retry budget"
+    assert closed_at - failed_at < 0.5 + 1.5 * STOP_BUDGET_S, "close waited for a watchdog STOP"
+
+
+def test_watchdog_stops_a_robot_whose_controller_hangs_after_a_slow_frame():
+    """A repeat that takes longer than `watchdog_s` to go out is no stall, but a controller that hangs after it is."""
+    slow_done = threading.Event()
+
+    class SlowRepeatTx(DryTransmitter):
+        def _send(self, code: int) -> None:
+            if code == ir.COMMANDS["walk_forward"] and len(self.sent) == 1:
+                time.sleep(0.6)  # the first repeat: a slow link
+                slow_done.set()
+            super()._send(code)
+
+    tx = SlowRepeatTx()
+    hung = threading.Event()
+
+    def sleep(dt: float) -> None:
+        if slow_done.is_set() and not hung.is_set():
+            hung.set()
+            time.sleep(1.2)  # soon after the slow repeat went out, the controller hangs
+        time.sleep(dt)
+
+    ex = ActionExecutor(tx, hold_s=1.6, pause_s=0.0, repeat_every_s=0.5, watchdog_s=0.3, sleep=sleep,
+                        keepalive_s=None, handle_sigterm=False)
+    with pytest.raises(WatchdogStop):
+        ex.execute(0)
+    # walk, the slow repeat (at 0.5 s, out at 1.1 s), the one due at 1.0 s at once, then the hang: the watchdog's STOP
+    assert tx.sent == ["walk_forward"] * 3 + ["stop", "stop"] and ex.watchdog_trips == 1
+    ex.close()
+
+
+def test_a_controller_waiting_behind_a_failing_emergency_stop_is_no_stall():
+    """The link drops; the operator's emergency STOP (another thread) spends the transmitter's retries, and the
+    controller's STOP on the way out waits for it and then spends its own: two STOPs, no watchdog STOP between."""
+    wire = DeafBridge()
+    tx = wire.open()
+    ex = ActionExecutor(tx, hold_s=3.0, pause_s=0.0, watchdog_s=0.3, keepalive_s=None, handle_sigterm=False)
+    operator = threading.Timer(0.5, ex.emergency_stop)
+    try:
+        threading.Timer(0.3, wire.drop).start()
+        operator.start()
+        with pytest.raises(EmergencyStop) as stopped:
+            ex.execute(0)
+        assert not isinstance(stopped.value, WatchdogStop)
+        operator.join()
+        assert wire.stops_after_drop() == 2 * (tx.retries + 1) and ex.watchdog_trips == 0
+    finally:
+        operator.join()
+        ex.close()
+        tx.close()
+        wire.close()
+
+
+def test_the_watchdog_tries_stop_again_while_a_hung_controllers_robot_walks():
+    """The watchdog's own STOP fails (the link came back a moment later): the controller still hangs, so the watchdog
+    tries again after another `watchdog_s`, rather than leave the robot walking."""
+    class FirstStopLostTx(DryTransmitter):
+        lost = 0
+
+        def _send(self, code: int) -> None:
+            if code == ir.COMMANDS["stop"] and not self.lost:
+                self.lost += 1
+                raise TransmitterError("link lost")
+            super()._send(code)
+
+    tx = FirstStopLostTx()
+    hung = threading.Event()
+
+    def sleep(dt: float) -> None:
+        if not hung.is_set():
+            hung.set()
+            time.sleep(1.5)  # the controller hangs at the start of the hold
+        time.sleep(dt)
+
+    ex = ActionExecutor(tx, hold_s=1.6, pause_s=0.0, watchdog_s=0.3, sleep=sleep, keepalive_s=None,
+                        handle_sigterm=False)
+    with pytest.raises(WatchdogStop):
+        ex.execute(0)
+    # The watchdog's STOP that failed, its second that went out, the controller's on the way out.
+    assert tx.lost == 1 and tx.sent == ["walk_forward", "stop", "stop"] and ex.watchdog_trips == 2
     ex.close()
 
 

@@ -11,7 +11,11 @@ Ctrl-C, SIGTERM (turned into SystemExit so `finally` runs; an idle executor send
 stop (`emergency_stop()`, or `emergency_stop_all()` from a key handler), and the watchdog: a thread that sends STOP
 when the robot is moving and nobody has ticked for `watchdog_s` seconds (a hung or starved controller loop; a
 transmitter hung inside a send holds the link, and the watchdog's STOP waits for it like any other). When the
-controller wakes up, its action raises WatchdogStop (an EmergencyStop): the action was cut short.
+controller wakes up, its action raises WatchdogStop (an EmergencyStop): the action was cut short. A controller that
+is sending a frame or STOP (waiting for the link, or for the transmitter's retries on a lost one) is busy, not stalled;
+once it has tried STOP, sent or failed, the watchdog leaves the robot to it: a failed STOP has raised to the controller
+after the transmitter's retries, and a watchdog STOP would spend them again on the same dead link. A STOP from the
+watchdog or the emergency stop ends the guard only if it went out, so a hung controller's robot gets another try.
 
 Keep-alive: a RoboSapien left without a command for a few minutes goes to sleep and ignores movement until woken. The
 same thread sends the no-op code (0xEF) when the robot is idle and nothing has been sent for `keepalive_s` (robot
@@ -21,12 +25,13 @@ seconds, 60 by default), so the robot stays awake while the operator resets betw
 from __future__ import annotations
 
 import atexit
+import contextlib
 import logging
 import signal
 import threading
 import time
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from types import TracebackType
 
 from tasks.hardware import ir
@@ -127,6 +132,12 @@ class ActionExecutor:
         self._tripped = threading.Event()
         self._closed = threading.Event()
         self._moving: str | None = None
+        # A movement is out and STOP has not ended it: what the watchdog guards. Not `_moving`, which stays set after a
+        # STOP that failed (the robot may still be moving, so raw commands and keep-alives wait for a STOP that works).
+        self._guarded = False
+        # Controller calls inside a send (waiting for the send lock, or in the transmitter's retries): no stall.
+        self._busy = 0
+        self._busy_lock = threading.Lock()
         self._last_tick = self._last_sent = clock()
         self.watchdog_trips = 0
         self.keepalives_sent = 0
@@ -151,22 +162,35 @@ class ActionExecutor:
         return self._moving
 
     def _stalled(self) -> bool:
-        return self.watchdog_s is not None and self._moving is not None \
+        return self.watchdog_s is not None and self._guarded and not self._busy \
             and self._clock() - self._last_tick > self.watchdog_s
+
+    @contextlib.contextmanager
+    def _sending(self) -> Iterator[None]:
+        # Marks the controller busy on the link from before it waits for the send lock: a STOP or frame held up by a
+        # lost link's retries (its own, or the emergency STOP's ahead of it) is no stall, however long they take.
+        with self._busy_lock:
+            self._busy += 1
+        try:
+            yield
+        finally:
+            self.tick()  # it returns to its loop now: the watchdog's clock starts again from here
+            with self._busy_lock:
+                self._busy -= 1
 
     def _watch(self) -> None:
         while not self._closed.wait(self._guard_period):
             if self._stalled():
                 with self._send_lock:  # flag and STOP together (`emergency_stop` says why)
-                    # Asked again under the lock: a frame or STOP that was still going out on a slow link held the
-                    # action thread, which is no stall (`_send` ticks once it is out, and STOP clears `_moving`).
+                    # Asked again under the lock: the controller may have been sending all along (`_sending`), or
+                    # have tried STOP meanwhile.
                     if not self._stalled():
                         continue
                     log.error("watchdog: no tick for %.2f s while %s: sending STOP", self.watchdog_s, self._moving)
                     self.watchdog_trips += 1
                     self._tripped.set()
-                    self._safe_stop()
-                self.tick()  # one STOP per stall
+                    self._safe_stop(self._stop_locked)
+                self.tick()  # one STOP per stall; if it failed, another after `watchdog_s` while the controller hangs
             elif self._keepalive_wall is not None and self._clock() - self._last_sent >= self._keepalive_wall:
                 self._keep_alive()
 
@@ -201,15 +225,24 @@ class ActionExecutor:
             self._last_sent = self._clock()
 
     def stop(self) -> None:
-        """Send STOP now (thread-safe); the transmitter retries STOP, being idempotent."""
-        with self._send_lock:
-            self.transmitter.send(ir.STOP)
-            self._moving = None
-            self._last_sent = self._clock()
+        """The controller's STOP, now (thread-safe); the transmitter retries STOP, being idempotent.
 
-    def _safe_stop(self) -> bool:
+        Tried, it ends the watchdog's guard over the action even if it fails: the failure raises here, to the
+        controller, once the transmitter's retries are spent; the watchdog has nothing to add on the same link."""
+        with self._sending(), self._send_lock:
+            self._guarded = False
+            self._stop_locked()
+
+    def _stop_locked(self) -> None:
+        # Under the send lock. A STOP that went out ends the guard; one that failed leaves it as it was.
+        self.transmitter.send(ir.STOP)
+        self._moving = None
+        self._guarded = False
+        self._last_sent = self._clock()
+
+    def _safe_stop(self, stop: Callable[[], None] | None = None) -> bool:
         try:
-            self.stop()
+            (self.stop if stop is None else stop)()
             return True
         except HardwareError as e:  # the link is gone: one line the operator can act on, not a traceback
             log.error("could not send STOP through %s: %s; the robot may still be moving: stop it with its remote",
@@ -224,9 +257,10 @@ class ActionExecutor:
         # The flag and its STOP under one hold of the send lock: the action thread sees the flag at once, but can send
         # nothing (its own STOP, or after `clear_emergency()` the next action) before this STOP is out. Otherwise a
         # late STOP from this thread could cut the next action short while the executor believes it is moving.
+        # Not the controller's STOP: a failed one leaves the watchdog on guard, in case the controller hangs too.
         with self._send_lock:
             self._estop.set()
-            self._safe_stop()
+            self._safe_stop(self._stop_locked)
         log.warning("emergency stop")
 
     @property
@@ -238,13 +272,13 @@ class ActionExecutor:
 
     # -- actions ----------------------------------------------------------------------------------------------------
     def _send(self, command: str) -> None:
-        with self._send_lock:
+        with self._sending(), self._send_lock:
             if command != ir.STOP:  # under the lock: an emergency STOP that went out first is never followed by a move
                 self._check_stops()
             self.transmitter.send(command)
             self._moving = None if command == ir.STOP else command
+            self._guarded = command != ir.STOP
             self._last_sent = self._clock()
-            self.tick()
 
     def _check_stops(self) -> None:
         if self._estop.is_set():
