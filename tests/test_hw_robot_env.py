@@ -390,3 +390,71 @@ def test_the_world_models_prediction_labels_the_cameras_posts():
     env, _ = _env(cam, task="training", world_model=WorldModel())
     env.reset()
     assert np.isnan(cam.priors[0][2])  # a training situation's start is not known
+
+
+class TurningRobot(Scripted):
+    """A head camera on a robot that turns in place: after each `turn_left` sent it has turned by the primitive's
+    calibrated yaw; it sees a goal's two posts and the ball only once they are within its +-45 deg view."""
+
+    def __init__(self, tx, pose, ball):
+        super().__init__()
+        self.tx, self.start, self.ball = tx, np.array(pose, float), np.asarray(ball, float)
+        self.field = FieldParams()
+
+    def measure(self) -> Measurement:
+        from tasks.perception.world_model import PRIMITIVE_ODOMETRY
+
+        pose = self.start.copy()
+        pose[2] += self.tx.sent.count("turn_left") * PRIMITIVE_ODOMETRY[3][0][2]
+
+        def ego(p):
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            d = np.asarray(p) - pose[:2]
+            e = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
+            return tuple(e) if abs(math.atan2(e[1], e[0])) < math.radians(45) else None
+
+        left, right = (ego(p) for p in post_positions(self.field))
+        if left is None or right is None:
+            left = right = None
+        return Measurement(ball_ego=ego(self.ball), left_post_ego=left, right_post_ego=right)
+
+
+def test_a_training_start_turns_in_place_until_posts_and_ball_are_seen():
+    """Put down anywhere, a robot with a world model and a head camera alone knows neither its pose nor the ball: the
+    ready phase turns it (turn_left, not part of the episode) until both are measured, then the episode starts."""
+    from tasks.hardware.robot_env import READY_TURNS
+    from tasks.perception.world_model import WorldModel
+
+    clock = Clock()
+    tx = DryTransmitter(clock=clock)
+    ex = ActionExecutor(tx, clock=clock, sleep=clock.sleep, watchdog_s=None, handle_sigterm=False)
+    start = (0.5, 0.3, math.radians(-120))  # facing away from the yellow goal: nothing in view
+    cam = TurningRobot(tx, start, ball=(1.2, 0.0))
+    env = RobotEnv(ex, cam, task="training", world_model=WorldModel())
+    ts = env.reset()
+    assert ts.first() and env.steps == 0 and env.elapsed_s == 0.0
+    assert 0 < env.ready_turns <= READY_TURNS and tx.sent.count("turn_left") == env.ready_turns
+    truth = np.array(start)
+    truth[2] += env.ready_turns * math.radians(32.5)
+    assert np.hypot(*(env.world_model.pose[:2] - truth[:2])) < 0.02
+    assert abs(math.remainder(env.world_model.pose[2] - truth[2], 2 * math.pi)) < math.radians(1)
+    np.testing.assert_allclose(env.world_model.ball, (1.2, 0.0), atol=0.02)
+    ts = env.step(0)  # the episode's first action is its step 1
+    assert env.steps == 1
+
+
+def test_the_ready_phase_gives_up_after_a_full_circle_and_a_known_start_needs_none():
+    from tasks.hardware.robot_env import READY_TURNS
+    from tasks.perception.world_model import WorldModel
+
+    blind = Measurement()
+    env, tx = _env(Scripted(*[blind] * (READY_TURNS + 1)), task="training", world_model=WorldModel())
+    with pytest.raises(PerceptionError, match="no robot and no ball"):
+        env.reset()
+    assert tx.sent.count("turn_left") == READY_TURNS == env.ready_turns and tx.sent[-1] == "stop"
+    env, tx = _env(Scripted(Measurement(ball_ego=(0.5, 0.0))), world_model=WorldModel())  # the scoring test
+    env.reset()
+    assert env.ready_turns == 0 and "turn_left" not in tx.sent
+    env, tx = _env(Scripted(M()), task="training")  # no world model: the measurement is all there is
+    env.reset()
+    assert env.ready_turns == 0 and "turn_left" not in tx.sent

@@ -121,7 +121,8 @@ def test_an_unknown_start_is_placed_by_two_posts_not_by_field_lines_alone():
     rng = np.random.default_rng(5)
     wm = WorldModel()
     for _ in range(10):
-        truth = np.array([rng.uniform(-1.2, -0.2), rng.uniform(-0.8, 0.8), rng.uniform(-1.0, 1.0)])
+        # Within 2.9 m of the yellow goal: its two posts place the robot within start_position_sd from there.
+        truth = np.array([rng.uniform(-0.7, -0.2), rng.uniform(-0.8, 0.8), rng.uniform(-1.0, 1.0)])
         pts = _marking_points_seen(wm, truth)
         wm.reset()
         for _ in range(5):
@@ -131,6 +132,28 @@ def test_an_unknown_start_is_placed_by_two_posts_not_by_field_lines_alone():
         wm.update(left_post_ego=left, right_post_ego=right, line_points_ego=pts)
         assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.05 and abs(wm.pose[2] - truth[2]) < math.radians(3)
         assert wm.kidnaps == 0  # an initialisation, not a kidnap
+
+
+def test_an_unknown_start_waits_for_a_goal_seen_near_enough_to_place_it():
+    """A far goal seen obliquely is a short baseline: a few centimetres on its posts turn the heading by degrees and
+    move the robot by decimetres. Such a pair does not start the pose (its spread, carried through the geometry, is
+    over `start_position_sd`); a nearer goal's does, with a spread that covers its error."""
+    rng = np.random.default_rng(7)
+    wm = WorldModel()
+    far, near = np.array([1.57, 1.58, -2.4]), np.array([1.57, 1.58, -0.14])  # the own goal 4 m off, the yellow 1.7 m
+    errors = []
+    for _ in range(200):
+        wm.reset()
+        left, right = (_ego(p, far) + rng.normal(0, 0.03 + 0.03 * 4.0, 2) for p in wm.own_posts)
+        wm.update(own_left_post_ego=left, own_right_post_ego=right)
+        assert not wm.localised and wm.pose_sd[2] > math.radians(30)  # still unknown
+        left, right = (_ego(p, near) + rng.normal(0, 0.03 + 0.03 * 1.7, 2) for p in wm.posts)
+        wm.update(left_post_ego=left, right_post_ego=right)
+        assert wm.localised and wm.position_sd < 0.2
+        d = np.r_[wm.pose[:2] - near[:2], math.remainder(wm.pose[2] - near[2], 2 * math.pi)]
+        errors.append(float(d @ np.linalg.solve(wm.pose_cov, d)))
+    # The spread is honest: the squared Mahalanobis error of a 3-D Gaussian is under 11.34 in 99 % of the draws.
+    assert np.mean(np.array(errors) < 11.34) > 0.95
 
 
 def test_an_overhead_trackers_measurements_enter_in_the_field_frame():

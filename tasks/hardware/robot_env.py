@@ -43,6 +43,9 @@ from tasks.rules import ball_event
 from tasks.state import STATE_DIM, compute_state
 
 TASKS = ("scoring_test", "training")
+# The ready phase (see `RobotEnv._get_ready`): turns of about 32 degrees (PRIMITIVE_ODOMETRY), 11 of them a full circle.
+READY_TURN = ACTIONS.index("turn_left")
+READY_TURNS = 11
 TIME_LIMIT_S = 300.0
 STEP_REWARD = -1.0
 EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
@@ -75,6 +78,7 @@ class RobotEnv(dm_env.Environment):
         self.situation = -1
         self._next_situation = 0
         self.steps = 0
+        self.ready_turns = 0  # the turns of this episode's ready phase (`_get_ready`)
         self.outcome: str | None = None
         self.last_measurement: Measurement | None = None
         self._est: dict[str, tuple[Any, float]] = {}
@@ -137,7 +141,7 @@ class RobotEnv(dm_env.Environment):
             return [k for k in ("robot", "ball") if k not in self._est]
         return [k for k in ("robot", "ball") if k not in self._est or now - self._est[k][1] > self.max_age_s]
 
-    def _observe(self) -> Measurement:
+    def _measure(self) -> Measurement:
         wm = self.world_model
         if wm is not None:
             # Predict first: the executed action's odometry gives the pose the camera labels its posts with.
@@ -149,6 +153,34 @@ class RobotEnv(dm_env.Environment):
                 set_prior(wm.prior_pose())
         m = self.perception.measure()
         self._take(m)
+        return m
+
+    def _get_ready(self) -> Measurement:
+        """The first measurement of an episode, after a ready phase where the belief needs one.
+
+        A world model that starts without a pose (a training situation: the robot is put down anywhere) or without the
+        ball has nothing to act on until a goal's two posts and the ball are in view. The robot turns in place, one
+        `READY_TURN` at a time and at most `READY_TURNS` (a full circle), until both are measured and the belief is
+        `localised` (a far goal seen obliquely places the robot within decimetres only; a nearer view fixes it), as a
+        RoboCup robot looks around before kick-off. The turns are not part of the episode: no steps, no reward, no
+        robot time; the odometry of each enters the belief. An emergency stop during them propagates (the episode has
+        not begun). The simulation needs none: its episodes hand the world model the start pose (tasks/soccer.py),
+        and its state is computed from the belief's prior until the ball is seen."""
+        m = self._measure()
+        self.ready_turns = 0
+        if self.world_model is None:
+            return m
+        while (self._stale() or not self.world_model.localised) and self.ready_turns < READY_TURNS:
+            self.executor.tick()
+            self.executor.execute(READY_TURN)
+            self._odometry = READY_TURN
+            self.ready_turns += 1
+            m = self._measure()
+        return m
+
+    def _observe(self, m: Measurement | None = None) -> Measurement:
+        if m is None:
+            m = self._measure()
         stale = self._stale()
         if stale and self.fallback is not None:
             say = getattr(self.fallback, "say", None)
@@ -222,7 +254,7 @@ class RobotEnv(dm_env.Environment):
                 start = scoring_situation(self.field, self.situation % len(SCORING_BALL_ANGLES_DEG))[0]
             self.world_model.reset(robot_pose=start)
             self._odometry = None
-        self._observe()
+        self._observe(self._get_ready())
         self._needs_reset = False
         return dm_env.restart(self._obs())
 

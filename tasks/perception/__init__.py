@@ -9,14 +9,28 @@
 - `real`: `CameraSource`, a `cv2.VideoCapture` camera as the robot environment's `PerceptionSource`, and the
   checkerboard calibration command (`python -m tasks.perception.real calibrate ...`).
 
-The function `detect.detect` is not re-exported: the name is the module's. Importing this package is light:
-`sim` (mujoco rendering) and `real` (cameras) load on first use.
+The function `detect.detect` is not re-exported: the name is the module's. Importing this package is light: the
+names below load their module (OpenCV's among them) on first use, so the robot environment and the world model, which
+need only `posts`, run where OpenCV is not installed; `sim` (mujoco rendering) and `real` (cameras) load on first use.
 See tasks/perception/README.md.
 """
 
-from tasks.perception.camera import CameraConfigError, CameraModel, Extrinsics, Intrinsics, from_mujoco
-from tasks.perception.detect import ColorRange, Detections, DetectorConfig, FrameError
-from tasks.perception.ego import EgoMeasurement, EgoPoint, Limits, ego_measurement
+from __future__ import annotations
 
-__all__ = ["CameraConfigError", "CameraModel", "ColorRange", "DetectorConfig", "Detections", "EgoMeasurement",
-           "EgoPoint", "Extrinsics", "FrameError", "Intrinsics", "Limits", "ego_measurement", "from_mujoco"]
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "camera": ("CameraConfigError", "CameraModel", "Extrinsics", "Intrinsics", "from_mujoco"),
+    "detect": ("ColorRange", "Detections", "DetectorConfig", "FrameError"),
+    "ego": ("EgoMeasurement", "EgoPoint", "Limits", "ego_measurement"),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
+__all__ = sorted(_MODULE_OF)
+
+
+def __getattr__(name: str) -> Any:
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module 'tasks.perception' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"tasks.perception.{module}"), name)

@@ -18,7 +18,10 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   marking of the map (a boundary line, the halfway line, the centre circle); an overhead tracker's
   field-frame pose is a direct fix (`robot_pose_field`). While the heading is unknown (its standard deviation above
   `prior_heading_sd`: a start "anywhere"), posts and lines are not linearised at the belief: a goal's two posts
-  initialise the pose, and nothing else but a direct fix moves it. Post and ball fixes outside a 99.9 % Mahalanobis
+  initialise the pose, with their fixes' spread carried through the geometry, where that places the robot within
+  `start_position_sd` (a far goal seen obliquely does not, and is not used), and nothing else but a direct fix
+  moves it; line points wait, too, while the position is less certain than their matching gate (`line_gate`).
+  Post and ball fixes outside a 99.9 % Mahalanobis
   gate are rejected (a line point, beyond 3 standard deviations of its own residual); after `kidnap_after` frames
   whose two posts of one goal are both rejected, with no fix of that goal accepted between them, and each pair
   agreeing with the one before, the pose is re-initialised from the last two posts (a kidnapped robot: picked up and
@@ -102,6 +105,10 @@ class WorldModelParams:
     own_goal_posts: bool = True  # the own (blue) goal's posts as landmarks too
     kidnap_after: int = 2  # refused pairs of one goal in a row, each agreeing with the last, to re-initialise the pose
     prior_heading_sd: float = math.radians(30.0)  # a less certain heading labels no posts (`prior_pose`)
+    # A start "anywhere" takes a goal's two posts only where they place the robot within this (m, the larger axis of
+    # their spread carried through the geometry): from anywhere on the field one goal seen head-on does (0.04-0.28 m),
+    # a far goal seen obliquely does not (0.67 m at 4 m, 20 deg off in the emulator's head camera). An assumption.
+    start_position_sd: float = 0.4
     initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
     unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
     unknown_ball_sd: float = 1.5
@@ -272,8 +279,12 @@ class WorldModel:
     def _update_posts(self, posts: list[tuple[np.ndarray, np.ndarray]], goal: str = "opponent_goal") -> None:
         p = self.params
         if not self._heading_known():
-            if len(posts) == 2:  # a goal's two posts give the whole pose, with no prior needed
-                self._relocalise(posts[0][0], posts[1][0], goal, kidnap=False)
+            if len(posts) == 2:  # a goal's two posts give the whole pose, with no prior needed ...
+                cov = self._pose_from_posts_cov(posts[0][0], posts[1][0], goal)
+                # ... where they place it within start_position_sd: a far goal seen obliquely does not, and a pose
+                # started from it labels the next posts wrongly (they are labelled by the belief) and locks on wrong.
+                if math.sqrt(max(np.linalg.eigvalsh(cov[:2, :2]))) <= p.start_position_sd:
+                    self._relocalise(posts[0][0], posts[1][0], goal, kidnap=False)
             return
         zs, hs, rs = [], [], []
         for z, landmark in posts:
@@ -310,7 +321,9 @@ class WorldModel:
     def _update_lines(self, pts: np.ndarray) -> None:
         """Point-to-line and point-to-circle fixes from the white markings' ground points (lines.py)."""
         p = self.params
-        if not self._heading_known():  # a point's nearest marking means nothing without a pose
+        # A point's nearest marking means nothing without a pose: not with the heading unknown, nor with the position
+        # less certain than the matching gate (a pair of far posts places the robot within decimetres only).
+        if not self.localised:
             return
         resid, h, idx = self.lines.residuals(self.pose, pts, p.line_gate)
         if len(resid) == 0:
@@ -328,12 +341,30 @@ class WorldModel:
 
     def _relocalise(self, left_ego: np.ndarray, right_ego: np.ndarray, goal: str, kidnap: bool = True) -> None:
         self.pose = np.array(pose_from_posts(left_ego, right_ego, self.field, goal))
-        dist = 0.5 * float(np.hypot(*left_ego) + np.hypot(*right_ego))
-        sd = self.params.post_sd + self.params.post_sd_per_m * dist
-        self.pose_cov = np.diag([sd**2, sd**2, (sd / max(self.field.goal_width, 1e-6)) ** 2 * 2.0])
+        self.pose_cov = self._pose_from_posts_cov(left_ego, right_ego, goal)
         self._rejected_pairs[goal], self._refused_pair[goal] = 0, None
         self.kidnaps += kidnap
         self.pose_age = 0
+
+    def _pose_from_posts_cov(self, left_ego: np.ndarray, right_ego: np.ndarray, goal: str) -> np.ndarray:
+        """The covariance of `pose_from_posts`: each post's fix error (post_sd plus post_sd_per_m of its range) carried
+        through the pose's Jacobian. A far goal seen obliquely is a short baseline: a few centimetres on its posts
+        turn the heading by degrees and move the robot by a lever of metres, which a spread from the range alone hid
+        (a far pair's pose then won over every later, correct fix)."""
+        p = self.params
+        z = np.concatenate([left_ego, right_ego]).astype(np.float64)
+        jac = np.zeros((3, 4))
+        eps = 1e-4
+        for i in range(4):
+            dz = np.zeros(4)
+            dz[i] = eps
+            hi = np.array(pose_from_posts((z + dz)[:2], (z + dz)[2:], self.field, goal))
+            lo = np.array(pose_from_posts((z - dz)[:2], (z - dz)[2:], self.field, goal))
+            d = hi - lo
+            d[2] = _wrap(d[2])
+            jac[:, i] = d / (2 * eps)
+        sd = [p.post_sd + p.post_sd_per_m * float(np.hypot(*z[k:k + 2])) for k in (0, 0, 2, 2)]
+        return jac @ np.diag(np.square(sd)) @ jac.T
 
     def _kalman_pose(self, nu: np.ndarray, h: np.ndarray, s: np.ndarray) -> None:
         k = self.pose_cov @ h.T @ np.linalg.inv(s)
@@ -421,6 +452,18 @@ class WorldModel:
     @property
     def pose_sd(self) -> np.ndarray:
         return np.sqrt(np.diag(self.pose_cov))
+
+    @property
+    def position_sd(self) -> float:
+        """The position estimate's standard deviation (m, the larger principal axis)."""
+        return float(math.sqrt(max(np.linalg.eigvalsh(self.pose_cov[:2, :2]))))
+
+    @property
+    def localised(self) -> bool:
+        """Whether the belief places the robot well enough to match line points to markings: the heading known (within
+        `prior_heading_sd`) and the position within `line_gate`. A robot environment's ready phase turns the robot
+        until it is (tasks/hardware/robot_env.py)."""
+        return self._heading_known() and self.position_sd <= self.params.line_gate
 
     @property
     def ball_sd(self) -> float:
