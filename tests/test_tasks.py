@@ -99,6 +99,35 @@ def test_fall_ends_the_episode():
     assert env.task.outcome == "fall"
 
 
+def _event_along(env, n=20, out_from=None, fall_from=None, tilt_deg=70.0):
+    """The task's event for a made-up macro action trajectory: the reset pose held for `n` samples (50 Hz), the ball
+    over the touch line from sample `out_from` on, the trunk tilted by `tilt_deg` from sample `fall_from` on."""
+    physics = env.physics
+    b, r = physics.qpos_index("ball_root"), physics.qpos_index("root")
+    qpos = np.tile(physics.data.qpos, (n, 1))
+    if out_from is not None:
+        qpos[out_from:, b : b + 2] = (0.0, 1.7)
+    if fall_from is not None:
+        t = math.radians(tilt_deg)
+        qpos[fall_from:, r + 3 : r + 7] = (math.cos(t / 2), math.sin(t / 2), 0.0, 0.0)
+    return env.task._first_event(physics, qpos)
+
+
+def test_the_first_event_along_the_macro_action_wins():
+    env = tasks.load("training", seed=0)
+    env.reset()
+    assert _event_along(env) is None
+    assert _event_along(env, out_from=5, fall_from=10) == "failure"
+    assert _event_along(env, out_from=10, fall_from=5) == "fall"
+
+
+def test_a_fall_is_a_trunk_tilt_of_more_than_45_degrees():
+    env = tasks.load("training", seed=0)
+    env.reset()
+    assert _event_along(env, fall_from=0, tilt_deg=44.0) is None
+    assert _event_along(env, fall_from=0, tilt_deg=46.0) == "fall"
+
+
 def test_time_out_at_300_s():
     env = tasks.load("scoring_test", seed=0)
     env.reset()
