@@ -100,11 +100,23 @@ def test_paper_feature_set_has_140_generic_features():
 
 
 def test_state_spec_validation():
-    with pytest.raises(ValueError, match="low < high"):
-        StateSpec(("a",), np.array([1.0]), np.array([0.0]), {"r": (0,)})
+    for low, high in ((1.0, 0.0), (1.0, 1.0)):  # an empty range has no intervals to split
+        with pytest.raises(ValueError, match="low < high"):
+            StateSpec(("a",), np.array([low]), np.array([high]), {"r": (0,)})
     with pytest.raises(ValueError, match="bad indices"):
         StateSpec(("a",), np.array([0.0]), np.array([1.0]), {"r": (0, 3)})
     with pytest.raises(ValueError, match="change sign"):
         StateSpec(("a", "b"), np.zeros(2), np.ones(2), {"r": (0, 1)}, np.array([0, 1]), np.array([1.0, -1.0]), 0)
     spec = StateSpec(("a", "b"), np.zeros(2), np.ones(2), {"r": (0, 1)}, np.array([1, 0]), np.array([-1.0, -1.0]), 0)
     assert StateSpec.from_json(spec.to_json()).to_json() == spec.to_json()
+
+
+def test_every_subset_of_the_configured_sizes_gets_a_generic_feature():
+    spec = StateSpec(("a", "b", "c"), np.zeros(3), np.ones(3), {"ab": (0, 1), "abc": (0, 1, 2)})
+    fs = FeatureSet.from_spec(spec, FeatureConfig(subset_sizes=(1, 2)))
+    # sizes 1 and 2 of {a, b} (a subset as large as its representation included), then of {a, b, c}
+    assert [dims for dims, _ in fs.groups] == [(0,), (1,), (0, 1), (0,), (1,), (2,), (0, 1), (0, 2), (1, 2)]
+    with pytest.raises(ValueError, match="exceeds representation size 2"):
+        FeatureSet.from_spec(spec, FeatureConfig(subset_sizes=(3,)))
+    with pytest.raises(ValueError, match="1, 2 or 3"):
+        FeatureConfig(subset_sizes=(2, 4))
