@@ -10,7 +10,7 @@ import pytest
 
 from imitq.features import FeatureConfig, FeatureSet, StateSpec
 from imitq.q import ActionMap, LinearQ
-from imitq.replay import EncodedEpisode, Episode, reverse_replay
+from imitq.replay import EncodedEpisode, Episode, EpisodeMemory, reverse_replay
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_imitq_toys import grid_spec  # noqa: E402
@@ -362,3 +362,36 @@ def random_episode_item(seed: int, terminal: bool, t_len: int = 12) -> tuple[Lin
     states = rng.uniform(q.spec.low, q.spec.high, (t_len + 1, q.spec.dim))
     ep = Episode(states, rng.integers(0, 4, t_len), rng.normal(size=t_len), terminal)
     return q, EncodedEpisode.build(ep, q)
+
+
+def test_an_episode_has_one_state_more_than_actions():
+    for n_states in (3, 5):
+        with pytest.raises(ValueError, match="T\\+1 states"):
+            Episode(np.zeros((n_states, 2)), [0, 1, 2], [0.0, 0.0, 0.0], True)
+    assert len(Episode(np.zeros((4, 2)), [0, 1, 2], [0.0, 0.0, 0.0], True)) == 3
+
+
+def test_episode_memory_keeps_the_newest_episodes_and_replays_them_oldest_first():
+    q = soccer_q()
+    rng = np.random.default_rng(14)
+    q.W[...] = rng.normal(size=q.W.shape)
+    items = []
+    for k in range(5):
+        states = rng.uniform(q.spec.low, q.spec.high, (4 + k, q.spec.dim))
+        ep = Episode(states, rng.integers(0, 4, 3 + k), rng.normal(size=3 + k), k % 2 == 0)
+        items.append(EncodedEpisode.build(ep, q))
+    memory = EpisodeMemory(3)
+    memory.extend(items)
+    assert len(memory) == 3 and all(a is b for a, b in zip(memory, items[2:], strict=True))  # the oldest two dropped
+    w0 = q.W.copy()
+    assert memory.replay(q, 0.9, 0.3) == sum(len(it.episode) for it in items[2:])
+    oldest_first, newest_first = soccer_q(), soccer_q()
+    oldest_first.W[...] = newest_first.W[...] = w0
+    for it in items[2:]:
+        reverse_replay(oldest_first, it, 0.9, 0.3)
+    for it in reversed(items[2:]):
+        reverse_replay(newest_first, it, 0.9, 0.3)
+    np.testing.assert_array_equal(q.W, oldest_first.W)
+    assert not np.allclose(q.W, newest_first.W)  # the order changes the weights, so the check above tells them apart
+    with pytest.raises(ValueError, match="capacity"):
+        EpisodeMemory(0)
