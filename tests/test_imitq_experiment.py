@@ -86,12 +86,13 @@ def test_seeded_run_repeats_bit_for_bit(tmp_path, teacher_episodes):
 
 def test_resume_continues_exactly(tmp_path, teacher_episodes):
     full, part = tmp_path / "full", tmp_path / "part"
-    run(full, "iv", 6, teacher_episodes, seed=1, epsilon=0.1)
+    whole = run(full, "iv", 6, teacher_episodes, seed=1, epsilon=0.1)
     run(part, "iv", 3, teacher_episodes, seed=1, epsilon=0.1)
     with pytest.raises(FileExistsError):
         run(part, "iv", 6, teacher_episodes, seed=1, epsilon=0.1)
     s = run(part, "iv", 6, teacher_episodes, seed=1, epsilon=0.1, resume=True)
     assert s["resumed_from_trial"] == 3
+    assert s["replayed_transitions"] == whole["replayed_transitions"] > 0  # counted over all six trials
     assert (full / "metrics.csv").read_bytes() == (part / "metrics.csv").read_bytes()
     np.testing.assert_array_equal(weights(full), weights(part))
     with pytest.raises(ValueError, match="differs"):
