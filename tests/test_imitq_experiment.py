@@ -13,13 +13,15 @@ import numpy as np
 import pytest
 from dm_env import specs
 
-from imitq.agent import Agent, setup_config
+from imitq.agent import Agent, build_q, setup_config
 from imitq.callbacks import Callback
 from imitq.envs import adapt
 from imitq.experiment import ExperimentConfig, run_episode, run_experiment
+from imitq.features import FeatureSet
+from imitq.q import ActionMap, LinearQ
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_imitq_toys import GridSoccerEnv, grid_spec, planner_episodes  # noqa: E402
+from test_imitq_toys import GridSoccerEnv, chain_spec, grid_spec, grid_state, planner_episodes  # noqa: E402
 
 SPEC = grid_spec()
 
@@ -263,23 +265,56 @@ def test_teacher_required_for_ii_and_iv(tmp_path):
         run(tmp_path, "ii", 1, None)
 
 
-def _by_hand_actions(seed: int, epsilon: float, mu: float, n: int, episode_len: int) -> list[int]:
-    """epsilon-(z-)greedy draws as the agent must make them, for a Q whose greedy action is 0."""
-    rng, out, left, rep = np.random.default_rng(seed), [], 0, 0
-    for t in range(n):
-        if t % episode_len == 0:
-            left = 0  # a run ends with its episode
-        if left > 0:
-            left -= 1
-            out.append(rep)
-        elif rng.random() < epsilon:
-            a = int(rng.integers(4))
-            if mu > 0:
-                rep, left = a, min(int(rng.zipf(mu)), 100) - 1
-            out.append(a)
-        else:
-            out.append(0)
-    return out
+def _by_hand_actions(seed: int, epsilon: float, n: int) -> list[int]:
+    """epsilon-greedy draws as the agent must make them, for a Q whose greedy action is 0: with probability epsilon
+    an action drawn uniformly from all four."""
+    rng = np.random.default_rng(seed)
+    return [int(rng.integers(4)) if rng.random() < epsilon else 0 for _ in range(n)]
+
+
+@pytest.mark.parametrize("epsilon", [0.0, 0.3, 1.0])
+def test_epsilon_greedy_explores_uniformly_with_probability_epsilon(epsilon):
+    agent = Agent(SPEC, setup_config("i", epsilon=epsilon), (), seed=4)  # zero weights: every action ties, greedy is 0
+    agent.begin_episode(np.zeros(SPEC.dim))
+    got = [agent.act() for _ in range(400)]
+    assert got == _by_hand_actions(4, epsilon, 400)
+    counts = np.bincount(got, minlength=4)
+    # a random action is the greedy one a quarter of the time
+    assert abs(1.0 - counts[0] / 400 - 0.75 * epsilon) < 0.06 and (epsilon < 1.0 or counts.min() > 60)
+
+
+def test_the_online_update_is_eq4_and_a_terminal_transition_does_not_bootstrap():
+    spec = chain_spec()
+    q = LinearQ(spec, FeatureSet(spec.low, spec.high, [((0,), 5)]), ActionMap.plain(4), shared=False)  # one-hot 0..5
+    q.W[...] = np.random.default_rng(3).normal(size=q.W.shape)
+    table = np.stack([q.q_values(np.array([float(x)])) for x in range(6)])
+    agent = Agent(spec, setup_config("i", gamma=0.9, eta=0.2), q=q)
+    agent.begin_episode(np.array([3.0]))
+    for s, a, r, s1, terminal in [(3, 0, -1.0, 4, False), (4, 0, 999.0, 5, True)]:
+        agent.observe(a, r, np.array([float(s1)]), terminal)
+        target = r if terminal else r + 0.9 * table[s1].max()
+        table[s, a] += 0.2 * (target - table[s, a])
+    np.testing.assert_allclose(np.stack([q.q_values(np.array([float(x)])) for x in range(6)]), table, rtol=1e-12)
+
+
+def test_build_q_follows_the_symmetry_and_the_shared_features_switches():
+    s = np.random.default_rng(5).uniform(SPEC.low, SPEC.high, (2, SPEC.dim))
+    for symmetry in (True, False):
+        for shared in (True, False):
+            q = build_q(SPEC, setup_config("i", symmetry=symmetry, shared_state_features=shared))
+            q.update(q.encode(s), np.array([3]), np.array([10.0]), True, 0.9, 0.2)  # turn_left, from zero weights
+            here, mirrored = q.q_values(s[0]), q.q_values(SPEC.mirror(s[0]))
+            # the symmetry: turn_right in the mirrored state is turn_left here, one head learns both
+            assert (mirrored[2] == here[3]) == symmetry, (symmetry, shared)
+            # the shared state-only features: turning moves walk_forward's value too; without them it stays 0
+            assert (here[0] != 0.0) == shared, (symmetry, shared)
+
+
+def test_an_episode_without_actions_does_not_push_a_teacher_episode_out_of_the_memory(teacher_episodes):
+    agent = Agent(SPEC, setup_config("iv"), teacher_episodes, seed=0)
+    agent.begin_episode(grid_state((1, 0), 0, (2, 0)))
+    agent.end_episode(terminal=True, outcome="failure")
+    assert len(agent.memory) == 36 and agent.memory.count("teacher") == 36
 
 
 def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_path):
