@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 from pathlib import Path
@@ -42,11 +43,13 @@ def test_policy_round_trip(saved):
 
 
 def test_policy_file_is_pickle_free(saved):
-    d, _ = saved
+    d, q = saved
     with np.load(d / "policy.npz", allow_pickle=False) as z:
         assert z.files == ["W"] and z["W"].dtype == np.float64
     meta = json.loads((d / "policy.json").read_text())
-    assert meta["format"] == "imitq-policy" and meta["version"] == 1 and len(meta["arrays"]["W"]["sha256"]) == 64
+    assert meta["format"] == "imitq-policy" and meta["version"] == 1
+    # the checksum is the SHA-256 of the weights' C-ordered little-endian bytes, which any reader can recompute
+    assert meta["arrays"]["W"]["sha256"] == hashlib.sha256(np.ascontiguousarray(q.W, "<f8").tobytes()).hexdigest()
 
 
 def _edit_json(d: Path, fn):
@@ -60,9 +63,11 @@ def _edit_json(d: Path, fn):
     (lambda d: (d / "policy.npz").unlink(), "is missing"),
     (lambda d: (d / "policy.json").write_text("{not json"), "not valid JSON"),
     (lambda d: _edit_json(d, lambda m: m.update(version=99)), "unsupported policy version 99"),
+    (lambda d: _edit_json(d, lambda m: m.update(version=0)), "unsupported policy version 0"),
     (lambda d: _edit_json(d, lambda m: m.update(format="other")), "not an imitq policy"),
     (lambda d: _edit_json(d, lambda m: m["arrays"]["W"].update(sha256="0" * 64)), "checksum mismatch"),
     (lambda d: _edit_json(d, lambda m: m["arrays"]["W"].update(shape=[3, 4])), "has shape"),
+    (lambda d: _edit_json(d, lambda m: m["arrays"]["W"].update(dtype="float32")), "float64, policy.json says"),
     (lambda d: _edit_json(d, lambda m: m.pop("state_spec")), "missing field"),
     (lambda d: _edit_json(d, lambda m: m["features"]["groups"].pop()), "feature configuration needs"),
 ])
@@ -72,6 +77,25 @@ def test_bad_policy_files_name_file_and_problem(saved, damage, match):
     with pytest.raises(PolicyFileError, match=match) as exc:
         load_policy(d)
     assert "policy." in str(exc.value)
+
+
+def test_a_policy_keeps_its_discount_action_map_and_shared_features(tmp_path):
+    # a learner unlike the default one: no symmetry (four heads), no shared state-only features, gamma 0.9
+    q = build_q(SPEC, setup_config("i", symmetry=False, shared_state_features=False))
+    q.W[...] = np.random.default_rng(3).normal(size=q.W.shape)
+    pol = load_policy(save_policy(tmp_path / "p", q, 0.9))
+    assert pol.gamma == 0.9 and pol.q.action_map == q.action_map and not pol.q.shared
+    for s in np.random.default_rng(4).uniform(SPEC.low, SPEC.high, (20, SPEC.dim)):
+        np.testing.assert_array_equal(pol.q_values(s), q.q_values(s))
+
+
+def test_a_loaded_policy_breaks_ties_to_the_lowest_action(tmp_path):
+    q = build_q(SPEC, setup_config("iv"))  # zero weights: all four actions tie everywhere
+    pol = load_policy(save_policy(tmp_path / "p", q, 0.98))
+    assert {pol.act(s) for s in np.random.default_rng(5).uniform(SPEC.low, SPEC.high, (20, SPEC.dim))} == {0}
+    q.W[:, 2:] = 1.0  # walk_backward's head and the turn head: actions 1, 2 and 3 tie above walk_forward
+    pol = load_policy(save_policy(tmp_path / "p", q, 0.98))
+    assert pol.act(np.zeros(SPEC.dim)) == 1
 
 
 def test_missing_policy(tmp_path):
