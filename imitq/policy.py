@@ -40,7 +40,8 @@ def save_policy(path: str | Path, q: LinearQ, gamma: float, info: dict[str, Any]
     """Write `<stem>.npz` and `<stem>.json` atomically (npz first, so a json always points at a complete npz)."""
     p = Path(path)
     stem = p.with_suffix("") if p.suffix in (".json", ".npz") else p
-    npz, js = stem.with_suffix(".npz"), stem.with_suffix(".json")
+    # Appended, not `with_suffix`: a stem with a dot of its own ("eta0.1") would lose what follows it.
+    npz, js = stem.with_name(stem.name + ".npz"), stem.with_name(stem.name + ".json")
     W = np.ascontiguousarray(q.W, dtype=np.float64)  # noqa: N806
     atomic.write_npz(npz, {"W": W})
     meta = {
@@ -94,7 +95,7 @@ def _resolve(path: str | Path) -> Path:
     elif p.suffix == ".npz":
         p = p.with_suffix(".json")
     elif p.suffix != ".json":
-        p = p.with_suffix(".json")
+        p = p.with_name(p.name + ".json")  # the stem as `save_policy` took it, dots and all
     return p
 
 

@@ -89,6 +89,23 @@ def test_a_policy_keeps_its_discount_action_map_and_shared_features(tmp_path):
         np.testing.assert_array_equal(pol.q_values(s), q.q_values(s))
 
 
+def test_policy_names_with_dots_keep_their_own_files(tmp_path):
+    """A sweep names its policies by their settings ("eta0.1", "eta0.2"): each keeps its own pair of files, and loads
+    back by the name it was saved under, with or without the .json."""
+    qs = {}
+    for name, seed in (("eta0.1", 6), ("eta0.2", 7), ("policy.v1.json", 8)):
+        q = build_q(SPEC, setup_config("iv"))
+        q.W[...] = np.random.default_rng(seed).normal(size=q.W.shape)
+        qs[name] = q
+        save_policy(tmp_path / name, q, 0.98)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "eta0.1.json", "eta0.1.npz", "eta0.2.json", "eta0.2.npz", "policy.v1.json", "policy.v1.npz"]
+    s = np.random.default_rng(9).uniform(SPEC.low, SPEC.high, SPEC.dim)
+    for name, q in qs.items():
+        for path in {tmp_path / name, tmp_path / name.removesuffix(".json")}:
+            np.testing.assert_array_equal(load_policy(path).q_values(s), q.q_values(s))
+
+
 def test_a_loaded_policy_breaks_ties_to_the_lowest_action(tmp_path):
     q = build_q(SPEC, setup_config("iv"))  # zero weights: all four actions tie everywhere
     pol = load_policy(save_policy(tmp_path / "p", q, 0.98))
