@@ -16,8 +16,9 @@ With a `world_model` (`tasks.perception.world_model.WorldModel`; `make_robot_env
 measurement and the executed action's odometry go through it instead: the pose is predicted from the primitive and
 corrected by the posts, the field lines and the centre circle, the ball is predicted (pushed when walked into) and
 corrected when seen, and the state is computed from the belief. The scoring test's start pose is known (the operator or
-the emulator puts the robot there, as a referee would), a training situation's is not. A lost target is then predicted,
-not stale: only a pose or a ball never measured in the episode goes to the `fallback`.
+the emulator puts the robot there, as a referee would), a training situation's is not: a ready phase turns the robot
+in place until the belief is localised and has seen the ball (`_get_ready`; not part of the episode). A lost target is
+then predicted, not stale: only a pose or a ball never measured goes to the `fallback`.
 
 Outcomes: a source that can tell (the emulator, the operator) reports them; otherwise they are detected from the ball
 estimate with the simulation's rules (with a world model, only where they hold for the ball within two standard
