@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import base64
+import zlib
+
 import cv2
 import numpy as np
 import pytest
@@ -76,6 +79,24 @@ def test_two_posts_under_a_crossbar():
     assert left.width == 8 and right.width == 6
 
 
+def test_a_frayed_post_edge_is_not_a_far_post_and_two_touching_posts_of_a_width_stay_two():
+    img = _field()
+    img[30:130, 150:162] = YELLOW  # a post, foot on row 129
+    img[30:90, 148:150] = YELLOW  # two columns of its edge, frayed: they end 40 rows higher
+    (post,) = detect(img).posts
+    assert post.u == pytest.approx(155.5) and post.v_bottom == pytest.approx(129.5)
+    img = _field()
+    img[30:130, 150:162] = YELLOW
+    img[30:110, 149] = YELLOW  # a single frayed column between the post and the strip, ending between the two
+    img[30:90, 147:149] = YELLOW
+    (post,) = detect(img).posts
+    assert post.u == pytest.approx(155.5) and post.v_bottom == pytest.approx(129.5)
+    img = _field()
+    img[30:130, 150:158] = YELLOW  # a near post ...
+    img[30:110, 144:150] = YELLOW  # ... and one beside it, farther (foot 20 rows higher), about as wide
+    assert [p.u for p in detect(img).posts] == pytest.approx([146.5, 153.5])
+
+
 def test_a_thick_horizontal_bar_alone_is_no_post():
     img = _field()
     img[60:72, 40:200] = YELLOW
@@ -98,6 +119,50 @@ def test_orange_ball_in_front_of_a_post_is_not_a_post_and_vice_versa():
     assert len(det.posts) == 1 and det.posts[0].u == pytest.approx(154.5)
 
 
+# Rows 44-55, columns 246-255 of the emulator's head-camera frame (320 x 240, MJPEG at quality 90, decoded) in the
+# first training situation of seed 0, as CameraSource read it: the right yellow post's left edge against the dark net.
+# Its rows 4-5, columns 4-5 are one 2 x 2 JPEG chroma block of dark orange (hue 19, V 63-73) that was taken for a
+# ball 4.1 m away, beyond the carpet. (np.load of the frame, then base64(zlib(crop.tobytes())).)
+_POST_EDGE_JPEG = (
+    "eNozMjEyMgFCSyCyMDSwNDJ0tuDwdhDIiGFoKhMyAssaG1qYGltBZN1teII9JApTGTtqJIxMDEDI0NTUxMLSSMfKWNffiTMhWKqu"
+    "gGFSizBE1tDAxMzUEihlbaIX5MqTEa3UVsE+vVPCwEQfiIyNzMzNrOwNJZxNZZL9GarS+HvrGedPFDYyMwQioCxQr5OJtKe1UlYY"
+    "Q0OO6KQWtkVTxLTMdIAIqB2oxsVCMMhNviSJobNcaGYv67JZQjoWekBkaGoARO7WIlF+6rXZbBPrpRZM4Vk1T0zDRgeIjGw1DKzV"
+    "/JyZUyIl20oZZrTzL5vJuW6hoL6zMRBZOOuZOmiHeXPnJSv31rDM7RFZNZd3w2Jhi3Br8zArZ18Ve0+F1AiGukLxWS0MyyZwbZgn"
+    "tHWxuHWUnWWEjUeQpoufak48a1ul/IIullVT+DYtENm2RAIAinNhbA==")
+
+
+def test_the_jpeg_fringe_of_a_post_edge_is_no_ball():
+    img = np.frombuffer(zlib.decompress(base64.b64decode(_POST_EDGE_JPEG)), np.uint8).reshape(12, 10, 3)
+    hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
+    cfg = DetectorConfig()
+    assert np.count_nonzero(cfg.ball.mask(hsv)) == 4  # the block is in the ball's colour range ...
+    assert np.count_nonzero(cfg.goal.mask(hsv)[7:9, 4:6]) == 4  # ... and the post lies under it
+    assert detect(img).ball is None
+
+
+def test_orange_that_stands_on_a_post_is_no_ball_and_a_ball_on_the_carpet_beside_it_is():
+    img = _field()
+    img[30:130, 150:160] = YELLOW  # a post on the carpet, its foot on row 129
+    img[60:62, 150:152] = (70, 45, 10)  # dark orange on the post's edge: a 2 x 2 compression fringe
+    img[90:94, 155:158] = (150, 80, 10)  # orange shading on the post's face
+    assert detect(img).ball is None
+    img[100:102, 120:122] = ORANGE  # a ball as small, on the carpet beside the post
+    ball = detect(img).ball
+    assert ball is not None and (ball.u, ball.v) == pytest.approx((120.5, 100.5))
+
+
+def test_a_ball_at_a_posts_foot_or_at_the_bottom_border_is_still_a_ball():
+    img = _field()
+    img[30:130, 150:160] = YELLOW
+    _disc(img, 165.0, 126.0, 5.0)  # beside the post's foot: the carpet under it, the post behind it
+    ball = detect(img).ball
+    assert ball is not None and ball.u == pytest.approx(165.0, abs=0.5)
+    img = _field()
+    img[200:240, 100:110] = YELLOW
+    _disc(img, 105.0, 234.0, 4.0)  # cut by the bottom border: nothing under it to look at
+    assert detect(img).ball is not None
+
+
 @pytest.mark.parametrize("frame, match", [
     (None, "no image"),
     ("a picture", "expected a numpy array"),
@@ -115,6 +180,9 @@ def test_detector_config_validation():
         ColorRange(10, 200, 100, 50)
     with pytest.raises(ValueError, match="unknown field"):
         DetectorConfig.from_dict({"ball_min_aera": 3})
+    with pytest.raises(ValueError, match="ball_base_gap must be an integer >= 0"):
+        DetectorConfig(ball_base_gap=-1)
+    assert DetectorConfig.from_dict({"ball_base_gap": 0}).ball_base_gap == 0
     with pytest.raises(ValueError, match="ball must be an object"):
         DetectorConfig.from_dict({"ball": [1, 2, 3, 4]})
     cfg = DetectorConfig.from_dict({"ball": {"h_lo": 170, "h_hi": 15, "s_min": 100, "v_min": 40}})

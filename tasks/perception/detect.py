@@ -2,13 +2,18 @@
 
 Ball: the pixels in the ball's HSV range, grouped into 8-connected blobs; the roundest sizeable blob wins. Its centre
 and radius come from the blob's moments, or, where the blob is cut by the image border, from a circle fitted to its
-contour away from the border.
+contour away from the border. A blob that stands on a goal's colour is no ball: a ball lies on the carpet, so what is
+seen just below it is the nearer carpet (a post in front of it would hide its lower part, not lie under it); orange
+on a post is the post's own shading, or JPEG's fringe where a yellow post meets the dark net or background (the
+yellow's chroma, shared over a 2 x 2 pixel block with dark pixels, decodes as dark orange, and a blob of one such block
+is as round as a far ball).
 
 Posts: the pixels in a goal's HSV range (the opponent goal's yellow, the own goal's blue: the same detector for both),
 opened with a vertical line so that only vertical structures taller than `post_min_height` survive (the crossbar, thin
 fringes around the ball and noise go). Each blob's columns are split where the blob's lowest row jumps (a crossbar that
 survives the opening joins the posts into one blob; the posts reach lower than it), and each part that is taller than
-it is wide is a post, measured at its bottom: where it meets the carpet.
+it is wide is a post, measured at its bottom: where it meets the carpet; a thin part that touches a post part twice its
+width and ends higher is that post's frayed edge, not a post (`_edge_of`).
 
 All coordinates are pixels with (0, 0) the centre of the top-left pixel (tasks/perception/camera.py).
 """
@@ -71,6 +76,9 @@ class DetectorConfig:
     own_goal: ColorRange = ColorRange(100, 125, 120, 50)  # the own goal (blue)
     ball_min_area: int = 4  # px: about 2.2 px across, a ball some 3-4 m away at 320x240 and fovy 60
     ball_min_fill: float = 0.45  # blob area / area of the circle fitted to it
+    # px: rows skipped under a ball blob before the two rows it stands on are looked at (the module docstring):
+    # compression and blur smear the ball's colour over them, and orange blended with green reads as yellow.
+    ball_base_gap: int = 2
     post_min_height: int = 6  # px: the vertical opening's length
     post_min_width: int = 2  # px
     post_min_aspect: float = 1.5  # height / width of a post's part
@@ -84,6 +92,9 @@ class DetectorConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                 raise ValueError(f"DetectorConfig.{name} must be an integer >= 1, got {v!r}")
+        if isinstance(self.ball_base_gap, bool) or not isinstance(self.ball_base_gap, int | np.integer) \
+                or self.ball_base_gap < 0:
+            raise ValueError(f"DetectorConfig.ball_base_gap must be an integer >= 0, got {self.ball_base_gap!r}")
         for name in ("ball_min_fill", "post_min_aspect"):
             v = getattr(self, name)
             if not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
@@ -170,7 +181,16 @@ def _fit_circle(pts: np.ndarray) -> tuple[float, float, float] | None:
     return float(cx), float(cy), float(math.sqrt(r2))
 
 
-def _ball(mask: np.ndarray, cfg: DetectorConfig) -> BallBlob | None:
+def _on_a_post(goal_mask: np.ndarray, x0: int, bottom: int, width: int, gap: int) -> bool:
+    """Whether most of the two rows `gap` rows under a blob (its columns x0.., its lowest row `bottom`) are a goal's
+    colour (the module docstring: a ball stands on the carpet). Nothing to look at (the blob reaches the bottom
+    border): it cannot be told, and the blob is not refused."""
+    band = goal_mask[bottom + 1 + gap:bottom + 3 + gap, x0:x0 + width]
+    return band.size > 0 and 2 * cv2.countNonZero(band) >= band.size
+
+
+def _ball(mask: np.ndarray, cfg: DetectorConfig, goal_mask: np.ndarray | None = None) -> BallBlob | None:
+    """The ball's blob in its colour mask; `goal_mask` (both goals' colours) refuses blobs that stand on a post."""
     h, w = mask.shape
     n, labels, stats, centroids = cv2.connectedComponentsWithStats(mask, connectivity=8)
     best: tuple[float, BallBlob] | None = None
@@ -204,6 +224,8 @@ def _ball(mask: np.ndarray, cfg: DetectorConfig) -> BallBlob | None:
             fill = area / (math.pi * radius * radius)
         if fill < cfg.ball_min_fill or fill > 1.6 or aspect < 0.5:
             continue
+        if goal_mask is not None and _on_a_post(goal_mask, x0, y0 + bh - 1, bw, cfg.ball_base_gap):
+            continue
         size = min(1.0, area / (math.pi * 3.0 * 3.0))
         conf = min(1.0, fill / 0.8) * min(1.0, aspect / 0.8) * (0.5 + 0.5 * size) * (0.7 if border else 1.0)
         blob = BallBlob(u, v, radius, area, border, float(conf))
@@ -211,6 +233,16 @@ def _ball(mask: np.ndarray, cfg: DetectorConfig) -> BallBlob | None:
         if best is None or score > best[0]:
             best = (score, blob)
     return None if best is None else best[1]
+
+
+def _edge_of(part: tuple[int, float], neighbour: tuple[int, float]) -> bool:
+    """Whether `part` (width, foot row) is the ragged edge of the post part `neighbour` it touches: at most half its
+    width, and ending higher. Blur and compression fray a post's edge, so its outer columns end at scattered rows, and
+    a strip of them cut off there would pass for a far post on the same bearing (its foot higher, so farther). Two
+    real posts touch in the image only where one stands behind the other: dropping the far one loses a landmark,
+    keeping a sliver makes a false one.
+    """
+    return 2 * part[0] <= neighbour[0] and part[1] < neighbour[1]
 
 
 def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> list[PostBlob]:
@@ -238,19 +270,26 @@ def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> li
         top = np.where(sub, rows[:bh], bh).min(axis=0) + y0
         # Split the columns where the lowest row jumps (posts below a crossbar) or the blob has a gap.
         cuts = np.flatnonzero((np.abs(np.diff(bottom)) > cfg.post_jump) | ~present[1:] | ~present[:-1]) + 1
+        # The parts in column order, ((width, foot row), post), with None where a gap or a part that is no post (a
+        # crossbar) separates two; a part too narrow to look at (a frayed column) does not separate them.
+        parts: list[tuple[tuple[int, float], PostBlob] | None] = []
         for seg in np.split(np.arange(bw), cuts):
+            if not present[seg].all():
+                parts.append(None)
             seg = seg[present[seg]]
             if len(seg) < cfg.post_min_width:
                 continue
             seg_bottom, seg_top = bottom[seg], top[seg]
             height = int(seg_bottom.max() - seg_top.min() + 1)
             if height < cfg.post_min_aspect * len(seg) or height < cfg.post_min_height:
+                parts.append(None)
                 continue
             # The foot: a cylinder's base is lowest on its axis, so use the middle half of the columns.
             q = len(seg) // 4
             mid = seg[q:len(seg) - q]
             u = x0 + 0.5 * (seg[0] + seg[-1])
-            v_bottom = float(np.max(bottom[mid])) + 0.5
+            foot_row = float(np.max(bottom[mid]))
+            v_bottom = foot_row + 0.5
             c0, c1 = x0 + seg[0], x0 + seg[-1]
             # Cut by the image's side: the column just beside the post lies outside the real image.
             side = c0 == 0 or c1 == w - 1 or not inside[int(seg_bottom.max()), c0 - 1] \
@@ -260,7 +299,12 @@ def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> li
             conf = min(1.0, len(seg) / 3.0) * min(1.0, height / (3.0 * cfg.post_min_height)) * (0.6 if side else 1.0)
             if upright is not None:
                 u, v_bottom = (float(c) for c in upright.to_image(np.array([u, v_bottom])))
-            out.append(PostBlob(float(u), float(v_bottom), float(len(seg)), height, bool(side), foot, float(conf)))
+            post = PostBlob(float(u), float(v_bottom), float(len(seg)), height, bool(side), foot, float(conf))
+            parts.append(((len(seg), foot_row), post))
+        for j, entry in enumerate(parts):
+            if entry is not None and not any(_edge_of(entry[0], parts[k][0]) for k in (j - 1, j + 1)
+                                             if 0 <= k < len(parts) and parts[k] is not None):
+                out.append(entry[1])
     out.sort(key=lambda p: p.u)
     return out
 
@@ -274,7 +318,8 @@ def detect(image: Any, config: DetectorConfig | None = None, upright: Upright | 
     img = check_frame(image)
     cfg = config or DetectorConfig()
     hsv = cv2.cvtColor(img, cv2.COLOR_RGB2HSV)
-    ball = _ball(cfg.ball.mask(hsv), cfg)
-    posts = _posts(cfg.goal.mask(hsv), cfg, upright)
-    own = _posts(cfg.own_goal.mask(hsv), cfg, upright)
+    goal, own_goal = cfg.goal.mask(hsv), cfg.own_goal.mask(hsv)
+    ball = _ball(cfg.ball.mask(hsv), cfg, goal | own_goal)
+    posts = _posts(goal, cfg, upright)
+    own = _posts(own_goal, cfg, upright)
     return Detections(ball, tuple(posts), img.shape[1], img.shape[0], tuple(own))
