@@ -48,13 +48,6 @@ class Episode:
     def __len__(self) -> int:
         return int(self.actions.shape[0])
 
-    def transitions(self) -> Iterator[tuple[np.ndarray, int, float, np.ndarray, bool]]:
-        """(s, a, r, s', terminal) tuples in time order."""
-        n = len(self)
-        for t in range(n):
-            yield self.states[t], int(self.actions[t]), float(self.rewards[t]), self.states[t + 1], (
-                self.terminal and t == n - 1)
-
 
 @dataclass
 class EncodedEpisode:

@@ -39,7 +39,8 @@ it, heading measured counter-clockwise from +x. Egocentric coordinates put the r
 | 26  | approach_angle       | rad  | [-pi, pi]      | ball_goal_angle - ball_angle (wrapped): 0 when robot, ball and |
 |     |                      |      |                | goal are in line with the robot behind the ball               |
 
-Angles are wrapped to [-pi, pi). The ranges are those the learner's features partition; values outside are clipped there.
+Bearings come from arctan2, in [-pi, pi] (+pi where the target lies straight behind); the heading and differences of
+angles are wrapped to [-pi, pi). The ranges are those the learner's features partition; values outside are clipped there.
 """
 
 from __future__ import annotations

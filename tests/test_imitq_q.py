@@ -345,25 +345,6 @@ def test_soccer_q_values_match_dense_features_of_the_state_each_action_sees(shar
     assert canon.min() == 0 and canon.max() == 1  # both halves were exercised
 
 
-def random_teacher_item(seed: int) -> tuple[LinearQ, np.ndarray, EncodedEpisode]:
-    """A soccer Q with random weights and a random 8-step 'teacher' episode encoded for it."""
-    q = soccer_q()
-    rng = np.random.default_rng(seed)
-    q.W[...] = rng.normal(size=q.W.shape)
-    states = rng.uniform(q.spec.low, q.spec.high, (9, q.spec.dim))
-    item = EncodedEpisode.build(Episode(states, rng.integers(0, 4, 8), -np.ones(8), True, source="teacher"), q)
-    return q, states, item
-
-
-def random_episode_item(seed: int, terminal: bool, t_len: int = 12) -> tuple[LinearQ, EncodedEpisode]:
-    q = soccer_q()
-    rng = np.random.default_rng(seed)
-    q.W[...] = rng.normal(size=q.W.shape)
-    states = rng.uniform(q.spec.low, q.spec.high, (t_len + 1, q.spec.dim))
-    ep = Episode(states, rng.integers(0, 4, t_len), rng.normal(size=t_len), terminal)
-    return q, EncodedEpisode.build(ep, q)
-
-
 def test_an_episode_has_one_state_more_than_actions():
     for n_states in (3, 5):
         with pytest.raises(ValueError, match="T\\+1 states"):
