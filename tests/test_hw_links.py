@@ -158,11 +158,15 @@ def test_socket_nobody_listening():
 
 def test_socket_bridge_that_goes_away_is_lost():
     server = TcpServer(Emulator(Steps())).start()
-    tx = open_transmitter(f"{server.url}?timeout=0.5&retries=1&retry_delay=0.05&boot_wait=0.2")
+    url = f"{server.url}?timeout=0.5&retries=1&retry_delay=0.05&boot_wait=0.2"
+    tx = open_transmitter(url)
     tx.send("stop")
     server.stop()
     with pytest.raises(DeviceLostError):
-        tx.send("walk_forward")
+        tx.send("walk_forward")  # lost while reading the reply
+    with pytest.raises(DeviceLostError, match="link lost and 1 reconnects failed: cannot reach the bridge") as info:
+        tx.send("stop")  # lost while writing: reconnected, and that failed
+    assert str(info.value).count(url) == 1  # the error names the link once
     tx.close()
 
 

@@ -141,7 +141,8 @@ class _Reconnecting(Transmitter):
                 return
             except TransmitterError as e:
                 last = e
-        raise DeviceLostError(f"{self.url}: link lost and {self.retries} reconnects failed: {last}") from cause
+        why = str(last).removeprefix(f"{self.url}: ")  # the open's error names this link too: say it once
+        raise DeviceLostError(f"{self.url}: link lost and {self.retries} reconnects failed: {why}") from cause
 
 
 class DryTransmitter(Transmitter):
