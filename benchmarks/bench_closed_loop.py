@@ -13,13 +13,17 @@ situations for every condition, interleaved episode by episode so that a busy ma
   (the yellow posts only);
 - `noise`: the `measurement_noise` preset (5 cm, 0.08 rad) on field-frame measurements of the robot and the ball, as an
   overhead tracker gives them, fused by the same world model;
-- `camera_noise`: the camera with the `camera_noise` preset on its egocentric detections.
+- `camera_noise`: the camera with the `camera_noise` preset on its egocentric detections;
+- `camera_unknown_start`: `camera` with `start_pose="unknown"`: the world model is not given the start pose, and a
+  ready phase turns the robot until it is localised and has seen the ball (not part of the episode), as the robot
+  environment does for a robot put down anywhere.
 A condition without randomness (ground truth, camera) is the same for every seed and runs on the first one only.
 
 Prints per condition: successes, mean successful duration and its ratio to ground truth, wall time per macro action
-and its ratio to ground truth; for camera conditions the split of that time into physics, rendering, detection and
-filter; the localisation error along the episodes (the belief's pose against the simulator's, every macro action; for
-camera conditions also over the actions after which no yellow post was in view); and the cost of one filter step on
+of the episodes and its ratio to ground truth; for camera conditions the split of the time per macro action run (the
+resets and ready phases included) into physics, rendering, detection and filter; the ready phase's turns; the
+localisation error along the episodes (the belief's pose against the simulator's, every macro action; for camera
+conditions also over the actions after which no yellow post was in view); and the cost of one filter step on
 synthetic measurements against one rendering, measured in the same run.
 """
 
@@ -49,6 +53,7 @@ CONDITIONS = {
     "camera_posts_only_no_blue": {"perception": "camera"},
     "noise": {"variation": "measurement_noise"},
     "camera_noise": {"perception": "camera", "variation": "camera_noise"},
+    "camera_unknown_start": {"perception": "camera", "start_pose": "unknown"},
 }
 WORLD_MODEL = {  # world-model parameters that differ from the defaults
     "camera_posts_only": {"field_lines": False},
@@ -139,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     episodes: dict[str, int] = defaultdict(int)
     clocks: dict[str, dict[str, float]] = {c: defaultdict(float) for c in conditions}
     loc: dict[str, dict[str, list[float]]] = {c: defaultdict(list) for c in conditions}
+    turns: dict[str, list[int]] = defaultdict(list)  # the ready phase's turns, a start
+    not_ready: dict[str, int] = defaultdict(int)
     training = args.task == "training"
     for i, seed in enumerate(seeds):
         envs = {}
@@ -155,12 +162,18 @@ def main(argv: list[str] | None = None) -> int:
                     env.task.select_position(pos)
                 policy = HandCodedPolicy()
                 clock = clocks[c]
+                t = time.perf_counter()
                 ts = env.reset()
                 if not getattr(env, "_timed", False):  # the camera and world model exist after the first reset
                     _instrument(env, clock)
                     env._timed = True
                     if c in WORLD_MODEL:
                         env.task.world_model.params = replace(env.task.world_model.params, **WORLD_MODEL[c])
+                else:  # the resets after the first, when their frames and filter steps are timed too
+                    clock["reset"] += time.perf_counter() - t
+                    clock["timed_turns"] += env.task.ready_turns
+                turns[c].append(env.task.ready_turns)
+                not_ready[c] += env.task.world_model is not None and not env.task.world_model.ready
                 while not ts.last():
                     _localisation_error(env, loc[c])
                     a = policy(ts.observation["state"])
@@ -199,12 +212,17 @@ def main(argv: list[str] | None = None) -> int:
               f"{np.median(e['head']):.1f} / {np.percentile(e['head'], 90):.1f} | {blind} |")
     for c in conditions:
         clock = clocks[c]
+        if CONDITIONS[c].get("start_pose") == "unknown":
+            print(f"{c}: ready phase {np.mean(turns[c]):.1f} turns a start (at most {max(turns[c])}), "
+                  f"{not_ready[c]} of {episodes[c]} starts not ready after it")
         if "render" not in clock:
             continue
-        per = {k: 1e3 * v / clock["actions"] for k, v in clock.items() if k != "actions"}
+        # Over every macro action run, the ready phase's turns and the resets' frames included.
+        per = {k: 1e3 * v / (clock["actions"] + clock["timed_turns"]) for k, v in clock.items()}
+        wall = per["step"] + per["reset"]
         detect = per["render+detect"] - per["render"]
-        print(f"{c}: per macro action {per['step']:.1f} ms = physics and the rest "
-              f"{per['step'] - per['render+detect'] - per['filter']:.1f} + render {per['render']:.1f} "
+        print(f"{c}: per macro action {wall:.1f} ms = physics and the rest "
+              f"{wall - per['render+detect'] - per['filter']:.1f} + render {per['render']:.1f} "
               f"+ detection {detect:.1f} + filter {per['filter']:.2f}")
     step = filter_step_cost()
     render = next((clocks[c]["render"] / clocks[c]["actions"] for c in conditions if "render" in clocks[c]), math.nan)

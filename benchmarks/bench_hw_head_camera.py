@@ -18,7 +18,7 @@ Conditions (the same emulator seed, run one after the other):
 - `lines`: the world model as `make_robot_env` builds it for a head camera (posts, lines and centre circle);
 - `posts_only`: the same world model with its line and centre-circle fixes off (`WorldModelParams.field_lines`), so
   the pose comes from the posts and odometry alone (the baseline of the scoring test's ratios);
-- `no_ready`: `lines` without the robot environment's ready phase (`tasks.hardware.robot_env.READY_TURNS` set to 0),
+- `no_ready`: `lines` without the robot environment's ready phase (`tasks.perception.world_model.READY_TURNS` set to 0),
   the baseline of the training situations' ratios: a training situation's robot is put down anywhere, so its pose and
   the ball are unknown until seen; without the ready phase an episode whose first frame lacks them cannot start.
 
@@ -52,7 +52,8 @@ NO_READY = ("no_ready",)  # conditions run with the ready phase off
 
 def run(condition: str, positions: int, speedup: float, seed: int, task: str = "scoring_test") -> dict:
     from tasks.behaviors import HandCodedPolicy
-    from tasks.hardware import make_robot_env, robot_env
+    from tasks.hardware import make_robot_env
+    from tasks.perception import world_model as world_model_lib
     from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
     from tasks.hardware.errors import PerceptionError
     from tasks.hardware.executor import MACRO_ACTION_S
@@ -79,9 +80,9 @@ def run(condition: str, positions: int, speedup: float, seed: int, task: str = "
                              world_model=wm, watchdog_s=None)
         outcomes, sim_outcomes, misses, true_goal_steps, pos_err, head_err = [], [], [], [], [], []
         ready_turns, not_started = [], 0
-        ready = robot_env.READY_TURNS
+        ready = world_model_lib.READY_TURNS
         if condition in NO_READY:
-            robot_env.READY_TURNS = 0
+            world_model_lib.READY_TURNS = 0
         t0 = time.perf_counter()
         for k in range(positions):
             policy = HandCodedPolicy()
@@ -109,7 +110,7 @@ def run(condition: str, positions: int, speedup: float, seed: int, task: str = "
         wall = time.perf_counter() - t0
         env.close()
     finally:
-        robot_env.READY_TURNS = ready
+        world_model_lib.READY_TURNS = ready
         mjpeg.stop()
         server.stop()
         tmp.cleanup()

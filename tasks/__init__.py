@@ -39,8 +39,9 @@ def load(name: str, *, seed: int | None = None, **task_kwargs: Any):
 
     `task_kwargs` go to the task factory: `variation` (a `tasks.variation.Variation`, a dict of its fields, a preset
     name of `tasks.variation.PRESETS` or a JSON file), `variation_draw` ("uniform", or "extremes" for stress tests),
-    `perception` ("ground_truth" or "camera": the head camera and the world model), `gait_params`, `field`,
-    `time_limit`, `xml_path`, and `position` for the scoring test.
+    `perception` ("ground_truth" or "camera": the head camera and the world model), `start_pose` ("given", or
+    "unknown": the world model starts without the robot's pose and a ready phase turns the robot until it is
+    localised), `gait_params`, `field`, `time_limit`, `xml_path`, and `position` for the scoring test.
     """
     if name not in TASK_NAMES:
         raise ValueError(f"unknown task {name!r}; expected one of {list(TASK_NAMES)}")

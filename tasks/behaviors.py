@@ -151,7 +151,7 @@ def run_episodes(task: str = "scoring_test", episodes: int = 10, seed: int = 0,
 
 def main(argv: list[str] | None = None) -> int:
     from tasks import TASK_NAMES
-    from tasks.soccer import PERCEPTION_MODES
+    from tasks.soccer import PERCEPTION_MODES, START_POSES
 
     parser = argparse.ArgumentParser(prog="python -m tasks.behaviors", description="Score the hand-coded behaviour.")
     parser.add_argument("--task", choices=TASK_NAMES, default="scoring_test")
@@ -159,19 +159,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--perception", choices=PERCEPTION_MODES, default="ground_truth")
     parser.add_argument("--variation", default=None, help="a preset name or a JSON file (tasks.variation)")
+    parser.add_argument("--start-pose", choices=START_POSES, default=START_POSES[0],
+                        help="unknown: the world model is not given the start; a ready phase turns the robot first")
     parser.add_argument("--json", action="store_true", help="print machine-readable JSON")
     args = parser.parse_args(argv)
     if args.episodes <= 0:
         parser.error(f"--episodes must be positive, got {args.episodes}")
-    kwargs: dict[str, Any] = {"perception": args.perception}
-    if args.variation is not None:
-        from tasks.variation import load_variation
+    kwargs: dict[str, Any] = {"perception": args.perception, "start_pose": args.start_pose}
+    from tasks.soccer import check_start_pose
+    from tasks.variation import Variation, load_variation
 
-        try:
+    try:
+        if args.variation is not None:
             kwargs["variation"] = load_variation(args.variation)
-        except ValueError as e:
-            print(f"tasks.behaviors: {e}", file=sys.stderr)
-            return 2
+        check_start_pose(args.start_pose, args.perception, Variation.coerce(kwargs.get("variation")))
+    except ValueError as e:
+        print(f"tasks.behaviors: {e}", file=sys.stderr)
+        return 2
     result = run_episodes(args.task, args.episodes, args.seed, **kwargs)
     if args.json:
         print(json.dumps(result))

@@ -45,10 +45,23 @@ NUM_ACTIONS = len(gait.ACTION_NAMES)
 OUTCOMES = ("success", "failure", "fall", "timeout")
 # Where observations come from: the simulator's ground truth, or detections in rendered head-camera frames.
 PERCEPTION_MODES = ("ground_truth", "camera")
+# What the world model knows of the robot's start: the pose it was put down at (a referee's), or nothing, so that a
+# ready phase turns the robot until it is localised, as the robot environment does for a robot put down anywhere.
+START_POSES = ("given", "unknown")
 
 # The scoring test (paper §6): the robot on the centre circle's point farthest from the opponent goal, facing it; the
 # ball at one of ten points spread evenly over the goal-side half of the circle, at these angles (deg, from +x).
 SCORING_BALL_ANGLES_DEG = tuple(-90.0 + 180.0 * (k + 0.5) / 10 for k in range(10))  # -81, -63, ..., 81
+
+
+def check_start_pose(start_pose: str, perception: str, variation: Variation) -> None:
+    """ValueError unless `start_pose` is one of START_POSES and, where "unknown", something holds a belief: a world
+    model, which camera perception and noisy measurements have and the exact state has not."""
+    if start_pose not in START_POSES:
+        raise ValueError(f"start_pose must be one of {START_POSES}, got {start_pose!r}")
+    if start_pose == "unknown" and perception != "camera" and not (variation.position_noise or variation.heading_noise):
+        raise ValueError("start_pose='unknown' needs a world model: perception='camera', or a variation with "
+                         "position_noise or heading_noise")
 
 
 def scoring_situation(field: FieldParams, k: int) -> tuple[tuple[float, float, float], tuple[float, float]]:
@@ -132,11 +145,14 @@ class SoccerTask(base.Task):
     def __init__(self, random: int | np.random.RandomState | None = None, *, field: FieldParams | None = None,
                  variation: Variation | dict[str, Any] | None = None, gait_params: gait.GaitParams | None = None,
                  time_limit: float = TIME_LIMIT, perception: str = "ground_truth",
-                 variation_draw: str = "uniform") -> None:
+                 variation_draw: str = "uniform", start_pose: str = "given") -> None:
         super().__init__(random=random)
         if perception not in PERCEPTION_MODES:
             raise ValueError(f"perception must be one of {PERCEPTION_MODES}, got {perception!r}")
         self.perception_mode = perception
+        self.start_pose = start_pose
+        self.ready_turns = 0  # the turns of this episode's ready phase (start_pose "unknown")
+        self._measured = False  # the belief already holds the current frame (the ready phase's last one)
         self.camera = None  # tasks.perception.sim.CameraPerception, built with the physics
         self.world_model = None  # tasks.perception.world_model.WorldModel: camera mode, or noisy measurements
         self._last_action: int | None = None
@@ -148,6 +164,7 @@ class SoccerTask(base.Task):
         self.time_limit = float(time_limit)
         self._field = field or FieldParams()
         self._variation = Variation.coerce(variation)
+        check_start_pose(start_pose, perception, self._variation)
         self._draw = check_draw(variation_draw)
         self._gait_params = gait_params or gait.GaitParams()
         self._runner: MacroRunner | None = None
@@ -189,10 +206,14 @@ class SoccerTask(base.Task):
         physics.forward()
         if self.world_model is not None:
             # Whoever sets up a situation puts the robot down at a known pose (the scoring test's start, a training
-            # situation's); from then on only odometry and measurements move the belief. The ball is not known.
-            self.world_model.reset(robot_pose=robot)
+            # situation's), unless told otherwise; from then on only odometry and measurements move the belief. The
+            # ball is not known.
+            self.world_model.reset(robot_pose=robot if self.start_pose == "given" else None)
         self.outcome = None
         self._event = None
+        self.ready_turns = 0
+        if self.start_pose == "unknown":
+            self._get_ready(physics)
         self.last_trajectory = {"time": np.array([physics.data.time]), "qpos": physics.data.qpos[None].copy()}
         super().initialize_episode(physics)
 
@@ -230,9 +251,36 @@ class SoccerTask(base.Task):
         if self._event is not None:
             self.outcome = self._event
 
+    def _get_ready(self, physics: SoccerPhysics) -> None:
+        """The ready phase of a robot put down anywhere, as the robot environment's (`RobotEnv._get_ready`): it turns
+        in place, `READY_TURN` at a time and at most `READY_TURNS` (tasks/perception/world_model.py), until the belief
+        is `ready`; each turn is a whole macro action on the physics, its odometry and frame enter the belief. The turns
+        are not part of the episode: the episode's clock (the physics time) starts at 0 after them, as the robot's
+        elapsed time does. What they do to the ball is the first step's to find (a ball turned out counts there)."""
+        from tasks.perception import world_model as world_model_lib
+
+        self._update_belief(physics)
+        while not self.world_model.ready and self.ready_turns < world_model_lib.READY_TURNS:
+            ctrl = self.plan(world_model_lib.READY_TURN, physics)  # the turn's odometry enters at the next update
+            self._runner.run(physics, ctrl[:-1])
+            physics.data.ctrl[:] = ctrl[-1]
+            physics.step()  # the last control row, as the Environment's own step takes it
+            self.ready_turns += 1
+            self._update_belief(physics)
+        physics.data.time = 0.0
+        self._measured = True
+
     def get_observation(self, physics: SoccerPhysics) -> collections.OrderedDict:
         if self.world_model is None:
             return collections.OrderedDict(state=state_lib.compute_state(**physics.measurements()))
+        if self._measured:  # the ready phase's last frame is in the belief already
+            self._measured = False
+        else:
+            self._update_belief(physics)
+        return collections.OrderedDict(state=self.world_model.state())
+
+    def _update_belief(self, physics: SoccerPhysics) -> None:
+        """The world model's step: the last executed action's odometry, then this state's measurements."""
         wm, action = self.world_model, self._last_action
         self._last_action = None  # each executed action enters the odometry once
         pos_sd, head_sd = self._variation.position_noise, self._variation.heading_noise
@@ -267,7 +315,6 @@ class SoccerTask(base.Task):
             ball = truth["ball_xy"] + self.random.normal(0.0, pos_sd, 2)
             sd = (max(pos_sd, 1e-3), max(pos_sd, 1e-3), max(head_sd, 1e-3))
             wm.update(robot_pose_field=pose, robot_pose_sd=sd, ball_field=ball, ball_field_sd=max(pos_sd, 1e-3))
-        return collections.OrderedDict(state=wm.state())
 
     def get_reward(self, physics: SoccerPhysics) -> float:
         bonus = {"success": SUCCESS_REWARD, "failure": FAILURE_REWARD, "fall": FALL_REWARD}.get(self._event, 0.0)

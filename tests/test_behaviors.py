@@ -59,6 +59,12 @@ def test_scores_from_the_head_camera_and_the_world_model():
         assert np.mean(ok) <= 1.25 * run_episodes("scoring_test", episodes=10)["mean_success_duration_s"]
 
 
+def test_cli_refuses_an_unknown_start_with_nothing_to_hold_a_belief_in_one_line(capsys):
+    assert main(["--task", "training", "--start-pose", "unknown", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "start_pose='unknown' needs a world model" in err
+
+
 def test_cli_takes_perception_and_a_variation_preset(capsys):
     assert main(["--episodes", "1", "--variation", "nominal", "--json"]) == 0
     assert '"success_rate"' in capsys.readouterr().out

@@ -9,7 +9,7 @@ from dm_control.rl import control
 from dm_env import test_utils
 
 import tasks
-from tasks import soccer
+from tasks import gait, soccer
 
 
 class _MixinBase:
@@ -282,6 +282,44 @@ def test_camera_perception_observation_is_close_to_ground_truth():
     assert abs(s_cam[i["left_post_angle"]] - s_true[i["left_post_angle"]]) < math.radians(3)
     with pytest.raises(ValueError, match="perception"):
         tasks.load("scoring_test", perception="sonar")
+
+
+def test_an_unknown_start_turns_the_robot_until_its_belief_is_ready_and_the_clock_starts_after():
+    """start_pose="unknown": the world model is not given the start; the ready phase's turns act on the physics (the
+    robot ends turned by them against the same situation with the pose given), the belief is then localised near the
+    truth, and the episode's clock starts at 0."""
+    from tasks.perception.world_model import READY_TURNS
+
+    turned = []
+    for seed in range(4):
+        given = tasks.load("training", seed=seed, perception="camera")
+        unknown = tasks.load("training", seed=seed, perception="camera", start_pose="unknown")
+        given.reset()
+        unknown.reset()
+        task, wm = unknown.task, unknown.task.world_model
+        assert given.task.ready_turns == 0 and 0 <= task.ready_turns <= READY_TURNS
+        assert unknown.physics.data.time == 0.0
+        start, now = given.physics.robot_pose(), unknown.physics.robot_pose()
+        turn = math.remainder(now[2] - start[2], 2 * math.pi)
+        assert turn == pytest.approx(math.remainder(math.radians(32.5) * task.ready_turns, 2 * math.pi), abs=0.15)
+        assert np.hypot(*(now[:2] - start[:2])) < 0.03 * (task.ready_turns + 1)  # turned in place
+        if wm.ready:
+            assert np.hypot(*(wm.pose[:2] - now[:2])) < 0.25
+        turned.append(task.ready_turns)
+        ts = unknown.step(0)
+        assert ts.mid() or ts.last()
+        assert unknown.physics.data.time == pytest.approx(gait.MACRO_DURATION, abs=0.01)
+    assert any(turned)  # some situation needed turns
+
+
+def test_start_pose_choices_and_what_they_need():
+    with pytest.raises(ValueError, match="start_pose must be one of"):
+        tasks.load("training", perception="camera", start_pose="guess")
+    with pytest.raises(ValueError, match="needs a world model"):
+        tasks.load("training", start_pose="unknown")  # the exact state: nothing to be unknown
+    noisy = tasks.load("training", seed=0, variation="measurement_noise", start_pose="unknown")
+    noisy.reset()
+    assert noisy.task.ready_turns == 0 and noisy.task.world_model.ready  # a tracker's first fix places it
 
 
 def test_timing_jitter_limit():

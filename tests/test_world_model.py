@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from tasks.assets import models_dir
-from tasks.perception.world_model import PRIMITIVE_ODOMETRY, WorldModel
+from tasks.perception.world_model import PRIMITIVE_ODOMETRY, READY_TURN, WorldModel
 
 TURN_LEFT, WALK_FORWARD = 3, 0
 
@@ -154,6 +154,24 @@ def test_an_unknown_start_waits_for_a_goal_seen_near_enough_to_place_it():
         errors.append(float(d @ np.linalg.solve(wm.pose_cov, d)))
     # The spread is honest: the squared Mahalanobis error of a 3-D Gaussian is under 11.34 in 99 % of the draws.
     assert np.mean(np.array(errors) < 11.34) > 0.95
+
+
+def test_ready_needs_the_pose_localised_and_the_ball_measured_and_the_ready_turn_is_turn_left():
+    from tasks.gait import ACTION_NAMES
+
+    assert ACTION_NAMES[READY_TURN] == "turn_left" and READY_TURN == TURN_LEFT
+    wm = WorldModel()
+    wm.reset()
+    wm.update(ball_ego=(1.0, 0.2))
+    assert not wm.ready  # a ball, but nowhere to put the robot
+    truth = np.array([0.5, -0.3, 0.2])
+    wm.reset(robot_pose=tuple(truth))
+    assert wm.localised and not wm.ready  # placed, but the ball never seen
+    wm.update(ball_ego=_ego((1.2, 0.0), truth))
+    assert wm.ready
+    for _ in range(3):
+        wm.update(odometry=TURN_LEFT)
+    assert wm.ready  # a ball out of view is predicted, and stays something to act on
 
 
 def test_an_overhead_trackers_measurements_enter_in_the_field_frame():

@@ -39,14 +39,12 @@ from tasks.field import FieldParams
 from tasks.hardware.errors import EmergencyStop, PerceptionError
 from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor, action_name
 from tasks.hardware.perception import Measurement, PerceptionSource
+from tasks.perception import world_model as world_model_lib
 from tasks.perception.posts import pose_from_posts, post_positions
 from tasks.rules import ball_event
 from tasks.state import STATE_DIM, compute_state
 
 TASKS = ("scoring_test", "training")
-# The ready phase (see `RobotEnv._get_ready`): turns of about 32 degrees (PRIMITIVE_ODOMETRY), 11 of them a full circle.
-READY_TURN = ACTIONS.index("turn_left")
-READY_TURNS = 11
 TIME_LIMIT_S = 300.0
 STEP_REWARD = -1.0
 EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
@@ -161,20 +159,21 @@ class RobotEnv(dm_env.Environment):
 
         A world model that starts without a pose (a training situation: the robot is put down anywhere) or without the
         ball has nothing to act on until a goal's two posts and the ball are in view. The robot turns in place, one
-        `READY_TURN` at a time and at most `READY_TURNS` (a full circle), until both are measured and the belief is
-        `localised` (a far goal seen obliquely places the robot within decimetres only; a nearer view fixes it), as a
-        RoboCup robot looks around before kick-off. The turns are not part of the episode: no steps, no reward, no
-        robot time; the odometry of each enters the belief. An emergency stop during them propagates (the episode has
-        not begun). The simulation needs none: its episodes hand the world model the start pose (tasks/soccer.py),
-        and its state is computed from the belief's prior until the ball is seen."""
+        `READY_TURN` at a time and at most `READY_TURNS` (a full circle; both in tasks/perception/world_model.py),
+        until the belief is `ready`: `localised` (a far goal seen obliquely places the robot within decimetres only; a
+        nearer view fixes it) and the ball measured, as a RoboCup robot looks around before kick-off. The turns are not
+        part of the episode: no steps, no reward, no robot time; the odometry of each enters the belief. An emergency
+        stop during them propagates (the episode has not begun). The simulation's `start_pose="unknown"` runs the
+        same phase (tasks/soccer.py)."""
         m = self._measure()
         self.ready_turns = 0
         if self.world_model is None:
             return m
-        while (self._stale() or not self.world_model.localised) and self.ready_turns < READY_TURNS:
+        turn = world_model_lib.READY_TURN
+        while not self.world_model.ready and self.ready_turns < world_model_lib.READY_TURNS:
             self.executor.tick()
-            self.executor.execute(READY_TURN)
-            self._odometry = READY_TURN
+            self.executor.execute(turn)
+            self._odometry = turn
             self.ready_turns += 1
             m = self._measure()
         return m

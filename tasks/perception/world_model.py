@@ -71,6 +71,11 @@ PRIMITIVE_ODOMETRY: dict[int, tuple[tuple[float, float, float], tuple[float, flo
     3: ((-0.003, -0.001, math.radians(32.5)), (0.001, 0.000, math.radians(0.4))),
 }
 WALK_FORWARD = 0
+# The ready phase of a robot put down anywhere (tasks/soccer.py's `start_pose="unknown"`, the robot environment's
+# `_get_ready`): it turns in place, READY_TURN at a time (turn_left, about 32 degrees), until the belief is `ready`, and
+# at most READY_TURNS times (a full circle). Action indices are tasks.gait.ACTION_NAMES' (tests/test_world_model.py).
+READY_TURN = 3
+READY_TURNS = 11
 _GATE_2D = 13.82  # chi-square, 2 degrees of freedom, 99.9 %
 _GATE_4D = 18.47  # chi-square, 4 degrees of freedom, 99.9 %
 
@@ -461,9 +466,13 @@ class WorldModel:
     @property
     def localised(self) -> bool:
         """Whether the belief places the robot well enough to match line points to markings: the heading known (within
-        `prior_heading_sd`) and the position within `line_gate`. A robot environment's ready phase turns the robot
-        until it is (tasks/hardware/robot_env.py)."""
+        `prior_heading_sd`) and the position within `line_gate`."""
         return self._heading_known() and self.position_sd <= self.params.line_gate
+
+    @property
+    def ready(self) -> bool:
+        """Whether there is something to act on: the belief `localised` and the ball measured at least once."""
+        return self.localised and math.isfinite(self.ball_age)
 
     @property
     def ball_sd(self) -> float:
