@@ -53,12 +53,12 @@ NO_READY = ("no_ready",)  # conditions run with the ready phase off
 def run(condition: str, positions: int, speedup: float, seed: int, task: str = "scoring_test") -> dict:
     from tasks.behaviors import HandCodedPolicy
     from tasks.hardware import make_robot_env
-    from tasks.perception import world_model as world_model_lib
     from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
     from tasks.hardware.errors import PerceptionError
     from tasks.hardware.executor import MACRO_ACTION_S
     from tasks.hardware.sim_cameras import SimCameras
     from tasks.hardware.transmitters import open_transmitter
+    from tasks.perception import world_model as world_model_lib
     from tasks.perception.camera import from_mujoco
     from tasks.perception.world_model import WorldModel, WorldModelParams
 

@@ -60,10 +60,13 @@ def _sim_options(args: argparse.Namespace) -> dict[str, Any]:
     if getattr(args, "robot", None):
         if args.variation is not None:
             raise CliError("--variation changes the simulated physics; it has no meaning with --robot")
+        if args.start_pose is not None:
+            raise CliError("--start-pose is the simulation's: the robot's training situations start unknown, and a "
+                           "ready phase finds the pose (tasks/hardware/README.md)")
         return {}
     if getattr(args, "tracker", None) is not None:
         raise CliError("--tracker measures a real robot: it needs --robot URL")
-    return _world("sim_env_options", args.perception, args.variation)
+    return _world("sim_env_options", args.perception, args.variation, args.start_pose)
 
 
 def _note_teacher_conditions(teacher_data: str | None, robot: str | None, env_kwargs: dict[str, Any]) -> None:
@@ -124,6 +127,9 @@ def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
                         "camera:DEVICE?calib=FILE")
     g.add_argument("--variation", metavar="NAME|FILE",
                    help="a reality-gap preset of tasks.variation.PRESETS or a JSON file of Variation fields")
+    g.add_argument("--start-pose", metavar="WHAT",
+                   help="simulation: given (default: the world model is told the start) or unknown (a ready phase "
+                        "turns the robot until it is localised; needs camera perception or a noise variation)")
     if robot:
         g.add_argument("--robot", metavar="URL", help="run on the robot (serial://, socket://, lirc-dev://, lirc://, "
                                                       "dry:; tasks.hardware.make_robot_env)")

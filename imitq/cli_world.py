@@ -31,11 +31,14 @@ def sim_ids() -> tuple[str, str]:
     return TRAINING_ID, SCORING_ID
 
 
-def sim_env_options(perception: str | None = None, variation: str | None = None) -> dict[str, Any]:
-    """The simulated envs' keywords for `--perception MODE` and `--variation NAME|FILE`, checked, as plain data.
+def sim_env_options(perception: str | None = None, variation: str | None = None,
+                    start_pose: str | None = None) -> dict[str, Any]:
+    """The simulated envs' keywords for `--perception MODE`, `--variation NAME|FILE` and `--start-pose`, checked, as
+    plain data.
 
     The variation is resolved to its fields (`tasks.variation.Variation`), so a run's config.json, its policy file
-    and a teacher dataset record exactly the conditions they came from. Ground truth and nominal physics add nothing.
+    and a teacher dataset record exactly the conditions they came from. Ground truth, nominal physics and a given
+    start pose add nothing.
     """
     opts: dict[str, Any] = {}
     if perception is not None:
@@ -57,6 +60,16 @@ def sim_env_options(perception: str | None = None, variation: str | None = None)
             raise WorldError(f"--variation: {exc}") from exc
         if fields != asdict(Variation()):
             opts["variation"] = fields
+    if start_pose is not None:
+        from tasks.soccer import START_POSES, check_start_pose
+        from tasks.variation import Variation
+
+        try:
+            check_start_pose(start_pose, opts.get("perception", "ground_truth"), Variation.coerce(opts.get("variation")))
+        except ValueError as exc:
+            raise WorldError(f"--start-pose: {exc}") from exc
+        if start_pose != START_POSES[0]:
+            opts["start_pose"] = start_pose
     return opts
 
 

@@ -33,8 +33,26 @@ def test_world_options_are_checked_in_one_line_before_anything_runs(tmp_path):
         (("evaluate", "--policy", "handcoded", "--tracker", "overhead:0"), "--tracker measures a real robot"),
         (("train", "--setup", "i", "--robot", "dry:", "--variation", "ball", "--out", str(tmp_path / "r")),
          "--variation changes the simulated physics"),
+        (("evaluate", "--policy", "handcoded", "--start-pose", "somewhere"), "--start-pose: start_pose must be one of"),
+        (("evaluate", "--policy", "handcoded", "--start-pose", "unknown"), "needs a world model"),
+        (("train", "--setup", "i", "--robot", "dry:", "--start-pose", "unknown", "--out", str(tmp_path / "s")),
+         "--start-pose is the simulation's"),
     ]
     for args, message in cases:
         out = _imitq(*args)
         lines = out.stderr.strip().splitlines()
         assert out.returncode == 2 and len(lines) == 1 and message in lines[0], (args, out.stderr)
+
+
+def test_an_unknown_start_pose_reaches_the_simulated_envs_and_is_recorded(tmp_path):
+    out = _imitq("train", "--setup", "i", "--trials", "1", "--perception", "camera", "--start-pose", "unknown",
+                 "--out", str(tmp_path / "run"), "--quiet")
+    assert out.returncode == 0, out.stderr
+    import json
+
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["env_kwargs"] == {"perception": "camera", "start_pose": "unknown"}
+    given = _imitq("train", "--setup", "i", "--trials", "1", "--perception", "camera", "--start-pose", "given",
+                   "--out", str(tmp_path / "given"), "--quiet")
+    assert given.returncode == 0, given.stderr
+    assert json.loads((tmp_path / "given" / "config.json").read_text())["env_kwargs"] == {"perception": "camera"}

@@ -422,8 +422,7 @@ class TurningRobot(Scripted):
 def test_a_training_start_turns_in_place_until_posts_and_ball_are_seen():
     """Put down anywhere, a robot with a world model and a head camera alone knows neither its pose nor the ball: the
     ready phase turns it (turn_left, not part of the episode) until both are measured, then the episode starts."""
-    from tasks.perception.world_model import READY_TURNS
-    from tasks.perception.world_model import WorldModel
+    from tasks.perception.world_model import READY_TURNS, WorldModel
 
     clock = Clock()
     tx = DryTransmitter(clock=clock)
@@ -444,8 +443,7 @@ def test_a_training_start_turns_in_place_until_posts_and_ball_are_seen():
 
 
 def test_the_ready_phase_gives_up_after_a_full_circle_and_a_known_start_needs_none():
-    from tasks.perception.world_model import READY_TURNS
-    from tasks.perception.world_model import WorldModel
+    from tasks.perception.world_model import READY_TURNS, WorldModel
 
     blind = Measurement()
     env, tx = _env(Scripted(*[blind] * (READY_TURNS + 1)), task="training", world_model=WorldModel())
