@@ -5,9 +5,11 @@
 
 Rows: the hand-coded behaviour, and every policy file given with `--policy NAME=PATH` (written by `imitq train`; for
 example one trained on ground truth and one trained with `--perception camera --variation realistic`). Columns:
-ground truth, camera, each variation preset of `tasks.variation.PRESETS` (ground-truth sensing), and camera plus the
-`realistic` preset. Each cell: the scoring test's successes out of 10 and mean successful duration, then the success
-rate over `--situations` training situations (the same situations, from `--seed`, for every row and column).
+ground truth, camera, each variation preset of `tasks.variation.PRESETS` (ground-truth sensing), camera plus the
+`realistic` preset, and camera with the start pose unknown (`start_pose="unknown"`: a ready phase turns the robot until
+it is localised, as on the robot). Each cell: the scoring test's successes out of 10 and mean successful duration,
+then the success rate over `--situations` training situations (the same situations, from `--seed`, for every row and
+column).
 The baseline of every ratio is the row's ground-truth column, printed in the same run.
 """
 
@@ -36,6 +38,7 @@ def columns() -> dict[str, dict]:
         if name != "nominal":
             out[name] = {"variation": name}
     out["camera+realistic"] = {"perception": "camera", "variation": "realistic"}
+    out["camera+unknown_start"] = {"perception": "camera", "start_pose": "unknown"}  # the ready phase first
     return out
 
 
