@@ -79,24 +79,6 @@ def test_two_posts_under_a_crossbar():
     assert left.width == 8 and right.width == 6
 
 
-def test_a_frayed_post_edge_is_not_a_far_post_and_two_touching_posts_of_a_width_stay_two():
-    img = _field()
-    img[30:130, 150:162] = YELLOW  # a post, foot on row 129
-    img[30:90, 148:150] = YELLOW  # two columns of its edge, frayed: they end 40 rows higher
-    (post,) = detect(img).posts
-    assert post.u == pytest.approx(155.5) and post.v_bottom == pytest.approx(129.5)
-    img = _field()
-    img[30:130, 150:162] = YELLOW
-    img[30:110, 149] = YELLOW  # a single frayed column between the post and the strip, ending between the two
-    img[30:90, 147:149] = YELLOW
-    (post,) = detect(img).posts
-    assert post.u == pytest.approx(155.5) and post.v_bottom == pytest.approx(129.5)
-    img = _field()
-    img[30:130, 150:158] = YELLOW  # a near post ...
-    img[30:110, 144:150] = YELLOW  # ... and one beside it, farther (foot 20 rows higher), about as wide
-    assert [p.u for p in detect(img).posts] == pytest.approx([146.5, 153.5])
-
-
 def test_a_thick_horizontal_bar_alone_is_no_post():
     img = _field()
     img[60:72, 40:200] = YELLOW

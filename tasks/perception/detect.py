@@ -12,8 +12,7 @@ Posts: the pixels in a goal's HSV range (the opponent goal's yellow, the own goa
 opened with a vertical line so that only vertical structures taller than `post_min_height` survive (the crossbar, thin
 fringes around the ball and noise go). Each blob's columns are split where the blob's lowest row jumps (a crossbar that
 survives the opening joins the posts into one blob; the posts reach lower than it), and each part that is taller than
-it is wide is a post, measured at its bottom: where it meets the carpet; a thin part that touches a post part twice its
-width and ends higher is that post's frayed edge, not a post (`_edge_of`).
+it is wide is a post, measured at its bottom: where it meets the carpet.
 
 All coordinates are pixels with (0, 0) the centre of the top-left pixel (tasks/perception/camera.py).
 """
@@ -235,16 +234,6 @@ def _ball(mask: np.ndarray, cfg: DetectorConfig, goal_mask: np.ndarray | None = 
     return None if best is None else best[1]
 
 
-def _edge_of(part: tuple[int, float], neighbour: tuple[int, float]) -> bool:
-    """Whether `part` (width, foot row) is the ragged edge of the post part `neighbour` it touches: at most half its
-    width, and ending higher. Blur and compression fray a post's edge, so its outer columns end at scattered rows, and
-    a strip of them cut off there would pass for a far post on the same bearing (its foot higher, so farther). Two
-    real posts touch in the image only where one stands behind the other: dropping the far one loses a landmark,
-    keeping a sliver makes a false one.
-    """
-    return 2 * part[0] <= neighbour[0] and part[1] < neighbour[1]
-
-
 def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> list[PostBlob]:
     if not cv2.countNonZero(mask):  # no goal colour in view: skip the level view's remap
         return []
@@ -270,26 +259,19 @@ def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> li
         top = np.where(sub, rows[:bh], bh).min(axis=0) + y0
         # Split the columns where the lowest row jumps (posts below a crossbar) or the blob has a gap.
         cuts = np.flatnonzero((np.abs(np.diff(bottom)) > cfg.post_jump) | ~present[1:] | ~present[:-1]) + 1
-        # The parts in column order, ((width, foot row), post), with None where a gap or a part that is no post (a
-        # crossbar) separates two; a part too narrow to look at (a frayed column) does not separate them.
-        parts: list[tuple[tuple[int, float], PostBlob] | None] = []
         for seg in np.split(np.arange(bw), cuts):
-            if not present[seg].all():
-                parts.append(None)
             seg = seg[present[seg]]
             if len(seg) < cfg.post_min_width:
                 continue
             seg_bottom, seg_top = bottom[seg], top[seg]
             height = int(seg_bottom.max() - seg_top.min() + 1)
             if height < cfg.post_min_aspect * len(seg) or height < cfg.post_min_height:
-                parts.append(None)
                 continue
             # The foot: a cylinder's base is lowest on its axis, so use the middle half of the columns.
             q = len(seg) // 4
             mid = seg[q:len(seg) - q]
             u = x0 + 0.5 * (seg[0] + seg[-1])
-            foot_row = float(np.max(bottom[mid]))
-            v_bottom = foot_row + 0.5
+            v_bottom = float(np.max(bottom[mid])) + 0.5
             c0, c1 = x0 + seg[0], x0 + seg[-1]
             # Cut by the image's side: the column just beside the post lies outside the real image.
             side = c0 == 0 or c1 == w - 1 or not inside[int(seg_bottom.max()), c0 - 1] \
@@ -299,12 +281,7 @@ def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> li
             conf = min(1.0, len(seg) / 3.0) * min(1.0, height / (3.0 * cfg.post_min_height)) * (0.6 if side else 1.0)
             if upright is not None:
                 u, v_bottom = (float(c) for c in upright.to_image(np.array([u, v_bottom])))
-            post = PostBlob(float(u), float(v_bottom), float(len(seg)), height, bool(side), foot, float(conf))
-            parts.append(((len(seg), foot_row), post))
-        for j, entry in enumerate(parts):
-            if entry is not None and not any(_edge_of(entry[0], parts[k][0]) for k in (j - 1, j + 1)
-                                             if 0 <= k < len(parts) and parts[k] is not None):
-                out.append(entry[1])
+            out.append(PostBlob(float(u), float(v_bottom), float(len(seg)), height, bool(side), foot, float(conf)))
     out.sort(key=lambda p: p.u)
     return out
 
