@@ -45,14 +45,14 @@ def test_world_options_are_checked_in_one_line_before_anything_runs(tmp_path):
 
 
 def test_an_unknown_start_pose_reaches_the_simulated_envs_and_is_recorded(tmp_path):
-    out = _imitq("train", "--setup", "i", "--trials", "1", "--perception", "camera", "--start-pose", "unknown",
-                 "--out", str(tmp_path / "run"), "--quiet")
-    assert out.returncode == 0, out.stderr
     import json
 
-    config = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert config["env_kwargs"] == {"perception": "camera", "start_pose": "unknown"}
-    given = _imitq("train", "--setup", "i", "--trials", "1", "--perception", "camera", "--start-pose", "given",
-                   "--out", str(tmp_path / "given"), "--quiet")
-    assert given.returncode == 0, given.stderr
-    assert json.loads((tmp_path / "given" / "config.json").read_text())["env_kwargs"] == {"perception": "camera"}
+    # Noisy measurements hold a belief as the camera does, without rendering: a quick world model to start unknown.
+    runs = {}
+    for start in ("unknown", "given"):
+        out = _imitq("train", "--setup", "i", "--trials", "1", "--variation", "measurement_noise", "--start-pose", start,
+                     "--out", str(tmp_path / start), "--quiet")
+        assert out.returncode == 0, out.stderr
+        runs[start] = json.loads((tmp_path / start / "config.json").read_text())["env_kwargs"]
+    assert runs["unknown"]["start_pose"] == "unknown"
+    assert "start_pose" not in runs["given"] and runs["given"]["variation"] == runs["unknown"]["variation"]
