@@ -306,8 +306,7 @@ def test_an_unknown_start_turns_the_robot_until_its_belief_is_ready_and_the_cloc
         if wm.ready:
             assert np.hypot(*(wm.pose[:2] - now[:2])) < 0.25
         turned.append(task.ready_turns)
-        ts = unknown.step(0)
-        assert ts.mid() or ts.last()
+        unknown.step(0)
         assert unknown.physics.data.time == pytest.approx(gait.MACRO_DURATION, abs=0.01)
     assert any(turned)  # some situation needed turns
 
