@@ -37,7 +37,9 @@ def ball_event(ball_xy: np.ndarray, field: FieldParams, margin: float = 0.0) -> 
     x, y = (float(v) for v in np.asarray(ball_xy, dtype=np.float64)[:2])
     if ball_in_goal(np.array([x - margin, abs(y) + margin]), field):
         return "success"
+    # The box's corner nearest the field is out (and, by `ball_out`, not in the goal): then no ball in the box is in
+    # the goal either, since every one of them is at least as far out across the same side line or beside the goal.
     if ball_out(np.array([math.copysign(max(abs(x) - margin, 0.0), x), math.copysign(max(abs(y) - margin, 0.0), y)]),
-                field) and not ball_in_goal(np.array([x + margin, max(abs(y) - margin, 0.0)]), field):
+                field):
         return "failure"
     return None

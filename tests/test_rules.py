@@ -38,3 +38,23 @@ def test_a_margin_calls_an_event_only_when_it_holds_around_the_estimate():
     assert ball_event(np.array([2.40, 0.70]), F, margin=0.03) is None  # the side net is within the margin
     assert ball_event(just_out, F) == "failure" and ball_event(just_out, F, margin=0.02) is None
     assert ball_event(np.array([0.0, 1.60]), F, margin=0.02) == "failure"
+
+
+def test_a_margin_event_holds_for_every_ball_in_its_box_and_is_called_whenever_it_does():
+    # Against brute force: a dense grid over the box around each estimate, near the goal mouth, its side nets and a
+    # corner, where the success and failure regions touch.
+    rng = np.random.default_rng(0)
+    offsets = np.stack(np.meshgrid(np.linspace(-1, 1, 21), np.linspace(-1, 1, 21)), axis=-1).reshape(-1, 2)
+    called = {"success": 0, "failure": 0}
+    for _ in range(2000):
+        xy = np.array([rng.uniform(2.1, 2.9), rng.uniform(-1.7, 1.7)])
+        margin = rng.uniform(0.0, 0.15)
+        box = xy + margin * offsets
+        everywhere = {"success": ball_in_goal(box, F).all(), "failure": ball_out(box, F).all()}
+        event = ball_event(xy, F, margin)
+        if event is not None:
+            called[event] += 1
+            assert everywhere[event], (xy, margin, event)
+        else:
+            assert not everywhere["success"] and not everywhere["failure"], (xy, margin)
+    assert min(called.values()) > 100
