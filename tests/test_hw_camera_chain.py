@@ -121,7 +121,7 @@ def test_handcoded_scores_through_the_camera_chain(tmp_path, capsys):
 
     from imitq.cli import main as imitq_main
 
-    episodes = 2 if SMALL else 10
+    episodes = 1 if SMALL else 10  # CI: the chain closes the loop once (about 15 s an episode)
     rig = Rig(tmp_path)
     try:
         capsys.readouterr()

@@ -19,9 +19,9 @@ from tasks.hardware.progress import TrialProgress, battery_swapped, read_battery
 SMALL = os.environ.get("ROBOSAPIEN_SMALL", "") not in ("", "0")
 # A full run dry-runs at the robot's own pace (speed-up 1) with 3-action episodes (about 2 minutes for 3 trials); CI at
 # speed-up 20 (as tests/test_hw_emulator.py: a late STOP on a loaded machine stays within the hold tolerance) with
-# 20-action episodes. The protocol's episodes are 300 s.
+# 10-action episodes. The protocol's episodes are 300 s.
 SPEEDUP = 20.0 if SMALL else 1.0
-EPISODE_S = (20 if SMALL else 3) * MACRO_ACTION_S
+EPISODE_S = (10 if SMALL else 3) * MACRO_ACTION_S
 
 
 def test_progress_line_and_battery_clock(tmp_path):

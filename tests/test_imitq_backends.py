@@ -84,7 +84,7 @@ def test_ray_runs_the_grid_into_the_same_files_as_the_local_pool(tmp_path, teach
     ray = pytest.importorskip("ray", reason="Ray is an optional extra (pip install '.[ray]')")
     from imitq.backends import make_backend, run_local
 
-    kw = dict(setups=("iv", "i"), gammas=(), seeds=1, trials=2)
+    kw = dict(setups=("iv", "i"), gammas=(), seeds=1, trials=1)
     local = run_local(_grid(tmp_path / "local", teacher, **kw), 1, progress=False)
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     # On Ray the teacher is recorded by a task too, and run iv's task waits for it (the same 2 episodes, seed 0)

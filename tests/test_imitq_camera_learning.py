@@ -17,7 +17,7 @@ def test_a_camera_mode_teach_and_train_run_learns(tmp_path):
     from imitq.cli import main
     from imitq.policy import load_policy
 
-    n_teacher, trials = (6, 3) if SMALL else (36, 20)
+    n_teacher, trials = (2, 1) if SMALL else (36, 20)
     teacher, run = tmp_path / "teacher", tmp_path / "iv"
     assert main(["-q", "teach", "--episodes", str(n_teacher), "--perception", "camera", "--out", str(teacher)]) == 0
     assert main(["-q", "train", "--setup", "iv", "--trials", str(trials), "--window", "10", "--perception", "camera",

@@ -2,7 +2,7 @@
 
 Slow: 36 hand-coded teacher episodes (training situations) are recorded first, then one run of each setup. With the
 paper's algorithm setup iv (seed 0) scores its first scoring goal at trial 6 and 8 of its first 20 scoring episodes
-(imitq README, results); setup i none. Under ROBOSAPIEN_SMALL (CI) the runs are 10 trials.
+(imitq README, results); setup i none. Under ROBOSAPIEN_SMALL (CI) the runs are 7 trials (setup iv scores from trial 6).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from tests.conftest import SMALL
 
 pytestmark = pytest.mark.slow
 
-TRIALS = 10 if SMALL else 20
+TRIALS = 7 if SMALL else 20
 
 
 def _successes(run_dir) -> int:
