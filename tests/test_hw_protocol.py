@@ -88,6 +88,6 @@ def test_trials_alternate_and_resume_after_a_crash(tmp_path):
     assert all("success rate" in line and "battery 0:" in line for line in lines)
     robot_s = sum(int(r["actions"]) for r in rows) * MACRO_ACTION_S
     assert read_battery(run)["robot_s"] == pytest.approx(robot_s)  # the clock carried over the restart
-    # One scoring set-up per trial. (Which position: the learner's adapter does not pass its position option to the
-    # robot environment yet, so a resumed run starts the ten positions again from the first.)
-    assert sum(line.startswith("RESET scoring_test") for line in emulator.received) == 3
+    # One scoring set-up per trial, at the trial's position: the resumed run goes on with position 2, not 0 again.
+    assert [line for line in emulator.received if line.startswith("RESET scoring_test")] == [
+        "RESET scoring_test 0", "RESET scoring_test 1", "RESET scoring_test 2"]
