@@ -57,7 +57,7 @@ def main() -> None:
     from imitq.cli_world import soccer_state_spec
     from imitq.dataset import TeacherDataError, load_teacher_episodes
     from imitq.envs import adapt
-    from imitq.experiment import SCORING_ID, derive_seed, run_episode
+    from imitq.experiment import SCORING, SCORING_ID, derive_seed, run_episode
     from imitq.policy import PolicyFileError
     from tasks import state as S  # noqa: N812
     from tasks.behaviors import HandCodedPolicy
@@ -91,7 +91,7 @@ def main() -> None:
         wins, dithers = 0, 0
         for pos in range(10):
             fn = HandCodedPolicy() if choose is None else choose  # a fresh hand-coded behaviour per episode
-            r = run_episode(env, fn, seed=derive_seed(args.seed, pos, 1), options={"position": pos})
+            r = run_episode(env, fn, seed=derive_seed(args.seed, pos, SCORING), options={"position": pos})
             a = r.episode.actions
             start, length = longest_dither(a)
             wins += r.outcome == "success"

@@ -4,8 +4,9 @@ A trial is one episode in a training situation followed by one scoring-test epis
 goals among the last `window` (50; 20 on the robot) scoring episodes, the history starting as `window` failures
 (Fig. 2); the second criterion is the mean duration of the last 50 successful scoring episodes (Fig. 3).
 
-Situations, reproducibly: training episode of trial k resets with seed `derive_seed(seed, k, 0)`; scoring episode of
-trial k resets with seed `derive_seed(seed, k, 1)` and `options={"position": k % 10}` (the ten positions in turn).
+Situations, reproducibly: training episode of trial k resets with seed `derive_seed(seed, k, TRAINING)`; scoring
+episode of trial k resets with seed `derive_seed(seed, k, SCORING)` and `options={"position": k % 10}` (the ten
+positions in turn).
 Because every reset is seeded from (seed, trial), a resumed run sees the same situations as an uninterrupted one.
 
 Run folder: config.json (first), metrics.csv (one row per episode), checkpoint.{npz,json} (every trial, atomic),
@@ -73,8 +74,16 @@ class ExperimentConfig:
         return cls(**d)
 
 
-def derive_seed(*parts: int) -> int:
-    return int(np.random.SeedSequence([int(p) for p in parts]).generate_state(1, np.uint32)[0])
+# The seed streams: every stochastic part of a run draws from derive_seed(seed, index, stream), one stream each.
+TRAINING, SCORING, AGENT, EVALUATION, TEACHER = range(5)
+
+
+def derive_seed(seed: int, index: int, stream: int) -> int:
+    """The seed of item `index` (a trial, an episode, an attempt) of `stream` under a run's `seed`.
+
+    Always three parts: SeedSequence pads its entropy with zeros, so (seed, 2) and (seed, 2, 0) would be one seed, and
+    the agent's stream was once trial 2's training situation."""
+    return int(np.random.SeedSequence([int(seed), int(index), int(stream)]).generate_state(1, np.uint32)[0])
 
 
 def undefined_as_null(value: float) -> float | None:
@@ -267,7 +276,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         teacher = load_teacher_episodes(config.teacher_data, state_dim=spec.dim)
     train = adapt(train_env if train_env is not None else config.train_env, **config.env_kwargs)
     test = adapt(test_env if test_env is not None else config.test_env, **config.env_kwargs)
-    agent = Agent(spec, config.agent, teacher or (), seed=derive_seed(config.seed, 2), n_actions=train.n_actions)
+    agent = Agent(spec, config.agent, teacher or (), seed=derive_seed(config.seed, 0, AGENT), n_actions=train.n_actions)
     prog = _Progress(config.window, config.duration_window)
     rows: list[dict] = []
     start_trial = 0
@@ -299,9 +308,9 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
             for j, (kind, env) in enumerate((("training", train), ("scoring", test))):
                 ep_index = 2 * trial + j
                 if kind == "training":
-                    seed, options, situation = derive_seed(config.seed, trial, 0), None, None
+                    seed, options, situation = derive_seed(config.seed, trial, TRAINING), None, None
                 else:
-                    seed = derive_seed(config.seed, trial, 1)
+                    seed = derive_seed(config.seed, trial, SCORING)
                     options = {"position": trial % config.scoring_positions} if config.scoring_positions else None
                     situation = None if options is None else options["position"]
                 _call(callbacks, "on_episode_start", trial, kind, ep_index, env.env)
@@ -375,7 +384,7 @@ def evaluate_policy(env: Any, choose: Callable[[np.ndarray], int], episodes: int
             reset()
         options = {"position": k % positions} if positions else None
         _call(callbacks, "on_episode_start", 0, "evaluate", k, env.env)
-        r = run_episode(env, choose, seed=derive_seed(seed, k, 3), options=options, max_steps=max_steps,
+        r = run_episode(env, choose, seed=derive_seed(seed, k, EVALUATION), options=options, max_steps=max_steps,
                         callbacks=callbacks, raw_env=env.env)
         _call(callbacks, "on_episode_end", 0, "evaluate", k, r.outcome, r.ret, r.n_actions, r.duration_s,
               math.nan)

@@ -17,12 +17,12 @@ class TeachingError(RuntimeError):
 def record_teacher_episodes(teacher: Any, train_env: Any, n: int, seed: int, max_attempts: int | None = None,
                             progress: bool = True, callbacks: Sequence[Callback] = ()) -> list[Episode]:
     """Successful episodes of `teacher` (a callable state -> action, with an optional `reset()`) on training situations
-    with reset seeds derive_seed(seed, k, 4) for attempts k = 0, 1, ... until `n` successes (failures are discarded).
+    with reset seeds derive_seed(seed, k, TEACHER) for attempts k = 0, 1, ... until `n` successes (failures are discarded).
 
     Never the scoring test's positions: demonstrating those first (10 of the 36) started setup iv no faster
     (docs/experiments.md)."""
     from imitq.envs import adapt
-    from imitq.experiment import derive_seed, run_episode
+    from imitq.experiment import TEACHER, derive_seed, run_episode
 
     callbacks = checked(callbacks)
     env = adapt(train_env)
@@ -36,7 +36,7 @@ def record_teacher_episodes(teacher: Any, train_env: Any, n: int, seed: int, max
     while len(episodes) < n:
         if attempts >= max_attempts:
             raise TeachingError(f"the teacher succeeded in only {len(episodes)} of {attempts} episodes; wanted {n}")
-        rseed = derive_seed(seed, attempts, 4)
+        rseed = derive_seed(seed, attempts, TEACHER)
         meta = {"kind": "training", "seed": rseed}
         if hasattr(teacher, "reset"):
             teacher.reset()

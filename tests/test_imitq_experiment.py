@@ -340,3 +340,15 @@ def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_pat
     run(tmp_path / "r", "iii", 4, (), resume=True)
     run(tmp_path / "whole", "iii", 4, ())
     assert rows(tmp_path / "r") == rows(tmp_path / "whole")
+
+
+def test_every_seed_stream_of_a_run_is_its_own():
+    # The agent's exploration, the situations and the teacher's attempts never share a seed: a run's first 200
+    # items of each stream, for a few run seeds, give as many seeds as there are (seed, index, stream) triples.
+    from imitq.experiment import AGENT, EVALUATION, SCORING, TEACHER, TRAINING, derive_seed
+
+    streams = (TRAINING, SCORING, AGENT, EVALUATION, TEACHER)
+    seeds = [derive_seed(s, k, stream) for s in (0, 1, 2, 100) for k in range(200) for stream in streams]
+    assert len(set(seeds)) == len(seeds)
+    with pytest.raises(TypeError):
+        derive_seed(0, 2)  # the two-part form that padded into (0, 2, TRAINING)
