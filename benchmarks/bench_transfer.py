@@ -9,7 +9,11 @@ ground truth, camera, each variation preset of `tasks.variation.PRESETS` (ground
 `realistic` preset, and camera with the start pose unknown (`start_pose="unknown"`: a ready phase turns the robot until
 it is localised, as on the robot). Each cell: the scoring test's successes out of 10 and mean successful duration,
 then the success rate over `--situations` training situations (the same situations, from `--seed`, for every row and
-column).
+column). Several `--policy` with one NAME (the seeds of one training condition) print a row each, then their sum: the
+README's five-seed table is
+
+    bench_transfer.py --policy "camera=logs/cam/iv_s100" ... --policy "camera=logs/cam/iv_s104" --situations 10
+        --columns ground_truth,camera,camera+realistic,camera+unknown_start
 The baseline of every ratio is the row's ground-truth column, printed in the same run.
 """
 
@@ -54,11 +58,27 @@ def play(env, policy) -> tuple[str, float]:
 def cell(policy, kwargs: dict, situations: int, seed: int) -> dict:
     scoring = tasks.load("scoring_test", seed=seed, **kwargs)
     results = [play(scoring, policy) for _ in range(10)]
-    ok = [t for o, t in results if o == "success"]
     training = tasks.load("training", seed=seed, **kwargs)
     train_ok = sum(play(training, policy)[0] == "success" for _ in range(situations))
-    return {"scoring": len(ok), "duration": float(np.mean(ok)) if ok else math.nan,
-            "training": train_ok / situations if situations else math.nan}
+    return {"episodes": len(results), "durations": [t for o, t in results if o == "success"],
+            "training_ok": train_ok, "situations": situations}
+
+
+def combine(cells: list[dict]) -> dict:
+    """The sum of several cells (one condition's policies): successes and situations add, durations pool."""
+    return {"episodes": sum(c["episodes"] for c in cells), "durations": [t for c in cells for t in c["durations"]],
+            "training_ok": sum(c["training_ok"] for c in cells), "situations": sum(c["situations"] for c in cells)}
+
+
+def figures(c: dict) -> dict:
+    """A cell's scoring successes, mean successful duration (s) and training success rate."""
+    return {"scoring": len(c["durations"]), "duration": float(np.mean(c["durations"])) if c["durations"] else math.nan,
+            "training": c["training_ok"] / c["situations"] if c["situations"] else math.nan}
+
+
+def cell_text(c: dict) -> str:
+    f = figures(c)
+    return f"{f['scoring']}/{c['episodes']}, {f['duration']:.0f} s; {100 * f['training']:.0f} %"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_transfer: --columns must include ground_truth and be some of {list(cols)}, and --situations "
               f">= 0; got {args.columns!r}, {args.situations}", file=sys.stderr)
         return 2
-    rows: dict[str, object] = {"hand-coded": HandCodedPolicy()}
+    rows: dict[str, list] = {"hand-coded": [HandCodedPolicy()]}
     for spec in args.policy:
         name, sep, path = spec.partition("=")
         if not sep or not name or not path:
@@ -84,22 +104,29 @@ def main(argv: list[str] | None = None) -> int:
         from imitq.policy import PolicyFileError, load_policy
 
         try:
-            rows[name] = load_policy(path)
+            rows.setdefault(name, []).append(load_policy(path))
         except PolicyFileError as e:
             print(f"bench_transfer: --policy {name}: {e}", file=sys.stderr)
             return 2
-    print(f"transfer table: scoring test successes /10, mean successful duration (s); success over "
+    print(f"transfer table: scoring test successes, mean successful duration (s); success over "
           f"{args.situations} training situations; seed {args.seed}")
     print("| controller | " + " | ".join(chosen) + " |")
     print("|---|" + "---|" * len(chosen))
     ratios: dict[str, list[str]] = {}
-    for name, policy in rows.items():
-        cells = [cell(policy, cols[c], args.situations, args.seed) for c in chosen]
-        text = [f"{r['scoring']}/10, {r['duration']:.0f} s; {100 * r['training']:.0f} %" for r in cells]
-        print(f"| {name} | " + " | ".join(text) + " |", flush=True)
-        gt = cells[chosen.index("ground_truth")]
+    for name, policies in rows.items():
+        per_policy = []
+        for k, policy in enumerate(policies):
+            cells = [cell(policy, cols[c], args.situations, args.seed) for c in chosen]
+            per_policy.append(cells)
+            label = name if len(policies) == 1 else f"{name} #{k + 1}"
+            print(f"| {label} | " + " | ".join(cell_text(c) for c in cells) + " |", flush=True)
+        cells = [combine(list(column)) for column in zip(*per_policy, strict=True)]
+        if len(policies) > 1:
+            print(f"| **{name}, {len(policies)} policies** | " + " | ".join(cell_text(c) for c in cells) + " |", flush=True)
+        figs = [figures(c) for c in cells]
+        gt = figs[chosen.index("ground_truth")]
         ratios[name] = [f"{_ratio(r['scoring'], gt['scoring'])}, {_ratio(r['duration'], gt['duration'])}; "
-                        f"{_ratio(r['training'], gt['training'])}" for r in cells]
+                        f"{_ratio(r['training'], gt['training'])}" for r in figs]
     print("\nratios to the row's ground-truth column (the same run): scoring successes, mean successful duration; "
           "training success")
     print("| controller | " + " | ".join(chosen) + " |")
