@@ -81,8 +81,7 @@ TRAINING, SCORING, AGENT, EVALUATION, TEACHER = range(5)
 def derive_seed(seed: int, index: int, stream: int) -> int:
     """The seed of item `index` (a trial, an episode, an attempt) of `stream` under a run's `seed`.
 
-    Always three parts: SeedSequence pads its entropy with zeros, so (seed, 2) and (seed, 2, 0) would be one seed, and
-    the agent's stream was once trial 2's training situation."""
+    Always three parts: SeedSequence pads its entropy with zeros, so a shorter (seed, 2) would be (seed, 2, TRAINING)."""
     return int(np.random.SeedSequence([int(seed), int(index), int(stream)]).generate_state(1, np.uint32)[0])
 
 
