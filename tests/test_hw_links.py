@@ -574,3 +574,101 @@ def test_a_device_without_its_scheme_gets_the_url_it_meant(bare, meant):
 def test_dry_with_a_parameter_says_it_takes_none():
     with pytest.raises(ConfigError, match="unknown parameter 'x'; it takes none"):
         transmitters.parse_url("dry:?x=1")
+
+
+# Arduino's pin and timing calls, and IRremote's sendRaw, as far as the sketch's sendFrame uses them. The clock is
+# virtual (delayMicroseconds advances it), so the waveform is exact. The robot's receiver line idles high through its
+# own pull-up: it is low only while the pin is an output driving its latch low, and a pin that drives it high fights
+# the receiver. The latch starts low and Arduino's pinMode(INPUT) clears it (AVR's pull-up off), as on the boards.
+_FRAME_STUB = r"""
+#include <cstdint>
+#include <cstdio>
+#include <cstdlib>
+#include <vector>
+enum { LOW = 0, HIGH = 1, INPUT = 0, OUTPUT = 1 };
+static unsigned long now_us = 0;
+static int pin_mode = INPUT, latch = LOW, fights = 0, wrong_pin = 0;
+static std::vector<unsigned long> edges;  // the times the line changes level, starting high
+static int level() { return pin_mode == OUTPUT ? latch : HIGH; }
+static int last = HIGH;
+static void track() {
+  if (pin_mode == OUTPUT && latch == HIGH) ++fights;
+  if (level() != last) { edges.push_back(now_us); last = level(); }
+}
+void pinMode(uint8_t pin, uint8_t mode) {
+  wrong_pin |= pin != LINE_PIN;
+  pin_mode = mode;
+  if (mode == INPUT) latch = LOW;
+  track();
+}
+void digitalWrite(uint8_t pin, uint8_t value) { wrong_pin |= pin != LINE_PIN; latch = value; track(); }
+void delayMicroseconds(unsigned int us) { now_us += us; }
+void noInterrupts() {}
+void interrupts() {}
+struct IrSenderStub {
+  void sendRaw(const uint16_t *buf, uint8_t len, uint8_t khz) {
+    std::printf("%u", khz);
+    for (uint8_t i = 0; i < len; ++i) std::printf(" %u", buf[i]);
+    std::printf("\n");
+  }
+};
+[[maybe_unused]] static IrSenderStub IrSender;
+"""
+_FRAME_MAIN = r"""
+int main() {
+  for (int code = 0x80; code <= 0xFF; ++code) {
+    edges.clear();
+    now_us = 0;
+    sendFrame(static_cast<uint8_t>(code));
+#if DRIVE_RECEIVER_LINE
+    std::printf("%d %d %d", last, fights, wrong_pin);  // the line's level after the frame, then the faults
+    for (std::size_t i = 1; i < edges.size(); ++i) std::printf(" %lu", edges[i] - edges[i - 1]);
+    std::printf("\n");
+#endif
+  }
+}
+"""
+
+
+def _compile_frame(tmp_path: Path, drive_receiver_line: int) -> Path:
+    """The sketch's pins, timing defines, frame buffer and sendFrame, compiled for this machine against stand-ins for
+    Arduino's pins and IRremote's sender, in the drive mode `drive_receiver_line`; returns the executable."""
+    sketch = SKETCH.read_text()
+    [pins] = re.findall(r"^#if defined\(ARDUINO_ARCH_AVR\)$.*?^#endif$", sketch, re.M | re.S)
+    defines = [f"#define DRIVE_RECEIVER_LINE {drive_receiver_line}"]
+    defines += re.findall(r"^#define (?:UNIT_US|CARRIER_KHZ) .*$", sketch, re.M)
+    code = "static uint16_t frame[17];" + sketch.split("static uint16_t frame[17];", 1)[1].split("static int hexDigit")[0]
+    source = tmp_path / f"frame{drive_receiver_line}.cpp"
+    source.write_text("\n".join([pins, *defines, _FRAME_STUB, code, _FRAME_MAIN]))
+    binary = tmp_path / f"frame{drive_receiver_line}"
+    subprocess.run(["g++", "-std=c++17", "-Wall", "-Werror", "-o", str(binary), str(source)], check=True,
+                   capture_output=True, timeout=120)
+    return binary
+
+
+def _frame_ok(timings: list[int], code: int) -> None:
+    # The host's decoder reads the frame as `code`, and each duration is within 0.1 % of the host's encoder (the
+    # sketch rounds the unit to 833 us; a receiver allows +-20 %).
+    assert ir.decode(timings) == code
+    want = ir.encode(code)
+    assert len(timings) == len(want) and all(abs(got - w) <= 1e-3 * w for got, w in zip(timings, want, strict=True))
+
+
+@needs_gxx
+def test_bridge_sketch_transmits_every_code_as_the_host_encodes_it(tmp_path):
+    # The sketch's frame builder and transmitter, compiled: through IRremote (marks and spaces at 39 kHz) and as the
+    # waveform it drives onto the robot's receiver line, for every code 80..FF.
+    raw = subprocess.run([str(_compile_frame(tmp_path, 0))], capture_output=True, text=True, timeout=10, check=True)
+    rows = [list(map(int, line.split())) for line in raw.stdout.splitlines()]
+    assert len(rows) == 128
+    for code, (khz, *timings) in zip(range(0x80, 0x100), rows, strict=True):
+        assert khz == 39
+        _frame_ok(timings, code)
+    wire = subprocess.run([str(_compile_frame(tmp_path, 1))], capture_output=True, text=True, timeout=10, check=True)
+    rows = [list(map(int, line.split())) for line in wire.stdout.splitlines()]
+    assert len(rows) == 128
+    for code, (level_after, fights, wrong_pin, *timings) in zip(range(0x80, 0x100), rows, strict=True):
+        # Released (idle high) after the frame, never driven high, only LINE_PIN touched; the edges after the first
+        # fall are the frame's marks (low) and spaces (high), mark first.
+        assert (level_after, fights, wrong_pin) == (1, 0, 0), hex(code)
+        _frame_ok(timings, code)

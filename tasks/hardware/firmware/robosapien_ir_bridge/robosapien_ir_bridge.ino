@@ -1,7 +1,8 @@
 // RoboSapien IR bridge: one sketch for AVR (Uno, Nano), ESP32, ESP8266 and RP2040 boards, on the Arduino-IRremote
 // library (4.x: Library Manager, "IRremote" by shirriff, z3t0, ArminJo). Not built for a board or flashed by this
-// project's tests: its line reader and request handler are compiled for the test machine, and the emulator
-// (tasks/hardware/emulator.py), which is what CI runs, is checked to answer every line as they do.
+// project's tests: its line reader, request handler and frame transmitter (both drive modes) are compiled for the
+// test machine, the frames checked against tasks/hardware/ir.py, and the emulator (tasks/hardware/emulator.py), which
+// is what CI runs, is checked to answer every line as they do.
 //
 // Line protocol (115200 baud 8N1 on USB serial, or TCP port 7777 with WIFI_BRIDGE on an ESP32/ESP8266; ASCII, one
 // request -> one reply, lines end with '\n', every '\r' is dropped, an empty line gets no reply, requests are
