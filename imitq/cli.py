@@ -24,7 +24,7 @@ from typing import Any
 
 from imitq.backends import BACKENDS
 from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
-from imitq.config import AgentConfig
+from imitq.config import ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
 from imitq.flags import add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
@@ -249,6 +249,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     agent = agent_from_args(args)
     if agent.needs_teacher and not args.teacher_data:
         raise CliError(f"setup {agent.setup} needs --teacher-data DIR (create it with `imitq teach --out DIR`)")
+    if args.window is None:
+        args.window = ROBOT_SUCCESS_WINDOW if args.robot else SUCCESS_WINDOW
     try:
         cfg = ExperimentConfig(agent=agent, trials=args.trials, seed=args.seed, window=args.window,
                                teacher_data=str(Path(args.teacher_data).resolve()) if args.teacher_data else None,
@@ -341,7 +343,7 @@ def reproduce_grid(args: argparse.Namespace) -> dict[str, Any]:
     from imitq.reproduce import FIG3_GAMMAS, QUICK
 
     base = dict(QUICK) if args.quick else {"setups": SETUP_ORDER, "gammas": FIG3_GAMMAS, "seeds": 5, "trials": 200,
-                                            "window": 50}
+                                            "window": SUCCESS_WINDOW}
     given = {"setups": args.setups, "gammas": args.gammas, "seeds": args.seeds, "trials": args.trials}
     grid = {**base, **{k: v for k, v in given.items() if v is not None}}
     grid.update(first_seed=args.first_seed, gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials,
@@ -436,8 +438,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=int, default=0, help="the run's seed (default %(default)s)")
     tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
-    tr.add_argument("--window", type=_positive_int, default=50,
-                    help="success-rate window in scoring episodes (default %(default)s; the robot: 20)")
+    tr.add_argument("--window", type=_positive_int,
+                    help=f"success-rate window in scoring episodes (default {SUCCESS_WINDOW}; with --robot "
+                         f"{ROBOT_SUCCESS_WINDOW}, the paper's on its robot)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
     _add_world(tr)
     _add_rerun(tr)

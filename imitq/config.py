@@ -22,6 +22,10 @@ SETUPS: dict[str, dict[str, bool]] = {
     "iv": {"replay_teacher": False, "replay_own": True, "prefill_teacher": True},
 }
 MEMORY_SIZE = 36  # the paper's episodic memory, and the number of teacher episodes
+# The success-rate window (§7): goals among the last 50 scoring episodes; on the real robot, where fewer episodes can
+# be run, the paper averages over 20.
+SUCCESS_WINDOW = 50
+ROBOT_SUCCESS_WINDOW = 20
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ import numpy as np
 from imitq import atomic
 from imitq.agent import Agent, AgentConfig
 from imitq.callbacks import Callback, checked
+from imitq.config import SUCCESS_WINDOW
 from imitq.envs import MACRO_ACTION_S, adapt
 from imitq.features import StateSpec
 from imitq.replay import Episode
@@ -46,7 +47,7 @@ class ExperimentConfig:
     agent: AgentConfig
     trials: int = 200
     seed: int = 0
-    window: int = 50
+    window: int = SUCCESS_WINDOW
     duration_window: int = 50
     train_env: str = TRAINING_ID
     test_env: str = SCORING_ID

@@ -17,7 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from imitq.config import SETUPS
+from imitq.config import SETUPS, SUCCESS_WINDOW
 from imitq.presets import DEFAULT_PRESET, agent_config
 
 Backend = Callable[..., list[dict]]  # backend(jobs, n_workers, progress=bool) -> results in job order
@@ -31,7 +31,7 @@ QUICK = {"setups": SETUP_ORDER, "gammas": (), "seeds": 1, "trials": 30, "window"
 
 def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence[str] = SETUP_ORDER,
               gammas: Sequence[float] = FIG3_GAMMAS, seeds: int = 5, first_seed: int = 0, trials: int = 200,
-              gamma_seeds: int | None = None, gamma_trials: int | None = None, window: int = 50,
+              gamma_seeds: int | None = None, gamma_trials: int | None = None, window: int = SUCCESS_WINDOW,
               preset: str = DEFAULT_PRESET, overrides: dict[str, Any] | None = None,
               env_kwargs: dict[str, Any] | None = None) -> list[dict]:
     """One job per (setup, gamma, seed): Fig. 2's setups at gamma 0.98 with `seeds` seeds and `trials` trials, then

@@ -56,3 +56,19 @@ def test_an_unknown_start_pose_reaches_the_simulated_envs_and_is_recorded(tmp_pa
         runs[start] = json.loads((tmp_path / start / "config.json").read_text())["env_kwargs"]
     assert runs["unknown"]["start_pose"] == "unknown"
     assert "start_pose" not in runs["given"] and runs["given"]["variation"] == runs["unknown"]["variation"]
+
+
+def test_the_success_window_is_the_papers_for_the_robot_and_for_the_simulation(tmp_path):
+    import json
+
+    from imitq.config import ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW
+
+    # No trial runs (--trials 0): the run folder records the window its success rates would use; a given one wins.
+    cases = {"robot": (("--robot", "dry:"), ROBOT_SUCCESS_WINDOW), "sim": ((), SUCCESS_WINDOW),
+             "given": (("--robot", "dry:", "--window", "7"), 7)}
+    for name, (extra, window) in cases.items():
+        out = _imitq("train", "--setup", "i", "--trials", "0", "--out", str(tmp_path / name), "--quiet", *extra)
+        assert out.returncode == 0, out.stderr
+        assert json.loads((tmp_path / name / "config.json").read_text())["window"] == window, name
+        assert f"over the last {window} scoring episodes" in out.stdout
+    assert (SUCCESS_WINDOW, ROBOT_SUCCESS_WINDOW) == (50, 20)  # the paper, §7
