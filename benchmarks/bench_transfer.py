@@ -77,8 +77,12 @@ def figures(c: dict) -> dict:
 
 
 def cell_text(c: dict) -> str:
+    """A cell as the tables print it, e.g. "9/10, 117 s; 64 %"; a figure with nothing to average (no goal, no
+    situation) is "-"."""
     f = figures(c)
-    return f"{f['scoring']}/{c['episodes']}, {f['duration']:.0f} s; {100 * f['training']:.0f} %"
+    duration = f"{f['duration']:.0f} s" if math.isfinite(f["duration"]) else "-"
+    training = f"{100 * f['training']:.0f} %" if math.isfinite(f["training"]) else "-"
+    return f"{f['scoring']}/{c['episodes']}, {duration}; {training}"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -26,8 +26,10 @@ def test_a_conditions_policies_pool_their_episodes_not_their_means(bench):
     f = bench.figures(total)
     assert f["scoring"] == 10 and f["duration"] == pytest.approx(110.0) and f["training"] == pytest.approx(0.45)
     assert bench.cell_text(total) == "10/20, 110 s; 45 %"
-    none = bench.figures(bench.combine([{"episodes": 10, "durations": [], "training_ok": 0, "situations": 0}]))
+    empty = bench.combine([{"episodes": 10, "durations": [], "training_ok": 0, "situations": 0}])
+    none = bench.figures(empty)
     assert none["scoring"] == 0 and math.isnan(none["duration"]) and math.isnan(none["training"])
+    assert bench.cell_text(empty) == "0/10, -; -"  # the README's tables print a missing figure so, not "nan s"
 
 
 def test_bad_arguments_are_one_line(bench, tmp_path, capsys):
