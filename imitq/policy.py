@@ -107,6 +107,9 @@ def load_policy(path: str | Path) -> GreedyPolicy:
             # a run folder whose run stopped before its last trial: the policy is written at the end
             raise PolicyFileError(f"policy file not found: {js} (from {path!s}); the run in {js.parent} has not "
                                   "finished: `imitq train ... --resume` with its command completes it")
+        if Path(path).is_file():  # an existing file that is neither a policy's .json nor its .npz, nor their stem
+            raise PolicyFileError(f"{path!s}: not an imitq policy (expected its policy.json or policy.npz, or the run "
+                                  "folder holding them)")
         raise PolicyFileError(f"policy file not found: {js} (from {path!s})")
     try:
         meta = json.loads(js.read_text(encoding="utf-8"))

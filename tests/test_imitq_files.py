@@ -118,6 +118,13 @@ def test_a_loaded_policy_breaks_ties_to_the_lowest_action(tmp_path):
 def test_missing_policy(tmp_path):
     with pytest.raises(PolicyFileError, match="not found"):
         load_policy(tmp_path / "nope.json")
+    # A file that is there but is no policy is named as such, not as a missing "<name>.json".
+    (tmp_path / "notes.md").write_text("# not a policy")
+    with pytest.raises(PolicyFileError, match=r"notes\.md: not an imitq policy"):
+        load_policy(tmp_path / "notes.md")
+    # A stem with a dot in it (`save_policy(".../run.v2")` writes run.v2.json) still resolves to its json.
+    save_policy(tmp_path / "run.v2", build_q(SPEC, setup_config("iv")), 0.98)
+    assert load_policy(tmp_path / "run.v2").gamma == 0.98
 
 
 def _episodes(n=3, dim=9):
