@@ -31,7 +31,7 @@ import uuid
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import mujoco
 import numpy as np
@@ -798,12 +798,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="logs/episode.rrd",
                         help="the .rrd file to write (default %(default)s); an existing file is refused, not replaced")
     args = parser.parse_args(argv)
+
+    def refuse(message: str) -> NoReturn:  # a file's problem, not the command line's: one line, no usage block
+        parser.exit(2, f"{parser.prog}: error: {message}\n")
+
     if args.max_actions is not None and args.max_actions < 0:  # a negative cap recorded an empty episode
         parser.error(f"--max-actions must be >= 0, got {args.max_actions}")
     try:  # before the episode is set up: a recording is never overwritten (imitq's recorder keeps earlier files too)
         new_recording(args.out)
     except (FileExistsError, ValueError) as exc:
-        parser.error(str(exc))
+        refuse(str(exc))
 
     kwargs = {"position": args.position} if args.position is not None and args.task == "scoring_test" else {}
     try:
@@ -825,7 +829,7 @@ def main(argv: list[str] | None = None) -> int:
         path = record_episode(env, policy, args.out, seed=args.seed, camera=args.camera, max_actions=args.max_actions,
                               png=args.png)
     except ValueError as exc:
-        parser.error(str(exc))
+        refuse(str(exc))
     print(f"wrote {path}" + (f" and {args.png}" if args.png else ""))
     return 0
 

@@ -467,7 +467,7 @@ def test_command_line_refuses_an_existing_recording_before_any_work(tmp_path: Pa
     err = capsys.readouterr().err
     assert exc.value.code == 2
     assert f"error: {out} already exists and is not overwritten; choose another name or delete it\n" in err
-    assert err.count("error:") == 1 and "Traceback" not in err
+    assert err.count("error:") == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1  # no usage
     assert out.read_bytes() == b"RRF2 an earlier recording" and sorted(f.name for f in tmp_path.iterdir()) == ["ep.rrd"]
 
 
