@@ -175,7 +175,7 @@ def load_variation(name_or_path: str | Path) -> Variation:
         return PRESETS[text][0]
     path = Path(text)
     if path.suffix.lower() != ".json" and not path.is_file():
-        raise ValueError(f"variation: unknown preset {text!r}; expected one of {sorted(PRESETS)} or a JSON file")
+        raise ValueError(f"unknown variation preset {text!r}; expected one of {sorted(PRESETS)} or a JSON file")
     if not path.is_file():
         raise ValueError(f"variation file not found: {path}")
     try:

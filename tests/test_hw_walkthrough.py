@@ -408,3 +408,31 @@ def test_calibrate_field_refuses_a_camera_position_in_centimetres(tmp_path, caps
         err = capsys.readouterr().err
         assert err.startswith("error: --camera-at: ") and "metres" in err and err.count("\n") == 1, err
     assert not out.exists()
+
+
+def test_the_emulator_takes_a_variation_as_every_command_does(tmp_path, capsys):
+    # A preset's name and a JSON file, as `imitq` and `tasks.behaviors` take them, and an inline object; a misspelled
+    # preset is one line that lists the presets, before any simulation is built.
+    from tasks.hardware import cli
+    from tasks.variation import PRESETS, Variation
+
+    assert cli.variation_arg("realistic") == PRESETS["realistic"][0]
+    path = tmp_path / "gap.json"
+    path.write_text('{"preset": "friction", "actuator_strength": 0.1}')
+    assert cli.variation_arg(str(path)) == Variation.coerce({**PRESETS["friction"][0].__dict__,
+                                                             "actuator_strength": 0.1})
+    assert cli.variation_arg(' {"friction": 0.2}') == Variation(friction=0.2)
+    assert cli.main(["emulator", "--variation", "realstic"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--variation: unknown variation preset 'realstic'" in err and "realistic" in err
+    assert cli.main(["emulator", "--variation", '{"friction": ']) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--variation: not a JSON object of Variation fields" in err
+
+
+def test_the_usage_names_the_command_as_typed(capsys):
+    from tasks.hardware import cli
+
+    assert cli.main(["--help"]) == 0 and capsys.readouterr().out.startswith("usage: imitq hardware ")
+    assert cli.main(["--help"], prog="python -m tasks.hardware") == 0
+    assert capsys.readouterr().out.startswith("usage: python -m tasks.hardware ")

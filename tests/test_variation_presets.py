@@ -55,7 +55,7 @@ def test_a_malformed_variation_file_gets_one_clear_line(tmp_path, content, messa
 
 
 def test_an_unknown_preset_or_missing_file():
-    with pytest.raises(ValueError, match=r"unknown preset 'mars'; expected one of \['actuators'"):
+    with pytest.raises(ValueError, match=r"unknown variation preset 'mars'; expected one of \['actuators'"):
         load_variation("mars")
     with pytest.raises(ValueError, match="variation file not found: nowhere.json"):
         load_variation("nowhere.json")
@@ -66,4 +66,4 @@ def test_the_behaviour_cli_exits_2_on_a_bad_variation(capsys):
 
     assert main(["--episodes", "1", "--variation", "mars"]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "unknown preset 'mars'" in err
+    assert err.count("\n") == 1 and "unknown variation preset 'mars'" in err

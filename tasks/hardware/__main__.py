@@ -2,4 +2,4 @@
 
 from tasks.hardware.cli import main
 
-raise SystemExit(main())
+raise SystemExit(main(prog="python -m tasks.hardware"))

@@ -2,7 +2,7 @@
 
     python -m tasks.hardware.cli calibrate --robot URL --out calib.json [--repeats N] [--speedup K]
     python -m tasks.hardware.cli emulator [--speedup K] [--seed S] [--perception pose|ego] [--fov DEG]
-        [--listen HOST:PORT] [--cameras HOST:PORT] [--variation JSON] [--sleep-after S] [--hold-tolerance F]
+        [--listen HOST:PORT] [--cameras HOST:PORT] [--variation NAME|FILE|JSON] [--sleep-after S] [--hold-tolerance F]
     python -m tasks.hardware.cli send CMD --robot URL   # CMD: a name (walk_forward, wake_up, noop) or a code (0xEF)
     python -m tasks.hardware.cli codes            # the command table and each frame's timing
     python -m tasks.hardware.cli calibrate-field --camera SOURCE --out field.json [--corners "u,v ..."] [--camera-at X,Y,Z]
@@ -20,10 +20,13 @@ import logging
 import math
 import sys
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from tasks.hardware import ir
 from tasks.hardware.errors import EXIT_BAD_INPUT, HardwareError, OperatorAbort, exit_status, missing_package
+
+if TYPE_CHECKING:
+    from tasks.variation import Variation
 
 log = logging.getLogger(__name__)
 CAMERA_AT_MAX_M = 30.0  # --camera-at: the farthest a camera may be from the field's centre, on any axis
@@ -57,8 +60,8 @@ def _marker_px(text: str) -> int:
     return value
 
 
-def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="imitq hardware", description="RoboSapien over infrared: calibrate, emulate, send.")
+def _parser(prog: str) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description="RoboSapien over infrared: calibrate, emulate, send.")
     sub = p.add_subparsers(dest="command", required=True)
     c = sub.add_parser("calibrate", help="measure each primitive's displacement on the robot")
     c.add_argument("--robot", required=True, help="transmitter URL: lirc://..., serial://..., dry:")
@@ -78,8 +81,9 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--cameras", metavar="HOST:PORT", default=None,
                    help="serve the overhead view (with the ArUco markers) and the head camera as MJPEG over HTTP: "
                    "http://HOST:PORT/overhead.mjpg and /head.mjpg (port 0: any free one)")
-    e.add_argument("--variation", metavar="JSON", default=None,
-                   help='the simulated physics\' spreads (tasks.variation.Variation), e.g. \'{"friction": 0.2}\'')
+    e.add_argument("--variation", metavar="NAME|FILE|JSON", default=None,
+                   help="the simulated physics' spreads: a tasks.variation.PRESETS name, a JSON file, or an inline "
+                        "object of Variation fields, e.g. '{\"friction\": 0.2}'")
     e.add_argument("--sleep-after", type=_positive, default=None, metavar="S",
                    help="the robot falls asleep after S seconds of robot time without a frame (default: never)")
     s = sub.add_parser("send", help="send one command: a name or a raw code such as 0xEF")
@@ -141,6 +145,21 @@ def _check_writable(path: Path, flag: str) -> None:
         raise ValueError(f"{flag} {path}: not writable")
 
 
+def variation_arg(text: str) -> Variation:
+    """The emulator's `--variation`: a preset name or a JSON file, as every other command takes it, or an inline JSON
+    object of `tasks.variation.Variation` fields. Raises ValueError with one line."""
+    import json
+
+    from tasks.variation import Variation
+
+    try:
+        return Variation.coerce(json.loads(text) if text.lstrip().startswith("{") else text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"--variation: not a JSON object of Variation fields ({e})") from None
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"--variation: {e}") from None
+
+
 def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
     from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer, TcpServer
     from tasks.hardware.executor import install_sigterm_handler
@@ -151,14 +170,7 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
     cameras_at = _host_port(args.cameras, "--cameras") if args.cameras is not None else None
     task_kw = {}
     if args.variation is not None:
-        import json
-
-        from tasks.variation import Variation
-
-        try:
-            task_kw["variation"] = Variation.coerce(json.loads(args.variation))
-        except (json.JSONDecodeError, TypeError, ValueError) as e:
-            raise ValueError(f"--variation: expected a JSON object of tasks.variation.Variation fields: {e}") from None
+        task_kw["variation"] = variation_arg(args.variation)
     install_sigterm_handler()
     cameras = None
     if cameras_at is not None:
@@ -326,11 +338,13 @@ def _codes(stdout: TextIO) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: TextIO | None = None) -> int:
-    """Run a subcommand; returns the exit status (module doc: 2 bad input, 3 hardware fault, 1 operator stop)."""
+def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: TextIO | None = None,
+         prog: str = "imitq hardware") -> int:
+    """Run a subcommand; returns the exit status (module doc: 2 bad input, 3 hardware fault, 1 operator stop). `prog`
+    is the command as the user typed it, for the usage lines."""
     stdin = stdin if stdin is not None else sys.stdin
     stdout = stdout if stdout is not None else sys.stdout
-    parser = _parser()
+    parser = _parser(prog)
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:
@@ -381,4 +395,4 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(prog="python -m tasks.hardware.cli"))
