@@ -369,8 +369,8 @@ def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: i
         description = str(path)
     elif target == "spawn":
         require_display("--rerun spawn", "record a file (--rerun run.rrd) or serve it (--rerun serve)")
-        try:  # rerun-sdk's own binary: rr.spawn alone looks for `rerun` on PATH, which an unactivated venv lacks
-            rr.spawn(recording=stream, default_blueprint=blueprint, executable_path=rerun_binary())
+        try:  # rerun-sdk's own binary (an unactivated venv has no `rerun` on PATH), bound to loopback
+            stream.connect_grpc(spawn_viewer(), default_blueprint=blueprint)
         except RuntimeError as exc:
             raise ValueError(f"--rerun spawn: the rerun viewer did not start ({str(exc).splitlines()[0]})") from None
         description = "a spawned rerun viewer"
@@ -433,6 +433,34 @@ def _free_port(preferred: int) -> int:
         return int(sock.getsockname()[1])
 
 
+def _start_rerun(args: list[str], grpc_port: int, timeout_s: float, what: str) -> subprocess.Popen:
+    """Start rerun's binary with `args` (which bind it to 127.0.0.1:`grpc_port`) and wait until it listens there.
+
+    Its messages go to an unlinked temporary file: shown if it fails to start, never blocking it. The child has a
+    session of its own, so a Ctrl-C meant for the run does not close a viewer the user is looking at."""
+    log = tempfile.TemporaryFile()
+    proc = subprocess.Popen([rerun_binary(), *args], stdin=subprocess.DEVNULL, stdout=log, stderr=log,
+                            start_new_session=True)
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if proc.poll() is not None:
+            log.seek(0)
+            err = log.read().decode(errors="replace")[-2000:]
+            log.close()
+            raise RuntimeError(f"{what} failed to start (exit {proc.returncode}): {err.strip()}")
+        try:
+            with socket.create_connection(("127.0.0.1", grpc_port), timeout=0.5):
+                break
+        except OSError:
+            if time.monotonic() > deadline:
+                stop_server(proc)
+                log.close()
+                raise RuntimeError(f"{what} did not listen on 127.0.0.1:{grpc_port} within {timeout_s:.0f} s") from None
+            time.sleep(0.2)
+    log.close()  # the child keeps its own descriptor
+    return proc
+
+
 def start_server(grpc_port: int = 9876, web_port: int = 9090, timeout_s: float = 30.0,
                  ) -> tuple[subprocess.Popen, str, str]:
     """Start `rerun --serve-web` bound to 127.0.0.1 only; returns (process, gRPC URI, web viewer URL).
@@ -441,30 +469,21 @@ def start_server(grpc_port: int = 9876, web_port: int = 9090, timeout_s: float =
     run's recording to the network, hence the separate process. Busy ports are replaced by free ones.
     """
     grpc_port, web_port = _free_port(grpc_port), _free_port(web_port)
-    cmd = [rerun_binary(), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port),
-           "--web-viewer-port", str(web_port)]
-    # The server's messages go to an unlinked temporary file: shown if it fails to start, never blocking it.
-    log = tempfile.TemporaryFile()
-    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log, stderr=log)
-    deadline = time.monotonic() + timeout_s
-    while True:
-        if proc.poll() is not None:
-            log.seek(0)
-            err = log.read().decode(errors="replace")[-2000:]
-            log.close()
-            raise RuntimeError(f"rerun server failed to start (exit {proc.returncode}): {err.strip()}")
-        try:
-            with socket.create_connection(("127.0.0.1", grpc_port), timeout=0.5):
-                break
-        except OSError:
-            if time.monotonic() > deadline:
-                stop_server(proc)
-                log.close()
-                raise RuntimeError(
-                    f"rerun server did not listen on 127.0.0.1:{grpc_port} within {timeout_s:.0f} s") from None
-            time.sleep(0.2)
-    log.close()  # the child keeps its own descriptor
+    proc = _start_rerun(["--serve-web", "--bind", "127.0.0.1", "--port", str(grpc_port), "--web-viewer-port",
+                         str(web_port)], grpc_port, timeout_s, "rerun server")
     return proc, f"rerun+http://127.0.0.1:{grpc_port}/proxy", f"http://127.0.0.1:{web_port}"
+
+
+def spawn_viewer(grpc_port: int = 9876, timeout_s: float = 30.0) -> str:
+    """Start the native viewer bound to 127.0.0.1 and return the gRPC URI to stream to.
+
+    `rr.spawn` starts it without `--bind`, and the viewer's own server then listens on every interface. Like
+    `rr.spawn`'s, the viewer outlives the run; a busy port is replaced by a free one (a viewer already open there
+    keeps its recordings)."""
+    grpc_port = _free_port(grpc_port)
+    _start_rerun(["--bind", "127.0.0.1", "--port", str(grpc_port), "--expect-data-soon"], grpc_port, timeout_s,
+                 "the rerun viewer")
+    return f"rerun+http://127.0.0.1:{grpc_port}/proxy"
 
 
 def stop_server(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
@@ -483,7 +502,8 @@ def view(path: str | Path) -> int:
     p = check_rrd(path)
     require_display("imitq view", f"on a headless machine run `rerun --serve-web --bind 127.0.0.1 {p}` and open the "
                                   "printed address")
-    return subprocess.call([rerun_binary(), str(p)])
+    # --bind: the viewer's own gRPC server would otherwise listen on every interface and publish the recording.
+    return subprocess.call([rerun_binary(), "--bind", "127.0.0.1", str(p)])
 
 
 # ------------------------------------------------------------------------------------------------------------------

@@ -123,7 +123,7 @@ def test_viewer_commands_without_a_display_say_so_in_one_line(tmp_path: Path, ca
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     started: list[object] = []
     monkeypatch.setattr(recording.subprocess, "call", lambda *a, **k: started.append(a) or 0)
-    monkeypatch.setattr(recording.rr, "spawn", lambda *a, **k: started.append(a))
+    monkeypatch.setattr(recording, "spawn_viewer", lambda *a, **k: started.append(a))
     rrd = tmp_path / "run.rrd"
     rrd.write_bytes(recording._RRD_MAGIC + b"\0" * 16)
     assert cli.main(["view", str(rrd)]) == 2
@@ -134,6 +134,40 @@ def test_viewer_commands_without_a_display_say_so_in_one_line(tmp_path: Path, ca
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--rerun spawn needs a display" in err and "--rerun serve" in err, err
     assert not started and not run.exists()
+
+
+# A stand-in for rerun's viewer binary ($RERUN_CLI_PATH): it writes its arguments to a file and, given --port, listens
+# where --bind and --port say for a few seconds, as the viewer's own gRPC server does.
+_FAKE_VIEWER = """#!{python}
+import json, socket, sys, time
+args = sys.argv[1:]
+open({log!r}, "a").write(json.dumps(args) + "\\n")
+if "--port" in args:
+    host = args[args.index("--bind") + 1] if "--bind" in args else "0.0.0.0"
+    with socket.create_server((host, int(args[args.index("--port") + 1]))):
+        time.sleep(5)
+"""
+
+
+def test_the_native_viewer_is_bound_to_loopback(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """`imitq view` and `--rerun spawn` start rerun's viewer with `--bind 127.0.0.1`: without it the viewer's own gRPC
+    server listens on every interface (rr.spawn passes no bind address), which would publish the run to the network."""
+    cli = pytest.importorskip("imitq.cli")
+    log = tmp_path / "viewer_args.jsonl"
+    fake = tmp_path / "rerun"
+    fake.write_text(_FAKE_VIEWER.format(python=sys.executable, log=str(log)))
+    fake.chmod(0o755)
+    monkeypatch.setenv("RERUN_CLI_PATH", str(fake))
+    monkeypatch.setenv("DISPLAY", ":99")
+    rrd = tmp_path / "run.rrd"
+    rrd.write_bytes(recording._RRD_MAGIC + b"\0" * 16)
+    assert cli.main(["view", str(rrd)]) == 0
+    uri = recording.spawn_viewer(grpc_port=0)  # 0: any free port
+    port = int(uri.split("127.0.0.1:")[1].split("/")[0])
+    view_args, spawn_args = (json.loads(line) for line in log.read_text().splitlines())
+    assert view_args == ["--bind", "127.0.0.1", str(rrd)]
+    assert spawn_args[:4] == ["--bind", "127.0.0.1", "--port", str(port)] and uri.startswith("rerun+http://127.0.0.1:")
 
 
 # -- the recorder on the hook ------------------------------------------------------------------------------------------
