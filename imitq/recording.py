@@ -433,14 +433,16 @@ def _free_port(preferred: int) -> int:
         return int(sock.getsockname()[1])
 
 
-def _start_rerun(args: list[str], grpc_port: int, timeout_s: float, what: str) -> subprocess.Popen:
+def _start_rerun(args: list[str], grpc_port: int, timeout_s: float, what: str, *, detach: bool = False,
+                 ) -> subprocess.Popen:
     """Start rerun's binary with `args` (which bind it to 127.0.0.1:`grpc_port`) and wait until it listens there.
 
-    Its messages go to an unlinked temporary file: shown if it fails to start, never blocking it. The child has a
-    session of its own, so a Ctrl-C meant for the run does not close a viewer the user is looking at."""
+    Its messages go to an unlinked temporary file: shown if it fails to start, never blocking it. `detach`: a session
+    of its own, so that a Ctrl-C meant for the run does not close a viewer the user is looking at (a server, which
+    stops with the run, stays in the run's session and goes with it)."""
     log = tempfile.TemporaryFile()
     proc = subprocess.Popen([rerun_binary(), *args], stdin=subprocess.DEVNULL, stdout=log, stderr=log,
-                            start_new_session=True)
+                            start_new_session=detach)
     deadline = time.monotonic() + timeout_s
     while True:
         if proc.poll() is not None:
@@ -482,7 +484,7 @@ def spawn_viewer(grpc_port: int = 9876, timeout_s: float = 30.0) -> str:
     keeps its recordings)."""
     grpc_port = _free_port(grpc_port)
     _start_rerun(["--bind", "127.0.0.1", "--port", str(grpc_port), "--expect-data-soon"], grpc_port, timeout_s,
-                 "the rerun viewer")
+                 "the rerun viewer", detach=True)
     return f"rerun+http://127.0.0.1:{grpc_port}/proxy"
 
 
