@@ -1,7 +1,7 @@
 """A policy's scoring test through the emulator: the overhead-camera chain against ground truth.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_hw_camera_chain.py [--positions 10] [--speedup 40] [--seed 0]
-        [--variation '{"friction": 0.2}'] [--policy RUN_DIR | policy.json]
+        [--variation NAME|FILE|JSON] [--policy RUN_DIR | policy.json]
 
 The policy is the hand-coded behaviour, or a learned one (`--policy`: a run folder or policy file of imitq).
 
@@ -15,11 +15,11 @@ goals, mean robot seconds per goal, the tracker's position error against the sim
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import tempfile
 import time
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +36,7 @@ def _policy(path: str | None):
     return load_policy(path).act
 
 
-def run(positions: int, speedup: float, seed: int, variation: dict | None, cameras: bool,
+def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool,
         policy_path: str | None = None) -> dict:
     from tasks.hardware import make_robot_env
     from tasks.hardware.cli import main as hw_main
@@ -45,7 +45,7 @@ def run(positions: int, speedup: float, seed: int, variation: dict | None, camer
     from tasks.hardware.sim_cameras import SimCameras
     from tasks.hardware.transmitters import open_transmitter
 
-    kw = {"variation": variation} if variation else {}
+    kw = {"variation": variation} if variation is not None else {}
     cams = SimCameras(views=("overhead",)) if cameras else None
     backend = DmControlBackend(seed=seed, cameras=cams, **kw)
     emulator = Emulator(backend, speedup=speedup, hold_tolerance=0.9)
@@ -95,9 +95,17 @@ def main() -> None:
     p.add_argument("--positions", type=int, default=10)
     p.add_argument("--speedup", type=float, default=40.0)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--variation", type=json.loads, default=None)
+    p.add_argument("--variation", default=None, metavar="NAME|FILE|JSON",
+                   help="the emulator's physics spreads, as `python -m tasks.hardware emulator --variation` takes them")
     p.add_argument("--policy", default=None, help="imitq run folder or policy file (default: the hand-coded one)")
     a = p.parse_args()
+    if a.variation is not None:  # a misspelled preset or bad JSON is one line here, before any emulator starts
+        from tasks.hardware.cli import variation_arg
+
+        try:
+            a.variation = variation_arg(a.variation)
+        except ValueError as e:
+            p.exit(2, f"bench_hw_camera_chain: {e}\n")
     if a.policy is not None:  # a bad path is one line here, before any emulator or link starts
         from imitq.policy import PolicyFileError
 
