@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import os
 import sys
 from pathlib import Path
@@ -99,18 +100,26 @@ def main(argv: list[str] | None = None) -> int:
             s["seed"], s["wall_s"] = seed, res.get("timing", {}).get("total_s", float("nan"))
             per_seed.append(s)
             print(json.dumps({"variant": name, **s}), flush=True)
-        n_early = sum(min(20, s["n"]) for s in per_seed)
-        table.append((name, sum(s["early"] for s in per_seed), n_early, sum(s["late"] for s in per_seed),
-                      sum(s["late_n"] for s in per_seed), [s["first"] for s in per_seed],
-                      [round(s["final_rate"], 2) for s in per_seed],
-                      sum(s["duration"] for s in per_seed) / len(per_seed)))
+        table.append(table_row(name, per_seed))
     print(f"\nsetup {a.setup}, gamma {a.gamma:g}, {a.trials} trials, seeds {', '.join(map(str, a.seeds))}")
     print("| variant | scoring successes, trials 1-20 | trials 21-end | first goal per seed | success rate at the end "
-          "| mean successful duration (s) |")
+          "| mean successful duration (s), over the seeds that scored |")
     print("|---|---|---|---|---|---|")
-    for name, e, en, late, ln, first, rate, dur in table:
-        print(f"| {name} | {e} of {en} | {late} of {ln} | {first} | {rate} | {dur:.1f} |")
+    for row in table:
+        print(row)
     return 0
+
+
+def table_row(name: str, per_seed: list[dict]) -> str:
+    """One variant's row from its seeds' `summarise` dicts; "-" where a seed has no goal (a first goal, a duration)."""
+    early, n_early = sum(s["early"] for s in per_seed), sum(min(20, s["n"]) for s in per_seed)
+    late, n_late = sum(s["late"] for s in per_seed), sum(s["late_n"] for s in per_seed)
+    first = ", ".join("-" if s["first"] is None else str(s["first"]) for s in per_seed)
+    rate = ", ".join(f"{s['final_rate']:.2f}" for s in per_seed)
+    # A seed without a goal has no duration; averaging it in would make the whole column nan.
+    scored = [s["duration"] for s in per_seed if math.isfinite(s["duration"])]
+    dur = f"{sum(scored) / len(scored):.1f} ({len(scored)} of {len(per_seed)})" if scored else "-"
+    return f"| {name} | {early} of {n_early} | {late} of {n_late} | {first} | {rate} | {dur} |"
 
 
 if __name__ == "__main__":

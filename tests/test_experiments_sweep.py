@@ -1,4 +1,4 @@
-"""experiments/sweep.py: a typo in the grid is one line and exit 2 before any run starts."""
+"""experiments/sweep.py: a typo in the grid is one line and exit 2 before any run starts; its table's rows."""
 
 from __future__ import annotations
 
@@ -76,3 +76,11 @@ def test_fewer_trials_than_a_run_holds_exit_2_and_keep_the_run(tmp_path, capsys)
     err = capsys.readouterr().err.strip().splitlines()
     assert "cannot resume to 0 trials, the run has done 1 already" in err[-1], err
     assert metrics.read_text() == kept
+
+
+def test_a_seed_without_a_goal_is_a_dash_not_a_nan_over_the_whole_row():
+    scored = {"n": 30, "early": 12, "late": 9, "late_n": 10, "first": 5, "final_rate": 0.5, "duration": 120.0}
+    none = {"n": 30, "early": 0, "late": 0, "late_n": 10, "first": None, "final_rate": 0.0, "duration": float("nan")}
+    assert _sweep().table_row("paper", [scored, none, {**scored, "duration": 140.0, "first": 7}]) == (
+        "| paper | 24 of 60 | 18 of 30 | 5, -, 7 | 0.50, 0.00, 0.50 | 130.0 (2 of 3) |")
+    assert _sweep().table_row("i", [none]) == "| i | 0 of 20 | 0 of 10 | - | 0.00 | - |"
