@@ -242,6 +242,16 @@ def agent_from_args(args: argparse.Namespace, setup: str | None = None) -> Agent
         raise CliError(str(exc)) from exc
 
 
+def _resumed_window(out: Path) -> int | None:
+    """The success window a run folder was started with, for a `--resume` that does not give `--window` (whose
+    default depends on `--robot`); None where the folder holds no readable config (the resume reports that itself)."""
+    try:
+        window = json.loads((out / "config.json").read_text()).get("window")
+    except (OSError, ValueError, AttributeError):
+        return None
+    return window if isinstance(window, int) and not isinstance(window, bool) and window >= 1 else None
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from imitq.dataset import TeacherDataError
     from imitq.experiment import ExperimentConfig, run_experiment
@@ -249,6 +259,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     agent = agent_from_args(args)
     if agent.needs_teacher and not args.teacher_data:
         raise CliError(f"setup {agent.setup} needs --teacher-data DIR (create it with `imitq teach --out DIR`)")
+    out = Path(args.out) if args.out else DEFAULT_LOGS / f"setup-{agent.setup}_seed{args.seed}"
+    if args.window is None:
+        args.window = _resumed_window(out) if args.resume else None
     if args.window is None:
         args.window = ROBOT_SUCCESS_WINDOW if args.robot else SUCCESS_WINDOW
     try:
@@ -259,7 +272,6 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from exc
     if agent.needs_teacher:
         _note_teacher_conditions(args.teacher_data, args.robot, cfg.env_kwargs)
-    out = Path(args.out) if args.out else DEFAULT_LOGS / f"setup-{agent.setup}_seed{args.seed}"
     spec = _world("soccer_state_spec")
     envs: dict[str, Any] = {}
     callbacks = _recorder(args, out, resumable=True)  # a resumed run continues its recording

@@ -72,3 +72,10 @@ def test_the_success_window_is_the_papers_for_the_robot_and_for_the_simulation(t
         assert json.loads((tmp_path / name / "config.json").read_text())["window"] == window, name
         assert f"over the last {window} scoring episodes" in out.stdout
     assert (SUCCESS_WINDOW, ROBOT_SUCCESS_WINDOW) == (50, 20)  # the paper, §7
+    # --resume without --window continues with the folder's window, whatever the default for its --robot would be.
+    out = _imitq("train", "--setup", "i", "--trials", "0", "--out", str(tmp_path / "given"), "--quiet", "--robot",
+                 "dry:", "--resume")
+    assert out.returncode == 0 and "over the last 7 scoring episodes" in out.stdout, out.stderr
+    out = _imitq("train", "--setup", "i", "--trials", "0", "--out", str(tmp_path / "given"), "--quiet", "--robot",
+                 "dry:", "--resume", "--window", "20")
+    assert out.returncode == 2 and "differs in window (7 in the folder, 20 asked)" in out.stderr, out.stderr
