@@ -260,10 +260,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     if agent.needs_teacher and not args.teacher_data:
         raise CliError(f"setup {agent.setup} needs --teacher-data DIR (create it with `imitq teach --out DIR`)")
     out = Path(args.out) if args.out else DEFAULT_LOGS / f"setup-{agent.setup}_seed{args.seed}"
-    if args.window is None:
-        args.window = _resumed_window(out) if args.resume else None
-    if args.window is None:
-        args.window = ROBOT_SUCCESS_WINDOW if args.robot else SUCCESS_WINDOW
+    if args.window is None:  # a resumed run keeps its own; a new one takes the paper's for where it runs
+        args.window = ((_resumed_window(out) if args.resume else None)
+                       or (ROBOT_SUCCESS_WINDOW if args.robot else SUCCESS_WINDOW))
     try:
         cfg = ExperimentConfig(agent=agent, trials=args.trials, seed=args.seed, window=args.window,
                                teacher_data=str(Path(args.teacher_data).resolve()) if args.teacher_data else None,

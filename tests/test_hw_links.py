@@ -447,9 +447,13 @@ def _compile_sketch(tmp_path: Path, main: str, *, upto: str) -> Path:
     [max_line] = re.findall(r"^#define MAX_LINE ([0-9]+)$", sketch, re.M)
     [reader] = re.findall(r"^struct LineReader \{$.*?^\};$", sketch, re.M | re.S)
     code = "static int hexDigit" + sketch.split("static int hexDigit", 1)[1].split(upto, 1)[0]
-    source = tmp_path / "bridge.cpp"
-    source.write_text("\n".join([_ARDUINO_STUB, defines, f"#define MAX_LINE {max_line}", reader, code, main]))
-    binary = tmp_path / "bridge"
+    return _gxx(tmp_path / "bridge", [_ARDUINO_STUB, defines, f"#define MAX_LINE {max_line}", reader, code, main])
+
+
+def _gxx(binary: Path, parts: list[str]) -> Path:
+    """`parts`, one after another, compiled for this machine (warnings are errors) into `binary`."""
+    source = binary.with_suffix(".cpp")
+    source.write_text("\n".join(parts))
     subprocess.run(["g++", "-std=c++17", "-Wall", "-Werror", "-o", str(binary), str(source)], check=True,
                    capture_output=True, timeout=120)
     return binary
@@ -638,12 +642,7 @@ def _compile_frame(tmp_path: Path, drive_receiver_line: int) -> Path:
     defines = [f"#define DRIVE_RECEIVER_LINE {drive_receiver_line}"]
     defines += re.findall(r"^#define (?:UNIT_US|CARRIER_KHZ) .*$", sketch, re.M)
     code = "static uint16_t frame[17];" + sketch.split("static uint16_t frame[17];", 1)[1].split("static int hexDigit")[0]
-    source = tmp_path / f"frame{drive_receiver_line}.cpp"
-    source.write_text("\n".join([pins, *defines, _FRAME_STUB, code, _FRAME_MAIN]))
-    binary = tmp_path / f"frame{drive_receiver_line}"
-    subprocess.run(["g++", "-std=c++17", "-Wall", "-Werror", "-o", str(binary), str(source)], check=True,
-                   capture_output=True, timeout=120)
-    return binary
+    return _gxx(tmp_path / f"frame{drive_receiver_line}", [pins, *defines, _FRAME_STUB, code, _FRAME_MAIN])
 
 
 def _frame_ok(timings: list[int], code: int) -> None:
