@@ -156,6 +156,36 @@ def test_an_unknown_start_waits_for_a_goal_seen_near_enough_to_place_it():
     assert np.mean(np.array(errors) < 11.34) > 0.95
 
 
+def test_an_unknown_start_fuses_far_pairs_of_successive_frames():
+    """Beside a goal its two posts are never in one frame, and the far goal's pair is too uncertain alone. The far
+    pairs of successive frames, each moved by the odometry since, fuse into a start within `start_position_sd`, with
+    a spread that covers its error. A false far pair disagrees with them: it restarts the fusion, and starts nothing."""
+    rng = np.random.default_rng(11)
+    wm = WorldModel()
+    errors, frames = [], []
+    for _ in range(200):
+        truth = np.array([2.1, -0.6, math.pi - 0.35])  # beside the yellow goal, the own goal 4.4 m off
+        wm.reset()
+        for k in range(1, 9):
+            if k == 2:  # a false pair, 1.5 m wide and 4 m off, where no goal is
+                wm.update(own_left_post_ego=(3.6, 2.2), own_right_post_ego=(4.1, 0.8))
+                assert wm.pose_sd[2] > math.radians(30)
+            left, right = (_ego(p, truth) + rng.normal(0, 0.03 + 0.03 * 4.4, 2) for p in wm.own_posts)
+            wm.update(own_left_post_ego=left, own_right_post_ego=right)
+            if wm.localised or wm.position_sd <= wm.params.start_position_sd:
+                break
+            truth = _move(truth, TURN_LEFT, rng)
+            wm.update(odometry=TURN_LEFT)
+        frames.append(k)
+        assert wm.position_sd <= wm.params.start_position_sd and wm.pose_sd[2] < math.radians(30)
+        d = np.r_[wm.pose[:2] - truth[:2], math.remainder(wm.pose[2] - truth[2], 2 * math.pi)]
+        errors.append(float(d @ np.linalg.solve(wm.pose_cov, d)))
+    assert min(frames) >= 2  # never from one far pair
+    # 99 % of a 3-D Gaussian's squared Mahalanobis errors are under 11.34. The fused spread is a little narrower than
+    # its error (92 % here): each far fix's spread is linearised at its own measured posts (96 % for one alone).
+    assert np.mean(np.array(errors) < 11.34) > 0.9
+
+
 def test_ready_needs_the_pose_localised_and_the_ball_measured_and_the_ready_turn_is_turn_left():
     from tasks.gait import ACTION_NAMES
 

@@ -19,8 +19,9 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   field-frame pose is a direct fix (`robot_pose_field`). While the heading is unknown (its standard deviation above
   `prior_heading_sd`: a start "anywhere"), posts and lines are not linearised at the belief: a goal's two posts
   initialise the pose, with their fixes' spread carried through the geometry, where that places the robot within
-  `start_position_sd` (a far goal seen obliquely does not, and is not used), and nothing else but a direct fix
-  moves it; line points wait, too, while the position is less certain than their matching gate (`line_gate`).
+  `start_position_sd`; a far goal seen obliquely does not, and its pairs of successive frames are fused (moved by
+  the odometry, combined where they agree) until together they do. Nothing else but a direct fix moves the pose;
+  line points wait, too, while the position is less certain than their matching gate (`line_gate`).
   Post and ball fixes outside a 99.9 % Mahalanobis
   gate are rejected (a line point, beyond 3 standard deviations of its own residual); after `kidnap_after` frames
   whose two posts of one goal are both rejected, with no fix of that goal accepted between them, and each pair
@@ -77,6 +78,7 @@ WALK_FORWARD = 0
 READY_TURN = 3
 READY_TURNS = 11
 _GATE_2D = 13.82  # chi-square, 2 degrees of freedom, 99.9 %
+_GATE_3D = 16.27  # chi-square, 3 degrees of freedom, 99.9 %
 _GATE_4D = 18.47  # chi-square, 4 degrees of freedom, 99.9 %
 
 
@@ -112,7 +114,8 @@ class WorldModelParams:
     prior_heading_sd: float = math.radians(30.0)  # a less certain heading labels no posts (`prior_pose`)
     # A start "anywhere" takes a goal's two posts only where they place the robot within this (m, the larger axis of
     # their spread carried through the geometry): from anywhere on the field one goal seen head-on does (0.04-0.28 m),
-    # a far goal seen obliquely does not (0.67 m at 4 m, 20 deg off in the emulator's head camera). An assumption.
+    # a far goal seen obliquely does not (0.67 m at 4 m, 20 deg off in the emulator's head camera), but the pairs of a
+    # few frames fused do (`_fuse_start_fix`). An assumption.
     start_position_sd: float = 0.4
     initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
     unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
@@ -131,6 +134,24 @@ def _wrap(a: float) -> float:
 def _d2(d: np.ndarray, s: np.ndarray) -> float:
     """The squared Mahalanobis distance of a difference `d` with covariance `s`."""
     return float(d @ np.linalg.solve(s, d))
+
+
+def _compose(pose: np.ndarray, cov: np.ndarray, mean: np.ndarray, sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A pose (x, y, heading) and its covariance after a displacement `mean` (robot frame) with spread `sd`."""
+    x, y, th = pose
+    r = _rot(th)
+    dxy = r @ mean[:2]
+    # Jacobians of the pose composition with respect to the pose and to the odometry (robot frame).
+    f = np.eye(3)
+    f[0, 2], f[1, 2] = -dxy[1], dxy[0]
+    g = np.zeros((3, 3))
+    g[:2, :2], g[2, 2] = r, 1.0
+    return np.array([x + dxy[0], y + dxy[1], _wrap(th + mean[2])]), f @ cov @ f.T + g @ np.diag(sd**2) @ g.T
+
+
+def _largest_sd(cov: np.ndarray) -> float:
+    """The position's standard deviation along its larger principal axis (m), from a pose covariance."""
+    return float(math.sqrt(max(np.linalg.eigvalsh(cov[:2, :2]))))
 
 
 class WorldModel:
@@ -169,6 +190,9 @@ class WorldModel:
         # The last refused ball fix (field-frame position and covariance), until a fix is accepted: the candidate
         # that a later refused fix must agree with for the ball to be believed moved.
         self._ball_candidate: tuple[np.ndarray, np.ndarray] | None = None
+        # While the heading is unknown: the pose that the far pairs seen so far give together (pose, covariance), each
+        # too uncertain alone to start from (`_fuse_start_fix`); moved by each action as the belief is.
+        self._start_fix: tuple[np.ndarray, np.ndarray] | None = None
         self.rejections = 0  # measurements the gates refused, in this episode
         self.kidnaps = 0  # re-initialisations from the posts, in this episode
 
@@ -219,18 +243,12 @@ class WorldModel:
         p = self.params
         mean, sd = (np.asarray(v) for v in PRIMITIVE_ODOMETRY[action])
         sd = np.maximum(sd * p.odometry_inflation, p.odometry_floor)
-        x, y, th = self.pose
-        r = _rot(th)
+        r = _rot(self.pose[2])
         old_xy = self.pose[:2].copy()
-        dxy = r @ mean[:2]
-        # Jacobians of the pose composition with respect to the pose and to the odometry (robot frame).
-        f = np.eye(3)
-        f[0, 2], f[1, 2] = -dxy[1], dxy[0]
-        g = np.zeros((3, 3))
-        g[:2, :2], g[2, 2] = r, 1.0
-        self.pose = np.array([x + dxy[0], y + dxy[1], _wrap(th + mean[2])])
-        self.pose_cov = f @ self.pose_cov @ f.T + g @ np.diag(sd**2) @ g.T
+        self.pose, self.pose_cov = _compose(self.pose, self.pose_cov, mean, sd)
         self.pose_age += 1
+        if self._start_fix is not None:
+            self._start_fix = _compose(*self._start_fix, mean, sd)
         step = float(mean[0])
         self.ball, self.ball_cov = self._predict_ball(self.ball, self.ball_cov, action, r.T @ (self.ball - old_xy), step)
         self.ball_age += 1
@@ -288,8 +306,10 @@ class WorldModel:
                 cov = self._pose_from_posts_cov(posts[0][0], posts[1][0], goal)
                 # ... where they place it within start_position_sd: a far goal seen obliquely does not, and a pose
                 # started from it labels the next posts wrongly (they are labelled by the belief) and locks on wrong.
-                if math.sqrt(max(np.linalg.eigvalsh(cov[:2, :2]))) <= p.start_position_sd:
+                if _largest_sd(cov) <= p.start_position_sd:
                     self._relocalise(posts[0][0], posts[1][0], goal, kidnap=False)
+                else:
+                    self._fuse_start_fix(np.array(pose_from_posts(posts[0][0], posts[1][0], self.field, goal)), cov)
             return
         zs, hs, rs = [], [], []
         for z, landmark in posts:
@@ -348,8 +368,32 @@ class WorldModel:
         self.pose = np.array(pose_from_posts(left_ego, right_ego, self.field, goal))
         self.pose_cov = self._pose_from_posts_cov(left_ego, right_ego, goal)
         self._rejected_pairs[goal], self._refused_pair[goal] = 0, None
+        self._start_fix = None
         self.kidnaps += kidnap
         self.pose_age = 0
+
+    def _fuse_start_fix(self, pose: np.ndarray, cov: np.ndarray) -> None:
+        """A pair too uncertain to start from alone (a far goal seen obliquely), fused with the ones before it.
+
+        A turn apart, the far posts fall on other pixels, so the pairs' pose fixes are taken as independent: a fix that
+        agrees with the fused one (a 99.9 % gate on their difference, with both covariances; the fused one moved by the
+        actions since) refines it, one that does not replaces it. Once the fused pose places the robot within
+        `start_position_sd`, it starts the belief, as one nearer pair would."""
+        if self._start_fix is not None:
+            fused, fused_cov = self._start_fix
+            nu = pose - fused
+            nu[2] = _wrap(nu[2])
+            s = fused_cov + cov
+            if _d2(nu, s) <= _GATE_3D:
+                k = fused_cov @ np.linalg.inv(s)
+                pose = fused + k @ nu
+                pose[2] = _wrap(pose[2])
+                cov = (np.eye(3) - k) @ fused_cov
+        self._start_fix = (pose, cov)
+        if _largest_sd(cov) <= self.params.start_position_sd:
+            self.pose, self.pose_cov = pose.copy(), cov.copy()
+            self._start_fix = None
+            self.pose_age = 0
 
     def _pose_from_posts_cov(self, left_ego: np.ndarray, right_ego: np.ndarray, goal: str) -> np.ndarray:
         """The covariance of `pose_from_posts`: each post's fix error (post_sd plus post_sd_per_m of its range) carried
@@ -461,7 +505,7 @@ class WorldModel:
     @property
     def position_sd(self) -> float:
         """The position estimate's standard deviation (m, the larger principal axis)."""
-        return float(math.sqrt(max(np.linalg.eigvalsh(self.pose_cov[:2, :2]))))
+        return _largest_sd(self.pose_cov)
 
     @property
     def localised(self) -> bool:
