@@ -375,8 +375,9 @@ class WorldModel:
     def _fuse_start_fix(self, pose: np.ndarray, cov: np.ndarray) -> None:
         """A pair too uncertain to start from alone (a far goal seen obliquely), fused with the ones before it.
 
-        A turn apart, the far posts fall on other pixels, so the pairs' pose fixes are taken as independent: a fix that
-        agrees with the fused one (a 99.9 % gate on their difference, with both covariances; the fused one moved by the
+        A turn apart, the far posts fall on other pixels, so the pairs' pose fixes are taken as independent (a range
+        error common to the frames is not: it stays in the fused pose, tasks/perception/README.md): a fix that agrees
+        with the fused one (a 99.9 % gate on their difference, with both covariances; the fused one moved by the
         actions since) refines it, one that does not replaces it. Once the fused pose places the robot within
         `start_position_sd`, it starts the belief, as one nearer pair would."""
         if self._start_fix is not None:
