@@ -311,6 +311,20 @@ def test_an_unknown_start_turns_the_robot_until_its_belief_is_ready_and_the_cloc
     assert any(turned)  # some situation needed turns
 
 
+def test_a_start_beside_a_goal_localises_from_the_far_goal_in_the_ready_phase():
+    """Beside the yellow goal its two posts are never in one frame, and one sighting of the far blue pair is too
+    uncertain to start from: the ready phase fuses the blue pairs of successive turns (`WorldModel._fuse_start_fix`).
+    Without the fusion these starts turned a full circle and were never ready (`benchmarks/bench_ready.py`'s seeds 1
+    and 2, whose situations these are)."""
+    for seed, start in ((1, 0), (2, 19)):
+        env = tasks.load("training", seed=seed, perception="camera", start_pose="unknown")
+        env.task.random.seed(1000 * seed + start)
+        env.reset()
+        truth, wm = env.physics.robot_pose(), env.task.world_model
+        assert truth[0] > 2.0 and abs(abs(truth[1]) - 0.75) < 0.35  # beside a yellow post
+        assert wm.ready and np.hypot(*(wm.pose[:2] - truth[:2])) < 0.1
+
+
 def test_start_pose_choices_and_what_they_need():
     with pytest.raises(ValueError, match="start_pose must be one of"):
         tasks.load("training", perception="camera", start_pose="guess")
