@@ -245,11 +245,12 @@ def agent_from_args(args: argparse.Namespace, setup: str | None = None) -> Agent
 def _resumed_window(out: Path) -> int | None:
     """The success window a run folder was started with, for a `--resume` that does not give `--window` (whose
     default depends on `--robot`); None where the folder holds no readable config (the resume reports that itself)."""
+    from imitq.experiment import read_config
+
     try:
-        window = json.loads((out / "config.json").read_text()).get("window")
-    except (OSError, ValueError, AttributeError):
+        return read_config(out / "config.json").window
+    except ValueError:
         return None
-    return window if isinstance(window, int) and not isinstance(window, bool) and window >= 1 else None
 
 
 def cmd_train(args: argparse.Namespace) -> int:

@@ -219,13 +219,19 @@ def completed_rows(run_dir: Path) -> list[dict]:
     return _load_checkpoint(run_dir)[2] if _has_checkpoint(run_dir) else []
 
 
+def read_config(cfg_path: Path) -> ExperimentConfig:
+    """A run folder's config.json, through the dataclass, so options added since the run started are at their
+    defaults. Raises ValueError (one line) where it cannot be read."""
+    try:
+        return ExperimentConfig.from_json(json.loads(cfg_path.read_text()))
+    except (OSError, TypeError, KeyError, ValueError) as exc:
+        raise ValueError(f"{cfg_path}: unreadable run configuration ({exc})") from exc
+
+
 def config_difference(cfg_path: Path, cfg_json: dict) -> list[str]:
     """The fields, `trials` aside, in which the run configuration at `cfg_path` differs from `cfg_json`, each as
     "dotted.path (folder's value, asked value)" so that the message says which option to change."""
-    try:  # through the dataclass, so options added since the run started compare at their defaults
-        old = ExperimentConfig.from_json(json.loads(cfg_path.read_text())).to_json()
-    except (OSError, TypeError, KeyError, ValueError) as exc:
-        raise ValueError(f"{cfg_path}: unreadable run configuration ({exc})") from exc
+    old = read_config(cfg_path).to_json()
 
     def leaves(a: Any, b: Any, path: str) -> list[str]:
         if isinstance(a, dict) and isinstance(b, dict):
