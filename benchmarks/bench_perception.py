@@ -152,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
         upright = Upright(cp.camera, **att) if att else cp._upright
         det = detect(img, cp.detector, upright)
         results.append(ego_measurement(det, cp.camera, ball_radius=cp.ball_radius, post_radius=cp.field.post_radius,
-                                       goal_width=cp.field.goal_width, limits=cp.limits, predicted_posts=predicted,
+                                       goal_width=cp.field.goal_width, post_height=cp.field.goal_height, limits=cp.limits,
+                                       predicted_posts=predicted,
                                        goal_normal=to_ego @ np.array([-1.0, 0.0]), **att))
     detect_fps = len(frames) / (time.perf_counter() - t0)
 

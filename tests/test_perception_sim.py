@@ -282,3 +282,29 @@ def test_the_own_goals_blue_posts_are_detected_and_labelled(training):
                 got = getattr(ego, name)
                 assert got is not None, (x, y, heading, name, prior)
                 assert _close(np.array(got.xy), _ego(truth, pose)), (x, y, heading, name, got.xy)
+
+
+def test_a_post_whose_top_is_in_view_stands_as_high_as_the_goal(training):
+    """`PostBlob.top_height` is metric: a detected post whose top is in the frame (a far one: the head camera looks
+    down) stands the goal's height above the carpet (the posts with the crossbar, 0.9 m), in random training views.
+    The blob can hold both posts under the crossbar, whose top is then the nearer post's: a farther post's height reads
+    higher, never lower, and the check that drops short blobs needs only that."""
+    env, cp = training
+    heights = []
+    for seed in range(80):
+        env.task.random.seed(seed)
+        env.reset()
+        ph = env.physics
+        cp.ego_measurements(ph)
+        det, pose, attitude = cp.last_detections, ph.robot_pose(), cp.attitude_of(ph)
+        true = [_ego(p, pose) for goal in ("opponent_goal", "own_goal") for p in ph.post_positions(goal)]
+        # Not at the wide lens's sides: there a post leans even in the level view, and a sliver of it reads short.
+        feet = [(cp.camera.ground_points(np.array([b.u, b.v_bottom]), 0.0, **attitude), b.top_height)
+                for b in det.posts + det.own_posts if 0.1 * det.width < b.u < 0.9 * det.width]
+        for t in true:  # a real post's tallest blob (beside it there can be slivers of its edge)
+            at_post = [h if math.isfinite(h) else math.inf for foot, h in feet if np.hypot(*(foot - t)) < 0.3]
+            if at_post and math.isfinite(max(at_post)):  # its top in view
+                heights.append(max(at_post))
+    assert len(heights) >= 10
+    assert min(heights) >= 0.85 * cp.field.goal_height
+    assert np.median(heights) == pytest.approx(cp.field.goal_height, rel=0.1)

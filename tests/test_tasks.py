@@ -325,6 +325,19 @@ def test_a_start_beside_a_goal_localises_from_the_far_goal_in_the_ready_phase():
         assert wm.ready and np.hypot(*(wm.pose[:2] - truth[:2])) < 0.1
 
 
+def test_a_ball_in_view_starts_no_false_pair_of_posts():
+    """The orange ball's anti-aliased rim on the green carpet reads as yellow: a small blob at the ball, which, paired
+    with a real post, started the belief more than a metre off (`benchmarks/bench_ready.py`'s seed 6, starts 43 and
+    53). A post is as tall as the goal, and this blob's top stands a few centimetres above the carpet
+    (`PostBlob.top_height`), so it is no post."""
+    env = tasks.load("training", seed=6, perception="camera", start_pose="unknown")
+    for start in (43, 53):
+        env.task.random.seed(6000 + start)
+        env.reset()
+        truth, wm = env.physics.robot_pose(), env.task.world_model
+        assert wm.ready and np.hypot(*(wm.pose[:2] - truth[:2])) < 0.15
+
+
 def test_start_pose_choices_and_what_they_need():
     with pytest.raises(ValueError, match="start_pose must be one of"):
         tasks.load("training", perception="camera", start_pose="guess")

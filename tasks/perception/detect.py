@@ -12,7 +12,9 @@ Posts: the pixels in a goal's HSV range (the opponent goal's yellow, the own goa
 opened with a vertical line so that only vertical structures taller than `post_min_height` survive (the crossbar, thin
 fringes around the ball and noise go). Each blob's columns are split where the blob's lowest row jumps (a crossbar that
 survives the opening joins the posts into one blob; the posts reach lower than it), and each part that is taller than
-it is wide is a post, measured at its bottom: where it meets the carpet.
+it is wide is a post, measured at its bottom: where it meets the carpet. In a level view, each post also carries how
+high its blob's top stands above the carpet (`top_height`), which tasks/perception/ego.py checks against the goal's
+height.
 
 All coordinates are pixels with (0, 0) the centre of the top-left pixel (tasks/perception/camera.py).
 """
@@ -141,6 +143,10 @@ class PostBlob:
     touches_side: bool  # cut by the left or right border: the axis is uncertain
     foot_visible: bool  # False when the post reaches the bottom border (its foot is below the image)
     confidence: float
+    # How high (m) the top of the blob this post is part of stands above the carpet at the post's foot's range, from the
+    # level view (the camera's height times the blob's height over the foot's depression below the horizon); NaN where
+    # the row above that top is outside the image (the top is cut, not the post's own) or without a level view.
+    top_height: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -234,6 +240,9 @@ def _ball(mask: np.ndarray, cfg: DetectorConfig, goal_mask: np.ndarray | None = 
     return None if best is None else best[1]
 
 
+_LEAN = math.tan(math.radians(10.0))  # how far a post may lean in the level view (an assumption; see _posts)
+
+
 def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> list[PostBlob]:
     if not cv2.countNonZero(mask):  # no goal colour in view: skip the level view's remap
         return []
@@ -257,6 +266,14 @@ def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> li
         present = sub.any(axis=0)
         bottom = np.where(sub, rows[:bh], -1).max(axis=0) + y0  # lowest row per column
         top = np.where(sub, rows[:bh], bh).min(axis=0) + y0
+        # The whole blob's top (a post near the wide lens's side still leans in the level view, so one part's columns
+        # need not reach it): where the row above it lies in the image, the top is the post's own, not the border's.
+        # The level view is the nominal attitude's, and a post leans in it by the trunk's sway (and, at the wide
+        # lens's side, by any error in its model): the row must be in the image that lean's width to either side too.
+        top_cols = np.flatnonzero(top == y0)
+        lean = math.ceil(_LEAN * bh) + 1
+        band = np.arange(max(x0 + top_cols[0] - lean, 0), min(x0 + top_cols[-1] + lean + 1, w))
+        blob_top_visible = y0 >= 2 and bool(inside[y0 - 2, band].all())
         # Split the columns where the lowest row jumps (posts below a crossbar) or the blob has a gap.
         cuts = np.flatnonzero((np.abs(np.diff(bottom)) > cfg.post_jump) | ~present[1:] | ~present[:-1]) + 1
         for seg in np.split(np.arange(bw), cuts):
@@ -279,9 +296,14 @@ def _posts(mask: np.ndarray, cfg: DetectorConfig, upright: Upright | None) -> li
             below = int(seg_bottom.max()) + 2
             foot = below < h and bool(inside[below, x0 + mid].all())
             conf = min(1.0, len(seg) / 3.0) * min(1.0, height / (3.0 * cfg.post_min_height)) * (0.6 if side else 1.0)
+            top_height = math.nan
             if upright is not None:
+                depression = v_bottom - upright.k_v[1, 2]  # rows below the level view's horizon
+                if blob_top_visible and depression > 0:
+                    top_height = float(upright.origin[2] * (v_bottom - y0 + 0.5) / depression)
                 u, v_bottom = (float(c) for c in upright.to_image(np.array([u, v_bottom])))
-            out.append(PostBlob(float(u), float(v_bottom), float(len(seg)), height, bool(side), foot, float(conf)))
+            out.append(PostBlob(float(u), float(v_bottom), float(len(seg)), height, bool(side), foot, float(conf),
+                                top_height))
     out.sort(key=lambda p: p.u)
     return out
 

@@ -105,11 +105,13 @@ def ball_ego(det: Detections, cam: CameraModel, ball_radius: float, limits: Limi
     return EgoPoint((float(xy[0]), float(xy[1])), float(conf), (b.u, b.v))
 
 
+_TALL_ENOUGH = 0.5  # a post blob with its top in view stands at least this share of a post's height
 _SAME_BEARING = math.radians(1.5)  # the two posts are this close in bearing only in line, where one hides the other
 
 
 def _post_points(blobs: tuple[PostBlob, ...], cam: CameraModel, post_radius: float, limits: Limits,
-                 goal_normal: np.ndarray | None, **attitude: float) -> list[EgoPoint]:
+                 goal_normal: np.ndarray | None, post_height: float | None = None,
+                 **attitude: float) -> list[EgoPoint]:
     found: list[tuple[float, np.ndarray, EgoPoint]] = []
     for p in blobs:
         if not p.foot_visible:
@@ -121,6 +123,11 @@ def _post_points(blobs: tuple[PostBlob, ...], cam: CameraModel, post_radius: flo
         if d > limits.post_max_dist or d < 1e-6:
             continue
         axis = near + post_radius * near / d
+        # A post is post_height tall and nothing in play hides its top: a blob of the goal's colour whose top is in
+        # view and less than half that high is something else. The orange ball's anti-aliased rim on the green
+        # carpet reads as yellow, and such a sliver so near would start a localisation from a false pair.
+        if post_height is not None and p.top_height < _TALL_ENOUGH * post_height:
+            continue
         # goal_normal: unit ego vector from the goal line into the field; the state's post point is on the goal line.
         xy = axis + post_radius * goal_normal if goal_normal is not None else near
         if p.confidence >= limits.min_confidence:
@@ -199,17 +206,19 @@ def post_priors(pose: np.ndarray | None, field: FieldParams) -> dict[str, tuple[
 
 
 def ego_measurement(det: Detections, cam: CameraModel, *, ball_radius: float, post_radius: float, goal_width: float,
-                    limits: Limits = Limits(), predicted_posts: tuple[np.ndarray, np.ndarray] | None = None,
+                    post_height: float | None = None, limits: Limits = Limits(),
+                    predicted_posts: tuple[np.ndarray, np.ndarray] | None = None,
                     goal_normal: np.ndarray | None = None,
                     predicted_own_posts: tuple[np.ndarray, np.ndarray] | None = None,
                     own_goal_normal: np.ndarray | None = None, **attitude: float) -> EgoMeasurement:
     """Everything one frame tells: the ball and both goals' labelled posts in the ego frame (the own goal's with its
-    own prediction and normal)."""
+    own prediction and normal). With `post_height` (the goals' height), a post blob whose top is in view and stands
+    less than half that high (`PostBlob.top_height`) is dropped."""
     ball = ball_ego(det, cam, ball_radius, limits, **attitude)
     labelled, unlabelled = [], 0
     for blobs, predicted, normal in ((det.posts, predicted_posts, goal_normal),
                                      (det.own_posts, predicted_own_posts, own_goal_normal)):
-        points = _post_points(blobs, cam, post_radius, limits, normal, **attitude)
+        points = _post_points(blobs, cam, post_radius, limits, normal, post_height, **attitude)
         left, right, n = label_posts(points, predicted, goal_width, limits.label_gate_deg)
         labelled += [p if p is not None and p.confidence >= limits.min_confidence else None for p in (left, right)]
         unlabelled += n

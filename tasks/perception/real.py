@@ -197,7 +197,7 @@ class CameraSource:
         cam = self._model_for(image.shape[1], image.shape[0])
         det = detect(image, self.detector, self._upright)
         ego = ego_measurement(det, cam, ball_radius=self.field.ball_radius, post_radius=self.field.post_radius,
-                              goal_width=self.field.goal_width, limits=self.limits,
+                              goal_width=self.field.goal_width, post_height=self.field.goal_height, limits=self.limits,
                               **post_priors(prior_pose, self.field))
         if self.lines is None:
             return ego

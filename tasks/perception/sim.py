@@ -223,7 +223,8 @@ class CameraPerception:
         upright = Upright(self.camera, **attitude) if attitude else self._upright
         det = detect(img, self.detector, upright)
         ego = ego_measurement(det, self.camera, ball_radius=self.ball_radius, post_radius=self.field.post_radius,
-                              goal_width=self.field.goal_width, limits=self.limits, **priors, **attitude)
+                              goal_width=self.field.goal_width, post_height=self.field.goal_height, limits=self.limits,
+                              **priors, **attitude)
         if self.lines is not None:
             ego = dataclasses.replace(ego, line_points=line_points(img, self.camera, self.lines, **attitude))
         self.last_frame, self.last_detections, self.last_ego = img, det, ego
