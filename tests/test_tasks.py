@@ -326,7 +326,7 @@ def test_a_start_beside_a_goal_localises_from_the_far_goal_in_the_ready_phase():
 
 
 def test_a_ball_in_view_starts_no_false_pair_of_posts():
-    """The orange ball's anti-aliased rim on the green carpet reads as yellow: a small blob at the ball, which, paired
+    """The orange ball's shaded rim reads as yellow (its darker limb's hue): a small blob at the ball, which, paired
     with a real post, started the belief more than a metre off (`benchmarks/bench_ready.py`'s seed 6, starts 43 and
     53). A post is as tall as the goal, and this blob's top stands a few centimetres above the carpet
     (`PostBlob.top_height`), so it is no post."""

@@ -124,8 +124,8 @@ def _post_points(blobs: tuple[PostBlob, ...], cam: CameraModel, post_radius: flo
             continue
         axis = near + post_radius * near / d
         # A post is post_height tall and nothing in play hides its top: a blob of the goal's colour whose top is in
-        # view and less than half that high is something else. The orange ball's anti-aliased rim on the green
-        # carpet reads as yellow, and such a sliver so near would start a localisation from a false pair.
+        # view and less than half that high is something else. The orange ball's shaded rim reads as yellow (its
+        # darker limb shifts to hue 22-39), and such a sliver so near would start a localisation from a false pair.
         if post_height is not None and p.top_height < _TALL_ENOUGH * post_height:
             continue
         # goal_normal: unit ego vector from the goal line into the field; the state's post point is on the goal line.
