@@ -1,6 +1,7 @@
 """Re-tune the simulated gait to a real robot's measured primitive displacements (the sim-to-real loop).
 
-    imitq hardware calibrate --robot URL --out logs/calib.json    # measure the real robot (operator enters values)
+    imitq hardware calibrate --robot URL --out logs/calib.json    # measure the real robot (operator enters values,
+        [--tracker 'overhead:0?calib=field.json']                  # or the overhead camera measures them)
     python -m tasks.sim2real logs/calib.json --out logs/gait.json # fit GaitParams so the simulation matches
     tasks.load("training", gait_params=GaitParams.from_json("logs/gait.json"))
 

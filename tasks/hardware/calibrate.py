@@ -1,6 +1,7 @@
 """Calibration on the real robot: measure each primitive's displacement, write it as JSON, read it back.
 
     python -m tasks.hardware.cli calibrate --robot serial:///dev/ttyUSB0 --out calib.json [--repeats 5]
+        [--tracker 'overhead:0?calib=field.json']
 
 For each action and repetition the operator puts the robot on the start mark, the robot runs the macro action
 (3.2 s + STOP + 0.4 s), and the operator enters the displacement in the robot's START frame (x forward, y left, metres)
@@ -8,8 +9,15 @@ and the change of heading (degrees, counter-clockwise positive): the same frame 
 table (`python -m tasks.calibrate`), so `tasks.gait.GaitParams` can be re-tuned from `load_calibration(path)`.
 
 File (schema "robosapien-calibration/1"): {"schema", "created", "robot", "hold_s", "pause_s", "units", "frame",
-"primitives": {action: {"samples": [{"dx", "dy", "dyaw"}, ...], "mean": {...}, "std": {...}}}} for all four actions.
-It is written atomically (temporary file + rename) and validated on load.
+"measured_by", "primitives": {action: {"samples": [{"dx", "dy", "dyaw"}, ...], "mean": {...}, "std": {...}}}} for all
+four actions. It is written atomically (temporary file + rename) and validated on load.
+
+With a pose source (`--tracker overhead:SOURCE?calib=FILE`, the overhead camera) nothing is typed and no mark is
+needed: the source reads the robot's pose before and after each action, and the displacement is taken in the first
+pose's frame. The repetitions then go round the four actions (forward, backward, right, left, again), so the robot
+stays where it was put (a round moves it about 5 cm); the operator is asked only to move it back towards the middle
+when it comes within `EDGE_MARGIN_M` of a line, to stand it up after a fall, or to bring its marker into view. The file
+records how it was measured (`measured_by`: "operator" or the source's spec).
 
 Measuring takes a while (five repetitions of four actions, each placed and measured by hand), so every accepted sample
 is saved at once to a progress file beside the output (`calib.json.partial`, schema "robosapien-calibration-partial/1":
@@ -27,6 +35,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from robosapien_io import atomic
+from tasks.field import FieldParams
 from tasks.hardware.errors import CalibrationError, OperatorQuit
 from tasks.hardware.executor import ACTIONS, ActionExecutor
 
@@ -36,6 +45,10 @@ KEYS = ("dx", "dy", "dyaw")
 UNITS = {"dx": "m", "dy": "m", "dyaw": "deg"}
 FRAME = "robot's pose at the start of the action: x forward, y left; yaw counter-clockwise"
 _MEAN_TOLERANCE = 1e-6
+BY_OPERATOR = "operator"  # `measured_by` of samples typed in from a tape measure
+# A tracked calibration asks for the robot to be moved back once it is this close to a line (m): a walk covers 13 cm,
+# the feet reach 7 cm ahead of the trunk, and the overhead tracker's marker must stay well inside the picture.
+EDGE_MARGIN_M = 0.35
 
 
 def _stats(samples: list[dict[str, float]]) -> tuple[dict[str, float], dict[str, float]]:
@@ -46,7 +59,7 @@ def _stats(samples: list[dict[str, float]]) -> tuple[dict[str, float], dict[str,
 
 
 def build_calibration(samples: dict[str, list[dict[str, float]]], *, robot: str = "", hold_s: float = 3.2,
-                      pause_s: float = 0.4) -> dict[str, Any]:
+                      pause_s: float = 0.4, measured_by: str = BY_OPERATOR) -> dict[str, Any]:
     """The calibration document for measured samples (all four actions, at least one sample each)."""
     primitives = {}
     for action in ACTIONS:
@@ -56,7 +69,8 @@ def build_calibration(samples: dict[str, list[dict[str, float]]], *, robot: str 
         mean, std = _stats(rows)
         primitives[action] = {"samples": [dict(r) for r in rows], "mean": mean, "std": std}
     return {"schema": SCHEMA, "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"), "robot": robot,
-            "hold_s": hold_s, "pause_s": pause_s, "units": dict(UNITS), "frame": FRAME, "primitives": primitives}
+            "hold_s": hold_s, "pause_s": pause_s, "units": dict(UNITS), "frame": FRAME, "measured_by": measured_by,
+            "primitives": primitives}
 
 
 def _ask(inp: TextIO, out: TextIO, prompt: str) -> str:
@@ -77,9 +91,11 @@ def partial_path(out: str | Path) -> Path:
     return out.with_name(out.name + ".partial")
 
 
-def load_partial(path: str | Path, *, hold_s: float, pause_s: float) -> dict[str, list[dict[str, float]]]:
+def load_partial(path: str | Path, *, hold_s: float, pause_s: float,
+                 measured_by: str = BY_OPERATOR) -> dict[str, list[dict[str, float]]]:
     """The samples a progress file holds (none if there is no file); CalibrationError names the file and field, or a
-    hold or pause other than this run's (samples of another timing are other primitives)."""
+    hold or pause other than this run's (samples of another timing are other primitives), or another way of measuring
+    (a file written before `measured_by` existed was typed in)."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -94,6 +110,10 @@ def load_partial(path: str | Path, *, hold_s: float, pause_s: float) -> dict[str
         if data.get(key) != value:
             raise CalibrationError(f"{path}: {key}: its samples were taken with {data.get(key)!r} s, this run "
                                    f"times {value!r} s; remove the file to start again")
+    if data.get("measured_by", BY_OPERATOR) != measured_by:
+        raise CalibrationError(f"{path}: measured_by: its samples were measured by {data.get('measured_by')!r}, this "
+                               f"run measures by {measured_by!r}; measure the same way, or remove the file to start "
+                               "again")
     samples = data.get("samples")
     if not isinstance(samples, dict) or set(samples) - set(ACTIONS):
         raise CalibrationError(f"{path}: samples: expected an object with lists for {list(ACTIONS)}")
@@ -108,43 +128,127 @@ def load_partial(path: str | Path, *, hold_s: float, pause_s: float) -> dict[str
 
 def run_calibration(executor: ActionExecutor, *, repeats: int = 5, input: TextIO | None = None,
                     output: TextIO | None = None, robot: str = "", attempts: int = 5,
-                    progress: str | Path | None = None) -> dict[str, Any]:
-    """Guide the operator through `repeats` runs of each action; returns the calibration document.
+                    progress: str | Path | None = None, pose_source: Any = None,
+                    measured_by: str | None = None, field: FieldParams | None = None) -> dict[str, Any]:
+    """Run `repeats` of each action and measure each; returns the calibration document.
 
-    With `progress` (a progress file, `partial_path(out)`), the samples it holds are kept and only the missing
-    repetitions are run, and each new sample is saved to it atomically as soon as it is entered."""
+    Without `pose_source` the operator puts the robot on the start mark and types each displacement in. With one
+    (a `PerceptionSource` whose measurements hold `robot_pose`, e.g. `tasks.hardware.tracker.open_tracker(spec)`)
+    the displacement is read from the poses before and after the action (the module docstring); `measured_by` (default
+    the source's `name`) is recorded in the file. With `progress` (a progress file, `partial_path(out)`), the samples it
+    holds are kept and only the missing repetitions are run, and each new sample is saved to it atomically as soon as
+    it is measured."""
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ValueError(f"repeats: expected a whole number >= 1, got {repeats!r}")
     inp = input if input is not None else sys.stdin
     out = output if output is not None else sys.stderr
+    if pose_source is None:
+        by = BY_OPERATOR
+    else:
+        by = measured_by or str(getattr(pose_source, "name", "a pose source"))
     samples: dict[str, list[dict[str, float]]] = {a: [] for a in ACTIONS}
     if progress is not None:
-        samples = load_partial(progress, hold_s=executor.hold_s, pause_s=executor.pause_s)
+        samples = load_partial(progress, hold_s=executor.hold_s, pause_s=executor.pause_s, measured_by=by)
         done = sum(min(len(rows), repeats) for rows in samples.values())
         if done:
             out.write(f"continuing from {progress}: {done} of {repeats * len(ACTIONS)} measurements already taken\n")
-    for index, action in enumerate(ACTIONS):
-        for k in range(len(samples[action]), repeats):
-            tag = f"[{action} {k + 1}/{repeats}]"
-            _ask(inp, out, f"{tag} put the robot on the start mark, then press Enter (q quits): ")
-            executor.execute(index)
-            for _ in range(attempts):
-                text = _ask(inp, out, f"{tag} measured 'dx dy dyaw' (m forward, m left, deg counter-clockwise): ")
-                try:
-                    values = [float(v) for v in text.replace(",", " ").split()]
-                except ValueError:
-                    values = []
-                if len(values) == 3 and all(math.isfinite(v) for v in values):
-                    samples[action].append(dict(zip(KEYS, values, strict=True)))
-                    if progress is not None:  # a quit, Ctrl-C or a lost link later keeps this measurement
-                        atomic.write_json(progress, {"schema": PARTIAL_SCHEMA, "robot": robot,
-                                                     "hold_s": executor.hold_s, "pause_s": executor.pause_s,
-                                                     "samples": samples}, sort_keys=False)
-                    break
-                out.write(f"  expected three numbers, e.g. '0.12 -0.01 2.5'; got {text!r}\n")
-            else:
-                raise CalibrationError(f"calibration: no valid measurement for {tag} after {attempts} tries")
-    return build_calibration(samples, robot=robot, hold_s=executor.hold_s, pause_s=executor.pause_s)
+
+    def keep(action: str, sample: dict[str, float]) -> None:
+        samples[action].append(sample)
+        if progress is not None:  # a quit, Ctrl-C or a lost link later keeps this measurement
+            atomic.write_json(progress, {"schema": PARTIAL_SCHEMA, "robot": robot, "hold_s": executor.hold_s,
+                                         "pause_s": executor.pause_s, "measured_by": by, "samples": samples},
+                              sort_keys=False)
+
+    if pose_source is None:  # action by action: each repetition starts from the mark
+        order = [(a, k) for a in ACTIONS for k in range(repeats)]
+    else:  # round after round: the displacements of a round nearly cancel, so the robot stays where it was put
+        order = [(a, k) for k in range(repeats) for a in ACTIONS]
+    pose = None  # tracked: the pose the last action ended in, where the robot still stands
+    for action, k in order:
+        if k < len(samples[action]):
+            continue
+        tag = f"[{action} {k + 1}/{repeats}]"
+        index = ACTIONS.index(action)
+        if pose_source is None:
+            keep(action, _typed_sample(executor, index, inp, out, tag, attempts))
+        else:
+            sample, pose = _tracked_sample(executor, index, pose_source, inp, out, tag, attempts,
+                                           field or FieldParams(), pose)
+            keep(action, sample)
+    return build_calibration(samples, robot=robot, hold_s=executor.hold_s, pause_s=executor.pause_s, measured_by=by)
+
+
+def _typed_sample(executor: ActionExecutor, index: int, inp: TextIO, out: TextIO, tag: str,
+                  attempts: int) -> dict[str, float]:
+    _ask(inp, out, f"{tag} put the robot on the start mark, then press Enter (q quits): ")
+    executor.execute(index)
+    for _ in range(attempts):
+        text = _ask(inp, out, f"{tag} measured 'dx dy dyaw' (m forward, m left, deg counter-clockwise): ")
+        try:
+            values = [float(v) for v in text.replace(",", " ").split()]
+        except ValueError:
+            values = []
+        if len(values) == 3 and all(math.isfinite(v) for v in values):
+            return dict(zip(KEYS, values, strict=True))
+        out.write(f"  expected three numbers, e.g. '0.12 -0.01 2.5'; got {text!r}\n")
+    raise CalibrationError(f"calibration: no valid measurement for {tag} after {attempts} tries")
+
+
+def displacement(before: Any, after: Any) -> dict[str, float]:
+    """The move from pose `before` to pose `after` (field frame: x, y in m, heading in rad) in `before`'s frame:
+    dx forward, dy left (m), dyaw counter-clockwise (deg, wrapped to [-180, 180))."""
+    x0, y0, a0 = (float(v) for v in before)
+    x1, y1, a1 = (float(v) for v in after)
+    c, s = math.cos(a0), math.sin(a0)
+    dx, dy = x1 - x0, y1 - y0
+    dyaw = (a1 - a0 + math.pi) % (2.0 * math.pi) - math.pi
+    return {"dx": c * dx + s * dy, "dy": -s * dx + c * dy, "dyaw": math.degrees(dyaw)}
+
+
+def _near_line(pose: Any, field: FieldParams) -> bool:
+    return abs(pose[0]) > field.half_length - EDGE_MARGIN_M or abs(pose[1]) > field.half_width - EDGE_MARGIN_M
+
+
+def _standing_pose(pose_source: Any, inp: TextIO, out: TextIO, tag: str, attempts: int,
+                   field: FieldParams) -> tuple[float, float, float]:
+    """The robot's pose, asking the operator until the source sees it standing away from the lines."""
+    for _ in range(attempts):
+        m = pose_source.measure()
+        if m.fallen:
+            problem = "the robot is down: stand it up"
+        elif m.robot_pose is None:
+            problem = "the pose source does not see the robot: bring its marker into view"
+        elif _near_line(m.robot_pose, field):
+            x, y, _ = m.robot_pose
+            problem = f"the robot is at ({x:+.2f}, {y:+.2f}) m, near a line: move it towards the middle"
+        else:
+            return m.robot_pose
+        _ask(inp, out, f"{tag} {problem}, then press Enter (q quits): ")
+    raise CalibrationError(f"calibration: no pose to start {tag} from after {attempts} tries")
+
+
+def _tracked_sample(executor: ActionExecutor, index: int, pose_source: Any, inp: TextIO, out: TextIO, tag: str,
+                    attempts: int, field: FieldParams,
+                    before: Any = None) -> tuple[dict[str, float], tuple[float, float, float]]:
+    """One repetition measured by the pose source: (the displacement, the pose it ended in). `before` is where the
+    robot stands (the last action's end pose, still valid: nothing moves it between actions), or None to measure it;
+    reading it again at once would also make a live camera's frame reader drain its stream (a frame that waited for
+    the camera looks like a queued one when no frame has queued since the last read)."""
+    for _ in range(attempts):
+        if before is None or _near_line(before, field):
+            before = _standing_pose(pose_source, inp, out, tag, attempts, field)
+        executor.execute(index)
+        m = pose_source.measure()
+        if m.robot_pose is not None and not m.fallen:
+            sample = displacement(before, m.robot_pose)
+            out.write(f"{tag} dx {sample['dx']:+.3f} m  dy {sample['dy']:+.3f} m  dyaw {sample['dyaw']:+.1f} deg\n")
+            return sample, m.robot_pose
+        # A fall or a lost marker: this repetition measured nothing; it is run again from wherever the robot is.
+        out.write(f"{tag} {'the robot fell' if m.fallen else 'the robot was not seen after the action'}: "
+                  "not counted\n")
+        before = None
+    raise CalibrationError(f"calibration: no valid measurement for {tag} after {attempts} tries")
 
 
 def write_calibration(path: str | Path, calibration: dict[str, Any]) -> Path:
@@ -176,6 +280,9 @@ def validate_calibration(data: Any, source: str = "calibration") -> dict[str, di
         raise CalibrationError(f"{source}: schema: expected {SCHEMA!r}, got {data.get('schema')!r}")
     if data.get("units") != UNITS:
         raise CalibrationError(f"{source}: units: expected {UNITS}, got {data.get('units')!r}")
+    by = data.get("measured_by", BY_OPERATOR)  # absent in files written before it existed: typed in
+    if not isinstance(by, str) or not by:
+        raise CalibrationError(f"{source}: measured_by: expected {BY_OPERATOR!r} or a pose source's spec, got {by!r}")
     prims = data.get("primitives")
     if not isinstance(prims, dict):
         raise CalibrationError(f"{source}: primitives: expected an object with {list(ACTIONS)}")

@@ -1,6 +1,6 @@
 """Command line of the hardware adapter (`imitq hardware ...` calls `main`).
 
-    python -m tasks.hardware.cli calibrate --robot URL --out calib.json [--repeats N] [--speedup K]
+    python -m tasks.hardware.cli calibrate --robot URL --out calib.json [--repeats N] [--speedup K] [--tracker SPEC]
     python -m tasks.hardware.cli emulator [--speedup K] [--seed S] [--perception pose|ego] [--fov DEG]
         [--listen HOST:PORT] [--cameras HOST:PORT] [--variation NAME|FILE|JSON] [--sleep-after S] [--hold-tolerance F]
     python -m tasks.hardware.cli send CMD --robot URL   # CMD: a name (walk_forward, wake_up, noop) or a code (0xEF)
@@ -16,6 +16,7 @@ link, the camera; STOP has been sent where a transmitter was open), 1 stopped by
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import math
 import sys
@@ -69,6 +70,8 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     c.add_argument("--repeats", type=_count, default=5, help="repetitions per action (default 5)")
     c.add_argument("--speedup", type=_positive, default=None,
                    help="divide the action timing (rehearsal; default: the emulator's own, else 1)")
+    c.add_argument("--tracker", metavar="overhead:SOURCE?calib=FILE", default=None,
+                   help="measure each displacement with the overhead camera instead of typing it in (no start mark)")
     e = sub.add_parser("emulator", help="serve the IR bridge protocol on a pty, the robot simulated in MuJoCo")
     e.add_argument("--speedup", type=_positive, default=1.0, help="robot seconds per wall second (default 1)")
     e.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
@@ -114,13 +117,22 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
     from tasks.hardware.transmitters import open_transmitter
 
     _check_writable(Path(args.out), "--out")  # before the robot walks for minutes, not after
-    with open_transmitter(args.robot) as tx:
+    with contextlib.ExitStack() as stack:
+        source = None
+        if args.tracker is not None:  # opened first: a bad spec or calibration file exits 2 before anything moves
+            try:
+                from tasks.hardware.tracker import open_tracker
+            except ImportError as e:
+                raise missing_package("calibrate --tracker", e) from None
+            source = open_tracker(args.tracker)
+            stack.callback(source.close)
+        tx = stack.enter_context(open_transmitter(args.robot))
         # As the robot environment does: an emulator at speed-up 40 rejects holds timed at 1 (nothing would move,
         # and the operator would measure nothing).
         speedup = args.speedup if args.speedup is not None else _advertised_speedup(getattr(tx, "identity", ""))
-        with ActionExecutor(tx, speedup=speedup) as ex:
-            calib = run_calibration(ex, repeats=args.repeats, input=stdin, output=stdout, robot=args.robot,
-                                    progress=partial_path(args.out))
+        ex = stack.enter_context(ActionExecutor(tx, speedup=speedup))
+        calib = run_calibration(ex, repeats=args.repeats, input=stdin, output=stdout, robot=args.robot,
+                                progress=partial_path(args.out), pose_source=source, measured_by=args.tracker)
     path = write_calibration(args.out, calib)
     partial_path(args.out).unlink(missing_ok=True)  # written whole: nothing left to continue
     for action, entry in calib["primitives"].items():

@@ -1,0 +1,96 @@
+"""The primitive calibration measured by the overhead camera (`calibrate --tracker`): nothing typed, against the
+emulated robot's true displacements, through the whole chain (IR codes on a pty, MJPEG frames, the ArUco tracker)."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+
+import pytest
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from tasks.hardware.calibrate import BY_OPERATOR, displacement, load_calibration, load_partial  # noqa: E402
+from tasks.hardware.cli import main as hw_main  # noqa: E402
+from tasks.hardware.emulator import DmControlBackend  # noqa: E402
+from tasks.hardware.errors import CalibrationError  # noqa: E402
+from tasks.hardware.executor import ACTIONS  # noqa: E402
+from tests.hw_rig import Rig  # noqa: E402
+
+
+class RecordingBackend(DmControlBackend):
+    """The emulator's simulation, recording the robot's true pose before and after every macro action it runs."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.moves: list[tuple[int, tuple[float, ...], tuple[float, ...]]] = []
+
+    def step(self, action: int) -> None:
+        before = tuple(self._env.physics.robot_pose().tolist())
+        super().step(action)
+        self.moves.append((action, before, tuple(self._env.physics.robot_pose().tolist())))
+
+
+def test_displacement_is_taken_in_the_start_frame():
+    # Facing +y (90 deg) and moving +y by 0.1 m is 0.1 m forward; a turn across +-180 deg wraps.
+    d = displacement((1.0, 2.0, math.pi / 2), (1.0, 2.1, math.pi / 2 + math.radians(10)))
+    assert d == pytest.approx({"dx": 0.1, "dy": 0.0, "dyaw": 10.0}, abs=1e-9)
+    d = displacement((0.0, 0.0, math.radians(175)), (0.0, 0.0, math.radians(-175)))
+    assert d["dyaw"] == pytest.approx(10.0)
+    d = displacement((0.0, 0.0, 0.0), (0.0, 0.05, 0.0))
+    assert d == pytest.approx({"dx": 0.0, "dy": 0.05, "dyaw": 0.0}, abs=1e-9)
+
+
+def test_tracked_calibration_measures_the_robots_true_displacements(tmp_path):
+    rig = Rig(tmp_path, views=("overhead",), backend=RecordingBackend)
+    try:
+        out = tmp_path / "calib.json"
+        spec = rig.tracker_spec()
+        printed = io.StringIO()
+        # No input at all: a tracked calibration that asked the operator anything would stop at end of input.
+        status = hw_main(["calibrate", "--robot", rig.line.url, "--out", str(out), "--repeats", "2",
+                          "--tracker", spec], stdin=io.StringIO(""), stdout=printed)
+        assert status == 0, printed.getvalue()
+        moves = list(rig.backend.moves)
+    finally:
+        rig.close()
+    data = json.loads(out.read_text())
+    assert data["measured_by"] == spec
+    # Round after round: forward, backward, right, left, then again.
+    assert [ACTIONS[a] for a, _, _ in moves] == list(ACTIONS) * 2
+    truth = {a: [] for a in ACTIONS}
+    for action, before, after in moves:
+        truth[ACTIONS[action]].append(displacement(before, after))
+    for action in ACTIONS:
+        measured = data["primitives"][action]["samples"]
+        assert len(measured) == 2
+        for m, t in zip(measured, truth[action], strict=True):
+            # A displacement is the difference of two tracked poses, each good to a few mm and within 2 degrees
+            # (the marker's heading; tasks/hardware/README.md, Calibration).
+            assert abs(m["dx"] - t["dx"]) < 0.015 and abs(m["dy"] - t["dy"]) < 0.015, (action, m, t)
+            assert abs(m["dyaw"] - t["dyaw"]) < 4.0, (action, m, t)
+    means = load_calibration(out)
+    assert means["walk_forward"]["dx"] > 0.08 and means["walk_backward"]["dx"] < -0.04
+    assert means["turn_right"]["dyaw"] < -20 and means["turn_left"]["dyaw"] > 20
+    assert not (tmp_path / "calib.json.partial").exists()
+
+
+def test_a_typed_progress_file_is_not_continued_by_the_tracker(tmp_path):
+    progress = tmp_path / "calib.json.partial"
+    progress.write_text(json.dumps({"schema": "robosapien-calibration-partial/1", "hold_s": 3.2, "pause_s": 0.4,
+                                    "samples": {"walk_forward": [{"dx": 0.1, "dy": 0.0, "dyaw": 0.0}]}}))
+    # Written before `measured_by` existed: typed in, so it continues a typed calibration ...
+    assert load_partial(progress, hold_s=3.2, pause_s=0.4, measured_by=BY_OPERATOR)["walk_forward"]
+    # ... and not a tracked one, which would mix two ways of measuring in one file.
+    with pytest.raises(CalibrationError, match="measured_by"):
+        load_partial(progress, hold_s=3.2, pause_s=0.4, measured_by="overhead:0?calib=field.json")
+
+
+def test_a_bad_tracker_spec_exits_2_before_anything_moves(tmp_path, capsys):
+    status = hw_main(["calibrate", "--robot", "dry:", "--out", str(tmp_path / "c.json"), "--tracker",
+                      "overhead:0"], stdin=io.StringIO(""), stdout=io.StringIO())
+    assert status == 2
+    err = capsys.readouterr().err
+    assert "calib=FILE" in err and len(err.strip().splitlines()) == 1
