@@ -94,3 +94,37 @@ def test_a_bad_tracker_spec_exits_2_before_anything_moves(tmp_path, capsys):
     assert status == 2
     err = capsys.readouterr().err
     assert "calib=FILE" in err and len(err.strip().splitlines()) == 1
+
+
+def test_the_tracker_reads_the_heading_of_a_small_marker_within_a_degree():
+    # The emulator's overhead view, the robot turned in place through -45..45 deg: its 8 cm head marker is about 23
+    # pixels across, where corner-point refinement read the heading up to 3.9 deg off (lines fitted to the edges: 0.75).
+    import mujoco
+
+    import tasks
+    from tasks.hardware.sim_cameras import SimCameras
+    from tasks.hardware.tracker import OverheadTracker, calibrate_from_markers
+
+    env = tasks.load("scoring_test", seed=0)
+    env.task.select_position(1)
+    env.reset()
+    physics = env.physics
+    cams = SimCameras(views=("overhead",))
+    try:
+        calib = calibrate_from_markers(cams.frames(physics)["overhead"], camera_xyz=cams.camera_xyz)
+        top, _ = cams.head_top(physics)
+        tracker = OverheadTracker(None, calib, live=False, marker_height_m=float(top[2]))
+        start = physics.data.qpos.copy()
+        errors = []
+        for degrees in range(-45, 46, 5):
+            physics.data.qpos[:] = start
+            half = math.radians(degrees) / 2
+            physics.data.qpos[3:7] = [math.cos(half), 0.0, 0.0, math.sin(half)]  # the trunk's free joint, turned
+            mujoco.mj_forward(physics.model.ptr, physics.data.ptr)
+            pose = tracker.view(cams.frames(physics)["overhead"]).robot_pose
+            truth = physics.robot_pose()
+            errors.append(math.degrees((pose[2] - truth[2] + math.pi) % (2 * math.pi) - math.pi))
+            assert math.dist(pose[:2], truth[:2]) < 0.005, degrees
+    finally:
+        cams.close()
+    assert max(abs(e) for e in errors) < 1.0, [round(e, 2) for e in errors]

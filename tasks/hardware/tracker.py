@@ -181,7 +181,10 @@ def detect_markers(image: np.ndarray) -> dict[int, np.ndarray]:
     """ArUco markers in a BGR/RGB/grey frame: id -> 4 x 2 corner pixels (OpenCV's order)."""
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     params = cv2.aruco.DetectorParameters()
-    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    # Corners from lines fitted to the marker's whole edges: the 8 cm head marker is only about 23 pixels across in a
+    # 1600 x 1200 view of the field, where corner-point refinement (SUBPIX) read its heading up to 3.9 deg off and the
+    # turns 3 % large (benchmarks/bench_hw_calibrate.py; docs/experiments.md, 2026-12-18).
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_CONTOUR
     corners, ids, _ = cv2.aruco.ArucoDetector(markers.dictionary(), params).detectMarkers(grey)
     if ids is None:
         return {}
