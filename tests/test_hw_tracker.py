@@ -357,6 +357,25 @@ def test_the_newest_frame_comes_within_a_few_frames_at_any_frame_rate(fps):
     assert frame[0, 0, 0] == cam.last and cam.now - cam.last / fps < 0.0025  # the one that just came in
 
 
+@pytest.mark.parametrize("fps", [10.0, 30.0, 60.0])
+def test_a_read_right_after_another_takes_a_fresh_frame_without_draining(fps):
+    # Nothing queues between two reads in a row, so every grab waits for the camera: the wait cannot tell a fresh frame
+    # from a queued one there, and the reader used to drain max_drop frames (20 s at 10 fps).
+    from tasks.hardware.tracker import FrameReader
+
+    cam = _Camera(fps, queued=4)
+    reader = FrameReader(cam, live=True, clock=cam.clock)
+    first = int(reader.latest()[0, 0, 0])
+    cam.grabbed, t0 = 0, cam.now
+    second = int(reader.latest()[0, 0, 0])
+    assert cam.grabbed <= 3 and cam.now - t0 <= 3.0 / fps + 0.01, (cam.grabbed, cam.now - t0)
+    assert second > first  # a frame taken after the first read
+    cam.now += 1.0  # a second later, the frames made meanwhile are queued: all of them are dropped again
+    cam.grabbed = 0
+    third = reader.latest()[0, 0, 0]
+    assert third == cam.last and cam.grabbed >= math.floor(1.0 * fps) - 1
+
+
 def test_a_camera_index_is_a_live_source():
     from tasks.hardware.tracker import is_live
 

@@ -232,9 +232,8 @@ def _tracked_sample(executor: ActionExecutor, index: int, pose_source: Any, inp:
                     attempts: int, field: FieldParams,
                     before: Any = None) -> tuple[dict[str, float], tuple[float, float, float]]:
     """One repetition measured by the pose source: (the displacement, the pose it ended in). `before` is where the
-    robot stands (the last action's end pose, still valid: nothing moves it between actions), or None to measure it;
-    reading it again at once would also make a live camera's frame reader drain its stream (a frame that waited for
-    the camera looks like a queued one when no frame has queued since the last read)."""
+    robot stands (the last action's end pose, still valid: nothing moves it between actions, so reading it again would
+    only cost frames), or None to measure it."""
     for _ in range(attempts):
         if before is None or _near_line(before, field):
             before = _standing_pose(pose_source, inp, out, tag, attempts, field)

@@ -295,18 +295,26 @@ class FrameReader:
     `live_s`, and well longer than the quickest grab (decoding alone), is fresh (a 30 fps camera waits up to 33 ms,
     decoding a frame takes a few ms). A camera that reports a faster frame rate waits less for a fresh frame, so
     there the limit is half its frame period: at 60 fps a fresh frame comes within 16.7 ms, and a fixed 25 ms would
-    take every frame for a queued one and drain `max_drop` frames (seconds) before each measurement. Files
-    are read in order. Failing reads, `read_attempts` in a row, mean the stream stopped: `DeviceLostError`.
+    take every frame for a queued one and drain `max_drop` frames (seconds) before each measurement. Frames
+    queue only while nobody reads, so after a read at most the frames the camera made since can be waiting (at most
+    `FPS_BOUND` a second, or 1.5x the reported rate): a read right after another stops there, where every grab waits
+    for a fresh frame and none returns at once (it drained `max_drop`, 20 s of a 10 fps stream). Files are read in
+    order. Failing reads, `read_attempts` in a row, mean the stream stopped: `DeviceLostError`.
     """
+
+    FPS_BOUND = 60.0  # frames a second a camera that reports no rate can deliver at most
 
     def __init__(self, cap: Any, *, live: bool, name: str = "camera", live_s: float = 0.025, max_drop: int = 200,
                  read_attempts: int = 3, clock: Callable[[], float] = time.monotonic) -> None:
         self.cap, self.live, self.name = cap, live, name
         self.live_s, self.max_drop, self.read_attempts, self._clock = live_s, max_drop, read_attempts, clock
+        self._max_fps = self.FPS_BOUND
+        self._last_read: float | None = None  # when the last frame was taken (live sources)
         if live:
             fps = _reported_fps(cap)
             if fps is not None:
                 self.live_s = min(self.live_s, 0.5 / fps)
+                self._max_fps = max(self.FPS_BOUND, 1.5 * fps)
 
     def _grab(self) -> bool:
         with _opencv_errors_only():
@@ -318,7 +326,10 @@ class FrameReader:
     def latest(self) -> np.ndarray:
         if self.live:
             fastest = math.inf
-            for _ in range(self.max_drop):
+            drop = self.max_drop
+            if self._last_read is not None:
+                drop = min(drop, math.ceil((self._clock() - self._last_read) * self._max_fps) + 2)
+            for _ in range(drop):
                 t0 = self._clock()
                 self._grab()
                 dt = self._clock() - t0
@@ -328,17 +339,18 @@ class FrameReader:
                 fastest = min(fastest, dt)
         else:
             self._grab()
-        ok, frame = self.cap.retrieve()
-        if not ok or frame is None:
-            raise DeviceLostError(f"{self.name}: a frame could not be decoded")
-        return frame if frame.ndim == 3 else cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+        return self._retrieve()
 
     def next(self) -> np.ndarray:
         """The frame after the current one (no dropping)."""
         self._grab()
+        return self._retrieve()
+
+    def _retrieve(self) -> np.ndarray:
         ok, frame = self.cap.retrieve()
         if not ok or frame is None:
             raise DeviceLostError(f"{self.name}: a frame could not be decoded")
+        self._last_read = self._clock()
         return frame if frame.ndim == 3 else cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
 
 
