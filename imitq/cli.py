@@ -63,10 +63,12 @@ def _sim_options(args: argparse.Namespace) -> dict[str, Any]:
         if args.start_pose is not None:
             raise CliError("--start-pose is the simulation's: the robot's training situations start unknown, and a "
                            "ready phase finds the pose (tasks/hardware/README.md)")
+        if args.gait is not None:
+            raise CliError("--gait sets the simulated robot's gait; the real robot walks its own")
         return {}
     if getattr(args, "tracker", None) is not None:
         raise CliError("--tracker measures a real robot: it needs --robot URL")
-    return _world("sim_env_options", args.perception, args.variation, args.start_pose)
+    return _world("sim_env_options", args.perception, args.variation, args.start_pose, args.gait)
 
 
 def _note_teacher_conditions(teacher_data: str | None, robot: str | None, env_kwargs: dict[str, Any]) -> None:
@@ -95,9 +97,9 @@ def _note_teacher_conditions(teacher_data: str | None, robot: str | None, env_kw
 def _env(args: argparse.Namespace, task: str) -> Any:
     """The `task` ("training" or "scoring_test") env of a command line: the robot's, or the simulation's (a gymnasium
     id, made under `--perception` / `--variation`)."""
+    opts = _sim_options(args)  # first: with --robot it refuses the simulation's options
     if args.robot:
         return _robot_env(args, task)
-    opts = _sim_options(args)
     train_id, scoring_id = _sim_ids()
     env_id = scoring_id if task == "scoring_test" else train_id
     if not opts:
@@ -127,6 +129,9 @@ def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
                         "camera:DEVICE?calib=FILE")
     g.add_argument("--variation", metavar="NAME|FILE",
                    help="a reality-gap preset of tasks.variation.PRESETS or a JSON file of Variation fields")
+    g.add_argument("--gait", metavar="FILE",
+                   help="simulation: the gait, a JSON file of tasks.gait.GaitParams fields (python -m tasks.sim2real's "
+                        "fit to a robot's calibration; default the model's own)")
     g.add_argument("--start-pose", metavar="WHAT",
                    help="simulation: given (default: the world model is told the start) or unknown (a ready phase "
                         "turns the robot until it is localised; needs camera perception or a noise variation)")

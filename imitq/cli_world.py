@@ -32,13 +32,13 @@ def sim_ids() -> tuple[str, str]:
 
 
 def sim_env_options(perception: str | None = None, variation: str | None = None,
-                    start_pose: str | None = None) -> dict[str, Any]:
-    """The simulated envs' keywords for `--perception MODE`, `--variation NAME|FILE` and `--start-pose`, checked, as
-    plain data.
+                    start_pose: str | None = None, gait: str | None = None) -> dict[str, Any]:
+    """The simulated envs' keywords for `--perception MODE`, `--variation NAME|FILE`, `--start-pose` and `--gait FILE`,
+    checked, as plain data.
 
-    The variation is resolved to its fields (`tasks.variation.Variation`), so a run's config.json, its policy file
-    and a teacher dataset record exactly the conditions they came from. Ground truth, nominal physics and a given
-    start pose add nothing.
+    The variation and the gait are resolved to their fields (`tasks.variation.Variation`, `tasks.gait.GaitParams`), so
+    a run's config.json, its policy file and a teacher dataset record exactly the conditions they came from. Ground
+    truth, nominal physics, a given start pose and the default gait add nothing.
     """
     opts: dict[str, Any] = {}
     if perception is not None:
@@ -70,6 +70,20 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
             raise WorldError(f"--start-pose: {exc}") from exc
         if start_pose != START_POSES[0]:
             opts["start_pose"] = start_pose
+    if gait is not None:
+        from dataclasses import asdict
+
+        from tasks.gait import GaitParams
+
+        try:
+            params = GaitParams.from_json(gait)
+        except FileNotFoundError:
+            raise WorldError(f"--gait {gait}: no such file (python -m tasks.sim2real CALIBRATION --out FILE writes "
+                             "one)") from None
+        except (OSError, ValueError) as exc:
+            raise WorldError(f"--gait: {exc}") from exc
+        if params != GaitParams():
+            opts["gait_params"] = asdict(params)
     return opts
 
 

@@ -4,6 +4,7 @@
         [--tracker 'overhead:0?calib=field.json']                  # or the overhead camera measures them)
     python -m tasks.sim2real logs/calib.json --out logs/gait.json # fit GaitParams so the simulation matches
     tasks.load("training", gait_params=GaitParams.from_json("logs/gait.json"))
+    imitq teach --out logs/teacher-gait --gait logs/gait.json   # the learner's commands take it as --gait FILE
 
 Each primitive's main displacement is set by one `GaitParams` field (walk_forward Δx by `stride_forward`,
 walk_backward Δx by `stride_backward`, both turns' |Δyaw| by `turn`). Displacement grows monotonically with its field,

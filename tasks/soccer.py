@@ -143,7 +143,8 @@ class SoccerTask(base.Task):
     """Common rules: the discrete macro-action loop, events, rewards and observations."""
 
     def __init__(self, random: int | np.random.RandomState | None = None, *, field: FieldParams | None = None,
-                 variation: Variation | dict[str, Any] | None = None, gait_params: gait.GaitParams | None = None,
+                 variation: Variation | dict[str, Any] | None = None,
+                 gait_params: gait.GaitParams | dict[str, Any] | None = None,
                  time_limit: float = TIME_LIMIT, perception: str = "ground_truth",
                  variation_draw: str = "uniform", start_pose: str = "given") -> None:
         super().__init__(random=random)
@@ -159,8 +160,11 @@ class SoccerTask(base.Task):
         if isinstance(time_limit, bool) or not (isinstance(time_limit, int | float) and 0 < time_limit < math.inf):
             raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
         _check_field(field)
+        if isinstance(gait_params, dict):  # plain data, as a run's config.json records it
+            gait_params = gait.GaitParams.from_dict(gait_params, source="gait_params")
         if gait_params is not None and not isinstance(gait_params, gait.GaitParams):
-            raise ValueError(f"gait_params must be a tasks.gait.GaitParams, got {type(gait_params).__name__}")
+            raise ValueError(f"gait_params must be a tasks.gait.GaitParams or a dict of its fields, got "
+                             f"{type(gait_params).__name__}")
         self.time_limit = float(time_limit)
         self._field = field or FieldParams()
         self._variation = Variation.coerce(variation)
