@@ -133,8 +133,10 @@ def test_bad_kwargs():
         SoccerEnv("scoring_test", camera="nope")
     with pytest.raises(ValueError, match="field must be a tasks.field.FieldParams, got dict"):
         SoccerEnv("training", field={"half_length": 3.0})
-    with pytest.raises(ValueError, match="gait_params must be a tasks.gait.GaitParams, got dict"):
-        SoccerEnv("training", gait_params={"tip": 0.2})
+    with pytest.raises(ValueError, match="gait_params must be a tasks.gait.GaitParams or a dict of its fields, got str"):
+        SoccerEnv("training", gait_params="gait.json")
+    with pytest.raises(ValueError, match=r"gait_params: unknown GaitParams field\(s\) \['tipp'\]"):
+        SoccerEnv("training", gait_params={"tipp": 0.2})
     with pytest.raises(ValueError, match="time_limit must be a positive number of seconds, got True"):
         SoccerEnv("training", time_limit=True)
 

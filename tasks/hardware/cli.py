@@ -2,7 +2,8 @@
 
     python -m tasks.hardware.cli calibrate --robot URL --out calib.json [--repeats N] [--speedup K] [--tracker SPEC]
     python -m tasks.hardware.cli emulator [--speedup K] [--seed S] [--perception pose|ego] [--fov DEG]
-        [--listen HOST:PORT] [--cameras HOST:PORT] [--variation NAME|FILE|JSON] [--sleep-after S] [--hold-tolerance F]
+        [--listen HOST:PORT] [--cameras HOST:PORT] [--variation NAME|FILE|JSON] [--gait FILE] [--sleep-after S]
+        [--hold-tolerance F]
     python -m tasks.hardware.cli send CMD --robot URL   # CMD: a name (walk_forward, wake_up, noop) or a code (0xEF)
     python -m tasks.hardware.cli codes            # the command table and each frame's timing
     python -m tasks.hardware.cli calibrate-field --camera SOURCE --out field.json [--corners "u,v ..."] [--camera-at X,Y,Z]
@@ -87,6 +88,8 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     e.add_argument("--variation", metavar="NAME|FILE|JSON", default=None,
                    help="the simulated physics' spreads: a tasks.variation.PRESETS name, a JSON file, or an inline "
                         "object of Variation fields, e.g. '{\"friction\": 0.2}'")
+    e.add_argument("--gait", metavar="FILE", default=None,
+                   help="the simulated robot walks this tasks.gait.GaitParams JSON (a robot unlike the model's own)")
     e.add_argument("--sleep-after", type=_positive, default=None, metavar="S",
                    help="the robot falls asleep after S seconds of robot time without a frame (default: never)")
     s = sub.add_parser("send", help="send one command: a name or a raw code such as 0xEF")
@@ -183,6 +186,15 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
     task_kw = {}
     if args.variation is not None:
         task_kw["variation"] = variation_arg(args.variation)
+    if args.gait is not None:
+        from tasks.gait import GaitParams
+
+        try:
+            task_kw["gait_params"] = GaitParams.from_json(args.gait)
+        except FileNotFoundError:
+            raise ValueError(f"--gait {args.gait}: no such file") from None
+        except (OSError, ValueError) as e:
+            raise ValueError(f"--gait: {e}") from None
     install_sigterm_handler()
     cameras = None
     if cameras_at is not None:
