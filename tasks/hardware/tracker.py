@@ -302,7 +302,7 @@ class FrameReader:
     order. Failing reads, `read_attempts` in a row, mean the stream stopped: `DeviceLostError`.
     """
 
-    FPS_BOUND = 60.0  # frames a second a camera that reports no rate can deliver at most
+    FPS_BOUND = 60.0  # the most frames a second a camera is taken to deliver (or 1.5x its reported rate, if higher)
 
     def __init__(self, cap: Any, *, live: bool, name: str = "camera", live_s: float = 0.025, max_drop: int = 200,
                  read_attempts: int = 3, clock: Callable[[], float] = time.monotonic) -> None:
