@@ -24,6 +24,7 @@ from robosapien_io import atomic
 from tasks.assets import model_path
 from tasks.gait import ACTION_NAMES, MACRO_DURATION, GaitParams, macro_ctrl
 from tasks.physics import sensors_skipped
+from tasks.state import pose_displacement
 
 FALL_TILT_DEG = 45.0
 TABLE_BEGIN = "<!-- primitive-table:begin -->"
@@ -103,13 +104,11 @@ def run_macros(
 def displacement(model: mujoco.MjModel, before: np.ndarray, after: np.ndarray) -> np.ndarray:
     """(b, 3): Δx, Δy (m) in the egocentric frame of `before`, and Δyaw (deg, wrapped), from state rows."""
     root = _root_qpos_slice(model)
-    p0, p1 = before[:, root.start : root.start + 2], after[:, root.start : root.start + 2]
-    y0 = yaw_of(before[:, root.start + 3 : root.stop])
-    y1 = yaw_of(after[:, root.start + 3 : root.stop])
-    d = p1 - p0
-    c, s = np.cos(y0), np.sin(y0)
-    dyaw = (y1 - y0 + np.pi) % (2 * np.pi) - np.pi
-    return np.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], np.degrees(dyaw)], axis=1)
+
+    def pose(rows: np.ndarray) -> np.ndarray:
+        return np.column_stack([rows[:, root.start : root.start + 2], yaw_of(rows[:, root.start + 3 : root.stop])])
+
+    return pose_displacement(pose(before), pose(after))
 
 
 def measure_primitives(

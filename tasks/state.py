@@ -137,6 +137,17 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray:
     return (np.asarray(a) + _PI) % (2.0 * _PI) - _PI
 
 
+def pose_displacement(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """(..., 3): the move from pose `before` to pose `after` (..., 3: x, y in m, heading in rad, field frame) in
+    `before`'s frame: dx forward, dy left (m), dyaw counter-clockwise (deg, wrapped to [-180, 180)). The frame and
+    units of the primitive table (tasks.calibrate) and of a robot's calibration (tasks.hardware.calibrate)."""
+    before, after = np.asarray(before, dtype=np.float64), np.asarray(after, dtype=np.float64)
+    d = after[..., :2] - before[..., :2]
+    c, s = np.cos(before[..., 2]), np.sin(before[..., 2])
+    dyaw = wrap_angle(after[..., 2] - before[..., 2])
+    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1], np.degrees(dyaw)], axis=-1)
+
+
 def mirror(state: np.ndarray) -> np.ndarray:
     """Mirror one state or a batch (..., 27) along the field's long axis."""
     state = np.asarray(state, dtype=np.float64)

@@ -38,6 +38,7 @@ from robosapien_io import atomic
 from tasks.field import FieldParams
 from tasks.hardware.errors import CalibrationError, OperatorQuit
 from tasks.hardware.executor import ACTIONS, ActionExecutor
+from tasks.state import pose_displacement
 
 SCHEMA = "robosapien-calibration/1"
 PARTIAL_SCHEMA = "robosapien-calibration-partial/1"
@@ -196,14 +197,8 @@ def _typed_sample(executor: ActionExecutor, index: int, inp: TextIO, out: TextIO
 
 
 def displacement(before: Any, after: Any) -> dict[str, float]:
-    """The move from pose `before` to pose `after` (field frame: x, y in m, heading in rad) in `before`'s frame:
-    dx forward, dy left (m), dyaw counter-clockwise (deg, wrapped to [-180, 180))."""
-    x0, y0, a0 = (float(v) for v in before)
-    x1, y1, a1 = (float(v) for v in after)
-    c, s = math.cos(a0), math.sin(a0)
-    dx, dy = x1 - x0, y1 - y0
-    dyaw = (a1 - a0 + math.pi) % (2.0 * math.pi) - math.pi
-    return {"dx": c * dx + s * dy, "dy": -s * dx + c * dy, "dyaw": math.degrees(dyaw)}
+    """A calibration sample, {dx, dy, dyaw}: `tasks.state.pose_displacement` of two poses (x, y, heading rad)."""
+    return dict(zip(KEYS, pose_displacement(before, after).tolist(), strict=True))
 
 
 def _near_line(pose: Any, field: FieldParams) -> bool:
