@@ -77,10 +77,7 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
 
         try:
             params = GaitParams.from_json(gait)
-        except FileNotFoundError:
-            raise WorldError(f"--gait {gait}: no such file (python -m tasks.sim2real CALIBRATION --out FILE writes "
-                             "one)") from None
-        except (OSError, ValueError) as exc:
+        except ValueError as exc:
             raise WorldError(f"--gait: {exc}") from exc
         if params != GaitParams():
             opts["gait_params"] = asdict(params)

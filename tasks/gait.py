@@ -105,6 +105,10 @@ class GaitParams:
         path = Path(path)
         try:
             data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise ValueError(f"{path}: no such file (python -m tasks.sim2real CALIBRATION --out FILE writes one)") from None
+        except (OSError, UnicodeDecodeError) as err:
+            raise ValueError(f"{path}: cannot read it ({err})") from err
         except json.JSONDecodeError as err:
             raise ValueError(f"{path}: not valid JSON ({err})") from err
         return cls.from_dict(data, source=str(path))

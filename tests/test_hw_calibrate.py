@@ -173,7 +173,7 @@ def test_cli_send_and_codes():
     (["calibrate", "--robot", "dry:", "--out", "x.json", "--repeats", "0"], 2, "--repeats"),
     (["emulator", "--speedup", "-2"], 2, "--speedup"),
     (["emulator", "--fov", "40"], 2, "--fov applies to --perception ego"),
-    (["emulator", "--gait", "no-such-gait.json"], 2, "--gait no-such-gait.json: no such file"),
+    (["emulator", "--gait", "no-such-gait.json"], 2, "--gait: no-such-gait.json: no such file"),
     (["dance"], 2, "invalid choice"),
 ])
 def test_cli_errors(capsys, argv, rc, message):

@@ -191,9 +191,7 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
 
         try:
             task_kw["gait_params"] = GaitParams.from_json(args.gait)
-        except FileNotFoundError:
-            raise ValueError(f"--gait {args.gait}: no such file") from None
-        except (OSError, ValueError) as e:
+        except ValueError as e:
             raise ValueError(f"--gait: {e}") from None
     install_sigterm_handler()
     cameras = None
