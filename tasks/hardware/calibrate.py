@@ -166,6 +166,7 @@ def run_calibration(executor: ActionExecutor, *, repeats: int = 5, input: TextIO
     else:  # round after round: the displacements of a round nearly cancel, so the robot stays where it was put
         order = [(a, k) for k in range(repeats) for a in ACTIONS]
     pose = None  # tracked: the pose the last action ended in, where the robot still stands
+    field = field or FieldParams()
     for action, k in order:
         if k < len(samples[action]):
             continue
@@ -174,8 +175,7 @@ def run_calibration(executor: ActionExecutor, *, repeats: int = 5, input: TextIO
         if pose_source is None:
             keep(action, _typed_sample(executor, index, inp, out, tag, attempts))
         else:
-            sample, pose = _tracked_sample(executor, index, pose_source, inp, out, tag, attempts,
-                                           field or FieldParams(), pose)
+            sample, pose = _tracked_sample(executor, index, pose_source, inp, out, tag, attempts, field, pose)
             keep(action, sample)
     return build_calibration(samples, robot=robot, hold_s=executor.hold_s, pause_s=executor.pause_s, measured_by=by)
 
