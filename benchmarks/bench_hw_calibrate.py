@@ -35,10 +35,10 @@ def calibrate_once(seed: int, repeats: int, speedup: float, variation: Any) -> d
 
     from tasks.hardware.calibrate import displacement
     from tasks.hardware.cli import main as hw_main
-    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
+    from tasks.hardware.emulator import DmControlBackend
     from tasks.hardware.executor import ACTIONS
+    from tasks.hardware.rig import EmulatedRig
     from tasks.hardware.sim_cameras import SimCameras
-    from tasks.hardware.transmitters import open_transmitter
 
     class Recording(DmControlBackend):
         def __init__(self, *a: Any, **kw: Any) -> None:
@@ -46,38 +46,23 @@ def calibrate_once(seed: int, repeats: int, speedup: float, variation: Any) -> d
             self.moves: list[tuple[str, dict[str, float]]] = []
 
         def step(self, action: int) -> None:
-            before = self._env.physics.robot_pose()
+            before = self.physics.robot_pose()
             super().step(action)
-            self.moves.append((ACTIONS[action], displacement(before, self._env.physics.robot_pose())))
+            self.moves.append((ACTIONS[action], displacement(before, self.physics.robot_pose())))
 
-    cams = SimCameras(views=("overhead",))
-    backend = Recording(seed=seed, cameras=cams, **({"variation": variation} if variation is not None else {}))
-    emulator = Emulator(backend, speedup=speedup, hold_tolerance=0.9)
-    server = PtyServer(emulator).start()
-    mjpeg = emulator.serve_cameras()
-    with tempfile.TemporaryDirectory() as tmp:
-        try:
-            with open_transmitter(server.url) as tx:
-                tx.request("RESET scoring_test 0", timeout=60)
-            field = os.path.join(tmp, "field.json")
-            x, y, z = cams.camera_xyz
-            if hw_main(["calibrate-field", "--camera", mjpeg.url("overhead"), "--out", field,
-                        "--camera-at", f"{x},{y},{z}"], stdout=io.StringIO()) != 0:
-                raise SystemExit("bench_hw_calibrate: the field calibration failed")
-            top, _ = cams.head_top(backend._env.physics)
-            spec = f"overhead:{mjpeg.url('overhead')}?calib={field}&marker_height={top[2]:.3f}"
-            out = os.path.join(tmp, "calib.json")
-            t0 = time.perf_counter()
-            status = hw_main(["calibrate", "--robot", server.url, "--out", out, "--repeats", str(repeats),
-                              "--tracker", spec], stdin=io.StringIO(""), stdout=io.StringIO())
-            wall = time.perf_counter() - t0
-            if status != 0:
-                raise SystemExit(f"bench_hw_calibrate: the tracked calibration exited {status}")
-            with open(out) as f:
-                doc = json.load(f)
-        finally:
-            mjpeg.stop()
-            server.stop()
+    backend = Recording(seed=seed, cameras=SimCameras(views=("overhead",)),
+                        **({"variation": variation} if variation is not None else {}))
+    with tempfile.TemporaryDirectory() as tmp, EmulatedRig(backend, tmp, speedup=speedup) as rig:
+        spec = rig.tracker_spec()
+        out = os.path.join(tmp, "calib.json")
+        t0 = time.perf_counter()
+        status = hw_main(["calibrate", "--robot", rig.url, "--out", out, "--repeats", str(repeats),
+                          "--tracker", spec], stdin=io.StringIO(""), stdout=io.StringIO())
+        wall = time.perf_counter() - t0
+        if status != 0:
+            raise SystemExit(f"bench_hw_calibrate: the tracked calibration exited {status}")
+        with open(out) as f:
+            doc = json.load(f)
     truth: dict[str, list[dict[str, float]]] = {a: [] for a in ACTIONS}
     for action, d in backend.moves:
         truth[action].append(d)

@@ -39,32 +39,16 @@ def _policy(path: str | None):
 def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool,
         policy_path: str | None = None) -> dict:
     from tasks.hardware import make_robot_env
-    from tasks.hardware.cli import main as hw_main
-    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
+    from tasks.hardware.emulator import DmControlBackend
     from tasks.hardware.executor import MACRO_ACTION_S
+    from tasks.hardware.rig import EmulatedRig
     from tasks.hardware.sim_cameras import SimCameras
-    from tasks.hardware.transmitters import open_transmitter
 
     kw = {"variation": variation} if variation is not None else {}
-    cams = SimCameras(views=("overhead",)) if cameras else None
-    backend = DmControlBackend(seed=seed, cameras=cams, **kw)
-    emulator = Emulator(backend, speedup=speedup, hold_tolerance=0.9)
-    server = PtyServer(emulator).start()
-    mjpeg = emulator.serve_cameras() if cameras else None
-    tracker = None
-    tmp = tempfile.TemporaryDirectory()
-    try:
-        if cameras:
-            with open_transmitter(server.url) as tx:
-                tx.request("RESET scoring_test 0", timeout=60)
-            calib = os.path.join(tmp.name, "field.json")
-            x, y, z = cams.camera_xyz
-            if hw_main(["calibrate-field", "--camera", mjpeg.url("overhead"), "--out", calib,
-                        "--camera-at", f"{x},{y},{z}"]) != 0:
-                raise SystemExit("calibration failed")
-            top, _ = cams.head_top(backend._env.physics)
-            tracker = f"overhead:{mjpeg.url('overhead')}?calib={calib}&marker_height={top[2]:.3f}"
-        env = make_robot_env(server.url, task="scoring_test", tracker=tracker)
+    backend = DmControlBackend(seed=seed, cameras=SimCameras(views=("overhead",)) if cameras else None, **kw)
+    with tempfile.TemporaryDirectory() as tmp, EmulatedRig(backend, tmp, speedup=speedup) as rig:
+        tracker = rig.tracker_spec() if cameras else None
+        env = make_robot_env(rig.url, task="scoring_test", tracker=tracker)
         policy = _policy(policy_path)
         outcomes, steps, errors = [], [], []
         t0 = time.perf_counter()
@@ -72,22 +56,17 @@ def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool
             ts = env.reset(position=k)
             while not ts.last():
                 ts = env.step(policy(ts.observation["state"]))
-                truth = backend._env.physics.robot_pose()
+                truth = backend.physics.robot_pose()
                 errors.append(math.dist(truth[:2], env._est["robot"][0][:2]))
             outcomes.append(env.outcome)
             steps.append(env.steps)
         wall = time.perf_counter() - t0
         env.close()
-    finally:
-        if mjpeg is not None:
-            mjpeg.stop()
-        server.stop()
-        tmp.cleanup()
     goals = [s for o, s in zip(outcomes, steps, strict=True) if o == "success"]
     return {"goals": len(goals), "episodes": positions, "outcomes": outcomes,
             "s_per_goal": float(np.mean(goals)) * MACRO_ACTION_S if goals else math.nan,
             "err_median_m": float(np.median(errors)), "err_p95_m": float(np.percentile(errors, 95)), "wall_s": wall,
-            "perceive_requests": sum(line.startswith("PERCEIVE") for line in emulator.received)}
+            "perceive_requests": sum(line.startswith("PERCEIVE") for line in rig.emulator.received)}
 
 
 def main() -> None:

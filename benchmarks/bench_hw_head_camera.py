@@ -34,7 +34,6 @@ simulation's goals, the belief's position and heading error against the simulati
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -53,34 +52,23 @@ NO_READY = ("no_ready",)  # conditions run with the ready phase off
 def run(condition: str, positions: int, speedup: float, seed: int, task: str = "scoring_test") -> dict:
     from tasks.behaviors import HandCodedPolicy
     from tasks.hardware import make_robot_env
-    from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer
+    from tasks.hardware.emulator import DmControlBackend
     from tasks.hardware.errors import PerceptionError
     from tasks.hardware.executor import MACRO_ACTION_S
+    from tasks.hardware.rig import EmulatedRig
     from tasks.hardware.sim_cameras import SimCameras
-    from tasks.hardware.transmitters import open_transmitter
     from tasks.perception import world_model as world_model_lib
-    from tasks.perception.camera import from_mujoco
     from tasks.perception.world_model import WorldModel, WorldModelParams
 
-    cams = SimCameras(views=("head",))
-    backend = DmControlBackend(seed=seed, cameras=cams)
-    emulator = Emulator(backend, speedup=speedup, hold_tolerance=0.9)
-    server = PtyServer(emulator).start()
-    mjpeg = emulator.serve_cameras()
+    backend = DmControlBackend(seed=seed, cameras=SimCameras(views=("head",)))
     tmp = tempfile.TemporaryDirectory()
+    rig = EmulatedRig(backend, tmp.name, speedup=speedup)
+    ready = world_model_lib.READY_TURNS
     try:
-        with open_transmitter(server.url) as tx:  # the first frames come with the first RESET
-            tx.request("RESET scoring_test 0", timeout=60)
-        calib = os.path.join(tmp.name, "head.json")
-        model = backend._envs["scoring_test"].physics.model.ptr
-        with open(calib, "w") as f:
-            json.dump(from_mujoco(model, "head_cam").intrinsics.to_dict(), f)
         wm = WorldModel(params=replace(WorldModelParams(), **CONDITIONS[condition]))
-        env = make_robot_env(server.url, task=task, perception=f"camera:{mjpeg.url('head')}?calib={calib}",
-                             world_model=wm, watchdog_s=None)
+        env = make_robot_env(rig.url, task=task, perception=rig.camera_spec(), world_model=wm, watchdog_s=None)
         outcomes, sim_outcomes, misses, true_goal_steps, pos_err, head_err = [], [], [], [], [], []
         ready_turns, not_started = [], 0
-        ready = world_model_lib.READY_TURNS
         if condition in NO_READY:
             world_model_lib.READY_TURNS = 0
         t0 = time.perf_counter()
@@ -96,7 +84,7 @@ def run(condition: str, positions: int, speedup: float, seed: int, task: str = "
             ready_turns.append(env.ready_turns)
             while not ts.last():
                 ts = env.step(policy(ts.observation["state"]))
-                truth = backend._env.physics.robot_pose()
+                truth = backend.physics.robot_pose()
                 pos_err.append(100.0 * math.dist(truth[:2], wm.pose[:2]))
                 head_err.append(abs(math.degrees(math.remainder(float(wm.pose[2] - truth[2]), 2 * math.pi))))
             outcomes.append(env.outcome)
@@ -104,15 +92,14 @@ def run(condition: str, positions: int, speedup: float, seed: int, task: str = "
             if backend._env.task.outcome == "success":
                 true_goal_steps.append(env.steps)
             elif env.outcome == "success":  # a goal the belief saw and the simulation did not (yet)
-                ball = backend._env.physics.ball_position()
+                ball = backend.physics.ball_position()
                 misses.append(f"position {k}: ball believed at ({wm.ball[0]:.3f}, {wm.ball[1]:.3f}) m, "
                               f"at ({ball[0]:.3f}, {ball[1]:.3f}) m")
         wall = time.perf_counter() - t0
         env.close()
     finally:
         world_model_lib.READY_TURNS = ready
-        mjpeg.stop()
-        server.stop()
+        rig.close()
         tmp.cleanup()
     return {"condition": condition, "episodes": positions, "outcomes": outcomes, "sim_outcomes": sim_outcomes,
             "misses": misses,

@@ -17,7 +17,8 @@ from tasks.hardware.cli import main as hw_main  # noqa: E402
 from tasks.hardware.emulator import DmControlBackend  # noqa: E402
 from tasks.hardware.errors import CalibrationError  # noqa: E402
 from tasks.hardware.executor import ACTIONS  # noqa: E402
-from tests.hw_rig import Rig  # noqa: E402
+from tasks.hardware.rig import EmulatedRig  # noqa: E402
+from tasks.hardware.sim_cameras import SimCameras  # noqa: E402
 
 
 class RecordingBackend(DmControlBackend):
@@ -28,9 +29,9 @@ class RecordingBackend(DmControlBackend):
         self.moves: list[tuple[int, tuple[float, ...], tuple[float, ...]]] = []
 
     def step(self, action: int) -> None:
-        before = tuple(self._env.physics.robot_pose().tolist())
+        before = tuple(self.physics.robot_pose().tolist())
         super().step(action)
-        self.moves.append((action, before, tuple(self._env.physics.robot_pose().tolist())))
+        self.moves.append((action, before, tuple(self.physics.robot_pose().tolist())))
 
 
 def test_displacement_is_taken_in_the_start_frame():
@@ -44,13 +45,13 @@ def test_displacement_is_taken_in_the_start_frame():
 
 
 def test_tracked_calibration_measures_the_robots_true_displacements(tmp_path):
-    rig = Rig(tmp_path, views=("overhead",), backend=RecordingBackend)
+    rig = EmulatedRig(RecordingBackend(seed=0, cameras=SimCameras(views=("overhead",))), tmp_path)
     try:
         out = tmp_path / "calib.json"
         spec = rig.tracker_spec()
         printed = io.StringIO()
         # No input at all: a tracked calibration that asked the operator anything would stop at end of input.
-        status = hw_main(["calibrate", "--robot", rig.line.url, "--out", str(out), "--repeats", "2",
+        status = hw_main(["calibrate", "--robot", rig.url, "--out", str(out), "--repeats", "2",
                           "--tracker", spec], stdin=io.StringIO(""), stdout=printed)
         assert status == 0, printed.getvalue()
         moves = list(rig.backend.moves)

@@ -15,11 +15,11 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from tasks.hardware import make_robot_env  # noqa: E402
-from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noqa: E402
+from tasks.hardware.emulator import DmControlBackend  # noqa: E402
 from tasks.hardware.errors import DeviceLostError, exit_status  # noqa: E402
+from tasks.hardware.rig import EmulatedRig  # noqa: E402
 from tasks.hardware.sim_cameras import SimCameras  # noqa: E402
 from tasks.hardware.tracker import load_field_calibration, open_tracker  # noqa: E402
-from tests.hw_rig import HOLD_TOLERANCE, SPEEDUP, Rig  # noqa: E402
 
 SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
 HEAD_POSITIONS, HEAD_POSITIONS_SMALL = (0, 4, 8), (4,)  # scoring positions of the head-camera closed-loop test
@@ -32,9 +32,22 @@ except ImportError:  # pragma: no cover - depends on the behaviour module
 
 @pytest.fixture
 def rig(tmp_path):
-    r = Rig(tmp_path, views=("overhead", "head"))
+    r = EmulatedRig(DmControlBackend(seed=0, cameras=SimCameras(views=("overhead", "head"))), tmp_path)
     yield r
     r.close()
+
+
+def test_a_rig_without_cameras_is_the_link_alone(tmp_path):
+    from tasks.hardware.transmitters import open_transmitter
+
+    with EmulatedRig(DmControlBackend(seed=0), tmp_path) as rig:
+        with open_transmitter(rig.url) as tx:
+            assert tx.request("PING", timeout=10).startswith("PONG robosapien-emulator")
+        with pytest.raises(RuntimeError, match="no overhead view"):
+            rig.tracker_spec()
+        with pytest.raises(RuntimeError, match="no head view"):
+            rig.camera_spec()
+    assert list(tmp_path.iterdir()) == []  # no calibration was made, and none is claimed
 
 
 def test_the_emulator_streams_both_views(rig):
@@ -47,8 +60,8 @@ def test_the_emulator_streams_both_views(rig):
         assert reply.headers["Content-Type"] == "image/jpeg" and reply.read(3) == b"\xff\xd8\xff"
     with pytest.raises(urllib.error.HTTPError, match="404"):
         urllib.request.urlopen(rig.mjpeg.url("side"), timeout=10)
-    calib = load_field_calibration(rig.calib)
-    assert calib.image_size == (1600, 1200) and calib.rms_m < 0.005 and calib.camera_xyz == rig.cameras.camera_xyz
+    calib = load_field_calibration(rig.field_calibration)
+    assert calib.image_size == (1600, 1200) and calib.rms_m < 0.005 and calib.camera_xyz == rig.backend.cameras.camera_xyz
 
 
 def test_the_tracker_measures_the_emulated_robot(rig):
@@ -57,7 +70,7 @@ def test_the_tracker_measures_the_emulated_robot(rig):
         m = tracker.measure()
     finally:
         tracker.close()
-    physics = rig.backend._env.physics
+    physics = rig.backend.physics
     truth, ball = physics.robot_pose(), physics.ball_position()
     assert abs(m.robot_pose[0] - truth[0]) < 0.02 and abs(m.robot_pose[1] - truth[1]) < 0.02
     assert abs(m.robot_pose[2] - truth[2]) < 0.05
@@ -66,7 +79,7 @@ def test_the_tracker_measures_the_emulated_robot(rig):
 
 
 def test_a_stream_that_stops_is_a_hardware_fault(rig):
-    env = make_robot_env(rig.line.url, tracker=rig.tracker_spec(timeout=1), watchdog_s=None)
+    env = make_robot_env(rig.url, tracker=rig.tracker_spec(timeout=1), watchdog_s=None)
     try:
         env.reset()
         rig.mjpeg.stop()
@@ -89,10 +102,10 @@ def test_handcoded_scores_through_the_camera_chain(tmp_path, capsys):
     from imitq.cli import main as imitq_main
 
     episodes = 1 if SMALL else 10  # CI: the chain closes the loop once (about 15 s an episode)
-    rig = Rig(tmp_path)
+    rig = EmulatedRig(DmControlBackend(seed=0, cameras=SimCameras(views=("overhead",))), tmp_path)
     try:
         capsys.readouterr()
-        assert imitq_main(["-q", "evaluate", "--policy", "handcoded", "--robot", rig.line.url, "--tracker",
+        assert imitq_main(["-q", "evaluate", "--policy", "handcoded", "--robot", rig.url, "--tracker",
                            rig.tracker_spec(), "--episodes", str(episodes), "--json"]) == 0
         res = json.loads(capsys.readouterr().out)
     finally:
@@ -106,22 +119,16 @@ def test_handcoded_scores_through_the_camera_chain(tmp_path, capsys):
     assert goals >= (episodes if SMALL else 9), outcomes
 
 
-def test_the_head_camera_from_a_spec_measures_the_posts(rig, tmp_path):
+def test_the_head_camera_from_a_spec_measures_the_posts(rig):
     """`perception="camera:URL?calib=FILE"`: the head camera's stream, through tasks.perception's CameraSource."""
-    import json
-
-    from tasks.perception.camera import from_mujoco
-
-    calib = tmp_path / "head.json"
-    calib.write_text(json.dumps(from_mujoco(rig.backend._env.physics.model.ptr).intrinsics.to_dict()))
-    env = make_robot_env(rig.line.url, perception=f"camera:{rig.mjpeg.url('head')}?calib={calib}", watchdog_s=None)
+    env = make_robot_env(rig.url, perception=rig.camera_spec(), watchdog_s=None)
     try:
         env.reset()
         m = env.last_measurement
     finally:
         env.close()
     assert m.left_post_ego is not None and m.right_post_ego is not None  # the pose comes from the two posts
-    truth = rig.backend._env.physics.robot_pose()
+    truth = rig.backend.physics.robot_pose()
     assert abs(env._est["robot"][0][0] - truth[0]) < 0.3 and abs(env._est["robot"][0][1] - truth[1]) < 0.3
 
 
@@ -138,7 +145,7 @@ def test_a_fallen_simulated_robot_is_seen_fallen():
     cams = SimCameras(views=("overhead",))
     backend = DmControlBackend(seed=0, cameras=cams)
     backend.reset("scoring_test", 0)
-    physics = backend._env.physics
+    physics = backend.physics
     standing = backend.frames()["overhead"]
     calib = calibrate_from_markers(standing, camera_xyz=cams.camera_xyz)
     top, _ = cams.head_top(physics)
@@ -171,10 +178,10 @@ def test_a_setup_iv_policy_scores_through_the_camera_chain(tmp_path, capsys):
     assert imitq_main(["-q", "teach", "--episodes", "36", "--out", str(teacher)]) == 0
     assert imitq_main(["-q", "train", "--setup", "iv", "--trials", "60", "--teacher-data", str(teacher),
                        "--out", str(run)]) == 0
-    rig = Rig(tmp_path)
+    rig = EmulatedRig(DmControlBackend(seed=0, cameras=SimCameras(views=("overhead",))), tmp_path)
     try:
         capsys.readouterr()
-        assert imitq_main(["-q", "evaluate", "--policy", str(run), "--robot", rig.line.url, "--tracker",
+        assert imitq_main(["-q", "evaluate", "--policy", str(run), "--robot", rig.url, "--tracker",
                            rig.tracker_spec(), "--episodes", "10", "--json"]) == 0
         res = json.loads(capsys.readouterr().out)
     finally:
@@ -189,26 +196,15 @@ def _head_camera_episodes(tmp_path, positions, **world_model) -> tuple[list[str]
     """The scoring test through the emulator's head-camera MJPEG stream alone (CameraSource, the robot environment's
     world model, the hand-coded behaviour): the robot's outcomes, the simulation's, and the belief's position error
     (m) after every action."""
-    import json
     from dataclasses import replace
 
-    from tasks.hardware.transmitters import open_transmitter
-    from tasks.perception.camera import from_mujoco
     from tasks.perception.world_model import WorldModel, WorldModelParams
 
-    cameras = SimCameras(views=("head",))
-    backend = DmControlBackend(seed=0, cameras=cameras)
-    emulator = Emulator(backend, speedup=SPEEDUP, hold_tolerance=HOLD_TOLERANCE)
-    line = PtyServer(emulator).start()
-    mjpeg = emulator.serve_cameras()
+    rig = EmulatedRig(DmControlBackend(seed=0, cameras=SimCameras(views=("head",))), tmp_path)
+    backend = rig.backend
     try:
-        with open_transmitter(line.url) as tx:
-            assert tx.request("RESET scoring_test 0", timeout=60) == "OK RESET"
-        calib = tmp_path / "head.json"
-        calib.write_text(json.dumps(from_mujoco(backend._env.physics.model.ptr).intrinsics.to_dict()))
         wm = WorldModel(params=replace(WorldModelParams(), **world_model))
-        env = make_robot_env(line.url, perception=f"camera:{mjpeg.url('head')}?calib={calib}", world_model=wm,
-                             watchdog_s=None)
+        env = make_robot_env(rig.url, perception=rig.camera_spec(), world_model=wm, watchdog_s=None)
         seen, truth, errors = [], [], []
         try:
             for k in positions:
@@ -216,15 +212,14 @@ def _head_camera_episodes(tmp_path, positions, **world_model) -> tuple[list[str]
                 ts = env.reset(position=k)
                 while not ts.last():
                     ts = env.step(policy(ts.observation["state"]))
-                    errors.append(np.hypot(*(backend._env.physics.robot_pose()[:2] - wm.pose[:2])))
+                    errors.append(np.hypot(*(backend.physics.robot_pose()[:2] - wm.pose[:2])))
                 seen.append(env.outcome)
                 truth.append(backend._env.task.outcome)
         finally:
             env.close()
     finally:
-        mjpeg.stop()
-        line.stop()
-    assert not any(m.startswith("PERCEIVE") for m in emulator.received)  # no ground truth reached the host
+        rig.close()
+    assert not any(m.startswith("PERCEIVE") for m in rig.emulator.received)  # no ground truth reached the host
     return seen, truth, np.asarray(errors)
 
 

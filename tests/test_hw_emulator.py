@@ -18,13 +18,11 @@ from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noqa: E402
 from tasks.hardware.errors import DeviceLostError, PerceptionError, TransmitterError  # noqa: E402
 from tasks.hardware.executor import SIGTERM_EXIT_CODE  # noqa: E402
+from tasks.hardware.rig import HOLD_TOLERANCE  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
 SPEEDUP = 20.0  # 160 ms of wall time per 3.2 s hold
-# The emulator's hold check is there to catch mismatched speed-ups (a factor of 2 or more); on a loaded 2-core CI
-# machine a STOP can be read 125 ms late, so the tests allow +-90 % (+-144 ms of wall time).
-HOLD_TOLERANCE = 0.9
 
 try:
     from tasks.behaviors import HandCodedPolicy

@@ -97,6 +97,11 @@ class DmControlBackend:
         self._env: Any = None
         self._last: Any = None
 
+    @property
+    def physics(self) -> Any:
+        """The current episode's `tasks.physics.SoccerPhysics` (None before the first RESET): the simulation's own record."""
+        return None if self._env is None else self._env.physics
+
     def _load(self, task: str) -> Any:
         if task not in self._envs:
             import tasks
