@@ -64,7 +64,7 @@ def test_protocol_answers(protocol):
 
 def test_a_held_command_becomes_one_macro_action(protocol):
     emu, clock = protocol
-    physics = emu.backend._env.physics
+    physics = emu.backend.physics
     x0 = physics.robot_pose()[0]
     assert emu.handle("SEND 86") == ("OK 86", None)
     clock.now = 1.0
