@@ -550,6 +550,12 @@ def main(argv: list[str] | None = None) -> int:
         # only a --robot or --teacher keyboard run has imported; the executor has already sent STOP.
         hardware = sys.modules.get("tasks.hardware.errors")
         if hardware is None or not isinstance(exc, hardware.HardwareError):
+            if isinstance(exc, OSError) and exc.filename is not None:
+                # A file or folder the system refused (a full or read-only disk, a path it will not make), after
+                # the up-front checks: what was written is whole (the writes are atomic), the rest is not.
+                print(f"imitq: error: {exc.filename}: {exc.strerror or exc}{_RESUME_HINT.get(args.command, '')}",
+                      file=sys.stderr)
+                return 1
             raise
         status = hardware.exit_status(exc)  # 2 bad input (a URL, a calibration file), 3 a fault, or the operator's
         kind = {hardware.EXIT_BAD_INPUT: "error", hardware.EXIT_OPERATOR: "stopped by the operator"}.get(status,

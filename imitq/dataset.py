@@ -109,10 +109,12 @@ def check_replaceable(path: str | Path) -> None:
     if p.exists() and not holds_only_a_dataset(p) and not (p.is_dir() and not any(p.iterdir())):
         what = "holds more than a teacher dataset" if has_teacher_dataset(p) else "exists and is not a teacher dataset"
         raise TeacherDataError(f"{p} {what}: not replaced (choose another path)")
-    # A file above the path would only fail the save, after the episodes were recorded.
-    above = next((a for a in p.absolute().parents if a.exists()), None)
-    if above is not None and not above.is_dir():
-        raise TeacherDataError(f"{p}: {above} is a file, so no dataset can be written there (choose another path)")
+    # A file above the path, or a folder that takes no new entry, would only fail the save, after the episodes were
+    # recorded.
+    try:
+        atomic.check_writable(p, "dataset")
+    except atomic.OutputFolderError as e:
+        raise TeacherDataError(str(e)) from None
 
 
 def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_actions: int = 4,

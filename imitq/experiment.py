@@ -259,10 +259,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
 
     if holds_only_a_dataset(run_dir):  # `imitq teach --out` replaces such a folder whole: the run would go with it
         raise FileExistsError(f"{run_dir} holds a teacher dataset (imitq teach); a run needs a folder of its own")
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except NotADirectoryError:  # a folder above it is a file
-        raise FileExistsError(f"{run_dir}: a file is in the way of this run folder; choose a new folder") from None
+    atomic.make_folder(run_dir, "run folder")
     cfg_json = config.to_json()
     cfg_path = run_dir / "config.json"
     ck_json, ck_npz = run_dir / "checkpoint.json", run_dir / "checkpoint.npz"

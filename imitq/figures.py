@@ -160,9 +160,9 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
         raise FigureError("the run folders hold no scoring episodes yet")
     out = Path(out)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except (FileExistsError, NotADirectoryError):  # --out, or a folder above it, is a file
-        raise FigureError(f"{out}: a file is in the way of this output folder; choose another --out") from None
+        atomic.make_folder(out, "output folder", choose="choose another --out")
+    except atomic.OutputFolderError as e:
+        raise FigureError(str(e)) from None
     window = runs[0]["window"]
     groups = group_runs(runs)
     paths = []

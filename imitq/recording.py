@@ -42,6 +42,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from imitq import atomic
 from imitq.callbacks import Callback
 from imitq.envs import MACRO_ACTION_S
 from robosapien_io.rrd import new_recording
@@ -137,9 +138,9 @@ def _resolve_rrd(target: str, run_dir: Path) -> Path:
     except ValueError as exc:
         raise ValueError(f"rerun target {target!r}: {exc}") from None
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ValueError(f"rerun target {target!r}: cannot create the folder {out.parent}: {exc}") from exc
+        atomic.make_folder(out.parent, "recording's folder", choose="choose another --rerun")
+    except atomic.OutputFolderError as exc:
+        raise ValueError(f"rerun target {target!r}: {exc}") from None
     return out
 
 

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from imitq.atomic import make_folder
 from imitq.config import SETUPS, SUCCESS_WINDOW
 from imitq.presets import DEFAULT_PRESET, agent_config
 
@@ -112,10 +113,7 @@ def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teac
     if holds_only_a_dataset(out):  # `imitq teach --out` replaces such a folder whole: the grid would go with it
         raise FileExistsError(f"{out} holds a teacher dataset (imitq teach); the grid needs a folder of its own "
                               "(give the dataset as --teacher-data)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except NotADirectoryError:  # a folder above it is a file
-        raise FileExistsError(f"{out}: a file is in the way of this output folder; choose a new folder") from None
+    make_folder(out, "output folder")
     t0 = time.perf_counter()
     teacher = str(Path(teacher_data).resolve()) if teacher_data else str((out / "teacher").resolve())
     job_list = grid_jobs(out, spec.to_json(), teacher, **grid)

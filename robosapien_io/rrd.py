@@ -7,6 +7,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from robosapien_io.atomic import check_writable
+
 SUFFIX = ".rrd"
 
 
@@ -24,13 +26,15 @@ def new_recording(path: str | os.PathLike, *, parts: bool = False) -> Path:
     """The file a new recording asked for at `path` is written to (`check_name`'s checks first).
 
     An existing file is kept: with `parts` the first free `<stem>.part<k>.rrd` beside it is returned, otherwise
-    FileExistsError names it and what to do instead."""
+    FileExistsError names it and what to do instead. A place no file can be written (a file above it, a folder that
+    takes no entry) is a ValueError now, not rerun's error at its first write."""
     p = check_name(path)
-    if not p.exists():
-        return p
-    if not parts:
+    if p.exists() and not parts:
         raise FileExistsError(f"{p} already exists and is not overwritten; choose another name or delete it")
+    out = p
     k = 1
-    while (part := p.with_name(f"{p.stem}.part{k}{SUFFIX}")).exists():
+    while out.exists():
+        out = p.with_name(f"{p.stem}.part{k}{SUFFIX}")
         k += 1
-    return part
+    check_writable(out, "recording", choose="choose another path")
+    return out

@@ -3,6 +3,7 @@ the learner's core never imports the simulator."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -166,6 +167,42 @@ def test_a_file_in_the_way_of_an_output_folder_is_one_line_and_loses_nothing(tmp
         err = capsys.readouterr().err
         assert err.startswith("imitq: error: ") and err.count("\n") == 1 and str(precious) in err, (argv, err)
         assert precious.read_text() == "mine"
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs procfs, which refuses new entries even to root")
+def test_an_output_the_system_refuses_is_one_line_before_any_episode(tmp_path, capsys):
+    """--out or --rerun where no folder can be made (here procfs; for a user, a folder without write permission or
+    a read-only disk): one line naming the path and the reason, exit 2, before any episode is played."""
+    runs = tmp_path / "runs"
+    for argv in (["-q", "teach", "--episodes", "1", "--out", "/proc/teacher"],
+                 ["-q", "train", "--setup", "i", "--trials", "1", "--out", "/proc/run"],
+                 ["-q", "reproduce", "--quick", "--setups", "i", "--trials", "1", "--jobs", "1", "--out", "/proc/g"],
+                 ["-q", "train", "--setup", "i", "--trials", "1", "--out", str(runs), "--rerun", "/proc/r.rrd"],
+                 ["-q", "evaluate", "--policy", "handcoded", "--episodes", "1", "--rerun", "/proc/r.rrd"]):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.startswith("imitq: error: ") and err.count("\n") == 1 and "/proc" in err, (argv, err)
+        assert "No such file or directory" in err, err
+    assert not (runs / "metrics.csv").exists()  # refused before its first trial
+
+
+def test_a_write_the_system_refuses_mid_run_is_one_line_with_the_resume_hint(tmp_path, capsys, monkeypatch):
+    """A disk that fills during a run: one line naming the file, exit 1, and how to go on; the files written before
+    are whole (the writes are atomic)."""
+    import errno
+
+    from robosapien_io import atomic as shared
+
+    def full(tmp, path):
+        tmp.unlink()
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    monkeypatch.setattr(shared, "_commit", full)
+    assert main(["-q", "train", "--setup", "i", "--trials", "1", "--out", str(tmp_path / "run")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"imitq: error: {tmp_path / 'run'}"), err
+    assert "No space left on device (the run resumes with --resume)" in err, err
+    assert not [p for p in (tmp_path / "run").iterdir() if p.name.endswith(".tmp") or ".tmp." in p.name]
 
 
 def test_bad_inputs_give_clear_errors(tmp_path, capsys):

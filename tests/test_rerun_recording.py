@@ -60,7 +60,7 @@ def test_unknown_target_is_a_clear_error(tmp_path: Path, target: str) -> None:
 def test_bad_paths_and_options(tmp_path: Path) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
-    with pytest.raises(ValueError, match="cannot create the folder"):
+    with pytest.raises(ValueError, match="is a file, so no recording can be written there"):
         make_recorder(str(blocker / "sub" / "x.rrd"), run_dir=tmp_path)
     (tmp_path / "dir.rrd").mkdir()
     with pytest.raises(ValueError, match="is a directory"):

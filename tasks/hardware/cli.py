@@ -147,17 +147,15 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
 
 
 def _check_writable(path: Path, flag: str) -> None:
-    """ValueError naming `flag` unless a file can be written at `path` (its folder is made if missing)."""
-    import os
+    """ValueError naming `flag` unless a file can be written at `path` (robosapien_io.atomic.check_writable)."""
+    from robosapien_io.atomic import OutputFolderError, check_writable
 
     if path.is_dir():
         raise ValueError(f"{flag} {path}: is a folder; give a file name")
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ValueError(f"{flag} {path}: cannot make its folder ({e.strerror})") from None
-    if not os.access(path.parent, os.W_OK | os.X_OK) or (path.exists() and not os.access(path, os.W_OK)):
-        raise ValueError(f"{flag} {path}: not writable")
+        check_writable(path, "file", choose=f"choose another {flag}")
+    except OutputFolderError as e:
+        raise ValueError(f"{flag} {e}") from None
 
 
 def variation_arg(text: str) -> Variation:
