@@ -14,6 +14,7 @@ share a temporary file; the last rename wins.
         write_dataset_into(tmp)
     make_folder(path, "run folder")     # mkdir -p, or one line saying why not (OutputFolderError)
     check_writable(path, "dataset")     # before a long recording that will write `path` at its end
+    check_writable_file(path)           # the same for a file, and no folder in its place
 """
 
 from __future__ import annotations
@@ -64,6 +65,13 @@ def check_writable(path: str | os.PathLike, what: str, *, choose: str = "choose 
         probe.rmdir()
     except OSError as e:
         raise OutputFolderError(f"{path}: no {what} can be written in {above} ({e.strerror or e}); {choose}") from None
+
+
+def check_writable_file(path: str | os.PathLike, *, choose: str = "choose another path") -> None:
+    """`check_writable` for a file to be written at `path`, refusing a folder there (a name was left off)."""
+    if Path(path).is_dir():
+        raise OutputFolderError(f"{path}: is a folder; give a file name")
+    check_writable(path, "file", choose=choose)
 
 
 def _temp_name(path: Path) -> Path:

@@ -90,6 +90,10 @@ def main(argv: list[str] | None = None) -> int:
     from tasks.hardware.calibrate import CalibrationError, load_calibration
 
     try:
+        atomic.check_writable_file(args.out, choose="choose another --out")  # before the fit's simulations
+    except atomic.OutputFolderError as err:
+        parser.exit(2, f"error: --out {err}\n")
+    try:
         calibration = load_calibration(args.calibration)
         params, report = tune_gait(calibration, iterations=args.iterations, n=args.n)
     except (CalibrationError, ValueError) as err:

@@ -37,3 +37,17 @@ def test_cli_rejects_a_bad_file(tmp_path, capsys):
     assert err.value.code == 2
     assert "schema" in capsys.readouterr().err
     assert not (tmp_path / "gait.json").exists()
+
+
+def test_cli_refuses_an_out_it_cannot_write_before_fitting(tmp_path, capsys):
+    calib = tmp_path / "calib.json"
+    calib.write_text("{}")  # not a calibration: an --out refused first never reads it
+    (tmp_path / "note").write_text("mine")
+    for out, says in ((tmp_path, "is a folder; give a file name"),
+                      (tmp_path / "note" / "gait.json", "is a file, so no file can be written there")):
+        with pytest.raises(SystemExit) as err:
+            main([str(calib), "--out", str(out)])
+        assert err.value.code == 2
+        e = capsys.readouterr().err
+        assert e.startswith(f"error: --out {out}") and says in e and e.count("\n") == 1, e
+    assert (tmp_path / "note").read_text() == "mine"

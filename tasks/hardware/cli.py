@@ -147,13 +147,11 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
 
 
 def _check_writable(path: Path, flag: str) -> None:
-    """ValueError naming `flag` unless a file can be written at `path` (robosapien_io.atomic.check_writable)."""
-    from robosapien_io.atomic import OutputFolderError, check_writable
+    """ValueError naming `flag` unless a file can be written at `path` (robosapien_io.atomic.check_writable_file)."""
+    from robosapien_io.atomic import OutputFolderError, check_writable_file
 
-    if path.is_dir():
-        raise ValueError(f"{flag} {path}: is a folder; give a file name")
     try:
-        check_writable(path, "file", choose=f"choose another {flag}")
+        check_writable_file(path, choose=f"choose another {flag}")
     except OutputFolderError as e:
         raise ValueError(f"{flag} {e}") from None
 

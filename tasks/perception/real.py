@@ -310,8 +310,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         if args.cmd == "calibrate":
-            if args.out.is_dir():  # before the board search, not after it
-                raise CameraConfigError(f"--out {args.out}: is a folder; give a file name")
+            try:  # before the board search, not after it
+                atomic.check_writable_file(args.out, choose="choose another --out")
+            except atomic.OutputFolderError as e:
+                raise CameraConfigError(f"--out {e}") from None
             data = calibrate(args.images, args.board, args.square, min_images=args.min_images)
             try:
                 _write_json(args.out, data)
