@@ -89,6 +89,18 @@ def test_a_typed_progress_file_is_not_continued_by_the_tracker(tmp_path):
         load_partial(progress, hold_s=3.2, pause_s=0.4, measured_by="overhead:0?calib=field.json")
 
 
+def test_a_tracked_progress_file_is_continued_by_the_tracker_under_another_spec(tmp_path):
+    progress = tmp_path / "calib.json.partial"
+    progress.write_text(json.dumps({"schema": "robosapien-calibration-partial/1", "hold_s": 3.2, "pause_s": 0.4,
+                                    "measured_by": "overhead:0?calib=field.json",
+                                    "samples": {"walk_forward": [{"dx": 0.1, "dy": 0.0, "dyaw": 0.0}]}}))
+    # The same camera and field, the calibration named by its full path this time, a longer timeout.
+    again = f"overhead:0?calib={tmp_path / 'field.json'}&timeout=10"
+    assert load_partial(progress, hold_s=3.2, pause_s=0.4, measured_by=again)["walk_forward"]
+    with pytest.raises(CalibrationError, match="measured_by"):  # a tape measure does not continue it
+        load_partial(progress, hold_s=3.2, pause_s=0.4, measured_by=BY_OPERATOR)
+
+
 def test_a_bad_tracker_spec_exits_2_before_anything_moves(tmp_path, capsys):
     status = hw_main(["calibrate", "--robot", "dry:", "--out", str(tmp_path / "c.json"), "--tracker",
                       "overhead:0"], stdin=io.StringIO(""), stdout=io.StringIO())

@@ -95,8 +95,8 @@ def partial_path(out: str | Path) -> Path:
 def load_partial(path: str | Path, *, hold_s: float, pause_s: float,
                  measured_by: str = BY_OPERATOR) -> dict[str, list[dict[str, float]]]:
     """The samples a progress file holds (none if there is no file); CalibrationError names the file and field, or a
-    hold or pause other than this run's (samples of another timing are other primitives), or another way of measuring
-    (a file written before `measured_by` existed was typed in)."""
+    hold or pause other than this run's (samples of another timing are other primitives), or the other way of
+    measuring: typed in, or read by a tracker (a file written before `measured_by` existed was typed in)."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -111,10 +111,12 @@ def load_partial(path: str | Path, *, hold_s: float, pause_s: float,
         if data.get(key) != value:
             raise CalibrationError(f"{path}: {key}: its samples were taken with {data.get(key)!r} s, this run "
                                    f"times {value!r} s; remove the file to start again")
-    if data.get("measured_by", BY_OPERATOR) != measured_by:
-        raise CalibrationError(f"{path}: measured_by: its samples were measured by {data.get('measured_by')!r}, this "
-                               f"run measures by {measured_by!r}; measure the same way, or remove the file to start "
-                               "again")
+    # Typed and tracked samples are not mixed; tracked ones continue under any spec of the tracker (the same camera
+    # and field named by another path, or with another timeout), and the file records the last run's.
+    was = data.get("measured_by", BY_OPERATOR)
+    if (was == BY_OPERATOR) != (measured_by == BY_OPERATOR):
+        raise CalibrationError(f"{path}: measured_by: its samples were measured by {was!r}, this run measures by "
+                               f"{measured_by!r}; measure the same way, or remove the file to start again")
     samples = data.get("samples")
     if not isinstance(samples, dict) or set(samples) - set(ACTIONS):
         raise CalibrationError(f"{path}: samples: expected an object with lists for {list(ACTIONS)}")
