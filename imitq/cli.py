@@ -28,6 +28,7 @@ from imitq.config import ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
 from imitq.flags import add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
+from robosapien_io.args import int_at_least
 
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
@@ -163,30 +164,10 @@ def _recorder(args: argparse.Namespace, run_dir: Path, *, resumable: bool) -> li
 
 def _add_rerun(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rerun", metavar="PATH|spawn|serve", help="record episodes to rerun (.rrd file, viewer, server)")
-    p.add_argument("--rerun-every", type=_positive_int, default=10, metavar="N",
+    p.add_argument("--rerun-every", type=int_at_least(1), default=10, metavar="N",
                    help="draw every N-th episode of each kind in full (default %(default)s)")
     p.add_argument("--rerun-episodes", choices=("all", "scoring", "training"), default="all",
                    help="which kinds of episode to draw (default %(default)s; evaluate's episodes are scoring ones)")
-
-
-def _positive_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
-    return v
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {v}")
-    return v
 
 
 def _duration_text(seconds: float | None, label: str) -> str:
@@ -441,7 +422,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("teach", help="record successful teacher episodes into a Minari dataset")
     t.add_argument("--out", default=str(DEFAULT_LOGS / "teacher"), help="dataset folder (default logs/teacher)")
-    t.add_argument("--episodes", type=_positive_int, default=36, help="successful episodes to keep (default %(default)s)")
+    t.add_argument("--episodes", type=int_at_least(1), default=36, help="successful episodes to keep (default %(default)s)")
     t.add_argument("--seed", type=int, default=0, help="seed of the training situations' reset seeds (default %(default)s)")
     t.add_argument("--teacher", choices=("scripted", "keyboard"), default="scripted",
                    help="the hand-coded behaviour, or you at the keyboard (default %(default)s)")
@@ -450,12 +431,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=cmd_teach)
 
     tr = sub.add_parser("train", help="one learning run")
-    tr.add_argument("--trials", type=_nonneg_int, default=200,
+    tr.add_argument("--trials", type=int_at_least(0), default=200,
                     help="trials, each a training then a scoring episode (default %(default)s)")
     tr.add_argument("--seed", type=int, default=0, help="the run's seed (default %(default)s)")
     tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
-    tr.add_argument("--window", type=_positive_int,
+    tr.add_argument("--window", type=int_at_least(1),
                     help=f"success-rate window in scoring episodes (default {SUCCESS_WINDOW}; with --robot "
                          f"{ROBOT_SUCCESS_WINDOW}, the paper's on its robot)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
@@ -469,7 +450,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--policy", required=True, help="policy.json / policy.npz / run folder, or 'handcoded'")
     ev.add_argument("--task", choices=("scoring_test", "training"), default="scoring_test",
                     help="default %(default)s (its ten ball positions in turn)")
-    ev.add_argument("--episodes", type=_positive_int, default=10, help="default %(default)s")
+    ev.add_argument("--episodes", type=int_at_least(1), default=10, help="default %(default)s")
     ev.add_argument("--seed", type=int, default=0, help="reset seed (default %(default)s)")
     ev.add_argument("--json", action="store_true", help="print the results, episode by episode, as JSON")
     ev.add_argument("--out", help="folder for recordings (with --rerun)")
@@ -485,25 +466,25 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("reproduce", help="the paper's Fig. 2 and Fig. 3 over several seeds")
     r.add_argument("--quick", action="store_true",
                    help="Fig. 2 only: one seed x 30 trials per setup with a 10-episode success window (a few minutes)")
-    r.add_argument("--jobs", type=_positive_int, default=None, help="local worker processes (default: cores)")
+    r.add_argument("--jobs", type=int_at_least(1), default=None, help="local worker processes (default: cores)")
     r.add_argument("--backend", choices=BACKENDS, default="local",
                    help="where the runs execute: local worker processes, or one Ray task (1 CPU) per run")
     r.add_argument("--address", metavar="ADDR",
                    help="with --backend ray: the cluster's address (e.g. HEAD:6379, from `ray start --head`); "
                         "default: a local Ray instance")
-    r.add_argument("--seeds", type=_positive_int, default=None, help="seeds per configuration (default 5)")
-    r.add_argument("--first-seed", type=_nonneg_int, default=0,
+    r.add_argument("--seeds", type=int_at_least(1), default=None, help="seeds per configuration (default 5)")
+    r.add_argument("--first-seed", type=int_at_least(0), default=0,
                    help="the first seed (default 0; the README's held-out results use 100)")
-    r.add_argument("--trials", type=_positive_int, default=None, help="trials per run (default 200)")
+    r.add_argument("--trials", type=int_at_least(1), default=None, help="trials per run (default 200)")
     r.add_argument("--out", help=f"output folder (default {REPRODUCE_OUT[False]}; with --quick {REPRODUCE_OUT[True]})")
     r.add_argument("--teacher-data", metavar="DIR", help="reuse a teacher dataset instead of recording one")
-    r.add_argument("--teacher-episodes", type=_positive_int, default=36,
+    r.add_argument("--teacher-episodes", type=int_at_least(1), default=36,
                    help="episodes of the teacher it records (default %(default)s)")
     r.add_argument("--setups", nargs="+", choices=SETUP_ORDER, default=None)
     r.add_argument("--gammas", nargs="*", type=float, default=None,
                    help="Fig. 3's discounts for setup iv (default 0.97 0.98 0.99 1.0; none: Fig. 2's setups only)")
-    r.add_argument("--gamma-seeds", type=_positive_int, default=None, help="seeds per extra gamma (default --seeds)")
-    r.add_argument("--gamma-trials", type=_positive_int, default=None,
+    r.add_argument("--gamma-seeds", type=int_at_least(1), default=None, help="seeds per extra gamma (default --seeds)")
+    r.add_argument("--gamma-trials", type=int_at_least(1), default=None,
                    help="trials per extra-gamma run (default --trials)")
     _add_world(r, robot=False)
     _add_preset(r)

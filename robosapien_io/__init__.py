@@ -1,2 +1,2 @@
-"""File writing shared by `tasks` and `imitq` (neither may import the other): `robosapien_io.atomic`, and the names of
-new rerun recordings, `robosapien_io.rrd`."""
+"""What `tasks` and `imitq` share (neither may import the other): file writing, `robosapien_io.atomic`; the names of
+new rerun recordings, `robosapien_io.rrd`; the command lines' argument types, `robosapien_io.args`."""

@@ -114,7 +114,7 @@ def test_every_flag_reaches_the_agent_config():
 
 @pytest.mark.parametrize("argv,match", [
     (["train", "--setup", "v"], "setup must be one of i, ii, iii, iv, got 'v'"),
-    (["train", "--setup", "i", "--trials", "-3"], "integer >= 0"),
+    (["train", "--setup", "i", "--trials", "-3"], "whole number >= 0"),
     (["train", "--setup", "i", "--gamma", "1.5"], r"gamma must be a number in \(0, 1\]"),
     (["train", "--setup", "i", "--gamma", "nan"], r"gamma must be a number in \(0, 1\]"),
     (["train", "--setup", "i", "--eta", "abc"], "--eta expects float"),
@@ -125,7 +125,7 @@ def test_every_flag_reaches_the_agent_config():
     (["reproduce", "--subset-sizes", "2,x"], "--subset-sizes expects tuple"),
     (["train", "--setup", "i", "--preset", "dqfd"], "invalid choice"),
     (["reproduce", "--gamma", "0.9"], "ambiguous option: --gamma"),
-    (["evaluate", "--policy", "x", "--episodes", "0"], "positive integer"),
+    (["evaluate", "--policy", "x", "--episodes", "0"], "whole number >= 1"),
     (["frobnicate"], "invalid choice"),
 ])
 def test_bad_arguments_exit_2(argv, match, capsys):

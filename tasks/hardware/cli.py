@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
+from robosapien_io.args import int_at_least, positive_number
 from tasks.hardware import ir
 from tasks.hardware.errors import EXIT_BAD_INPUT, HardwareError, OperatorAbort, exit_status, missing_package
 
@@ -34,29 +35,9 @@ log = logging.getLogger(__name__)
 CAMERA_AT_MAX_M = 30.0  # --camera-at: the farthest a camera may be from the field's centre, on any axis
 
 
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
-    return value
-
-
-def _count(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
-
-
 def _marker_px(text: str) -> int:
     # A 4x4 ArUco marker is 6 cells across with its black border: OpenCV cannot draw it in fewer pixels.
-    value = _count(text)
+    value = int_at_least(1)(text)
     if value < 6:
         raise argparse.ArgumentTypeError(f"expected at least 6 pixels (one per cell of the 6-cell marker), got {text!r}")
     return value
@@ -68,18 +49,18 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     c = sub.add_parser("calibrate", help="measure each primitive's displacement on the robot")
     c.add_argument("--robot", required=True, help="transmitter URL: lirc://..., serial://..., dry:")
     c.add_argument("--out", required=True, help="calibration JSON to write")
-    c.add_argument("--repeats", type=_count, default=5, help="repetitions per action (default 5)")
-    c.add_argument("--speedup", type=_positive, default=None,
+    c.add_argument("--repeats", type=int_at_least(1), default=5, help="repetitions per action (default 5)")
+    c.add_argument("--speedup", type=positive_number, default=None,
                    help="divide the action timing (rehearsal; default: the emulator's own, else 1)")
     c.add_argument("--tracker", metavar="overhead:SOURCE?calib=FILE", default=None,
                    help="measure each displacement with the overhead camera instead of typing it in (no start mark)")
     e = sub.add_parser("emulator", help="serve the IR bridge protocol on a pty, the robot simulated in MuJoCo")
-    e.add_argument("--speedup", type=_positive, default=1.0, help="robot seconds per wall second (default 1)")
+    e.add_argument("--speedup", type=positive_number, default=1.0, help="robot seconds per wall second (default 1)")
     e.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
     e.add_argument("--perception", choices=("pose", "ego"), default="pose",
                    help="serve the robot pose and ball (pose) or egocentric ball and posts (ego)")
-    e.add_argument("--fov", type=_positive, default=None, help="ego: the ball is unseen beyond this field of view, deg")
-    e.add_argument("--hold-tolerance", type=_positive, default=0.5, help="accepted relative error of a 3.2 s hold")
+    e.add_argument("--fov", type=positive_number, default=None, help="ego: the ball is unseen beyond this field of view, deg")
+    e.add_argument("--hold-tolerance", type=positive_number, default=0.5, help="accepted relative error of a 3.2 s hold")
     e.add_argument("--listen", metavar="HOST:PORT", default=None,
                    help="serve on a TCP port (socket://HOST:PORT, as the Wi-Fi bridge) instead of a pty")
     e.add_argument("--cameras", metavar="HOST:PORT", default=None,
@@ -90,7 +71,7 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                         "object of Variation fields, e.g. '{\"friction\": 0.2}'")
     e.add_argument("--gait", metavar="FILE", default=None,
                    help="the simulated robot walks this tasks.gait.GaitParams JSON (a robot unlike the model's own)")
-    e.add_argument("--sleep-after", type=_positive, default=None, metavar="S",
+    e.add_argument("--sleep-after", type=positive_number, default=None, metavar="S",
                    help="the robot falls asleep after S seconds of robot time without a frame (default: never)")
     s = sub.add_parser("send", help="send one command: a name or a raw code such as 0xEF")
     s.add_argument("cmd", help=f"one of: {', '.join(ir.COMMANDS)}, or a code 0x80..0xFF")

@@ -37,6 +37,7 @@ import cv2
 import numpy as np
 
 from robosapien_io import atomic
+from robosapien_io.args import int_at_least
 from tasks.field import FieldParams
 from tasks.hardware.errors import (
     EXIT_BAD_INPUT,
@@ -302,11 +303,11 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--out", type=Path, required=True, help="calibration JSON to write")
     c.add_argument("--board", type=_parse_board, default=(9, 6), help="inner corners COLSxROWS (default 9x6)")
     c.add_argument("--square", type=float, default=0.025, help="square size in metres (default 0.025)")
-    c.add_argument("--min-images", type=_at_least_one, default=5, help="images the board must be found in (default 5)")
+    c.add_argument("--min-images", type=int_at_least(1), default=5, help="images the board must be found in (default 5)")
     m = sub.add_parser("measure", help="print the camera's measurements as JSON lines")
     m.add_argument("--camera", required=True, help="camera index, URL or file VideoCapture opens")
     m.add_argument("--calib", type=Path, required=True, help="the head camera's calibration JSON (calibrate --out)")
-    m.add_argument("--frames", type=_at_least_one, default=10, help="measurements to print (default 10)")
+    m.add_argument("--frames", type=int_at_least(1), default=10, help="measurements to print (default 10)")
     args = ap.parse_args(argv)
     try:
         if args.cmd == "calibrate":
@@ -342,16 +343,6 @@ def main(argv: list[str] | None = None) -> int:
         print("stopped: interrupted", file=sys.stderr)
         return exit_status(OperatorAbort())
     return 0
-
-
-def _at_least_one(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
-    return value
 
 
 if __name__ == "__main__":
