@@ -2,7 +2,7 @@
 folder fsynced, unique temporary names). Kept under this name so imitq's modules write through `imitq.atomic`."""
 
 from robosapien_io.atomic import (
-    OutputFolderError,
+    OutputPathError,
     check_writable,
     make_folder,
     replacing,
@@ -14,5 +14,5 @@ from robosapien_io.atomic import (
     write_text,
 )
 
-__all__ = ["OutputFolderError", "check_writable", "make_folder", "replacing", "replacing_dir", "write_bytes",
+__all__ = ["OutputPathError", "check_writable", "make_folder", "replacing", "replacing_dir", "write_bytes",
            "write_csv", "write_json", "write_npz", "write_text"]

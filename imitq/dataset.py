@@ -113,7 +113,7 @@ def check_replaceable(path: str | Path) -> None:
     # recorded.
     try:
         atomic.check_writable(p, "dataset")
-    except atomic.OutputFolderError as e:
+    except atomic.OutputPathError as e:
         raise TeacherDataError(str(e)) from None
 
 

@@ -161,7 +161,7 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
     out = Path(out)
     try:
         atomic.make_folder(out, "output folder", choose="choose another --out")
-    except atomic.OutputFolderError as e:
+    except atomic.OutputPathError as e:
         raise FigureError(str(e)) from None
     window = runs[0]["window"]
     groups = group_runs(runs)

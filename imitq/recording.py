@@ -139,7 +139,7 @@ def _resolve_rrd(target: str, run_dir: Path) -> Path:
         raise ValueError(f"rerun target {target!r}: {exc}") from None
     try:
         atomic.make_folder(out.parent, "recording's folder", choose="choose another --rerun")
-    except atomic.OutputFolderError as exc:
+    except atomic.OutputPathError as exc:
         raise ValueError(f"rerun target {target!r}: {exc}") from None
     return out
 

@@ -12,7 +12,7 @@ share a temporary file; the last rename wins.
         fig.savefig(tmp)
     with replacing_dir(path) as tmp:    # for libraries that write a whole folder (Minari)
         write_dataset_into(tmp)
-    make_folder(path, "run folder")     # mkdir -p, or one line saying why not (OutputFolderError)
+    make_folder(path, "run folder")     # mkdir -p, or one line saying why not (OutputPathError)
     check_writable(path, "dataset")     # before a long recording that will write `path` at its end
     check_writable_file(path)           # the same for a file, and no folder in its place
 """
@@ -34,43 +34,43 @@ _NEW_FILE_MODE = 0o666  # before the umask, as open() uses
 _NEW_DIR_MODE = 0o777  # before the umask, as os.mkdir uses (tempfile.mkdtemp would give 0o700 whatever the umask)
 
 
-class OutputFolderError(ValueError):
-    """An output folder that cannot be made or written, with the path and the reason in one line."""
+class OutputPathError(ValueError):
+    """An output folder or file that cannot be made or written, with the path and the reason in one line."""
 
 
 def make_folder(path: str | os.PathLike, what: str, *, choose: str = "choose a new folder") -> Path:
-    """Make `path` (and the folders above it) unless it exists; an OutputFolderError names it and why not."""
+    """Make `path` (and the folders above it) unless it exists; an OutputPathError names it and why not."""
     path = Path(path)
     try:
         path.mkdir(parents=True, exist_ok=True)
     except (FileExistsError, NotADirectoryError):  # `path`, or a folder above it, is a file
-        raise OutputFolderError(f"{path}: a file is in the way of this {what}; {choose}") from None
+        raise OutputPathError(f"{path}: a file is in the way of this {what}; {choose}") from None
     except OSError as e:  # no permission, a read-only or full file system, a path the system will not make
-        raise OutputFolderError(f"{path}: cannot make this {what} ({e.strerror or e}); {choose}") from None
+        raise OutputPathError(f"{path}: cannot make this {what} ({e.strerror or e}); {choose}") from None
     return path
 
 
 def check_writable(path: str | os.PathLike, what: str, *, choose: str = "choose another path") -> None:
-    """Raise OutputFolderError unless `path` (a file or a folder, new or to be replaced) can later be written: the
+    """Raise OutputPathError unless `path` (a file or a folder, new or to be replaced) can later be written: the
     nearest folder that exists above it takes a new entry, as the atomic writers' temporary one beside `path`. Nothing
     is left behind, so a long recording can check before it starts."""
     path = Path(path)  # named as given; searched from its absolute form
     full = path.absolute()
     above = next((a for a in full.parents if a.exists()), None)
     if above is None or not above.is_dir():
-        raise OutputFolderError(f"{path}: {above} is a file, so no {what} can be written there; {choose}")
+        raise OutputPathError(f"{path}: {above} is a file, so no {what} can be written there; {choose}")
     try:
         probe = above / f".{path.name}.{secrets.token_hex(6)}.probe"
         probe.mkdir(mode=_NEW_DIR_MODE)
         probe.rmdir()
     except OSError as e:
-        raise OutputFolderError(f"{path}: no {what} can be written in {above} ({e.strerror or e}); {choose}") from None
+        raise OutputPathError(f"{path}: no {what} can be written in {above} ({e.strerror or e}); {choose}") from None
 
 
 def check_writable_file(path: str | os.PathLike, *, choose: str = "choose another path") -> None:
     """`check_writable` for a file to be written at `path`, refusing a folder there (a name was left off)."""
     if Path(path).is_dir():
-        raise OutputFolderError(f"{path}: is a folder; give a file name")
+        raise OutputPathError(f"{path}: is a folder; give a file name")
     check_writable(path, "file", choose=choose)
 
 

@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         atomic.check_writable_file(args.out, choose="choose another --out")  # before the fit's simulations
-    except atomic.OutputFolderError as err:
+    except atomic.OutputPathError as err:
         parser.exit(2, f"error: --out {err}\n")
     try:
         calibration = load_calibration(args.calibration)

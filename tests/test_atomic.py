@@ -131,13 +131,13 @@ def test_a_failed_folder_write_keeps_the_old_folder(tmp_path):
 
 
 def test_an_output_folder_that_cannot_be_made_is_named_with_its_reason(tmp_path):
-    from robosapien_io.atomic import OutputFolderError, check_writable, make_folder
+    from robosapien_io.atomic import OutputPathError, check_writable, make_folder
 
     assert make_folder(tmp_path / "a" / "b", "run folder").is_dir()
     (tmp_path / "f").write_text("mine")
-    with pytest.raises(OutputFolderError, match="a file is in the way of this run folder"):
+    with pytest.raises(OutputPathError, match="a file is in the way of this run folder"):
         make_folder(tmp_path / "f" / "run", "run folder")
-    with pytest.raises(OutputFolderError, match="is a file, so no dataset can be written there"):
+    with pytest.raises(OutputPathError, match="is a file, so no dataset can be written there"):
         check_writable(tmp_path / "f" / "deeper" / "data", "dataset")
     check_writable(tmp_path / "new" / "data", "dataset")  # the nearest existing folder takes entries
     check_writable(tmp_path / "f", "file")  # an existing file is replaced through a temporary one beside it
@@ -145,7 +145,7 @@ def test_an_output_folder_that_cannot_be_made_is_named_with_its_reason(tmp_path)
     if not os.path.isdir("/proc/self"):
         pytest.skip("no procfs: nothing here refuses a new folder even to root")
     # procfs refuses every new entry, even to root (which ignores a folder's permission bits).
-    with pytest.raises(OutputFolderError, match=r"/proc/run: cannot make this run folder \("):
+    with pytest.raises(OutputPathError, match=r"/proc/run: cannot make this run folder \("):
         make_folder("/proc/run", "run folder")
-    with pytest.raises(OutputFolderError, match=r"no dataset can be written in /proc \("):
+    with pytest.raises(OutputPathError, match=r"no dataset can be written in /proc \("):
         check_writable("/proc/data", "dataset")

@@ -129,11 +129,11 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
 
 def _check_writable(path: Path, flag: str) -> None:
     """ValueError naming `flag` unless a file can be written at `path` (robosapien_io.atomic.check_writable_file)."""
-    from robosapien_io.atomic import OutputFolderError, check_writable_file
+    from robosapien_io.atomic import OutputPathError, check_writable_file
 
     try:
         check_writable_file(path, choose=f"choose another {flag}")
-    except OutputFolderError as e:
+    except OutputPathError as e:
         raise ValueError(f"{flag} {e}") from None
 
 

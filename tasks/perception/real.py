@@ -313,7 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.cmd == "calibrate":
             try:  # before the board search, not after it
                 atomic.check_writable_file(args.out, choose="choose another --out")
-            except atomic.OutputFolderError as e:
+            except atomic.OutputPathError as e:
                 raise CameraConfigError(f"--out {e}") from None
             data = calibrate(args.images, args.board, args.square, min_images=args.min_images)
             try:
