@@ -1,7 +1,7 @@
 """A policy's scoring test through the emulator: the overhead-camera chain against ground truth.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_hw_camera_chain.py [--positions 10] [--speedup 40] [--seed 0]
-        [--variation NAME|FILE|JSON] [--policy RUN_DIR | policy.json]
+        [--variation NAME|FILE|JSON] [--policy RUN_DIR | policy.json] [--overhead-size 1600x1200] [--marker-size 0.08]
 
 The policy is the hand-coded behaviour, or a learned one (`--policy`: a run folder or policy file of imitq).
 
@@ -37,7 +37,7 @@ def _policy(path: str | None):
 
 
 def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool,
-        policy_path: str | None = None) -> dict:
+        policy_path: str | None = None, overhead_size: tuple[int, int] = (1600, 1200), marker_m: float = 0.08) -> dict:
     from tasks.hardware import make_robot_env
     from tasks.hardware.emulator import DmControlBackend
     from tasks.hardware.executor import MACRO_ACTION_S
@@ -45,7 +45,8 @@ def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool
     from tasks.hardware.sim_cameras import SimCameras
 
     kw = {"variation": variation} if variation is not None else {}
-    backend = DmControlBackend(seed=seed, cameras=SimCameras(views=("overhead",)) if cameras else None, **kw)
+    cams = SimCameras(views=("overhead",), overhead_size=overhead_size, marker_size_m=marker_m) if cameras else None
+    backend = DmControlBackend(seed=seed, cameras=cams, **kw)
     with tempfile.TemporaryDirectory() as tmp, EmulatedRig(backend, tmp, speedup=speedup) as rig:
         tracker = rig.tracker_spec() if cameras else None
         env = make_robot_env(rig.url, task="scoring_test", tracker=tracker)
@@ -77,7 +78,14 @@ def main() -> None:
     p.add_argument("--variation", default=None, metavar="NAME|FILE|JSON",
                    help="the emulator's physics spreads, as `python -m tasks.hardware emulator --variation` takes them")
     p.add_argument("--policy", default=None, help="imitq run folder or policy file (default: the hand-coded one)")
+    p.add_argument("--overhead-size", default="1600x1200", metavar="WxH", help="the overhead camera's frame size")
+    p.add_argument("--marker-size", type=float, default=0.08, metavar="M", help="the head marker's edge (m)")
     a = p.parse_args()
+    w, _, h = a.overhead_size.partition("x")
+    if not (w.isdigit() and h.isdigit()) or not 0.02 <= a.marker_size <= 0.3:
+        p.exit(2, f"bench_hw_camera_chain: --overhead-size must be WIDTHxHEIGHT and --marker-size 0.02-0.3 m, got "
+                  f"{a.overhead_size!r} and {a.marker_size}\n")
+    size = (int(w), int(h))
     if a.variation is not None:  # a misspelled preset or bad JSON is one line here, before any emulator starts
         from tasks.hardware.cli import variation_arg
 
@@ -93,7 +101,9 @@ def main() -> None:
         except PolicyFileError as exc:
             p.error(f"--policy: {exc}")
     base = run(a.positions, a.speedup, a.seed, a.variation, cameras=False, policy_path=a.policy)
-    chain = run(a.positions, a.speedup, a.seed, a.variation, cameras=True, policy_path=a.policy)
+    chain = run(a.positions, a.speedup, a.seed, a.variation, cameras=True, policy_path=a.policy, overhead_size=size,
+                marker_m=a.marker_size)
+    print(f"overhead camera {size[0]}x{size[1]}, head marker {100 * a.marker_size:g} cm")
     for name, r in (("ground truth", base), ("camera chain", chain)):
         print(f"{name:13s} goals {r['goals']}/{r['episodes']}  {r['s_per_goal']:.1f} s/goal  position error median "
               f"{r['err_median_m'] * 100:.1f} cm p95 {r['err_p95_m'] * 100:.1f} cm  wall {r['wall_s']:.0f} s  "

@@ -132,6 +132,35 @@ def test_the_head_camera_from_a_spec_measures_the_posts(rig):
     assert abs(env._est["robot"][0][0] - truth[0]) < 0.3 and abs(env._est["robot"][0][1] - truth[1]) < 0.3
 
 
+@pytest.mark.parametrize("size, marker_m", [((1280, 720), 0.08), ((640, 480), 0.12)])
+def test_a_webcam_and_marker_of_another_size_track_the_robot_anywhere(size, marker_m):
+    """A 16:9 camera gets a lens covering what the 4:3 one does across the field (the corner markers and a robot put
+    down beyond a side line stay in view), and a tracker told the marker's size reads a standing robot as standing."""
+    import math
+
+    import tasks
+    from tasks.hardware.tracker import OverheadTracker, calibrate_from_markers
+
+    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m)
+    env = tasks.load("training", seed=0)
+    tracker, errors = None, []
+    try:
+        for _ in range(6):
+            env.reset()
+            frame = cams.frames(env.physics)["overhead"]
+            assert frame.shape[:2] == (size[1], size[0])
+            if tracker is None:
+                top, _ = cams.head_top(env.physics)
+                tracker = OverheadTracker(None, calibrate_from_markers(frame, camera_xyz=cams.camera_xyz), live=False,
+                                          marker_size_m=marker_m, marker_height_m=float(top[2]))
+            view, truth = tracker.view(frame), env.physics.robot_pose()
+            assert view.robot_pose is not None and view.tilt_deg < tracker.fall_tilt_deg, truth  # no fall vote
+            errors.append(math.hypot(view.robot_pose[0] - truth[0], view.robot_pose[1] - truth[1]))
+    finally:
+        cams.close()
+    assert max(errors) < 0.01, errors
+
+
 def test_a_fallen_simulated_robot_is_seen_fallen():
     """The simulated robot laid on its back: its head marker turns away from the overhead camera."""
     import math

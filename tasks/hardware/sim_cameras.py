@@ -1,8 +1,9 @@
 """The emulator's cameras: the simulated robot's head camera, and an overhead camera with the tracker's markers.
 
 The overhead camera looks straight down from `camera_height_m` above the centre spot, a pinhole whose field of view
-just covers the field and the goals' depth (`half_width_m` either side of the centre, 4:3 frames): a high camera with
-a narrow lens, as small-size leagues mount it, keeps the parallax of the robot's head small. MuJoCo renders the
+just covers the field and the goals' depth (`half_width_m` either side of the centre; a frame wider than 4:3 gets a
+wider lens, so that it covers at least what the 4:3 one does across the field): a high camera with a narrow lens, as
+small-size leagues mount it, keeps the parallax of the robot's head small. MuJoCo renders the
 scene at `render_scale` of the stream's size (software rendering is slow; the ball and robot stay several pixels
 across), the frame is scaled up, and the ArUco markers are drawn in at full resolution where the camera sees them:
 the four corner markers flat on the floor, and the robot's marker on top of its head, posed with the head (a falling
@@ -24,13 +25,17 @@ from tasks.hardware import markers
 from tasks.hardware.tracker import MARKER_OFFSET_M, MARKER_SIZE_M
 
 HEAD_BODY, HEAD_GEOM, HEAD_CAMERA = "head", "head_vis", "head_cam"
+# The overhead view's ground, half-extents (m): the field and the goals' depth along x; along y the side lines and a
+# margin, as far as a 4:3 frame of that width reaches (training situations put the robot as far out as y = +-2 m).
+COVER_X_M, COVER_Y_M = 2.9, 2.9 * 3 / 4
 
 
 class SimCameras:
     """Renders `frames(physics)` -> {"overhead": BGR, "head": BGR} (the `views` asked for; module docstring)."""
 
     def __init__(self, *, overhead_size: tuple[int, int] = (1600, 1200), render_scale: float = 0.4,
-                 camera_height_m: float = 10.0, half_width_m: float = 2.9, head_size: tuple[int, int] = (320, 240),
+                 camera_height_m: float = 10.0, half_width_m: float | None = None,
+                 head_size: tuple[int, int] = (320, 240),
                  marker_size_m: float = MARKER_SIZE_M, marker_offset_m: float = MARKER_OFFSET_M,
                  corner_size_m: float = markers.CORNER_MARKER_SIZE_M,
                  field: FieldParams | None = None, views: tuple[str, ...] = ("overhead", "head")) -> None:
@@ -42,6 +47,8 @@ class SimCameras:
             raise ValueError(f"render_scale: expected a number in (0, 1], got {render_scale!r}")
         self.overhead_size, self.render_scale, self.camera_height_m = overhead_size, render_scale, camera_height_m
         aspect = overhead_size[0] / overhead_size[1]
+        if half_width_m is None:
+            half_width_m = max(COVER_X_M, COVER_Y_M * aspect)
         self.fovy_deg = math.degrees(2 * math.atan(half_width_m / aspect / camera_height_m))
         self.head_size, self.marker_size_m, self.corner_size_m = head_size, marker_size_m, corner_size_m
         self.marker_offset_m = marker_offset_m
