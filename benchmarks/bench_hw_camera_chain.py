@@ -1,7 +1,8 @@
 """A policy's scoring test through the emulator: the overhead-camera chain against ground truth.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_hw_camera_chain.py [--positions 10] [--speedup 40] [--seed 0]
-        [--variation NAME|FILE|JSON] [--policy RUN_DIR | policy.json] [--overhead-size 1600x1200] [--marker-size 0.08]
+        [--variation NAME|FILE|JSON] [--policy RUN_DIR | policy.json]
+        [--overhead-size 1600x1200] [--marker-size 0.08] [--blur SIGMA]
 
 The policy is the hand-coded behaviour, or a learned one (`--policy`: a run folder or policy file of imitq).
 
@@ -37,15 +38,18 @@ def _policy(path: str | None):
 
 
 def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool,
-        policy_path: str | None = None, overhead_size: tuple[int, int] = (1600, 1200), marker_m: float = 0.08) -> dict:
+        policy_path: str | None = None, overhead_size: tuple[int, int] = (1600, 1200), marker_m: float = 0.08,
+        blur_px: float = 0.0) -> dict:
     from tasks.hardware import make_robot_env
     from tasks.hardware.emulator import DmControlBackend
+    from tasks.hardware.errors import PerceptionError
     from tasks.hardware.executor import MACRO_ACTION_S
     from tasks.hardware.rig import EmulatedRig
     from tasks.hardware.sim_cameras import SimCameras
 
     kw = {"variation": variation} if variation is not None else {}
-    cams = SimCameras(views=("overhead",), overhead_size=overhead_size, marker_size_m=marker_m) if cameras else None
+    cams = (SimCameras(views=("overhead",), overhead_size=overhead_size, marker_size_m=marker_m,
+                       overhead_blur_px=blur_px) if cameras else None)
     backend = DmControlBackend(seed=seed, cameras=cams, **kw)
     with tempfile.TemporaryDirectory() as tmp, EmulatedRig(backend, tmp, speedup=speedup) as rig:
         tracker = rig.tracker_spec() if cameras else None
@@ -54,19 +58,23 @@ def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool
         outcomes, steps, errors = [], [], []
         t0 = time.perf_counter()
         for k in range(positions):
-            ts = env.reset(position=k)
-            while not ts.last():
-                ts = env.step(policy(ts.observation["state"]))
-                truth = backend.physics.robot_pose()
-                errors.append(math.dist(truth[:2], env._est["robot"][0][:2]))
-            outcomes.append(env.outcome)
+            try:
+                ts = env.reset(position=k)
+                while not ts.last():
+                    ts = env.step(policy(ts.observation["state"]))
+                    truth = backend.physics.robot_pose()
+                    errors.append(math.dist(truth[:2], env._est["robot"][0][:2]))
+                outcomes.append(env.outcome)
+            except PerceptionError:  # the marker not found: on a robot, the operator is called; here, no goal
+                outcomes.append("lost")
             steps.append(env.steps)
         wall = time.perf_counter() - t0
         env.close()
     goals = [s for o, s in zip(outcomes, steps, strict=True) if o == "success"]
     return {"goals": len(goals), "episodes": positions, "outcomes": outcomes,
             "s_per_goal": float(np.mean(goals)) * MACRO_ACTION_S if goals else math.nan,
-            "err_median_m": float(np.median(errors)), "err_p95_m": float(np.percentile(errors, 95)), "wall_s": wall,
+            "err_median_m": float(np.median(errors)) if errors else math.nan,
+            "err_p95_m": float(np.percentile(errors, 95)) if errors else math.nan, "wall_s": wall,
             "perceive_requests": sum(line.startswith("PERCEIVE") for line in rig.emulator.received)}
 
 
@@ -80,11 +88,13 @@ def main() -> None:
     p.add_argument("--policy", default=None, help="imitq run folder or policy file (default: the hand-coded one)")
     p.add_argument("--overhead-size", default="1600x1200", metavar="WxH", help="the overhead camera's frame size")
     p.add_argument("--marker-size", type=float, default=0.08, metavar="M", help="the head marker's edge (m)")
+    p.add_argument("--blur", type=float, default=0.0, metavar="SIGMA",
+                   help="the overhead frame blurred by a Gaussian of SIGMA pixels (a soft webcam lens)")
     a = p.parse_args()
     w, _, h = a.overhead_size.partition("x")
-    if not (w.isdigit() and h.isdigit()) or not 0.02 <= a.marker_size <= 0.3:
-        p.exit(2, f"bench_hw_camera_chain: --overhead-size must be WIDTHxHEIGHT and --marker-size 0.02-0.3 m, got "
-                  f"{a.overhead_size!r} and {a.marker_size}\n")
+    if not (w.isdigit() and h.isdigit()) or not 0.02 <= a.marker_size <= 0.3 or not 0 <= a.blur < 10:
+        p.exit(2, f"bench_hw_camera_chain: --overhead-size must be WIDTHxHEIGHT, --marker-size 0.02-0.3 m and --blur "
+                  f"0-10 px, got {a.overhead_size!r}, {a.marker_size} and {a.blur}\n")
     size = (int(w), int(h))
     if a.variation is not None:  # a misspelled preset or bad JSON is one line here, before any emulator starts
         from tasks.hardware.cli import variation_arg
@@ -102,8 +112,9 @@ def main() -> None:
             p.error(f"--policy: {exc}")
     base = run(a.positions, a.speedup, a.seed, a.variation, cameras=False, policy_path=a.policy)
     chain = run(a.positions, a.speedup, a.seed, a.variation, cameras=True, policy_path=a.policy, overhead_size=size,
-                marker_m=a.marker_size)
-    print(f"overhead camera {size[0]}x{size[1]}, head marker {100 * a.marker_size:g} cm")
+                marker_m=a.marker_size, blur_px=a.blur)
+    print(f"overhead camera {size[0]}x{size[1]}, head marker {100 * a.marker_size:g} cm"
+          + (f", blur sigma {a.blur:g} px" if a.blur else ""))
     for name, r in (("ground truth", base), ("camera chain", chain)):
         print(f"{name:13s} goals {r['goals']}/{r['episodes']}  {r['s_per_goal']:.1f} s/goal  position error median "
               f"{r['err_median_m'] * 100:.1f} cm p95 {r['err_p95_m'] * 100:.1f} cm  wall {r['wall_s']:.0f} s  "

@@ -4,17 +4,18 @@
         [--sizes 640x480,1280x720,1600x1200,1920x1080] [--markers 0.08,0.12] [--blur 0]
 
 For each camera size and head-marker size: the emulator's overhead view (`tasks.hardware.sim_cameras.SimCameras`, from
-10 m, the markers drawn in; each camera's lens covers at least the emulator's 4:3 view, so a 16:9 one covers more
-of the floor along the field) of the robot standing where training
-situations put it (`tasks.load("training", seed=S)`, `--starts` resets per seed: anywhere on the field, any heading),
-each frame JPEG-compressed as the emulator's MJPEG stream sends it and, with `--blur SIGMA`, blurred by a Gaussian of
-SIGMA pixels first (a webcam's soft lens: an assumption, not a measured camera). The field is calibrated from the
-first frame's corner markers, then `OverheadTracker.view` reads every frame. Printed per configuration: the marker's
-size in pixels, the frames the robot's marker is found in, the position and heading error of those against the
-simulation (median and 95th percentile), and the tilt read off the standing robot's marker (95th percentile and
-largest: the tracker votes a fall at 50 deg); the baseline, ratio 1, is the emulator's own camera (1600 x 1200, 8 cm).
+10 m, the markers drawn in; each camera's lens covers at least the emulator's 4:3 view, so a 16:9 one covers more of
+the floor along the field) of the robot standing where training situations put it (`tasks.load("training", seed=S)`,
+`--starts` resets per seed: anywhere on the field, any heading), with `--blur SIGMA` blurred by a Gaussian of SIGMA
+pixels (`SimCameras(overhead_blur_px=...)`, a webcam's soft lens: an assumption, not a measured camera), and
+JPEG-compressed as the emulator's MJPEG stream sends it. The field is calibrated from the first frame's corner
+markers, then `OverheadTracker.view` reads every frame. Printed per configuration: the marker's size in pixels, the
+frames the robot's marker is found in, the position and heading error of those against the simulation (median and
+95th percentile), and the tilt read off the standing robot's marker (95th percentile and largest: the tracker votes a
+fall at 50 deg); the baseline, ratio 1, is the emulator's own camera (1600 x 1200, 8 cm).
 
-What a frame alone cannot say, a closed loop does: `bench_hw_camera_chain.py --overhead-size WxH --marker-size M`.
+What a frame alone cannot say, a closed loop does: `bench_hw_camera_chain.py --overhead-size WxH --marker-size M
+--blur SIGMA`.
 """
 
 from __future__ import annotations
@@ -52,12 +53,10 @@ def measure(size: tuple[int, int], marker_m: float, seeds: list[int], starts: in
     quality = FrameStore().quality
 
     def as_streamed(frame: np.ndarray) -> np.ndarray:
-        if blur > 0:
-            frame = cv2.GaussianBlur(frame, (0, 0), blur)
         ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
         return cv2.imdecode(jpeg, cv2.IMREAD_COLOR)
 
-    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m)
+    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m, overhead_blur_px=blur)
     found, pos, head, px, tilt = 0, [], [], [], []
     tracker = None
     try:

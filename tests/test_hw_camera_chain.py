@@ -161,6 +161,25 @@ def test_a_webcam_and_marker_of_another_size_track_the_robot_anywhere(size, mark
     assert max(errors) < 0.01, errors
 
 
+def test_a_soft_lens_loses_a_marker_too_few_pixels_across():
+    """`overhead_blur_px`: 13 pixels across (an 8 cm marker on a 720p camera) are found sharp, not through a lens
+    blurring by 1 pixel; the corner markers, 2.5 times larger, still are."""
+    from tasks.hardware.tracker import detect_markers
+
+    backend = DmControlBackend(seed=0)
+    backend.reset("scoring_test", 0)
+    seen = {}
+    for blur in (0.0, 1.0):
+        cams = SimCameras(views=("overhead",), overhead_size=(1280, 720), overhead_blur_px=blur)
+        try:
+            seen[blur] = set(detect_markers(cams.frames(backend.physics)["overhead"]))
+        finally:
+            cams.close()
+    assert seen == {0.0: {0, 1, 2, 3, 4}, 1.0: {1, 2, 3, 4}}, seen
+    with pytest.raises(ValueError, match="overhead_blur_px"):
+        SimCameras(overhead_blur_px=-1)
+
+
 def test_a_fallen_simulated_robot_is_seen_fallen():
     """The simulated robot laid on its back: its head marker turns away from the overhead camera."""
     import math

@@ -8,7 +8,8 @@ scene at `render_scale` of the stream's size (software rendering is slow; the ba
 across), the frame is scaled up, and the ArUco markers are drawn in at full resolution where the camera sees them:
 the four corner markers flat on the floor, and the robot's marker on top of its head, posed with the head (a falling
 robot tilts it; the plate reaches `marker_offset_m` behind the head). Markers cover what lies under them, as the
-paper ones do.
+paper ones do. `overhead_blur_px` blurs the overhead frame by a Gaussian of that many pixels, for a webcam's soft lens
+(an assumption per camera; 0, sharp, by default).
 """
 
 from __future__ import annotations
@@ -38,13 +39,17 @@ class SimCameras:
                  head_size: tuple[int, int] = (320, 240),
                  marker_size_m: float = MARKER_SIZE_M, marker_offset_m: float = MARKER_OFFSET_M,
                  corner_size_m: float = markers.CORNER_MARKER_SIZE_M,
-                 field: FieldParams | None = None, views: tuple[str, ...] = ("overhead", "head")) -> None:
+                 field: FieldParams | None = None, views: tuple[str, ...] = ("overhead", "head"),
+                 overhead_blur_px: float = 0.0) -> None:
         unknown = sorted(set(views) - {"overhead", "head"})
         if unknown:
             raise ValueError(f"views: expected some of ['head', 'overhead'], got {unknown}")
         self.views = tuple(views)
         if not 0 < render_scale <= 1:
             raise ValueError(f"render_scale: expected a number in (0, 1], got {render_scale!r}")
+        if not 0 <= overhead_blur_px < 10:
+            raise ValueError(f"overhead_blur_px: expected a Gaussian sigma in [0, 10) pixels, got {overhead_blur_px!r}")
+        self.overhead_blur_px = overhead_blur_px
         self.overhead_size, self.render_scale, self.camera_height_m = overhead_size, render_scale, camera_height_m
         aspect = overhead_size[0] / overhead_size[1]
         if half_width_m is None:
@@ -128,6 +133,8 @@ class SimCameras:
         corners = top + local @ rot.T
         if np.all((corners - eye) @ forward > 0.05):
             markers.paste_marker(frame, markers.ROBOT_MARKER_ID, px(corners))
+        if self.overhead_blur_px > 0:  # a webcam's soft lens and focus (the markers are drawn sharp)
+            frame = cv2.GaussianBlur(frame, (0, 0), self.overhead_blur_px)
         return frame
 
     def head(self, physics: Any) -> np.ndarray:
