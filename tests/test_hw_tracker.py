@@ -424,3 +424,9 @@ def test_markers_command_writes_each_marker_whole(tmp_path):
         img = cv2.imread(str(f), cv2.IMREAD_GRAYSCALE)
         marker_id = int(f.stem.split("_")[1])
         np.testing.assert_array_equal(img, markers.marker_image(marker_id, 200))
+    # A larger robot marker, for a camera with fewer pixels across the field: printed at its size, and the tracker
+    # told it.
+    out = io.StringIO()
+    assert main(["markers", "--out", str(tmp_path / "big"), "--robot-size", "0.12"], stdout=out) == 0
+    assert "black square at 12 cm edge to edge (marker_0.png 16.0 cm wide" in out.getvalue(), out.getvalue()
+    assert out.getvalue().rstrip().endswith("track with marker_size=0.12")

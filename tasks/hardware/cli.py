@@ -91,6 +91,9 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     m.add_argument("--out", required=True, help="folder to write marker_<id>.png into")
     m.add_argument("--px", type=_marker_px, default=600, help="marker side in pixels (default 600; at least 6, a pixel "
                    "per cell)")
+    m.add_argument("--robot-size", type=positive_number, default=None, metavar="M",
+                   help="the robot's black square to print, edge to edge (m; default the tracker's 0.08); a larger "
+                        "one for a camera with fewer pixels across the field: give the tracker marker_size=M")
     return p
 
 
@@ -321,11 +324,12 @@ def _markers(args: argparse.Namespace, stdout: TextIO) -> int:
 
     # A print dialog sets the image's width, and the image holds a white quiet zone round the black square.
     per_square = image.shape[1] / args.px
-    robot_cm, corner_cm = MARKER_SIZE_M * 100, markers.CORNER_MARKER_SIZE_M * 100
+    robot_cm, corner_cm = (args.robot_size or MARKER_SIZE_M) * 100, markers.CORNER_MARKER_SIZE_M * 100
     stdout.write(f"wrote markers {markers.ROBOT_MARKER_ID} (robot) and {list(markers.CORNER_MARKER_IDS)} (corners) "
                  f"to {out}: print the robot's black square at {robot_cm:g} cm edge to edge (marker_"
                  f"{markers.ROBOT_MARKER_ID}.png {robot_cm * per_square:.1f} cm wide with its white margin), the "
-                 f"corners' at {corner_cm:g} cm ({corner_cm * per_square:.1f} cm wide)\n")
+                 f"corners' at {corner_cm:g} cm ({corner_cm * per_square:.1f} cm wide)"
+                 + (f"; track with marker_size={args.robot_size:g}" if args.robot_size else "") + "\n")
     return 0
 
 
