@@ -48,7 +48,7 @@ def measure(size: tuple[int, int], marker_m: float, seeds: list[int], starts: in
     import tasks
     from tasks.hardware.mjpeg import FrameStore
     from tasks.hardware.sim_cameras import SimCameras
-    from tasks.hardware.tracker import OverheadTracker, calibrate_from_markers
+    from tasks.hardware.tracker import OverheadTracker, calibrate_from_markers, marker_offset_for
 
     quality = FrameStore().quality
 
@@ -56,7 +56,9 @@ def measure(size: tuple[int, int], marker_m: float, seeds: list[int], starts: in
         ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
         return cv2.imdecode(jpeg, cv2.IMREAD_COLOR)
 
-    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m, overhead_blur_px=blur)
+    offset = marker_offset_for(marker_m)  # a larger marker sits further back, clear of the ball at the robot's feet
+    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m, marker_offset_m=offset,
+                      overhead_blur_px=blur)
     found, pos, head, px, tilt = 0, [], [], [], []
     tracker = None
     try:
@@ -69,7 +71,7 @@ def measure(size: tuple[int, int], marker_m: float, seeds: list[int], starts: in
                 if tracker is None:
                     calib = calibrate_from_markers(frame, camera_xyz=cams.camera_xyz)
                     top, _ = cams.head_top(physics)
-                    tracker = OverheadTracker(None, calib, live=False, marker_size_m=marker_m,
+                    tracker = OverheadTracker(None, calib, live=False, marker_size_m=marker_m, marker_offset_m=offset,
                                               marker_height_m=float(top[2]))
                 view = tracker.view(frame)
                 truth = physics.robot_pose()

@@ -429,4 +429,5 @@ def test_markers_command_writes_each_marker_whole(tmp_path):
     out = io.StringIO()
     assert main(["markers", "--out", str(tmp_path / "big"), "--robot-size", "0.12"], stdout=out) == 0
     assert "black square at 12 cm edge to edge (marker_0.png 16.0 cm wide" in out.getvalue(), out.getvalue()
-    assert out.getvalue().rstrip().endswith("track with marker_size=0.12")
+    assert out.getvalue().rstrip().endswith("centre 8 cm behind the head's and track with marker_size=0.12"
+                                            "&marker_offset=-0.08")

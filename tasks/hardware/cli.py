@@ -93,7 +93,7 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                    "per cell)")
     m.add_argument("--robot-size", type=positive_number, default=None, metavar="M",
                    help="the robot's black square to print, edge to edge (m; default the tracker's 0.08); a larger "
-                        "one for a camera with fewer pixels across the field: give the tracker marker_size=M")
+                        "one for a camera with fewer pixels across the field (it prints the tracker's options for it)")
     return p
 
 
@@ -320,7 +320,7 @@ def _markers(args: argparse.Namespace, stdout: TextIO) -> int:
                 cv2.imwrite(str(tmp), image)
         except OSError as e:
             raise ValueError(f"--out {out}: cannot write marker_{marker_id}.png there ({e.strerror or e})") from None
-    from tasks.hardware.tracker import MARKER_SIZE_M
+    from tasks.hardware.tracker import MARKER_SIZE_M, marker_offset_for
 
     # A print dialog sets the image's width, and the image holds a white quiet zone round the black square.
     per_square = image.shape[1] / args.px
@@ -329,7 +329,9 @@ def _markers(args: argparse.Namespace, stdout: TextIO) -> int:
                  f"to {out}: print the robot's black square at {robot_cm:g} cm edge to edge (marker_"
                  f"{markers.ROBOT_MARKER_ID}.png {robot_cm * per_square:.1f} cm wide with its white margin), the "
                  f"corners' at {corner_cm:g} cm ({corner_cm * per_square:.1f} cm wide)"
-                 + (f"; track with marker_size={args.robot_size:g}" if args.robot_size else "") + "\n")
+                 + (f"; fix it on its plate with its centre {-100 * marker_offset_for(args.robot_size):g} cm behind the "
+                    f"head's and track with marker_size={args.robot_size:g}&marker_offset="
+                    f"{marker_offset_for(args.robot_size):g}" if args.robot_size else "") + "\n")
     return 0
 
 

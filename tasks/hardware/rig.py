@@ -88,7 +88,8 @@ class EmulatedRig:
         if self.field_calibration is None:
             raise RuntimeError("EmulatedRig.tracker_spec: the backend's cameras have no overhead view")
         query = {"calib": self.field_calibration, "marker_height": f"{self.marker_height:.3f}",
-                 "marker_size": f"{self.backend.cameras.marker_size_m:g}", **params}
+                 "marker_size": f"{self.backend.cameras.marker_size_m:g}",
+                 "marker_offset": f"{self.backend.cameras.marker_offset_m:g}", **params}
         return f"overhead:{self.camera_url('overhead')}?" + "&".join(f"{k}={v}" for k, v in query.items())
 
     def camera_spec(self) -> str:

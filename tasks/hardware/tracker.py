@@ -63,9 +63,18 @@ MARKER_SIZE_M = 0.08  # the head marker's black square, edge to edge: the head's
                       # with a white border of one cell (1.3 cm) all round
 MARKER_HEIGHT_M = 0.36  # above the floor, on top of a standing RoboSapien's head (about 34 cm tall, plus a mount)
 # The marker's centre lies this far ahead of the robot's centre (negative: behind): on a plate reaching back from the
-# head, so that seen from a camera above the field's centre it does not hide a ball at the robot's feet (the parallax
-# shifts the head's image outwards, over the ball when the robot faces away from the centre).
-MARKER_OFFSET_M = -0.06
+# head, its front edge 2 cm behind the head's centre, so that seen from a camera above the field's centre it does not
+# hide a ball at the robot's feet (the parallax shifts the head's image outwards, over the ball when the robot faces
+# away from the centre). A larger marker goes as much further back (`marker_offset_for`).
+MARKER_CLEARANCE_M = 0.02
+
+
+def marker_offset_for(marker_size_m: float) -> float:
+    """The offset (m) of a marker `marker_size_m` across whose front edge is `MARKER_CLEARANCE_M` behind the head."""
+    return -(0.5 * marker_size_m + MARKER_CLEARANCE_M)
+
+
+MARKER_OFFSET_M = marker_offset_for(MARKER_SIZE_M)  # -0.06
 # The ball seen from above: bright orange. Dimmer orange-brown (a goal's frame in shade) is not the ball.
 BALL_COLOUR = ColorRange(4, 22, 120, 120)
 
