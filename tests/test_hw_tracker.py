@@ -431,3 +431,63 @@ def test_markers_command_writes_each_marker_whole(tmp_path):
     assert "black square at 12 cm edge to edge (marker_0.png 16.0 cm wide" in out.getvalue(), out.getvalue()
     assert out.getvalue().rstrip().endswith("centre 8 cm behind the head's and track with marker_size=0.12"
                                             "&marker_offset=-0.08")
+
+
+def _click(clicker, u, v, button=1):
+    from matplotlib.backend_bases import MouseEvent
+
+    x, y = clicker.axes.transData.transform((u, v))
+    clicker.figure.canvas.callbacks.process("button_press_event", MouseEvent("button_press_event",
+                                                                            clicker.figure.canvas, x, y, button))
+
+
+def _key(clicker, key):
+    from matplotlib.backend_bases import KeyEvent
+
+    clicker.figure.canvas.callbacks.process("key_press_event", KeyEvent("key_press_event", clicker.figure.canvas, key))
+
+
+def test_corners_clicked_in_the_window_give_the_markers_homography(calib):
+    """`--corners click`: matplotlib's own mouse and key events on the figure (no display needed to deliver them)."""
+    import matplotlib
+
+    matplotlib.use("agg")
+    from tasks.hardware import markers
+    from tasks.hardware.corner_clicker import CornerClicker
+    from tasks.hardware.errors import OperatorAbort
+    from tasks.hardware.tracker import calibrate_from_corners
+
+    frame = draw()
+    truth = calib.to_image(np.array([markers.corner_positions(FIELD)[i] for i in markers.CORNER_MARKER_IDS]))
+    clicker = CornerClicker(frame)
+    _click(clicker, *truth[0])
+    _click(clicker, 5.0, 5.0, button=3)  # a right click is no corner
+    _click(clicker, 10.0, 10.0)
+    _key(clicker, "backspace")  # ... and a wrong one is taken back
+    assert "click corner 2 (+L/2, +W/2)" in clicker.axes.get_title()
+    for uv in truth[1:]:
+        _click(clicker, *uv)
+    assert clicker.done and not clicker.aborted
+    np.testing.assert_allclose(clicker.points, truth, atol=1e-6)
+    clicked = calibrate_from_corners(clicker.points, (frame.shape[1], frame.shape[0]), FIELD, camera_xyz=CAMERA_XYZ)
+    np.testing.assert_allclose(clicked.to_field(truth[:1]), calib.to_field(truth[:1]), atol=1e-6)
+    with pytest.raises(OperatorAbort, match="2 of 4"):  # Escape stops; nothing is written
+        stopped = CornerClicker(frame)
+        _click(stopped, *truth[0])
+        _click(stopped, *truth[1])
+        _key(stopped, "escape")
+        stopped.run()
+
+
+def test_corners_click_without_a_display_says_what_to_do_instead(tmp_path, capsys):
+    import matplotlib
+
+    from tasks.hardware.cli import main
+
+    matplotlib.use("agg")
+    image = tmp_path / "snap.png"
+    cv2.imwrite(str(image), draw())
+    assert main(["calibrate-field", "--camera", str(image), "--out", str(tmp_path / "f.json"), "--corners",
+                 "click"]) == 2
+    assert "no window can open here" in capsys.readouterr().err
+    assert not (tmp_path / "f.json").exists()

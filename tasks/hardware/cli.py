@@ -81,7 +81,7 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     f.add_argument("--camera", required=True, help="an image file, or a camera index, device, video or stream URL")
     f.add_argument("--out", required=True, help="field calibration JSON to write")
     f.add_argument("--corners", default=None, help="the field's corners in pixels instead of markers: 'u,v u,v u,v u,v' "
-                   "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2)")
+                   "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2), or 'click' to click them in a window")
     f.add_argument("--camera-at", default=None, metavar="X,Y,Z",
                    help="the camera's position in the field frame, m (corrects the head marker's parallax)")
     b = sub.add_parser("battery", help="the robot time since the last battery swap of a learning run")
@@ -270,7 +270,8 @@ def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
         if not all(math.isfinite(v) and abs(v) <= CAMERA_AT_MAX_M for v in xyz):
             raise ConfigError(f"--camera-at: {args.camera_at!r} is more than {CAMERA_AT_MAX_M:g} m from the field's "
                               "centre; X,Y,Z are in metres (centimetres typed?)")
-    corners = tracker.parse_corners(args.corners) if args.corners is not None else None
+    click = args.corners == "click"
+    corners = tracker.parse_corners(args.corners) if args.corners is not None and not click else None
     if Path(args.camera).suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"):
         # A snapshot is a file the operator names: a wrong path is bad input (2), not a lost device (3).
         if not Path(args.camera).is_file():
@@ -285,6 +286,11 @@ def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
         finally:
             cap.release()
     size = (frame.shape[1], frame.shape[0])
+    if click:
+        from tasks.hardware.corner_clicker import CornerClicker
+
+        corners = CornerClicker(frame).run()
+        stdout.write(f"clicked corners: {' '.join(f'{u:.1f},{v:.1f}' for u, v in corners)}\n")  # to type next time
     if corners is not None:
         calib = tracker.calibrate_from_corners(corners, size, camera=args.camera, camera_xyz=xyz)
     else:
