@@ -132,16 +132,18 @@ def test_the_head_camera_from_a_spec_measures_the_posts(rig):
     assert abs(env._est["robot"][0][0] - truth[0]) < 0.3 and abs(env._est["robot"][0][1] - truth[1]) < 0.3
 
 
-@pytest.mark.parametrize("size, marker_m", [((1280, 720), 0.08), ((640, 480), 0.12)])
-def test_a_webcam_and_marker_of_another_size_track_the_robot_anywhere(size, marker_m):
+@pytest.mark.parametrize("size, marker_m, blur", [((1280, 720), 0.08, 0.0), ((640, 480), 0.12, 0.0),
+                                                   ((1920, 1080), 0.08, 1.0)])
+def test_a_webcam_and_marker_of_another_size_track_the_robot_anywhere(size, marker_m, blur):
     """A 16:9 camera gets a lens covering what the 4:3 one does across the field (the corner markers and a robot put
-    down beyond a side line stay in view), and a tracker told the marker's size reads a standing robot as standing."""
+    down beyond a side line stay in view), and a tracker told the marker's size reads a standing robot as standing;
+    a marker 20 pixels across through a soft lens too (its cells' bits read from 8 x 8 rectified pixels)."""
     import math
 
     import tasks
     from tasks.hardware.tracker import OverheadTracker, calibrate_from_markers
 
-    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m)
+    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m, overhead_blur_px=blur)
     env = tasks.load("training", seed=0)
     tracker, errors = None, []
     try:
