@@ -15,6 +15,7 @@ The learner's options are generated from `imitq.config.AgentConfig` (`imitq.flag
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import math
 import os
@@ -504,6 +505,10 @@ _RESUME_HINT = {"train": " (the run resumes with --resume)",
                 "reproduce": " (the same command again skips finished runs and resumes the others)"}
 
 
+# The file system's refusals of a write that passed the up-front checks; any other OSError is a bug, and shows as one.
+_REFUSED_WRITES = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO}
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -531,9 +536,9 @@ def main(argv: list[str] | None = None) -> int:
         # only a --robot or --teacher keyboard run has imported; the executor has already sent STOP.
         hardware = sys.modules.get("tasks.hardware.errors")
         if hardware is None or not isinstance(exc, hardware.HardwareError):
-            if isinstance(exc, OSError) and exc.filename is not None:
-                # A file or folder the system refused (a full or read-only disk, a path it will not make), after
-                # the up-front checks: what was written is whole (the writes are atomic), the rest is not.
+            if isinstance(exc, OSError) and exc.filename is not None and exc.errno in _REFUSED_WRITES:
+                # A file or folder the system refused after the up-front checks (a disk that filled, went read-only
+                # or failed): what was written is whole (the writes are atomic), the rest is not.
                 print(f"imitq: error: {exc.filename}: {exc.strerror or exc}{_RESUME_HINT.get(args.command, '')}",
                       file=sys.stderr)
                 return 1

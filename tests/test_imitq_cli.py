@@ -204,6 +204,14 @@ def test_a_write_the_system_refuses_mid_run_is_one_line_with_the_resume_hint(tmp
     assert "No space left on device (the run resumes with --resume)" in err, err
     assert not [p for p in (tmp_path / "run").iterdir() if p.name.endswith(".tmp") or ".tmp." in p.name]
 
+    def vanished(tmp, path):  # not a refusal of the file system: a bug, which keeps its traceback
+        tmp.unlink()
+        raise FileNotFoundError(errno.ENOENT, os.strerror(errno.ENOENT), str(path))
+
+    monkeypatch.setattr(shared, "_commit", vanished)
+    with pytest.raises(FileNotFoundError):
+        main(["-q", "train", "--setup", "i", "--trials", "1", "--out", str(tmp_path / "run2")])
+
 
 def test_bad_inputs_give_clear_errors(tmp_path, capsys):
     assert main(["-q", "train", "--setup", "ii", "--trials", "1", "--out", str(tmp_path / "r")]) == 2
