@@ -1,7 +1,7 @@
 """The primitive calibration measured by the overhead camera, against the emulated robot's true displacements.
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/bench_hw_calibrate.py [--repeats 5] [--seeds 0,1,2]
-        [--variation NAME|FILE|JSON] [--speedup 40]
+        [--variation NAME|FILE|JSON] [--speedup 40] [--marker-size 0.08]
 
 For each seed: the emulator on a pty (the robot simulated, `--variation` drawn once with that seed: one robot), its
 overhead view served as MJPEG, the field calibrated from that stream's markers, then `python -m tasks.hardware
@@ -29,7 +29,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 KEYS = ("dx", "dy", "dyaw")
 
 
-def calibrate_once(seed: int, repeats: int, speedup: float, variation: Any) -> dict[str, Any]:
+def calibrate_once(seed: int, repeats: int, speedup: float, variation: Any, marker_m: float = 0.08) -> dict[str, Any]:
     """One tracked calibration through the emulator: the measured document, the true displacements, seconds a sample."""
     import json
 
@@ -39,6 +39,7 @@ def calibrate_once(seed: int, repeats: int, speedup: float, variation: Any) -> d
     from tasks.hardware.executor import ACTIONS
     from tasks.hardware.rig import EmulatedRig
     from tasks.hardware.sim_cameras import SimCameras
+    from tasks.hardware.tracker import marker_offset_for
 
     class Recording(DmControlBackend):
         def __init__(self, *a: Any, **kw: Any) -> None:
@@ -50,7 +51,8 @@ def calibrate_once(seed: int, repeats: int, speedup: float, variation: Any) -> d
             super().step(action)
             self.moves.append((ACTIONS[action], displacement(before, self.physics.robot_pose())))
 
-    backend = Recording(seed=seed, cameras=SimCameras(views=("overhead",)),
+    cams = SimCameras(views=("overhead",), marker_size_m=marker_m, marker_offset_m=marker_offset_for(marker_m))
+    backend = Recording(seed=seed, cameras=cams,
                         **({"variation": variation} if variation is not None else {}))
     with tempfile.TemporaryDirectory() as tmp, EmulatedRig(backend, tmp, speedup=speedup) as rig:
         spec = rig.tracker_spec()
@@ -80,6 +82,8 @@ def main() -> int:
     p.add_argument("--variation", default="actuators", metavar="NAME|FILE|JSON",
                    help="the emulated robot's physics spreads, drawn once per seed (default actuators: +-20 %% gains)")
     p.add_argument("--speedup", type=float, default=40.0)
+    p.add_argument("--marker-size", type=float, default=0.08, metavar="M",
+                   help="the head marker's edge (m; default 0.08, 22 px in the emulator's view)")
     a = p.parse_args()
     from tasks.hardware.cli import variation_arg
     from tasks.sim2real import tune_gait
@@ -89,12 +93,14 @@ def main() -> int:
         variation = variation_arg(a.variation)
     except ValueError as e:
         p.exit(2, f"bench_hw_calibrate: {e}\n")
+    if not 0.02 <= a.marker_size <= 0.3:
+        p.exit(2, f"bench_hw_calibrate: --marker-size must be 0.02-0.3 m, got {a.marker_size}\n")
     if a.repeats < 1:
         p.exit(2, f"bench_hw_calibrate: --repeats must be at least 1, got {a.repeats}\n")
     errors: dict[str, list[float]] = {k: [] for k in KEYS}
     ratios: dict[str, list[float]] = {}
     for seed in seeds:
-        r = calibrate_once(seed, a.repeats, a.speedup, variation)
+        r = calibrate_once(seed, a.repeats, a.speedup, variation, a.marker_size)
         measured = {act: e["mean"] for act, e in r["doc"]["primitives"].items()}
         true = _means(r["truth"])
         print(f"seed {seed} ({a.variation}), {a.repeats} repetitions, {r['s_per_sample']:.2f} s of wall time a sample:")
