@@ -156,7 +156,9 @@ def test_a_webcam_and_marker_of_another_size_track_the_robot_anywhere(size, mark
                 tracker = OverheadTracker(None, calibrate_from_markers(frame, camera_xyz=cams.camera_xyz), live=False,
                                           marker_size_m=marker_m, marker_height_m=float(top[2]))
             view, truth = tracker.view(frame), env.physics.robot_pose()
-            assert view.robot_pose is not None and view.tilt_deg < tracker.fall_tilt_deg, truth  # no fall vote
+            # Standing: far from a fall vote (50 deg), and not biased by the marker's few pixels (read by its area
+            # against the true one, a 13-pixel marker stood at about 30 deg).
+            assert view.robot_pose is not None and view.tilt_deg < 25, (truth, view.tilt_deg)
             errors.append(math.hypot(view.robot_pose[0] - truth[0], view.robot_pose[1] - truth[1]))
     finally:
         cams.close()

@@ -491,3 +491,20 @@ def test_corners_click_without_a_display_says_what_to_do_instead(tmp_path, capsy
                  "click"]) == 2
     assert "no window can open here" in capsys.readouterr().err
     assert not (tmp_path / "f.json").exists()
+
+
+def test_a_markers_tilt_is_its_squeeze_not_its_size():
+    """The tilt from the square's shape: a tilt about a side or a diagonal reads as itself; a marker read a little
+    small (the contour's corners inside its edges, a wrong marker height) reads flat, as the area against the true
+    one did not (0.95 of the side read about 25 deg)."""
+    from tasks.hardware.tracker import marker_tilt_deg
+
+    square = 0.04 * np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
+    assert marker_tilt_deg(square + 0.5) == pytest.approx(0.0, abs=1e-6)
+    assert marker_tilt_deg(0.95 * square) == pytest.approx(0.0, abs=1e-6)
+    about_a_side = square * np.array([1.0, math.cos(math.radians(30))])
+    assert marker_tilt_deg(about_a_side) == pytest.approx(30.0, abs=1e-6)
+    c, s = math.cos(math.radians(45)), math.sin(math.radians(45))
+    turn = np.array([[c, -s], [s, c]])
+    about_a_diagonal = (square @ turn.T) * np.array([1.0, math.cos(math.radians(40))]) @ turn
+    assert marker_tilt_deg(about_a_diagonal) == pytest.approx(40.0, abs=1e-6)

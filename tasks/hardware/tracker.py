@@ -379,6 +379,20 @@ class FrameView:
     near_border: bool
 
 
+def marker_tilt_deg(corners: np.ndarray) -> float:
+    """How far a square marker is tilted from flat, from its four corners on the floor plane (m, in order round it).
+
+    A square tilted by t about any axis in its plane projects (from above) to a parallelogram squeezed by cos t across
+    that axis: the ratio of the singular values of the best linear map from the square to the corners. Unlike the
+    area against the true one, it is blind to a uniform shrink: the contour's corners sit about half a pixel inside
+    each edge, which read a standing robot's 22-pixel marker as tilted by about 25 deg.
+    """
+    square = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, -1.0], [-1.0, 1.0]])
+    shape, *_ = np.linalg.lstsq(square, corners - corners.mean(axis=0), rcond=None)
+    small, large = sorted(np.linalg.svd(shape, compute_uv=False))
+    return math.degrees(math.acos(min(1.0, small / large))) if large > 0 else 90.0
+
+
 class OverheadTracker:
     """An overhead camera as a `PerceptionSource` (see the module docstring).
 
@@ -467,10 +481,7 @@ class OverheadTracker:
         front = 0.5 * (corners[0] + corners[1]) - centre
         heading = math.atan2(front[1], front[0])
         centre = centre - self.marker_offset_m * np.array([math.cos(heading), math.sin(heading)])
-        x, y = corners[:, 0], corners[:, 1]
-        area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
-        tilt = math.degrees(math.acos(min(1.0, area / self.marker_size_m ** 2)))
-        return FrameView((float(centre[0]), float(centre[1]), heading), tilt, ball, found, near)
+        return FrameView((float(centre[0]), float(centre[1]), heading), marker_tilt_deg(corners), ball, found, near)
 
     def live_view(self, targets: dict[str, tuple[float, float]], path: str | Path) -> Path:
         """The newest frame with where things should go (`targets`, field m: "ball", "robot") drawn as white rings and
