@@ -16,8 +16,8 @@ head camera's detector declares it), its centroid mapped the same way.
 Falls: the marker is flat on the head, so a standing robot shows it square; a fallen one shows it foreshortened or not
 at all. A frame votes "fallen" when the marker's shape on the ground plane is squeezed below cos(`fall_tilt_deg`)
 across some axis (`marker_tilt_deg`), or when the marker is lost after it was seen away from the image border;
-`fall_frames` votes in a row (across measurements too) make a fall. A marker lost near the border, or never seen in an episode, is lost perception
-(`PerceptionError`): the robot walked out of view, or the camera does not see it.
+`fall_frames` votes in a row (across measurements too) make a fall. A marker lost near the border, or never seen in
+an episode, is lost perception (`PerceptionError`): the robot walked out of view, or the camera does not see it.
 
 Goals and outs come from the ball through `tasks.rules.ball_event`, the simulation's own rules; with the ball unseen
 the outcome is left to the robot environment (which holds the last estimate).
