@@ -39,7 +39,6 @@ def calibrate_once(seed: int, repeats: int, speedup: float, variation: Any, mark
     from tasks.hardware.executor import ACTIONS
     from tasks.hardware.rig import EmulatedRig
     from tasks.hardware.sim_cameras import SimCameras
-    from tasks.hardware.tracker import marker_offset_for
 
     class Recording(DmControlBackend):
         def __init__(self, *a: Any, **kw: Any) -> None:
@@ -51,7 +50,7 @@ def calibrate_once(seed: int, repeats: int, speedup: float, variation: Any, mark
             super().step(action)
             self.moves.append((ACTIONS[action], displacement(before, self.physics.robot_pose())))
 
-    cams = SimCameras(views=("overhead",), marker_size_m=marker_m, marker_offset_m=marker_offset_for(marker_m))
+    cams = SimCameras(views=("overhead",), marker_size_m=marker_m)  # the plate set back for its size
     backend = Recording(seed=seed, cameras=cams,
                         **({"variation": variation} if variation is not None else {}))
     with tempfile.TemporaryDirectory() as tmp, EmulatedRig(backend, tmp, speedup=speedup) as rig:

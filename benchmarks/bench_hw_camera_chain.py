@@ -46,11 +46,10 @@ def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool
     from tasks.hardware.executor import MACRO_ACTION_S
     from tasks.hardware.rig import EmulatedRig
     from tasks.hardware.sim_cameras import SimCameras
-    from tasks.hardware.tracker import marker_offset_for
 
     kw = {"variation": variation} if variation is not None else {}
     cams = (SimCameras(views=("overhead",), overhead_size=overhead_size, marker_size_m=marker_m,
-                       marker_offset_m=marker_offset_for(marker_m), overhead_blur_px=blur_px) if cameras else None)
+                       overhead_blur_px=blur_px) if cameras else None)
     backend = DmControlBackend(seed=seed, cameras=cams, **kw)
     with tempfile.TemporaryDirectory() as tmp, EmulatedRig(backend, tmp, speedup=speedup) as rig:
         tracker = rig.tracker_spec() if cameras else None

@@ -46,19 +46,16 @@ def measure(size: tuple[int, int], marker_m: float, seeds: list[int], starts: in
     import cv2
 
     import tasks
-    from tasks.hardware.mjpeg import FrameStore
+    from tasks.hardware.mjpeg import JPEG_QUALITY
     from tasks.hardware.sim_cameras import SimCameras
-    from tasks.hardware.tracker import OverheadTracker, calibrate_from_markers, marker_offset_for
-
-    quality = FrameStore().quality
+    from tasks.hardware.tracker import OverheadTracker, calibrate_from_markers
 
     def as_streamed(frame: np.ndarray) -> np.ndarray:
-        ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, quality])
+        ok, jpeg = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         return cv2.imdecode(jpeg, cv2.IMREAD_COLOR)
 
-    offset = marker_offset_for(marker_m)  # a larger marker sits further back, clear of the ball at the robot's feet
-    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m, marker_offset_m=offset,
-                      overhead_blur_px=blur)
+    # Both place a larger marker further back, clear of the ball at the robot's feet (`tracker.marker_offset_for`).
+    cams = SimCameras(views=("overhead",), overhead_size=size, marker_size_m=marker_m, overhead_blur_px=blur)
     found, pos, head, px, tilt = 0, [], [], [], []
     tracker = None
     try:
@@ -71,7 +68,7 @@ def measure(size: tuple[int, int], marker_m: float, seeds: list[int], starts: in
                 if tracker is None:
                     calib = calibrate_from_markers(frame, camera_xyz=cams.camera_xyz)
                     top, _ = cams.head_top(physics)
-                    tracker = OverheadTracker(None, calib, live=False, marker_size_m=marker_m, marker_offset_m=offset,
+                    tracker = OverheadTracker(None, calib, live=False, marker_size_m=marker_m,
                                               marker_height_m=float(top[2]))
                 view = tracker.view(frame)
                 truth = physics.robot_pose()

@@ -508,3 +508,14 @@ def test_a_markers_tilt_is_its_squeeze_not_its_size():
     turn = np.array([[c, -s], [s, c]])
     about_a_diagonal = (square @ turn.T) * np.array([1.0, math.cos(math.radians(40))]) @ turn
     assert marker_tilt_deg(about_a_diagonal) == pytest.approx(40.0, abs=1e-6)
+
+
+def test_a_larger_markers_plate_sits_further_back_unless_told_otherwise(calib):
+    """The marker's offset follows from its size, in the tracker and in the emulator's cameras alike."""
+    from tasks.hardware.sim_cameras import SimCameras
+    from tasks.hardware.tracker import MARKER_OFFSET_M, OverheadTracker
+
+    assert OverheadTracker(None, calib, live=False).marker_offset_m == MARKER_OFFSET_M == -0.06
+    assert OverheadTracker(None, calib, live=False, marker_size_m=0.12).marker_offset_m == pytest.approx(-0.08)
+    assert OverheadTracker(None, calib, live=False, marker_size_m=0.12, marker_offset_m=-0.05).marker_offset_m == -0.05
+    assert SimCameras(views=("overhead",), marker_size_m=0.16).marker_offset_m == pytest.approx(-0.10)

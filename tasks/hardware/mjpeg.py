@@ -23,10 +23,13 @@ log = logging.getLogger(__name__)
 BOUNDARY = "robosapienframe"
 
 
+JPEG_QUALITY = 90  # the stream's JPEG quality: a webcam's MJPEG is of this order
+
+
 class FrameStore:
     """The newest JPEG of each view; `lock` is the producer's (the emulator's), held while the world changes."""
 
-    def __init__(self, lock: Any = None, *, quality: int = 90) -> None:
+    def __init__(self, lock: Any = None, *, quality: int = JPEG_QUALITY) -> None:
         self._cond = threading.Condition(lock if lock is not None else threading.RLock())
         self._jpegs: dict[str, bytes] = {}
         self.quality = quality

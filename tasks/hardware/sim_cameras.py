@@ -7,7 +7,8 @@ small-size leagues mount it, keeps the parallax of the robot's head small. MuJoC
 scene at `render_scale` of the stream's size (software rendering is slow; the ball and robot stay several pixels
 across), the frame is scaled up, and the ArUco markers are drawn in at full resolution where the camera sees them:
 the four corner markers flat on the floor, and the robot's marker on top of its head, posed with the head (a falling
-robot tilts it; the plate reaches `marker_offset_m` behind the head). Markers cover what lies under them, as the
+robot tilts it; the plate reaches `marker_offset_m` behind the head, by default as `tracker.marker_offset_for` places a
+marker of that size). Markers cover what lies under them, as the
 paper ones do. `overhead_blur_px` blurs the overhead frame by a Gaussian of that many pixels, for a webcam's soft lens
 (an assumption per camera; 0, sharp, by default).
 """
@@ -23,7 +24,7 @@ import numpy as np
 
 from tasks.field import FieldParams
 from tasks.hardware import markers
-from tasks.hardware.tracker import MARKER_OFFSET_M, MARKER_SIZE_M
+from tasks.hardware.tracker import MARKER_SIZE_M, marker_offset_for
 
 HEAD_BODY, HEAD_GEOM, HEAD_CAMERA = "head", "head_vis", "head_cam"
 # The overhead view's ground, half-extents (m): the field and the goals' depth along x; along y the side lines and a
@@ -37,7 +38,7 @@ class SimCameras:
     def __init__(self, *, overhead_size: tuple[int, int] = (1600, 1200), render_scale: float = 0.4,
                  camera_height_m: float = 10.0, half_width_m: float | None = None,
                  head_size: tuple[int, int] = (320, 240),
-                 marker_size_m: float = MARKER_SIZE_M, marker_offset_m: float = MARKER_OFFSET_M,
+                 marker_size_m: float = MARKER_SIZE_M, marker_offset_m: float | None = None,
                  corner_size_m: float = markers.CORNER_MARKER_SIZE_M,
                  field: FieldParams | None = None, views: tuple[str, ...] = ("overhead", "head"),
                  overhead_blur_px: float = 0.0) -> None:
@@ -56,7 +57,7 @@ class SimCameras:
             half_width_m = max(COVER_X_M, COVER_Y_M * aspect)
         self.fovy_deg = math.degrees(2 * math.atan(half_width_m / aspect / camera_height_m))
         self.head_size, self.marker_size_m, self.corner_size_m = head_size, marker_size_m, corner_size_m
-        self.marker_offset_m = marker_offset_m
+        self.marker_offset_m = marker_offset_for(marker_size_m) if marker_offset_m is None else marker_offset_m
         self.field = field or FieldParams()
         # (id(model), view) -> (model, renderer). An EGL context is current in the thread that made it: the emulator
         # renders, and closes, in the thread that serves its bridge.

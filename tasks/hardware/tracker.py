@@ -402,7 +402,7 @@ class OverheadTracker:
     def __init__(self, capture: Any, calibration: FieldCalibration, *, live: bool = True, name: str = "camera",
                  field: FieldParams | None = None, marker_id: int = markers.ROBOT_MARKER_ID,
                  marker_size_m: float = MARKER_SIZE_M, marker_height_m: float = MARKER_HEIGHT_M,
-                 marker_offset_m: float = MARKER_OFFSET_M, ball: ColorRange | None = None, ball_min_area_px: int = 6,
+                 marker_offset_m: float | None = None, ball: ColorRange | None = None, ball_min_area_px: int = 6,
                  fall_tilt_deg: float = 50.0, fall_frames: int = 3, frames: int = 2, border_px: int = 25) -> None:
         if not 0 < fall_tilt_deg < 90:
             raise ConfigError(f"fall_tilt_deg: expected degrees in (0, 90), got {fall_tilt_deg!r}")
@@ -417,7 +417,8 @@ class OverheadTracker:
         self.reader = FrameReader(capture, live=live, name=name)
         self.name = name
         self.marker_id, self.marker_size_m, self.marker_height_m = marker_id, marker_size_m, marker_height_m
-        self.marker_offset_m = marker_offset_m
+        # Where the marker sits follows from its size unless it was mounted otherwise.
+        self.marker_offset_m = marker_offset_for(marker_size_m) if marker_offset_m is None else marker_offset_m
         self.ball_range = ball or BALL_COLOUR
         self.ball_min_area_px = ball_min_area_px
         self.fall_tilt_deg, self.fall_frames, self.frames, self.border_px = fall_tilt_deg, fall_frames, frames, border_px
