@@ -84,9 +84,8 @@ class Agent:
         s1 = np.asarray(next_state, dtype=np.float64).reshape(-1)
         e1 = self.q.encode(s1)
         pair = Encoded.stack([self._encs[-1], e1])
-        actions = np.array([action], dtype=np.int64)
-        rewards = self.learned_rewards(self._encs[-1], actions, np.array([reward], dtype=np.float64))
-        self.q.update(pair, actions, rewards, terminal, self.config.gamma, self.config.eta)
+        self.q.update(pair, np.array([action]), np.array([reward], dtype=np.float64), terminal,
+                      self.config.gamma, self.config.eta)
         self._states.append(s1)
         self._encs.append(e1)
         self._actions.append(int(action))
@@ -106,21 +105,10 @@ class Agent:
             self.memory.add(item)
         if cfg.replay_teacher:
             for t in self.teacher:
-                reverse_replay(self.q, t, cfg.gamma, cfg.eta, rewards=self._learned(t))
+                reverse_replay(self.q, t, cfg.gamma, cfg.eta)
                 self.replayed_transitions += len(t.episode)
         if cfg.replay_own:
-            self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta, rewards_of=self._learned)
-
-    def learned_rewards(self, enc: Encoded, actions: np.ndarray, rewards: np.ndarray) -> np.ndarray:
-        """The rewards the updates learn from for the transitions (enc[t], actions[t]): the environment's own here.
-
-        The one seam for a variant that shapes what is learned (`imitq.exploration` adds its bonus); the paper's
-        agent learns the rewards as they are."""
-        return rewards
-
-    def _learned(self, item: EncodedEpisode) -> np.ndarray:
-        ep = item.episode
-        return self.learned_rewards(item.enc, ep.actions, ep.rewards)
+            self.replayed_transitions += self.memory.replay(self.q, cfg.gamma, cfg.eta)
 
     # -- checkpointing ---------------------------------------------------------------------------------------------
     def state_dict(self) -> tuple[dict[str, np.ndarray], dict]:

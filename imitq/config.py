@@ -42,9 +42,6 @@ class AgentConfig:
                             "one half of the state space")
     shared_state_features: bool = option(True, "the 140 state-only generic features shared by all actions "
                                          "(off: an ablation, action features only)")
-    count_bonus: float = option(0.0, "an extension beyond the paper: learn from reward + beta / sqrt(N(s, a) + 1), "
-                                "N the visit pseudo-count of (s, a) on the generic features (imitq/exploration.py); "
-                                "0 is the paper's agent", low=0.0)
     features: FeatureConfig = field(default_factory=FeatureConfig)
 
     def __post_init__(self) -> None:

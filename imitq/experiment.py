@@ -29,11 +29,10 @@ from typing import Any
 import numpy as np
 
 from imitq import atomic
-from imitq.agent import AgentConfig
+from imitq.agent import Agent, AgentConfig
 from imitq.callbacks import Callback, checked
 from imitq.config import SUCCESS_WINDOW
 from imitq.envs import MACRO_ACTION_S, adapt
-from imitq.exploration import make_agent
 from imitq.features import StateSpec
 from imitq.replay import Episode
 
@@ -280,7 +279,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         teacher = load_teacher_episodes(config.teacher_data, state_dim=spec.dim)
     train = adapt(train_env if train_env is not None else config.train_env, **config.env_kwargs)
     test = adapt(test_env if test_env is not None else config.test_env, **config.env_kwargs)
-    agent = make_agent(spec, config.agent, teacher or (), seed=derive_seed(config.seed, 0, AGENT), n_actions=train.n_actions)
+    agent = Agent(spec, config.agent, teacher or (), seed=derive_seed(config.seed, 0, AGENT), n_actions=train.n_actions)
     prog = _Progress(config.window, config.duration_window)
     rows: list[dict] = []
     start_trial = 0

@@ -13,7 +13,7 @@ pass.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,13 +61,10 @@ class EncodedEpisode:
         return cls(episode, q.encode(episode.states))
 
 
-def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float, rewards: np.ndarray | None = None) -> float:
-    """Replay one stored episode in temporally inverted order; returns the sum of |TD error|.
-
-    `rewards` replaces the stored ones for this replay (a variant's shaped rewards); by default the episode's own."""
+def reverse_replay(q: LinearQ, item: EncodedEpisode, gamma: float, eta: float) -> float:
+    """Replay one stored episode in temporally inverted order; returns the sum of |TD error|."""
     ep = item.episode
-    return q.update(item.enc, ep.actions, ep.rewards if rewards is None else rewards, ep.terminal, gamma, eta,
-                    reverse=True)
+    return q.update(item.enc, ep.actions, ep.rewards, ep.terminal, gamma, eta, reverse=True)
 
 
 class EpisodeMemory:
@@ -95,13 +92,10 @@ class EpisodeMemory:
     def count(self, source: str) -> int:
         return sum(1 for it in self._items if it.episode.source == source)
 
-    def replay(self, q: LinearQ, gamma: float, eta: float,
-               rewards_of: Callable[[EncodedEpisode], np.ndarray] | None = None) -> int:
-        """Reverse-replay every stored episode, oldest first; returns the number of transitions replayed.
-
-        `rewards_of(item)`, if given, gives the rewards each episode is replayed with (see `reverse_replay`)."""
+    def replay(self, q: LinearQ, gamma: float, eta: float) -> int:
+        """Reverse-replay every stored episode, oldest first; returns the number of transitions replayed."""
         n = 0
         for it in self._items:
-            reverse_replay(q, it, gamma, eta, rewards=None if rewards_of is None else rewards_of(it))
+            reverse_replay(q, it, gamma, eta)
             n += len(it.episode)
         return n

@@ -85,7 +85,7 @@ def test_every_option_is_declared_with_help_and_checked_in_one_place():
 # A value other than the default for every AgentConfig field, and the flags that set it.
 AGENT_ARGV = {
     "setup": (["--setup", "iii"], "iii"), "gamma": (["--gamma", "0.9"], 0.9), "eta": (["--eta", "0.1"], 0.1),
-    "epsilon": (["--epsilon", "0.05"], 0.05), "count_bonus": (["--count-bonus", "10"], 10.0),
+    "epsilon": (["--epsilon", "0.05"], 0.05),
     "symmetry": (["--no-symmetry"], False), "shared_state_features": (["--no-shared-state-features"], False),
     "features.subset_sizes": (["--subset-sizes", "1,2"], (1, 2)),
     "features.resolution_1d": (["--resolution-1d", "4"], 4), "features.resolution_2d": (["--resolution-2d", "6"], 6),
