@@ -54,7 +54,7 @@ def _sim_ids() -> tuple[str, str]:
 
 
 def _robot_env(args: argparse.Namespace, task: str) -> Any:
-    return _world("robot_env", args.robot, task, args.perception, args.tracker)
+    return _world("robot_env", args.robot, task, args.perception, args.tracker, args.odometry)
 
 
 def _sim_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -68,8 +68,9 @@ def _sim_options(args: argparse.Namespace) -> dict[str, Any]:
         if args.gait is not None:
             raise CliError("--gait sets the simulated robot's gait; the real robot walks its own")
         return {}
-    if getattr(args, "tracker", None) is not None:
-        raise CliError("--tracker measures a real robot: it needs --robot URL")
+    for flag in ("tracker", "odometry"):
+        if getattr(args, flag, None) is not None:
+            raise CliError(f"--{flag} is the real robot's: it needs --robot URL")
     return _world("sim_env_options", args.perception, args.variation, args.start_pose, args.gait)
 
 
@@ -141,6 +142,9 @@ def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
         g.add_argument("--robot", metavar="URL", help="run on the robot (serial://, socket://, lirc-dev://, lirc://, "
                                                       "dry:; tasks.hardware.make_robot_env)")
         g.add_argument("--tracker", metavar="SPEC", help="with --robot: an overhead tracker, overhead:SOURCE?calib=FILE")
+        g.add_argument("--odometry", metavar="FILE",
+                       help="with --robot and a head camera: the robot's primitive calibration (imitq hardware "
+                            "calibrate --out FILE), the world model's motion model (default: the model's own table)")
 
 
 def _hand_coded() -> Any:

@@ -84,14 +84,16 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
     return opts
 
 
-def robot_env(url: str, task: str, perception: str | None = None, tracker: str | None = None) -> Any:
+def robot_env(url: str, task: str, perception: str | None = None, tracker: str | None = None,
+              odometry: str | None = None) -> Any:
     """The robot at `url` as a dm_env (`tasks.hardware.make_robot_env`); `perception` "camera:DEVICE?calib=FILE"
-    and `tracker` "overhead:SOURCE?calib=FILE" measure the state, so nobody types during an episode."""
+    and `tracker` "overhead:SOURCE?calib=FILE" measure the state, so nobody types during an episode; `odometry` (a
+    calibration file) is the world model's motion model."""
     try:
         from tasks.hardware import make_robot_env
     except ImportError as exc:
         raise WorldError(f"--robot needs tasks.hardware.make_robot_env, which is not available ({exc})") from exc
-    return make_robot_env(url, task=task, perception=perception, tracker=tracker)
+    return make_robot_env(url, task=task, perception=perception, tracker=tracker, odometry=odometry)
 
 
 def trial_progress() -> Any:

@@ -153,6 +153,22 @@ def measure_primitives(
     return result
 
 
+def calibration_document(params: GaitParams | None = None, repeats: int = 5, seed: int = 0) -> dict:
+    """The calibration file a robot walking `params` gives (`tasks.hardware.calibrate`'s schema, "measured_by":
+    "simulation"): `repeats` samples of each primitive from randomised starts, as `imitq hardware calibrate` measures
+    a real robot, without a tape measure's or a tracker's error. `tasks.hardware.calibrate.load_odometry` reads it."""
+    from tasks.hardware.calibrate import build_calibration
+
+    measured = measure_primitives(n=repeats, seed=seed, params=params)
+    to_file = np.array(_TO_FILE_UNITS)
+    samples = {name: [dict(zip(("dx", "dy", "dyaw"), row.tolist(), strict=True)) for row in p["samples"] * to_file]
+               for name, p in measured["primitives"].items()}
+    return build_calibration(samples, robot="simulation", measured_by="simulation")
+
+
+_TO_FILE_UNITS = (0.01, 0.01, 1.0)  # measure_primitives' cm, cm, deg to a calibration file's m, m, deg
+
+
 def random_sequence(n_actions: int, seed: int = 0, timestep: float | None = None, *, params: GaitParams | None = None) -> dict:
     """n_actions consecutive random actions (random timing jitter) from home; counts falls (the robot is not reset).
 

@@ -52,7 +52,7 @@ def _sub(cmd: str):
 
 # the protocol options of `train` (not learner options); everything else it takes must be an AgentConfig field
 TRAIN_PROTOCOL = {"help", "trials", "seed", "out", "teacher_data", "window", "resume", "robot", "rerun", "rerun_every",
-                  "rerun_episodes", "preset", "perception", "variation", "start_pose", "tracker", "gait"}
+                  "rerun_episodes", "preset", "perception", "variation", "start_pose", "tracker", "odometry", "gait"}
 
 
 def test_the_cli_exposes_every_agent_config_field_and_nothing_else():

@@ -43,7 +43,7 @@ _TRANSMITTER_KW = ("timeout", "retries", "retry_delay", "boot_wait")
 
 def make_robot_env(url: str, *, task: str = "scoring_test", perception: PerceptionSource | str | None = None,
                    tracker: PerceptionSource | str | None = None, speedup: float | None = None,
-                   world_model: Any = None, **kw: Any):
+                   world_model: Any = None, odometry: Any = None, **kw: Any):
     """Open the robot at `url` (serial://, socket://, lirc-dev://, lirc://, dry:) as a `dm_env.Environment`.
 
     Errors are `tasks.hardware.errors` exceptions with one-line messages: `ConfigError` for bad input (a URL, an
@@ -60,6 +60,9 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
     odometry (posts, field lines, centre circle; see `RobotEnv`); by default a new one where `perception` is the head
     camera's spec ("camera:..."), which sees the pose only through them; False (or None elsewhere) holds the last
     measurement instead.
+    `odometry`: the robot's primitive calibration (a `calibrate --out` file, or its table from
+    `tasks.hardware.calibrate.load_odometry`), the motion model of the world model made by default; without it the
+    model's own table, which a robot that walks farther or turns more than the model puts its belief behind.
     Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_sigterm`;
     environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`.
     """
@@ -78,6 +81,7 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
     for spec, option in ((perception, "--perception"), (tracker, "--tracker")):
         if isinstance(spec, str):
             sources.check_spec(spec, option)  # bad input is reported before any device is opened
+    table = _odometry(odometry)
     transmitter = _SharedLink.open(url, **{k: kw[k] for k in _TRANSMITTER_KW if k in kw})
     executor = None
     opened: list[Any] = []
@@ -90,7 +94,10 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         if world_model is None and isinstance(perception, str) and perception.startswith("camera:"):
             from tasks.perception.world_model import WorldModel  # numpy only
 
-            wm = WorldModel(field)
+            wm = WorldModel(field, odometry=table)
+        elif table is not None:
+            raise ConfigError("odometry: it is the motion model of the world model that make_robot_env makes for a head "
+                              "camera (perception='camera:...'); give your own WorldModel its odometry instead")
         # A source object alone keeps its own resets (tests, custom set-ups); named sources and the tracker do not.
         for spec in (tracker, perception if isinstance(perception, str) or tracker is not None else None):
             if spec is not None:
@@ -125,6 +132,24 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
                 pass
         transmitter.close()
         raise
+
+
+def _odometry(odometry: Any) -> Any:
+    """`make_robot_env`'s odometry as a checked table (None: the model's own); bad input is a ConfigError."""
+    if odometry is None or isinstance(odometry, dict):
+        table = odometry
+    else:
+        from tasks.hardware.calibrate import load_odometry  # CalibrationError is a ConfigError: one line
+
+        table = load_odometry(odometry)
+    if table is not None:
+        from tasks.perception.world_model import checked_odometry
+
+        try:
+            checked_odometry(table)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+    return table
 
 
 _MOVES = frozenset(COMMANDS[name] for name in ACTIONS)

@@ -306,9 +306,7 @@ def validate_calibration(data: Any, source: str = "calibration") -> dict[str, di
     return means
 
 
-def load_calibration(path: str | Path) -> dict[str, dict[str, float]]:
-    """Mean displacement per action: {action: {"dx": m, "dy": m, "dyaw": deg}} (robot's start frame)."""
-    path = Path(path)
+def _read(path: Path) -> Any:
     try:
         text = path.read_text()
     except FileNotFoundError:
@@ -316,7 +314,33 @@ def load_calibration(path: str | Path) -> dict[str, dict[str, float]]:
     except OSError as e:
         raise CalibrationError(f"{path}: cannot read the calibration file: {e}") from None
     try:
-        data = json.loads(text)
+        return json.loads(text)
     except json.JSONDecodeError as e:
         raise CalibrationError(f"{path}: not valid JSON: {e}") from None
-    return validate_calibration(data, str(path))
+
+
+def load_calibration(path: str | Path) -> dict[str, dict[str, float]]:
+    """Mean displacement per action: {action: {"dx": m, "dy": m, "dyaw": deg}} (robot's start frame)."""
+    path = Path(path)
+    return validate_calibration(_read(path), str(path))
+
+
+def odometry_from_calibration(data: Any, source: str = "calibration") -> dict:
+    """The world model's odometry table (`tasks.perception.world_model.Odometry`: action index -> (mean, spread) of
+    dx, dy in m and dyaw in rad) from a calibration document: the robot's own primitives as measured."""
+    validate_calibration(data, source)
+    table = {}
+    for index, action in enumerate(ACTIONS):
+        entry = data["primitives"][action]
+        mean, std = entry["mean"], _triple(f"{source}: primitives.{action}.std", entry["std"])
+        if min(std.values()) < 0:
+            raise CalibrationError(f"{source}: primitives.{action}.std: a spread must be >= 0, got {std}")
+        table[index] = ((mean["dx"], mean["dy"], math.radians(mean["dyaw"])),
+                        (std["dx"], std["dy"], math.radians(std["dyaw"])))
+    return table
+
+
+def load_odometry(path: str | Path) -> dict:
+    """`odometry_from_calibration` of the calibration file at `path` (`calibrate --out`)."""
+    path = Path(path)
+    return odometry_from_calibration(_read(path), str(path))

@@ -10,7 +10,8 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
 
 - **Pose** (x, y, heading in the field frame). Prediction: the executed primitive's calibrated mean displacement in the
   robot's frame, with its calibrated spread (scaled by `odometry_inflation`, and at least `odometry_floor`, since
-  primitives near the ball vary more than the table's) as process noise: `PRIMITIVE_ODOMETRY`, the table of
+  primitives near the ball vary more than the table's) as process noise: `odometry=`, the robot's own calibration
+  (`tasks.hardware.calibrate.load_odometry`), by default `PRIMITIVE_ODOMETRY`, the model's table of
   models/robosapien/README.md. Correction:
   each labelled goal post seen egocentrically (the opponent goal's yellow ones and the own goal's blue ones) is a
   range-and-bearing fix on a known landmark; each ground point of the
@@ -71,6 +72,7 @@ PRIMITIVE_ODOMETRY: dict[int, tuple[tuple[float, float, float], tuple[float, flo
     2: ((-0.005, 0.001, math.radians(-32.3)), (0.001, 0.000, math.radians(0.4))),
     3: ((-0.003, -0.001, math.radians(32.5)), (0.001, 0.000, math.radians(0.4))),
 }
+Odometry = dict[int, tuple[tuple[float, float, float], tuple[float, float, float]]]  # PRIMITIVE_ODOMETRY's shape
 WALK_FORWARD = 0
 # The ready phase of a robot put down anywhere (tasks/soccer.py's `start_pose="unknown"`, the robot environment's
 # `_get_ready`): it turns in place, READY_TURN at a time (turn_left, about 32 degrees), until the belief is `ready`, and
@@ -122,6 +124,25 @@ class WorldModelParams:
     unknown_ball_sd: float = 1.5
 
 
+def checked_odometry(table: Any) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+    """An odometry table as arrays: every action of PRIMITIVE_ODOMETRY with a finite mean and a spread >= 0."""
+    if not isinstance(table, dict) or sorted(table) != sorted(PRIMITIVE_ODOMETRY):
+        got = sorted(table) if isinstance(table, dict) else type(table).__name__
+        raise ValueError(f"odometry: expected a table of the actions {sorted(PRIMITIVE_ODOMETRY)}, got {got}")
+    out = {}
+    for action, entry in table.items():
+        try:
+            mean, sd = (np.asarray(v, dtype=np.float64) for v in entry)
+        except (TypeError, ValueError):
+            mean = sd = np.empty(0)
+        if mean.shape != (3,) or sd.shape != (3,) or not (np.all(np.isfinite(mean)) and np.all(np.isfinite(sd))) \
+                or np.any(sd < 0):
+            raise ValueError(f"odometry[{action}]: expected ((dx, dy, dyaw), (sd_dx, sd_dy, sd_dyaw)), finite, "
+                             f"spreads >= 0 (m, rad), got {entry!r}")
+        out[int(action)] = (mean, sd)
+    return out
+
+
 def _rot(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
@@ -157,9 +178,13 @@ def _largest_sd(cov: np.ndarray) -> float:
 class WorldModel:
     """Belief over the robot's pose and the ball's position (see the module docstring)."""
 
-    def __init__(self, field: FieldParams | None = None, params: WorldModelParams | None = None) -> None:
+    def __init__(self, field: FieldParams | None = None, params: WorldModelParams | None = None,
+                 odometry: Odometry | None = None) -> None:
         self.field = field or FieldParams()
         self.params = params or WorldModelParams()
+        # The motion model: the primitives as this robot walks them (a real robot's calibration,
+        # `tasks.hardware.calibrate.load_odometry`), by default the model's own table.
+        self.odometry = checked_odometry(PRIMITIVE_ODOMETRY if odometry is None else odometry)
         self.posts = post_positions(self.field)  # (left, right) on the goal line, as the state takes them
         self.own_posts = post_positions(self.field, "own_goal")  # the own goal's, as an attacker facing it sees them
         self.lines = FieldLines(self.field)  # the markings' map
@@ -238,10 +263,10 @@ class WorldModel:
     # -- prediction ------------------------------------------------------------------------------------------------
     def predict(self, action: int) -> None:
         """The motion model of one executed macro action: the robot's odometry and the ball it may push."""
-        if action not in PRIMITIVE_ODOMETRY:
-            raise ValueError(f"odometry: expected an action in {sorted(PRIMITIVE_ODOMETRY)}, got {action!r}")
+        if action not in self.odometry:
+            raise ValueError(f"odometry: expected an action in {sorted(self.odometry)}, got {action!r}")
         p = self.params
-        mean, sd = (np.asarray(v) for v in PRIMITIVE_ODOMETRY[action])
+        mean, sd = self.odometry[action]
         sd = np.maximum(sd * p.odometry_inflation, p.odometry_floor)
         r = _rot(self.pose[2])
         old_xy = self.pose[:2].copy()
