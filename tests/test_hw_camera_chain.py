@@ -244,19 +244,24 @@ def test_a_setup_iv_policy_scores_through_the_camera_chain(tmp_path, capsys):
     assert outcomes.count("success") >= 9, outcomes
 
 
-def _head_camera_episodes(tmp_path, positions, **world_model) -> tuple[list[str], list[str], np.ndarray]:
+def _head_camera_episodes(tmp_path, positions, *, gait=None, odometry=None, **world_model,
+                          ) -> tuple[list[str], list[str], np.ndarray]:
     """The scoring test through the emulator's head-camera MJPEG stream alone (CameraSource, the robot environment's
     world model, the hand-coded behaviour): the robot's outcomes, the simulation's, and the belief's position error
-    (m) after every action."""
+    (m) after every action. `gait`: GaitParams fields of the emulated robot; `odometry`: make_robot_env's;
+    `world_model`: WorldModelParams fields that differ (a world model made here, without `odometry`)."""
     from dataclasses import replace
 
+    from tasks.gait import GaitParams
     from tasks.perception.world_model import WorldModel, WorldModelParams
 
-    rig = EmulatedRig(DmControlBackend(seed=0, cameras=SimCameras(views=("head",))), tmp_path)
+    robot = {"gait_params": GaitParams(**gait)} if gait else {}
+    rig = EmulatedRig(DmControlBackend(seed=0, cameras=SimCameras(views=("head",)), **robot), tmp_path)
     backend = rig.backend
     try:
-        wm = WorldModel(params=replace(WorldModelParams(), **world_model))
-        env = make_robot_env(rig.url, perception=rig.camera_spec(), world_model=wm, watchdog_s=None)
+        wm = WorldModel(params=replace(WorldModelParams(), **world_model)) if world_model else None
+        env = make_robot_env(rig.url, perception=rig.camera_spec(), world_model=wm, odometry=odometry, watchdog_s=None)
+        wm = env.world_model
         seen, truth, errors = [], [], []
         try:
             for k in positions:

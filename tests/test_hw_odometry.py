@@ -7,6 +7,7 @@ import math
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,9 @@ from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.calibrate import build_calibration, load_odometry, odometry_from_calibration  # noqa: E402
 from tasks.hardware.errors import CalibrationError, ConfigError  # noqa: E402
 from tasks.perception.world_model import PRIMITIVE_ODOMETRY, WorldModel  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_hw_camera_chain import _head_camera_episodes  # noqa: E402
 
 SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
 FAST_ROBOT = {"stride_forward": 0.12, "stride_backward": 0.08, "turn": 0.085}  # 19 cm, 41 deg (the benchmark's `fast`)
@@ -87,32 +91,6 @@ def test_imitq_takes_the_odometry_with_the_robot_only(tmp_path):
     assert bad.returncode == 2 and bad.stderr.strip().endswith("none.json: calibration file not found"), bad.stderr
 
 
-def _belief_errors(tmp_path, positions, odometry) -> tuple[list[str], np.ndarray]:
-    """The fast robot's scoring test through the head-camera chain: the simulation's outcomes and the belief's
-    position error (m) after every action."""
-    from tasks.behaviors import HandCodedPolicy
-    from tasks.gait import GaitParams
-    from tasks.hardware.emulator import DmControlBackend
-    from tasks.hardware.rig import EmulatedRig
-    from tasks.hardware.sim_cameras import SimCameras
-
-    backend = DmControlBackend(seed=0, cameras=SimCameras(views=("head",)), gait_params=GaitParams(**FAST_ROBOT))
-    with EmulatedRig(backend, tmp_path) as rig:
-        env = make_robot_env(rig.url, perception=rig.camera_spec(), odometry=odometry, watchdog_s=None)
-        wm, truth, errors = env.world_model, [], []
-        try:
-            for k in positions:
-                policy = HandCodedPolicy()
-                ts = env.reset(position=k)
-                while not ts.last():
-                    ts = env.step(policy(ts.observation["state"]))
-                    errors.append(np.hypot(*(backend.physics.robot_pose()[:2] - wm.pose[:2])))
-                truth.append(backend._env.task.outcome)
-        finally:
-            env.close()
-    return truth, np.asarray(errors)
-
-
 @pytest.mark.slow
 def test_a_robot_that_walks_farther_is_believed_where_it_is_with_its_own_calibration(tmp_path):
     """Closed loop: the emulated robot walks 19 cm and turns 41 deg a primitive against the model's 12.6 cm and 32 deg.
@@ -123,8 +101,8 @@ def test_a_robot_that_walks_farther_is_believed_where_it_is_with_its_own_calibra
 
     positions = (4,) if SMALL else (0, 4, 8)
     calib = atomic.write_json(tmp_path / "calib.json", calibration_document(GaitParams(**FAST_ROBOT), repeats=5))
-    truth_own, own = _belief_errors(tmp_path / "own", positions, calib)
-    truth_model, model = _belief_errors(tmp_path / "model", positions, None)
+    _, truth_own, own = _head_camera_episodes(tmp_path / "own", positions, gait=FAST_ROBOT, odometry=calib)
+    _, truth_model, model = _head_camera_episodes(tmp_path / "model", positions, gait=FAST_ROBOT)
     print(f"fast robot, positions {positions}: {truth_own} with its calibration, {truth_model} with the model's table; "
           f"belief error median {100 * np.median(own):.1f} / {100 * np.median(model):.1f} cm")
     assert truth_own == ["success"] * len(positions)
