@@ -18,7 +18,7 @@ Conditions (the same emulator seed, run one after the other):
 - `lines`: the world model as `make_robot_env` builds it for a head camera (posts, lines and centre circle);
 - `posts_only`: the same world model with its line and centre-circle fixes off (`WorldModelParams.field_lines`), so
   the pose comes from the posts and odometry alone (the baseline of the scoring test's ratios);
-- `no_ready`: `lines` without the robot environment's ready phase (`tasks.perception.world_model.READY_TURNS` set to 0),
+- `no_ready`: `lines` without the robot environment's ready phase (`WorldModelParams.ready_turns` 0),
   the baseline of the training situations' ratios: a training situation's robot is put down anywhere, so its pose and
   the ball are unknown until seen; without the ready phase an episode whose first frame lacks them cannot start.
 
@@ -45,8 +45,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-CONDITIONS = {"lines": {}, "posts_only": {"field_lines": False}, "no_ready": {}}  # world-model parameters that differ
-NO_READY = ("no_ready",)  # conditions run with the ready phase off
+CONDITIONS = {"lines": {}, "posts_only": {"field_lines": False}, "no_ready": {"ready_turns": 0}}  # world-model params
 
 
 def run(condition: str, positions: int, speedup: float, seed: int, task: str = "scoring_test") -> dict:
@@ -57,20 +56,16 @@ def run(condition: str, positions: int, speedup: float, seed: int, task: str = "
     from tasks.hardware.executor import MACRO_ACTION_S
     from tasks.hardware.rig import EmulatedRig
     from tasks.hardware.sim_cameras import SimCameras
-    from tasks.perception import world_model as world_model_lib
     from tasks.perception.world_model import WorldModel, WorldModelParams
 
     backend = DmControlBackend(seed=seed, cameras=SimCameras(views=("head",)))
     tmp = tempfile.TemporaryDirectory()
     rig = EmulatedRig(backend, tmp.name, speedup=speedup)
-    ready = world_model_lib.READY_TURNS
     try:
         wm = WorldModel(params=replace(WorldModelParams(), **CONDITIONS[condition]))
         env = make_robot_env(rig.url, task=task, perception=rig.camera_spec(), world_model=wm, watchdog_s=None)
         outcomes, sim_outcomes, misses, true_goal_steps, pos_err, head_err = [], [], [], [], [], []
         ready_turns, not_started = [], 0
-        if condition in NO_READY:
-            world_model_lib.READY_TURNS = 0
         t0 = time.perf_counter()
         for k in range(positions):
             policy = HandCodedPolicy()
@@ -98,7 +93,6 @@ def run(condition: str, positions: int, speedup: float, seed: int, task: str = "
         wall = time.perf_counter() - t0
         env.close()
     finally:
-        world_model_lib.READY_TURNS = ready
         rig.close()
         tmp.cleanup()
     return {"condition": condition, "episodes": positions, "outcomes": outcomes, "sim_outcomes": sim_outcomes,

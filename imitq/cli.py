@@ -68,9 +68,9 @@ def _sim_options(args: argparse.Namespace) -> dict[str, Any]:
         if args.gait is not None:
             raise CliError("--gait sets the simulated robot's gait; the real robot walks its own")
         return {}
-    for flag in ("tracker", "odometry"):
+    for flag, what in (("tracker", "measures a real robot"), ("odometry", "is a real robot's calibration")):
         if getattr(args, flag, None) is not None:
-            raise CliError(f"--{flag} is the real robot's: it needs --robot URL")
+            raise CliError(f"--{flag} {what}: it needs --robot URL")
     return _world("sim_env_options", args.perception, args.variation, args.start_pose, args.gait)
 
 

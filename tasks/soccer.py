@@ -257,14 +257,14 @@ class SoccerTask(base.Task):
 
     def _get_ready(self, physics: SoccerPhysics) -> None:
         """The ready phase of a robot put down anywhere, as the robot environment's (`RobotEnv._get_ready`): it turns
-        in place, `READY_TURN` at a time and at most `READY_TURNS` (tasks/perception/world_model.py), until the belief
+        in place, `READY_TURN` at a time and at most a full circle (`WorldModel.ready_turns_max`), until the belief
         is `ready`; each turn is a whole macro action on the physics, its odometry and frame enter the belief. The turns
         are not part of the episode: the episode's clock (the physics time) starts at 0 after them, as the robot's
         elapsed time does. What they do to the ball is the first step's to find (a ball turned out counts there)."""
         from tasks.perception import world_model as world_model_lib
 
         self._update_belief(physics)
-        while not self.world_model.ready and self.ready_turns < world_model_lib.READY_TURNS:
+        while not self.world_model.ready and self.ready_turns < self.world_model.ready_turns_max:
             ctrl = self.plan(world_model_lib.READY_TURN, physics)  # the turn's odometry enters at the next update
             self._runner.run(physics, ctrl[:-1])
             physics.data.ctrl[:] = ctrl[-1]

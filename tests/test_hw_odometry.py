@@ -85,7 +85,8 @@ def test_imitq_takes_the_odometry_with_the_robot_only(tmp_path):
     imitq = [sys.executable, "-c", "import sys; from imitq.cli import main; sys.exit(main())"]
     sim = subprocess.run(imitq + ["evaluate", "--policy", "handcoded", "--odometry", "calib.json"], cwd=tmp_path,
                          capture_output=True, text=True)
-    assert sim.returncode == 2 and sim.stderr.strip() == "imitq: error: --odometry is the real robot's: it needs --robot URL"
+    assert sim.returncode == 2
+    assert sim.stderr.strip() == "imitq: error: --odometry is a real robot's calibration: it needs --robot URL"
     bad = subprocess.run(imitq + ["evaluate", "--policy", "handcoded", "--robot", "dry:", "--odometry", "none.json"],
                          cwd=tmp_path, capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.strip().endswith("none.json: calibration file not found"), bad.stderr

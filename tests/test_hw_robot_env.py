@@ -422,7 +422,7 @@ class TurningRobot(Scripted):
 def test_a_training_start_turns_in_place_until_posts_and_ball_are_seen():
     """Put down anywhere, a robot with a world model and a head camera alone knows neither its pose nor the ball: the
     ready phase turns it (turn_left, not part of the episode) until both are measured, then the episode starts."""
-    from tasks.perception.world_model import READY_TURNS, WorldModel
+    from tasks.perception.world_model import WorldModel
 
     clock = Clock()
     tx = DryTransmitter(clock=clock)
@@ -432,7 +432,7 @@ def test_a_training_start_turns_in_place_until_posts_and_ball_are_seen():
     env = RobotEnv(ex, cam, task="training", world_model=WorldModel())
     ts = env.reset()
     assert ts.first() and env.steps == 0 and env.elapsed_s == 0.0
-    assert 0 < env.ready_turns <= READY_TURNS and tx.sent.count("turn_left") == env.ready_turns
+    assert 0 < env.ready_turns <= env.world_model.ready_turns_max and tx.sent.count("turn_left") == env.ready_turns
     truth = np.array(start)
     truth[2] += env.ready_turns * math.radians(32.5)
     assert np.hypot(*(env.world_model.pose[:2] - truth[:2])) < 0.02
@@ -442,14 +442,19 @@ def test_a_training_start_turns_in_place_until_posts_and_ball_are_seen():
     assert env.steps == 1
 
 
-def test_the_ready_phase_gives_up_after_a_full_circle_and_a_known_start_needs_none():
-    from tasks.perception.world_model import READY_TURNS, WorldModel
+@pytest.mark.parametrize("turn_deg, circle", [(None, 11), (25.0, 14), (41.0, 9)])
+def test_the_ready_phase_gives_up_after_a_full_circle_of_the_robots_turn_and_a_known_start_needs_none(turn_deg, circle):
+    from tasks.perception.world_model import PRIMITIVE_ODOMETRY, READY_TURN, WorldModel
 
+    table = dict(PRIMITIVE_ODOMETRY)
+    if turn_deg is not None:  # a robot whose calibration says it turns by this much
+        (dx, dy, _), sd = table[READY_TURN]
+        table[READY_TURN] = ((dx, dy, math.radians(turn_deg)), sd)
     blind = Measurement()
-    env, tx = _env(Scripted(*[blind] * (READY_TURNS + 1)), task="training", world_model=WorldModel())
+    env, tx = _env(Scripted(*[blind] * (circle + 1)), task="training", world_model=WorldModel(odometry=table))
     with pytest.raises(PerceptionError, match="no robot and no ball"):
         env.reset()
-    assert tx.sent.count("turn_left") == READY_TURNS == env.ready_turns and tx.sent[-1] == "stop"
+    assert tx.sent.count("turn_left") == circle == env.ready_turns and tx.sent[-1] == "stop"
     env, tx = _env(Scripted(Measurement(ball_ego=(0.5, 0.0))), world_model=WorldModel())  # the scoring test
     env.reset()
     assert env.ready_turns == 0 and "turn_left" not in tx.sent

@@ -288,8 +288,6 @@ def test_an_unknown_start_turns_the_robot_until_its_belief_is_ready_and_the_cloc
     """start_pose="unknown": the world model is not given the start; the ready phase's turns act on the physics (the
     robot ends turned by them against the same situation with the pose given), the belief is then localised near the
     truth, and the episode's clock starts at 0."""
-    from tasks.perception.world_model import READY_TURNS
-
     turned = []
     for seed in range(4):
         given = tasks.load("training", seed=seed, perception="camera")
@@ -297,7 +295,7 @@ def test_an_unknown_start_turns_the_robot_until_its_belief_is_ready_and_the_cloc
         given.reset()
         unknown.reset()
         task, wm = unknown.task, unknown.task.world_model
-        assert given.task.ready_turns == 0 and 0 <= task.ready_turns <= READY_TURNS
+        assert given.task.ready_turns == 0 and 0 <= task.ready_turns <= wm.ready_turns_max == 11
         assert unknown.physics.data.time == 0.0
         start, now = given.physics.robot_pose(), unknown.physics.robot_pose()
         turn = math.remainder(now[2] - start[2], 2 * math.pi)

@@ -159,7 +159,8 @@ class RobotEnv(dm_env.Environment):
 
         A world model that starts without a pose (a training situation: the robot is put down anywhere) or without the
         ball has nothing to act on until a goal's two posts and the ball are in view. The robot turns in place, one
-        `READY_TURN` at a time and at most `READY_TURNS` (a full circle; both in tasks/perception/world_model.py),
+        `READY_TURN` at a time (tasks/perception/world_model.py) and at most a full circle of its turn
+        (`WorldModel.ready_turns_max`, from the world model's odometry: the robot's calibration, if given it),
         until the belief is `ready`: `localised` (a far goal seen obliquely places the robot within decimetres only; a
         nearer view fixes it) and the ball measured, as a RoboCup robot looks around before kick-off. The turns are not
         part of the episode: no steps, no reward, no robot time; the odometry of each enters the belief. An emergency
@@ -170,7 +171,7 @@ class RobotEnv(dm_env.Environment):
         if self.world_model is None:
             return m
         turn = world_model_lib.READY_TURN
-        while not self.world_model.ready and self.ready_turns < world_model_lib.READY_TURNS:
+        while not self.world_model.ready and self.ready_turns < self.world_model.ready_turns_max:
             self.executor.tick()
             self.executor.execute(turn)
             self._odometry = turn

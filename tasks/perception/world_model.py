@@ -75,10 +75,10 @@ PRIMITIVE_ODOMETRY: dict[int, tuple[tuple[float, float, float], tuple[float, flo
 Odometry = dict[int, tuple[tuple[float, float, float], tuple[float, float, float]]]  # PRIMITIVE_ODOMETRY's shape
 WALK_FORWARD = 0
 # The ready phase of a robot put down anywhere (tasks/soccer.py's `start_pose="unknown"`, the robot environment's
-# `_get_ready`): it turns in place, READY_TURN at a time (turn_left, about 32 degrees), until the belief is `ready`, and
-# at most READY_TURNS times (a full circle). Action indices are tasks.gait.ACTION_NAMES' (tests/test_world_model.py).
+# `_get_ready`): it turns in place, READY_TURN at a time (turn_left), until the belief is `ready`, and at most a full
+# circle of this robot's turn (`WorldModel.ready_turns_max`: 11 of the model's 32.5 degrees). Action indices are
+# tasks.gait.ACTION_NAMES' (tests/test_world_model.py).
 READY_TURN = 3
-READY_TURNS = 11
 _GATE_2D = 13.82  # chi-square, 2 degrees of freedom, 99.9 %
 _GATE_3D = 16.27  # chi-square, 3 degrees of freedom, 99.9 %
 _GATE_4D = 18.47  # chi-square, 4 degrees of freedom, 99.9 %
@@ -122,6 +122,9 @@ class WorldModelParams:
     initial_pose_sd: tuple[float, float, float] = (0.02, 0.02, math.radians(2.0))
     unknown_pose_sd: tuple[float, float, float] = (1.5, 1.0, math.pi)
     unknown_ball_sd: float = 1.5
+    # The ready phase's most turns; None: the number that comes nearest a full circle of the odometry's READY_TURN
+    # (0: no ready phase).
+    ready_turns: int | None = None
 
 
 def checked_odometry(table: Any) -> dict[int, tuple[np.ndarray, np.ndarray]]:
@@ -538,6 +541,14 @@ class WorldModel:
         """Whether the belief places the robot well enough to match line points to markings: the heading known (within
         `prior_heading_sd`) and the position within `line_gate`."""
         return self._heading_known() and self.position_sd <= self.params.line_gate
+
+    @property
+    def ready_turns_max(self) -> int:
+        """The most turns of a ready phase: `params.ready_turns`, by default those nearest a full circle of this
+        robot's READY_TURN (11 of the model's table's 32.5 degrees; 14 of a robot that turns 25)."""
+        if self.params.ready_turns is not None:
+            return self.params.ready_turns
+        return max(1, round(2 * math.pi / max(abs(float(self.odometry[READY_TURN][0][2])), 1e-3)))
 
     @property
     def ready(self) -> bool:
