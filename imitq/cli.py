@@ -68,10 +68,9 @@ def _sim_options(args: argparse.Namespace) -> dict[str, Any]:
         if args.gait is not None:
             raise CliError("--gait sets the simulated robot's gait; the real robot walks its own")
         return {}
-    for flag, what in (("tracker", "measures a real robot"), ("odometry", "is a real robot's calibration")):
-        if getattr(args, flag, None) is not None:
-            raise CliError(f"--{flag} {what}: it needs --robot URL")
-    return _world("sim_env_options", args.perception, args.variation, args.start_pose, args.gait)
+    if getattr(args, "tracker", None) is not None:
+        raise CliError("--tracker measures a real robot: it needs --robot URL")
+    return _world("sim_env_options", args.perception, args.variation, args.start_pose, args.gait, args.odometry)
 
 
 def _note_teacher_conditions(teacher_data: str | None, robot: str | None, env_kwargs: dict[str, Any]) -> None:
@@ -135,6 +134,10 @@ def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
     g.add_argument("--gait", metavar="FILE",
                    help="simulation: the gait, a JSON file of tasks.gait.GaitParams fields (python -m tasks.sim2real's "
                         "fit to a robot's calibration; default the model's own)")
+    g.add_argument("--odometry", metavar="FILE",
+                   help="a robot's primitive calibration (imitq hardware calibrate --out FILE) as the world model's "
+                        "motion model: with --robot and a head camera, or in the simulation with --perception camera "
+                        "(beside --gait, the gait fitted to the same file); default the model's own table")
     g.add_argument("--start-pose", metavar="WHAT",
                    help="simulation: given (default: the world model is told the start) or unknown (a ready phase "
                         "turns the robot until it is localised; needs camera perception or a noise variation)")
@@ -142,9 +145,6 @@ def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
         g.add_argument("--robot", metavar="URL", help="run on the robot (serial://, socket://, lirc-dev://, lirc://, "
                                                       "dry:; tasks.hardware.make_robot_env)")
         g.add_argument("--tracker", metavar="SPEC", help="with --robot: an overhead tracker, overhead:SOURCE?calib=FILE")
-        g.add_argument("--odometry", metavar="FILE",
-                       help="with --robot and a head camera: the robot's primitive calibration (imitq hardware "
-                            "calibrate --out FILE), the world model's motion model (default: the model's own table)")
 
 
 def _hand_coded() -> Any:

@@ -32,13 +32,15 @@ def sim_ids() -> tuple[str, str]:
 
 
 def sim_env_options(perception: str | None = None, variation: str | None = None,
-                    start_pose: str | None = None, gait: str | None = None) -> dict[str, Any]:
-    """The simulated envs' keywords for `--perception MODE`, `--variation NAME|FILE`, `--start-pose` and `--gait FILE`,
-    checked, as plain data.
+                    start_pose: str | None = None, gait: str | None = None,
+                    odometry: str | None = None) -> dict[str, Any]:
+    """The simulated envs' keywords for `--perception MODE`, `--variation NAME|FILE`, `--start-pose`, `--gait FILE`
+    and `--odometry FILE`, checked, as plain data.
 
-    The variation and the gait are resolved to their fields (`tasks.variation.Variation`, `tasks.gait.GaitParams`), so
-    a run's config.json, its policy file and a teacher dataset record exactly the conditions they came from. Ground
-    truth, nominal physics, a given start pose and the default gait add nothing.
+    The variation, the gait and the odometry are resolved to their fields (`tasks.variation.Variation`,
+    `tasks.gait.GaitParams`, the world model's table), so a run's config.json, its policy file and a teacher dataset
+    record exactly the conditions they came from. Ground truth, nominal physics, a given start pose, the default gait
+    and the model's odometry add nothing.
     """
     opts: dict[str, Any] = {}
     if perception is not None:
@@ -81,6 +83,20 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
             raise WorldError(f"--gait: {exc}") from exc
         if params != GaitParams():
             opts["gait_params"] = asdict(params)
+    if odometry is not None:
+        from tasks.hardware.calibrate import load_odometry
+        from tasks.hardware.errors import CalibrationError
+        from tasks.perception.world_model import odometry_as_data
+        from tasks.soccer import has_world_model
+        from tasks.variation import Variation
+
+        if not has_world_model(opts.get("perception", "ground_truth"), Variation.coerce(opts.get("variation"))):
+            raise WorldError("--odometry is the world model's motion model: in the simulation it needs --perception "
+                             "camera (or a noise variation)")
+        try:
+            opts["odometry"] = odometry_as_data(load_odometry(odometry))
+        except CalibrationError as exc:
+            raise WorldError(f"--odometry: {exc}") from exc
     return opts
 
 

@@ -41,7 +41,9 @@ def load(name: str, *, seed: int | None = None, **task_kwargs: Any):
     name of `tasks.variation.PRESETS` or a JSON file), `variation_draw` ("uniform", or "extremes" for stress tests),
     `perception` ("ground_truth" or "camera": the head camera and the world model), `start_pose` ("given", or
     "unknown": the world model starts without the robot's pose and a ready phase turns the robot until it is
-    localised), `gait_params`, `field`, `time_limit`, `xml_path`, and `position` for the scoring test.
+    localised), `odometry` (the world model's motion model: a robot's calibration as
+    `tasks.hardware.calibrate.load_odometry` gives it, or its plain data; by default the model's table), `gait_params`,
+    `field`, `time_limit`, `xml_path`, and `position` for the scoring test.
     """
     if name not in TASK_NAMES:
         raise ValueError(f"unknown task {name!r}; expected one of {list(TASK_NAMES)}")

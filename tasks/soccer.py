@@ -54,14 +54,31 @@ START_POSES = ("given", "unknown")
 SCORING_BALL_ANGLES_DEG = tuple(-90.0 + 180.0 * (k + 0.5) / 10 for k in range(10))  # -81, -63, ..., 81
 
 
+def has_world_model(perception: str, variation: Variation) -> bool:
+    """Whether the task keeps a belief (`tasks.perception.world_model.WorldModel`): camera perception and noisy
+    measurements do, the exact state does not."""
+    return perception == "camera" or bool(variation.position_noise or variation.heading_noise)
+
+
 def check_start_pose(start_pose: str, perception: str, variation: Variation) -> None:
-    """ValueError unless `start_pose` is one of START_POSES and, where "unknown", something holds a belief: a world
-    model, which camera perception and noisy measurements have and the exact state has not."""
+    """ValueError unless `start_pose` is one of START_POSES and, where "unknown", something holds a belief."""
     if start_pose not in START_POSES:
         raise ValueError(f"start_pose must be one of {START_POSES}, got {start_pose!r}")
-    if start_pose == "unknown" and perception != "camera" and not (variation.position_noise or variation.heading_noise):
+    if start_pose == "unknown" and not has_world_model(perception, variation):
         raise ValueError("start_pose='unknown' needs a world model: perception='camera', or a variation with "
                          "position_noise or heading_noise")
+
+
+def _check_odometry(odometry: Any, perception: str, variation: Variation) -> Any:
+    """`odometry` (a table, or its plain data as a run's config.json holds it) checked; None: the model's own."""
+    if odometry is None:
+        return None
+    if not has_world_model(perception, variation):
+        raise ValueError("odometry is the world model's motion model: it needs perception='camera', or a variation "
+                         "with position_noise or heading_noise")
+    from tasks.perception.world_model import checked_odometry
+
+    return checked_odometry(odometry)
 
 
 def scoring_situation(field: FieldParams, k: int) -> tuple[tuple[float, float, float], tuple[float, float]]:
@@ -146,7 +163,7 @@ class SoccerTask(base.Task):
                  variation: Variation | dict[str, Any] | None = None,
                  gait_params: gait.GaitParams | dict[str, Any] | None = None,
                  time_limit: float = TIME_LIMIT, perception: str = "ground_truth",
-                 variation_draw: str = "uniform", start_pose: str = "given") -> None:
+                 variation_draw: str = "uniform", start_pose: str = "given", odometry: Any = None) -> None:
         super().__init__(random=random)
         if perception not in PERCEPTION_MODES:
             raise ValueError(f"perception must be one of {PERCEPTION_MODES}, got {perception!r}")
@@ -169,6 +186,7 @@ class SoccerTask(base.Task):
         self._field = field or FieldParams()
         self._variation = Variation.coerce(variation)
         check_start_pose(start_pose, perception, self._variation)
+        self._odometry = _check_odometry(odometry, perception, self._variation)
         self._draw = check_draw(variation_draw)
         self._gait_params = gait_params or gait.GaitParams()
         self._runner: MacroRunner | None = None
@@ -194,10 +212,10 @@ class SoccerTask(base.Task):
 
                 prepare_gl_context()  # the camera makes a GL context (tasks/gl.py says why this comes first)
                 self.camera = CameraPerception(physics, field=self._field)
-            if self.perception_mode == "camera" or self._variation.position_noise or self._variation.heading_noise:
+            if has_world_model(self.perception_mode, self._variation):
                 from tasks.perception.world_model import WorldModel
 
-                self.world_model = WorldModel(self._field)
+                self.world_model = WorldModel(self._field, odometry=self._odometry)
         if self.camera is not None:
             self.camera.reset()
         self._last_action = None

@@ -81,12 +81,13 @@ def test_make_robot_env_gives_its_world_model_the_file_and_refuses_it_without_on
         make_robot_env("dry:", odometry=tmp_path / "none.json")
 
 
-def test_imitq_takes_the_odometry_with_the_robot_only(tmp_path):
+def test_imitq_takes_the_odometry_where_a_world_model_uses_it(tmp_path):
     imitq = [sys.executable, "-c", "import sys; from imitq.cli import main; sys.exit(main())"]
     sim = subprocess.run(imitq + ["evaluate", "--policy", "handcoded", "--odometry", "calib.json"], cwd=tmp_path,
                          capture_output=True, text=True)
-    assert sim.returncode == 2
-    assert sim.stderr.strip() == "imitq: error: --odometry is a real robot's calibration: it needs --robot URL"
+    assert sim.returncode == 2 and sim.stderr.strip() == ("imitq: error: --odometry is the world model's motion model: "
+                                                          "in the simulation it needs --perception camera (or a noise "
+                                                          "variation)")
     bad = subprocess.run(imitq + ["evaluate", "--policy", "handcoded", "--robot", "dry:", "--odometry", "none.json"],
                          cwd=tmp_path, capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.strip().endswith("none.json: calibration file not found"), bad.stderr
@@ -108,3 +109,29 @@ def test_a_robot_that_walks_farther_is_believed_where_it_is_with_its_own_calibra
           f"belief error median {100 * np.median(own):.1f} / {100 * np.median(model):.1f} cm")
     assert truth_own == ["success"] * len(positions)
     assert np.median(own) < 0.5 * np.median(model) and np.median(own) < 0.02
+
+
+def test_the_simulation_records_and_uses_the_odometry_of_a_calibration_file(tmp_path):
+    """`--odometry FILE` in the simulation: resolved to plain data (a run's config.json records the table, not the
+    path), which the task's world model predicts with; refused where the task keeps no world model."""
+    import json
+
+    import tasks
+    from imitq.cli_world import WorldError, sim_env_options
+
+    path = atomic.write_json(tmp_path / "calib.json", _document())
+    opts = sim_env_options("camera", None, None, None, str(path))
+    assert json.loads(json.dumps(opts)) == opts and set(opts) == {"perception", "odometry"}
+    env = tasks.load("scoring_test", seed=0, **opts)
+    env.reset()
+    want = odometry_from_calibration(_document())
+    for action, (mean, sd) in want.items():
+        np.testing.assert_allclose(env.task.world_model.odometry[action][0], mean)
+        np.testing.assert_allclose(env.task.world_model.odometry[action][1], sd)
+    env.close()
+    with pytest.raises(WorldError, match="needs --perception camera"):
+        sim_env_options(None, None, None, None, str(path))
+    with pytest.raises(WorldError, match="--odometry: .*none.json: calibration file not found"):
+        sim_env_options("camera", None, None, None, str(tmp_path / "none.json"))
+    with pytest.raises(ValueError, match="odometry is the world model's motion model"):
+        tasks.load("scoring_test", odometry=opts["odometry"])

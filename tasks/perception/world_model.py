@@ -128,9 +128,16 @@ class WorldModelParams:
 
 
 def checked_odometry(table: Any) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-    """An odometry table as arrays: every action of PRIMITIVE_ODOMETRY with a finite mean and a spread >= 0."""
-    if not isinstance(table, dict) or sorted(table) != sorted(PRIMITIVE_ODOMETRY):
-        got = sorted(table) if isinstance(table, dict) else type(table).__name__
+    """An odometry table as arrays: every action of PRIMITIVE_ODOMETRY with a finite mean and a spread >= 0. The
+    actions may be given as their index or its string (a table as JSON holds it: `odometry_as_data`)."""
+    keys = None
+    if isinstance(table, dict):
+        try:
+            keys = sorted(int(k) for k in table if not isinstance(k, bool))
+        except (TypeError, ValueError):
+            keys = None
+    if keys != sorted(PRIMITIVE_ODOMETRY) or len(table) != len(keys):
+        got = sorted(map(str, table)) if isinstance(table, dict) else type(table).__name__
         raise ValueError(f"odometry: expected a table of the actions {sorted(PRIMITIVE_ODOMETRY)}, got {got}")
     out = {}
     for action, entry in table.items():
@@ -144,6 +151,12 @@ def checked_odometry(table: Any) -> dict[int, tuple[np.ndarray, np.ndarray]]:
                              f"spreads >= 0 (m, rad), got {entry!r}")
         out[int(action)] = (mean, sd)
     return out
+
+
+def odometry_as_data(table: Any) -> dict[str, list[list[float]]]:
+    """An odometry table as plain JSON data ({"0": [[dx, dy, dyaw], [sd_dx, sd_dy, sd_dyaw]], ...}), as a run's
+    config.json records it; `checked_odometry` reads it back."""
+    return {str(a): [mean.tolist(), sd.tolist()] for a, (mean, sd) in sorted(checked_odometry(table).items())}
 
 
 def _rot(a: float) -> np.ndarray:
