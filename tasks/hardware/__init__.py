@@ -62,7 +62,7 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
     measurement instead.
     `odometry`: the robot's primitive calibration (a `calibrate --out` file, or its table from
     `tasks.hardware.calibrate.load_odometry`), the motion model of the world model made by default; without it the
-    model's own table, which a robot that walks farther or turns more than the model puts its belief behind.
+    model's own table, which leaves a robot that walks or turns other than the model believed off by the difference.
     Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_sigterm`;
     environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`.
     """
