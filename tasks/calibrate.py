@@ -111,6 +111,10 @@ def displacement(model: mujoco.MjModel, before: np.ndarray, after: np.ndarray) -
     return pose_displacement(pose(before), pose(after))
 
 
+# measure_primitives reports cm, cm, deg; a calibration file (tasks.hardware.calibrate) holds m, m, deg.
+TO_CALIBRATION_UNITS = (0.01, 0.01, 1.0)
+
+
 def measure_primitives(
     n: int = 100, seed: int = 0, timestep: float | None = None, *, params: GaitParams | None = None, threads: int = 2
 ) -> dict:
@@ -160,13 +164,10 @@ def calibration_document(params: GaitParams | None = None, repeats: int = 5, see
     from tasks.hardware.calibrate import build_calibration
 
     measured = measure_primitives(n=repeats, seed=seed, params=params)
-    to_file = np.array(_TO_FILE_UNITS)
+    to_file = np.array(TO_CALIBRATION_UNITS)
     samples = {name: [dict(zip(("dx", "dy", "dyaw"), row.tolist(), strict=True)) for row in p["samples"] * to_file]
                for name, p in measured["primitives"].items()}
     return build_calibration(samples, robot="simulation", measured_by="simulation")
-
-
-_TO_FILE_UNITS = (0.01, 0.01, 1.0)  # measure_primitives' cm, cm, deg to a calibration file's m, m, deg
 
 
 def random_sequence(n_actions: int, seed: int = 0, timestep: float | None = None, *, params: GaitParams | None = None) -> dict:

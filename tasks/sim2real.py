@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from robosapien_io import atomic
-from tasks.calibrate import measure_primitives
+from tasks.calibrate import TO_CALIBRATION_UNITS, measure_primitives
 from tasks.gait import GaitParams
 
 # field -> (primitive(s), component index in measure_primitives' [dx, dy, dyaw], calibration key)
@@ -36,12 +36,9 @@ def _target(calibration: dict[str, dict[str, float]], actions: tuple[str, ...], 
     return float(np.mean(values)) if values else None
 
 
-_TO_CALIBRATION_UNITS = (0.01, 0.01, 1.0)  # measure_primitives reports cm, cm, deg; calibrations hold m, m, deg
-
-
 def _simulated(params: GaitParams, n: int, seed: int) -> dict[str, float]:
     prims = measure_primitives(n, seed, params=params)["primitives"]
-    return {f: float(np.mean([abs(prims[a]["mean"][c]) * _TO_CALIBRATION_UNITS[c] for a in acts]))
+    return {f: float(np.mean([abs(prims[a]["mean"][c]) * TO_CALIBRATION_UNITS[c] for a in acts]))
             for f, (acts, c, _) in _KNOBS.items()}
 
 

@@ -296,7 +296,9 @@ def validate_calibration(data: Any, source: str = "calibration") -> dict[str, di
             raise CalibrationError(f"{where}.samples: expected a non-empty list of {{dx, dy, dyaw}}")
         rows = [_triple(f"{where}.samples[{i}]", s) for i, s in enumerate(samples)]
         mean = _triple(f"{where}.mean", entry.get("mean"))
-        _triple(f"{where}.std", entry.get("std"))
+        std = _triple(f"{where}.std", entry.get("std"))
+        if min(std.values()) < 0:
+            raise CalibrationError(f"{where}.std: a spread must be >= 0, got {std}")
         expected, _ = _stats(rows)
         for k in KEYS:
             if abs(mean[k] - expected[k]) > _MEAN_TOLERANCE * max(1.0, abs(expected[k])):
@@ -331,10 +333,7 @@ def odometry_from_calibration(data: Any, source: str = "calibration") -> dict:
     validate_calibration(data, source)
     table = {}
     for index, action in enumerate(ACTIONS):
-        entry = data["primitives"][action]
-        mean, std = entry["mean"], _triple(f"{source}: primitives.{action}.std", entry["std"])
-        if min(std.values()) < 0:
-            raise CalibrationError(f"{source}: primitives.{action}.std: a spread must be >= 0, got {std}")
+        mean, std = data["primitives"][action]["mean"], data["primitives"][action]["std"]  # validated above
         table[index] = ((mean["dx"], mean["dy"], math.radians(mean["dyaw"])),
                         (std["dx"], std["dy"], math.radians(std["dyaw"])))
     return table
