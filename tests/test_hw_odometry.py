@@ -73,7 +73,7 @@ def test_a_bad_calibration_file_is_one_line_naming_it(tmp_path):
         load_odometry(path)
 
 
-def test_make_robot_env_gives_its_world_model_the_file_and_refuses_it_without_one(tmp_path):
+def test_make_robot_env_refuses_an_odometry_nothing_would_use_or_cannot_read(tmp_path):
     path = atomic.write_json(tmp_path / "calib.json", _document())
     with pytest.raises(ConfigError, match="odometry: it is the motion model of the world model"):
         make_robot_env("dry:", odometry=path)  # no head camera: no world model to give it to
