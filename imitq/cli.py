@@ -258,7 +258,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         cfg = ExperimentConfig(agent=agent, trials=args.trials, seed=args.seed, window=args.window,
                                teacher_data=str(Path(args.teacher_data).resolve()) if args.teacher_data else None,
-                               env_kwargs=_sim_options(args))
+                               env_kwargs=_sim_options(args), robot=bool(args.robot))
     except ValueError as exc:
         raise CliError(str(exc)) from exc
     if agent.needs_teacher:

@@ -56,6 +56,10 @@ class ExperimentConfig:
     teacher_data: str | None = None
     env_kwargs: dict = field(default_factory=dict)
     label: str = ""
+    # True: the run is on a real robot (`imitq train --robot`), whose envs the caller passes in, so that a resume in
+    # the simulation (or the reverse) is refused like any other change. None: not recorded (a run folder written
+    # before the field), which a resume accepts either way.
+    robot: bool | None = False
 
     def __post_init__(self) -> None:
         if self.trials < 0:
@@ -72,6 +76,7 @@ class ExperimentConfig:
     def from_json(cls, d: dict) -> ExperimentConfig:
         d = dict(d)
         d["agent"] = AgentConfig.from_json(d["agent"])
+        d.setdefault("robot", None)  # a folder from before the field: where it ran is unknown
         return cls(**d)
 
 
@@ -229,17 +234,19 @@ def read_config(cfg_path: Path) -> ExperimentConfig:
 
 
 def config_difference(cfg_path: Path, cfg_json: dict) -> list[str]:
-    """The fields, `trials` aside, in which the run configuration at `cfg_path` differs from `cfg_json`, each as
-    "dotted.path (folder's value, asked value)" so that the message says which option to change."""
+    """The fields, `trials` aside (and `robot` where the folder did not record it), in which the run configuration
+    at `cfg_path` differs from `cfg_json`, each as "dotted.path (folder's value, asked value)" so that the message
+    says which option to change."""
     old = read_config(cfg_path).to_json()
+    ignored = {"trials"} | ({"robot"} if old["robot"] is None else set())
 
     def leaves(a: Any, b: Any, path: str) -> list[str]:
         if isinstance(a, dict) and isinstance(b, dict):
             return [d for k in sorted(set(a) | set(b)) for d in leaves(a.get(k), b.get(k), f"{path}.{k}" if path else k)]
         return [] if a == b else [f"{path} ({a!r} in the folder, {b!r} asked)"]
 
-    return leaves({k: v for k, v in old.items() if k != "trials"},
-                  {k: v for k, v in cfg_json.items() if k != "trials"}, "")
+    return leaves({k: v for k, v in old.items() if k not in ignored},
+                  {k: v for k, v in cfg_json.items() if k not in ignored}, "")
 
 
 def _env_name(given: Any, env_id: str) -> str:
@@ -252,6 +259,9 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
                    resume: bool = False, progress: bool = False) -> dict:
     """Run (or resume) one learning run; returns the summary also written to summary.json."""
     callbacks = checked(callbacks)
+    if config.robot and (train_env is None or test_env is None):
+        raise ValueError("the configuration says the run is on a robot: pass its train_env and test_env "
+                         "(imitq train --robot URL)")
     run_dir = Path(run_dir)
     if run_dir.exists() and not run_dir.is_dir():
         raise FileExistsError(f"{run_dir} is a file, not a run folder; choose a new folder")

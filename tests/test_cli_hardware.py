@@ -79,3 +79,9 @@ def test_the_success_window_is_the_papers_for_the_robot_and_for_the_simulation(t
     out = _imitq("train", "--setup", "i", "--trials", "0", "--out", str(tmp_path / "given"), "--quiet", "--robot",
                  "dry:", "--resume", "--window", "20")
     assert out.returncode == 2 and "differs in window (7 in the folder, 20 asked)" in out.stderr, out.stderr
+    # A robot's run does not go on in the simulation because --robot was forgotten (nor the reverse).
+    out = _imitq("train", "--setup", "i", "--trials", "0", "--out", str(tmp_path / "robot"), "--quiet", "--resume")
+    assert out.returncode == 2 and "differs in robot (True in the folder, False asked)" in out.stderr, out.stderr
+    out = _imitq("train", "--setup", "i", "--trials", "0", "--out", str(tmp_path / "sim"), "--quiet", "--resume",
+                 "--robot", "dry:")
+    assert out.returncode == 2 and "differs in robot (False in the folder, True asked)" in out.stderr, out.stderr

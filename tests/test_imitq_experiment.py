@@ -147,6 +147,27 @@ def test_a_grid_does_not_reuse_a_folder_that_holds_another_configuration(tmp_pat
     assert run_job(job)["skipped"]
 
 
+def test_a_robot_run_is_not_resumed_in_the_simulation_nor_the_reverse(tmp_path):
+    envs = {"train_env": GridSoccerEnv("training"), "test_env": GridSoccerEnv("scoring")}
+    robot = ExperimentConfig(agent=setup_config("i"), trials=1, robot=True)  # the envs stand in for the robot's
+    run_experiment(robot, tmp_path / "r", SPEC, **envs)
+    sim = ExperimentConfig(agent=setup_config("i"), trials=2)
+    with pytest.raises(ValueError, match=r"cannot resume, the configuration differs in robot \(True in the folder, "
+                                         r"False asked\)"):
+        run_experiment(sim, tmp_path / "r", SPEC, resume=True, **envs)
+    run_experiment(sim, tmp_path / "s", SPEC, **envs)
+    with pytest.raises(ValueError, match=r"differs in robot \(False in the folder, True asked\)"):
+        run_experiment(ExperimentConfig(agent=setup_config("i"), trials=2, robot=True), tmp_path / "s", SPEC,
+                       resume=True, **envs)
+    with pytest.raises(ValueError, match="says the run is on a robot: pass its train_env and test_env"):
+        run_experiment(robot, tmp_path / "n", SPEC)  # nothing to run it on but the simulation's ids
+    # A folder written before the field: where it ran is unknown, so it resumes either way.
+    cfg = json.loads((tmp_path / "r" / "config.json").read_text())
+    del cfg["robot"]
+    (tmp_path / "r" / "config.json").write_text(json.dumps(cfg))
+    assert run_experiment(sim, tmp_path / "r", SPEC, resume=True, **envs)["resumed_from_trial"] == 1
+
+
 def test_replay_counts_per_setup(teacher_episodes):
     env = adapt(GridSoccerEnv("training"))
     teacher_len = sum(len(e) for e in teacher_episodes)
