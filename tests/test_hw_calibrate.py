@@ -216,3 +216,27 @@ def test_a_calibration_in_progress_of_another_timing_or_damaged_is_refused_by_na
                                    "samples": {"walk_forward": [{"dx": "far", "dy": 0, "dyaw": 0}]}}))
     assert main(argv, stdin=io.StringIO(_answers(False)), stdout=io.StringIO()) == 2
     assert f"{partial}: samples.walk_forward[0].dx" in capsys.readouterr().err
+
+
+def test_a_calibration_in_progress_continues_only_on_its_robot_and_takes_the_repeats_asked(tmp_path):
+    progress = tmp_path / "calib.json.partial"
+    lines = _answers(False).splitlines()  # per action and repetition: placed, then the displacement
+    tx, ex = _executor()
+    rehearsal = "serial:///dev/pts/3"  # the emulator's; the real robot comes next on another URL
+    with pytest.raises(OperatorQuit):  # walk_forward measured twice, then quit
+        run_calibration(ex, repeats=2, input=io.StringIO("\n".join(lines[:4] + ["q"]) + "\n"), output=io.StringIO(),
+                        robot=rehearsal, progress=progress)
+    sent = list(tx.sent)
+    with pytest.raises(CalibrationError, match=r"calib\.json\.partial: robot: its samples were taken through "
+                                               r"'serial:///dev/pts/3', this run drives 'serial:///dev/ttyUSB0'"):
+        run_calibration(ex, repeats=2, input=io.StringIO(_answers(False)), output=io.StringIO(),
+                        robot="serial:///dev/ttyUSB0", progress=progress)
+    assert tx.sent == sent  # refused before anything moved
+    # On its own robot with one repetition asked: walk_forward's first sample, the other actions measured once each.
+    once = [lines[k] for a in range(1, 4) for k in (4 * a, 4 * a + 1)]
+    calib = run_calibration(ex, repeats=1, input=io.StringIO("\n".join(once) + "\n"), output=io.StringIO(),
+                            robot=rehearsal, progress=progress)
+    ex.close()
+    assert [len(calib["primitives"][a]["samples"]) for a in ACTIONS] == [1, 1, 1, 1]
+    assert calib["primitives"]["walk_forward"]["mean"]["dx"] == pytest.approx(MEASURED["walk_forward"][0][0])
+    assert calib["primitives"]["turn_left"]["mean"]["dyaw"] == pytest.approx(MEASURED["turn_left"][0][2])

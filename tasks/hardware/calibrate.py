@@ -92,11 +92,12 @@ def partial_path(out: str | Path) -> Path:
     return out.with_name(out.name + ".partial")
 
 
-def load_partial(path: str | Path, *, hold_s: float, pause_s: float,
-                 measured_by: str = BY_OPERATOR) -> dict[str, list[dict[str, float]]]:
+def load_partial(path: str | Path, *, hold_s: float, pause_s: float, measured_by: str = BY_OPERATOR,
+                 robot: str | None = None) -> dict[str, list[dict[str, float]]]:
     """The samples a progress file holds (none if there is no file); CalibrationError names the file and field, or a
-    hold or pause other than this run's (samples of another timing are other primitives), or the other way of
-    measuring: typed in, or read by a tracker (a file written before `measured_by` existed was typed in)."""
+    hold or pause other than this run's (samples of another timing are other primitives), the other way of
+    measuring: typed in, or read by a tracker (a file written before `measured_by` existed was typed in), or, where
+    `robot` is given, another robot URL (a rehearsal on the emulator continued on the real robot would mix the two)."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -111,6 +112,10 @@ def load_partial(path: str | Path, *, hold_s: float, pause_s: float,
         if data.get(key) != value:
             raise CalibrationError(f"{path}: {key}: its samples were taken with {data.get(key)!r} s, this run "
                                    f"times {value!r} s; remove the file to start again")
+    taken_on = data.get("robot")
+    if robot is not None and taken_on is not None and taken_on != robot:
+        raise CalibrationError(f"{path}: robot: its samples were taken through {taken_on!r}, this run drives "
+                               f"{robot!r}; calibrate through the same --robot, or remove the file to start again")
     # Typed and tracked samples are not mixed; tracked ones continue under any spec of the tracker (the same camera
     # and field named by another path, or with another timeout), and the file records the last run's.
     was = data.get("measured_by", BY_OPERATOR)
@@ -139,8 +144,9 @@ def run_calibration(executor: ActionExecutor, *, repeats: int = 5, input: TextIO
     (a `PerceptionSource` whose measurements hold `robot_pose`, e.g. `tasks.hardware.tracker.open_tracker(spec)`)
     the displacement is read from the poses before and after the action (the module docstring); `measured_by` (default
     the source's `name`) is recorded in the file. With `progress` (a progress file, `partial_path(out)`), the samples it
-    holds are kept and only the missing repetitions are run, and each new sample is saved to it atomically as soon as
-    it is measured."""
+    holds are kept (one of another robot URL, timing or way of measuring is refused: `load_partial`) and only the
+    missing repetitions are run, and each new sample is saved to it atomically as soon as it is measured; the
+    calibration takes the first `repeats` samples of each action."""
     if isinstance(repeats, bool) or not isinstance(repeats, int) or repeats < 1:
         raise ValueError(f"repeats: expected a whole number >= 1, got {repeats!r}")
     inp = input if input is not None else sys.stdin
@@ -151,7 +157,8 @@ def run_calibration(executor: ActionExecutor, *, repeats: int = 5, input: TextIO
         by = measured_by or str(getattr(pose_source, "name", "a pose source"))
     samples: dict[str, list[dict[str, float]]] = {a: [] for a in ACTIONS}
     if progress is not None:
-        samples = load_partial(progress, hold_s=executor.hold_s, pause_s=executor.pause_s, measured_by=by)
+        samples = load_partial(progress, hold_s=executor.hold_s, pause_s=executor.pause_s, measured_by=by,
+                               robot=robot or None)
         done = sum(min(len(rows), repeats) for rows in samples.values())
         if done:
             out.write(f"continuing from {progress}: {done} of {repeats * len(ACTIONS)} measurements already taken\n")
@@ -179,7 +186,9 @@ def run_calibration(executor: ActionExecutor, *, repeats: int = 5, input: TextIO
         else:
             sample, pose = _tracked_sample(executor, index, pose_source, inp, out, tag, attempts, field, pose)
             keep(action, sample)
-    return build_calibration(samples, robot=robot, hold_s=executor.hold_s, pause_s=executor.pause_s, measured_by=by)
+    # The first `repeats` of each: a progress file of a run that asked for more keeps its extra samples, unused.
+    return build_calibration({a: rows[:repeats] for a, rows in samples.items()}, robot=robot, hold_s=executor.hold_s,
+                             pause_s=executor.pause_s, measured_by=by)
 
 
 def _typed_sample(executor: ActionExecutor, index: int, inp: TextIO, out: TextIO, tag: str,
