@@ -17,8 +17,10 @@ import tasks  # noqa: E402
 from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noqa: E402
 from tasks.hardware.errors import DeviceLostError, PerceptionError, TransmitterError  # noqa: E402
-from tasks.hardware.executor import SIGTERM_EXIT_CODE  # noqa: E402
+from tasks.hardware.executor import SIGTERM_EXIT_CODE, ActionExecutor  # noqa: E402
+from tasks.hardware.perception import EmulatorPerception  # noqa: E402
 from tasks.hardware.rig import HOLD_TOLERANCE  # noqa: E402
+from tasks.hardware.transmitters import open_transmitter  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
 SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
@@ -188,6 +190,14 @@ def test_cli_emulator_prints_its_pty_and_serves():
     try:
         path = proc.stdout.readline().strip()
         assert path.startswith("/dev/pts/"), proc.stderr.read() if proc.poll() is not None else path
+        # Actions with no RESET before them (a calibration's, a `send`): they move the robot of a first scene.
+        with open_transmitter(f"serial://{path}") as tx:
+            before = EmulatorPerception(tx).measure()
+            with ActionExecutor(tx, speedup=SPEEDUP) as ex:
+                ex.execute(0)
+            after = EmulatorPerception(tx).measure()
+        assert before.robot_pose is not None and after.robot_pose is not None
+        assert np.hypot(after.robot_pose[0] - before.robot_pose[0], after.robot_pose[1] - before.robot_pose[1]) > 0.05
         env = make_robot_env(f"serial://{path}", task="training")
         try:
             s0 = env.reset().observation["state"]

@@ -183,6 +183,9 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
                                **task_kw)
     emulator = Emulator(backend, speedup=args.speedup, hold_tolerance=args.hold_tolerance)
     emulator.sleep_after_s = args.sleep_after
+    # A first scene, so that a host that only sends actions (a calibration, `send`) moves a robot from the start: the
+    # scoring test's first position, as a RESET from the robot environment would set it up.
+    emulator.handle("RESET scoring_test 0")
     try:
         server = PtyServer(emulator) if listen is None else TcpServer(emulator, *listen)
     except OSError as e:  # the port in use, or an address not on this machine: name the option
@@ -194,8 +197,6 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
         except OSError as e:
             server.stop()
             raise ValueError(f"--cameras {args.cameras}: cannot listen there ({e.strerror or e})") from None
-        # A first scene to look at (and calibrate on), rendered in this thread: the one that serves the bridge.
-        emulator.handle("RESET scoring_test 0")
     try:
         stdout.write(f"{getattr(server, 'path', server.url)}\n")  # first line: the pty (or URL), for scripts
         stdout.flush()
