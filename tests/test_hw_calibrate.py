@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import logging
 
 import pytest
 
@@ -181,7 +182,8 @@ def test_cli_errors(capsys, argv, rc, message):
     assert message in capsys.readouterr().err
 
 
-def test_a_quit_calibration_keeps_its_samples_and_the_same_command_continues(tmp_path, capsys):
+def test_a_quit_calibration_keeps_its_samples_and_the_same_command_continues(tmp_path, capsys, caplog):
+    caplog.set_level(logging.INFO, logger="tasks.hardware.transmitters")
     path = tmp_path / "calib.json"
     partial = tmp_path / "calib.json.partial"
     argv = ["calibrate", "--robot", "dry:", "--out", str(path), "--repeats", "2", "--speedup", "1000"]
@@ -189,6 +191,8 @@ def test_a_quit_calibration_keeps_its_samples_and_the_same_command_continues(tmp
     # Three measurements (walk_forward twice, walk_backward once), then the operator quits at the next placement.
     assert main(argv, stdin=io.StringIO("\n".join(lines[:6] + ["q"]) + "\n"), stdout=io.StringIO()) != 0
     assert not path.exists()
+    sent = [r.getMessage() for r in caplog.records if r.getMessage().startswith("dry: would send")]
+    assert sent[0].startswith("dry: would send wake_up"), sent  # a sleeping robot would ignore the actions
     kept = json.loads(partial.read_text())["samples"]
     assert [len(kept[a]) for a in ACTIONS] == [2, 1, 0, 0]
     assert kept["walk_backward"][0] == pytest.approx(dict(zip(("dx", "dy", "dyaw"), MEASURED["walk_backward"][0], strict=True)))

@@ -337,6 +337,30 @@ def test_keepalive_keeps_the_emulated_robot_awake_between_episodes(keepalive):
     assert ("SEND EF" in sends) == keepalive
 
 
+def test_a_session_wakes_a_robot_that_fell_asleep_before_it():
+    """A robot that stood unattended before the session sleeps, and ignores movement without a word (the emulator
+    says so): the robot environment and the calibration send wake_up first (`ActionExecutor.wake`)."""
+    emulator = Emulator(Steps(), speedup=1.0, hold_s=0.3, hold_tolerance=0.9)
+    emulator.sleep_after_s = 0.2
+    with TcpServer(emulator) as server, open_transmitter(f"{server.url}?timeout=1") as tx, \
+            ActionExecutor(tx, hold_s=0.3, pause_s=0.0, watchdog_s=None, keepalive_s=None,
+                           handle_sigterm=False) as ex:
+        time.sleep(0.5)  # the robot waits on the field before the session starts
+        with pytest.raises(CommandRefusedError, match="asleep"):
+            ex.execute(2)
+        ex.wake()
+        ex.execute(2)
+        deadline = time.monotonic() + 2  # the emulator runs the action after acknowledging its STOP
+        while not emulator.backend.actions and time.monotonic() < deadline:
+            time.sleep(0.01)
+    assert emulator.backend.actions == [2]
+    env = make_robot_env("dry:", watchdog_s=None, keepalive_s=None, handle_sigterm=False)
+    try:
+        assert env.executor.transmitter.sent == ["wake_up"]  # first, before any episode
+    finally:
+        env.close()
+
+
 def test_raw_commands_wait_for_stop():
     tx = DryTransmitter()
     with ActionExecutor(tx, watchdog_s=None, keepalive_s=None, handle_sigterm=False) as ex:

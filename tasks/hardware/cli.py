@@ -118,6 +118,7 @@ def _calibrate(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
         # and the operator would measure nothing).
         speedup = args.speedup if args.speedup is not None else _advertised_speedup(getattr(tx, "identity", ""))
         ex = stack.enter_context(ActionExecutor(tx, speedup=speedup))
+        ex.wake()  # asleep, it would ignore the actions, and the operator would measure nothing
         calib = run_calibration(ex, repeats=args.repeats, input=stdin, output=stdout, robot=args.robot,
                                 progress=partial_path(args.out), pose_source=source, measured_by=args.tracker)
     path = write_calibration(args.out, calib)

@@ -19,7 +19,8 @@ watchdog or the emergency stop ends the guard only if it went out, so a hung con
 
 Keep-alive: a RoboSapien left without a command for a few minutes goes to sleep and ignores movement until woken. The
 same thread sends the no-op code (0xEF) when the robot is idle and nothing has been sent for `keepalive_s` (robot
-seconds, 60 by default), so the robot stays awake while the operator resets between episodes.
+seconds, 60 by default), so the robot stays awake while the operator resets between episodes; `wake()` (which
+`make_robot_env` and the calibration call once the link is open) wakes a robot that fell asleep before the session.
 """
 
 from __future__ import annotations
@@ -215,6 +216,14 @@ class ActionExecutor:
         finally:
             self._last_sent = self._clock()  # also after a failure: retry at the next period, not in a tight loop
             self._send_lock.release()
+
+    def wake(self) -> None:
+        """Send wake_up, then wait one pause (robot time): what a session does first, since the robot may have gone to
+        sleep while it stood waiting for the session (the keep-alive only covers the session's own idle time), and a
+        sleeping RoboSapien ignores movement without a word: the first actions, or a calibration's samples, would be
+        lost. A robot that is awake takes the code as a no-op (the emulator does; an assumption for the toy)."""
+        self.send_raw(ir.WAKE_UP)
+        self._sleep(self.pause_s / self.speedup)
 
     def send_raw(self, command: str | int) -> None:
         """Send one command that is not an action (wake_up, sleep, noop, a raw code) while the robot is idle."""
