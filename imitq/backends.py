@@ -15,6 +15,7 @@ cluster"), whose nodes have this package installed and see the output folder at 
 from __future__ import annotations
 
 import os
+import socket
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -126,6 +127,22 @@ def run_local(jobs: Sequence[dict], n_workers: int = 1, progress: bool = True) -
     return results
 
 
+CONNECT_TIMEOUT_S = 5.0  # a head node that does not answer a TCP connect in this long is not there
+
+
+def _check_reachable(address: str) -> None:
+    """BackendError unless a TCP connection to `address` ("HOST:PORT" or "ray://HOST:PORT") opens: `ray.init` retries
+    an address where nothing listens without end, instead of failing. Other forms ("auto", "local") are Ray's own."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise BackendError(f"--address {address}: cannot reach a Ray cluster there ({exc.strerror or exc}; "
+                           "start one with `ray start --head`)") from None
+
+
 def run_ray(jobs: Sequence[dict], address: str | None = None, progress: bool = True) -> list[dict]:
     """Run each job as a Ray task of one CPU, on the cluster at `address` or a local instance; results in job order."""
     try:
@@ -136,6 +153,8 @@ def run_ray(jobs: Sequence[dict], address: str | None = None, progress: bool = T
 
     started = not ray.is_initialized()
     if started:
+        if address is not None:
+            _check_reachable(address)
         try:
             ray.init(address=address, include_dashboard=False, log_to_driver=False)
         except (ConnectionError, ValueError, RuntimeError) as exc:

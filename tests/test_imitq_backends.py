@@ -42,6 +42,24 @@ def test_the_command_line_names_a_bad_backend_in_one_line(capsys):
     assert err == ["imitq: error: --address is a Ray cluster's address: it needs --backend ray"]
 
 
+def test_an_address_where_no_cluster_listens_is_one_line_at_once(tmp_path, capsys):
+    """`ray.init` retries an address where nothing listens without end: the grid says so in one line instead."""
+    pytest.importorskip("ray")
+    import socket
+
+    from imitq.cli import main
+
+    with socket.socket() as s:  # a port nothing listens on: bound, never listening
+        s.bind(("127.0.0.1", 0))
+        address = f"127.0.0.1:{s.getsockname()[1]}"
+        t0 = time.perf_counter()
+        assert main(["reproduce", "--backend", "ray", "--address", address, "--seeds", "1", "--trials", "1",
+                     "--setups", "i", "--gammas", "--out", str(tmp_path / "r"), "-q"]) == 2
+    assert time.perf_counter() - t0 < 30
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"imitq: error: --address {address}: cannot reach a Ray cluster there"), err
+
+
 def test_the_local_pool_stops_queued_runs_at_the_first_error(tmp_path, teacher):
     from imitq.backends import run_local
 
