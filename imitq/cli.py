@@ -33,6 +33,7 @@ from robosapien_io.args import int_at_least
 
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
+SEED = int_at_least(0)  # every seed option: the seeds derived from it (numpy's SeedSequence) take no negative number
 
 
 class CliError(Exception):
@@ -428,7 +429,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("teach", help="record successful teacher episodes into a Minari dataset")
     t.add_argument("--out", default=str(DEFAULT_LOGS / "teacher"), help="dataset folder (default logs/teacher)")
     t.add_argument("--episodes", type=int_at_least(1), default=36, help="successful episodes to keep (default %(default)s)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the training situations' reset seeds (default %(default)s)")
+    t.add_argument("--seed", type=SEED, default=0,
+                   help="seed of the training situations' reset seeds (default %(default)s)")
     t.add_argument("--teacher", choices=("scripted", "keyboard"), default="scripted",
                    help="the hand-coded behaviour, or you at the keyboard (default %(default)s)")
     _add_world(t)
@@ -438,7 +440,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="one learning run")
     tr.add_argument("--trials", type=int_at_least(0), default=200,
                     help="trials, each a training then a scoring episode (default %(default)s)")
-    tr.add_argument("--seed", type=int, default=0, help="the run's seed (default %(default)s)")
+    tr.add_argument("--seed", type=SEED, default=0, help="the run's seed (default %(default)s)")
     tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
     tr.add_argument("--window", type=int_at_least(1),
@@ -456,7 +458,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--task", choices=("scoring_test", "training"), default="scoring_test",
                     help="default %(default)s (its ten ball positions in turn)")
     ev.add_argument("--episodes", type=int_at_least(1), default=10, help="default %(default)s")
-    ev.add_argument("--seed", type=int, default=0, help="reset seed (default %(default)s)")
+    ev.add_argument("--seed", type=SEED, default=0, help="reset seed (default %(default)s)")
     ev.add_argument("--json", action="store_true", help="print the results, episode by episode, as JSON")
     ev.add_argument("--out", help="folder for recordings (with --rerun)")
     _add_world(ev)
@@ -478,7 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --backend ray: the cluster's address (e.g. HEAD:6379, from `ray start --head`); "
                         "default: a local Ray instance")
     r.add_argument("--seeds", type=int_at_least(1), default=None, help="seeds per configuration (default 5)")
-    r.add_argument("--first-seed", type=int_at_least(0), default=0,
+    r.add_argument("--first-seed", type=SEED, default=0,
                    help="the first seed (default 0; the README's held-out results use 100)")
     r.add_argument("--trials", type=int_at_least(1), default=None, help="trials per run (default 200)")
     r.add_argument("--out", help=f"output folder (default {REPRODUCE_OUT[False]}; with --quick {REPRODUCE_OUT[True]})")

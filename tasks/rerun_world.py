@@ -39,6 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from robosapien_io import atomic
+from robosapien_io.args import int_at_least
 from robosapien_io.rrd import check_name, new_recording
 from tasks import gl
 
@@ -790,7 +791,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tasks.rerun_world", description=main.__doc__)
     parser.add_argument("--task", default="scoring_test", choices=tasks.TASK_NAMES)
     parser.add_argument("--policy", default="handcoded", help="'handcoded', 'random', or an action index 0-3")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int_at_least(0), default=0)
     parser.add_argument("--position", type=int, default=None, help="scoring-test ball position 0-9")
     parser.add_argument("--max-actions", type=int, default=None)
     parser.add_argument("--camera", action="store_true", help="also log head-camera images (slow)")

@@ -35,6 +35,16 @@ def test_cli_rejects_bad_episodes(capsys):
     assert "python -m tasks.behaviors: error: --episodes must be positive" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("seed, match", [("-1", "argument --seed: expected a whole number >= 0, got '-1'"),
+                                         (str(2**32), "--seed must be < 2**32")])
+def test_cli_rejects_a_seed_the_reset_does_not_take(capsys, seed, match):
+    with pytest.raises(SystemExit) as err:
+        main(["--episodes", "1", "--seed", seed])
+    assert err.value.code == 2
+    out = capsys.readouterr().err
+    assert match in out and "Traceback" not in out
+
+
 @pytest.mark.slow
 def test_scores_from_the_head_camera_and_the_world_model():
     # The robot's own view: one rendered frame per action, fused with the odometry; no simulator pose. A ball at the

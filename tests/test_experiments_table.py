@@ -6,6 +6,8 @@ import csv
 import json
 from pathlib import Path
 
+import pytest
+
 from imitq.experiment import _Progress
 from tests.conftest import experiment_script
 
@@ -84,3 +86,11 @@ def test_help_of_table_and_of_each_figure_script(capsys):
         done = subprocess.run([sys.executable, str(root / "experiments" / f"{name}.py"), "--help"], cwd=root,
                               env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True, text=True, check=True)
         assert done.stdout.startswith(f"usage: python experiments/{name}.py") and fig in done.stdout, done.stdout
+
+
+def test_figure_scripts_check_their_seeds_before_any_run(capsys):
+    with pytest.raises(SystemExit) as exc:
+        experiment_script("fig2").main(["--first-seed", "-1"])
+    assert exc.value.code == 2
+    assert "python experiments/fig2.py: error: argument --first-seed: expected a whole number >= 0" in \
+        capsys.readouterr().err

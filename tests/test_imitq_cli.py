@@ -126,6 +126,9 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--preset", "dqfd"], "invalid choice"),
     (["reproduce", "--gamma", "0.9"], "ambiguous option: --gamma"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "whole number >= 1"),
+    (["teach", "--seed", "-1"], "argument --seed: expected a whole number >= 0, got '-1'"),
+    (["train", "--setup", "i", "--seed", "-1"], "argument --seed: expected a whole number >= 0, got '-1'"),
+    (["evaluate", "--policy", "handcoded", "--seed", "-1"], "argument --seed: expected a whole number >= 0"),
     (["frobnicate"], "invalid choice"),
 ])
 def test_bad_arguments_exit_2(argv, match, capsys):

@@ -450,6 +450,9 @@ def test_command_line_records_and_renders_stills(tmp_path: Path, capsys: pytest.
         rerun_world.main(["--max-actions", "-1", "--out", str(tmp_path / "m.rrd")])
     assert exc.value.code == 2 and "error: --max-actions must be >= 0, got -1" in capsys.readouterr().err
     assert not (tmp_path / "m.rrd").exists()
+    with pytest.raises(SystemExit) as exc:
+        rerun_world.main(["--seed", "-1", "--out", str(tmp_path / "s.rrd")])
+    assert exc.value.code == 2 and "argument --seed: expected a whole number >= 0" in capsys.readouterr().err
 
 
 def test_command_line_refuses_an_existing_recording_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture,
