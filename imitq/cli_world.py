@@ -109,6 +109,11 @@ def robot_env(url: str, task: str, perception: str | None = None, tracker: str |
         from tasks.hardware import make_robot_env
     except ImportError as exc:
         raise WorldError(f"--robot needs tasks.hardware.make_robot_env, which is not available ({exc})") from exc
+    from tasks.hardware import makes_world_model
+
+    if odometry is not None and not makes_world_model(perception):  # in the command line's words, before any device
+        raise WorldError("--odometry is the motion model of the head camera's world model: with --robot it needs "
+                         "--perception camera:DEVICE?calib=FILE")
     return make_robot_env(url, task=task, perception=perception, tracker=tracker, odometry=odometry)
 
 

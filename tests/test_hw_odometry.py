@@ -77,6 +77,8 @@ def test_make_robot_env_refuses_an_odometry_nothing_would_use_or_cannot_read(tmp
     path = atomic.write_json(tmp_path / "calib.json", _document())
     with pytest.raises(ConfigError, match="odometry: it is the motion model of the world model"):
         make_robot_env("dry:", odometry=path)  # no head camera: no world model to give it to
+    with pytest.raises(ConfigError, match="odometry: it is the motion model of the world model"):
+        make_robot_env(f"serial://{tmp_path}/ttyNOPE", odometry=path)  # bad input before the missing device
     with pytest.raises(ConfigError, match="calibration file not found"):
         make_robot_env("dry:", odometry=tmp_path / "none.json")
 
@@ -88,9 +90,11 @@ def test_imitq_takes_the_odometry_where_a_world_model_uses_it(tmp_path):
     assert sim.returncode == 2 and sim.stderr.strip() == ("imitq: error: --odometry is the world model's motion model: "
                                                           "in the simulation it needs --perception camera (or a noise "
                                                           "variation)")
-    bad = subprocess.run(imitq + ["evaluate", "--policy", "handcoded", "--robot", "dry:", "--odometry", "none.json"],
-                         cwd=tmp_path, capture_output=True, text=True)
-    assert bad.returncode == 2 and bad.stderr.strip().endswith("none.json: calibration file not found"), bad.stderr
+    robot = subprocess.run(imitq + ["evaluate", "--policy", "handcoded", "--robot", f"serial://{tmp_path}/ttyNOPE",
+                                    "--odometry", "calib.json"], cwd=tmp_path, capture_output=True, text=True)
+    assert robot.returncode == 2 and robot.stderr.strip() == (  # before the missing device: bad input first
+        "imitq: error: --odometry is the motion model of the head camera's world model: with --robot it needs "
+        "--perception camera:DEVICE?calib=FILE"), robot.stderr
 
 
 @pytest.mark.slow

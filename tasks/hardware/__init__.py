@@ -82,6 +82,10 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         if isinstance(spec, str):
             sources.check_spec(spec, option)  # bad input is reported before any device is opened
     table = _odometry(odometry)
+    made = world_model is None and makes_world_model(perception)
+    if table is not None and not made:  # before the link opens: bad input moves nothing
+        raise ConfigError("odometry: it is the motion model of the world model that make_robot_env makes for a head "
+                          "camera (perception='camera:...'); give your own WorldModel its odometry instead")
     transmitter = _SharedLink.open(url, **{k: kw[k] for k in _TRANSMITTER_KW if k in kw})
     executor = None
     opened: list[Any] = []
@@ -91,13 +95,10 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         env_kw = {k: kw[k] for k in _ENV_KW if k in kw}
         field = env_kw.get("field")
         wm = None if world_model is False else world_model
-        if world_model is None and isinstance(perception, str) and perception.startswith("camera:"):
+        if made:
             from tasks.perception.world_model import WorldModel  # numpy only
 
             wm = WorldModel(field, odometry=table)
-        elif table is not None:
-            raise ConfigError("odometry: it is the motion model of the world model that make_robot_env makes for a head "
-                              "camera (perception='camera:...'); give your own WorldModel its odometry instead")
         # A source object alone keeps its own resets (tests, custom set-ups); named sources and the tracker do not.
         for spec in (tracker, perception if isinstance(perception, str) or tracker is not None else None):
             if spec is not None:
@@ -133,6 +134,12 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
                 pass
         transmitter.close()
         raise
+
+
+def makes_world_model(perception: Any) -> bool:
+    """Whether `make_robot_env` makes a world model (when given none) for this `perception`: the head camera's spec,
+    which sees the pose only through posts and lines."""
+    return isinstance(perception, str) and perception.startswith("camera:")
 
 
 def _odometry(odometry: Any) -> Any:
