@@ -48,6 +48,12 @@ def test_progress_line_and_battery_clock(tmp_path):
     # the swaps above came while `p`'s run was live (at a reset prompt): its next episode counts from them
     p.on_episode_end(1, "training", 2, "failure", -410.0, 5, 18.0, 1.0)
     assert read_battery(tmp_path)["robot_s"] == pytest.approx(5 * MACRO_ACTION_S)
+    # Ctrl-C three actions into the next episode: the run ends there (the learner calls on_run_end in its `finally`),
+    # and the robot time those actions took is on the clock, though the resumed run plays the episode again.
+    for _ in range(3):
+        p.on_step(None, 0, -1.0, {})
+    p.on_run_end()
+    assert read_battery(tmp_path)["robot_s"] == pytest.approx(8 * MACRO_ACTION_S)
 
 
 @pytest.mark.slow

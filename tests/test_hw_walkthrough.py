@@ -152,6 +152,11 @@ def test_battery_on_a_damaged_clock_says_so(tmp_path, capsys):
     assert (tmp_path / "battery.json").read_text() == "{"
     assert cli.main(["battery", "--run", str(tmp_path), "--swapped"]) == 0  # the way out it names
     assert "0.0 min of robot time since the last swap" in capsys.readouterr().out
+    for damaged in ('{"robot_s": -5}', '{"robot_s": NaN}'):  # a clock that cannot be one, not -0.1 min
+        (tmp_path / "battery.json").write_text(damaged)
+        assert cli.main(["battery", "--run", str(tmp_path)]) == 2
+        err = capsys.readouterr().err
+        assert "not a battery clock" in err and "robot_s: expected seconds >= 0" in err and err.count("\n") == 1, err
 
 
 def test_battery_run_naming_a_file(tmp_path, capsys):

@@ -7,7 +7,7 @@ callback protocol: `on_run_start`, `on_episode_end`, `on_run_end`) that prints, 
     trial 12/200: training success, scoring timeout; success rate 0.45 (last 20 scoring); battery 0:41:24
 
 and keeps the robot time since the last battery swap in `battery.json` in the run folder (written atomically after
-every episode), so the figure carries over a resume. `battery_swapped(run_dir)` (or
+every episode, and at the end of a run stopped mid-episode), so the figure carries over a resume. `battery_swapped(run_dir)` (or
 `python -m tasks.hardware battery --run DIR --swapped`) starts it again.
 """
 
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any, TextIO
@@ -37,7 +38,10 @@ def read_battery(run_dir: str | Path, *, strict: bool = False) -> dict[str, Any]
     path = Path(run_dir) / BATTERY_FILE
     try:
         data = json.loads(path.read_text())
-        return {"robot_s": float(data["robot_s"]), "swapped": str(data.get("swapped", ""))}
+        robot_s = float(data["robot_s"])
+        if not (math.isfinite(robot_s) and robot_s >= 0):
+            raise ValueError(f"robot_s: expected seconds >= 0, got {data['robot_s']!r}")
+        return {"robot_s": robot_s, "swapped": str(data.get("swapped", ""))}
     except FileNotFoundError:
         return {"robot_s": 0.0, "swapped": ""}
     except (OSError, ValueError, KeyError, TypeError) as e:
@@ -70,6 +74,7 @@ class TrialProgress:
         self.robot_s = 0.0
         self._swapped = ""
         self._outcomes: dict[str, str] = {}
+        self._episode_actions = 0  # the robot's actions in the episode under way (counted at its end)
         self.lines: list[str] = []
 
     def on_run_start(self, config: dict[str, Any], run_dir: str | Path) -> None:
@@ -78,8 +83,10 @@ class TrialProgress:
         battery = read_battery(self.run_dir)
         self.robot_s, self._swapped = battery["robot_s"], battery["swapped"]
 
-    def on_episode_end(self, trial: int, kind: str, episode: int, outcome: str, ret: float, n_actions: int,
-                       duration_s: float, success_rate: float, *rest: Any) -> None:
+    def on_step(self, env: Any, action: int, reward: float, info: Any) -> None:
+        self._episode_actions += 1
+
+    def _add_robot_time(self, n_actions: int) -> None:
         if self.run_dir is not None:
             battery = read_battery(self.run_dir)
             if battery["swapped"] != self._swapped:  # `battery --swapped` ran meanwhile (at a reset prompt, say)
@@ -87,6 +94,11 @@ class TrialProgress:
         self.robot_s += n_actions * MACRO_ACTION_S
         if self.run_dir is not None:
             _write_atomic(self.run_dir / BATTERY_FILE, {"robot_s": self.robot_s, "swapped": self._swapped})
+
+    def on_episode_end(self, trial: int, kind: str, episode: int, outcome: str, ret: float, n_actions: int,
+                       duration_s: float, success_rate: float, *rest: Any) -> None:
+        self._episode_actions = 0
+        self._add_robot_time(n_actions)
         self._outcomes[kind] = outcome
         if kind != "scoring":
             return
@@ -99,4 +111,8 @@ class TrialProgress:
         self._outcomes = {}
 
     def on_run_end(self) -> None:
-        pass
+        # A run stopped mid-episode (Ctrl-C, a lost link): the robot walked those actions on its batteries too, though
+        # the resumed run plays the episode again.
+        if self._episode_actions:
+            self._add_robot_time(self._episode_actions)
+            self._episode_actions = 0
