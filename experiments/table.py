@@ -16,7 +16,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from imitq.figures import load_run
+from imitq.figures import FigureError, load_run
 
 
 def load(run_dir: Path) -> tuple[tuple[str, float], dict]:
@@ -74,7 +74,12 @@ def main(argv: list[str]) -> int:
         why = f"no such path: {missing[0]}" if missing else f"no run folder (one with metrics.csv) among {len(paths)} paths"
         print(f"table.py: error: {why}; usage: python experiments/table.py RUN_DIR [RUN_DIR ...]", file=sys.stderr)
         return 2
-    print("\n".join(rows(paths)))
+    try:
+        table = rows(paths)
+    except FigureError as exc:  # a damaged run folder: its file named, in one line
+        print(f"table.py: error: {exc}", file=sys.stderr)
+        return 2
+    print("\n".join(table))
     return 0
 
 

@@ -12,6 +12,7 @@ import math
 from collections import defaultdict
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,12 +43,13 @@ def load_run(run_dir: Path) -> dict:
         raise FigureError(f"{run_dir}: not a run folder (needs config.json and metrics.csv)")
     try:
         cfg = json.loads(cfg_p.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise FigureError(f"{cfg_p}: cannot read ({exc})") from exc
+    setup, gamma, seed, window = _config_fields(cfg_p, cfg)
     try:
         with open(met_p, newline="") as f:
             rows = list(csv.DictReader(f))
-    except (OSError, csv.Error) as exc:
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise FigureError(f"{met_p}: cannot read ({exc})") from exc
     try:
         scoring = [r for r in rows if r["kind"] == "scoring"]
@@ -55,12 +57,32 @@ def load_run(run_dir: Path) -> dict:
         dur = np.array([float(r["mean_success_duration_s"]) for r in scoring])
         ok = np.array([r["outcome"] == "success" for r in scoring])
         ep_dur = np.array([float(r["duration_s"]) for r in scoring])
-    except (KeyError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:  # TypeError: a row cut short, its last cells None
         raise FigureError(f"{met_p}: bad metrics column ({exc})") from exc
+    return {"dir": run_dir, "config": cfg, "setup": setup, "gamma": gamma, "seed": seed, "window": window,
+            "success_rate": sr, "duration": dur, "success": ok, "episode_duration": ep_dur}
+
+
+def _config_fields(cfg_p: Path, cfg: Any) -> tuple[str, float, int | None, int]:
+    """The setup, gamma, seed and success window of a run's config.json (the defaults where a field is missing);
+    a FigureError names the file and the field that is not what a run writes."""
+    if not isinstance(cfg, dict) or not isinstance(cfg.get("agent", {}), dict):
+        raise FigureError(f"{cfg_p}: expected a run's configuration, a JSON object with an 'agent' object")
     agent = cfg.get("agent", {})
-    return {"dir": run_dir, "config": cfg, "setup": agent.get("setup", "?"), "gamma": float(agent.get("gamma", math.nan)),
-            "seed": cfg.get("seed"), "window": int(cfg.get("window", 50)), "success_rate": sr, "duration": dur,
-            "success": ok, "episode_duration": ep_dur}
+    setup, gamma = agent.get("setup", "?"), agent.get("gamma", math.nan)
+    seed, window = cfg.get("seed"), cfg.get("window", 50)
+
+    def whole(v: Any) -> bool:
+        return isinstance(v, int) and not isinstance(v, bool)
+
+    for name, value, ok, want in (
+            ("agent.setup", setup, isinstance(setup, str), "a setup name"),
+            ("agent.gamma", gamma, isinstance(gamma, int | float) and not isinstance(gamma, bool), "a number"),
+            ("seed", seed, seed is None or whole(seed), "a whole number"),
+            ("window", window, whole(window) and window >= 1, "a whole number >= 1")):
+        if not ok:
+            raise FigureError(f"{cfg_p}: {name} must be {want}, got {value!r}")
+    return setup, float(gamma), seed, window
 
 
 def group_runs(runs: list[dict]) -> dict[tuple[str, float], list[dict]]:

@@ -73,6 +73,14 @@ def test_paths_that_hold_no_run_are_one_line_and_exit_2(tmp_path, capsys):
     assert "| iv | 0.98 | 1 x 1 |" in capsys.readouterr().out
 
 
+def test_a_damaged_run_folder_is_named_in_one_line_and_exit_2(tmp_path, capsys):
+    d = _run(tmp_path, 0, ["success"])
+    (d / "config.json").write_text('{"agent": {"gamma": "x"}}')
+    assert _table().main([str(d)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"table.py: error: {d / 'config.json'}: agent.gamma must be a number, got 'x'\n", err
+
+
 def test_help_of_table_and_of_each_figure_script(capsys):
     """`--help` prints the script's own usage (table.py took it for a path; fig3.py showed fig2.py's description)."""
     import os

@@ -344,12 +344,19 @@ def test_figures_name_the_bad_file_in_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == f"imitq: error: {precious}: a file is in the way of this output folder; choose another --out\n"
     assert precious.read_text() == "mine"
-    for name, text, match in (("config.json", "{", "config.json: cannot read"),
-                              ("metrics.csv", "trial,outcome\n0,success\n", "metrics.csv: bad metrics column ('kind')")):
-        bad = tmp_path / f"bad_{name}"
+    for k, (name, text, match) in enumerate((
+            ("config.json", "{", "config.json: cannot read"),
+            ("config.json", "[1]", "config.json: expected a run's configuration, a JSON object with an 'agent' object"),
+            ("config.json", '{"agent": {"gamma": "x"}}', "config.json: agent.gamma must be a number, got 'x'"),
+            ("config.json", '{"window": "abc"}', "config.json: window must be a whole number >= 1, got 'abc'"),
+            ("metrics.csv", b"\xff\xfe\x00 not text", "metrics.csv: cannot read ('utf-8' codec can't decode"),
+            ("metrics.csv", "trial,kind,outcome,duration_s\n0,scoring\n", "metrics.csv: bad metrics column"),
+            ("metrics.csv", "trial,outcome\n0,success\n", "metrics.csv: bad metrics column ('kind')"))):
+        bad = tmp_path / f"bad_{k}_{name}"
         bad.mkdir()
         for f in ("config.json", "metrics.csv"):
-            (bad / f).write_text(text if f == name else (run / f).read_text())
+            content = text if f == name else (run / f).read_text()
+            (bad / f).write_bytes(content if isinstance(content, bytes) else content.encode())
         assert main(["figures", str(bad), "--out", str(tmp_path / "fig")]) == 2
         err = capsys.readouterr().err
         assert err.startswith("imitq: error: ") and err.count("\n") == 1 and f"{bad}/{match}" in err, err
