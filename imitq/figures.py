@@ -170,9 +170,10 @@ def summary_rows(groups: dict) -> list[dict]:
 
 
 def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Path]:
-    """fig2_success_rate.png (all configurations), fig3_duration.png (setup iv by gamma), summary.csv, report.md.
+    """fig2_success_rate.png (all configurations), fig3_duration.png (each setup run at two gammas or more, by gamma:
+    setup iv in the paper's grid), summary.csv, report.md.
 
-    A figure these runs do not make (Fig. 3 without two gammas of setup iv) is removed from `out`, where an earlier
+    A figure these runs do not make (Fig. 3 without two gammas of one setup) is removed from `out`, where an earlier
     call may have left it, and the report says it is not drawn."""
     if not run_dirs:
         raise FigureError("no run folders given")
@@ -191,9 +192,12 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
     fig2 = {k: v for k, v in groups.items() if abs(k[1] - 0.98) < 1e-9} or groups
     paths.append(_plot(fig2, "success_rate", f"success rate (last {window} scoring episodes)",
                        FIG2[1], out / FIG2[0], lambda k: f"setup {k[0]}", window))
-    fig3 = {k: v for k, v in groups.items() if k[0] == "iv"}
-    if len({k[1] for k in fig3}) > 1 or len(groups) == 1:
-        fig3 = fig3 or groups
+    # Fig. 3 compares discounts: the setups run at two gammas or more (the paper's grid: setup iv), else nothing.
+    gammas_of = defaultdict(set)
+    for setup, gamma in groups:
+        gammas_of[setup].add(gamma)
+    fig3 = {k: v for k, v in groups.items() if len(gammas_of[k[0]]) > 1}
+    if fig3:
         paths.append(_plot(fig3, "duration", "mean duration of last 50 successful episodes (s)",
                            FIG3[1], out / FIG3[0], lambda k: f"setup {k[0]}, gamma {k[1]:g}", None))
     drawn = [fig for fig in FIGURES if out / fig[0] in paths]
@@ -270,7 +274,7 @@ def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", 
     for name, title in figures:
         lines += [f"![{title}]({name})", ""]
     if FIG3 not in figures:
-        lines += ["Fig. 3 is not drawn: these runs hold setup iv at fewer than two discounts (gammas).", ""]
+        lines += ["Fig. 3 is not drawn: these runs hold no setup at two or more discounts (gammas).", ""]
     if extra_md:
         lines += [extra_md, ""]
     atomic.write_text(path, "\n".join(lines))

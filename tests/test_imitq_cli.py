@@ -410,6 +410,19 @@ def test_a_grid_without_fig3_leaves_no_earlier_fig3_in_its_folder(tmp_path):
     assert "Fig. 3 is not drawn" in report
 
 
+@pytest.mark.parametrize("setups_gammas, drawn", [
+    ([("i", 0.98)], False),  # one run: no discounts to compare
+    ([("iv", 0.98), ("iv", 0.98)], False),  # two seeds of one (setup, gamma)
+    ([("i", 0.98), ("i", 0.97)], True),  # one setup at two gammas, not only setup iv
+])
+def test_fig3_is_drawn_only_where_one_setup_has_two_gammas(tmp_path, setups_gammas, drawn):
+    runs = [_fake_run(tmp_path / f"{k}", s, g, [0.5, 1.0]) for k, (s, g) in enumerate(setups_gammas)]
+    paths = make_figures(runs, tmp_path / "fig")
+    assert ((tmp_path / "fig" / "fig3_duration.png") in paths) is drawn
+    report = (tmp_path / "fig" / "report.md").read_text()
+    assert ("](fig3_duration.png)" in report) is drawn and ("Fig. 3 is not drawn" in report) is not drawn
+
+
 def test_the_report_says_whether_fig2s_order_holds():
     import numpy as np
 
