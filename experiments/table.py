@@ -7,7 +7,8 @@ the end for shorter runs); the success rate that the paper plots (goals over the
 starting as 50 failures) at trials 50 and 70, mean over seeds and range: trial 50 is the first point of the paper's
 curve that counts real episodes only, which is where Fig. 2 reads "about 90 % almost at once", and trial 70 is where
 it reads "stable near 100 %"; the seeds at >= 0.9 at the last trial; the first scoring goal per seed; the mean
-duration of the successful scoring episodes over all trials run and seeds.
+duration of the successful scoring episodes over all trials run and seeds. A run folder without a scoring episode
+yet (a run of 0 trials) is left out, with a note on stderr.
 """
 
 from __future__ import annotations
@@ -38,11 +39,21 @@ def rate_at(runs: list[dict], trial: int) -> str:
 
 
 def rows(run_dirs: list[Path]) -> list[str]:
+    """The table's lines. A run folder without a scoring episode yet (0 trials run) is left out, as `imitq figures`
+    leaves it out, and said so in one line on stderr; FigureError where none is left."""
     groups: dict[tuple[str, float], list[dict]] = defaultdict(list)
+    empty = []
     for d in run_dirs:
         if (d / "metrics.csv").is_file():
             key, run = load(d)
-            groups[key].append(run)
+            if run["ok"]:
+                groups[key].append(run)
+            else:
+                empty.append(d)
+    if not groups:
+        raise FigureError("the run folders hold no scoring episodes yet")
+    for d in empty:
+        print(f"table.py: note: {d}: no scoring episode yet; left out", file=sys.stderr)
     out = ["| setup | gamma | seeds x trials | scoring successes, trials 1-20 | trials 100-200 (or 21-end) | success "
            "rate at trial 50 | at trial 70 | seeds at >= 0.9 at the end | first goal per seed | mean successful "
            "duration (s) |", "|---|---|---|---|---|---|---|---|---|---|"]

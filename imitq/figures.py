@@ -55,7 +55,7 @@ def load_run(run_dir: Path) -> dict:
         scoring = [r for r in rows if r["kind"] == "scoring"]
         sr = np.array([float(r["success_rate"]) for r in scoring])
         dur = np.array([float(r["mean_success_duration_s"]) for r in scoring])
-        ok = np.array([r["outcome"] == "success" for r in scoring])
+        ok = np.array([r["outcome"] == "success" for r in scoring], dtype=bool)  # a mask even with no episode
         ep_dur = np.array([float(r["duration_s"]) for r in scoring])
     except (KeyError, TypeError, ValueError) as exc:  # TypeError: a row cut short, its last cells None
         raise FigureError(f"{met_p}: bad metrics column ({exc})") from exc

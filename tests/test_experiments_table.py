@@ -81,6 +81,17 @@ def test_a_damaged_run_folder_is_named_in_one_line_and_exit_2(tmp_path, capsys):
     assert err == f"table.py: error: {d / 'config.json'}: agent.gamma must be a number, got 'x'\n", err
 
 
+def test_a_run_without_scoring_episodes_is_left_out_in_one_line(tmp_path, capsys):
+    table = _table()
+    zero, run = _run(tmp_path, 0, []), _run(tmp_path, 1, ["success"] * 3)
+    assert table.main([str(zero), str(run)]) == 0
+    captured = capsys.readouterr()
+    assert captured.err == f"table.py: note: {zero}: no scoring episode yet; left out\n"
+    assert "| iv | 0.98 | 1 x 3 |" in captured.out
+    assert table.main([str(zero)]) == 2
+    assert capsys.readouterr().err == "table.py: error: the run folders hold no scoring episodes yet\n"
+
+
 def test_help_of_table_and_of_each_figure_script(capsys):
     """`--help` prints the script's own usage (table.py took it for a path; fig3.py showed fig2.py's description)."""
     import os
