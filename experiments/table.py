@@ -17,7 +17,7 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
-from imitq.figures import FigureError, load_run
+from imitq.figures import FigureError, distinct_runs, load_run, one_window
 
 
 def load(run_dir: Path) -> tuple[tuple[str, float], dict]:
@@ -25,7 +25,8 @@ def load(run_dir: Path) -> tuple[tuple[str, float], dict]:
     r = load_run(run_dir)
     ok, rates = r["success"].tolist(), r["success_rate"].tolist()
     return (r["setup"], r["gamma"]), {
-        "seed": r["seed"], "ok": ok, "rates": rates, "durations": r["episode_duration"][r["success"]].tolist(),
+        "dir": r["dir"], "window": r["window"], "seed": r["seed"], "ok": ok, "rates": rates,
+        "durations": r["episode_duration"][r["success"]].tolist(),
         "final_rate": rates[-1] if rates else 0.0,
         "first": next((k + 1 for k, v in enumerate(ok) if v), None)}
 
@@ -43,7 +44,7 @@ def rows(run_dirs: list[Path]) -> list[str]:
     leaves it out, and said so in one line on stderr; FigureError where none is left."""
     groups: dict[tuple[str, float], list[dict]] = defaultdict(list)
     empty = []
-    for d in run_dirs:
+    for d in distinct_runs(run_dirs):  # a folder given twice is one seed
         if (d / "metrics.csv").is_file():
             key, run = load(d)
             if run["ok"]:
@@ -52,6 +53,7 @@ def rows(run_dirs: list[Path]) -> list[str]:
                 empty.append(d)
     if not groups:
         raise FigureError("the run folders hold no scoring episodes yet")
+    one_window([r for runs in groups.values() for r in runs])
     for d in empty:
         print(f"table.py: note: {d}: no scoring episode yet; left out", file=sys.stderr)
     out = ["| setup | gamma | seeds x trials | scoring successes, trials 1-20 | trials 100-200 (or 21-end) | success "
@@ -61,7 +63,7 @@ def rows(run_dirs: list[Path]) -> list[str]:
         runs.sort(key=lambda r: r["seed"])
         n = min(len(r["ok"]) for r in runs)
         lo = 99 if n >= 200 else 20
-        early = [sum(r["ok"][:20]) for r in runs]
+        early = [sum(r["ok"][:min(20, n)]) for r in runs]  # the trials every seed has, as n_early counts them
         late = [sum(r["ok"][lo:n]) for r in runs]
         n_early, n_late = len(runs) * min(20, n), len(runs) * max(0, n - lo)
         durs = [d for r in runs for d in r["durations"]]

@@ -85,6 +85,29 @@ def _config_fields(cfg_p: Path, cfg: Any) -> tuple[str, float, int | None, int]:
     return setup, float(gamma), seed, window
 
 
+def distinct_runs(run_dirs: Sequence[Path]) -> list[Path]:
+    """`run_dirs` without repeats, in order: one folder given twice (RUN and RUN/, or through a link) is one seed."""
+    seen: set[Path] = set()
+    out = []
+    for d in map(Path, run_dirs):
+        if d.resolve() not in seen:
+            seen.add(d.resolve())
+            out.append(d)
+    return out
+
+
+def one_window(runs: list[dict]) -> int:
+    """The success window every one of `runs` (`load_run`'s) was scored with; a FigureError names two whose windows
+    differ, as their success rates count goals over different spans, which one curve, label or table cannot mix."""
+    first = runs[0]
+    other = next((r for r in runs if r["window"] != first["window"]), None)
+    if other is not None:
+        raise FigureError(f"{first['dir']} has a success window of {first['window']}, {other['dir']} one of "
+                          f"{other['window']}: runs of different windows are not combined; "
+                          "give each window's runs on their own")
+    return first["window"]
+
+
 def group_runs(runs: list[dict]) -> dict[tuple[str, float], list[dict]]:
     groups: dict[tuple[str, float], list[dict]] = defaultdict(list)
     for r in runs:
@@ -141,8 +164,9 @@ def _at(y: np.ndarray, trial: int) -> str:
 
 
 def _raw(runs: list[dict], a: int, b: int) -> str:
-    vals = [float(np.mean(r["success"][a:b])) for r in runs if len(r["success"]) > a]
-    return f"{np.mean(vals):.2f}" if vals else "-"
+    """The share of successful scoring episodes in trials a+1..b, which every one of `runs` has run."""
+    vals = [float(np.mean(r["success"][a:b])) for r in runs]
+    return f"{np.mean(vals):.2f}" if vals and b > a else "-"
 
 
 def summary_rows(groups: dict) -> list[dict]:
@@ -162,7 +186,9 @@ def summary_rows(groups: dict) -> list[dict]:
             "setup": setup, "gamma": gamma, "seeds": len(runs), "trials": n,
             "sr@20": _at(sr, 20), "sr@50": _at(sr, 50), "sr@100": _at(sr, 100), "sr@200": _at(sr, 200),
             "sr_final": _at(sr, n), "sr_mean_late": f"{np.mean(late):.2f} (trials {lo_t}-{min(n, 200)})",
-            "raw_first20": _raw(runs, 0, 20), "raw_last50": _raw(runs, max(0, n - 50), n),
+            # over the trials every seed has, as the curves; a group of fewer than 20 says how many
+            "raw_first20": _raw(runs, 0, min(20, n)) + ("" if n >= 20 else f" (trials 1-{n})"),
+            "raw_last50": _raw(runs, max(0, n - 50), n),
             "first_trial_sr>=0.9": ", ".join("-" if v is None else str(v) for v in first90),
             "success_duration_final_s": f"{np.nanmean(last_dur):.1f}" if np.any(np.isfinite(last_dur)) else "-",
         })
@@ -177,16 +203,16 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
     call may have left it, and the report says it is not drawn."""
     if not run_dirs:
         raise FigureError("no run folders given")
-    runs = [load_run(Path(d)) for d in run_dirs]
+    runs = [load_run(d) for d in distinct_runs(run_dirs)]
     runs = [r for r in runs if len(r["success_rate"])]
     if not runs:
         raise FigureError("the run folders hold no scoring episodes yet")
+    window = one_window(runs)
     out = Path(out)
     try:
         atomic.make_folder(out, "output folder", choose="choose another --out")
     except atomic.OutputPathError as e:
         raise FigureError(str(e)) from None
-    window = runs[0]["window"]
     groups = group_runs(runs)
     paths = []
     fig2 = {k: v for k, v in groups.items() if abs(k[1] - 0.98) < 1e-9} or groups
@@ -259,7 +285,8 @@ def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", 
              f"Success rate: goals over the last {window} scoring episodes, the history starting as {window} failures,",
              f"so before trial {window} the curve is capped at trial/{window}. 'raw first 20' is the plain share of",
              "successful scoring episodes in trials 1-20 (the paper's 'almost at once'), 'raw last 50' the share in the",
-             "last 50 trials run; mean ± std over seeds.", "",
+             "last 50 trials, both over the trials every seed of the row has run (a row of fewer than 20 names its",
+             "span); mean ± std over seeds.", "",
              "| setup | gamma | seeds | trials | sr@20 | sr@50 | sr@100 | sr@200 | mean sr (trials 100-200, or 2nd half) "
              "| raw first 20 | raw last 50 | first trial sr>=0.9 | success duration at end (s) | paper |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]

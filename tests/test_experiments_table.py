@@ -16,12 +16,12 @@ def _table():
     return experiment_script("table")
 
 
-def _run(tmp: Path, seed: int, outcomes: list[str]) -> Path:
+def _run(tmp: Path, seed: int, outcomes: list[str], window: int = 50) -> Path:
     """A run folder whose scoring episodes have `outcomes`, its success rate kept by the experiment's own window."""
     d = tmp / f"seed{seed}"
     d.mkdir()
-    (d / "config.json").write_text(json.dumps({"seed": seed, "agent": {"setup": "iv", "gamma": 0.98}}))
-    prog = _Progress(50, 50)
+    (d / "config.json").write_text(json.dumps({"seed": seed, "agent": {"setup": "iv", "gamma": 0.98}, "window": window}))
+    prog = _Progress(window, 50)
     with open(d / "metrics.csv", "w", newline="") as f:
         w = csv.DictWriter(f, ["trial", "kind", "outcome", "duration_s", "success_rate", "mean_success_duration_s"])
         w.writeheader()
@@ -90,6 +90,19 @@ def test_a_run_without_scoring_episodes_is_left_out_in_one_line(tmp_path, capsys
     assert "| iv | 0.98 | 1 x 3 |" in captured.out
     assert table.main([str(zero)]) == 2
     assert capsys.readouterr().err == "table.py: error: the run folders hold no scoring episodes yet\n"
+
+
+def test_a_folder_given_twice_is_one_seed_and_windows_are_not_mixed(tmp_path, capsys):
+    table = _table()
+    a = _run(tmp_path, 1, ["success"] * 30)
+    b = _run(tmp_path, 2, ["failure"] * 10)  # a shorter seed: trials 1-10 of each count
+    out = table.rows([a, Path(f"{a}/"), a, b])
+    cells = [c.strip() for c in out[2].strip("|").split("|")]
+    assert cells[2] == "2 x 10" and cells[3] == "50 % (10, 0 of 10)", cells
+    c = _run(tmp_path, 3, ["success"] * 3, window=10)
+    assert table.main([str(a), str(c)]) == 2
+    assert capsys.readouterr().err == (f"table.py: error: {a} has a success window of 50, {c} one of 10: runs of "
+                                       "different windows are not combined; give each window's runs on their own\n")
 
 
 def test_help_of_table_and_of_each_figure_script(capsys):

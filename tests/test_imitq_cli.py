@@ -380,21 +380,49 @@ def test_figures_and_report_from_runs(tmp_path):
     assert out / "summary.csv" in paths
 
 
-def _fake_run(path: Path, setup: str, gamma: float, rates: list[float]) -> Path:
-    """A finished run folder (config.json, metrics.csv) with the given scoring success rates, without any physics."""
+def _fake_run(path: Path, setup: str, gamma: float, rates: list[float], window: int = 2,
+              outcomes: list[str] | None = None) -> Path:
+    """A finished run folder (config.json, metrics.csv) with the given scoring success rates (and outcomes, default
+    all successes), without any physics."""
     import csv
     import json
 
     path.mkdir(parents=True)
-    (path / "config.json").write_text(json.dumps({"agent": {"setup": setup, "gamma": gamma}, "seed": 0, "window": 2}))
+    (path / "config.json").write_text(json.dumps({"agent": {"setup": setup, "gamma": gamma}, "seed": 0,
+                                                  "window": window}))
     with open(path / "metrics.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=("trial", "kind", "outcome", "duration_s", "success_rate",
                                            "mean_success_duration_s"))
         w.writeheader()
         for trial, rate in enumerate(rates):
-            w.writerow({"trial": trial, "kind": "scoring", "outcome": "success", "duration_s": 80.0,
-                        "success_rate": rate, "mean_success_duration_s": 80.0})
+            w.writerow({"trial": trial, "kind": "scoring", "outcome": outcomes[trial] if outcomes else "success",
+                        "duration_s": 80.0, "success_rate": rate, "mean_success_duration_s": 80.0})
     return path
+
+
+def test_figures_count_a_folder_given_twice_once_and_share_only_trials_every_run_has(tmp_path):
+    import csv
+
+    run = _fake_run(tmp_path / "a", "iv", 0.98, [0.5, 1.0])
+    out = tmp_path / "fig"
+    make_figures([run, Path(f"{run}/"), run.parent / "." / "a"], out)
+    with open(out / "summary.csv", newline="") as fh:
+        assert [r["seeds"] for r in csv.DictReader(fh)] == ["1"]
+    # a 2-trial seed (2 goals) beside a 4-trial one (failures, then goals): the raw share over trials 1-2 only
+    short = _fake_run(tmp_path / "s", "i", 0.98, [0.5, 1.0])
+    long = _fake_run(tmp_path / "l", "i", 0.98, [0.0] * 4, outcomes=["failure", "failure", "success", "success"])
+    make_figures([short, long], out)
+    with open(out / "summary.csv", newline="") as fh:
+        row = next(csv.DictReader(fh))
+    assert row["seeds"] == "2" and row["trials"] == "2" and row["raw_first20"] == "0.50 (trials 1-2)", row
+
+
+def test_figures_refuse_runs_of_different_windows_in_one_line(tmp_path, capsys):
+    a = _fake_run(tmp_path / "a", "iv", 0.98, [0.5, 1.0], window=2)
+    b = _fake_run(tmp_path / "b", "iv", 0.98, [0.5, 1.0], window=10)
+    assert main(["figures", str(a), str(b), "--out", str(tmp_path / "fig")]) == 2
+    assert capsys.readouterr().err == (f"imitq: error: {a} has a success window of 2, {b} one of 10: runs of different "
+                                       "windows are not combined; give each window's runs on their own\n")
 
 
 def test_a_grid_without_fig3_leaves_no_earlier_fig3_in_its_folder(tmp_path):
