@@ -94,6 +94,24 @@ def with_teacher_job(out: Path, runs: list[dict], episodes: int, env_kwargs: dic
                        for j in runs)]
 
 
+def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) -> str:
+    """The report's "Run:" line: the grid, and the time of this call. The runs finished before it (skipped) are
+    counted apart, as their timing is an earlier call's; a resumed run's timing is its part run now."""
+    ran = [r for r in results if not r.get("skipped")]
+    env_s = sum(r["timing"]["env_s"] for r in ran if "timing" in r)
+    learn_s = sum(r["timing"]["learner_s"] for r in ran if "timing" in r)
+    n_trials = sorted({j["config"]["trials"] for j in job_list})
+    n_seeds = sorted({j["config"]["seed"] for j in job_list})
+    done = len(results) - len(ran)
+    line = (f"Run: {len(job_list)} runs x {'/'.join(map(str, n_trials))} trials, seeds {n_seeds[0]}-{n_seeds[-1]}, "
+            f"{jobs} worker processes")
+    if not ran:
+        return f"{line}; all {done} were already finished, so none ran now (wall {wall:.0f} s)."
+    line += f", {done} already finished (skipped)" if done else ""
+    return (f"{line}, wall {wall:.0f} s; summed over the {len(ran)} runs run now: env (physics) {env_s:.0f} s, learner "
+            f"{learn_s:.0f} s ({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
+
+
 def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = 36,
               progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
     """Teach (once), run the grid (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
@@ -121,12 +139,6 @@ def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teac
               else with_teacher_job(out, job_list, teacher_episodes, grid.get("env_kwargs")))
     results = backend(queued, jobs, progress=progress)[len(queued) - len(job_list):]
     wall = time.perf_counter() - t0
-    env_s = sum(r["timing"]["env_s"] for r in results if "timing" in r)
-    learn_s = sum(r["timing"]["learner_s"] for r in results if "timing" in r)
-    n_trials = sorted({j["config"]["trials"] for j in job_list})
-    n_seeds = sorted({j["config"]["seed"] for j in job_list})
-    extra = (f"Run: {len(job_list)} runs x {'/'.join(map(str, n_trials))} trials, seeds {n_seeds[0]}-{n_seeds[-1]}, "
-             f"{jobs} worker processes, wall {wall:.0f} s; summed over runs: env (physics) {env_s:.0f} s, learner "
-             f"{learn_s:.0f} s ({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
+    extra = run_line(job_list, results, jobs, wall)
     make_figures([Path(j["run_dir"]) for j in job_list], out, extra_md=extra)
     return out / "report.md"
