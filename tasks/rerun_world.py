@@ -809,6 +809,11 @@ def main(argv: list[str] | None = None) -> int:
         new_recording(args.out)
     except (FileExistsError, ValueError) as exc:
         refuse(str(exc))
+    if args.png is not None:
+        try:  # the stills are rendered after the .rrd is written: a --png that cannot be would leave that alone
+            atomic.check_writable_file(args.png)
+        except atomic.OutputPathError as exc:
+            refuse(f"--png {exc}")
 
     kwargs = {"position": args.position} if args.position is not None and args.task == "scoring_test" else {}
     try:

@@ -474,6 +474,20 @@ def test_command_line_refuses_an_existing_recording_before_any_work(tmp_path: Pa
     assert out.read_bytes() == b"RRF2 an earlier recording" and sorted(f.name for f in tmp_path.iterdir()) == ["ep.rrd"]
 
 
+def test_command_line_refuses_a_png_that_cannot_be_written_before_any_work(tmp_path: Path,
+                                                                          capsys: pytest.CaptureFixture) -> None:
+    pytest.importorskip("tasks")
+    (tmp_path / "afile").write_text("mine")
+    (tmp_path / "folder").mkdir()
+    for png, why in ((tmp_path / "afile" / "p.png", "is a file, so no file can be written there"),
+                     (tmp_path / "folder", "is a folder; give a file name")):
+        with pytest.raises(SystemExit) as exc:
+            rerun_world.main(["--policy", "0", "--max-actions", "1", "--out", str(tmp_path / "ep.rrd"), "--png", str(png)])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and f"error: --png {png}: " in err and why in err, err
+        assert len(err.strip().splitlines()) == 1 and not (tmp_path / "ep.rrd").exists()  # the name stays free
+
+
 def test_record_episode_with_head_camera_views(tmp_path: Path) -> None:
     tasks = pytest.importorskip("tasks")
     path = record_episode(tasks.load("scoring_test", seed=1), lambda s: 3, tmp_path / "cam.rrd", camera=True,
