@@ -3,9 +3,9 @@
 Each field is a relative spread `v >= 0`: at every reset the task draws a scale uniformly from [1 - v, 1 + v] (seeded by
 the task's RNG) for friction, ball mass, ball damping and actuator strength, and per action for the gait's timing.
 The noise fields are standard deviations added to the measurements the world model fuses (tasks/soccer.py: the
-camera's egocentric detections, or field-frame measurements of the robot and the ball). All zero is nominal physics,
-the default. `PRESETS` names realistic gaps between the simulation and a real robot, each with its reasoning;
-`load_variation(NAME|FILE)` loads one.
+camera's egocentric detections, or field-frame measurements of the robot and the ball), at most `MAX_NOISE`. All zero
+is nominal physics, the default. `PRESETS` names realistic gaps between the simulation and a real robot, each with its
+reasoning; `load_variation(NAME|FILE)` loads one.
 
 Masses change the model's derived constants (the bodies' inverse weights, which set how soft the contact solver makes
 each contact), so `PhysicsScaler.apply` recomputes them with `mujoco.mj_setConst`: without that, a ball whose mass
@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from tasks.field import FieldParams
+
 # How a scale is drawn from [1 - v, 1 + v]: uniformly (training), or at one of its two ends (stress tests).
 DRAWS = ("uniform", "extremes")
 MAX_TIMING_JITTER = 0.125  # a slower gait would not fit in the 3.6 s macro action (tasks.gait.TIME_SCALE_MAX)
@@ -34,6 +36,12 @@ MAX_TIMING_JITTER = 0.125  # a slower gait would not fit in the 3.6 s macro acti
 # - timing: the gait must fit in the 3.6 s macro action.
 MAX_SPREAD = {"friction": 0.5, "ball_mass": 0.5, "ball_damping": 0.9, "actuator_strength": 0.5,
               "timing_jitter": MAX_TIMING_JITTER}
+# The largest accepted measurement noise (a standard deviation), and why: a larger one means nothing more (and a huge
+# one overflowed the world model's arithmetic):
+# - position: the field's length, goal to goal; noise beyond it no longer says where on the field anything is;
+# - heading: half a turn; beyond it the heading is no better known than not at all.
+MAX_NOISE = {"position_noise": FieldParams().length, "heading_noise": math.pi}
+_NOISE_BOUND = {"position_noise": "m, the field's length", "heading_noise": "rad, half a turn"}
 
 
 @dataclass(frozen=True)
@@ -57,6 +65,9 @@ class Variation:
                 why = " (the gait's time_scale range is [0.8, 1.125])" if f.name == "timing_jitter" else ""
                 raise ValueError(f"variation.{f.name} must be <= {MAX_SPREAD[f.name]} (a relative spread){why}, "
                                  f"got {value!r}")
+            if f.name in MAX_NOISE and value > MAX_NOISE[f.name]:
+                raise ValueError(f"variation.{f.name} must be <= {MAX_NOISE[f.name]:.4g} ({_NOISE_BOUND[f.name]}: a "
+                                 f"larger noise means nothing more), got {value!r}")
 
     @classmethod
     def coerce(cls, value: Variation | dict[str, Any] | str | Path | None) -> Variation:

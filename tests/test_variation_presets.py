@@ -45,6 +45,10 @@ def test_tasks_load_takes_a_preset_name():
     ('{"gravity": 0.1}', r"variation file .*bad\.json: variation: unknown field\(s\) \['gravity'\]"),
     ('{"preset": "moon"}', r"variation file .*bad\.json: field 'preset': unknown preset 'moon'"),
     ('{"friction": "high"}', r"variation file .*bad\.json: variation\.friction must be a finite number"),
+    ('{"position_noise": 1e308}', r"variation file .*bad\.json: variation\.position_noise must be <= 4\.5 \(m, the "
+                                  r"field's length: a larger noise means nothing more\), got 1e\+308"),
+    ('{"heading_noise": 4}', r"variation file .*bad\.json: variation\.heading_noise must be <= 3\.142 \(rad, half a "
+                             r"turn"),
 ])
 def test_a_malformed_variation_file_gets_one_clear_line(tmp_path, content, message):
     path = tmp_path / "bad.json"
@@ -67,3 +71,9 @@ def test_the_behaviour_cli_exits_2_on_a_bad_variation(capsys):
     assert main(["--episodes", "1", "--variation", "mars"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "unknown variation preset 'mars'" in err
+
+
+def test_the_noise_bounds_themselves_are_accepted():
+    from tasks.variation import MAX_NOISE, Variation
+
+    assert Variation(**MAX_NOISE).position_noise == 4.5  # the field's length
