@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         mean = result["mean_success_duration_s"]
         print(f"{args.task}: success rate {result['success_rate']:.0%} over {args.episodes} episodes; "
-              f"mean successful duration {mean:.1f} s" if mean is not None else "no success")
+              + (f"mean successful duration {mean:.1f} s" if mean is not None else "no success"))
         print("outcomes:", ", ".join(str(o) for o in result["outcomes"]))
         print(f"wall time per macro action: {1e3 * result['wall_per_action_s']:.1f} ms")
     return 0

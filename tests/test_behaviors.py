@@ -78,3 +78,15 @@ def test_cli_refuses_an_unknown_start_with_nothing_to_hold_a_belief_in_one_line(
 def test_cli_takes_perception_and_a_variation_preset(capsys):
     assert main(["--episodes", "1", "--variation", "nominal", "--json"]) == 0
     assert '"success_rate"' in capsys.readouterr().out
+
+
+def test_cli_says_the_success_rate_when_no_episode_succeeds(capsys, monkeypatch):
+    import tasks.behaviors as behaviors
+
+    def no_goal(task, episodes, seed, **kwargs):
+        return {"task": task, "episodes": episodes, "seed": seed, "success_rate": 0.0, "mean_success_duration_s": None,
+                "outcomes": ["timeout"], "durations_s": [300.0], "wall_per_action_s": 0.01}
+
+    monkeypatch.setattr(behaviors, "run_episodes", no_goal)
+    assert main(["--episodes", "1"]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == "scoring_test: success rate 0% over 1 episodes; no success"
