@@ -8,8 +8,9 @@
 <mujoco model="robosapien">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- 5 ms with implicitfast: the largest step whose primitive displacements agree with 2.5 ms within 10%
-       (see README, benchmarks/bench_gait_timestep.py). Every other option (gravity 9.81, Newton solver, pyramidal
+  <!-- 5 ms with implicitfast: converged (halved, no primitive's mean displacement moves more than ~2%); 10 ms passes
+       that 10% criterion too, but clamps the solref time constants below 2 dt and pushes the ball less exactly
+       (README, "Options and timestep"; benchmarks/bench_gait_timestep.py). Every other option (gravity 9.81, Newton solver, pyramidal
        cone, impratio 1, no air density or viscosity) is the MuJoCo default. -->
   <option timestep="0.005" integrator="implicitfast"/>
 
@@ -65,6 +66,7 @@
       <site name="imu" pos="0 0 0" size="0.005"/>
       <geom name="trunk_col" class="collision" type="box" size="0.04 0.065 0.05" mass="0.66"/>
       <geom name="trunk_vis" class="visual" type="box" size="0.04 0.065 0.05" rgba="0.15 0.15 0.15 1"/>
+      <!-- chest plate and visor: visual only, sized by eye from photos of the toy (assumption; no mass, no contact) -->
       <geom name="chest_vis" class="visual" type="box" size="0.005 0.05 0.03" pos="0.04 0 0.01" rgba="0.8 0.8 0.8 1"/>
 
       <body name="head" pos="0 0 0.075">

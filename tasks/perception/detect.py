@@ -75,7 +75,7 @@ class DetectorConfig:
     ball: ColorRange = ColorRange(4, 21, 120, 50)
     goal: ColorRange = ColorRange(22, 40, 120, 50)  # the opponent goal (yellow)
     own_goal: ColorRange = ColorRange(100, 125, 120, 50)  # the own goal (blue)
-    ball_min_area: int = 4  # px: about 2.2 px across, a ball some 3-4 m away at 320x240 and fovy 60
+    ball_min_area: int = 4  # px: about 2.2 px across, a ball some 3.5 m away at 320x240 (fx 112 px)
     ball_min_fill: float = 0.45  # blob area / area of the circle fitted to it
     # px: rows skipped under a ball blob before the two rows it stands on are looked at (the module docstring):
     # compression and blur smear the ball's colour over them, and orange blended with green reads as yellow.

@@ -19,8 +19,8 @@ world as the robot moves), with `age_s` (simulated seconds) and `age_frames` sin
 sighting of an episode the ball is assumed at `ball_prior_xy` (the centre spot) and the posts at their map positions
 (the field is known), with age inf and confidence 0. A new episode (simulated time going back) or `reset()` clears it.
 
-Rendering: `mujoco.Renderer` offscreen at 320 x 240 by default, shadows off (about 10x faster on the CPU renderer, see
-the README) and multisampling off (about 2x), with the robot's own visual geoms drawn, so its arms and body occlude
+Rendering: `mujoco.Renderer` offscreen at 320 x 240 by default, shadows off (about 3x faster on the CPU renderer with this
+camera, see the README) and multisampling off (about 2x), with the robot's own visual geoms drawn, so its arms and body occlude
 what is behind them. The camera is the model's `head_cam`; `fovy_deg` renders it with another vertical field of view
 without touching the model. A lens with distortion (the model's `head_cam_dist`) is rendered as a wider pinhole view
 at `render_size` and warped into the distorted image (lens.py); `update_scene` + `warp` do the same for another
