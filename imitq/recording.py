@@ -92,12 +92,13 @@ def _duration_window(cfg: dict[str, Any]) -> int:
 _SUMMARY_KINDS = ("training", "scoring", "evaluate")
 
 
-def curves_blueprint(series: Sequence[str] = (), *, summaries: bool = True) -> rrb.ContainerLike:
+def curves_blueprint(series: Sequence[str] = (), *, summaries: bool = True, curves: bool = True) -> rrb.ContainerLike:
     """Learning curves beside per-episode returns and outcomes.
 
     `series` lists the curve prefixes (`curves/<setup>/seed<k>`, `curves/<setup>/mean`) to split into the success-rate
     and duration plots: rerun's view filters match whole subtrees only (`/**` at the end), not a metric name inside.
-    Without it both plots show everything under `curves`. `summaries=False` leaves out the per-episode panels.
+    Without it both plots show everything under `curves`. `summaries=False` leaves out the per-episode panels, and
+    `curves=False` the curves (a recording of `imitq teach` or `evaluate`, which learns nothing).
     """
     if series:
         rate: Any = [f"{p}/success_rate" for p in series]
@@ -107,7 +108,7 @@ def curves_blueprint(series: Sequence[str] = (), *, summaries: bool = True) -> r
     views: list[Any] = [
         rrb.TimeSeriesView(name="success rate", origin="/", contents=rate, axis_y=rrb.ScalarAxis(range=(0.0, 1.0))),
         rrb.TimeSeriesView(name="mean successful duration (s)", origin="/", contents=duration),
-    ]
+    ] if curves else []
     if summaries:
         views.append(rrb.Horizontal(
             rrb.TimeSeriesView(name="episode return", origin="/",
@@ -117,11 +118,11 @@ def curves_blueprint(series: Sequence[str] = (), *, summaries: bool = True) -> r
     return rrb.Vertical(*views, name="learning")
 
 
-def _blueprint(world_logger: Any, series: Sequence[str] = ()) -> rrb.Blueprint:
+def _blueprint(world_logger: Any, series: Sequence[str] = (), *, curves: bool = True) -> rrb.Blueprint:
     views: list[Any] = []
     if world_logger is not None and callable(getattr(world_logger, "blueprint", None)):
         views.append(world_logger.blueprint())
-    views.append(curves_blueprint(series))
+    views.append(curves_blueprint(series, curves=curves))
     root = rrb.Tabs(*views) if len(views) > 1 else views[0]
     return rrb.Blueprint(root, collapse_panels=True)
 
@@ -193,6 +194,9 @@ class Recorder(Callback):
         if prior and callable(resume):
             n = sum(int(r["actions"]) for r in prior)
             resume(n * MACRO_ACTION_S + len(prior), n)  # past the end even if every earlier episode was drawn
+        if "trials" not in cfg:  # `imitq teach` or `evaluate`: episodes, and no learning curve to plot
+            self.stream.send_blueprint(_blueprint(self.world_logger, curves=False))
+            return
         for name in ("success_rate", "duration_s"):
             self.stream.log(f"curves/{self._setup}/{self._seed}/{name}",
                             rr.SeriesLines(names=f"{self._setup} {self._seed}"), static=True)

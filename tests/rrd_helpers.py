@@ -27,12 +27,14 @@ def read(path: Path) -> dict[str, list]:
     return out
 
 
-def view_queries(path: Path) -> list[tuple[str, list[str]]]:
-    """(origin, content rules) of every view in the recording's blueprints."""
+def view_queries(path: Path, store_index: int | None = None) -> list[tuple[str, list[str]]]:
+    """(origin, content rules) of every view in the recording's blueprints (or in the `store_index`-th only: a
+    recorder that sends a blueprint once it knows the run leaves it beside the file's default one)."""
     reader = RrdReader(path)
     origins: dict[str, str] = {}
     rules: dict[str, list[str]] = {}
-    for store in reader.blueprints():
+    stores = list(reader.blueprints())
+    for store in stores if store_index is None else [stores[store_index]]:
         for chunk in reader.stream(store=store).collect().stream():
             rb = chunk.to_record_batch()
             parts = chunk.entity_path.strip("/").split("/")
@@ -45,9 +47,9 @@ def view_queries(path: Path) -> list[tuple[str, list[str]]]:
     return [(origins.get(v, "/"), q) for v, q in rules.items()]
 
 
-def assert_views_show_data(path: Path, entities: set[str]) -> None:
+def assert_views_show_data(path: Path, entities: set[str], store_index: int | None = None) -> None:
     """Every view's filter (rerun matches whole paths or `/**` subtrees only) selects at least one logged entity."""
-    views = view_queries(path)
+    views = view_queries(path, store_index)
     assert views, "no views in the blueprint"
     for origin, rules in views:
         hits = []

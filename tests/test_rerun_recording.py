@@ -421,6 +421,12 @@ def test_imitq_evaluate_with_rerun_and_view_errors(tmp_path: Path, capsys: pytes
     assert outcome == result["results"][0]["outcome"]
     _, labels = series(data["action"], "TextLog:text", "sim_time")
     assert len(labels) == result["results"][0]["actions"]
+    # An evaluation learns nothing: no learning curves, and the blueprint sent once the recorder knows the command has
+    # no empty plot waiting for them (the file's default one, made before, keeps the curves' place).
+    assert not [e for e in data if e.startswith("curves")]
+    sent = [k for k in range(2) if not any("curves" in r for _, rules in view_queries(out / "ev.rrd", k) for r in rules)]
+    assert len(sent) == 1, "no blueprint without the learning curves"
+    assert_views_show_data(out / "ev.rrd", set(data), store_index=sent[0])
     assert cli.main(["view", str(tmp_path / "missing.rrd")]) == 2
     assert "no such recording" in capsys.readouterr().err
     assert cli.main(["evaluate", "--policy", "handcoded", "--episodes", "1", "--out", str(out), "--rerun", "ev.txt"]) == 2
