@@ -25,7 +25,7 @@ from typing import Any
 
 from imitq.backends import BACKENDS
 from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
-from imitq.config import ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
+from imitq.config import MAX_SUCCESS_WINDOW, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
 from imitq.flags import add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
@@ -34,6 +34,17 @@ from robosapien_io.args import int_at_least
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
 SEED = int_at_least(0)  # every seed option: the seeds derived from it (numpy's SeedSequence) take no negative number
+
+
+def _window(text: str) -> int:
+    """`--window`: a whole number in [1, MAX_SUCCESS_WINDOW]."""
+    value = int_at_least(1)(text)
+    if value > MAX_SUCCESS_WINDOW:
+        raise argparse.ArgumentTypeError(f"expected a whole number <= {MAX_SUCCESS_WINDOW}, got {text!r}")
+    return value
+
+
+_window.__name__ = f"whole number in [1, {MAX_SUCCESS_WINDOW}]"  # argparse names the type in some messages
 
 
 class CliError(Exception):
@@ -443,9 +454,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=SEED, default=0, help="the run's seed (default %(default)s)")
     tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
-    tr.add_argument("--window", type=int_at_least(1),
-                    help=f"success-rate window in scoring episodes (default {SUCCESS_WINDOW}; with --robot "
-                         f"{ROBOT_SUCCESS_WINDOW}, the paper's on its robot)")
+    tr.add_argument("--window", type=_window,
+                    help=f"success-rate window in scoring episodes, at most {MAX_SUCCESS_WINDOW} (default "
+                         f"{SUCCESS_WINDOW}; with --robot {ROBOT_SUCCESS_WINDOW}, the paper's on its robot)")
     tr.add_argument("--resume", action="store_true", help="continue from the last completed trial")
     _add_world(tr)
     _add_rerun(tr)

@@ -25,6 +25,12 @@ from imitq.declare import option, validate
 # fixed learner it beat 12/8 and 16/10 (setup iv, tuning seeds 0-9, 125 against 103 and 93 of 200 in trials 1-20).
 DEFAULT_RESOLUTION_2D = 8
 DEFAULT_RESOLUTION_3D = 5
+# Upper bounds of the resolutions. An n-D generic feature at resolution e has (e+1)^n weights per head, all held in
+# memory and written to every trial's checkpoint: at these bounds the soccer set's table is about 30 MB (2-D) and 85 MB
+# (3-D), against 1 MB at the defaults and far finer than the resolutions measured (up to 16/10); much beyond them a
+# run fails for memory. 1-D features are cheap: at their bound an interval is about a centimetre on the positions'
+# 6 to 12 m ranges.
+MAX_RESOLUTION = {1: 1000, 2: 100, 3: 30}
 
 
 @dataclass(frozen=True)
@@ -120,9 +126,12 @@ class FeatureConfig:
 
     subset_sizes: tuple[int, ...] = option((2, 3), "sizes of the variable subsets that get a generic feature (the "
                                            "paper's 2 and 3)", low=1)
-    resolution_1d: int = option(8, "intervals per dimension of 1-D generic features", low=1)
-    resolution_2d: int = option(DEFAULT_RESOLUTION_2D, "intervals per dimension of 2-D generic features", low=1)
-    resolution_3d: int = option(DEFAULT_RESOLUTION_3D, "intervals per dimension of 3-D generic features", low=1)
+    resolution_1d: int = option(8, f"intervals per dimension of 1-D generic features, at most {MAX_RESOLUTION[1]}",
+                                low=1, high=MAX_RESOLUTION[1])
+    resolution_2d: int = option(DEFAULT_RESOLUTION_2D, "intervals per dimension of 2-D generic features, at most "
+                                f"{MAX_RESOLUTION[2]} (the weights grow as its square)", low=1, high=MAX_RESOLUTION[2])
+    resolution_3d: int = option(DEFAULT_RESOLUTION_3D, "intervals per dimension of 3-D generic features, at most "
+                                f"{MAX_RESOLUTION[3]} (the weights grow as its cube)", low=1, high=MAX_RESOLUTION[3])
 
     def __post_init__(self) -> None:
         validate(self)
