@@ -85,6 +85,17 @@ def _sim_options(args: argparse.Namespace) -> dict[str, Any]:
     return _world("sim_env_options", args.perception, args.variation, args.start_pose, args.gait, args.odometry)
 
 
+def _note_world(args: argparse.Namespace) -> None:
+    """A note (not an error) on world options that run but are likely not what was meant: a simulated robot walking a
+    fitted `--gait` while its world model predicts the model's own primitives (no `--odometry`), which leaves the
+    belief behind each action (tasks/hardware/README.md, "Calibration": 121.3 against 110.2 s a goal)."""
+    if getattr(args, "gait", None) is None or getattr(args, "odometry", None) is not None or getattr(args, "robot", None):
+        return
+    if _world("keeps_world_model", _sim_options(args)):
+        print("imitq: note: --gait without --odometry: the world model predicts the model's own primitives, not this "
+              "gait's; give it the calibration the gait was fitted to (--odometry calib.json)", file=sys.stderr)
+
+
 def _note_teacher_conditions(teacher_data: str | None, robot: str | None, env_kwargs: dict[str, Any]) -> None:
     """One line on stderr where the teacher played in other conditions than this run's (another perception or
     physics, or the robot against the simulation): imitating it may be meant (a simulated teacher for a camera
@@ -541,6 +552,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(lead + rest)
     try:
+        _note_world(args)
         return int(args.func(args) or 0)
     except CliError as exc:
         print(f"imitq: error: {exc}", file=sys.stderr)

@@ -87,10 +87,8 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
         from tasks.hardware.calibrate import load_odometry
         from tasks.hardware.errors import CalibrationError
         from tasks.perception.world_model import odometry_as_data
-        from tasks.soccer import has_world_model
-        from tasks.variation import Variation
 
-        if not has_world_model(opts.get("perception", "ground_truth"), Variation.coerce(opts.get("variation"))):
+        if not keeps_world_model(opts):
             raise WorldError("--odometry is the world model's motion model: in the simulation it needs --perception "
                              "camera (or a noise variation)")
         try:
@@ -98,6 +96,14 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
         except CalibrationError as exc:
             raise WorldError(f"--odometry: {exc}") from exc
     return opts
+
+
+def keeps_world_model(opts: dict[str, Any]) -> bool:
+    """Whether the simulated task of these `sim_env_options` keeps a belief (`tasks.soccer.has_world_model`)."""
+    from tasks.soccer import has_world_model
+    from tasks.variation import Variation
+
+    return has_world_model(opts.get("perception", "ground_truth"), Variation.coerce(opts.get("variation")))
 
 
 def robot_env(url: str, task: str, perception: str | None = None, tracker: str | None = None,

@@ -97,6 +97,20 @@ def test_imitq_takes_the_odometry_where_a_world_model_uses_it(tmp_path):
         "--perception camera:DEVICE?calib=FILE"), robot.stderr
 
 
+def test_imitq_notes_a_fitted_gait_whose_world_model_predicts_the_models_primitives(tmp_path, capsys):
+    from imitq.cli import main
+
+    gait = atomic.write_json(tmp_path / "gait.json", FAST_ROBOT)
+    calib = atomic.write_json(tmp_path / "calib.json", _document())
+    note = "imitq: note: --gait without --odometry: the world model predicts the model's own primitives"
+    cases = {"camera": (["--perception", "camera"], True), "both": (["--perception", "camera", "--odometry", str(calib)],
+             False), "truth": ([], False)}  # a 0-trial run: the options are read, nothing is played
+    for name, (extra, noted) in cases.items():
+        assert main(["-q", "train", "--setup", "i", "--trials", "0", "--gait", str(gait), "--out", str(tmp_path / name),
+                     *extra]) == 0
+        assert (note in capsys.readouterr().err) == noted, name
+
+
 @pytest.mark.slow
 def test_a_robot_that_walks_farther_is_believed_where_it_is_with_its_own_calibration(tmp_path):
     """Closed loop: the emulated robot walks 19 cm and turns 41 deg a primitive against the model's 12.6 cm and 32 deg.
