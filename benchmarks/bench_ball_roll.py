@@ -47,7 +47,7 @@ def roll(speed: float, damp_rotation: bool, seconds: float = 6.0) -> dict[str, f
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--speed", type=float, default=0.8, help="initial rolling speed (m/s)")
     args = parser.parse_args()
     if not 0.0 < args.speed <= 5.0:

@@ -42,6 +42,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
+from imitq.cli import SEED  # noqa: E402
+from robosapien_io.args import comma_separated  # noqa: E402
 from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.perception.world_model import WorldModel  # noqa: E402
 
@@ -121,7 +123,8 @@ def filter_step_cost(n: int = 2000, seed: int = 0) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="10,11,12,13,14", help="comma-separated seeds (0-9 were used for tuning)")
+    ap.add_argument("--seeds", type=comma_separated(SEED), default="10,11,12,13,14",
+                    help="comma-separated seeds (0-9 were used for tuning)")
     ap.add_argument("--conditions", default="ground_truth,camera,noise", help=f"some of {list(CONDITIONS)}")
     ap.add_argument("--task", default="scoring_test", choices=tasks.TASK_NAMES)
     ap.add_argument("--episodes", type=int, default=20, help="training situations per seed (--task training)")
@@ -129,11 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes <= 0:
         print(f"bench_closed_loop: --episodes must be positive, got {args.episodes}", file=sys.stderr)
         return 2
-    try:
-        seeds = [int(s) for s in args.seeds.split(",")]
-    except ValueError:
-        print(f"bench_closed_loop: --seeds must be comma-separated integers, got {args.seeds!r}", file=sys.stderr)
-        return 2
+    seeds = args.seeds
     conditions = args.conditions.split(",")
     unknown = [c for c in conditions if c not in CONDITIONS]
     if unknown or "ground_truth" not in conditions:
@@ -217,13 +216,18 @@ def main(argv: list[str] | None = None) -> int:
                   f"{not_ready[c]} of {episodes[c]} starts not ready after it")
         if "render" not in clock:
             continue
-        # Over every macro action run, the ready phase's turns and the resets' frames included.
-        per = {k: 1e3 * v / (clock["actions"] + clock["timed_turns"]) for k, v in clock.items()}
-        wall = per["step"] + per["reset"]
+        # Over every macro action run, the ready phase's turns and the resets' frames included. Every env's first
+        # reset is left out (it builds the camera): with one episode per env no reset is timed, and the keys of the
+        # timed resets are not in the clock (read before the loop: a defaultdict grows on a read).
+        resets_timed = "reset" in clock
+        counted = clock["actions"] + clock["timed_turns"]
+        per = {k: 1e3 * v / counted for k, v in clock.items()}
+        wall = per["step"] + per.get("reset", 0.0)
         detect = per["render+detect"] - per["render"]
         print(f"{c}: per macro action {wall:.1f} ms = physics and the rest "
               f"{wall - per['render+detect'] - per['filter']:.1f} + render {per['render']:.1f} "
-              f"+ detection {detect:.1f} + filter {per['filter']:.2f}")
+              f"+ detection {detect:.1f} + filter {per['filter']:.2f}"
+              + ("" if resets_timed else " (episodes only: no reset timed, each env's first is left out)"))
     step = filter_step_cost()
     render = next((clocks[c]["render"] / clocks[c]["actions"] for c in conditions if "render" in clocks[c]), math.nan)
     print(f"filter step on synthetic measurements: {1e6 * step:.0f} us; one rendering in this run: "

@@ -21,6 +21,8 @@ import time
 import mujoco
 import numpy as np
 
+from imitq.cli import SEED
+from robosapien_io.args import int_at_least, positive_number
 from tasks import calibrate
 from tasks.gait import ACTION_NAMES, macro_ctrl
 
@@ -88,7 +90,7 @@ def speed(timestep: float, seconds: float = 20.0) -> dict[str, float]:
     out["python mj_step loop (baseline)"] = n_steps / (time.perf_counter() - t0)
 
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
-    data.ctrl[:] = ctrl[100]
+    data.ctrl[:] = ctrl[min(100, ctrl.shape[0] - 1)]  # a row inside walk_forward; a long --dt leaves fewer rows
     t0 = time.perf_counter()
     mujoco.mj_step(model, data, nstep=n_steps)
     out["mj_step(nstep) in C, fixed ctrl"] = n_steps / (time.perf_counter() - t0)
@@ -105,14 +107,16 @@ def speed(timestep: float, seconds: float = 20.0) -> dict[str, float]:
     return out
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=50, help="trials per primitive at each timestep")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--dt", type=float, default=None, help="timestep to test (default: the model's)")
-    parser.add_argument("--speed-seconds", type=float, default=20.0, help="simulated seconds per speed figure")
-    args = parser.parse_args()
-    dt = args.dt or float(calibrate.load_model().opt.timestep)
+    parser.add_argument("--n", type=int_at_least(1), default=50, help="trials per primitive at each timestep")
+    parser.add_argument("--seed", type=SEED, default=0)
+    parser.add_argument("--dt", type=calibrate.TIMESTEP, default=None,
+                        help=f"timestep to test (s, at most the {calibrate.MAX_TIMESTEP:g} s macro action; default: the "
+                             "model's)")
+    parser.add_argument("--speed-seconds", type=positive_number, default=20.0, help="simulated seconds per speed figure")
+    args = parser.parse_args(argv)
+    dt = args.dt if args.dt is not None else float(calibrate.load_model().opt.timestep)
 
     t0 = time.perf_counter()
     coarse = calibrate.measure_primitives(args.n, args.seed, dt)

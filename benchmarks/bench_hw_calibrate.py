@@ -26,6 +26,10 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from imitq.cli import SEED  # noqa: E402
+from robosapien_io.args import comma_separated, int_at_least, positive_number  # noqa: E402
+from tasks.hardware.cli import robot_marker_size, variation_arg  # noqa: E402
+
 KEYS = ("dx", "dy", "dyaw")
 
 
@@ -74,28 +78,24 @@ def _means(rows: dict[str, list[dict[str, float]]]) -> dict[str, dict[str, float
     return {a: {k: float(np.mean([r[k] for r in rs])) for k in KEYS} for a, rs in rows.items()}
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--repeats", type=int, default=5, help="repetitions per primitive (default 5, the CLI's)")
-    p.add_argument("--seeds", default="0,1,2", help="comma-separated emulator seeds (one robot each)")
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--repeats", type=int_at_least(1), default=5, help="repetitions per primitive (default 5, the CLI's)")
+    p.add_argument("--seeds", type=comma_separated(SEED), default="0,1,2",
+                   help="comma-separated emulator seeds (one robot each)")
     p.add_argument("--variation", default="actuators", metavar="NAME|FILE|JSON",
                    help="the emulated robot's physics spreads, drawn once per seed (default actuators: +-20 %% gains)")
-    p.add_argument("--speedup", type=float, default=40.0)
-    p.add_argument("--marker-size", type=float, default=0.08, metavar="M",
+    p.add_argument("--speedup", type=positive_number, default=40.0)
+    p.add_argument("--marker-size", type=robot_marker_size, default=0.08, metavar="M",
                    help="the head marker's edge (m; default 0.08, 22 px in the emulator's view)")
-    a = p.parse_args()
-    from tasks.hardware.cli import variation_arg
+    a = p.parse_args(argv)
     from tasks.sim2real import tune_gait
 
+    seeds = a.seeds
     try:
-        seeds = [int(s) for s in a.seeds.split(",")]
         variation = variation_arg(a.variation)
     except ValueError as e:
         p.exit(2, f"bench_hw_calibrate: {e}\n")
-    if not 0.02 <= a.marker_size <= 0.3:
-        p.exit(2, f"bench_hw_calibrate: --marker-size must be 0.02-0.3 m, got {a.marker_size}\n")
-    if a.repeats < 1:
-        p.exit(2, f"bench_hw_calibrate: --repeats must be at least 1, got {a.repeats}\n")
     errors: dict[str, list[float]] = {k: [] for k in KEYS}
     ratios: dict[str, list[float]] = {}
     for seed in seeds:

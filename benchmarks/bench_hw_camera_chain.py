@@ -26,6 +26,13 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from imitq.cli import SEED  # noqa: E402
+from robosapien_io.args import int_at_least, positive_number  # noqa: E402
+from tasks.hardware.cli import robot_marker_size  # noqa: E402
+from tasks.soccer import SCORING_BALL_ANGLES_DEG  # noqa: E402
+
+POSITIONS = len(SCORING_BALL_ANGLES_DEG)  # the scoring test's
+
 
 def _policy(path: str | None):
     if path is None:
@@ -78,24 +85,39 @@ def run(positions: int, speedup: float, seed: int, variation: Any, cameras: bool
             "perceive_requests": sum(line.startswith("PERCEIVE") for line in rig.emulator.received)}
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--positions", type=int, default=10)
-    p.add_argument("--speedup", type=float, default=40.0)
-    p.add_argument("--seed", type=int, default=0)
+def positions_arg(text: str) -> int:
+    """`--positions`: how many of the scoring test's positions, from the first (1 to POSITIONS)."""
+    value = int_at_least(1)(text)
+    if value > POSITIONS:
+        raise argparse.ArgumentTypeError(f"expected a whole number in [1, {POSITIONS}], got {text!r}")
+    return value
+
+
+def overhead_size_arg(text: str) -> tuple[int, int]:
+    """`--overhead-size WxH`: a frame of at least one pixel each way."""
+    w, _, h = text.partition("x")
+    if not (w.isdigit() and h.isdigit()) or int(w) < 1 or int(h) < 1:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels, each at least 1, got {text!r}")
+    return int(w), int(h)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--positions", type=positions_arg, default=POSITIONS, help=f"scoring-test positions (1..{POSITIONS})")
+    p.add_argument("--speedup", type=positive_number, default=40.0)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--variation", default=None, metavar="NAME|FILE|JSON",
                    help="the emulator's physics spreads, as `python -m tasks.hardware emulator --variation` takes them")
     p.add_argument("--policy", default=None, help="imitq run folder or policy file (default: the hand-coded one)")
-    p.add_argument("--overhead-size", default="1600x1200", metavar="WxH", help="the overhead camera's frame size")
-    p.add_argument("--marker-size", type=float, default=0.08, metavar="M", help="the head marker's edge (m)")
+    p.add_argument("--overhead-size", type=overhead_size_arg, default="1600x1200", metavar="WxH",
+                   help="the overhead camera's frame size")
+    p.add_argument("--marker-size", type=robot_marker_size, default=0.08, metavar="M", help="the head marker's edge (m)")
     p.add_argument("--blur", type=float, default=0.0, metavar="SIGMA",
                    help="the overhead frame blurred by a Gaussian of SIGMA pixels (a soft webcam lens)")
-    a = p.parse_args()
-    w, _, h = a.overhead_size.partition("x")
-    if not (w.isdigit() and h.isdigit()) or not 0.02 <= a.marker_size <= 0.3 or not 0 <= a.blur < 10:
-        p.exit(2, f"bench_hw_camera_chain: --overhead-size must be WIDTHxHEIGHT, --marker-size 0.02-0.3 m and --blur "
-                  f"0-10 px, got {a.overhead_size!r}, {a.marker_size} and {a.blur}\n")
-    size = (int(w), int(h))
+    a = p.parse_args(argv)
+    if not 0 <= a.blur < 10:
+        p.exit(2, f"bench_hw_camera_chain: --blur must be 0-10 px, got {a.blur}\n")
+    size = a.overhead_size
     if a.variation is not None:  # a misspelled preset or bad JSON is one line here, before any emulator starts
         from tasks.hardware.cli import variation_arg
 
@@ -119,7 +141,9 @@ def main() -> None:
         print(f"{name:13s} goals {r['goals']}/{r['episodes']}  {r['s_per_goal']:.1f} s/goal  position error median "
               f"{r['err_median_m'] * 100:.1f} cm p95 {r['err_p95_m'] * 100:.1f} cm  wall {r['wall_s']:.0f} s  "
               f"PERCEIVE requests {r['perceive_requests']}  {r['outcomes']}")
-    print(f"ratio chain/ground truth: goals {chain['goals'] / max(base['goals'], 1):.2f}  s/goal "
+    # No goal in the baseline: a ratio of goals is undefined (not the 1.00 that dividing by max(goals, 1) gave).
+    goals = f"{chain['goals'] / base['goals']:.2f}" if base["goals"] else f"n/a ({chain['goals']} against 0)"
+    print(f"ratio chain/ground truth: goals {goals}  s/goal "
           f"{chain['s_per_goal'] / base['s_per_goal']:.2f}  wall {chain['wall_s'] / base['wall_s']:.2f}")
 
 

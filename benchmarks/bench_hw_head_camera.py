@@ -43,6 +43,9 @@ from dataclasses import replace
 
 import numpy as np
 
+from imitq.cli import SEED
+from robosapien_io.args import positive_number
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 CONDITIONS = {"lines": {}, "posts_only": {"field_lines": False}, "no_ready": {"ready_turns": 0}}  # world-model params
@@ -108,12 +111,12 @@ def run(condition: str, positions: int, speedup: float, seed: int, task: str = "
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="scoring_test", choices=("scoring_test", "training"))
     p.add_argument("--positions", type=int, default=10, help="scoring-test positions (1..10)")
     p.add_argument("--episodes", type=int, default=10, help="training situations (--task training)")
-    p.add_argument("--speedup", type=float, default=40.0)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--speedup", type=positive_number, default=40.0)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--conditions", default=None,
                    help=f"some of {list(CONDITIONS)} (default lines,posts_only; with --task training lines,no_ready)")
     a = p.parse_args(argv)
@@ -136,7 +139,9 @@ def main(argv: list[str] | None = None) -> int:
     for a_, b_ in (("lines", "posts_only"), ("lines", "no_ready")):
         if a_ in res and b_ in res:
             li, po = res[a_], res[b_]
-            print(f"ratio {a_}/{b_.replace('_', ' ')}: goals {li['goals'] / max(po['goals'], 1):.2f}  s/goal "
+            # No goal in the baseline: a ratio of goals is undefined (not the 1.00 that dividing by max(goals, 1) gave).
+            goals = f"{li['goals'] / po['goals']:.2f}" if po["goals"] else f"n/a ({li['goals']} against 0)"
+            print(f"ratio {a_}/{b_.replace('_', ' ')}: goals {goals}  s/goal "
                   f"{li['s_per_goal'] / po['s_per_goal']:.2f}  position p90 {li['pos_p90_cm'] / po['pos_p90_cm']:.2f}  "
                   f"heading p90 {li['head_p90_deg'] / po['head_p90_deg']:.2f}")
     return 0

@@ -37,6 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
+from imitq.cli import SEED
+from robosapien_io.args import positive_number
+
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 # The robots: gaits whose primitives differ from the model's (measured with `python -m tasks.calibrate`'s function,
@@ -109,14 +112,14 @@ def run(robot: str, condition: str, episodes: int, speedup: float, seed: int, re
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--robots", default="fast,slow", help=f"some of {list(ROBOTS)} (default fast,slow)")
     p.add_argument("--task", default="scoring_test", choices=("scoring_test", "training"))
     p.add_argument("--positions", type=int, default=10, help="scoring-test positions (1..10)")
     p.add_argument("--episodes", type=int, default=10, help="training situations (--task training)")
     p.add_argument("--conditions", default="model table,calibrated", help=f"some of {list(CONDITIONS)}")
-    p.add_argument("--speedup", type=float, default=40.0)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--speedup", type=positive_number, default=40.0)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--repeats", type=int, default=5, help="calibration samples per primitive (calibrate's default 5)")
     a = p.parse_args(argv)
     robots, conditions = a.robots.split(","), a.conditions.split(",")

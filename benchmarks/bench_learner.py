@@ -12,11 +12,13 @@ import argparse
 import json
 import os
 import platform
-import tempfile
+import secrets
 import time
 from pathlib import Path
 
 import numpy as np
+
+from robosapien_io.args import int_at_least
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -101,6 +103,18 @@ def bench_replay(episodes: int, length: int, repeats: int) -> dict:
     }
 
 
+def new_run_dir(out: Path) -> Path:
+    """A new folder bench-iv-XXXXXXXX in `out`, made as any new folder (0o777 less the umask, so others may read the
+    run as they read the rest of `out`; tempfile.mkdtemp's is 0o700 whatever the umask)."""
+    while True:
+        run_dir = out / f"bench-iv-{secrets.token_hex(4)}"
+        try:
+            run_dir.mkdir()
+        except FileExistsError:  # another run's name: draw again
+            continue
+        return run_dir
+
+
 def bench_sim(trials: int, teacher_data: str | None, out: Path) -> dict:
     from imitq.agent import setup_config
     from imitq.cli_world import hand_coded
@@ -108,14 +122,14 @@ def bench_sim(trials: int, teacher_data: str | None, out: Path) -> dict:
     from imitq.experiment import TRAINING_ID, ExperimentConfig, run_experiment
     from imitq.teaching import record_teacher_episodes
 
-    out.mkdir(parents=True, exist_ok=True)
+    out.mkdir(parents=True, exist_ok=True)  # main has made it (make_folder's one line); this is for other callers
     if teacher_data is None:
         teacher_data = str(out / "teacher")
         if not (Path(teacher_data) / "data").is_dir():
             eps = record_teacher_episodes(hand_coded(), TRAINING_ID, 36, seed=0, progress=False)
             save_teacher_dataset(teacher_data, eps, info={"teacher": "scripted"})
     cfg = ExperimentConfig(agent=setup_config("iv"), trials=trials, seed=0, teacher_data=teacher_data)
-    run_dir = Path(tempfile.mkdtemp(prefix="bench-iv-", dir=out))
+    run_dir = new_run_dir(out)
     t0 = time.perf_counter()
     s = run_experiment(cfg, run_dir, soccer_spec(), progress=True)
     wall = time.perf_counter() - t0
@@ -126,17 +140,24 @@ def bench_sim(trials: int, teacher_data: str | None, out: Path) -> dict:
             "mean_success_duration_s": s["mean_success_duration_s"], "run_dir": str(run_dir)}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--episodes", type=int, default=36)
-    p.add_argument("--length", type=int, default=40)
-    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--episodes", type=int_at_least(1), default=36)
+    p.add_argument("--length", type=int_at_least(1), default=40)
+    p.add_argument("--repeats", type=int_at_least(1), default=20)
     p.add_argument("--sim", action="store_true", help="also time one setup-iv run on the real simulation")
-    p.add_argument("--trials", type=int, default=200)
+    p.add_argument("--trials", type=int_at_least(1), default=200)
     p.add_argument("--teacher-data")
     p.add_argument("--out", default="logs/bench_learner")
     p.add_argument("--json", action="store_true")
-    a = p.parse_args()
+    a = p.parse_args(argv)
+    if a.sim:  # before the replay benchmark, not after it
+        from robosapien_io.atomic import OutputPathError, make_folder
+
+        try:
+            make_folder(a.out, "benchmark folder", choose="choose another --out")
+        except OutputPathError as exc:
+            p.error(f"--out {exc}")
     res = {"machine": f"{platform.node()} {platform.processor() or platform.machine()}, {os.cpu_count()} cpus",
            "date": time.strftime("%Y-%m-%d %H:%M"), "replay": bench_replay(a.episodes, a.length, a.repeats)}
     r = res["replay"]

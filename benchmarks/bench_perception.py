@@ -35,7 +35,10 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
+from imitq.cli import SEED  # noqa: E402
 from robosapien_io import atomic  # noqa: E402
+from robosapien_io.args import int_at_least  # noqa: E402
+from tasks.perception.camera import CameraConfigError, Intrinsics  # noqa: E402
 from tasks.perception.sim import TARGETS, CameraPerception  # noqa: E402
 
 SMALL = os.environ.get("ROBOSAPIEN_SMALL", "") not in ("", "0")
@@ -86,19 +89,33 @@ def angle_err_deg(a: np.ndarray, b: np.ndarray) -> float:
     return abs(math.degrees((d + math.pi) % (2 * math.pi) - math.pi))
 
 
+def fovy_arg(text: str) -> float:
+    """`--fovy`: a vertical field of view the camera model takes (its own check, Intrinsics.from_fovy: one range)."""
+    try:
+        value = float(text)
+        Intrinsics.from_fovy(64, 48, value)
+    except CameraConfigError as exc:  # a ValueError too: caught first
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected degrees, got {text!r}") from None
+    return value
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--frames", type=int, default=60 if SMALL else 300)
-    ap.add_argument("--actions", type=int, default=1, help="random macro actions after each reset (each one a view)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--fovy", type=float, default=None, help="vertical field of view to render (deg); default: model")
+    ap.add_argument("--frames", type=int_at_least(1), default=60 if SMALL else 300)
+    ap.add_argument("--actions", type=int_at_least(0), default=1,
+                    help="random macro actions after each reset (each one a view)")
+    ap.add_argument("--seed", type=SEED, default=0)
+    ap.add_argument("--fovy", type=fovy_arg, default=None, help="vertical field of view to render (deg); default: model")
     ap.add_argument("--attitude", default="nominal", choices=("nominal", "imu", "true"))
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args(argv)
-    if args.frames < 1 or args.actions < 0:
-        ap.error("--frames must be >= 1 and --actions >= 0")
-    if args.json and not args.json.parent.is_dir():  # found out now, not after the whole benchmark
-        ap.error(f"--json: no such folder: {args.json.parent}")
+    if args.json:
+        try:  # found out now, not after the whole benchmark
+            atomic.check_writable_file(args.json, choose="choose another --json")
+        except atomic.OutputPathError as exc:
+            ap.error(f"--json {exc}")
 
     cv2.setNumThreads(1)
     env = tasks.load("training", seed=args.seed)

@@ -26,6 +26,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
+from imitq.cli import SEED  # noqa: E402
+from robosapien_io.args import comma_separated  # noqa: E402
 
 
 def _reset(env, seed: int, start: int) -> float:
@@ -37,16 +39,12 @@ def _reset(env, seed: int, start: int) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="10,11,12,13,14,15,16,17,18,19",
+    ap.add_argument("--seeds", type=comma_separated(SEED), default="10,11,12,13,14,15,16,17,18,19",
                     help="comma-separated seeds (0-9 are the tuning seeds)")
     ap.add_argument("--starts", type=int, default=20, help="training situations per seed")
     ap.add_argument("--wrong", type=float, default=0.3, help="a ready belief farther off than this (m) is wrong")
     args = ap.parse_args(argv)
-    try:
-        seeds = [int(s) for s in args.seeds.split(",")]
-    except ValueError:
-        print(f"bench_ready: --seeds must be comma-separated integers, got {args.seeds!r}", file=sys.stderr)
-        return 2
+    seeds = args.seeds
     if args.starts <= 0 or not args.wrong > 0:
         print(f"bench_ready: --starts and --wrong must be positive, got {args.starts} and {args.wrong}", file=sys.stderr)
         return 2
@@ -59,6 +57,10 @@ def main(argv: list[str] | None = None) -> int:
     for seed in seeds:
         unknown = tasks.load("training", seed=seed, perception="camera", start_pose="unknown")
         given = tasks.load("training", seed=seed, perception="camera")
+        # An env's first reset also builds its camera and renderer: done once, untimed (every reset seeds the task's
+        # RNG, so the starts are the same), or a short run's ratio is mostly that one-time cost.
+        _reset(given, seed, 0)
+        _reset(unknown, seed, 0)
         for start in range(args.starts):
             wall["given"] += _reset(given, seed, start)
             wall["unknown"] += _reset(unknown, seed, start)

@@ -1,6 +1,6 @@
 """Overhead of rerun recording on a training run: the same episodes with and without the recorder, in one process.
 
-    python benchmarks/bench_rerun.py [--trials 10] [--actions 30] [--every 10] [--repeats 2] [--experiment]
+    python benchmarks/bench_rerun.py [--trials 10] [--actions 30] [--every 10] [--repeats 3] [--experiment]
 
 Loop mode (default): trials of one training + one scoring episode on the real soccer envs, seeded random actions
 (at most --actions per episode), driving the recorder through the same hook `imitq.experiment.run_experiment` calls.
@@ -26,7 +26,9 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402, F401  (registers the gymnasium ids)
+from imitq.cli import SEED  # noqa: E402
 from imitq.recording import make_recorder  # noqa: E402
+from robosapien_io.args import int_at_least  # noqa: E402
 from tasks.rerun_world import WorldLogger  # noqa: E402
 
 BUDGET = 1.10
@@ -122,9 +124,15 @@ def bench_experiment(args: argparse.Namespace, out_dir: Path) -> float:
     from imitq.experiment import ExperimentConfig, run_experiment
 
     spec = soccer_state_spec()
+    # Warm-up, untimed, with the recorder (so both modes' code has run): imports, the learner's compilation, caches.
+    # Without it the first timed run, always a baseline, carried them, and a small run's ratio came out far below 1.
+    warm_dir = out_dir / "exp_warm"
+    run_experiment(ExperimentConfig(agent=AgentConfig(setup="i"), trials=1, seed=args.seed, max_steps=2), warm_dir,
+                   spec, callbacks=[make_recorder("run.rrd", run_dir=warm_dir, every=1, world_logger=WorldLogger())])
     times: dict[str, list[tuple[float, float]]] = {"base": [], "rec": []}
     for r in range(args.repeats):
-        for mode in ("base", "rec"):
+        # The order alternates across repeats, so neither mode is always the one after the other's (file caches, heat).
+        for mode in ("base", "rec") if r % 2 == 0 else ("rec", "base"):
             run_dir = out_dir / f"exp_{mode}_{r}"
             cfg = ExperimentConfig(agent=AgentConfig(setup="i"), trials=args.trials, seed=args.seed,
                                    max_steps=args.actions)
@@ -135,7 +143,8 @@ def bench_experiment(args: argparse.Namespace, out_dir: Path) -> float:
                 run_experiment(cfg, run_dir, spec, callbacks=callbacks)
             times[mode].append((clock.wall, clock.cpu))
     (bw, bc), (rw, rc) = _best(times["base"]), _best(times["rec"])
-    print(f"run_experiment setup i, {args.trials} trials, at most {args.actions} actions per episode:")
+    print(f"run_experiment setup i, {args.trials} trials, at most {args.actions} actions per episode, best of "
+          f"{args.repeats} repeats in alternating order after a warm-up:")
     print(f"  without recorder  wall {bw:7.2f} s  cpu {bc:7.2f} s")
     print(f"  --rerun-every {args.every:<3d} wall {rw:7.2f} s  cpu {rc:7.2f} s  ratio cpu {rc / bc:.3f} wall {rw / bw:.3f} "
           f"{_verdict(rc / bc)}")
@@ -144,11 +153,11 @@ def bench_experiment(args: argparse.Namespace, out_dir: Path) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--trials", type=int, default=10)
-    p.add_argument("--actions", type=int, default=30, help="cap on actions per episode")
-    p.add_argument("--every", type=int, default=10)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--trials", type=int_at_least(1), default=10)
+    p.add_argument("--actions", type=int_at_least(1), default=30, help="cap on actions per episode")
+    p.add_argument("--every", type=int_at_least(1), default=10)
+    p.add_argument("--repeats", type=int_at_least(1), default=3)
+    p.add_argument("--seed", type=SEED, default=0)
     p.add_argument("--experiment", action="store_true", help="also time run_experiment with and without the recorder")
     args = p.parse_args(argv)
     print(f"bench_rerun: {time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores, python {sys.version.split()[0]}")

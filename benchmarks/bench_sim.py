@@ -289,7 +289,7 @@ def single_env(n_actions: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--actions", type=int, default=200, help="macro actions per measurement")
     parser.add_argument("--scenes-only", action="store_true", help="only the robot / scene / reference comparison")
     parser.add_argument("--stages", action="store_true", help="also MuJoCo's per-stage timers for the three models")

@@ -65,7 +65,7 @@ def run(episodes: int, actions: int, seed: int, variation: Variation, draw: str)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--actions", type=int, default=12, help="macro actions per episode at most")
     parser.add_argument("--baseline", type=int, default=100, help="nominal episodes for the baseline")

@@ -22,6 +22,11 @@ import os
 
 import numpy as np
 
+from imitq.cli import SEED
+from imitq.config import AgentConfig
+from imitq.flags import option_type
+from robosapien_io.args import int_at_least
+
 OPPOSITE = {0: 1, 1: 0, 2: 3, 3: 2}
 MIN_DITHER = 6  # actions; shorter alternations happen in ordinary approach manoeuvres
 
@@ -39,14 +44,14 @@ def longest_dither(actions: np.ndarray) -> tuple[int, int]:
     return best
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", help="run folder or policy file (else: an agent from --teacher-data)")
     ap.add_argument("--teacher-data", help="teacher dataset for the pre-trained agent")
-    ap.add_argument("--passes", type=int, default=1, help="replays of the teacher-filled memory before acting")
-    ap.add_argument("--gamma", type=float, default=0.98)
-    ap.add_argument("--seed", type=int, default=0, help="reset seeds of the scoring episodes")
-    args = ap.parse_args()
+    ap.add_argument("--passes", type=int_at_least(0), default=1, help="replays of the teacher-filled memory before acting")
+    ap.add_argument("--gamma", type=option_type(AgentConfig, "gamma"), default=0.98)
+    ap.add_argument("--seed", type=SEED, default=0, help="reset seeds of the scoring episodes")
+    args = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
 
     import gymnasium as gym

@@ -26,11 +26,15 @@ import numpy as np
 
 from imitq.agent import build_q, setup_config
 from imitq.cli_world import soccer_state_spec
+from imitq.config import AgentConfig
 from imitq.dataset import TeacherDataError, load_teacher_episodes
+from imitq.flags import option_type
 from imitq.q import Encoded
 from imitq.replay import EncodedEpisode, reverse_replay
+from robosapien_io.args import int_at_least
 
 CHECKPOINTS = (1, 5, 10, 20, 40)
+TRAIN_EPISODES = 30  # the ridge fit's training episodes by default (the docstring's "first 30 episodes")
 
 
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
@@ -109,22 +113,31 @@ def lstsq_agreement(episodes, spec, n_train: int, ridge: float) -> tuple[float, 
             float(np.mean(y_te == common)))
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--teacher-data", required=True, metavar="DIR")
-    ap.add_argument("--gammas", nargs="+", type=float, default=[0.98, 0.99, 1.0])
+    ap.add_argument("--gammas", nargs="+", type=option_type(AgentConfig, "gamma"), default=[0.98, 0.99, 1.0])
     ap.add_argument("--rules", nargs="+", choices=("q", "sarsa"), default=["q", "sarsa"])
-    ap.add_argument("--etas", nargs="+", type=float, default=[setup_config("ii").eta],
+    ap.add_argument("--etas", nargs="+", type=option_type(AgentConfig, "eta"), default=[setup_config("ii").eta],
                     help="step sizes to replay with (default: the paper's; smaller ones slow a runaway but do not stop it)")
-    ap.add_argument("--train-episodes", type=int, default=30, help="episodes the least-squares fit sees")
+    ap.add_argument("--train-episodes", type=int_at_least(1), default=None,
+                    help=f"episodes the least-squares fit sees, the rest are held out (default {TRAIN_EPISODES}, or all "
+                         "but one of a smaller dataset)")
     ap.add_argument("--ridge", type=float, default=1.0, help="penalty of the least-squares fit")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
 
     spec = soccer_state_spec()
     try:
         episodes = load_teacher_episodes(args.teacher_data, state_dim=spec.dim)
     except TeacherDataError as exc:
         ap.error(f"--teacher-data: {exc}")
+    # Found out now, not after the replays: the fit needs a training episode and a held-out one.
+    if len(episodes) < 2:
+        ap.error(f"--teacher-data: {len(episodes)} episode(s); the ridge fit needs 2 or more (training and held-out)")
+    if args.train_episodes is not None and args.train_episodes > len(episodes) - 1:
+        ap.error(f"--train-episodes: expected at most {len(episodes) - 1} (the dataset's {len(episodes)} episodes less "
+                 f"one held out), got {args.train_episodes}")
+    n_train = args.train_episodes if args.train_episodes is not None else min(TRAIN_EPISODES, len(episodes) - 1)
     print(f"{len(episodes)} teacher episodes, {sum(len(e) for e in episodes)} transitions")
     for gamma in args.gammas:
         ret = np.mean(np.concatenate([discounted_returns(e.rewards, gamma) for e in episodes]))
@@ -136,7 +149,6 @@ def main() -> None:
                 for p, qmax, agree in run_rule(rule, gamma, episodes, spec, eta):
                     print(f"{rule:>9} {eta:>5g} {p:>6} {qmax:>12.0f} {agree:>6.0%}")
                 print(f"{'':>9} ({time.perf_counter() - t0:.1f} s)")
-    n_train = min(args.train_episodes, len(episodes) - 1)
     tr, te, common = lstsq_agreement(episodes, spec, n_train, args.ridge)
     print(f"\nridge fit ({args.ridge:g}) of the teacher's actions on the features: agrees on {tr:.0%} of the {n_train} "
           f"training episodes' states and {te:.0%} of the {len(episodes) - n_train} held-out episodes' states "

@@ -20,15 +20,20 @@ import os
 import sys
 from pathlib import Path
 
+from robosapien_io.args import int_at_least
+
 
 def parse_seeds(text: str) -> list[int]:
     out: list[int] = []
     try:
         for part in text.split(","):
             lo, _, hi = part.partition("-")
-            out.extend(range(int(lo), int(hi or lo) + 1))
+            seeds = range(int(lo), int(hi or lo) + 1)
+            if not seeds:  # a reversed range: it would run nothing and print an empty row
+                raise ValueError
+            out.extend(seeds)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seeds like 0-4 or 0,2,5, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected seeds like 0-4 or 0,2,5 (a range low-high), got {text!r}") from None
     return out
 
 
@@ -55,14 +60,16 @@ def summarise(run_dir: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--teacher-data", required=True)
     p.add_argument("--out", required=True)
-    from imitq.config import SETUPS  # no numba: the parser stays quick to build
+    from imitq.config import SETUPS, AgentConfig  # no numba: the parser stays quick to build
 
     p.add_argument("--setup", default="iv", choices=tuple(SETUPS))
-    p.add_argument("--gamma", type=float, default=0.98)
-    p.add_argument("--trials", type=int, default=30)
+    from imitq.flags import option_type
+
+    p.add_argument("--gamma", type=option_type(AgentConfig, "gamma"), default=0.98)
+    p.add_argument("--trials", type=int_at_least(1), default=30)
     p.add_argument("--seeds", default="0-4", type=parse_seeds)
     p.add_argument("--variant", action="append", default=[])
     a = p.parse_args(argv)

@@ -61,6 +61,20 @@ def parse_option(cls: type, path: str, text: str) -> Any:
         raise ValueError(str(exc)) from None
 
 
+def option_type(cls: type, path: str):
+    """An argparse `type=` for option `path` of `cls` in a script's own flag (`--gammas 0.98 0.99`): the value as
+    parse_option takes it, a bad one argparse's one-line error naming that flag."""
+
+    def parse(text: str) -> Any:
+        try:
+            return parse_option(cls, path, text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    parse.__name__ = path  # argparse names the type in some messages
+    return parse
+
+
 def add_config_flags(parser: argparse.ArgumentParser, cls: type, *, exclude: tuple[str, ...] = (),
                      required: tuple[str, ...] = (), title: str = "learner options") -> argparse._ArgumentGroup:
     """One flag per option of `cls` (except the dotted paths in `exclude`), in their own argument group. The paths in

@@ -6,6 +6,9 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
+from typing import TypeVar
+
+T = TypeVar("T")
 
 
 def int_at_least(low: int) -> Callable[[str], int]:
@@ -33,3 +36,33 @@ def positive_number(text: str) -> float:
     if not 0 < value < math.inf:
         raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
     return value
+
+
+def comma_separated(item: Callable[[str], T]) -> Callable[[str], list[T]]:
+    """One or more `item`s separated by commas: `type=comma_separated(SEED)` for `--seeds 10,11,12`."""
+
+    def parse(text: str) -> list[T]:
+        try:
+            return [item(part.strip()) for part in text.split(",")]
+        except (argparse.ArgumentTypeError, ValueError) as exc:
+            raise argparse.ArgumentTypeError(f"{exc} (in the comma-separated list {text!r})") from None
+
+    parse.__name__ = f"comma-separated {getattr(item, '__name__', 'value')}s"  # argparse names the type in some messages
+    return parse
+
+
+def number_in(low: float, high: float, *, low_open: bool = False) -> Callable[[str], float]:
+    """A number in [low, high], or (low, high] with `low_open`: `type=number_in(0.0, 3.6, low_open=True)`."""
+    span = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number in {span}, got {text!r}") from None
+        if not ((low < value) if low_open else (low <= value)) or not value <= high:  # nan fails both
+            raise argparse.ArgumentTypeError(f"expected a number in {span}, got {text!r}")
+        return value
+
+    parse.__name__ = f"number in {span}"  # argparse names the type in some messages
+    return parse

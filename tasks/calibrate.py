@@ -21,6 +21,7 @@ import numpy as np
 from mujoco import rollout
 
 from robosapien_io import atomic
+from robosapien_io.args import int_at_least, number_in
 from tasks.assets import model_path
 from tasks.gait import ACTION_NAMES, MACRO_DURATION, GaitParams, macro_ctrl
 from tasks.physics import sensors_skipped
@@ -32,6 +33,10 @@ TABLE_END = "<!-- primitive-table:end -->"
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _JOINT_NOISE = 0.02  # rad, uniform, on every actuated joint of the start pose
 _TIME_SCALE_JITTER = (0.95, 1.05)
+# A physics step may be at most one macro action: tasks.gait.macro_ctrl gives round(MACRO_DURATION / timestep) control
+# rows, so a longer step has at most one row standing for the whole gait (none at all from twice the macro action on).
+MAX_TIMESTEP = MACRO_DURATION
+TIMESTEP = number_in(0.0, MAX_TIMESTEP, low_open=True)  # the command lines' timestep (s): this one, the benchmarks'
 
 
 def load_model(timestep: float | None = None) -> mujoco.MjModel:
@@ -229,16 +234,14 @@ def write_readme_table(table: str, readme: Path | None = None) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tasks.calibrate", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--n", type=int, default=100, help="trials per primitive (default 100)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--sequence", type=int, default=1000, help="consecutive random actions for the fall count")
-    parser.add_argument("--timestep", type=float, default=None, help="override the model's timestep (s)")
+    parser.add_argument("--n", type=int_at_least(1), default=100, help="trials per primitive (default 100)")
+    parser.add_argument("--seed", type=int_at_least(0), default=0)  # numpy's seeds take no negative number
+    parser.add_argument("--sequence", type=int_at_least(0), default=1000,
+                        help="consecutive random actions for the fall count")
+    parser.add_argument("--timestep", type=TIMESTEP, default=None,
+                        help=f"override the model's timestep (s, at most the {MAX_TIMESTEP:g} s macro action)")
     parser.add_argument("--write-readme", action="store_true", help="write the table into models/robosapien/README.md")
     args = parser.parse_args(argv)
-    if args.n < 1 or args.sequence < 0:
-        parser.error("--n must be >= 1 and --sequence >= 0")
-    if args.timestep is not None and not args.timestep > 0:  # load_model's ValueError would come as a traceback
-        parser.error(f"--timestep must be > 0 (seconds), got {args.timestep}")
 
     result = measure_primitives(args.n, args.seed, args.timestep)
     sequence = random_sequence(args.sequence, args.seed, args.timestep) if args.sequence else None

@@ -66,15 +66,15 @@ def test_fewer_trials_than_a_run_holds_exit_2_and_keep_the_run(tmp_path, capsys)
     save_teacher_dataset(teacher, [Episode(rng.normal(size=(3, 27)), np.zeros(2, int), -np.ones(2), True,
                                            source="teacher", outcome="success")], info={"teacher": "scripted"})
     argv = ["--teacher-data", str(teacher), "--out", str(tmp_path / "sweep"), "--setup", "i", "--seeds", "0"]
-    assert _sweep().main([*argv, "--trials", "1"]) == 0
+    assert _sweep().main([*argv, "--trials", "2"]) == 0
     metrics = next((tmp_path / "sweep").rglob("metrics.csv"))
     kept = metrics.read_text()
     capsys.readouterr()
     with pytest.raises(SystemExit) as exc:
-        _sweep().main([*argv, "--trials", "0"])
+        _sweep().main([*argv, "--trials", "1"])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert "cannot resume to 0 trials, the run has done 1 already" in err[-1], err
+    assert "cannot resume to 1 trials, the run has done 2 already" in err[-1], err
     assert metrics.read_text() == kept
 
 

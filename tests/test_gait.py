@@ -298,4 +298,5 @@ def test_calibrate_command_refuses_a_bad_timestep_in_one_line(capsys):
     with pytest.raises(SystemExit) as exc:
         calibrate.main(["--n", "1", "--timestep", "-1"])
     assert exc.value.code == 2
-    assert "python -m tasks.calibrate: error: --timestep must be > 0 (seconds), got -1.0" in capsys.readouterr().err
+    assert "python -m tasks.calibrate: error: argument --timestep: expected a number in (0, 3.6], got '-1'" in \
+        capsys.readouterr().err

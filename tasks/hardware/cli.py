@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
-from robosapien_io.args import int_at_least, positive_number
+from robosapien_io.args import int_at_least, number_in, positive_number
 from tasks.hardware import ir
 from tasks.hardware.errors import EXIT_BAD_INPUT, HardwareError, OperatorAbort, exit_status, missing_package
 
@@ -33,6 +33,11 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 CAMERA_AT_MAX_M = 30.0  # --camera-at: the farthest a camera may be from the field's centre, on any axis
+# The head marker's edge (m) that `markers --robot-size` and the benchmarks' marker sizes take: at 2 cm it is 5.5 px in
+# the emulator's 1600x1200 overhead view (8 cm is 22 px), less than a pixel for each of its 6 cells across; 30 cm is
+# most of the robot's height (35 cm), more than a plate on its head holds.
+ROBOT_MARKER_SIZE_M = (0.02, 0.3)
+robot_marker_size = number_in(*ROBOT_MARKER_SIZE_M)  # the argparse type of every such option
 
 
 def _marker_px(text: str) -> int:
@@ -91,9 +96,10 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     m.add_argument("--out", required=True, help="folder to write marker_<id>.png into")
     m.add_argument("--px", type=_marker_px, default=600, help="marker side in pixels (default 600; at least 6, a pixel "
                    "per cell)")
-    m.add_argument("--robot-size", type=positive_number, default=None, metavar="M",
-                   help="the robot's black square to print, edge to edge (m; default the tracker's 0.08); a larger "
-                        "one for a camera with fewer pixels across the field (it prints the tracker's options for it)")
+    m.add_argument("--robot-size", type=robot_marker_size, default=None, metavar="M",
+                   help="the robot's black square to print, edge to edge (m, {:g}-{:g}; default the tracker's 0.08); "
+                        "a larger one for a camera with fewer pixels across the field (it prints the tracker's options "
+                        "for it)".format(*ROBOT_MARKER_SIZE_M))
     return p
 
 
