@@ -1,4 +1,5 @@
-"""Diagnosis: how the greedy policy fails on the scoring test (imitq/README.md, "Where the start still fails").
+"""Diagnosis: how the greedy policy fails on the scoring test (imitq/README.md, "Why iv does not start at 90 %, and
+why the values run away at gamma >= 0.99").
 
 It runs the ten scoring positions greedily on the simulation, once for a policy and once for the hand-coded behaviour,
 and for each episode prints the outcome, the action string (0 forward, 1 backward, 2 turn_right, 3 turn_left), and the
@@ -17,14 +18,13 @@ About 10 s per policy on one core.
 
 from __future__ import annotations
 
-import argparse
 import os
 
 import numpy as np
 
 from imitq.cli import SEED
 from imitq.config import AgentConfig
-from imitq.flags import option_type
+from imitq.flags import Parser, option_type
 from robosapien_io.args import int_at_least
 
 OPPOSITE = {0: 1, 1: 0, 2: 3, 3: 2}
@@ -45,7 +45,7 @@ def longest_dither(actions: np.ndarray) -> tuple[int, int]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = Parser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", help="run folder or policy file (else: an agent from --teacher-data)")
     ap.add_argument("--teacher-data", help="teacher dataset for the pre-trained agent")
     ap.add_argument("--passes", type=int_at_least(0), default=1, help="replays of the teacher-filled memory before acting")

@@ -1,5 +1,6 @@
-"""Diagnosis: what reversed replay of the teacher episodes alone does to the values (imitq/README.md, "Why the start is
-slow"). No simulation: it reads a teacher dataset and replays it the way setup ii does after every episode.
+"""Diagnosis: what reversed replay of the teacher episodes alone does to the values (imitq/README.md, "Why iv does not
+start at 90 %, and why the values run away at gamma >= 0.99"). No simulation: it reads a teacher dataset and replays
+it the way setup ii does after every episode.
 
 For each discount and each update rule it reports, after 1, 5, 10, 20 and 40 passes over the teacher episodes:
 
@@ -19,7 +20,6 @@ agreement on the training states and on the remaining episodes' states, beside a
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
@@ -28,7 +28,7 @@ from imitq.agent import build_q, setup_config
 from imitq.cli_world import soccer_state_spec
 from imitq.config import AgentConfig
 from imitq.dataset import TeacherDataError, load_teacher_episodes
-from imitq.flags import option_type
+from imitq.flags import Parser, option_type
 from imitq.q import Encoded
 from imitq.replay import EncodedEpisode, reverse_replay
 from robosapien_io.args import int_at_least
@@ -114,7 +114,7 @@ def lstsq_agreement(episodes, spec, n_train: int, ridge: float) -> tuple[float, 
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = Parser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--teacher-data", required=True, metavar="DIR")
     ap.add_argument("--gammas", nargs="+", type=option_type(AgentConfig, "gamma"), default=[0.98, 0.99, 1.0])
     ap.add_argument("--rules", nargs="+", choices=("q", "sarsa"), default=["q", "sarsa"])

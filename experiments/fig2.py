@@ -9,7 +9,6 @@ are skipped, so it continues where it stopped), then prints the table of `experi
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -21,9 +20,10 @@ def main(argv: list[str] | None = None, setups=("i", "ii", "iii", "iv"), gammas=
          doc: str = __doc__) -> int:
     """The figure's runs and table; `doc` is the calling script's docstring, whose first line is its --help."""
     from imitq.cli import SEED
+    from imitq.flags import Parser
     from robosapien_io.args import int_at_least
 
-    p = argparse.ArgumentParser(prog=f"python experiments/{name}.py", description=doc.split("\n")[0])
+    p = Parser(prog=f"python experiments/{name}.py", description=doc.split("\n")[0])
     # checked as `imitq reproduce` checks them, so a bad value is this script's one line
     p.add_argument("--seeds", type=int_at_least(1), default=10)
     p.add_argument("--first-seed", type=SEED, default=100)

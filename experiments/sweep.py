@@ -20,6 +20,7 @@ import os
 import sys
 from pathlib import Path
 
+from imitq.flags import Parser
 from robosapien_io.args import int_at_least
 
 
@@ -60,7 +61,7 @@ def summarise(run_dir: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = Parser(description=__doc__.split("\n\n")[0])
     p.add_argument("--teacher-data", required=True)
     p.add_argument("--out", required=True)
     from imitq.config import SETUPS, AgentConfig  # no numba: the parser stays quick to build

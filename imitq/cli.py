@@ -26,7 +26,7 @@ from typing import Any
 from imitq.backends import BACKENDS
 from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
 from imitq.config import MAX_SUCCESS_WINDOW, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
-from imitq.flags import add_config_flags, config_overrides
+from imitq.flags import Parser, add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
 from robosapien_io.args import int_at_least
@@ -444,7 +444,7 @@ def _add_preset(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="imitq", description="Imitative Q-learning for RoboSapien soccer.")
+    p = Parser(prog="imitq", description="Imitative Q-learning for RoboSapien soccer.")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress bars")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 

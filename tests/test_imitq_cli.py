@@ -128,7 +128,13 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--window", "99999999999"], "argument --window: expected a whole number <= 10000"),
     (["reproduce", "--subset-sizes", "2,x"], "--subset-sizes expects tuple"),
     (["train", "--setup", "i", "--preset", "dqfd"], "invalid choice"),
-    (["reproduce", "--gamma", "0.9"], "ambiguous option: --gamma"),
+    (["reproduce", "--gamma", "0.9"], "unrecognized arguments: --gamma 0.9"),  # the grid sets gamma (--gammas)
+    # a prefix is not its flag: `--teacher` (teach's) is not `--teacher-data`, `--trial` not `--trials`
+    (["train", "--setup", "i", "--trials", "1", "--teacher", "keyboard"], "unrecognized arguments: --teacher keyboard"),
+    (["train", "--setup", "i", "--trial", "1"], "unrecognized arguments: --trial 1"),
+    (["evaluate", "--policy", "handcoded", "--ep", "1"], "unrecognized arguments: --ep 1"),
+    (["evaluate", "--pol", "handcoded"], "the following arguments are required: --policy"),
+    (["--qui", "evaluate", "--policy", "handcoded"], "unrecognized arguments: --qui"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "whole number >= 1"),
     (["teach", "--seed", "-1"], "argument --seed: expected a whole number >= 0, got '-1'"),
     (["train", "--setup", "i", "--seed", "-1"], "argument --seed: expected a whole number >= 0, got '-1'"),
@@ -142,6 +148,16 @@ def test_bad_arguments_exit_2(argv, match, capsys):
     err = capsys.readouterr().err
     assert __import__("re").search(match, err), err
     assert "Traceback" not in err
+
+
+def test_no_parser_of_the_command_line_takes_a_prefix_for_a_flag():
+    """A subcommand's parser is a parser of its own: the top-level parser's allow_abbrev does not reach it."""
+    from imitq.cli import build_parser
+
+    top = build_parser()
+    subs = next(a for a in top._actions if a.dest == "command").choices
+    assert not top.allow_abbrev
+    assert [name for name, p in subs.items() if p.allow_abbrev] == []
 
 
 def test_train_without_setup_and_bad_combinations_exit_2(capsys):
