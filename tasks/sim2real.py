@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from robosapien_io import atomic
+from robosapien_io.args import int_at_least
 from tasks.calibrate import TO_CALIBRATION_UNITS, measure_primitives
 from tasks.gait import GaitParams
 
@@ -77,12 +78,14 @@ def tune_gait(calibration: dict[str, dict[str, float]], params: GaitParams | Non
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tasks.sim2real",
+    parser = argparse.ArgumentParser(prog="python -m tasks.sim2real", allow_abbrev=False,
                                      description="Fit the gait to a real robot's calibration JSON.")
     parser.add_argument("calibration", type=Path, help="JSON written by `imitq hardware calibrate`")
     parser.add_argument("--out", type=Path, required=True, help="where to write the tuned GaitParams JSON")
-    parser.add_argument("--iterations", type=int, default=3)
-    parser.add_argument("--n", type=int, default=10, help="simulated repetitions per primitive and iteration")
+    # At least one of each: no iteration would write the untuned gait as if it were fitted, and no repetition has no mean.
+    parser.add_argument("--iterations", type=int_at_least(1), default=3, help="secant steps at most (default 3)")
+    parser.add_argument("--n", type=int_at_least(1), default=10,
+                        help="simulated repetitions per primitive and iteration (default 10)")
     args = parser.parse_args(argv)
     from tasks.hardware.calibrate import CalibrationError, load_calibration
 

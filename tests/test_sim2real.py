@@ -51,3 +51,19 @@ def test_cli_refuses_an_out_it_cannot_write_before_fitting(tmp_path, capsys):
         e = capsys.readouterr().err
         assert e.startswith(f"error: --out {out}") and says in e and e.count("\n") == 1, e
     assert (tmp_path / "note").read_text() == "mine"
+
+
+@pytest.mark.parametrize("flag, value", [("--iterations", "0"), ("--iterations", "-2"), ("--n", "0")])
+def test_cli_refuses_a_fit_of_nothing(tmp_path, capsys, flag, value):
+    # --iterations 0 wrote the untuned gait as "the fit"; the calibration is never read, nothing is written.
+    with pytest.raises(SystemExit) as err:
+        main([str(tmp_path / "calib.json"), "--out", str(tmp_path / "gait.json"), flag, value])
+    assert err.value.code == 2
+    assert f"argument {flag}: expected a whole number >= 1, got '{value}'" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
+
+
+def test_cli_refuses_an_abbreviated_option(tmp_path, capsys):
+    with pytest.raises(SystemExit) as err:  # --iter would otherwise stand for --iterations
+        main([str(tmp_path / "calib.json"), "--out", str(tmp_path / "gait.json"), "--iter", "2"])
+    assert err.value.code == 2 and "unrecognized arguments: --iter 2" in capsys.readouterr().err
