@@ -284,9 +284,16 @@ def cmd_train(args: argparse.Namespace) -> int:
                                env_kwargs=_sim_options(args), robot=bool(args.robot))
     except ValueError as exc:
         raise CliError(str(exc)) from exc
-    if agent.needs_teacher:
-        _note_teacher_conditions(args.teacher_data, args.robot, cfg.env_kwargs)
     spec = _world("soccer_state_spec")
+    teacher = None
+    if agent.needs_teacher:
+        from imitq.dataset import load_teacher_episodes
+
+        try:  # read here, before a --rerun recording or the run folder is made: a failed start writes nothing
+            teacher = load_teacher_episodes(args.teacher_data, state_dim=spec.dim)
+        except TeacherDataError as exc:
+            raise CliError(f"--teacher-data: {exc}") from exc
+        _note_teacher_conditions(args.teacher_data, args.robot, cfg.env_kwargs)
     envs: dict[str, Any] = {}
     callbacks = _recorder(args, out, resumable=True)  # a resumed run continues its recording
     if args.robot:
@@ -294,8 +301,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         envs = {"train_env": train_env, "test_env": test_env}
         callbacks.append(_world("trial_progress"))
     try:
-        summary = run_experiment(cfg, out, spec, callbacks=callbacks, resume=args.resume, progress=not args.quiet,
-                                 **envs)
+        summary = run_experiment(cfg, out, spec, teacher=teacher, callbacks=callbacks, resume=args.resume,
+                                 progress=not args.quiet, **envs)
     except (TeacherDataError, FileExistsError, ValueError) as exc:
         raise CliError(str(exc)) from exc
     finally:

@@ -269,7 +269,15 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
 
     if holds_only_a_dataset(run_dir):  # `imitq teach --out` replaces such a folder whole: the run would go with it
         raise FileExistsError(f"{run_dir} holds a teacher dataset (imitq teach); a run needs a folder of its own")
-    atomic.make_folder(run_dir, "run folder")
+    # Everything that can refuse the run (teacher data, folder, envs, checkpoint) is checked before the folder and its
+    # config.json are written: a config left by a failed start would make the corrected command's --resume refuse it
+    # as a different configuration.
+    if teacher is None and config.agent.needs_teacher:
+        if not config.teacher_data:
+            raise ValueError(f"setup {config.agent.setup} needs teacher episodes: give teacher_data (--teacher-data)")
+        from imitq.dataset import load_teacher_episodes
+
+        teacher = load_teacher_episodes(config.teacher_data, state_dim=spec.dim)
     cfg_json = config.to_json()
     cfg_path = run_dir / "config.json"
     ck_json, ck_npz = run_dir / "checkpoint.json", run_dir / "checkpoint.npz"
@@ -279,14 +287,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
             raise ValueError(f"{cfg_path}: cannot resume, the configuration differs in {'; '.join(diff)}")
     elif not resume and (ck_json.exists() or (run_dir / "metrics.csv").exists()):
         raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) or choose a new folder")
-    atomic.write_json(cfg_path, cfg_json)
 
-    if teacher is None and config.agent.needs_teacher:
-        if not config.teacher_data:
-            raise ValueError(f"setup {config.agent.setup} needs teacher episodes: give teacher_data (--teacher-data)")
-        from imitq.dataset import load_teacher_episodes
-
-        teacher = load_teacher_episodes(config.teacher_data, state_dim=spec.dim)
     train = adapt(train_env if train_env is not None else config.train_env, **config.env_kwargs)
     test = adapt(test_env if test_env is not None else config.test_env, **config.env_kwargs)
     agent = Agent(spec, config.agent, teacher or (), seed=derive_seed(config.seed, 0, AGENT), n_actions=train.n_actions)
@@ -305,6 +306,8 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         except (IndexError, KeyError, TypeError) as exc:  # e.g. a teacher episode the dataset no longer holds
             raise ValueError(f"{run_dir}: cannot resume, the checkpoint does not fit this run's agent or teacher "
                              f"data ({type(exc).__name__}: {exc})") from exc
+    atomic.make_folder(run_dir, "run folder")
+    atomic.write_json(cfg_path, cfg_json)
 
     _call(callbacks, "on_run_start", cfg_json, run_dir)
     timing = {"env_s": 0.0, "learner_s": 0.0, "total_s": 0.0, "episodes": 0, "actions": 0}

@@ -277,6 +277,27 @@ def test_bad_inputs_give_clear_errors(tmp_path, capsys):
     assert "trained on a state of 9 variables" in err and "the soccer world's has 27" in err, err
 
 
+def test_a_start_with_bad_teacher_data_writes_nothing_and_the_corrected_command_runs(tmp_path, capsys):
+    """The wrong --teacher-data: one line, and no run folder, whose config.json would make the corrected command's
+    --resume refuse it ("the configuration differs in teacher_data")."""
+    import numpy as np
+
+    from imitq.dataset import save_teacher_dataset
+    from imitq.replay import Episode
+
+    teacher = tmp_path / "teacher"
+    save_teacher_dataset(teacher, [Episode(np.zeros((2, 27)), np.zeros(1, int), -np.ones(1), True, source="teacher",
+                                           outcome="success")], info={"teacher": "scripted"})
+    run = tmp_path / "run"
+    argv = ["-q", "train", "--setup", "iv", "--trials", "0", "--out", str(run), "--rerun", "run.rrd"]
+    assert main([*argv, "--teacher-data", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"imitq: error: --teacher-data: teacher dataset not found: {tmp_path / 'nope'}\n", err
+    assert not run.exists()
+    assert main([*argv, "--teacher-data", str(teacher), "--resume"]) == 0, capsys.readouterr().err
+    assert (run / "summary.json").is_file()
+
+
 def test_a_run_is_not_written_into_a_teacher_dataset(tmp_path, capsys):
     """`--out` naming the teacher's folder by mistake: a later `imitq teach --out` there would replace the run too."""
     import numpy as np

@@ -121,8 +121,10 @@ def test_a_crash_between_the_two_checkpoint_files_resumes_exactly(tmp_path, teac
 def test_a_resume_that_cannot_continue_names_the_folder(tmp_path, teacher_episodes):
     part = tmp_path / "part"
     run(part, "iv", 3, teacher_episodes, seed=1)
+    config = (part / "config.json").read_bytes()
     with pytest.raises(ValueError, match=r"part: cannot resume to 2 trials, the run has done 3 already"):
         run(part, "iv", 2, teacher_episodes, seed=1, resume=True)
+    assert (part / "config.json").read_bytes() == config  # the refused resume's trials are not recorded
     (part / "checkpoint.npz").write_bytes(b"PK\x03\x04 truncated")
     with pytest.raises(ValueError, match=r"part: cannot resume, unreadable checkpoint or metrics"):
         run(part, "iv", 6, teacher_episodes, seed=1, resume=True)
@@ -130,6 +132,22 @@ def test_a_resume_that_cannot_continue_names_the_folder(tmp_path, teacher_episod
     run(few, "iv", 1, teacher_episodes, seed=1)
     with pytest.raises(ValueError, match=r"few: cannot resume, the checkpoint does not fit this run's agent or teacher"):
         run(few, "iv", 2, teacher_episodes[:2], seed=1, resume=True)
+
+
+def test_a_run_whose_teacher_data_cannot_be_read_writes_nothing(tmp_path, teacher_episodes):
+    """A failed start leaves no config.json: the corrected command's --resume would refuse it as another
+    configuration (one that differs in teacher_data)."""
+    from imitq.dataset import TeacherDataError
+
+    cfg = ExperimentConfig(agent=setup_config("iv"), trials=1, teacher_data=str(tmp_path / "nope"))
+    envs = {"train_env": GridSoccerEnv("training"), "test_env": GridSoccerEnv("scoring")}
+    with pytest.raises(TeacherDataError, match="teacher dataset not found"):
+        run_experiment(cfg, tmp_path / "run", SPEC, **envs)
+    assert not (tmp_path / "run").exists()
+    (tmp_path / "kept").mkdir()  # a folder that was there already stays, as empty as it was
+    with pytest.raises(TeacherDataError):
+        run_experiment(cfg, tmp_path / "kept", SPEC, resume=True, **envs)
+    assert list((tmp_path / "kept").iterdir()) == []
 
 
 def test_a_grid_does_not_reuse_a_folder_that_holds_another_configuration(tmp_path):
