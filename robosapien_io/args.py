@@ -27,6 +27,27 @@ def int_at_least(low: int) -> Callable[[str], int]:
     return parse
 
 
+def int_in(low: int, high: int) -> Callable[[str], int]:
+    """A whole number in [low, high]: `type=int_in(0, 9)`."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number in [{low}, {high}], got {text!r}") from None
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected a whole number in [{low}, {high}], got {text!r}")
+        return value
+
+    parse.__name__ = f"whole number in [{low}, {high}]"  # argparse names the type in some messages
+    return parse
+
+
+# A seed that reaches a dm_control task's numpy RandomState (`tasks.load(seed=...)`, gymnasium's `reset(seed=...)`),
+# which takes 32 bits: outside them numpy's own error names no option.
+ENV_SEED = int_in(0, 2**32 - 1)
+
+
 def positive_number(text: str) -> float:
     """A finite number > 0 (seconds, a speed-up)."""
     try:

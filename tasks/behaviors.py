@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from robosapien_io.args import int_at_least
+from robosapien_io.args import ENV_SEED
 from tasks.state import INDEX
 
 WALK_FORWARD, WALK_BACKWARD, TURN_RIGHT, TURN_LEFT = range(4)
@@ -154,10 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     from tasks import TASK_NAMES
     from tasks.soccer import PERCEPTION_MODES, START_POSES
 
-    parser = argparse.ArgumentParser(prog="python -m tasks.behaviors", description="Score the hand-coded behaviour.")
+    parser = argparse.ArgumentParser(prog="python -m tasks.behaviors", allow_abbrev=False,
+                                     description="Score the hand-coded behaviour.")
     parser.add_argument("--task", choices=TASK_NAMES, default="scoring_test")
     parser.add_argument("--episodes", type=int, default=10)
-    parser.add_argument("--seed", type=int_at_least(0), default=0, help="the first episode's reset seed (default 0)")
+    parser.add_argument("--seed", type=ENV_SEED, default=0, help="the first episode's reset seed (default 0)")
     parser.add_argument("--perception", choices=PERCEPTION_MODES, default="ground_truth")
     parser.add_argument("--variation", default=None, help="a preset name or a JSON file (tasks.variation)")
     parser.add_argument("--start-pose", choices=START_POSES, default=START_POSES[0],
@@ -166,8 +167,6 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.episodes <= 0:
         parser.error(f"--episodes must be positive, got {args.episodes}")
-    if args.seed >= 2**32:  # it seeds the env's reset directly, which takes 32 bits
-        parser.error(f"--seed must be < 2**32, got {args.seed}")
     kwargs: dict[str, Any] = {"perception": args.perception, "start_pose": args.start_pose}
     from tasks.soccer import check_start_pose
     from tasks.variation import Variation, load_variation

@@ -39,7 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from robosapien_io import atomic
-from robosapien_io.args import int_at_least
+from robosapien_io.args import ENV_SEED
 from robosapien_io.rrd import check_name, new_recording
 from tasks import gl
 
@@ -664,6 +664,20 @@ def record_episode(env: Any, policy: Any, path: str | Path, *, seed: int | None 
     the path. The episode ends when the env says so, or after `max_actions` actions. `png`: also render four stills of
     the same episode with MuJoCo's renderer (camera `overview`) into that PNG file (a stand-in for a viewer screenshot).
     """
+    return _record(env, policy, path, seed=seed, camera=camera, max_actions=max_actions, app_id=app_id, png=png).path
+
+
+@dataclass(frozen=True)
+class _Recorded:
+    path: Path
+    outcome: str | None  # tasks.soccer.OUTCOMES, or None for an episode that max_actions cut short
+    actions: int
+    sim_time_s: float  # from the reset to the episode's end
+
+
+def _record(env: Any, policy: Any, path: str | Path, *, seed: int | None, camera: bool, max_actions: int | None,
+            app_id: str, png: str | Path | None) -> _Recorded:
+    """`record_episode`, and how the episode went (for the command line's outcome line)."""
     p = _rrd_path(path)
     if isinstance(env, str):
         import tasks
@@ -679,19 +693,20 @@ def record_episode(env: Any, policy: Any, path: str | Path, *, seed: int | None 
     with atomic.replacing(p) as tmp:
         rec.save(tmp, default_blueprint=rrb.Blueprint(logger.blueprint(), collapse_panels=True))
         try:
-            base, stills, outcome, n = _play(env, act, logger, seed, max_actions, png is not None)
+            base, stills, outcome, n, sim_time_s = _play(env, act, logger, seed, max_actions, png is not None)
         finally:
             logger.close()
             rec.flush()
             rec.disconnect()  # the footer: the file is complete (and closed) before it is renamed
     if png is not None:
         render_stills(_raw_model(base.physics), stills, Path(png), title=f"{p.name}: {outcome or 'cut'} after {n} actions")
-    return p
+    return _Recorded(p, None if outcome is None else str(outcome), n, sim_time_s)
 
 
 def _play(env: Any, act: Callable[[Any], Any], logger: WorldLogger, seed: int | None, max_actions: int | None,
-          stills_wanted: bool) -> tuple[Any, list[tuple[float, np.ndarray, str]], Any, int]:
-    """`record_episode`'s episode: reset, then act until the env ends it or `max_actions`; logs every action."""
+          stills_wanted: bool) -> tuple[Any, list[tuple[float, np.ndarray, str]], Any, int, float]:
+    """`record_episode`'s episode: reset, then act until the env ends it or `max_actions`; logs every action. Returns
+    the unwrapped env, the stills, the outcome, the actions taken and the simulated seconds they took."""
     gym = hasattr(env, "observation_space") and hasattr(env, "action_space")
     if gym:
         obs, info = env.reset(seed=seed)
@@ -705,6 +720,7 @@ def _play(env: Any, act: Callable[[Any], Any], logger: WorldLogger, seed: int | 
     logger.log_static(env)
     logger.log_reset(env, 0)
     base = unwrap_env(env)
+    start = _physics_time(base.physics)
     stills: list[tuple[float, np.ndarray, str]] = []
     if stills_wanted:
         stills.append((_physics_time(base.physics), _raw_data(base.physics).qpos.copy(), "start"))
@@ -732,7 +748,7 @@ def _play(env: Any, act: Callable[[Any], Any], logger: WorldLogger, seed: int | 
         if done:
             break
     logger.end_episode(str(outcome) if outcome is not None else ("truncated" if n == max_actions else None))
-    return base, stills, outcome, n
+    return base, stills, outcome, n, _physics_time(base.physics) - start
 
 
 def render_stills(model: mujoco.MjModel, samples: list[tuple[float, np.ndarray, str]], path: Path, *,
@@ -788,10 +804,10 @@ def main(argv: list[str] | None = None) -> int:
 
     import tasks
 
-    parser = argparse.ArgumentParser(prog="python -m tasks.rerun_world", description=main.__doc__)
+    parser = argparse.ArgumentParser(prog="python -m tasks.rerun_world", allow_abbrev=False, description=main.__doc__)
     parser.add_argument("--task", default="scoring_test", choices=tasks.TASK_NAMES)
     parser.add_argument("--policy", default="handcoded", help="'handcoded', 'random', or an action index 0-3")
-    parser.add_argument("--seed", type=int_at_least(0), default=0)
+    parser.add_argument("--seed", type=ENV_SEED, default=0)
     parser.add_argument("--position", type=int, default=None, help="scoring-test ball position 0-9")
     parser.add_argument("--max-actions", type=int, default=None)
     parser.add_argument("--camera", action="store_true", help="also log head-camera images (slow)")
@@ -799,6 +815,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="logs/episode.rrd",
                         help="the .rrd file to write (default %(default)s); an existing file is refused, not replaced")
     args = parser.parse_args(argv)
+
+    if args.position is not None and args.task != "scoring_test":  # the training task draws its own situations
+        parser.error(f"--position applies to --task scoring_test only, not {args.task}")
 
     def refuse(message: str) -> NoReturn:  # a file's problem, not the command line's: one line, no usage block
         parser.exit(2, f"{parser.prog}: error: {message}\n")
@@ -815,7 +834,7 @@ def main(argv: list[str] | None = None) -> int:
         except atomic.OutputPathError as exc:
             refuse(f"--png {exc}")
 
-    kwargs = {"position": args.position} if args.position is not None and args.task == "scoring_test" else {}
+    kwargs = {"position": args.position} if args.position is not None else {}
     try:
         env = tasks.load(args.task, seed=args.seed, **kwargs)
     except ValueError as exc:  # a --position outside the ten slots
@@ -832,11 +851,15 @@ def main(argv: list[str] | None = None) -> int:
     else:
         parser.error(f"--policy must be handcoded, random or 0-3, got {args.policy!r}")
     try:
-        path = record_episode(env, policy, args.out, seed=args.seed, camera=args.camera, max_actions=args.max_actions,
-                              png=args.png)
+        done = _record(env, policy, args.out, seed=args.seed, camera=args.camera, max_actions=args.max_actions,
+                       app_id="robosapien", png=args.png)
     except ValueError as exc:
         refuse(str(exc))
-    print(f"wrote {path}" + (f" and {args.png}" if args.png else ""))
+    position = getattr(env.task, "position", None)  # the scoring test's ball slot (its first, 0, unless given)
+    how = done.outcome if done.outcome is not None else "cut short by --max-actions"
+    print(f"{args.task}{'' if position is None else f', ball position {position}'}, policy {args.policy}, seed {args.seed}: "
+          f"{how} after {done.actions} action{'' if done.actions == 1 else 's'} ({done.sim_time_s:.1f} s simulated)")
+    print(f"wrote {done.path}" + (f" and {args.png}" if args.png else ""))
     return 0
 
 

@@ -35,8 +35,9 @@ def test_cli_rejects_bad_episodes(capsys):
     assert "python -m tasks.behaviors: error: --episodes must be positive" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("seed, match", [("-1", "argument --seed: expected a whole number >= 0, got '-1'"),
-                                         (str(2**32), "--seed must be < 2**32")])
+@pytest.mark.parametrize("seed, match", [("-1", "argument --seed: expected a whole number in [0, 4294967295], got '-1'"),
+                                         (str(2**32), "argument --seed: expected a whole number in [0, 4294967295], got "
+                                                      "'4294967296'")])
 def test_cli_rejects_a_seed_the_reset_does_not_take(capsys, seed, match):
     with pytest.raises(SystemExit) as err:
         main(["--episodes", "1", "--seed", seed])

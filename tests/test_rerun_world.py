@@ -452,7 +452,46 @@ def test_command_line_records_and_renders_stills(tmp_path: Path, capsys: pytest.
     assert not (tmp_path / "m.rrd").exists()
     with pytest.raises(SystemExit) as exc:
         rerun_world.main(["--seed", "-1", "--out", str(tmp_path / "s.rrd")])
-    assert exc.value.code == 2 and "argument --seed: expected a whole number >= 0" in capsys.readouterr().err
+    assert exc.value.code == 2 and "argument --seed: expected a whole number in [0, 4294967295]" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:  # the task's numpy RandomState takes 32 bits: argparse's line, not numpy's
+        rerun_world.main(["--seed", str(2**32), "--out", str(tmp_path / "s.rrd")])
+    assert exc.value.code == 2 and "argument --seed: expected a whole number in [0, 4294967295]" in capsys.readouterr().err
+    assert not (tmp_path / "s.rrd").exists()
+
+
+def test_command_line_prints_the_episodes_outcome_as_recorded(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    pytest.importorskip("tasks")
+    out = tmp_path / "ep.rrd"
+    assert rerun_world.main(["--position", "3", "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    data = read(out)
+    t, (logged,) = series(data["outcome"], "TextLog:text")
+    _, actions = series(data["action"], "TextLog:text")
+    outcome = logged.removeprefix("episode 0: ")
+    assert lines == [f"scoring_test, ball position 3, policy handcoded, seed 0: {outcome} after {len(actions)} actions "
+                     f"({t[-1]:.1f} s simulated)", f"wrote {out}"]
+    assert outcome in ("success", "failure", "fall", "timeout")  # an episode that ended, not one cut short
+    # Cut short: said so, and one action is one action.
+    assert rerun_world.main(["--policy", "0", "--max-actions", "1", "--out", str(tmp_path / "cut.rrd")]) == 0
+    assert capsys.readouterr().out.splitlines()[0] == ("scoring_test, ball position 0, policy 0, seed 0: cut short by "
+                                                       "--max-actions after 1 action (3.6 s simulated)")
+
+
+def test_command_line_refuses_a_position_outside_the_scoring_test(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    pytest.importorskip("tasks")
+    with pytest.raises(SystemExit) as exc:
+        rerun_world.main(["--task", "training", "--position", "3", "--out", str(tmp_path / "t.rrd")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "error: --position applies to --task scoring_test only, not training\n" in err
+    assert "Traceback" not in err and not list(tmp_path.iterdir())
+
+
+def test_command_line_refuses_abbreviated_options(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    # --pos would otherwise stand for --position (and change meaning the day another --pos... option is added).
+    with pytest.raises(SystemExit) as exc:
+        rerun_world.main(["--pos", "3", "--out", str(tmp_path / "a.rrd")])
+    assert exc.value.code == 2 and "unrecognized arguments: --pos 3" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
 
 
 def test_command_line_refuses_an_existing_recording_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture,
