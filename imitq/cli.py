@@ -267,9 +267,15 @@ def _resumed_window(out: Path) -> int | None:
         return None
 
 
+# What to change on the command line where a resume is refused because the folder's run plays elsewhere, by the
+# folder's `robot` value.
+_RESUME_WHERE = {True: "this run is on a robot; give --robot URL again",
+                 False: "this run is in the simulation; leave out --robot"}
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from imitq.dataset import TeacherDataError
-    from imitq.experiment import ExperimentConfig, run_experiment
+    from imitq.experiment import ExperimentConfig, ResumeRefused, RunExists, run_experiment
 
     agent = agent_from_args(args)
     if agent.needs_teacher and not args.teacher_data:
@@ -303,6 +309,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         summary = run_experiment(cfg, out, spec, teacher=teacher, callbacks=callbacks, resume=args.resume,
                                  progress=not args.quiet, **envs)
+    except RunExists as exc:  # the library's words name its resume=True
+        raise CliError(f"{exc.run_dir} already holds a run; pass --resume or choose another --out") from exc
+    except ResumeRefused as exc:
+        where = exc.differences.get("robot")
+        raise CliError(f"{exc}: {_RESUME_WHERE[where[0]]}" if where else str(exc)) from exc
     except (TeacherDataError, FileExistsError, ValueError) as exc:
         raise CliError(str(exc)) from exc
     finally:

@@ -233,20 +233,42 @@ def read_config(cfg_path: Path) -> ExperimentConfig:
         raise ValueError(f"{cfg_path}: unreadable run configuration ({exc})") from exc
 
 
-def config_difference(cfg_path: Path, cfg_json: dict) -> list[str]:
-    """The fields, `trials` aside (and `robot` where the folder did not record it), in which the run configuration
-    at `cfg_path` differs from `cfg_json`, each as "dotted.path (folder's value, asked value)" so that the message
-    says which option to change."""
+def config_differences(cfg_path: Path, cfg_json: dict) -> dict[str, tuple[Any, Any]]:
+    """{dotted path: (the folder's value, the asked value)} of the fields, `trials` aside (and `robot` where the
+    folder did not record it), in which the run configuration at `cfg_path` differs from `cfg_json`."""
     old = read_config(cfg_path).to_json()
     ignored = {"trials"} | ({"robot"} if old["robot"] is None else set())
 
-    def leaves(a: Any, b: Any, path: str) -> list[str]:
+    def leaves(a: Any, b: Any, path: str) -> list[tuple[str, tuple[Any, Any]]]:
         if isinstance(a, dict) and isinstance(b, dict):
             return [d for k in sorted(set(a) | set(b)) for d in leaves(a.get(k), b.get(k), f"{path}.{k}" if path else k)]
-        return [] if a == b else [f"{path} ({a!r} in the folder, {b!r} asked)"]
+        return [] if a == b else [(path, (a, b))]
 
-    return leaves({k: v for k, v in old.items() if k not in ignored},
-                  {k: v for k, v in cfg_json.items() if k not in ignored}, "")
+    return dict(leaves({k: v for k, v in old.items() if k not in ignored},
+                       {k: v for k, v in cfg_json.items() if k not in ignored}, ""))
+
+
+def described(differences: dict[str, tuple[Any, Any]]) -> str:
+    """`config_differences` in words, "path (OLD in the folder, NEW asked); ...", so that a message says which option
+    to change."""
+    return "; ".join(f"{path} ({a!r} in the folder, {b!r} asked)" for path, (a, b) in differences.items())
+
+
+class ResumeRefused(ValueError):
+    """A resume into a folder whose run has another configuration. `differences` is `config_differences`'s, for a
+    caller that says in its own terms what to change (the command line names its flags)."""
+
+    def __init__(self, cfg_path: Path, differences: dict[str, tuple[Any, Any]]):
+        self.cfg_path, self.differences = cfg_path, differences
+        super().__init__(f"{cfg_path}: cannot resume, the configuration differs in {described(differences)}")
+
+
+class RunExists(FileExistsError):
+    """A new run asked into a folder that holds one already; `run_dir` for a caller's own wording of what to do."""
+
+    def __init__(self, run_dir: Path):
+        self.run_dir = run_dir
+        super().__init__(f"{run_dir} already holds a run; pass resume=True or choose a new folder")
 
 
 def _env_name(given: Any, env_id: str) -> str:
@@ -282,11 +304,11 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
     cfg_path = run_dir / "config.json"
     ck_json, ck_npz = run_dir / "checkpoint.json", run_dir / "checkpoint.npz"
     if resume and cfg_path.is_file():
-        diff = config_difference(cfg_path, cfg_json)
-        if diff:
-            raise ValueError(f"{cfg_path}: cannot resume, the configuration differs in {'; '.join(diff)}")
+        differences = config_differences(cfg_path, cfg_json)
+        if differences:
+            raise ResumeRefused(cfg_path, differences)
     elif not resume and (ck_json.exists() or (run_dir / "metrics.csv").exists()):
-        raise FileExistsError(f"{run_dir} already holds a run; pass resume=True (--resume) or choose a new folder")
+        raise RunExists(run_dir)
 
     train = adapt(train_env if train_env is not None else config.train_env, **config.env_kwargs)
     test = adapt(test_env if test_env is not None else config.test_env, **config.env_kwargs)
@@ -455,9 +477,9 @@ def run_job(job: dict) -> dict:
     run_dir = Path(job["run_dir"])
     cfg_path = run_dir / "config.json"
     if cfg_path.is_file():  # a grid names its folders by setup, gamma and seed: the rest must match to reuse one
-        diff = config_difference(cfg_path, cfg.to_json())
-        if diff:
-            raise ValueError(f"{run_dir} holds a run whose configuration differs in {'; '.join(diff)}; "
+        differences = config_differences(cfg_path, cfg.to_json())
+        if differences:
+            raise ValueError(f"{run_dir} holds a run whose configuration differs in {described(differences)}; "
                              "give the grid another --out, or remove the folder")
     done = run_dir / "summary.json"
     if done.is_file():

@@ -81,7 +81,11 @@ def test_the_success_window_is_the_papers_for_the_robot_and_for_the_simulation(t
     assert out.returncode == 2 and "differs in window (7 in the folder, 20 asked)" in out.stderr, out.stderr
     # A robot's run does not go on in the simulation because --robot was forgotten (nor the reverse).
     out = _imitq("train", "--setup", "i", "--trials", "0", "--out", str(tmp_path / "robot"), "--quiet", "--resume")
-    assert out.returncode == 2 and "differs in robot (True in the folder, False asked)" in out.stderr, out.stderr
+    assert out.returncode == 2 and out.stderr.endswith(
+        "differs in robot (True in the folder, False asked): this run is on a robot; give --robot URL again\n"), out.stderr
     out = _imitq("train", "--setup", "i", "--trials", "0", "--out", str(tmp_path / "sim"), "--quiet", "--resume",
                  "--robot", "dry:")
-    assert out.returncode == 2 and "differs in robot (False in the folder, True asked)" in out.stderr, out.stderr
+    assert out.returncode == 2 and out.stderr.endswith(
+        "differs in robot (False in the folder, True asked): this run is in the simulation; leave out --robot\n"), \
+        out.stderr
+    assert out.stderr.count("\n") == 1, out.stderr

@@ -298,6 +298,18 @@ def test_a_start_with_bad_teacher_data_writes_nothing_and_the_corrected_command_
     assert (run / "summary.json").is_file()
 
 
+def test_a_finished_run_is_not_restarted_and_the_message_names_the_flags(tmp_path, capsys):
+    run = tmp_path / "run"
+    argv = ["-q", "train", "--setup", "i", "--trials", "0", "--out", str(run)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    assert main(argv) == 2
+    assert capsys.readouterr().err == f"imitq: error: {run} already holds a run; pass --resume or choose another --out\n"
+    with pytest.raises(FileExistsError, match="already holds a run; pass resume=True or choose a new folder"):
+        run_experiment(ExperimentConfig(agent=setup_config("i"), trials=0), run, grid_spec(),
+                       train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"))
+
+
 def test_a_run_is_not_written_into_a_teacher_dataset(tmp_path, capsys):
     """`--out` naming the teacher's folder by mistake: a later `imitq teach --out` there would replace the run too."""
     import numpy as np
