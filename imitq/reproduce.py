@@ -1,10 +1,10 @@
 """The paper's experiments as a grid of runs: Fig. 2 (setups i-iv at gamma 0.98) and Fig. 3 (setup iv by gamma).
 
 `grid_jobs` lists the runs as plain, picklable job dicts (`imitq.experiment.run_job` runs one); `reproduce` puts the
-job that records the teacher dataset first (the runs that learn from it wait for it, the others start at once), hands
-the jobs to a *backend* and writes the figures and the report. A backend is any callable
-`backend(jobs, n_workers, progress=bool) -> list of results` (in job order) that honours each job's `kind` and `after`
-(`imitq.backends`); the default is the local process pool, `imitq.backends.run_local`;
+job that records the teacher dataset first (the runs that learn from it wait for it, the others start at once; a grid
+where no run learns from it records none), hands the jobs to a *backend* and writes the figures and the report. A
+backend is any callable `backend(jobs, n_workers, progress=bool) -> list of results` (in job order) that honours each
+job's `kind` and `after` (`imitq.backends`); the default is the local process pool, `imitq.backends.run_local`;
 `imitq.backends.make_backend("ray", address)` runs the same jobs on a Ray cluster.
 
 Finished runs are skipped and interrupted ones resume, so the same command can simply be run again.
@@ -84,14 +84,17 @@ def record_teacher(job: dict) -> dict:
 
 
 def with_teacher_job(out: Path, runs: list[dict], episodes: int, env_kwargs: dict[str, Any] | None) -> list[dict]:
-    """The job that records OUT/teacher, then `runs`, those that learn from the teacher waiting for it (`after`).
+    """The job that records OUT/teacher, then `runs`, those that learn from the teacher waiting for it (`after`);
+    `runs` alone where none of them learns from it (a grid of setups i and iii), which records no teacher.
 
-    The runs that need no teacher (setups i and iii) start while it is recorded, instead of every worker idling."""
+    The runs that need no teacher start while it is recorded, instead of every worker idling."""
     from imitq.experiment import ExperimentConfig
 
+    learns = [ExperimentConfig.from_json(j["config"]).agent.needs_teacher for j in runs]
+    if not any(learns):
+        return list(runs)
     teacher = {"kind": "teacher", "out": str(out), "episodes": episodes, "env_kwargs": dict(env_kwargs or {})}
-    return [teacher, *({**j, "after": [0]} if ExperimentConfig.from_json(j["config"]).agent.needs_teacher else j
-                       for j in runs)]
+    return [teacher, *({**j, "after": [0]} if learn else j for j, learn in zip(runs, learns, strict=True))]
 
 
 def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) -> str:
@@ -114,7 +117,8 @@ def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) 
 
 def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = 36,
               progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
-    """Teach (once), run the grid (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
+    """Teach (once, where a run of the grid learns from the teacher and no `teacher_data` is given), run the grid
+    (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
     from imitq.cli_world import soccer_state_spec
     from imitq.dataset import has_teacher_dataset, holds_only_a_dataset
     from imitq.figures import make_figures

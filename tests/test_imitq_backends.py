@@ -98,6 +98,15 @@ def test_the_runs_that_learn_from_the_teacher_wait_for_its_recording_and_the_oth
     assert [r["trials"] for r in results[1:]] == [1, 1]
 
 
+def test_a_grid_where_no_run_learns_from_the_teacher_records_none(tmp_path):
+    from imitq.reproduce import with_teacher_job
+
+    runs = _grid(tmp_path, str(tmp_path / "teacher"), setups=("i", "iii"), gammas=(), seeds=1, trials=1)
+    assert with_teacher_job(tmp_path, runs, 2, None) == runs
+    fig3 = _grid(tmp_path, str(tmp_path / "teacher"), setups=("i",), gammas=(0.97,), seeds=1, trials=1)  # a setup iv
+    assert [j.get("kind", "run") for j in with_teacher_job(tmp_path, fig3, 2, None)] == ["teacher", "run", "run"]
+
+
 def test_ray_runs_the_grid_into_the_same_files_as_the_local_pool(tmp_path, teacher):
     ray = pytest.importorskip("ray", reason="Ray is an optional extra (pip install '.[ray]')")
     from imitq.backends import make_backend, run_local
