@@ -40,6 +40,8 @@ def make_backend(name: str = "local", address: str | None = None) -> Backend:
 
     if importlib.util.find_spec("ray") is None:  # say so before any teacher recording or run starts
         raise BackendError(RAY_MISSING)
+    if address is not None:  # and before the output folder is made (run_ray checks again for its own callers)
+        _check_reachable(address)
 
     def backend(jobs: Sequence[dict], n_workers: int = 1, progress: bool = True) -> list[dict]:
         return run_ray(jobs, address=address, progress=progress)

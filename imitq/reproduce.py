@@ -119,6 +119,7 @@ def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teac
               progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
     """Teach (once, where a run of the grid learns from the teacher and no `teacher_data` is given), run the grid
     (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
+    from imitq.backends import BackendError
     from imitq.cli_world import soccer_state_spec
     from imitq.dataset import has_teacher_dataset, holds_only_a_dataset
     from imitq.figures import make_figures
@@ -135,13 +136,22 @@ def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teac
     if holds_only_a_dataset(out):  # `imitq teach --out` replaces such a folder whole: the grid would go with it
         raise FileExistsError(f"{out} holds a teacher dataset (imitq teach); the grid needs a folder of its own "
                               "(give the dataset as --teacher-data)")
+    made = [p for p in (out, *out.parents) if not p.exists()]  # the folders this call makes, innermost first
     make_folder(out, "output folder")
     t0 = time.perf_counter()
     teacher = str(Path(teacher_data).resolve()) if teacher_data else str((out / "teacher").resolve())
     job_list = grid_jobs(out, spec.to_json(), teacher, **grid)
     queued = (job_list if teacher_data or has_teacher_dataset(out / "teacher")
               else with_teacher_job(out, job_list, teacher_episodes, grid.get("env_kwargs")))
-    results = backend(queued, jobs, progress=progress)[len(queued) - len(job_list):]
+    try:
+        results = backend(queued, jobs, progress=progress)[len(queued) - len(job_list):]
+    except BackendError:  # the backend could not start (no cluster there): take back the folders made, if still empty
+        for folder in made:
+            try:
+                folder.rmdir()
+            except OSError:
+                break
+        raise
     wall = time.perf_counter() - t0
     extra = run_line(job_list, results, jobs, wall)
     make_figures([Path(j["run_dir"]) for j in job_list], out, extra_md=extra)

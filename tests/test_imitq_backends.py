@@ -58,6 +58,22 @@ def test_an_address_where_no_cluster_listens_is_one_line_at_once(tmp_path, capsy
     assert time.perf_counter() - t0 < 30
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"imitq: error: --address {address}: cannot reach a Ray cluster there"), err
+    assert not (tmp_path / "r").exists()  # checked before --out is made
+
+
+def test_a_backend_that_cannot_start_leaves_no_folder_behind(tmp_path):
+    """A cluster that answers but is not Ray's: the backend fails as it starts, after the grid made its --out."""
+    from imitq.backends import BackendError
+    from imitq.reproduce import reproduce
+
+    def unreachable(jobs, n_workers, progress=True):
+        raise BackendError("--address HOST:1: cannot reach a Ray cluster there")
+
+    (tmp_path / "kept").mkdir()
+    out = tmp_path / "kept" / "new" / "grid"
+    with pytest.raises(BackendError):
+        reproduce(out, backend=unreachable, setups=("i",), gammas=(), seeds=1, trials=1, progress=False)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["kept"]  # what was there before stays
 
 
 def test_the_local_pool_stops_queued_runs_at_the_first_error(tmp_path, teacher):
