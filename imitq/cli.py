@@ -25,7 +25,7 @@ from typing import Any
 
 from imitq.backends import BACKENDS
 from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
-from imitq.config import MAX_SUCCESS_WINDOW, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
+from imitq.config import MAX_SUCCESS_WINDOW, MEMORY_SIZE, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
 from imitq.flags import Parser, add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
@@ -33,6 +33,7 @@ from robosapien_io.args import int_at_least
 
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
+TEACHER_EPISODES = MEMORY_SIZE  # the paper's teacher: as many episodes as the memory holds (teach, reproduce)
 SEED = int_at_least(0)  # every seed option: the seeds derived from it (numpy's SeedSequence) take no negative number
 
 
@@ -184,18 +185,52 @@ def _recorder(args: argparse.Namespace, run_dir: Path, *, resumable: bool) -> li
         raise CliError(f"--rerun needs imitq.recording, which is not available ({exc})") from exc
     world = _world("world_logger")
     try:
-        return [make_recorder(target, run_dir=run_dir, every=args.rerun_every, episodes=args.rerun_episodes,
-                              world_logger=world, resumable=resumable)]
+        return [make_recorder(target, run_dir=run_dir, every=args.rerun_every or RERUN_EVERY,
+                              episodes=args.rerun_episodes or RERUN_EPISODES, world_logger=world, resumable=resumable)]
     except ValueError as exc:
         raise CliError(str(exc)) from exc
 
 
+# --rerun-every / --rerun-episodes where --rerun is given without them. The flags themselves default to None, so that
+# one given without --rerun, which would be ignored, is refused (_check_flags).
+RERUN_EVERY, RERUN_EPISODES = 10, "all"
+
+
 def _add_rerun(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rerun", metavar="PATH|spawn|serve", help="record episodes to rerun (.rrd file, viewer, server)")
-    p.add_argument("--rerun-every", type=int_at_least(1), default=10, metavar="N",
-                   help="draw every N-th episode of each kind in full (default %(default)s)")
-    p.add_argument("--rerun-episodes", choices=("all", "scoring", "training"), default="all",
-                   help="which kinds of episode to draw (default %(default)s; evaluate's episodes are scoring ones)")
+    p.add_argument("--rerun-every", type=int_at_least(1), metavar="N",
+                   help=f"with --rerun: draw every N-th episode of each kind in full (default {RERUN_EVERY})")
+    p.add_argument("--rerun-episodes", choices=("all", "scoring", "training"),
+                   help=f"with --rerun: which kinds of episode to draw (default {RERUN_EPISODES}; evaluate's episodes "
+                        "are scoring ones)")
+
+
+def _check_flags(args: argparse.Namespace) -> None:
+    """CliError for a flag given where nothing reads it: it would be ignored without a word, so a run would go on
+    unlike the one asked for (`--rerun-every 2` without `--rerun` records nothing)."""
+    rerun_only = {"--rerun-every": ("rerun_every", "sets how often the --rerun recording draws an episode in full"),
+                  "--rerun-episodes": ("rerun_episodes", "sets which episodes the --rerun recording draws")}
+    if args.command == "evaluate":  # evaluate writes nothing but its recordings
+        rerun_only["--out"] = ("out", "is the folder of evaluate's --rerun recordings")
+    if not getattr(args, "rerun", None):
+        for flag, (dest, what) in rerun_only.items():
+            if getattr(args, dest, None) is not None:
+                raise CliError(f"{flag} {what}: it needs --rerun PATH|spawn|serve")
+    if args.command != "reproduce":
+        return
+    from imitq.reproduce import FIG2_GAMMA, extra_gammas
+
+    grid = reproduce_grid(args)
+    if not extra_gammas(grid["setups"], grid["gammas"]):
+        for flag, value in (("--gamma-seeds", args.gamma_seeds), ("--gamma-trials", args.gamma_trials)):
+            if value is not None:
+                raise CliError(f"{flag} sizes the setup iv runs at --gammas other than Fig. 2's {FIG2_GAMMA:g}, and "
+                               f"this grid has none; give --gammas, or leave {flag} out")
+    if args.teacher_data and args.teacher_episodes is not None:
+        raise CliError("--teacher-episodes sizes the teacher the grid records: with --teacher-data it records none")
+    if args.backend == "ray" and args.jobs is not None:
+        raise CliError("--jobs is the local pool's number of processes: --backend ray runs each run as a task of "
+                       "one CPU, as many at once as the cluster has CPUs")
 
 
 def _duration_text(seconds: float | None, label: str) -> str:
@@ -422,7 +457,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     _note_teacher_conditions(args.teacher_data, None, grid["env_kwargs"])
     try:
         report = reproduce(out, jobs=args.jobs or os.cpu_count() or 1, teacher_data=args.teacher_data,
-                           teacher_episodes=args.teacher_episodes, progress=not args.quiet, backend=backend, **grid)
+                           teacher_episodes=args.teacher_episodes or TEACHER_EPISODES, progress=not args.quiet,
+                           backend=backend, **grid)
     except BackendError as exc:
         raise CliError(str(exc)) from exc
     except TeacherDataError as exc:
@@ -468,7 +504,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("teach", help="record successful teacher episodes into a Minari dataset")
     t.add_argument("--out", default=str(DEFAULT_LOGS / "teacher"), help="dataset folder (default logs/teacher)")
-    t.add_argument("--episodes", type=int_at_least(1), default=36, help="successful episodes to keep (default %(default)s)")
+    t.add_argument("--episodes", type=int_at_least(1), default=TEACHER_EPISODES,
+                   help="successful episodes to keep (default %(default)s)")
     t.add_argument("--seed", type=SEED, default=0,
                    help="seed of the training situations' reset seeds (default %(default)s)")
     t.add_argument("--teacher", choices=("scripted", "keyboard"), default="scripted",
@@ -525,8 +562,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--trials", type=int_at_least(1), default=None, help="trials per run (default 200)")
     r.add_argument("--out", help=f"output folder (default {REPRODUCE_OUT[False]}; with --quick {REPRODUCE_OUT[True]})")
     r.add_argument("--teacher-data", metavar="DIR", help="reuse a teacher dataset instead of recording one")
-    r.add_argument("--teacher-episodes", type=int_at_least(1), default=36,
-                   help="episodes of the teacher it records (default %(default)s)")
+    r.add_argument("--teacher-episodes", type=int_at_least(1),
+                   help=f"episodes of the teacher it records (default {TEACHER_EPISODES}; not with --teacher-data)")
     r.add_argument("--setups", nargs="+", choices=SETUP_ORDER, default=None)
     r.add_argument("--gammas", nargs="*", type=float, default=None,
                    help="Fig. 3's discounts for setup iv (default 0.97 0.98 0.99 1.0; none: Fig. 2's setups only)")
@@ -570,6 +607,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(lead + rest)
     try:
+        _check_flags(args)
         _note_world(args)
         return int(args.func(args) or 0)
     except CliError as exc:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from imitq.atomic import make_folder
-from imitq.config import SETUPS, SUCCESS_WINDOW
+from imitq.config import MEMORY_SIZE, SETUPS, SUCCESS_WINDOW
 from imitq.presets import DEFAULT_PRESET, agent_config
 
 Backend = Callable[..., list[dict]]  # backend(jobs, n_workers, progress=bool) -> results in job order
@@ -28,6 +28,13 @@ SETUP_ORDER = tuple(SETUPS)  # the paper's order, the one the setups are declare
 # `reproduce --quick`: Fig. 2 only, one seed of each setup for 30 trials with a 10-episode success window: 203 s on
 # one core, teacher recording included (imitq/README.md, Results, says what it shows and how far one seed goes)
 QUICK = {"setups": SETUP_ORDER, "gammas": (), "seeds": 1, "trials": 30, "window": 10}
+
+
+def extra_gammas(setups: Sequence[str], gammas: Sequence[float]) -> list[float]:
+    """The discounts of `gammas` that add setup iv runs to Fig. 2's (`gamma_seeds` / `gamma_trials` size those): all
+    but Fig. 2's own, where setup iv is in `setups`; each once."""
+    fig2 = {(s, FIG2_GAMMA) for s in setups}
+    return [g for g in dict.fromkeys(float(g) for g in gammas) if ("iv", g) not in fig2]
 
 
 def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence[str] = SETUP_ORDER,
@@ -43,9 +50,8 @@ def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence
 
     over = {k: v for k, v in (overrides or {}).items() if k not in ("setup", "gamma")}
     plan: dict[tuple[str, float], tuple[int, int]] = {(s, FIG2_GAMMA): (seeds, trials) for s in setups}
-    for g in gammas:
-        plan.setdefault(("iv", float(g)), (seeds if gamma_seeds is None else gamma_seeds,
-                                           trials if gamma_trials is None else gamma_trials))
+    for g in extra_gammas(setups, gammas):
+        plan[("iv", g)] = (seeds if gamma_seeds is None else gamma_seeds, trials if gamma_trials is None else gamma_trials)
     jobs = []
     for (setup, gamma), (n_seeds, n_trials) in plan.items():
         agent = agent_config(setup, preset, {**over, "gamma": gamma})
@@ -115,7 +121,7 @@ def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) 
             f"{learn_s:.0f} s ({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
 
 
-def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = 36,
+def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = MEMORY_SIZE,
               progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
     """Teach (once, where a run of the grid learns from the teacher and no `teacher_data` is given), run the grid
     (`grid_jobs` keywords) on `backend`, and write figures and report.md."""

@@ -167,6 +167,38 @@ def test_train_without_setup_and_bad_combinations_exit_2(capsys):
     assert "imitq: error: subset_sizes must be 1, 2 or 3" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "--policy", "handcoded", "--rerun-every", "2"], "--rerun-every sets how often the --rerun recording"),
+    (["evaluate", "--policy", "handcoded", "--out", "OUT"], "--out is the folder of evaluate's --rerun recordings"),
+    (["train", "--setup", "i", "--out", "OUT", "--rerun-episodes", "scoring"], "--rerun-episodes sets which episodes"),
+    (["teach", "--out", "OUT", "--rerun-every", "10"], "--rerun-every sets"),  # the default's value, given: refused too
+    (["reproduce", "--gamma-seeds", "2", "--gammas", "--out", "OUT"],
+     "--gamma-seeds sizes the setup iv runs at --gammas other than Fig. 2's 0.98, and this grid has none"),
+    (["reproduce", "--quick", "--gamma-trials", "2", "--out", "OUT"], "--gamma-trials sizes the setup iv runs"),
+    (["reproduce", "--gammas", "0.98", "--gamma-seeds", "2", "--out", "OUT"], "--gamma-seeds sizes"),  # Fig. 2's own
+    (["reproduce", "--teacher-data", "OUT", "--teacher-episodes", "3", "--out", "OUT"],
+     "--teacher-episodes sizes the teacher the grid records: with --teacher-data it records none"),
+    (["reproduce", "--backend", "ray", "--jobs", "2", "--out", "OUT"], "--jobs is the local pool's number of processes"),
+])
+def test_a_flag_nothing_would_read_is_refused_in_one_line(tmp_path, capsys, argv, message):
+    """A flag given where the command ignores it: one line, exit 2, before anything runs or is written."""
+    out = tmp_path / "out"
+    assert main(["-q", *[str(out) if a == "OUT" else a for a in argv]]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"imitq: error: {message}") and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+def test_the_flags_that_size_fig3_and_the_recording_are_read_where_they_apply():
+    from imitq.cli import build_parser, reproduce_grid
+    from imitq.reproduce import grid_jobs
+
+    grid = reproduce_grid(build_parser().parse_args(["reproduce", "--setups", "iv", "--gammas", "0.98", "0.97",
+                                                     "--seeds", "1", "--trials", "2", "--gamma-trials", "1"]))
+    jobs = grid_jobs(Path("out"), {}, "teacher", **grid)
+    assert [(j["config"]["agent"]["gamma"], j["config"]["trials"]) for j in jobs] == [(0.98, 2), (0.97, 1)]
+
+
 def test_train_help_names_setup_as_required_not_a_default(capsys):
     """`train` refuses to run without --setup, so its help must not offer a default for it."""
     with pytest.raises(SystemExit):
