@@ -17,11 +17,15 @@ def option(default: Any, help: str, *, choices: tuple | None = None, low: float 
                                             "low_open": low_open})
 
 
-def allowed(meta: dict) -> str:
-    """The allowed values of a field, in words (for error messages and help)."""
+def allowed(meta: dict, *, many: bool = False) -> str:
+    """The allowed values of a field, in words (for error messages and help); `many`: of a tuple field, whose range
+    is each item's."""
     if meta.get("choices"):
         return "one of " + ", ".join(map(str, meta["choices"]))
     lo, hi = meta.get("low"), meta.get("high")
+    if many:
+        bounds = (f" in [{lo:g}, {hi:g}]" if hi is not None else f" >= {lo:g}") if lo is not None else ""
+        return f"one or more whole numbers{bounds}"
     if lo is not None and hi is not None:
         return f"a number in {'(' if meta.get('low_open') else '['}{lo:g}, {hi:g}]"
     if lo is not None:
@@ -44,10 +48,11 @@ def check_value(name: str, meta: dict, value: Any) -> None:
         if ok and hi is not None:
             ok = value <= hi
     elif isinstance(value, tuple):
-        lo = meta.get("low")
-        ok = bool(value) and all(isinstance(v, int) and (lo is None or v >= lo) for v in value)
+        lo, hi = meta.get("low"), meta.get("high")
+        ok = bool(value) and all(isinstance(v, int) and (lo is None or v >= lo) and (hi is None or v <= hi)
+                                 for v in value)
     if not ok:
-        raise ValueError(f"{name} must be {allowed(meta)}, got {value!r}")
+        raise ValueError(f"{name} must be {allowed(meta, many=isinstance(value, tuple))}, got {value!r}")
 
 
 def validate(obj: Any, prefix: str = "") -> None:

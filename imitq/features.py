@@ -31,6 +31,7 @@ DEFAULT_RESOLUTION_3D = 5
 # run fails for memory. 1-D features are cheap: at their bound an interval is about a centimetre on the positions'
 # 6 to 12 m ranges.
 MAX_RESOLUTION = {1: 1000, 2: 100, 3: 30}
+MAX_SUBSET_SIZE = len(MAX_RESOLUTION)  # the largest generic feature: a resolution is declared for sizes 1-3 only
 
 
 @dataclass(frozen=True)
@@ -124,8 +125,8 @@ class FeatureConfig:
     """Which generic features to build: every `subset_sizes`-subset of every representation's variables, at the
     resolution (intervals per dimension) of its size."""
 
-    subset_sizes: tuple[int, ...] = option((2, 3), "sizes of the variable subsets that get a generic feature (the "
-                                           "paper's 2 and 3)", low=1)
+    subset_sizes: tuple[int, ...] = option((2, 3), "sizes of the variable subsets that get a generic feature, each 1 "
+                                           f"to {MAX_SUBSET_SIZE} (the paper's 2 and 3)", low=1, high=MAX_SUBSET_SIZE)
     resolution_1d: int = option(8, f"intervals per dimension of 1-D generic features, at most {MAX_RESOLUTION[1]}",
                                 low=1, high=MAX_RESOLUTION[1])
     resolution_2d: int = option(DEFAULT_RESOLUTION_2D, "intervals per dimension of 2-D generic features, at most "
@@ -135,8 +136,6 @@ class FeatureConfig:
 
     def __post_init__(self) -> None:
         validate(self)
-        if max(self.subset_sizes) > 3:
-            raise ValueError(f"subset_sizes must be 1, 2 or 3, got {self.subset_sizes!r}")
 
     def resolution(self, n: int) -> int:
         return (self.resolution_1d, self.resolution_2d, self.resolution_3d)[n - 1]

@@ -127,6 +127,10 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--resolution-3d", "31"], r"features.resolution_3d must be a number in \[1, 30\]"),
     (["train", "--setup", "i", "--window", "99999999999"], "argument --window: expected a whole number <= 10000"),
     (["reproduce", "--subset-sizes", "2,x"], "--subset-sizes expects tuple"),
+    # each size is checked where the flag is read, so the message names the flag
+    (["train", "--setup", "i", "--subset-sizes", "2,9"],
+     r"argument --subset-sizes: features.subset_sizes must be one or more whole numbers in \[1, 3\], got \(2, 9\)"),
+    (["reproduce", "--subset-sizes", "0"], r"argument --subset-sizes: .* in \[1, 3\], got \(0,\)"),
     (["train", "--setup", "i", "--preset", "dqfd"], "invalid choice"),
     (["reproduce", "--gamma", "0.9"], "unrecognized arguments: --gamma 0.9"),  # the grid sets gamma (--gammas)
     # a prefix is not its flag: `--teacher` (teach's) is not `--teacher-data`, `--trial` not `--trials`
@@ -163,8 +167,6 @@ def test_no_parser_of_the_command_line_takes_a_prefix_for_a_flag():
 def test_train_without_setup_and_bad_combinations_exit_2(capsys):
     assert main(["-q", "train"]) == 2
     assert "train needs --setup" in capsys.readouterr().err
-    assert main(["-q", "train", "--setup", "i", "--subset-sizes", "2,4"]) == 2
-    assert "imitq: error: subset_sizes must be 1, 2 or 3" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("argv, message", [
