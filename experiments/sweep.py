@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             s = summarise(run_dir)
             s["seed"], s["wall_s"] = seed, res.get("timing", {}).get("total_s", float("nan"))
             per_seed.append(s)
-            print(json.dumps({"variant": name, **s}), flush=True)
+            print(record_line({"variant": name, **s}), flush=True)
         table.append(table_row(name, per_seed))
     print(f"\nsetup {a.setup}, gamma {a.gamma:g}, {a.trials} trials, seeds {', '.join(map(str, a.seeds))}")
     print("| variant | scoring successes, trials 1-20 | trials 21-end | first goal per seed | success rate at the end "
@@ -116,6 +116,15 @@ def main(argv: list[str] | None = None) -> int:
     for row in table:
         print(row)
     return 0
+
+
+def record_line(record: dict) -> str:
+    """One seed's record as strict JSON: a mean over no goal (NaN) is null, as in summary.json, which every JSON
+    reader takes (Python's NaN token is refused by jq and JavaScript)."""
+    from imitq.experiment import undefined_as_null
+
+    return json.dumps({k: undefined_as_null(v) if isinstance(v, float) else v for k, v in record.items()},
+                      allow_nan=False)
 
 
 def table_row(name: str, per_seed: list[dict]) -> str:

@@ -84,3 +84,16 @@ def test_a_seed_without_a_goal_is_a_dash_not_a_nan_over_the_whole_row():
     assert _sweep().table_row("paper", [scored, none, {**scored, "duration": 140.0, "first": 7}]) == (
         "| paper | 24 of 60 | 18 of 30 | 5, -, 7 | 0.50, 0.00, 0.50 | 130.0 (2 of 3) |")
     assert _sweep().table_row("i", [none]) == "| i | 0 of 20 | 0 of 10 | - | 0.00 | - |"
+
+
+def test_a_seed_without_a_goal_prints_null_not_nan():
+    import json
+
+    none = {"variant": "i", "n": 2, "early": 0, "late": 0, "late_n": 0, "first": None, "final_rate": 0.0,
+            "duration": float("nan"), "seed": 0, "wall_s": 1.5}
+
+    def refuse(token):
+        raise ValueError(f"not strict JSON: {token}")
+
+    line = json.loads(_sweep().record_line(none), parse_constant=refuse)
+    assert line["duration"] is None and line["wall_s"] == 1.5 and line["first"] is None
