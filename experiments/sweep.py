@@ -78,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     from imitq.cli_world import soccer_state_spec
     from imitq.dataset import TeacherDataError, load_teacher_episodes
     from imitq.experiment import ExperimentConfig, run_job
+    from imitq.words import count
 
     spec = soccer_state_spec()
     out = Path(a.out)
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             per_seed.append(s)
             print(record_line({"variant": name, **s}), flush=True)
         table.append(table_row(name, per_seed))
-    print(f"\nsetup {a.setup}, gamma {a.gamma:g}, {a.trials} trials, seeds {', '.join(map(str, a.seeds))}")
+    print(f"\nsetup {a.setup}, gamma {a.gamma:g}, {count(a.trials, 'trial')}, seeds {', '.join(map(str, a.seeds))}")
     print("| variant | scoring successes, trials 1-20 | trials 21-end | first goal per seed | success rate at the end "
           "| mean successful duration (s), over the seeds that scored |")
     print("|---|---|---|---|---|---|")

@@ -29,6 +29,7 @@ from imitq.config import MAX_SUCCESS_WINDOW, MEMORY_SIZE, ROBOT_SUCCESS_WINDOW, 
 from imitq.flags import Parser, add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
+from imitq.words import count
 from robosapien_io.args import int_at_least
 
 DEFAULT_LOGS = Path("logs")
@@ -266,12 +267,12 @@ def cmd_teach(args: argparse.Namespace) -> int:
         _close(train_env)
         if args.teacher == "keyboard":
             teacher.close()  # the terminal back in its normal mode, whatever ended the session
-    save_teacher_dataset(out, eps, description=f"{len(eps)} successful {args.teacher} teacher episodes",
+    save_teacher_dataset(out, eps, description=count(len(eps), f"successful {args.teacher} teacher episode"),
                          info={"teacher": args.teacher, "seed": args.seed,
                                "robot": args.robot, "env_kwargs": _sim_options(args)},
                          env_id=env_ids[0], eval_env_id=env_ids[1])
     mean_len = sum(len(e) for e in eps) / len(eps)
-    print(f"wrote {len(eps)} teacher episodes (mean {mean_len:.1f} actions) to {out}")
+    print(f"wrote {count(len(eps), 'teacher episode')} (mean {mean_len:.1f} actions) to {out}")
     return 0
 
 
@@ -353,7 +354,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from exc
     finally:
         _close(*envs.values())
-    print(f"{out}: success rate {summary['final_success_rate']:.2f} over the last {args.window} scoring episodes, "
+    print(f"{out}: success rate {summary['final_success_rate']:.2f} over the last {count(args.window, 'scoring episode')}, "
           f"{_duration_text(summary['mean_success_duration_s'], 'mean successful duration')}")
     return 0
 
@@ -399,7 +400,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(json.dumps({k: undefined_as_null(v) if isinstance(v, float) else v for k, v in res.items()}, indent=2,
                          allow_nan=False))
     else:
-        print(f"{args.policy} on {task}: success rate {res['success_rate']:.2f} ({args.episodes} episodes), "
+        print(f"{args.policy} on {task}: success rate {res['success_rate']:.2f} ({count(args.episodes, 'episode')}), "
               f"{_duration_text(res['mean_duration_s'], 'mean duration of successful episodes')}")
     return 0
 

@@ -35,6 +35,7 @@ from imitq.config import SUCCESS_WINDOW
 from imitq.envs import MACRO_ACTION_S, adapt
 from imitq.features import StateSpec
 from imitq.replay import Episode
+from imitq.words import count
 
 TRAINING_ID = "tasks:RoboSapien/Training-v0"
 SCORING_ID = "tasks:RoboSapien/ScoringTest-v0"
@@ -320,7 +321,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         meta, arrays, rows = _load_checkpoint(run_dir)
         start_trial = int(meta["trials_done"])
         if start_trial > config.trials:
-            raise ValueError(f"{run_dir}: cannot resume to {config.trials} trials, the run has done {start_trial} "
+            raise ValueError(f"{run_dir}: cannot resume to {count(config.trials, 'trial')}, the run has done {start_trial} "
                              "already; ask for at least that many, or choose a new folder")
         try:
             agent.load_state_dict(arrays, meta["agent"])

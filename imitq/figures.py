@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from imitq import atomic
+from imitq.words import count
 
 PAPER = {
     "i": "little success within 200 trials",
@@ -216,7 +217,7 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
     groups = group_runs(runs)
     paths = []
     fig2 = {k: v for k, v in groups.items() if abs(k[1] - 0.98) < 1e-9} or groups
-    paths.append(_plot(fig2, "success_rate", f"success rate (last {window} scoring episodes)",
+    paths.append(_plot(fig2, "success_rate", f"success rate (last {count(window, 'scoring episode')})",
                        FIG2[1], out / FIG2[0], lambda k: f"setup {k[0]}", window))
     # Fig. 3 compares discounts: the setups run at two gammas or more (the paper's grid: setup iv), else nothing.
     gammas_of = defaultdict(set)
@@ -266,7 +267,8 @@ def what_you_see(groups: dict) -> str:
     lo = n // 2  # the second half: trials lo+1 .. n
     level = {s: float(np.mean([r["success_rate"][lo:n].mean() for r in runs])) for s, runs in fig2.items()}
     share = {s: (int(sum(r["success"][:n].sum() for r in runs)), n * len(runs)) for s, runs in fig2.items()}
-    parts = [f"{s} {level[s]:.2f} ({a} of {b} scoring episodes won in trials 1-{n})" for s, (a, b) in sorted(share.items())]
+    parts = [f"{s} {level[s]:.2f} ({a} of {count(b, 'scoring episode')} won in trials 1-{n})"
+             for s, (a, b) in sorted(share.items())]
     span = f"trials {lo + 1}-{n}"
     text = (f"What Fig. 2 shows (gamma 0.98): over {span}, the second half of what all its curves reach, the mean "
             "success rates are " + ", ".join(parts))
@@ -282,7 +284,8 @@ def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", 
     """report.md: the summary table beside the paper, then `seen` (`what_you_see`), links to `figures` ((file name
     beside the report, title) of those drawn), a line saying so where Fig. 3 is not among them, and `extra_md`."""
     lines = ["# imitq results beside the paper", "",
-             f"Success rate: goals over the last {window} scoring episodes, the history starting as {window} failures,",
+             f"Success rate: goals over the last {count(window, 'scoring episode')}, the history starting as "
+             f"{count(window, 'failure')},",
              f"so before trial {window} the curve is capped at trial/{window}. 'raw first 20' is the plain share of",
              "successful scoring episodes in trials 1-20 (the paper's 'almost at once'), 'raw last 50' the share in the",
              "last 50 trials, both over the trials every seed of the row has run (a row of fewer than 20 names its",

@@ -20,6 +20,7 @@ from typing import Any
 from imitq.atomic import make_folder
 from imitq.config import MEMORY_SIZE, SETUPS, SUCCESS_WINDOW
 from imitq.presets import DEFAULT_PRESET, agent_config
+from imitq.words import count, noun
 
 Backend = Callable[..., list[dict]]  # backend(jobs, n_workers, progress=bool) -> results in job order
 FIG2_GAMMA = 0.98
@@ -112,13 +113,14 @@ def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) 
     n_trials = sorted({j["config"]["trials"] for j in job_list})
     n_seeds = sorted({j["config"]["seed"] for j in job_list})
     done = len(results) - len(ran)
-    line = (f"Run: {len(job_list)} runs x {'/'.join(map(str, n_trials))} trials, seeds {n_seeds[0]}-{n_seeds[-1]}, "
-            f"{jobs} worker processes")
+    line = (f"Run: {count(len(job_list), 'run')} x {'/'.join(map(str, n_trials))} {noun(max(n_trials), 'trial')}, "
+            f"seeds {n_seeds[0]}-{n_seeds[-1]}, {count(jobs, 'worker process', 'worker processes')}")
     if not ran:
-        return f"{line}; all {done} were already finished, so none ran now (wall {wall:.0f} s)."
+        finished = "it was already finished" if done == 1 else f"all {done} were already finished"
+        return f"{line}; {finished}, so none ran now (wall {wall:.0f} s)."
     line += f", {done} already finished (skipped)" if done else ""
-    return (f"{line}, wall {wall:.0f} s; summed over the {len(ran)} runs run now: env (physics) {env_s:.0f} s, learner "
-            f"{learn_s:.0f} s ({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
+    return (f"{line}, wall {wall:.0f} s; summed over the {count(len(ran), 'run')} that ran now: env (physics) {env_s:.0f} s, "
+            f"learner {learn_s:.0f} s ({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
 
 
 def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = MEMORY_SIZE,

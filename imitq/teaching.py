@@ -8,6 +8,7 @@ from typing import Any
 
 from imitq.callbacks import Callback, checked
 from imitq.replay import Episode
+from imitq.words import count
 
 
 class TeachingError(RuntimeError):
@@ -35,7 +36,7 @@ def record_teacher_episodes(teacher: Any, train_env: Any, n: int, seed: int, max
         bar = tqdm(total=n, desc="teacher episodes", unit="ep", leave=False)
     while len(episodes) < n:
         if attempts >= max_attempts:
-            raise TeachingError(f"the teacher succeeded in only {len(episodes)} of {attempts} episodes; wanted {n}")
+            raise TeachingError(f"the teacher succeeded in only {len(episodes)} of {count(attempts, 'episode')}; wanted {n}")
         rseed = derive_seed(seed, attempts, TEACHER)
         meta = {"kind": "training", "seed": rseed}
         if hasattr(teacher, "reset"):

@@ -74,7 +74,7 @@ def test_fewer_trials_than_a_run_holds_exit_2_and_keep_the_run(tmp_path, capsys)
         _sweep().main([*argv, "--trials", "1"])
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert "cannot resume to 1 trials, the run has done 2 already" in err[-1], err
+    assert "cannot resume to 1 trial, the run has done 2 already" in err[-1], err
     assert metrics.read_text() == kept
 
 

@@ -20,7 +20,7 @@ from test_imitq_toys import GridSoccerEnv, grid_spec  # noqa: E402
 
 CORE = ["imitq", "imitq.declare", "imitq.config", "imitq.flags", "imitq.presets", "imitq.callbacks", "imitq.features",
         "imitq.q", "imitq.replay", "imitq.agent", "imitq.envs", "imitq.experiment", "imitq.teaching", "imitq.reproduce",
-        "imitq.cli_world", "imitq.policy", "imitq.dataset", "imitq.figures", "imitq.atomic", "imitq.cli"]
+        "imitq.cli_world", "imitq.policy", "imitq.dataset", "imitq.figures", "imitq.atomic", "imitq.words", "imitq.cli"]
 
 
 def test_core_modules_do_not_import_the_simulator():
@@ -409,6 +409,18 @@ def test_an_undefined_mean_is_null_in_the_summary_and_in_evaluate_json(tmp_path,
     assert main(["-q", "evaluate", "--policy", str(run), "--episodes", "1", "--json"]) == 0
     res = _strict_json(capsys.readouterr().out)
     assert res["success_rate"] == 0.0 and res["mean_duration_s"] is None and res["mean_duration_all_s"] > 0
+
+
+def test_a_count_of_one_is_singular(tmp_path, capsys):
+    from imitq.words import count
+
+    assert (count(1, "episode"), count(0, "episode"), count(2, "worker process", "worker processes")) == (
+        "1 episode", "0 episodes", "2 worker processes")
+    assert main(["-q", "evaluate", "--policy", "handcoded", "--episodes", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "(1 episode)," in out, out
+    assert main(["-q", "train", "--setup", "i", "--trials", "0", "--window", "1", "--out", str(tmp_path / "r")]) == 0
+    assert "over the last 1 scoring episode, " in capsys.readouterr().out
 
 
 def test_evaluating_an_unfinished_run_says_it_has_not_finished(tmp_path, capsys):
