@@ -233,7 +233,8 @@ def write_readme_table(table: str, readme: Path | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tasks.calibrate", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m tasks.calibrate", allow_abbrev=False,
+                                     description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int_at_least(1), default=100, help="trials per primitive (default 100)")
     parser.add_argument("--seed", type=int_at_least(0), default=0)  # numpy's seeds take no negative number
     parser.add_argument("--sequence", type=int_at_least(0), default=1000,

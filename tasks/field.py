@@ -193,7 +193,8 @@ def default_field_path() -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Write models/field/field.xml from the default FieldParams.")
+    parser = argparse.ArgumentParser(prog="python -m tasks.field", allow_abbrev=False,
+                                     description="Write models/field/field.xml from the default FieldParams.")
     parser.add_argument("--out", type=Path, default=None, help="output path (default: models/field/field.xml)")
     args = parser.parse_args(argv)
     path = args.out or default_field_path()

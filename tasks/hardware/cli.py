@@ -24,9 +24,9 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
-from robosapien_io.args import int_at_least, number_in, positive_number
+from robosapien_io.args import ENV_SEED, int_at_least, number_in, positive_number
 from tasks.hardware import ir
-from tasks.hardware.errors import EXIT_BAD_INPUT, HardwareError, OperatorAbort, exit_status, missing_package
+from tasks.hardware.errors import EXIT_BAD_INPUT, EXIT_OPERATOR, HardwareError, OperatorAbort, exit_status, missing_package
 
 if TYPE_CHECKING:
     from tasks.variation import Variation
@@ -49,9 +49,16 @@ def _marker_px(text: str) -> int:
 
 
 def _parser(prog: str) -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=prog, description="RoboSapien over infrared: calibrate, emulate, send.")
+    # allow_abbrev=False throughout: a prefix such as --rep would silently stand for --repeats (or for another option
+    # added later), and a subparser does not inherit the setting from its parent.
+    p = argparse.ArgumentParser(prog=prog, description="RoboSapien over infrared: calibrate, emulate, send.",
+                                allow_abbrev=False)
     sub = p.add_subparsers(dest="command", required=True)
-    c = sub.add_parser("calibrate", help="measure each primitive's displacement on the robot")
+
+    def command(name: str, summary: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=summary, allow_abbrev=False)
+
+    c = command("calibrate", "measure each primitive's displacement on the robot")
     c.add_argument("--robot", required=True, help="transmitter URL: lirc://..., serial://..., dry:")
     c.add_argument("--out", required=True, help="calibration JSON to write")
     c.add_argument("--repeats", type=int_at_least(1), default=5, help="repetitions per action (default 5)")
@@ -59,9 +66,9 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                    help="divide the action timing (rehearsal; default: the emulator's own, else 1)")
     c.add_argument("--tracker", metavar="overhead:SOURCE?calib=FILE", default=None,
                    help="measure each displacement with the overhead camera instead of typing it in (no start mark)")
-    e = sub.add_parser("emulator", help="serve the IR bridge protocol on a pty, the robot simulated in MuJoCo")
+    e = command("emulator", "serve the IR bridge protocol on a pty, the robot simulated in MuJoCo")
     e.add_argument("--speedup", type=positive_number, default=1.0, help="robot seconds per wall second (default 1)")
-    e.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
+    e.add_argument("--seed", type=ENV_SEED, default=0, help="the simulation's seed (default 0)")
     e.add_argument("--perception", choices=("pose", "ego"), default="pose",
                    help="serve the robot pose and ball (pose) or egocentric ball and posts (ego)")
     e.add_argument("--fov", type=positive_number, default=None, help="ego: the ball is unseen beyond this field of view, deg")
@@ -78,21 +85,21 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                    help="the simulated robot walks this tasks.gait.GaitParams JSON (a robot unlike the model's own)")
     e.add_argument("--sleep-after", type=positive_number, default=None, metavar="S",
                    help="the robot falls asleep after S seconds of robot time without a frame (default: never)")
-    s = sub.add_parser("send", help="send one command: a name or a raw code such as 0xEF")
+    s = command("send", "send one command: a name or a raw code such as 0xEF")
     s.add_argument("cmd", help=f"one of: {', '.join(ir.COMMANDS)}, or a code 0x80..0xFF")
     s.add_argument("--robot", required=True, help="transmitter URL")
-    sub.add_parser("codes", help="print the command table with each frame's timing")
-    f = sub.add_parser("calibrate-field", help="the overhead camera's field homography, from corner markers or corners")
+    command("codes", "print the command table with each frame's timing")
+    f = command("calibrate-field", "the overhead camera's field homography, from corner markers or corners")
     f.add_argument("--camera", required=True, help="an image file, or a camera index, device, video or stream URL")
     f.add_argument("--out", required=True, help="field calibration JSON to write")
     f.add_argument("--corners", default=None, help="the field's corners in pixels instead of markers: 'u,v u,v u,v u,v' "
                    "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2), or 'click' to click them in a window")
     f.add_argument("--camera-at", default=None, metavar="X,Y,Z",
                    help="the camera's position in the field frame, m (corrects the head marker's parallax)")
-    b = sub.add_parser("battery", help="the robot time since the last battery swap of a learning run")
+    b = command("battery", "the robot time since the last battery swap of a learning run")
     b.add_argument("--run", required=True, help="the run folder (imitq train --out)")
     b.add_argument("--swapped", action="store_true", help="fresh batteries: start the clock again")
-    m = sub.add_parser("markers", help="write the tracker's ArUco markers as PNG files to print")
+    m = command("markers", "write the tracker's ArUco markers as PNG files to print")
     m.add_argument("--out", required=True, help="folder to write marker_<id>.png into")
     m.add_argument("--px", type=_marker_px, default=600, help="marker side in pixels (default 600; at least 6, a pixel "
                    "per cell)")
@@ -357,47 +364,72 @@ def _codes(stdout: TextIO) -> int:
     return 0
 
 
+class _ReaderGone(Exception):
+    """The reader of stdout closed its end of the pipe (`codes | head -1`)."""
+
+
+class _Output:
+    """`stdout` whose writes raise `_ReaderGone` where the reader has gone: a BrokenPipeError of a socket or a device
+    is the link's fault, and must not be taken for it."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self.stream.write(text)
+        except BrokenPipeError:
+            raise _ReaderGone from None
+
+    def flush(self) -> None:
+        try:
+            self.stream.flush()
+        except BrokenPipeError:
+            raise _ReaderGone from None
+
+    def __getattr__(self, name: str) -> object:  # isatty, fileno, ...: the stream's own
+        return getattr(self.stream, name)
+
+
+def _reader_gone(stream: TextIO) -> int:
+    """The exit status once stdout's reader has gone, after Python's "Note on SIGPIPE": stdout points at devnull, so
+    that the interpreter's last flush of what is still buffered raises nothing, and nothing is said (the reader took
+    what it wanted). Status 1 (this command line's "stopped", here by the reader): not 0, as a command that SIGPIPE
+    ends is not (the shells' 141), so a pipeline under `set -o pipefail` knows the output was cut short."""
+    import os
+
+    with contextlib.suppress(AttributeError, OSError, ValueError):  # a stream without a file descriptor (a test's)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, stream.fileno())
+        os.close(devnull)
+    return EXIT_OPERATOR
+
+
 def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: TextIO | None = None,
          prog: str = "imitq hardware") -> int:
     """Run a subcommand; returns the exit status (module doc: 2 bad input, 3 hardware fault, 1 operator stop). `prog`
     is the command as the user typed it, for the usage lines."""
     stdin = stdin if stdin is not None else sys.stdin
-    stdout = stdout if stdout is not None else sys.stdout
+    out = stdout if stdout is not None else sys.stdout
     parser = _parser(prog)
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:
+        if not e.code:  # --help, written to sys.stdout: its reader may be gone too (`--help | head -1`)
+            try:
+                sys.stdout.flush()
+            except BrokenPipeError:
+                return _reader_gone(sys.stdout)
         return int(e.code or 0) and EXIT_BAD_INPUT
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    stdout = _Output(out)
     try:
-        if args.command == "calibrate":
-            return _calibrate(args, stdin, stdout)
-        if args.command == "emulator":
-            return _emulator(args, stdout)
-        if args.command == "send":
-            return _send(args, stdout)
-        if args.command == "calibrate-field":
-            return _calibrate_field(args, stdout)
-        if args.command == "markers":
-            return _markers(args, stdout)
-        if args.command == "battery":
-            from tasks.hardware.progress import battery_swapped, read_battery
-
-            if Path(args.run).exists() and not Path(args.run).is_dir():
-                raise ValueError(f"--run {args.run}: is a file, not a run folder (imitq train --out)")
-            if args.swapped:  # may come before the run's first trial: it makes the folder
-                try:
-                    battery_swapped(args.run)
-                except OSError as e:
-                    raise ValueError(f"--run {args.run}: cannot write its battery clock ({e.strerror or e})") from None
-            elif not Path(args.run).is_dir():
-                raise ValueError(f"--run {args.run}: no such run folder (pass --swapped to start its battery clock)")
-            b = read_battery(args.run, strict=True)
-            stdout.write(f"{args.run}: {b['robot_s'] / 60:.1f} min of robot time since the last swap "
-                         f"({b['swapped'] or 'the start'})\n")
-            return 0
-        return _codes(stdout)
+        status = _run(args, stdin, stdout)
+        stdout.flush()  # here, not at the interpreter's exit, where a reader gone is a traceback
+        return status
+    except _ReaderGone:
+        return _reader_gone(out)
     except OperatorAbort as e:
         sys.stderr.write(f"stopped: {e}\n")
         return exit_status(e)
@@ -411,6 +443,37 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
     except OSError as e:  # a port in use, a folder that cannot be written: the machine's setup, not the robot
         sys.stderr.write(f"error: {e}\n")
         return EXIT_BAD_INPUT
+
+
+def _run(args: argparse.Namespace, stdin: TextIO, stdout: TextIO) -> int:
+    """The subcommand `args.command`; its errors are `main`'s to report."""
+    if args.command == "calibrate":
+        return _calibrate(args, stdin, stdout)
+    if args.command == "emulator":
+        return _emulator(args, stdout)
+    if args.command == "send":
+        return _send(args, stdout)
+    if args.command == "calibrate-field":
+        return _calibrate_field(args, stdout)
+    if args.command == "markers":
+        return _markers(args, stdout)
+    if args.command == "battery":
+        from tasks.hardware.progress import battery_swapped, read_battery
+
+        if Path(args.run).exists() and not Path(args.run).is_dir():
+            raise ValueError(f"--run {args.run}: is a file, not a run folder (imitq train --out)")
+        if args.swapped:  # may come before the run's first trial: it makes the folder
+            try:
+                battery_swapped(args.run)
+            except OSError as e:
+                raise ValueError(f"--run {args.run}: cannot write its battery clock ({e.strerror or e})") from None
+        elif not Path(args.run).is_dir():
+            raise ValueError(f"--run {args.run}: no such run folder (pass --swapped to start its battery clock)")
+        b = read_battery(args.run, strict=True)
+        stdout.write(f"{args.run}: {b['robot_s'] / 60:.1f} min of robot time since the last swap "
+                     f"({b['swapped'] or 'the start'})\n")
+        return 0
+    return _codes(stdout)
 
 
 if __name__ == "__main__":
