@@ -185,6 +185,9 @@ def load_variation(name_or_path: str | Path) -> Variation:
     if text in PRESETS:
         return PRESETS[text][0]
     path = Path(text)
+    if path.is_dir():
+        raise ValueError(f"variation {text!r} is a folder, not a variation file; expected one of {sorted(PRESETS)} or "
+                         "a JSON file")
     if path.suffix.lower() != ".json" and not path.is_file():
         raise ValueError(f"unknown variation preset {text!r}; expected one of {sorted(PRESETS)} or a JSON file")
     if not path.is_file():

@@ -403,6 +403,28 @@ def test_calibrate_field_on_a_snapshot_that_is_not_there(tmp_path, capfd):
     assert not (tmp_path / "field.json").exists()
 
 
+def test_a_camera_source_that_is_a_file_or_folder_opencv_cannot_read_is_bad_input(tmp_path, capfd):
+    # Not a hardware fault (3): the operator named a file that is no image or video (a script, notes) or a folder.
+    import json
+
+    from tasks.hardware import cli
+    from tasks.perception.real import main as head_camera
+
+    script = tmp_path / "SOMEFILE.py"
+    script.write_text("print('not a video')\n")
+    out = tmp_path / "field.json"
+    for source, says in ((script, "not an image or video file OpenCV can read"),
+                         (tmp_path, "is a folder, not an image or video file")):
+        assert cli.main(["calibrate-field", "--camera", str(source), "--out", str(out)]) == 2
+        assert capfd.readouterr().err == f"error: camera {str(source)!r}: {says}\n"
+    assert not out.exists()
+    calib = tmp_path / "calib.json"
+    calib.write_text(json.dumps({"image_size": [640, 480],
+                                 "camera_matrix": [[520.0, 0, 320], [0, 520.0, 240], [0, 0, 1]]}))
+    assert head_camera(["measure", "--camera", str(script), "--calib", str(calib), "--frames", "1"]) == 2
+    assert capfd.readouterr().err == f"error: camera {str(script)!r}: not an image or video file OpenCV can read\n"
+
+
 def test_calibrate_field_refuses_a_camera_position_in_centimetres(tmp_path, capsys):
     from tasks.hardware import cli
 
@@ -433,6 +455,10 @@ def test_the_emulator_takes_a_variation_as_every_command_does(tmp_path, capsys):
     assert cli.main(["emulator", "--variation", '{"friction": ']) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--variation: not a JSON object of Variation fields" in err
+    assert cli.main(["emulator", "--variation", str(tmp_path)]) == 2  # a folder: not taken for a preset's name
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: --variation: variation {str(tmp_path)!r} is a folder, not a variation file; expected "
+                          "one of ['actuators', ") and err.count("\n") == 1, err
 
 
 def test_the_usage_names_the_command_as_typed(capsys):

@@ -11,7 +11,8 @@
     python -m tasks.hardware.cli battery --run DIR [--swapped]  # a learning run's robot time since the last swap
 
 Exit status: 0 done, 2 bad input (a URL, an option, a file; one line naming it), 3 a hardware fault (the device, the
-link, the camera; STOP has been sent where a transmitter was open), 1 stopped by the operator.
+link, the camera; STOP has been sent where a transmitter was open), 1 stopped by the operator (or by the reader of its
+output, gone before the end: `codes | head -1`, quietly).
 """
 
 from __future__ import annotations
