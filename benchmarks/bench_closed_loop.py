@@ -42,8 +42,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
-from imitq.cli import SEED  # noqa: E402
-from robosapien_io.args import comma_separated  # noqa: E402
+from robosapien_io.args import ENV_SEED, comma_separated  # noqa: E402
 from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.perception.world_model import WorldModel  # noqa: E402
 
@@ -123,7 +122,7 @@ def filter_step_cost(n: int = 2000, seed: int = 0) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=comma_separated(SEED), default="10,11,12,13,14",
+    ap.add_argument("--seeds", type=comma_separated(ENV_SEED), default="10,11,12,13,14",
                     help="comma-separated seeds (0-9 were used for tuning)")
     ap.add_argument("--conditions", default="ground_truth,camera,noise", help=f"some of {list(CONDITIONS)}")
     ap.add_argument("--task", default="scoring_test", choices=tasks.TASK_NAMES)

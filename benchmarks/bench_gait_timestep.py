@@ -21,8 +21,7 @@ import time
 import mujoco
 import numpy as np
 
-from imitq.cli import SEED
-from robosapien_io.args import int_at_least, positive_number
+from robosapien_io.args import ENV_SEED, int_at_least, positive_number
 from tasks import calibrate
 from tasks.gait import ACTION_NAMES, macro_ctrl
 
@@ -110,7 +109,7 @@ def speed(timestep: float, seconds: float = 20.0) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int_at_least(1), default=50, help="trials per primitive at each timestep")
-    parser.add_argument("--seed", type=SEED, default=0)
+    parser.add_argument("--seed", type=ENV_SEED, default=0)
     parser.add_argument("--dt", type=calibrate.TIMESTEP, default=None,
                         help=f"timestep to test (s, at most the {calibrate.MAX_TIMESTEP:g} s macro action; default: the "
                              "model's)")

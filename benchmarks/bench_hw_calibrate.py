@@ -26,8 +26,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from imitq.cli import SEED  # noqa: E402
-from robosapien_io.args import comma_separated, int_at_least, positive_number  # noqa: E402
+from robosapien_io.args import ENV_SEED, comma_separated, int_at_least, positive_number  # noqa: E402
 from tasks.hardware.cli import robot_marker_size, variation_arg  # noqa: E402
 
 KEYS = ("dx", "dy", "dyaw")
@@ -81,7 +80,7 @@ def _means(rows: dict[str, list[dict[str, float]]]) -> dict[str, dict[str, float
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--repeats", type=int_at_least(1), default=5, help="repetitions per primitive (default 5, the CLI's)")
-    p.add_argument("--seeds", type=comma_separated(SEED), default="0,1,2",
+    p.add_argument("--seeds", type=comma_separated(ENV_SEED), default="0,1,2",
                    help="comma-separated emulator seeds (one robot each)")
     p.add_argument("--variation", default="actuators", metavar="NAME|FILE|JSON",
                    help="the emulated robot's physics spreads, drawn once per seed (default actuators: +-20 %% gains)")

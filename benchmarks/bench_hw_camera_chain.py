@@ -26,8 +26,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from imitq.cli import SEED  # noqa: E402
-from robosapien_io.args import int_at_least, positive_number  # noqa: E402
+from robosapien_io.args import ENV_SEED, int_at_least, positive_number  # noqa: E402
 from tasks.hardware.cli import robot_marker_size  # noqa: E402
 from tasks.soccer import SCORING_BALL_ANGLES_DEG  # noqa: E402
 
@@ -105,7 +104,7 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--positions", type=positions_arg, default=POSITIONS, help=f"scoring-test positions (1..{POSITIONS})")
     p.add_argument("--speedup", type=positive_number, default=40.0)
-    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--seed", type=ENV_SEED, default=0)
     p.add_argument("--variation", default=None, metavar="NAME|FILE|JSON",
                    help="the emulator's physics spreads, as `python -m tasks.hardware emulator --variation` takes them")
     p.add_argument("--policy", default=None, help="imitq run folder or policy file (default: the hand-coded one)")

@@ -43,8 +43,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from imitq.cli import SEED
-from robosapien_io.args import positive_number
+from robosapien_io.args import ENV_SEED, positive_number
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -116,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--positions", type=int, default=10, help="scoring-test positions (1..10)")
     p.add_argument("--episodes", type=int, default=10, help="training situations (--task training)")
     p.add_argument("--speedup", type=positive_number, default=40.0)
-    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--seed", type=ENV_SEED, default=0)
     p.add_argument("--conditions", default=None,
                    help=f"some of {list(CONDITIONS)} (default lines,posts_only; with --task training lines,no_ready)")
     a = p.parse_args(argv)

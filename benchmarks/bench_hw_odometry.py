@@ -37,8 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from imitq.cli import SEED
-from robosapien_io.args import positive_number
+from robosapien_io.args import ENV_SEED, positive_number
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -119,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=10, help="training situations (--task training)")
     p.add_argument("--conditions", default="model table,calibrated", help=f"some of {list(CONDITIONS)}")
     p.add_argument("--speedup", type=positive_number, default=40.0)
-    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--seed", type=ENV_SEED, default=0)
     p.add_argument("--repeats", type=int, default=5, help="calibration samples per primitive (calibrate's default 5)")
     a = p.parse_args(argv)
     robots, conditions = a.robots.split(","), a.conditions.split(",")

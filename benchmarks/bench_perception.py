@@ -35,9 +35,8 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
-from imitq.cli import SEED  # noqa: E402
 from robosapien_io import atomic  # noqa: E402
-from robosapien_io.args import int_at_least  # noqa: E402
+from robosapien_io.args import ENV_SEED, int_at_least  # noqa: E402
 from tasks.perception.camera import CameraConfigError, Intrinsics  # noqa: E402
 from tasks.perception.sim import TARGETS, CameraPerception  # noqa: E402
 
@@ -106,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--frames", type=int_at_least(1), default=60 if SMALL else 300)
     ap.add_argument("--actions", type=int_at_least(0), default=1,
                     help="random macro actions after each reset (each one a view)")
-    ap.add_argument("--seed", type=SEED, default=0)
+    ap.add_argument("--seed", type=ENV_SEED, default=0)
     ap.add_argument("--fovy", type=fovy_arg, default=None, help="vertical field of view to render (deg); default: model")
     ap.add_argument("--attitude", default="nominal", choices=("nominal", "imu", "true"))
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")

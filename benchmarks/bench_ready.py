@@ -26,8 +26,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
-from imitq.cli import SEED  # noqa: E402
-from robosapien_io.args import comma_separated  # noqa: E402
+from robosapien_io.args import ENV_SEED, comma_separated  # noqa: E402
 
 
 def _reset(env, seed: int, start: int) -> float:
@@ -39,7 +38,7 @@ def _reset(env, seed: int, start: int) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", type=comma_separated(SEED), default="10,11,12,13,14,15,16,17,18,19",
+    ap.add_argument("--seeds", type=comma_separated(ENV_SEED), default="10,11,12,13,14,15,16,17,18,19",
                     help="comma-separated seeds (0-9 are the tuning seeds)")
     ap.add_argument("--starts", type=int, default=20, help="training situations per seed")
     ap.add_argument("--wrong", type=float, default=0.3, help="a ready belief farther off than this (m) is wrong")

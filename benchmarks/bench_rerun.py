@@ -26,9 +26,8 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402, F401  (registers the gymnasium ids)
-from imitq.cli import SEED  # noqa: E402
 from imitq.recording import make_recorder  # noqa: E402
-from robosapien_io.args import int_at_least  # noqa: E402
+from robosapien_io.args import ENV_SEED, int_at_least  # noqa: E402
 from tasks.rerun_world import WorldLogger  # noqa: E402
 
 BUDGET = 1.10
@@ -157,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--actions", type=int_at_least(1), default=30, help="cap on actions per episode")
     p.add_argument("--every", type=int_at_least(1), default=10)
     p.add_argument("--repeats", type=int_at_least(1), default=3)
-    p.add_argument("--seed", type=SEED, default=0)
+    p.add_argument("--seed", type=ENV_SEED, default=0)
     p.add_argument("--experiment", action="store_true", help="also time run_experiment with and without the recorder")
     args = p.parse_args(argv)
     print(f"bench_rerun: {time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores, python {sys.version.split()[0]}")

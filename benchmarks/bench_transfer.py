@@ -29,7 +29,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
-from imitq.cli import SEED  # noqa: E402
+from robosapien_io.args import ENV_SEED  # noqa: E402
 from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.variation import PRESETS  # noqa: E402
 
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policy", action="append", default=[], metavar="NAME=PATH", help="a policy file (repeatable)")
     ap.add_argument("--situations", type=int, default=50, help="training situations per cell")
     ap.add_argument("--columns", default=None, help=f"comma-separated, default all: {','.join(columns())}")
-    ap.add_argument("--seed", type=SEED, default=0)
+    ap.add_argument("--seed", type=ENV_SEED, default=0)
     args = ap.parse_args(argv)
     cols = columns()
     chosen = list(cols) if args.columns is None else args.columns.split(",")

@@ -22,10 +22,9 @@ import os
 
 import numpy as np
 
-from imitq.cli import SEED
 from imitq.config import AgentConfig
 from imitq.flags import Parser, option_type
-from robosapien_io.args import int_at_least
+from robosapien_io.args import ENV_SEED, int_at_least
 
 OPPOSITE = {0: 1, 1: 0, 2: 3, 3: 2}
 MIN_DITHER = 6  # actions; shorter alternations happen in ordinary approach manoeuvres
@@ -50,7 +49,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--teacher-data", help="teacher dataset for the pre-trained agent")
     ap.add_argument("--passes", type=int_at_least(0), default=1, help="replays of the teacher-filled memory before acting")
     ap.add_argument("--gamma", type=option_type(AgentConfig, "gamma"), default=0.98)
-    ap.add_argument("--seed", type=SEED, default=0, help="reset seeds of the scoring episodes")
+    ap.add_argument("--seed", type=ENV_SEED, default=0, help="reset seeds of the scoring episodes")
     args = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
 

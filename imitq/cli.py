@@ -30,12 +30,14 @@ from imitq.flags import Parser, add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
 from imitq.words import count
-from robosapien_io.args import int_at_least
+from robosapien_io.args import ENV_SEED, int_at_least
 
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
 TEACHER_EPISODES = MEMORY_SIZE  # the paper's teacher: as many episodes as the memory holds (teach, reproduce)
-SEED = int_at_least(0)  # every seed option: the seeds derived from it (numpy's SeedSequence) take no negative number
+# Every seed option: evaluate's and teach's reach the envs' 32-bit RandomState, train's numpy's SeedSequence (no negative
+# number); one range for all of them.
+SEED = ENV_SEED
 
 
 def _window(text: str) -> int:

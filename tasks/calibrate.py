@@ -21,7 +21,7 @@ import numpy as np
 from mujoco import rollout
 
 from robosapien_io import atomic
-from robosapien_io.args import int_at_least, number_in
+from robosapien_io.args import ENV_SEED, int_at_least, number_in
 from tasks.assets import model_path
 from tasks.gait import ACTION_NAMES, MACRO_DURATION, GaitParams, macro_ctrl
 from tasks.physics import sensors_skipped
@@ -236,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m tasks.calibrate", allow_abbrev=False,
                                      description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int_at_least(1), default=100, help="trials per primitive (default 100)")
-    parser.add_argument("--seed", type=int_at_least(0), default=0)  # numpy's seeds take no negative number
+    parser.add_argument("--seed", type=ENV_SEED, default=0)
     parser.add_argument("--sequence", type=int_at_least(0), default=1000,
                         help="consecutive random actions for the fall count")
     parser.add_argument("--timestep", type=TIMESTEP, default=None,

@@ -124,5 +124,5 @@ def test_figure_scripts_check_their_seeds_before_any_run(capsys):
     with pytest.raises(SystemExit) as exc:
         experiment_script("fig2").main(["--first-seed", "-1"])
     assert exc.value.code == 2
-    assert "python experiments/fig2.py: error: argument --first-seed: expected a whole number >= 0" in \
+    assert "python experiments/fig2.py: error: argument --first-seed: expected a whole number in [0, 4294967295]" in \
         capsys.readouterr().err

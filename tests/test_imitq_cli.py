@@ -140,9 +140,10 @@ def test_every_flag_reaches_the_agent_config():
     (["evaluate", "--pol", "handcoded"], "the following arguments are required: --policy"),
     (["--qui", "evaluate", "--policy", "handcoded"], "unrecognized arguments: --qui"),
     (["evaluate", "--policy", "x", "--episodes", "0"], "whole number >= 1"),
-    (["teach", "--seed", "-1"], "argument --seed: expected a whole number >= 0, got '-1'"),
-    (["train", "--setup", "i", "--seed", "-1"], "argument --seed: expected a whole number >= 0, got '-1'"),
-    (["evaluate", "--policy", "handcoded", "--seed", "-1"], "argument --seed: expected a whole number >= 0"),
+    (["teach", "--seed", "-1"], r"argument --seed: expected a whole number in \[0, 4294967295\], got '-1'"),
+    (["train", "--setup", "i", "--seed", "-1"], r"argument --seed: expected a whole number in \[0, 4294967295\], got '-1'"),
+    (["evaluate", "--policy", "handcoded", "--seed", "-1"], r"argument --seed: expected a whole number in \[0, 4294967295\]"),
+    (["evaluate", "--policy", "handcoded", "--seed", str(2**32)], r"--seed: expected a whole number in \[0, 4294967295\]"),
     (["frobnicate"], "invalid choice"),
 ])
 def test_bad_arguments_exit_2(argv, match, capsys):
