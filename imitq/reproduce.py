@@ -113,8 +113,9 @@ def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) 
     n_trials = sorted({j["config"]["trials"] for j in job_list})
     n_seeds = sorted({j["config"]["seed"] for j in job_list})
     done = len(results) - len(ran)
+    seeds = f"seed {n_seeds[0]}" if len(n_seeds) == 1 else f"seeds {n_seeds[0]}-{n_seeds[-1]}"
     line = (f"Run: {count(len(job_list), 'run')} x {'/'.join(map(str, n_trials))} {noun(max(n_trials), 'trial')}, "
-            f"seeds {n_seeds[0]}-{n_seeds[-1]}, {count(jobs, 'worker process', 'worker processes')}")
+            f"{seeds}, {count(jobs, 'worker process', 'worker processes')}")
     if not ran:
         finished = "it was already finished" if done == 1 else f"all {done} were already finished"
         return f"{line}; {finished}, so none ran now (wall {wall:.0f} s)."

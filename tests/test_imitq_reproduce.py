@@ -56,7 +56,7 @@ def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     assert {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("metrics.csv")} == before
     assert seen[-1] == [("run", [])] * 3  # the dataset is there: no teacher job, nothing waits
     # the earlier call's timings are not summed beside this call's wall time
-    assert "Run: 3 runs x 1/2 trials, seeds 0-0, 1 worker process; all 3 were already finished, so none ran now" \
+    assert "Run: 3 runs x 1/2 trials, seed 0, 1 worker process; all 3 were already finished, so none ran now" \
         in report.read_text()
 
 
@@ -69,7 +69,7 @@ def test_the_run_line_sums_only_the_runs_run_now():
     assert line == ("Run: 3 runs x 5 trials, seeds 0-2, 2 worker processes, 2 already finished (skipped), wall 12 s; "
                     "summed over the 1 run that ran now: env (physics) 10 s, learner 1 s (9.1 % outside physics).")
     one = run_line(jobs[:1], [{**timed, "skipped": True}], 1, 3.0)
-    assert one == "Run: 1 run x 5 trials, seeds 0-0, 1 worker process; it was already finished, so none ran now (wall 3 s)."
+    assert one == "Run: 1 run x 5 trials, seed 0, 1 worker process; it was already finished, so none ran now (wall 3 s)."
 
 
 def test_the_command_line_builds_the_grid_it_asks_for():
