@@ -44,8 +44,10 @@ def int_in(low: int, high: int) -> Callable[[str], int]:
 
 
 # A seed that reaches a dm_control task's numpy RandomState (`tasks.load(seed=...)`, gymnasium's `reset(seed=...)`),
-# which takes 32 bits: outside them numpy's own error names no option.
-ENV_SEED = int_in(0, 2**32 - 1)
+# which takes 32 bits: outside them numpy's own error names no option. `SEED_MAX` is that bound, for the checks that
+# take a seed in Python rather than from a command line (`tasks.soccer.check_seed`).
+SEED_MAX = 2**32 - 1
+ENV_SEED = int_in(0, SEED_MAX)
 
 
 def positive_number(text: str) -> float:

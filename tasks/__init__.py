@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from tasks import gl
 
@@ -49,6 +50,8 @@ def load(name: str, *, seed: int | None = None, **task_kwargs: Any):
         raise ValueError(f"unknown task {name!r}; expected one of {list(TASK_NAMES)}")
     from tasks import soccer
 
+    if seed is not None and not isinstance(seed, np.random.RandomState):  # a RandomState is the caller's own stream
+        seed = soccer.check_seed(seed)
     return soccer.SUITE[name](seed=seed, **task_kwargs)
 
 

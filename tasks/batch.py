@@ -16,8 +16,10 @@ import mujoco.rollout
 import numpy as np
 from gymnasium.vector.utils import batch_space
 
+from robosapien_io.args import SEED_MAX
 from tasks.gym_env import SoccerEnv
 from tasks.physics import sensors_skipped
+from tasks.soccer import check_seed
 
 
 class SoccerVectorEnv(gym.vector.VectorEnv):
@@ -47,10 +49,19 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         self._started = False
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
-        seeds = [int(seed) + i for i in range(self.num_envs)] if isinstance(seed, int | np.integer) else seed
-        seeds = seeds if seeds is not None else [None] * self.num_envs
-        if len(seeds) != self.num_envs:
-            raise ValueError(f"reset: expected {self.num_envs} seeds, got {len(seeds)}")
+        # Every seed is checked before any world resets: a refused reset leaves all of them as they were.
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, list | tuple | np.ndarray):
+            if len(seed) != self.num_envs:
+                raise ValueError(f"reset: expected {self.num_envs} seeds, got {len(seed)}")
+            seeds = [None if s is None else check_seed(s, name=f"seed[{i}]") for i, s in enumerate(seed)]
+        else:  # world i takes seed + i, so the last one must fit too
+            high = SEED_MAX - (self.num_envs - 1)
+            why = f" for {self.num_envs} worlds (they take seed, seed + 1, ..., seed + {self.num_envs - 1})" \
+                if self.num_envs > 1 else ""
+            first = check_seed(seed, high=high, why=why)
+            seeds = [first + i for i in range(self.num_envs)]
         obs, infos = [], {}
         for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
             o, info = env.reset(seed=s, options=options)

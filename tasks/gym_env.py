@@ -122,6 +122,8 @@ class SoccerEnv(gym.Env):
             if not isinstance(task, soccer.ScoringTest):
                 raise ValueError("reset option 'position' is only for RoboSapien/ScoringTest-v0")
             position = soccer.ScoringTest.checked_position(position)
+        if seed is not None:  # gymnasium takes any int, the task's RandomState only 32 bits
+            seed = soccer.check_seed(seed)
         super().reset(seed=seed)
         if seed is not None:
             # The task owns its RNG; re-seeding it (and restarting the scoring cycle) makes a seeded reset repeat.

@@ -27,6 +27,7 @@ from dm_control.suite import base
 from dm_control.utils import containers
 from dm_env import specs
 
+from robosapien_io.args import SEED_MAX
 from tasks import gait, rules
 from tasks import state as state_lib
 from tasks.assets import models_dir
@@ -413,6 +414,14 @@ class Training(SoccerTask):
                              "no room for that")
         heading = rng.uniform(-math.pi, math.pi)
         return (rx, ry, heading), (bx, by)
+
+
+def check_seed(seed: Any, *, name: str = "seed", high: int = SEED_MAX, why: str = "") -> int:
+    """`seed` as an int, or ValueError naming `name`: a whole number (not a bool) in [0, high], what the tasks' numpy
+    RandomState takes. `why` explains a `high` below SEED_MAX."""
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed <= high:
+        raise ValueError(f"{name} must be a whole number in [0, {high}]{why}, got {seed!r}")
+    return int(seed)
 
 
 def _rot(a: float) -> np.ndarray:

@@ -370,3 +370,9 @@ def test_a_field_too_small_for_training_situations_is_an_error_not_a_hang():
     env = tasks.load("training", field=FieldParams(width=0.4, goal_width=0.2, margin=0.0))
     with pytest.raises(ValueError, match="no room for that"):
         env.reset()
+
+
+@pytest.mark.parametrize("seed", [1.5, -1, 2**32, True])
+def test_load_refuses_a_bad_seed_naming_it(seed):
+    with pytest.raises(ValueError, match=rf"^seed must be a whole number in \[0, 4294967295\], got {seed!r}$"):
+        tasks.load("training", seed=seed)

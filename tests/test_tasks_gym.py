@@ -240,3 +240,29 @@ def test_vector_env_conformance_against_gymnasium_sync():
     ref.close()
     with pytest.raises(ValueError, match="human"):
         gym.make_vec("RoboSapien/Training-v0", num_envs=2, vectorization_mode="vector_entry_point", render_mode="human")
+
+
+@pytest.mark.parametrize("seed", [2**32, 2**40, -1, 1.5, True, "3"])
+def test_a_bad_seed_is_refused_before_the_env_changes(seed):
+    env = gym.make("RoboSapien/ScoringTest-v0")  # gymnasium's checker wraps it, and must stay usable
+    env.reset(seed=1)
+    rng_state = env.unwrapped.np_random.bit_generator.state
+    with pytest.raises(ValueError, match=r"^seed must be a whole number in \[0, 4294967295\], got "):
+        env.reset(seed=seed)
+    assert env.unwrapped.np_random.bit_generator.state == rng_state
+    assert env.reset()[1]["position"] == 1  # the cycle goes on from the last good reset
+    env.reset(seed=2**32 - 1)  # the bound itself is a seed
+
+
+def test_vector_env_seed_plus_i_must_fit():
+    from tasks.gym_env import make_vector_env
+
+    venv = make_vector_env("training", num_envs=2, time_limit=3.6)
+    obs, _ = venv.reset(seed=4)
+    with pytest.raises(ValueError, match=r"seed must be a whole number in \[0, 4294967294\] for 2 worlds "
+                                         r"\(they take seed, seed \+ 1, \.\.\., seed \+ 1\), got 4294967295"):
+        venv.reset(seed=2**32 - 1)
+    with pytest.raises(ValueError, match=r"seed\[1\] must be a whole number in \[0, 4294967295\], got 1.5"):
+        venv.reset(seed=[0, 1.5])
+    np.testing.assert_array_equal(venv.reset(seed=2**32 - 2)[0].shape, obs.shape)
+    venv.close()
