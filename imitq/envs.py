@@ -44,6 +44,9 @@ def _state_of(obs: Any) -> np.ndarray:
 class GymAdapter:
     """A gymnasium env (made from an id, or given)."""
 
+    # A gymnasium reset takes the seed and the options itself (an env that cannot honour them raises).
+    seeds_reach_env = positions_reach_env = True
+
     def __init__(self, env: Any):
         self.env = env
         space = getattr(env, "action_space", None)
@@ -75,10 +78,20 @@ class GymAdapter:
 
 
 class DmEnvAdapter:
-    """A dm_env.Environment (the real robot): observation {"state": (27,)}, outcome in env.outcome or the timestep.
+    """A dm_env.Environment: a dm_control soccer env (`tasks.load(...)`) or the real robot; observation
+    {"state": (27,)}, outcome in env.outcome or the timestep.
 
-    dm_env has no seeded reset; seeds and options are ignored (the robot's situations are set up by hand) unless the
-    environment's `reset` accepts them.
+    dm_env's `reset()` takes no seed, so seeds and positions reach the environment by duck typing:
+
+    - seed: an env whose `task` owns its RNG the dm_control way (`task._random`, a `numpy.random.RandomState`, as
+      `dm_control.suite.base.Task` keeps it) gets that RNG replaced by `RandomState(seed)`, and a task with
+      `select_position` restarts its cycle at 0: what the gymnasium env's seeded reset does, so the same seed gives
+      the same situation through either.
+    - position: the task's `select_position(k)`, else the env's `reset(position=k)` (the robot's).
+
+    What cannot reach the env is not pretended: `seeds_reach_env` / `positions_reach_env` say whether a seed / a
+    position is applied, and `run_experiment` logs situation -1 for an episode whose situation was not set from them
+    (the robot's training situations, set up by hand). The reset itself still runs, so a robot run goes on.
     """
 
     def __init__(self, env: Any):
@@ -89,11 +102,26 @@ class DmEnvAdapter:
             maximum = getattr(spec, "maximum", None)
             n = int(np.asarray(maximum).item()) + 1 if maximum is not None else 4
         self.n_actions = int(n)
+        task = getattr(env, "task", None)
+        self._task = task if isinstance(getattr(task, "_random", None), np.random.RandomState) else None
+        self._select = getattr(self._task, "select_position", None) if self._task is not None else None
+        self._reset_takes_position = "position" in inspect.signature(env.reset).parameters
+        self.seeds_reach_env = self._task is not None
+        self.positions_reach_env = callable(self._select) or self._reset_takes_position
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
         position = (options or {}).get("position")
-        if position is not None and "position" in inspect.signature(self.env.reset).parameters:
-            ts = self.env.reset(position=int(position))  # the scoring position k, so a resumed run keeps its order
+        if seed is not None and self._task is not None:
+            # The task draws every situation from its own RNG; re-seeding it (and restarting the scoring cycle) is
+            # how a seeded reset repeats, exactly as tasks.gym_env's reset does it.
+            self._task._random = np.random.RandomState(int(seed))
+            if callable(self._select):
+                self._select(0)
+        if position is not None and callable(self._select):
+            self._select(int(position))  # the scoring position k, so a resumed run plays the one it logs
+            ts = self.env.reset()
+        elif position is not None and self._reset_takes_position:
+            ts = self.env.reset(position=int(position))
         else:
             ts = self.env.reset()
         return _state_of(ts.observation)

@@ -8,6 +8,7 @@ Situations, reproducibly: training episode of trial k resets with seed `derive_s
 episode of trial k resets with seed `derive_seed(seed, k, SCORING)` and `options={"position": k % 10}` (the ten
 positions in turn).
 Because every reset is seeded from (seed, trial), a resumed run sees the same situations as an uninterrupted one.
+metrics.csv's `situation` is the position, else the reset seed, or -1 where the env cannot apply it (`DmEnvAdapter`).
 
 Run folder: config.json (first), metrics.csv (one row per episode), checkpoint.{npz,json} (every trial, atomic),
 policy.{npz,json} (at the end), summary.json (at the end).
@@ -272,6 +273,17 @@ class RunExists(FileExistsError):
         super().__init__(f"{run_dir} already holds a run; pass resume=True or choose a new folder")
 
 
+def situation_of(env: Any, seed: int | None, options: dict | None) -> int | None:
+    """What a metrics row logs as an episode's situation: the scoring position, else the reset seed; -1 where the
+    adapted env cannot apply it (a dm_env without a seedable task, see `DmEnvAdapter`), so a row never names a
+    situation that was not played."""
+    if options is not None and "position" in options:
+        return int(options["position"]) if getattr(env, "positions_reach_env", True) else -1
+    if seed is None:
+        return None
+    return int(seed) if getattr(env, "seeds_reach_env", True) else -1
+
+
 def _env_name(given: Any, env_id: str) -> str:
     """What a policy file records as its environment: the gymnasium id, or the class of an env object given."""
     return env_id if given is None else type(getattr(given, "env", given)).__name__
@@ -347,11 +359,11 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
             for j, (kind, env) in enumerate((("training", train), ("scoring", test))):
                 ep_index = 2 * trial + j
                 if kind == "training":
-                    seed, options, situation = derive_seed(config.seed, trial, TRAINING), None, None
+                    seed, options = derive_seed(config.seed, trial, TRAINING), None
                 else:
                     seed = derive_seed(config.seed, trial, SCORING)
                     options = {"position": trial % config.scoring_positions} if config.scoring_positions else None
-                    situation = None if options is None else options["position"]
+                situation = situation_of(env, seed, options)
                 _call(callbacks, "on_episode_start", trial, kind, ep_index, env.env)
                 t0 = time.perf_counter()
                 res = run_episode(env, lambda s: agent.act(), seed=seed, options=options,
@@ -367,7 +379,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
                 prog.add(kind, res.outcome, res.duration_s)
                 rows.append({
                     "trial": trial, "kind": kind, "episode": ep_index,
-                    "situation": situation if situation is not None else seed, "outcome": res.outcome,
+                    "situation": situation, "outcome": res.outcome,
                     "return": f"{res.ret:.6g}", "actions": res.n_actions, "duration_s": f"{res.duration_s:.6g}",
                     "success_rate": f"{prog.success_rate:.6g}",
                     "mean_success_duration_s": f"{prog.mean_success_duration:.6g}",
@@ -427,7 +439,7 @@ def evaluate_policy(env: Any, choose: Callable[[np.ndarray], int], episodes: int
                         callbacks=callbacks, raw_env=env.env)
         _call(callbacks, "on_episode_end", 0, "evaluate", k, r.outcome, r.ret, r.n_actions, r.duration_s,
               math.nan)
-        results.append({"episode": k, "situation": None if options is None else options["position"],
+        results.append({"episode": k, "situation": None if options is None else situation_of(env, None, options),
                         "outcome": r.outcome, "return": r.ret, "actions": r.n_actions, "duration_s": r.duration_s})
     succ = [r for r in results if r["outcome"] == "success"]
     return {
