@@ -52,7 +52,8 @@ class SoccerEnv(gym.Env):
 
     `ScoringTest-v0`: the robot on the centre circle's far point facing the goal, the ball at one of ten fixed points on
     the goal-side half of the circle; consecutive resets cycle through them, `reset(options={"position": k})` picks k,
-    and a reset with a seed restarts the cycle at 0. `Training-v0`: random situations (see `tasks/soccer.py`).
+    and a reset with a seed restarts the cycle at the position the env was made with (`gymnasium.make(...,
+    position=k)`, else 0). `Training-v0`: random situations (see `tasks/soccer.py`).
 
     ## Info
 
@@ -61,7 +62,8 @@ class SoccerEnv(gym.Env):
     ## Arguments
 
     `gymnasium.make("RoboSapien/ScoringTest-v0", render_mode="rgb_array", variation={...}, width=320, height=240,
-    camera="overview")`; `variation` is a `tasks.variation.Variation` or a dict of its fields.
+    camera="overview")`; `variation` is a `tasks.variation.Variation` or a dict of its fields. The other keywords of
+    `tasks.load` go to the task too (`perception`, `start_pose`, ..., and `position`, the scoring test's first position).
 
     ## Rendering
 
@@ -129,7 +131,7 @@ class SoccerEnv(gym.Env):
             # The task owns its RNG; re-seeding it (and restarting the scoring cycle) makes a seeded reset repeat.
             task._random = np.random.RandomState(seed)
             if isinstance(task, soccer.ScoringTest):
-                task.select_position(0)
+                task.select_position(task.first_position)
         if position is not None:
             task.select_position(position)
         ts = self._env.reset()

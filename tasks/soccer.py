@@ -374,10 +374,10 @@ class ScoringTest(SoccerTask):
 
     def __init__(self, random: Any = None, *, position: int | None = None, **kwargs: Any) -> None:
         super().__init__(random=random, **kwargs)
-        self._next = 0
+        # Where the cycle starts, and restarts with a seeded gymnasium reset: the position the task was made with.
+        self.first_position = 0 if position is None else self.checked_position(position)
+        self._next = self.first_position
         self.position: int | None = None
-        if position is not None:
-            self.select_position(position)
 
     @staticmethod
     def checked_position(k: Any) -> int:

@@ -266,3 +266,14 @@ def test_vector_env_seed_plus_i_must_fit():
         venv.reset(seed=[0, 1.5])
     np.testing.assert_array_equal(venv.reset(seed=2**32 - 2)[0].shape, obs.shape)
     venv.close()
+
+
+def test_a_seeded_reset_restarts_the_cycle_at_the_make_time_position():
+    env = gym.make("RoboSapien/ScoringTest-v0", position=3)
+    assert env.reset()[1]["position"] == 3
+    assert env.reset()[1]["position"] == 4
+    assert env.reset(seed=0)[1]["position"] == 3  # as tasks.load("scoring_test", position=3) starts there
+    assert env.reset(seed=0, options={"position": 7})[1]["position"] == 7
+    assert env.reset(seed=0)[1]["position"] == 3
+    assert tasks.load("scoring_test", position=3).reset().observation is not None
+    assert gym.make("RoboSapien/ScoringTest-v0").reset(seed=0)[1]["position"] == 0
