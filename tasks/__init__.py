@@ -50,6 +50,9 @@ def load(name: str, *, seed: int | None = None, **task_kwargs: Any):
         raise ValueError(f"unknown task {name!r}; expected one of {list(TASK_NAMES)}")
     from tasks import soccer
 
+    soccer.check_task_arguments(name, task_kwargs, where=f"tasks.load({name!r})",
+                                accepted=soccer.task_arguments(name),
+                                task_label={n: repr(n) for n in TASK_NAMES})
     if seed is not None and not isinstance(seed, np.random.RandomState):  # a RandomState is the caller's own stream
         seed = soccer.check_seed(seed)
     return soccer.SUITE[name](seed=seed, **task_kwargs)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import os
 import sys
 from typing import Any
@@ -9,7 +10,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from tasks import gl, soccer
+from tasks import GYM_IDS, gl, soccer
 from tasks import state as state_lib
 from tasks.gait import ACTION_NAMES, MACRO_DURATION
 
@@ -86,6 +87,12 @@ class SoccerEnv(gym.Env):
         for key, value in (("width", width), ("height", height)):
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"{key} must be a positive number of pixels, got {value!r}")
+        if "seed" in task_kwargs:  # the factory's seed is taken: gymnasium seeds at reset
+            raise ValueError(f"{GYM_IDS[task]}: seed is not an argument of gymnasium.make; seed the env with "
+                             "env.reset(seed=...)")
+        own = {p for p in inspect.signature(SoccerEnv.__init__).parameters if p not in ("self", "task", "task_kwargs")}
+        soccer.check_task_arguments(task, task_kwargs, where=GYM_IDS[task], task_label=GYM_IDS,
+                                    accepted=own | soccer.task_arguments(task) - {"seed"})
         self._task_name = task
         self._env = soccer.SUITE[task](seed=None, time_limit=time_limit, variation=variation, **task_kwargs)
         cameras = [self._env.physics.model.camera(i).name for i in range(self._env.physics.model.ncam)]

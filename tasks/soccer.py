@@ -17,6 +17,7 @@ the macro action's trajectory, and the first one wins.
 from __future__ import annotations
 
 import collections
+import inspect
 import math
 from pathlib import Path
 from typing import Any
@@ -422,6 +423,41 @@ def check_seed(seed: Any, *, name: str = "seed", high: int = SEED_MAX, why: str 
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not 0 <= seed <= high:
         raise ValueError(f"{name} must be a whole number in [0, {high}]{why}, got {seed!r}")
     return int(seed)
+
+
+TASK_CLASSES: dict[str, type[SoccerTask]] = {"scoring_test": ScoringTest, "training": Training}
+
+
+def task_arguments(name: str) -> set[str]:
+    """The keywords the factory `SUITE[name]` takes: its own, and through its **task_kwargs those of the task class's
+    constructors (read from the signatures, so a new task option needs no list updated)."""
+    def keywords(fn: Any) -> tuple[set[str], bool]:
+        params = inspect.signature(fn).parameters.values()
+        named = {p.name for p in params if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+        return named - {"self", "random"}, any(p.kind is p.VAR_KEYWORD for p in params)
+
+    names, more = keywords(SUITE[name])
+    for cls in TASK_CLASSES[name].__mro__:
+        if not more or cls is base.Task:
+            break
+        if "__init__" in vars(cls):
+            own, more = keywords(cls.__init__)
+            names |= own
+    return names
+
+
+def check_task_arguments(name: str, kwargs: dict[str, Any], *, where: str, accepted: set[str],
+                         task_label: dict[str, str]) -> None:
+    """ValueError, in one line, for a keyword in `kwargs` outside `accepted`, listing the accepted ones.
+    `task_label` names each task as the caller knows it (a task name, a gymnasium id)."""
+    unknown = sorted(set(kwargs) - accepted)
+    if not unknown:
+        return
+    notes = [f"{key} is for {task_label[other]} only" for key in unknown for other in TASK_CLASSES
+             if other != name and key in task_arguments(other)]
+    listed = ", ".join(repr(k) for k in unknown)
+    raise ValueError(f"{where}: unknown argument{'s' if len(unknown) > 1 else ''} {listed}"
+                     f"{' (' + '; '.join(notes) + ')' if notes else ''}; it takes {', '.join(sorted(accepted))}")
 
 
 def _rot(a: float) -> np.ndarray:

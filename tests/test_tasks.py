@@ -376,3 +376,13 @@ def test_a_field_too_small_for_training_situations_is_an_error_not_a_hang():
 def test_load_refuses_a_bad_seed_naming_it(seed):
     with pytest.raises(ValueError, match=rf"^seed must be a whole number in \[0, 4294967295\], got {seed!r}$"):
         tasks.load("training", seed=seed)
+
+
+def test_load_refuses_an_unknown_argument_listing_the_accepted_ones():
+    with pytest.raises(ValueError, match=r"^tasks.load\('training'\): unknown argument 'foo'; it takes field, gait_params, "
+                                         r"odometry, perception, seed, start_pose, time_limit, variation, variation_draw, "
+                                         r"xml_path$"):
+        tasks.load("training", foo=1)
+    with pytest.raises(ValueError, match=r"unknown argument 'position' \(position is for 'scoring_test' only\)"):
+        tasks.load("training", position=3)
+    assert tasks.load("scoring_test", position=3).task.first_position == 3

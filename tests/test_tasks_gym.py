@@ -277,3 +277,14 @@ def test_a_seeded_reset_restarts_the_cycle_at_the_make_time_position():
     assert env.reset(seed=0)[1]["position"] == 3
     assert tasks.load("scoring_test", position=3).reset().observation is not None
     assert gym.make("RoboSapien/ScoringTest-v0").reset(seed=0)[1]["position"] == 0
+
+
+def test_make_refuses_an_unknown_argument_listing_the_accepted_ones():
+    with pytest.raises(ValueError, match=r"^RoboSapien/Training-v0: seed is not an argument of gymnasium.make; seed the "
+                                         r"env with env.reset\(seed=\.\.\.\)$"):
+        gym.make("RoboSapien/Training-v0", seed=3)
+    with pytest.raises(ValueError, match=r"^RoboSapien/Training-v0: unknown argument 'position' \(position is for "
+                                         r"RoboSapien/ScoringTest-v0 only\); it takes camera, field, .*, width, xml_path$"):
+        gym.make("RoboSapien/Training-v0", position=3)
+    with pytest.raises(ValueError, match=r"^RoboSapien/ScoringTest-v0: unknown argument 'foo'; it takes .*position"):
+        gym.make("RoboSapien/ScoringTest-v0", foo=1)
