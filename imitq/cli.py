@@ -269,10 +269,10 @@ def cmd_teach(args: argparse.Namespace) -> int:
         _close(train_env)
         if args.teacher == "keyboard":
             teacher.close()  # the terminal back in its normal mode, whatever ended the session
+    env_kwargs = _sim_options(args)
     save_teacher_dataset(out, eps, description=count(len(eps), f"successful {args.teacher} teacher episode"),
-                         info={"teacher": args.teacher, "seed": args.seed,
-                               "robot": args.robot, "env_kwargs": _sim_options(args)},
-                         env_id=env_ids[0], eval_env_id=env_ids[1])
+                         info={"teacher": args.teacher, "seed": args.seed, "robot": args.robot, "env_kwargs": env_kwargs},
+                         env_id=env_ids[0], eval_env_id=env_ids[1], env_kwargs=env_kwargs)
     mean_len = sum(len(e) for e in eps) / len(eps)
     print(f"wrote {count(len(eps), 'teacher episode')} (mean {mean_len:.1f} actions) to {out}")
     return 0

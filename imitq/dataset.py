@@ -6,7 +6,8 @@ root holding one namespaced dataset, `robosapien/teacher-<teacher>-v0` (e.g. `ro
     DIR/robosapien/namespace_metadata.json
     DIR/robosapien/teacher-scripted-v0/data/...          observations (T+1, D), actions, rewards, terminations,
                                                          truncations, infos (below); metadata.json with env_spec
-                                                         (Training-v0), eval_env_spec (ScoringTest-v0), author,
+                                                         (Training-v0), eval_env_spec (ScoringTest-v0), both with
+                                                         the world's env_kwargs, author,
                                                          code permalink and description
     DIR/robosapien/teacher-scripted-v0/imitq_teacher.json   who taught, with which seed and options
 
@@ -57,16 +58,21 @@ def dataset_id(teacher: str) -> str:
     return f"{NAMESPACE}/teacher-{name}-v0"
 
 
-def _env_spec(env_id: str | None):
-    """The gymnasium EnvSpec of `env_id`; a "module:Name-v0" id imports its module first, as gymnasium.make does."""
+def _env_spec(env_id: str | None, env_kwargs: dict | None = None):
+    """The gymnasium EnvSpec of `env_id` with `env_kwargs` over its registered kwargs; a "module:Name-v0" id imports
+    its module first, as gymnasium.make does. The kwargs are the teacher's world (perception, variation, ...): the
+    registered spec alone would make `recover_environment()` the nominal env, not the one the episodes were played in."""
     if env_id is None:
         return None
+    import dataclasses
+
     import gymnasium
 
     module, _, name = env_id.rpartition(":")
     if module:
         importlib.import_module(module)
-    return gymnasium.spec(name)
+    spec = gymnasium.spec(name)
+    return dataclasses.replace(spec, kwargs={**spec.kwargs, **env_kwargs}) if env_kwargs else spec
 
 
 def _code_permalink() -> str:
@@ -119,12 +125,13 @@ def check_replaceable(path: str | Path) -> None:
 
 def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_actions: int = 4,
                          description: str = "teacher episodes", info: dict | None = None,
-                         env_id: str | None = None, eval_env_id: str | None = None,
+                         env_id: str | None = None, eval_env_id: str | None = None, env_kwargs: dict | None = None,
                          author: str = AUTHOR, code_permalink: str | None = None) -> Path:
     """Write `episodes` as the Minari dataset `robosapien/teacher-<info["teacher"]>-v0` under the root `path`
     (replacing an existing one atomically). `env_id` / `eval_env_id` (gymnasium ids, e.g. the learner's training and
-    scoring envs) are recorded as the dataset's env_spec and eval_env_spec; leave them None for data that no
-    registered env reproduces (the real robot)."""
+    scoring envs) are recorded as the dataset's env_spec and eval_env_spec, with `env_kwargs` (the keyword arguments
+    the episodes' envs were made with: perception, variation, ...) in both, so `recover_environment()` makes the env
+    they were played in; leave the ids None for data that no registered env reproduces (the real robot)."""
     import gymnasium
     import minari
     from minari.data_collector.episode_buffer import EpisodeBuffer
@@ -137,7 +144,7 @@ def save_teacher_dataset(path: str | Path, episodes: Sequence[Episode], *, n_act
     dim = episodes[0].states.shape[1]
     path = Path(path).resolve()
     check_replaceable(path)
-    env_spec, eval_spec = _env_spec(env_id), _env_spec(eval_env_id)
+    env_spec, eval_spec = _env_spec(env_id, env_kwargs), _env_spec(eval_env_id, env_kwargs)
     buffers = []
     for k, ep in enumerate(episodes):
         n = len(ep)
