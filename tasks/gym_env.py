@@ -68,7 +68,8 @@ class SoccerEnv(gym.Env):
 
     ## Rendering
 
-    `render_mode="rgb_array"`: `render()` returns the camera's frame, (height, width, 3) uint8, offscreen.
+    `render_mode="rgb_array"`: `render()` returns the camera's frame, (height, width, 3) uint8, offscreen; width and
+    height are at most the model's offscreen framebuffer (`<visual><global offwidth="640" offheight="480">`).
     `render_mode="human"`: MuJoCo's passive viewer opens at `reset()` and shows the world after every macro action
     (`render()` returns None). Without a display, `make` raises `HumanRenderUnavailable`, naming `rgb_array` and rerun.
     """
@@ -95,6 +96,13 @@ class SoccerEnv(gym.Env):
                                     accepted=own | soccer.task_arguments(task) - {"seed"})
         self._task_name = task
         self._env = soccer.SUITE[task](seed=None, time_limit=time_limit, variation=variation, **task_kwargs)
+        if render_mode == "rgb_array":  # frames come from the model's offscreen buffer; MuJoCo refuses to outgrow it
+            vis = self._env.physics.model.vis.global_
+            for key, value, limit, attr in (("width", width, vis.offwidth, "offwidth"),
+                                            ("height", height, vis.offheight, "offheight")):
+                if value > limit:
+                    raise ValueError(f"{key} must be at most {limit} pixels, the model's offscreen framebuffer {key} "
+                                     f"(its <visual><global {attr}=...> sets it), got {value}")
         cameras = [self._env.physics.model.camera(i).name for i in range(self._env.physics.model.ncam)]
         if camera not in cameras:
             raise ValueError(f"camera must be one of the scene's cameras {cameras}, got {camera!r}")

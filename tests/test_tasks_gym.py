@@ -288,3 +288,15 @@ def test_make_refuses_an_unknown_argument_listing_the_accepted_ones():
         gym.make("RoboSapien/Training-v0", position=3)
     with pytest.raises(ValueError, match=r"^RoboSapien/ScoringTest-v0: unknown argument 'foo'; it takes .*position"):
         gym.make("RoboSapien/ScoringTest-v0", foo=1)
+
+
+def test_a_frame_larger_than_the_offscreen_framebuffer_is_refused_at_make():
+    with pytest.raises(ValueError, match=r"^width must be at most 640 pixels, the model's offscreen framebuffer width "
+                                         r"\(its <visual><global offwidth=\.\.\.> sets it\), got 5000$"):
+        gym.make("RoboSapien/ScoringTest-v0", render_mode="rgb_array", width=5000, height=240)
+    with pytest.raises(ValueError, match=r"^height must be at most 480 pixels, .*offheight.*got 481$"):
+        gym.make("RoboSapien/ScoringTest-v0", render_mode="rgb_array", width=640, height=481)
+    env = gym.make("RoboSapien/ScoringTest-v0", render_mode="rgb_array", width=640, height=480)
+    env.reset(seed=0)
+    assert env.render().shape == (480, 640, 3)
+    env.close()
