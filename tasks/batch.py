@@ -17,6 +17,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from robosapien_io.args import SEED_MAX
+from tasks.gait import check_actions
 from tasks.gym_env import SoccerEnv
 from tasks.physics import sensors_skipped
 from tasks.soccer import check_seed
@@ -74,9 +75,7 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
     def step(self, actions):
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
-        actions = np.asarray(actions)
-        if actions.shape != (self.num_envs,):
-            raise ValueError(f"step: expected {self.num_envs} actions, got shape {actions.shape}")
+        actions = check_actions(actions, self.num_envs)  # all of them, before any world moves
         obs = np.empty((self.num_envs,) + self.single_observation_space.shape)
         rewards = np.zeros(self.num_envs)
         terminated = np.zeros(self.num_envs, dtype=bool)
@@ -97,9 +96,6 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         """Run the chosen worlds' macro actions in one rollout and hand each task its states."""
         if not worlds:
             return
-        for i in worlds:  # the element itself, as a single env checks it: 1.7 is refused, not truncated
-            if not self.single_action_space.contains(actions[i]):
-                raise ValueError(f"action must be an int in [0, {self.single_action_space.n}), got {actions[i]!r}")
         tasks_ = [self.envs[i].task for i in worlds]
         physics = [self.envs[i].physics for i in worlds]
         ctrls = np.stack([t.plan(int(actions[i]), p) for t, p, i in zip(tasks_, physics, worlds, strict=True)])

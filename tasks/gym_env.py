@@ -12,7 +12,7 @@ import numpy as np
 
 from tasks import GYM_IDS, gl, soccer
 from tasks import state as state_lib
-from tasks.gait import ACTION_NAMES, MACRO_DURATION
+from tasks.gait import ACTION_NAMES, MACRO_DURATION, check_action
 
 
 class SoccerEnv(gym.Env):
@@ -21,6 +21,10 @@ class SoccerEnv(gym.Env):
     One step is one macro action: 3.2 s of open-loop gait and a 0.4 s pause, simulated in MuJoCo.
 
     ## Action space: `Discrete(4)`
+
+    An action is an int (a Python or numpy integer), as `Discrete.contains` has it: a float, even 2.0, is refused, in
+    this env, in `tasks.batch.SoccerVectorEnv` (which names the first bad element, `actions[i]`) and in the dm_control
+    env of `tasks.load` (`tasks.gait.check_action` is the one rule).
 
     | action | name          | effect (nominal, per action; see models/robosapien/README.md) |
     |--------|---------------|----------------------------------------------------------------|
@@ -158,14 +162,13 @@ class SoccerEnv(gym.Env):
     def step(self, action):
         if self._needs_reset:  # dm_control would reset silently here, using up a situation and random draws
             raise gym.error.ResetNeeded("call reset() first: the episode has ended, or has not started")
-        if not self.action_space.contains(action):
-            raise ValueError(f"action must be an int in [0, {self.action_space.n}), got {action!r}")
-        ts = self._env.step(int(action))
+        action = check_action(action)
+        ts = self._env.step(action)
         self._needs_reset = ts.last()
         outcome = self._env.task.outcome if ts.last() else None
         terminated = bool(ts.last() and ts.discount == 0.0)
         truncated = bool(ts.last() and not terminated)
-        info = self._info(int(action))
+        info = self._info(action)
         info["outcome"] = outcome
         if self.render_mode == "human":
             self.render()

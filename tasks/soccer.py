@@ -243,7 +243,7 @@ class SoccerTask(base.Task):
 
     def plan(self, action: Any, physics: SoccerPhysics) -> np.ndarray:
         """The control sequence (n_steps, nu) of `action` from now: the gait, with this action's timing jitter."""
-        action = _check_action(action)
+        action = gait.check_action(action)
         self._last_action = action
         time_scale = draw_scale(self.random, self._variation.timing_jitter, self._draw)
         return gait.macro_ctrl(physics.model.ptr, action, params=self._gait_params, time_scale=time_scale)
@@ -463,15 +463,3 @@ def check_task_arguments(name: str, kwargs: dict[str, Any], *, where: str, accep
 def _rot(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
     return np.array([[c, -s], [s, c]])
-
-
-def _check_action(action: Any) -> int:
-    a = np.asarray(action)
-    if a.size != 1 or not np.issubdtype(a.dtype, np.integer) and not (np.issubdtype(a.dtype, np.floating)
-                                                                      and float(a.reshape(-1)[0]).is_integer()):
-        raise ValueError(f"action must be one integer in [0, {NUM_ACTIONS}), got {action!r}")
-    value = int(a.reshape(-1)[0])
-    if not 0 <= value < NUM_ACTIONS:
-        raise ValueError(f"action must be in [0, {NUM_ACTIONS}) ({', '.join(gait.ACTION_NAMES)}), got {value}")
-    return value
-

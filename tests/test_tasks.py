@@ -256,12 +256,18 @@ def test_malformed_mjcf(tmp_path):
         tasks.load("training", xml_path=tmp_path / "missing.xml")
 
 
-@pytest.mark.parametrize("action", [4, -1, 1.5, "0", [0, 1]])
+@pytest.mark.parametrize("action", [4, -1, 1.5, 2.0, np.float64(2.0), True, "0", [0, 1], np.array([2])])
 def test_bad_action(action):
+    # The action spec's rule, as gymnasium's Discrete(4) has it: an integer, never a float, not even 2.0.
     env = tasks.load("training", seed=0)
     env.reset()
-    with pytest.raises(ValueError, match="action"):
+    before = env.physics.data.qpos.copy()
+    with pytest.raises(ValueError, match=r"^action must be an int in \[0, 4\) \(walk_forward, walk_backward, "
+                                         r"turn_right, turn_left\), got "):
         env.step(action)
+    np.testing.assert_array_equal(env.physics.data.qpos, before)
+    env.step(np.int32(2))
+    env.step(np.array(1))
 
 
 def test_diverging_physics_raises():

@@ -173,10 +173,17 @@ def test_vector_env_bad_actions():
     venv.reset(seed=0)
     with pytest.raises(ValueError, match="expected 2 actions"):
         venv.step(np.array([0]))
-    with pytest.raises(ValueError, match="action must be"):
+    with pytest.raises(ValueError, match=r"^actions\[1\] must be an int in \[0, 4\) \(.*\), got np.int64\(7\)$"):
         venv.step(np.array([0, 7]))
-    with pytest.raises(ValueError, match="action must be"):  # refused, as a single env refuses it, not truncated
+    with pytest.raises(ValueError, match=r"^actions\[0\] must be .*, got 1.7 \(in a float64 array\)$"):  # not truncated
         venv.step(np.array([1.7, 0.2]))
+    with pytest.raises(ValueError, match=r"^actions\[1\] must be an int in \[0, 4\) \(.*\), got nan \(in a float64 array\)$"):
+        venv.step(np.array([0, np.nan]))
+    with pytest.raises(ValueError, match=r"^actions must be ints in \[0, 4\), got a float64 array \[0.0, 1.0\]; cast it"):
+        venv.step(np.array([0.0, 1.0]))  # as gymnasium's Discrete refuses 1.0, and the single envs do
+    with pytest.raises(ValueError, match=r"^actions\[1\] must be .*, got 'a'$"):
+        venv.step([0, "a"])
+    venv.step([0, 1])
     with pytest.raises(gym.error.ResetNeeded):
         make_vector_env("training", num_envs=2).step(np.array([0, 0]))
     with pytest.raises(ValueError, match="backend"):
@@ -300,3 +307,16 @@ def test_a_frame_larger_than_the_offscreen_framebuffer_is_refused_at_make():
     env.reset(seed=0)
     assert env.render().shape == (480, 640, 3)
     env.close()
+
+
+@pytest.mark.parametrize("action", [2.0, np.float64(1.0), True, np.array([1]), 4])
+def test_the_gym_env_takes_actions_by_the_dm_envs_rule(action):
+    env = gym.make("RoboSapien/Training-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"^action must be an int in \[0, 4\) \(walk_forward, .*\), got "):
+        env.step(action)
+    with pytest.raises(ValueError, match=r"^action must be an int"):
+        dm = tasks.load("training", seed=0)
+        dm.reset()  # a dm_control env's first step would reset it, ignoring the action
+        dm.step(action)
+    env.step(np.array(2))
