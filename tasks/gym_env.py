@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import inspect
 import os
+import subprocess
 import sys
 from typing import Any
 
@@ -75,7 +76,8 @@ class SoccerEnv(gym.Env):
     `render_mode="rgb_array"`: `render()` returns the camera's frame, (height, width, 3) uint8, offscreen; width and
     height are at most the model's offscreen framebuffer (`<visual><global offwidth="640" offheight="480">`).
     `render_mode="human"`: MuJoCo's passive viewer opens at `reset()` and shows the world after every macro action
-    (`render()` returns None). Without a display, `make` raises `HumanRenderUnavailable`, naming `rgb_array` and rerun.
+    (`render()` returns None). Without a display, or with one that cannot be opened (`make` tries it in a child process),
+    `make` raises `HumanRenderUnavailable`, naming `rgb_array` and rerun.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 1.0 / MACRO_DURATION}
@@ -221,13 +223,36 @@ class HumanRenderUnavailable(RuntimeError):
     """render_mode="human" was asked for where no window can open."""
 
 
+_NO_WINDOW_ALTERNATIVES = (
+    "use render_mode='rgb_array' (env.render() returns the frames), or record an episode for rerun and view it "
+    "elsewhere: python -m tasks.rerun_world --out episode.rrd, then rerun episode.rrd")
+_DISPLAY_PROBE = ("import glfw, sys; glfw.set_error_callback(lambda code, text: print(text.decode(errors='replace'), "
+                  "file=sys.stderr)); sys.exit(0 if glfw.init() else 1)")
+_DISPLAY_PROBE_TIMEOUT = 10.0  # seconds; a display that does not answer in that time would not show a viewer either
+
+
 def _require_display() -> None:
     if sys.platform.startswith(("linux", "freebsd", "openbsd")) and not (
             os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         raise HumanRenderUnavailable(
-            "render_mode='human' needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set). Without one, use "
-            "render_mode='rgb_array' (env.render() returns the frames), or record an episode for rerun and view it "
-            "elsewhere: python -m tasks.rerun_world --out episode.rrd, then rerun episode.rrd")
+            "render_mode='human' needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set). Without one, "
+            + _NO_WINDOW_ALTERNATIVES)
+    # A display that is named but cannot be opened (a stale DISPLAY, a stopped X server) would end the interpreter:
+    # the viewer's GLFW prints "could not initialize GLFW" and exits, with no Python exception. So GLFW is tried first
+    # in a child process (about 0.1 s), where that failure is only an exit status.
+    try:
+        probe = subprocess.run([sys.executable, "-c", _DISPLAY_PROBE], capture_output=True, text=True,
+                               timeout=_DISPLAY_PROBE_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        reason = f"GLFW did not open the display within {_DISPLAY_PROBE_TIMEOUT:g} s"
+    else:
+        if probe.returncode == 0:
+            return
+        lines = [line.strip() for line in probe.stderr.splitlines() if line.strip()]
+        reason = f"GLFW could not open it ({lines[-1]})" if lines else "GLFW could not open it"
+    shown = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY") or "the default display"
+    raise HumanRenderUnavailable(f"render_mode='human' needs a display, and {shown!r} cannot be opened: {reason}. "
+                                 f"Without one, {_NO_WINDOW_ALTERNATIVES}")
 
 
 def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:

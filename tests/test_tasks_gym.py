@@ -320,3 +320,20 @@ def test_the_gym_env_takes_actions_by_the_dm_envs_rule(action):
         dm.reset()  # a dm_control env's first step would reset it, ignoring the action
         dm.step(action)
     env.step(np.array(2))
+
+
+def test_human_render_with_a_display_that_cannot_open_raises_instead_of_exiting():
+    if not sys.platform.startswith("linux"):
+        pytest.skip("the X11 display check is for Linux")
+    if os.path.exists("/tmp/.X11-unix/X99"):
+        pytest.skip("an X server answers on :99 here")
+    # In a child process: before the check, GLFW's failure ended the interpreter (status 1, no Python exception).
+    code = ("import gymnasium as gym\nfrom tasks.gym_env import HumanRenderUnavailable\n"
+            "try:\n    gym.make('tasks:RoboSapien/ScoringTest-v0', render_mode='human').reset(seed=0)\n"
+            "except HumanRenderUnavailable as exc:\n    print('refused:', exc)\n")
+    env = {k: v for k, v in os.environ.items() if k != "WAYLAND_DISPLAY"} | {"DISPLAY": ":99"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("refused: render_mode='human' needs a display, and ':99' cannot be opened: GLFW could "
+                                 "not open it (X11: Failed to open display :99). Without one, use render_mode='rgb_array'")
+    assert "rerun episode.rrd" in out.stdout
