@@ -576,3 +576,24 @@ def test_the_logged_head_camera_image_is_the_robots_view(tmp_path: Path) -> None
     rb = next(c for c in cam if c.is_static and "Pinhole:image_from_camera" in c.to_record_batch().schema.names)
     k = np.asarray(rb.to_record_batch().column("Pinhole:image_from_camera").to_pylist()[0]).reshape(3, 3).T
     np.testing.assert_allclose(k, [[intr.fx, 0, intr.cx + 0.5], [0, intr.fy, intr.cy + 0.5], [0, 0, 1]], rtol=1e-6)
+
+
+def test_two_seeded_recordings_hold_the_same_values(tmp_path: Path) -> None:
+    """docs/rerun.md: a seeded run logs the same data; only rerun's start time and row ids tell the files apart."""
+    import tasks
+
+    def logged(name: str) -> dict[str, list]:
+        path = record_episode(tasks.load("training", seed=0), lambda s: 2, tmp_path / name, seed=4, max_actions=2)
+        return {entity: [chunk.to_record_batch() for chunk in chunks] for entity, chunks in read(path).items()}
+
+    a, b = logged("a.rrd"), logged("b.rrd")
+    assert len(a) > 10 and a.keys() == b.keys()
+    for entity in a:
+        assert len(a[entity]) == len(b[entity]), entity
+        for x, y in zip(a[entity], b[entity], strict=True):
+            assert x.schema.names == y.schema.names, entity
+            for column in x.schema.names:
+                # rerun's own bookkeeping: new row ids, and the wall-clock start time, in every recording
+                if column not in ("rerun.controls.RowId", "RecordingInfo:start_time"):
+                    assert x.column(column).equals(y.column(column)), (entity, column)
+    assert (tmp_path / "a.rrd").read_bytes() != (tmp_path / "b.rrd").read_bytes()  # why the doc says "data", not "file"
