@@ -17,13 +17,14 @@ policy.{npz,json} (at the end), summary.json (at the end).
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 import time
 import zipfile
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -62,6 +63,10 @@ class ExperimentConfig:
     # the simulation (or the reverse) is refused like any other change. None: not recorded (a run folder written
     # before the field), which a resume accepts either way.
     robot: bool | None = False
+    # The SHA-256 of the teacher episodes the run learns from (`teacher_digest`), set by run_experiment: a resume
+    # whose teacher was re-recorded since is refused, and one whose teacher was only moved or copied is not. None: no
+    # teacher is used (setups i, iii), or a folder from before the field, whose teacher is known by its path only.
+    teacher_digest: str | None = None
 
     def __post_init__(self) -> None:
         if self.trials < 0:
@@ -91,6 +96,19 @@ def derive_seed(seed: int, index: int, stream: int) -> int:
 
     Always three parts: SeedSequence pads its entropy with zeros, so a shorter (seed, 2) would be (seed, 2, TRAINING)."""
     return int(np.random.SeedSequence([int(seed), int(index), int(stream)]).generate_state(1, np.uint32)[0])
+
+
+def teacher_digest(episodes: Sequence[Episode]) -> str:
+    """The SHA-256 of teacher episodes as the learner reads them (states, actions, rewards, terminal flag and outcome
+    of each, in order): the same for a dataset moved or copied, another for one re-recorded."""
+    h = hashlib.sha256()
+    for ep in episodes:
+        for a in (ep.states, ep.actions, ep.rewards):
+            a = np.ascontiguousarray(a)
+            h.update(f"{a.dtype.str}{a.shape};".encode())
+            h.update(a.tobytes())
+        h.update(f"{bool(ep.terminal)};{ep.outcome or ''}|".encode())
+    return h.hexdigest()
 
 
 def undefined_as_null(value: float) -> float | None:
@@ -237,9 +255,20 @@ def read_config(cfg_path: Path) -> ExperimentConfig:
 
 def config_differences(cfg_path: Path, cfg_json: dict) -> dict[str, tuple[Any, Any]]:
     """{dotted path: (the folder's value, the asked value)} of the fields, `trials` aside (and `robot` where the
-    folder did not record it), in which the run configuration at `cfg_path` differs from `cfg_json`."""
-    old = read_config(cfg_path).to_json()
+    folder did not record it), in which the run configuration at `cfg_path` differs from `cfg_json`.
+
+    The teacher is compared only where either run learns from one (setups ii, iv): by `teacher_digest` where both
+    record it, so a teacher moved or copied (a grid copied elsewhere) still resumes; by the `teacher_data` path where
+    one does not (a folder from before the digest, or a caller that has not read the teacher)."""
+    folder = read_config(cfg_path)
+    old = folder.to_json()
     ignored = {"trials"} | ({"robot"} if old["robot"] is None else set())
+    if not (folder.agent.needs_teacher or AgentConfig.from_json(cfg_json["agent"]).needs_teacher):
+        ignored |= {"teacher_data", "teacher_digest"}
+    elif old.get("teacher_digest") is not None and cfg_json.get("teacher_digest") is not None:
+        ignored |= {"teacher_data"}
+    else:
+        ignored |= {"teacher_digest"}
 
     def leaves(a: Any, b: Any, path: str) -> list[tuple[str, tuple[Any, Any]]]:
         if isinstance(a, dict) and isinstance(b, dict):
@@ -253,7 +282,9 @@ def config_differences(cfg_path: Path, cfg_json: dict) -> dict[str, tuple[Any, A
 def described(differences: dict[str, tuple[Any, Any]]) -> str:
     """`config_differences` in words, "path (OLD in the folder, NEW asked); ...", so that a message says which option
     to change."""
-    return "; ".join(f"{path} ({a!r} in the folder, {b!r} asked)" for path, (a, b) in differences.items())
+    return "; ".join(f"teacher_data (the teacher dataset changed since the run began: its episodes' SHA-256 was "
+                     f"{a[:12]}..., now {b[:12]}...)" if path == "teacher_digest"
+                     else f"{path} ({a!r} in the folder, {b!r} asked)" for path, (a, b) in differences.items())
 
 
 class ResumeRefused(ValueError):
@@ -313,6 +344,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         from imitq.dataset import load_teacher_episodes
 
         teacher = load_teacher_episodes(config.teacher_data, state_dim=spec.dim)
+    config = replace(config, teacher_digest=teacher_digest(teacher) if config.agent.needs_teacher else None)
     cfg_json = config.to_json()
     cfg_path = run_dir / "config.json"
     ck_json, ck_npz = run_dir / "checkpoint.json", run_dir / "checkpoint.npz"
@@ -489,6 +521,13 @@ def run_job(job: dict) -> dict:
     cfg = ExperimentConfig.from_json(job["config"])
     run_dir = Path(job["run_dir"])
     cfg_path = run_dir / "config.json"
+    spec = StateSpec.from_json(job["spec"])
+    teacher = None
+    if cfg.agent.needs_teacher and cfg.teacher_data:  # read first: a folder's teacher is compared by its digest
+        from imitq.dataset import load_teacher_episodes
+
+        teacher = load_teacher_episodes(cfg.teacher_data, state_dim=spec.dim)
+        cfg = replace(cfg, teacher_digest=teacher_digest(teacher))
     if cfg_path.is_file():  # a grid names its folders by setup, gamma and seed: the rest must match to reuse one
         differences = config_differences(cfg_path, cfg.to_json())
         if differences:
@@ -499,8 +538,7 @@ def run_job(job: dict) -> dict:
         summary = json.loads(done.read_text())
         if summary.get("trials") == cfg.trials:
             return {"run_dir": str(run_dir), **summary, "skipped": True}
-    spec = StateSpec.from_json(job["spec"])
     resume = (run_dir / "config.json").is_file()
-    summary = run_experiment(cfg, run_dir, spec, resume=resume, progress=False,
+    summary = run_experiment(cfg, run_dir, spec, teacher=teacher, resume=resume, progress=False,
                              callbacks=() if watch is None else (watch,))
     return {"run_dir": str(run_dir), **summary}

@@ -130,6 +130,13 @@ def test_a_resume_that_cannot_continue_names_the_folder(tmp_path, teacher_episod
         run(part, "iv", 6, teacher_episodes, seed=1, resume=True)
     few = tmp_path / "few"  # its memory holds teacher episodes 2-35, which a 2-episode teacher set does not have
     run(few, "iv", 1, teacher_episodes, seed=1)
+    with pytest.raises(ValueError, match=r"few/config.json: cannot resume, the configuration differs in teacher_data "
+                                         r"\(the teacher dataset changed since the run began"):
+        run(few, "iv", 2, teacher_episodes[:2], seed=1, resume=True)
+    # a folder from before the teacher's digest was recorded: the checkpoint itself is what does not fit
+    cfg = json.loads((few / "config.json").read_text())
+    del cfg["teacher_digest"]
+    (few / "config.json").write_text(json.dumps(cfg))
     with pytest.raises(ValueError, match=r"few: cannot resume, the checkpoint does not fit this run's agent or teacher"):
         run(few, "iv", 2, teacher_episodes[:2], seed=1, resume=True)
 
