@@ -38,6 +38,7 @@ from imitq.envs import MACRO_ACTION_S, adapt
 from imitq.features import StateSpec
 from imitq.replay import Episode
 from imitq.words import count
+from robosapien_io.args import SEED_MAX  # the envs' 32-bit RandomState bound, the CLI's --seed range too
 
 TRAINING_ID = "tasks:RoboSapien/Training-v0"
 SCORING_ID = "tasks:RoboSapien/ScoringTest-v0"
@@ -69,10 +70,11 @@ class ExperimentConfig:
     teacher_digest: str | None = None
 
     def __post_init__(self) -> None:
-        if self.trials < 0:
-            raise ValueError(f"trials must be >= 0, got {self.trials}")
-        if self.window < 1 or self.duration_window < 1:
-            raise ValueError("window and duration_window must be >= 1")
+        # Each count checked for its type too: 1.5 would run as 1 while config.json recorded 1.5, "3" would be stored
+        # as a string, True would run as 1, and a negative seed would fail deep inside numpy, naming no field.
+        for name, low, high in (("seed", 0, SEED_MAX), ("trials", 0, None), ("window", 1, None),
+                                ("duration_window", 1, None), ("scoring_positions", 0, None), ("max_steps", 1, None)):
+            setattr(self, name, _whole(name, getattr(self, name), low, high))
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -85,6 +87,16 @@ class ExperimentConfig:
         d["agent"] = AgentConfig.from_json(d["agent"])
         d.setdefault("robot", None)  # a folder from before the field: where it ran is unknown
         return cls(**d)
+
+
+def _whole(name: str, value: Any, low: int, high: int | None) -> int:
+    """`value` as a plain int in [low, high] (high None: no upper bound), or ValueError naming the field."""
+    bounds = f"in [{low}, {high}]" if high is not None else f">= {low}"
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be a whole number {bounds}, got {value!r} ({type(value).__name__})")
+    if value < low or (high is not None and value > high):
+        raise ValueError(f"{name} must be {bounds}, got {value!r}")
+    return int(value)  # a numpy integer as a plain one, which config.json can hold
 
 
 # The seed streams: every stochastic part of a run draws from derive_seed(seed, index, stream), one stream each.
