@@ -103,13 +103,17 @@ def load_policy(path: str | Path) -> GreedyPolicy:
     """Load a policy written by `save_policy`; raises `PolicyFileError` on any problem."""
     js = _resolve(path)
     if not js.is_file():
+        # An existing file that is neither a policy's .json nor its .npz, nor their stem, is checked first: a finished
+        # run keeps its checkpoint, so a file of its folder (metrics.csv) would otherwise read as an unfinished run.
+        if Path(path).is_file():
+            beside = js.parent / "policy.json"
+            where = (f"; give the run folder {js.parent} or its {js.parent / 'policy.npz'}" if beside.is_file()
+                     else " (expected its policy.json or policy.npz, or the run folder holding them)")
+            raise PolicyFileError(f"{path!s}: not an imitq policy file{where}")
         if (js.parent / "checkpoint.json").is_file() or (js.parent / "checkpoint.npz").is_file():
             # a run folder whose run stopped before its last trial: the policy is written at the end
             raise PolicyFileError(f"policy file not found: {js} (from {path!s}); the run in {js.parent} has not "
                                   "finished: `imitq train ... --resume` with its command completes it")
-        if Path(path).is_file():  # an existing file that is neither a policy's .json nor its .npz, nor their stem
-            raise PolicyFileError(f"{path!s}: not an imitq policy (expected its policy.json or policy.npz, or the run "
-                                  "folder holding them)")
         raise PolicyFileError(f"policy file not found: {js} (from {path!s})")
     try:
         meta = json.loads(js.read_text(encoding="utf-8"))

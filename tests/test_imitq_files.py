@@ -174,3 +174,15 @@ def test_bad_teacher_datasets(tmp_path):
     (data / "metadata.json").write_text("{broken")
     with pytest.raises(TeacherDataError, match="cannot read"):
         load_teacher_episodes(path)
+
+
+def test_a_file_of_a_finished_run_folder_is_named_as_no_policy_not_as_an_unfinished_run(saved):
+    run, _ = saved
+    (run / "checkpoint.json").write_text("{}")  # a finished run keeps its last checkpoint beside its policy
+    (run / "metrics.csv").write_text("trial\n")
+    with pytest.raises(PolicyFileError) as info:
+        load_policy(run / "metrics.csv")
+    assert str(info.value) == (f"{run / 'metrics.csv'}: not an imitq policy file; give the run folder {run} or its "
+                               f"{run / 'policy.npz'}")
+    # the folder itself, or its npz, is the policy
+    assert load_policy(run).gamma == load_policy(run / "policy.npz").gamma == 0.98
