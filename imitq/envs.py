@@ -85,8 +85,8 @@ class DmEnvAdapter:
 
     - seed: an env whose `task` owns its RNG the dm_control way (`task._random`, a `numpy.random.RandomState`, as
       `dm_control.suite.base.Task` keeps it) gets that RNG replaced by `RandomState(seed)`, and a task with
-      `select_position` restarts its cycle at 0: what the gymnasium env's seeded reset does, so the same seed gives
-      the same situation through either.
+      `select_position` restarts its cycle at 0: what the gymnasium env's seeded reset does (one made without a
+      `position`), so the same seed gives the same situation through either.
     - position: the task's `select_position(k)`, else the env's `reset(position=k)` (the robot's).
 
     What cannot reach the env is not pretended: `seeds_reach_env` / `positions_reach_env` say whether a seed / a
