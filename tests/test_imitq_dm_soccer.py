@@ -20,19 +20,23 @@ from imitq.experiment import ExperimentConfig, run_experiment  # noqa: E402
 LIMIT = 8.0  # seconds of simulated time per episode: a few macro actions, enough for the situations to matter
 CFG = ExperimentConfig(agent=setup_config("i"), trials=2, seed=1, env_kwargs={"time_limit": LIMIT})
 
+
 def _rows(run_dir: Path) -> list[dict]:
     with open(run_dir / "metrics.csv", newline="") as f:
         return list(csv.DictReader(f))
 
+
 def _weights(run_dir: Path) -> np.ndarray:
     with np.load(run_dir / "policy.npz") as z:
         return z["W"]
+
 
 def _dm_run(run_dir: Path, cfg: ExperimentConfig = CFG, resume: bool = False):
     test = tasks.load("scoring_test", time_limit=LIMIT)
     run_experiment(cfg, run_dir, soccer_state_spec(), train_env=tasks.load("training", time_limit=LIMIT),
                    test_env=test, resume=resume)
     return test
+
 
 def test_seeded_runs_on_dm_envs_repeat_and_match_the_gymnasium_run(tmp_path):
     _dm_run(tmp_path / "dm1")
@@ -44,6 +48,7 @@ def test_seeded_runs_on_dm_envs_repeat_and_match_the_gymnasium_run(tmp_path):
     assert _rows(tmp_path / "dm1") == _rows(tmp_path / "ids")
     np.testing.assert_array_equal(_weights(tmp_path / "dm1"), _weights(tmp_path / "ids"))
 
+
 def test_a_resumed_dm_run_plays_the_scoring_position_it_logs(tmp_path):
     from dataclasses import replace
 
@@ -53,6 +58,7 @@ def test_a_resumed_dm_run_plays_the_scoring_position_it_logs(tmp_path):
     assert [int(r["situation"]) for r in _rows(tmp_path / "r") if r["kind"] == "scoring"] == [0, 1, 2]
     _dm_run(tmp_path / "whole", replace(CFG, trials=3))
     assert _rows(tmp_path / "r") == _rows(tmp_path / "whole")
+
 
 class _Unseedable:
     """A dm_env whose reset takes neither a seed nor a position (no task owning an RNG)."""
@@ -71,6 +77,7 @@ class _Unseedable:
 
     def observation_spec(self):
         return self._inner.observation_spec()
+
 
 def test_a_dm_env_that_cannot_be_seeded_logs_situation_minus_one(tmp_path):
     env = _Unseedable(tasks.load("training", time_limit=LIMIT))
