@@ -478,13 +478,16 @@ def evaluate_policy(env: Any, choose: Callable[[np.ndarray], int], episodes: int
         if reset is not None:
             reset()
         options = {"position": k % positions} if positions else None
+        episode_seed = derive_seed(seed, k, EVALUATION)
         _call(callbacks, "on_episode_start", 0, "evaluate", k, env.env)
-        r = run_episode(env, choose, seed=derive_seed(seed, k, EVALUATION), options=options, max_steps=max_steps,
+        r = run_episode(env, choose, seed=episode_seed, options=options, max_steps=max_steps,
                         callbacks=callbacks, raw_env=env.env)
         _call(callbacks, "on_episode_end", 0, "evaluate", k, r.outcome, r.ret, r.n_actions, r.duration_s,
               math.nan)
-        results.append({"episode": k, "situation": None if options is None else situation_of(env, None, options),
-                        "outcome": r.outcome, "return": r.ret, "actions": r.n_actions, "duration_s": r.duration_s})
+        # The situation as metrics.csv logs it (a training situation is its reset seed). The duration to the
+        # microsecond: MuJoCo's time is a sum of float steps (233.99999999985968 for 234 s), a step is 5 ms.
+        results.append({"episode": k, "situation": situation_of(env, episode_seed, options), "outcome": r.outcome,
+                        "return": r.ret, "actions": r.n_actions, "duration_s": round(r.duration_s, 6)})
     succ = [r for r in results if r["outcome"] == "success"]
     return {
         "episodes": episodes,

@@ -398,3 +398,26 @@ def test_every_seed_stream_of_a_run_is_its_own():
     assert len(set(seeds)) == len(seeds)
     with pytest.raises(TypeError):
         derive_seed(0, 2)  # the two-part form that padded into (0, 2, TRAINING)
+
+
+def test_evaluate_names_each_situation_as_metrics_do_and_rounds_the_simulated_time():
+    from imitq.experiment import EVALUATION, derive_seed, evaluate_policy
+
+    class FloatClock(GridSoccerEnv):
+        """The grid world with a clock summed from 5 ms steps, as MuJoCo's is."""
+
+        def reset(self, *, seed=None, options=None):
+            self.clock = 0.0
+            return super().reset(seed=seed, options=options)
+
+        def step(self, action):
+            obs, reward, terminated, truncated, info = super().step(action)
+            for _ in range(720):  # one 3.6 s macro action
+                self.clock += 0.005
+            return obs, reward, terminated, truncated, {**info, "sim_time": self.clock}
+
+    training = evaluate_policy(FloatClock("training"), lambda s: 0, episodes=2, positions=0, seed=3, max_steps=2)
+    assert [r["situation"] for r in training["results"]] == [derive_seed(3, k, EVALUATION) for k in range(2)]
+    assert [r["duration_s"] for r in training["results"]] == [7.2, 7.2]  # 7.199999999999... summed
+    scoring = evaluate_policy(GridSoccerEnv("scoring"), lambda s: 0, episodes=3, positions=2, seed=3, max_steps=2)
+    assert [r["situation"] for r in scoring["results"]] == [0, 1, 0]
