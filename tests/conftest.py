@@ -17,3 +17,19 @@ def experiment_script(name: str) -> ModuleType:
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def metrics_rows(run_dir: Path) -> list[dict]:
+    """A run folder's metrics.csv, a dict per row (the values as written)."""
+    import csv
+
+    with open(run_dir / "metrics.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def policy_weights(run_dir: Path):
+    """A run folder's policy weights (policy.npz's W)."""
+    import numpy as np
+
+    with np.load(run_dir / "policy.npz") as z:
+        return z["W"]

@@ -3,7 +3,6 @@ as they reach the gymnasium envs."""
 
 from __future__ import annotations
 
-import csv
 import os
 from pathlib import Path
 
@@ -16,19 +15,10 @@ from imitq.cli_world import soccer_state_spec  # noqa: E402
 from imitq.config import setup_config  # noqa: E402
 from imitq.envs import DmEnvAdapter  # noqa: E402
 from imitq.experiment import ExperimentConfig, run_experiment  # noqa: E402
+from tests.conftest import metrics_rows, policy_weights  # noqa: E402
 
 LIMIT = 8.0  # seconds of simulated time per episode: a few macro actions, enough for the situations to matter
 CFG = ExperimentConfig(agent=setup_config("i"), trials=2, seed=1, env_kwargs={"time_limit": LIMIT})
-
-
-def _rows(run_dir: Path) -> list[dict]:
-    with open(run_dir / "metrics.csv", newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def _weights(run_dir: Path) -> np.ndarray:
-    with np.load(run_dir / "policy.npz") as z:
-        return z["W"]
 
 
 def _dm_run(run_dir: Path, cfg: ExperimentConfig = CFG, resume: bool = False):
@@ -42,11 +32,11 @@ def test_seeded_runs_on_dm_envs_repeat_and_match_the_gymnasium_run(tmp_path):
     _dm_run(tmp_path / "dm1")
     _dm_run(tmp_path / "dm2")
     run_experiment(CFG, tmp_path / "ids", soccer_state_spec())
-    assert _rows(tmp_path / "dm1") == _rows(tmp_path / "dm2")
-    np.testing.assert_array_equal(_weights(tmp_path / "dm1"), _weights(tmp_path / "dm2"))
+    assert metrics_rows(tmp_path / "dm1") == metrics_rows(tmp_path / "dm2")
+    np.testing.assert_array_equal(policy_weights(tmp_path / "dm1"), policy_weights(tmp_path / "dm2"))
     # the gymnasium env's seeded reset re-seeds the same task RNG: the same seed is the same run through either
-    assert _rows(tmp_path / "dm1") == _rows(tmp_path / "ids")
-    np.testing.assert_array_equal(_weights(tmp_path / "dm1"), _weights(tmp_path / "ids"))
+    assert metrics_rows(tmp_path / "dm1") == metrics_rows(tmp_path / "ids")
+    np.testing.assert_array_equal(policy_weights(tmp_path / "dm1"), policy_weights(tmp_path / "ids"))
 
 
 def test_a_resumed_dm_run_plays_the_scoring_position_it_logs(tmp_path):
@@ -55,9 +45,9 @@ def test_a_resumed_dm_run_plays_the_scoring_position_it_logs(tmp_path):
     _dm_run(tmp_path / "r", replace(CFG, trials=1))
     test = _dm_run(tmp_path / "r", replace(CFG, trials=3), resume=True)
     assert test.task.position == 2
-    assert [int(r["situation"]) for r in _rows(tmp_path / "r") if r["kind"] == "scoring"] == [0, 1, 2]
+    assert [int(r["situation"]) for r in metrics_rows(tmp_path / "r") if r["kind"] == "scoring"] == [0, 1, 2]
     _dm_run(tmp_path / "whole", replace(CFG, trials=3))
-    assert _rows(tmp_path / "r") == _rows(tmp_path / "whole")
+    assert metrics_rows(tmp_path / "r") == metrics_rows(tmp_path / "whole")
 
 
 class _Unseedable:
@@ -85,4 +75,4 @@ def test_a_dm_env_that_cannot_be_seeded_logs_situation_minus_one(tmp_path):
     assert not adapter.seeds_reach_env and not adapter.positions_reach_env
     run_experiment(CFG, tmp_path, soccer_state_spec(), train_env=env,
                    test_env=_Unseedable(tasks.load("scoring_test", time_limit=LIMIT)))
-    assert {r["situation"] for r in _rows(tmp_path)} == {"-1"}
+    assert {r["situation"] for r in metrics_rows(tmp_path)} == {"-1"}

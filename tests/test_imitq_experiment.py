@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import sys
@@ -23,6 +22,8 @@ from imitq.q import ActionMap, LinearQ
 sys.path.insert(0, str(Path(__file__).parent))
 from test_imitq_toys import GridSoccerEnv, chain_spec, grid_spec, grid_state, planner_episodes  # noqa: E402
 
+from tests.conftest import metrics_rows, policy_weights  # noqa: E402
+
 SPEC = grid_spec()
 
 
@@ -35,16 +36,6 @@ def run(tmp: Path, setup: str, trials: int, teacher, seed: int = 0, resume: bool
     cfg = ExperimentConfig(agent=setup_config(setup, **agent_kw), trials=trials, seed=seed)
     return run_experiment(cfg, tmp, SPEC, train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"),
                           teacher=teacher, callbacks=callbacks, resume=resume)
-
-
-def rows(run_dir: Path) -> list[dict]:
-    with open(run_dir / "metrics.csv", newline="") as f:
-        return list(csv.DictReader(f))
-
-
-def weights(run_dir: Path) -> np.ndarray:
-    with np.load(run_dir / "policy.npz") as z:
-        return z["W"]
 
 
 def test_setups_match_the_paper():
@@ -62,7 +53,7 @@ def test_setups_match_the_paper():
 def test_run_folder_and_protocol(tmp_path, teacher_episodes):
     summary = run(tmp_path, "iv", 4, teacher_episodes)
     assert (tmp_path / "config.json").is_file() and (tmp_path / "policy.json").is_file()
-    r = rows(tmp_path)
+    r = metrics_rows(tmp_path)
     assert [x["kind"] for x in r] == ["training", "scoring"] * 4
     assert [int(x["situation"]) for x in r if x["kind"] == "scoring"] == [0, 1, 2, 3]
     # the success history starts as 50 failures: each goal adds exactly 1/50
@@ -82,7 +73,7 @@ def test_seeded_run_repeats_bit_for_bit(tmp_path, teacher_episodes):
     run(b, "iv", 5, teacher_episodes, seed=3, epsilon=0.2)
     run(c, "iv", 5, teacher_episodes, seed=4, epsilon=0.2)
     assert (a / "metrics.csv").read_bytes() == (b / "metrics.csv").read_bytes()
-    np.testing.assert_array_equal(weights(a), weights(b))
+    np.testing.assert_array_equal(policy_weights(a), policy_weights(b))
     assert (a / "metrics.csv").read_bytes() != (c / "metrics.csv").read_bytes()
 
 
@@ -96,7 +87,7 @@ def test_resume_continues_exactly(tmp_path, teacher_episodes):
     assert s["resumed_from_trial"] == 3
     assert s["replayed_transitions"] == whole["replayed_transitions"] > 0  # counted over all six trials
     assert (full / "metrics.csv").read_bytes() == (part / "metrics.csv").read_bytes()
-    np.testing.assert_array_equal(weights(full), weights(part))
+    np.testing.assert_array_equal(policy_weights(full), policy_weights(part))
     with pytest.raises(ValueError, match="differs"):
         run(part, "iv", 6, teacher_episodes, seed=1, epsilon=0.3, resume=True)
 
@@ -115,7 +106,7 @@ def test_a_crash_between_the_two_checkpoint_files_resumes_exactly(tmp_path, teac
     s = run(crashed, "iv", 6, teacher_episodes, seed=1, epsilon=0.1, resume=True)
     assert s["resumed_from_trial"] == 4
     assert (full / "metrics.csv").read_bytes() == (crashed / "metrics.csv").read_bytes()
-    np.testing.assert_array_equal(weights(full), weights(crashed))
+    np.testing.assert_array_equal(policy_weights(full), policy_weights(crashed))
 
 
 def test_a_resume_that_cannot_continue_names_the_folder(tmp_path, teacher_episodes):
@@ -260,7 +251,7 @@ def test_imitation_and_memory_beat_plain_q_learning_on_the_toy(tmp_path, teacher
     rates = {}
     for setup in ("i", "iv"):
         run(tmp_path / setup, setup, 25, teacher_episodes)
-        r = rows(tmp_path / setup)
+        r = metrics_rows(tmp_path / setup)
         rates[setup] = np.mean([x["outcome"] == "success" for x in r if x["kind"] == "scoring"])
     assert rates["iv"] > rates["i"] + 0.2, rates
 
@@ -300,7 +291,7 @@ def test_dm_env_environment_is_accepted(tmp_path, teacher_episodes):
     cfg = ExperimentConfig(agent=setup_config("iv"), trials=3, seed=0, scoring_positions=0)
     s = run_experiment(cfg, tmp_path, SPEC, train_env=DmGrid("training"), test_env=DmGrid("scoring"),
                        teacher=teacher_episodes)
-    r = rows(tmp_path)
+    r = metrics_rows(tmp_path)
     assert len(r) == 6 and s["timing"]["actions"] == sum(int(x["actions"]) for x in r)
     assert {x["outcome"] for x in r} <= {"success", "failure", "timeout"}
     assert json.loads((tmp_path / "config.json").read_text())["scoring_positions"] == 0
@@ -382,10 +373,10 @@ def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_pat
 
     with pytest.raises(ParentGone):
         run(tmp_path / "r", "iii", 4, (), callbacks=[Orphan(), watch])
-    assert len(rows(tmp_path / "r")) == 4  # trials 0 and 1
+    assert len(metrics_rows(tmp_path / "r")) == 4  # trials 0 and 1
     run(tmp_path / "r", "iii", 4, (), resume=True)
     run(tmp_path / "whole", "iii", 4, ())
-    assert rows(tmp_path / "r") == rows(tmp_path / "whole")
+    assert metrics_rows(tmp_path / "r") == metrics_rows(tmp_path / "whole")
 
 
 def test_every_seed_stream_of_a_run_is_its_own():
