@@ -236,6 +236,12 @@ def test_a_calibration_in_progress_continues_only_on_its_robot_and_takes_the_rep
         run_calibration(ex, repeats=2, input=io.StringIO(_answers(False)), output=io.StringIO(),
                         robot="serial:///dev/ttyUSB0", progress=progress)
     assert tx.sent == sent  # refused before anything moved
+    # The message's way on for the same robot on a renamed port: the file's "robot" set to the new URL continues it.
+    moved = tmp_path / "moved.json.partial"
+    moved.write_text(progress.read_text().replace(rehearsal, "serial:///dev/ttyUSB1"))
+    renamed = run_calibration(ex, repeats=2, input=io.StringIO("\n".join(lines[4:]) + "\n"), output=io.StringIO(),
+                              robot="serial:///dev/ttyUSB1", progress=moved)
+    assert [len(renamed["primitives"][a]["samples"]) for a in ACTIONS] == [2, 2, 2, 2]  # the 2 kept + those typed
     # On its own robot with one repetition asked: walk_forward's first sample, the other actions measured once each.
     once = [lines[k] for a in range(1, 4) for k in (4 * a, 4 * a + 1)]
     calib = run_calibration(ex, repeats=1, input=io.StringIO("\n".join(once) + "\n"), output=io.StringIO(),

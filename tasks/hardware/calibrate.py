@@ -115,7 +115,8 @@ def load_partial(path: str | Path, *, hold_s: float, pause_s: float, measured_by
     taken_on = data.get("robot")
     if robot is not None and taken_on is not None and taken_on != robot:
         raise CalibrationError(f"{path}: robot: its samples were taken through {taken_on!r}, this run drives "
-                               f"{robot!r}; calibrate through the same --robot, or remove the file to start again")
+                               f"{robot!r}; calibrate through the same --robot (the same robot on a renamed port: set "
+                               f"\"robot\" in this file to the new URL), or remove the file to start again")
     # Typed and tracked samples are not mixed; tracked ones continue under any spec of the tracker (the same camera
     # and field named by another path, or with another timeout), and the file records the last run's.
     was = data.get("measured_by", BY_OPERATOR)
