@@ -247,14 +247,14 @@ def cmd_teach(args: argparse.Namespace) -> int:
     from imitq.teaching import TeachingError, record_teacher_episodes
 
     out = Path(args.out)
-    try:  # before any episode: a robot's teaching session is not to be lost to a bad --out
+    try:  # before any episode: a robot's teaching run is not to be lost to a bad --out
         check_replaceable(out)
     except TeacherDataError as exc:
         raise CliError(f"--out: {exc}") from exc
     teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
     train_env = _env(args, "training")
     env_ids = (None, None) if args.robot else _sim_ids()
-    # A teaching session is never resumed, so it is a recording of its own, apart from earlier ones in the folder.
+    # A teaching run is never resumed, so it is a recording of its own, apart from earlier ones in the folder.
     callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."), resumable=False)
     for cb in callbacks:
         cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
@@ -268,7 +268,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
             cb.on_run_end()
         _close(train_env)
         if args.teacher == "keyboard":
-            teacher.close()  # the terminal back in its normal mode, whatever ended the session
+            teacher.close()  # the terminal back in its normal mode, whatever ended the teaching
     env_kwargs = _sim_options(args)
     save_teacher_dataset(out, eps, description=count(len(eps), f"successful {args.teacher} teacher episode"),
                          info={"teacher": args.teacher, "seed": args.seed, "robot": args.robot, "env_kwargs": env_kwargs},

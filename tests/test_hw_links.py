@@ -337,15 +337,15 @@ def test_keepalive_keeps_the_emulated_robot_awake_between_episodes(keepalive):
     assert ("SEND EF" in sends) == keepalive
 
 
-def test_a_session_wakes_a_robot_that_fell_asleep_before_it():
-    """A robot that stood unattended before the session sleeps, and ignores movement without a word (the emulator
+def test_a_robot_env_wakes_a_robot_that_fell_asleep_before_it():
+    """A robot that stood unattended before the link opened sleeps, and ignores movement without a word (the emulator
     says so): the robot environment and the calibration send wake_up first (`ActionExecutor.wake`)."""
     emulator = Emulator(Steps(), speedup=1.0, hold_s=0.3, hold_tolerance=0.9)
     emulator.sleep_after_s = 0.2
     with TcpServer(emulator) as server, open_transmitter(f"{server.url}?timeout=1") as tx, \
             ActionExecutor(tx, hold_s=0.3, pause_s=0.0, watchdog_s=None, keepalive_s=None,
                            handle_sigterm=False) as ex:
-        time.sleep(0.5)  # the robot waits on the field before the session starts
+        time.sleep(0.5)  # the robot waits on the field before the link opens
         with pytest.raises(CommandRefusedError, match="asleep"):
             ex.execute(2)
         ex.wake()

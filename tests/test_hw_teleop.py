@@ -146,7 +146,7 @@ def test_a_closed_teacher_leaves_later_keys_alone():
     os.write(w, b"w")
     assert teacher(None) == 0
     teacher.close()
-    os.write(w, b" ")  # typed after the session: not an emergency stop of whatever runs next
+    os.write(w, b" ")  # typed after the teacher closed: not an emergency stop of whatever runs next
     teacher._reader.join(2.0)
     os.close(w)
     assert stops == [] and not teacher._reader.is_alive()

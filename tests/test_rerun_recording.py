@@ -457,8 +457,8 @@ def test_serve_binds_loopback_only_and_stops(tmp_path: Path, monkeypatch: pytest
     assert server.poll() is not None, "the server must stop with the recorder"
 
 
-def test_two_teach_sessions_into_one_folder_are_two_recordings(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    """The same teach command twice (a redone session replaces the dataset): the second recording goes to
+def test_two_teach_commands_into_one_folder_are_two_recordings(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """The same teach command twice (a redone teaching replaces the dataset): the second recording goes to
     teach.part1.rrd and must not merge into the first in the viewer, yet repeating it in a fresh folder repeats it."""
     pytest.importorskip("tasks.behaviors")
     cli = pytest.importorskip("imitq.cli")

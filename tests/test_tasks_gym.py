@@ -19,7 +19,7 @@ _PR_SET_PDEATHSIG = 1  # linux/prctl.h
 
 @pytest.fixture(scope="module")
 def display():
-    """A display for render_mode="human": the session's, or a private Xvfb where one is installed; else None."""
+    """A display for render_mode="human": the desktop's ($DISPLAY), or a private Xvfb where one is installed; else None."""
     if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
         yield os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
         return

@@ -117,7 +117,7 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
                 perception = OperatorConsole()
                 env_kw.setdefault("fallback", perception)
         executor = ActionExecutor(transmitter, speedup=speedup, **{k: kw[k] for k in _EXECUTOR_KW if k in kw})
-        executor.wake()  # it may have fallen asleep while it waited for this session
+        executor.wake()  # it may have fallen asleep before the link opened
         return RobotEnv(executor, perception, task=task, world_model=wm, **env_kw)
     except BaseException:
         for source in opened:

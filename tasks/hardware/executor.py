@@ -20,7 +20,7 @@ watchdog or the emergency stop ends the guard only if it went out, so a hung con
 Keep-alive: a RoboSapien left without a command for a few minutes goes to sleep and ignores movement until woken. The
 same thread sends the no-op code (0xEF) when the robot is idle and nothing has been sent for `keepalive_s` (robot
 seconds, 60 by default), so the robot stays awake while the operator resets between episodes; `wake()` (which
-`make_robot_env` and the calibration call once the link is open) wakes a robot that fell asleep before the session.
+`make_robot_env` and the calibration call once the link is open) wakes a robot that fell asleep before the link opened.
 """
 
 from __future__ import annotations
@@ -218,8 +218,8 @@ class ActionExecutor:
             self._send_lock.release()
 
     def wake(self) -> None:
-        """Send wake_up, then wait one pause (robot time): what a session does first, since the robot may have gone to
-        sleep while it stood waiting for the session (the keep-alive only covers the session's own idle time), and a
+        """Send wake_up, then wait one pause (robot time): what a run on the robot does first, since the robot may have
+        gone to sleep while it stood waiting for the link (the keep-alive only covers idle time once the link is open), and a
         sleeping RoboSapien ignores movement without a word: the first actions, or a calibration's samples, would be
         lost. A robot that is awake takes the code as a no-op (the emulator does; an assumption for the toy)."""
         self.send_raw(ir.WAKE_UP)

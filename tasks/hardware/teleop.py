@@ -88,7 +88,7 @@ class KeyboardTeacher:
             if not key:
                 self._keys.put(_EOF)
                 return
-            if self._closed.is_set():  # a key typed after the session: not an action, and no emergency stop
+            if self._closed.is_set():  # a key typed after the teacher closed: not an action, and no emergency stop
                 return
             if self._line_mode.is_set():
                 self._keys.put(key)  # typing a line for the console: a space is a space (Ctrl-C stops there)
