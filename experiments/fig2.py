@@ -19,14 +19,13 @@ from table import rows  # noqa: E402
 def main(argv: list[str] | None = None, setups=("i", "ii", "iii", "iv"), gammas=(), name: str = "fig2",
          doc: str = __doc__) -> int:
     """The figure's runs and table; `doc` is the calling script's docstring, whose first line is its --help."""
-    from imitq.cli import SEED
     from imitq.flags import Parser
-    from robosapien_io.args import int_at_least
+    from robosapien_io.args import ENV_SEED, int_at_least
 
     p = Parser(prog=f"python experiments/{name}.py", description=doc.split("\n")[0])
     # checked as `imitq reproduce` checks them, so a bad value is this script's one line
     p.add_argument("--seeds", type=int_at_least(1), default=10)
-    p.add_argument("--first-seed", type=SEED, default=100)
+    p.add_argument("--first-seed", type=ENV_SEED, default=100)
     p.add_argument("--trials", type=int_at_least(1), default=200)
     p.add_argument("--jobs", type=int_at_least(1), default=2)
     p.add_argument("--setups", nargs="+", default=list(setups))

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import os
 import sys
@@ -77,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     from imitq.cli_world import soccer_state_spec
     from imitq.dataset import TeacherDataError, load_teacher_episodes
-    from imitq.experiment import ExperimentConfig, run_job
+    from imitq.experiment import ExperimentConfig, run_job, strict_json
     from imitq.words import count
 
     spec = soccer_state_spec()
@@ -108,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
             s = summarise(run_dir)
             s["seed"], s["wall_s"] = seed, res.get("timing", {}).get("total_s", float("nan"))
             per_seed.append(s)
-            print(record_line({"variant": name, **s}), flush=True)
+            print(strict_json({"variant": name, **s}), flush=True)
         table.append(table_row(name, per_seed))
     print(f"\nsetup {a.setup}, gamma {a.gamma:g}, {count(a.trials, 'trial')}, seeds {', '.join(map(str, a.seeds))}")
     print("| variant | scoring successes, trials 1-20 | trials 21-end | first goal per seed | success rate at the end "
@@ -117,15 +116,6 @@ def main(argv: list[str] | None = None) -> int:
     for row in table:
         print(row)
     return 0
-
-
-def record_line(record: dict) -> str:
-    """One seed's record as strict JSON: a mean over no goal (NaN) is null, as in summary.json, which every JSON
-    reader takes (Python's NaN token is refused by jq and JavaScript)."""
-    from imitq.experiment import undefined_as_null
-
-    return json.dumps({k: undefined_as_null(v) if isinstance(v, float) else v for k, v in record.items()},
-                      allow_nan=False)
 
 
 def table_row(name: str, per_seed: list[dict]) -> str:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import errno
-import json
 import math
 import os
 import sys
@@ -35,9 +34,6 @@ from robosapien_io.args import ENV_SEED, int_at_least
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
 TEACHER_EPISODES = MEMORY_SIZE  # the paper's teacher: as many episodes as the memory holds (teach, reproduce)
-# Every seed option: evaluate's and teach's reach the envs' 32-bit RandomState, train's numpy's SeedSequence (no negative
-# number); one range for all of them.
-SEED = ENV_SEED
 
 
 def _window(text: str) -> int:
@@ -396,11 +392,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         _close(env)
     res["policy"], res["task"] = args.policy, task
     if args.json:
-        from imitq.experiment import undefined_as_null
+        from imitq.experiment import strict_json
 
         # The top-level floats are the means, NaN over no episode; the episodes' own numbers are always finite.
-        print(json.dumps({k: undefined_as_null(v) if isinstance(v, float) else v for k, v in res.items()}, indent=2,
-                         allow_nan=False))
+        print(strict_json(res, indent=2))
     else:
         print(f"{args.policy} on {task}: success rate {res['success_rate']:.2f} ({count(args.episodes, 'episode')}), "
               f"{_duration_text(res['mean_duration_s'], 'mean duration of successful episodes')}")
@@ -509,7 +504,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--out", default=str(DEFAULT_LOGS / "teacher"), help="dataset folder (default logs/teacher)")
     t.add_argument("--episodes", type=int_at_least(1), default=TEACHER_EPISODES,
                    help="successful episodes to keep (default %(default)s)")
-    t.add_argument("--seed", type=SEED, default=0,
+    t.add_argument("--seed", type=ENV_SEED, default=0,
                    help="seed of the training situations' reset seeds (default %(default)s)")
     t.add_argument("--teacher", choices=("scripted", "keyboard"), default="scripted",
                    help="the hand-coded behaviour, or you at the keyboard (default %(default)s)")
@@ -520,7 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="one learning run")
     tr.add_argument("--trials", type=int_at_least(0), default=200,
                     help="trials, each a training then a scoring episode (default %(default)s)")
-    tr.add_argument("--seed", type=SEED, default=0, help="the run's seed (default %(default)s)")
+    tr.add_argument("--seed", type=ENV_SEED, default=0, help="the run's seed (default %(default)s)")
     tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
     tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
     tr.add_argument("--window", type=_window,
@@ -538,7 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--task", choices=("scoring_test", "training"), default="scoring_test",
                     help="default %(default)s (its ten ball positions in turn)")
     ev.add_argument("--episodes", type=int_at_least(1), default=10, help="default %(default)s")
-    ev.add_argument("--seed", type=SEED, default=0, help="reset seed (default %(default)s)")
+    ev.add_argument("--seed", type=ENV_SEED, default=0, help="reset seed (default %(default)s)")
     ev.add_argument("--json", action="store_true", help="print the results, episode by episode, as JSON")
     ev.add_argument("--out", help="folder for recordings (with --rerun)")
     _add_world(ev)
@@ -560,7 +555,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --backend ray: the cluster's address (e.g. HEAD:6379, from `ray start --head`); "
                         "default: a local Ray instance")
     r.add_argument("--seeds", type=int_at_least(1), default=None, help="seeds per configuration (default 5)")
-    r.add_argument("--first-seed", type=SEED, default=0,
+    r.add_argument("--first-seed", type=ENV_SEED, default=0,
                    help="the first seed (default 0; the README's held-out results use 100)")
     r.add_argument("--trials", type=int_at_least(1), default=None, help="trials per run (default 200)")
     r.add_argument("--out", help=f"output folder (default {REPRODUCE_OUT[False]}; with --quick {REPRODUCE_OUT[True]})")

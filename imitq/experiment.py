@@ -129,6 +129,12 @@ def undefined_as_null(value: float) -> float | None:
     return value if math.isfinite(value) else None
 
 
+def strict_json(record: dict, **dumps_kw: Any) -> str:
+    """`record` as strict JSON, its top-level NaN means null (`undefined_as_null`): `evaluate --json`, a sweep's lines."""
+    return json.dumps({k: undefined_as_null(v) if isinstance(v, float) else v for k, v in record.items()},
+                      allow_nan=False, **dumps_kw)
+
+
 def _call(callbacks: Sequence[Callback], name: str, *args: Any) -> None:
     for cb in callbacks:
         getattr(cb, name)(*args)

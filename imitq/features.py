@@ -26,10 +26,10 @@ from imitq.declare import option, validate
 DEFAULT_RESOLUTION_2D = 8
 DEFAULT_RESOLUTION_3D = 5
 # Upper bounds of the resolutions. An n-D generic feature at resolution e has (e+1)^n weights per head, all held in
-# memory and written to every trial's checkpoint: at these bounds the soccer set's table is about 30 MB (2-D) and 85 MB
-# (3-D), against 1 MB at the defaults and far finer than the resolutions measured (up to 16/10); much beyond them a
-# run fails for memory. 1-D features are cheap: at their bound an interval is about a centimetre on the positions'
-# 6 to 12 m ranges.
+# memory and written to every trial's checkpoint: at these bounds setup iv's weight table on the soccer state is 23 MB
+# (2-D at 100) and 67 MB (3-D at 30), against 0.7 MB at the defaults (W.nbytes of `imitq.agent.build_q`, 2026-12-18),
+# and far finer than the resolutions measured (up to 16/10); much beyond them a run fails for memory. 1-D features
+# are cheap: at their bound an interval is about a centimetre on the positions' 6 to 12 m ranges.
 MAX_RESOLUTION = {1: 1000, 2: 100, 3: 30}
 MAX_SUBSET_SIZE = len(MAX_RESOLUTION)  # the largest generic feature: a resolution is declared for sizes 1-3 only
 

@@ -95,5 +95,7 @@ def test_a_seed_without_a_goal_prints_null_not_nan():
     def refuse(token):
         raise ValueError(f"not strict JSON: {token}")
 
-    line = json.loads(_sweep().record_line(none), parse_constant=refuse)
+    from imitq.experiment import strict_json
+
+    line = json.loads(strict_json(none), parse_constant=refuse)
     assert line["duration"] is None and line["wall_s"] == 1.5 and line["first"] is None
