@@ -150,6 +150,8 @@ def check_actions(actions: Any, n: int) -> np.ndarray:
     a = np.asarray(actions)
     if a.shape != (n,):
         raise ValueError(f"step: expected {n} actions, got shape {a.shape}")
+    if np.issubdtype(a.dtype, np.integer) and bool(((a >= 0) & (a < len(ACTION_NAMES))).all()):
+        return a.astype(np.int64)  # the usual batch, at once; anything else is looked at element by element below
     if a.dtype != object and not np.issubdtype(a.dtype, np.integer):
         # A float array's elements are all floats, so the first one says little: name the first that is no action at
         # all (nan, 1.7, 9), or else say the whole array needs casting.

@@ -102,7 +102,9 @@ class SoccerEnv(gym.Env):
                                     accepted=own | soccer.task_arguments(task) - {"seed"})
         self._task_name = task
         self._env = soccer.SUITE[task](seed=None, time_limit=time_limit, variation=variation, **task_kwargs)
-        if render_mode == "rgb_array":  # frames come from the model's offscreen buffer; MuJoCo refuses to outgrow it
+        # Frames come from the model's offscreen buffer, which mujoco.Renderer refuses to outgrow; checked here so the
+        # error comes at make and names the argument, not at the first render() in MuJoCo's words.
+        if render_mode == "rgb_array":
             vis = self._env.physics.model.vis.global_
             for key, value, limit, attr in (("width", width, vis.offwidth, "offwidth"),
                                             ("height", height, vis.offheight, "offheight")):

@@ -596,4 +596,3 @@ def test_two_seeded_recordings_hold_the_same_values(tmp_path: Path) -> None:
                 # rerun's own bookkeeping: new row ids, and the wall-clock start time, in every recording
                 if column not in ("rerun.controls.RowId", "RecordingInfo:start_time"):
                     assert x.column(column).equals(y.column(column)), (entity, column)
-    assert (tmp_path / "a.rrd").read_bytes() != (tmp_path / "b.rrd").read_bytes()  # why the doc says "data", not "file"

@@ -291,10 +291,11 @@ def open_capture(source: int | str, *, timeout_s: float = 5.0) -> Any:
         # A file or folder the operator named is bad input (2); only a device or stream that does not answer is a
         # hardware fault (3). A device node is no regular file, so a camera that is unplugged or in use stays a fault.
         path = Path(str(source))
-        if not is_live(source) and path.is_dir():
-            raise ConfigError(f"camera {source!r}: is a folder, not an image or video file")
-        if not is_live(source) and path.is_file():
-            raise ConfigError(f"camera {source!r}: not an image or video file OpenCV can read")
+        if not is_live(source):
+            if path.is_dir():
+                raise ConfigError(f"camera {source!r}: is a folder, not an image or video file")
+            if path.is_file():
+                raise ConfigError(f"camera {source!r}: not an image or video file OpenCV can read")
         raise DeviceLostError(f"camera {source!r}: cannot be opened (no such device, file or stream, or in use)")
     return cap
 
