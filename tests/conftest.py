@@ -19,6 +19,23 @@ def experiment_script(name: str) -> ModuleType:
     return mod
 
 
+def handcoded_durations(positions, **task_kwargs) -> list[float]:
+    """The hand-coded behaviour's scoring-test durations (s) from the simulator's exact state, one per start position:
+    the bar that the robot's own view (cameras, world model) is held to. Each start must score."""
+    import tasks
+    from tasks.behaviors import HandCodedPolicy
+
+    env, policy, durations = tasks.load("scoring_test", seed=0, **task_kwargs), HandCodedPolicy(), []
+    for k in positions:
+        env.task.select_position(k)
+        ts = env.reset()
+        while not ts.last():
+            ts = env.step(policy(ts.observation["state"]))
+        assert env.task.outcome == "success", (k, env.task.outcome)
+        durations.append(env.physics.data.time)
+    return durations
+
+
 def metrics_rows(run_dir: Path) -> list[dict]:
     """A run folder's metrics.csv, a dict per row (the values as written)."""
     import csv

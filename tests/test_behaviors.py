@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from tasks.behaviors import HandCodedPolicy, main, run_episodes
-from tests.conftest import SMALL
+from tasks.behaviors import TURN_LEFT, TURN_RIGHT, WALK_BACKWARD, WALK_FORWARD, HandCodedPolicy, main, run_episodes
+from tasks.state import INDEX
+from tests.conftest import SMALL, handcoded_durations
 
 
 def test_scores_ten_of_ten():
@@ -20,11 +21,38 @@ def test_training_situations_success_rate():
     assert result["success_rate"] >= 0.9, result
 
 
-def test_uses_only_the_observation():
-    policy = HandCodedPolicy()
+def _state(ball, left_post, right_post):
     s = np.zeros(27)
-    assert policy(s) in range(4)
-    assert policy(s) == policy(s.copy())
+    s[INDEX["ball_x_ego"]], s[INDEX["ball_y_ego"]] = ball
+    s[INDEX["left_post_x_ego"]], s[INDEX["left_post_y_ego"]] = left_post
+    s[INDEX["right_post_x_ego"]], s[INDEX["right_post_y_ego"]] = right_post
+    return s
+
+
+@pytest.mark.parametrize("ball, left_post, right_post, action", [
+    ((0.3, 0.0), (3.3, 0.5), (3.3, -0.5), WALK_FORWARD),  # lined up behind the ball, the goal beyond it: dribble
+    ((0.1, 0.0), (-3.0, -0.5), (-3.0, 0.5), WALK_BACKWARD),  # the ball at the toes, the goal behind: room to turn
+    ((0.0, 1.0), (-0.5, 4.0), (0.5, 4.0), TURN_LEFT),  # the ball and the goal beyond it on the left
+    ((0.0, -1.0), (0.5, -4.0), (-0.5, -4.0), TURN_RIGHT),  # ... and mirrored, on the right
+])
+def test_acts_on_where_the_observation_puts_the_ball_and_the_goal(ball, left_post, right_post, action):
+    assert HandCodedPolicy()(_state(ball, left_post, right_post)) == action
+
+
+def test_uses_only_the_observation():
+    # An episode's states, given to a new controller with no episode behind it, give the episode's actions: the
+    # controller keeps nothing between steps and reads nothing but the state vector.
+    import tasks
+
+    env, policy = tasks.load("scoring_test", seed=0), HandCodedPolicy()
+    ts, states, actions = env.reset(), [], []
+    while not ts.last():
+        states.append(ts.observation["state"].copy())
+        actions.append(policy(states[-1]))
+        ts = env.step(actions[-1])
+    assert len(set(actions)) >= 3, actions  # a controller that plays one action would pass the rest trivially
+    fresh = HandCodedPolicy()
+    assert [fresh(s) for s in reversed(states)] == actions[::-1]
 
 
 def test_cli_rejects_bad_episodes(capsys):
@@ -65,9 +93,9 @@ def test_scores_from_the_head_camera_and_the_world_model():
         durations.append(env.physics.data.time)
         assert env.task.world_model.pose_age < 30  # the posts were seen on the way
     assert outcomes.count("success") >= (len(positions) if SMALL else 9), outcomes
-    if not SMALL:  # the target: at most 1.25x the ground-truth duration
-        ok = [d for o, d in zip(outcomes, durations, strict=True) if o == "success"]
-        assert np.mean(ok) <= 1.25 * run_episodes("scoring_test", episodes=10)["mean_success_duration_s"]
+    # The target: at most 1.25x the ground-truth duration, over the same starts.
+    ok = [(d, t) for o, d, t in zip(outcomes, durations, handcoded_durations(positions), strict=True) if o == "success"]
+    assert np.mean([d for d, _ in ok]) <= 1.25 * np.mean([t for _, t in ok]), ok
 
 
 def test_cli_refuses_an_unknown_start_with_nothing_to_hold_a_belief_in_one_line(capsys):

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 import mujoco
 import numpy as np
 import pytest
@@ -19,6 +17,7 @@ from tasks.gait import (
     macro_ctrl,
     neutral_ctrl,
 )
+from tests.conftest import SMALL
 
 SCENE_XML = model_path("robosapien", "scene.xml")
 # Per-macro-action targets (brief / paper): Δx in m, Δyaw in deg.
@@ -227,7 +226,7 @@ def test_100_random_actions_without_a_fall() -> None:
 
 @pytest.mark.slow
 def test_1000_random_actions_without_a_fall() -> None:
-    n = 200 if os.environ.get("ROBOSAPIEN_SMALL") == "1" else 1000
+    n = 200 if SMALL else 1000
     result = calibrate.random_sequence(n, seed=2)
     assert (result["n_actions"], result["falls"]) == (n, 0), result
 

@@ -7,6 +7,7 @@ import os
 import time
 import urllib.error
 import urllib.request
+from typing import NamedTuple
 
 import cv2
 import numpy as np
@@ -14,20 +15,16 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.emulator import DmControlBackend  # noqa: E402
 from tasks.hardware.errors import DeviceLostError, exit_status  # noqa: E402
 from tasks.hardware.rig import EmulatedRig  # noqa: E402
 from tasks.hardware.sim_cameras import SimCameras  # noqa: E402
 from tasks.hardware.tracker import load_field_calibration, open_tracker  # noqa: E402
+from tests.conftest import SMALL, handcoded_durations  # noqa: E402
 
-SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
 HEAD_POSITIONS, HEAD_POSITIONS_SMALL = (0, 4, 8), (4,)  # scoring positions of the head-camera closed-loop test
-
-try:
-    from tasks.behaviors import HandCodedPolicy
-except ImportError:  # pragma: no cover - depends on the behaviour module
-    HandCodedPolicy = None
 
 
 @pytest.fixture
@@ -94,7 +91,6 @@ def test_a_stream_that_stops_is_a_hardware_fault(rig):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(HandCodedPolicy is None, reason="tasks.behaviors.HandCodedPolicy is not there yet")
 def test_handcoded_scores_through_the_camera_chain(tmp_path, capsys):
     """`imitq evaluate --policy handcoded --robot serial://PTY --tracker overhead:http://127.0.0.1:PORT/...`."""
     import json
@@ -117,6 +113,14 @@ def test_handcoded_scores_through_the_camera_chain(tmp_path, capsys):
     assert not any(line.startswith("PERCEIVE") for line in rig.emulator.received)
     assert [r["situation"] for r in res["results"]] == list(range(episodes))  # the scoring positions, in order
     assert goals >= (episodes if SMALL else 9), outcomes
+    _assert_not_slower_than_the_truth(res, handcoded_durations(range(episodes)))
+
+
+def _assert_not_slower_than_the_truth(res: dict, truth: list[float]) -> None:
+    """The issue's bar for the robot's own view: its goals take at most 1.25x the ground-truth duration, over the
+    same starts."""
+    ok = [(r["duration_s"], t) for r, t in zip(res["results"], truth, strict=True) if r["outcome"] == "success"]
+    assert np.mean([d for d, _ in ok]) <= 1.25 * np.mean([t for _, t in ok]), ok
 
 
 def test_the_head_camera_from_a_spec_measures_the_posts(rig):
@@ -242,14 +246,23 @@ def test_a_setup_iv_policy_scores_through_the_camera_chain(tmp_path, capsys):
     print(f"camera chain, setup iv: {outcomes.count('success')}/10 goals, mean {res['mean_duration_s']:.1f} s")
     assert not any(line.startswith("PERCEIVE") for line in rig.emulator.received)
     assert outcomes.count("success") >= 9, outcomes
+    # The same policy from the simulator's exact state is the bar for its goals' durations.
+    assert imitq_main(["-q", "evaluate", "--policy", str(run), "--episodes", "10", "--json"]) == 0
+    _assert_not_slower_than_the_truth(res, [r["duration_s"] for r in json.loads(capsys.readouterr().out)["results"]])
 
 
-def _head_camera_episodes(tmp_path, positions, *, gait=None, odometry=None, **world_model,
-                          ) -> tuple[list[str], list[str], np.ndarray]:
+class HeadCameraRun(NamedTuple):
+    seen: list[str]  # the outcomes the robot environment reported
+    truth: list[str]  # ... and the simulation's
+    errors: np.ndarray  # the belief's position error (m) after every action
+    durations: list[float]  # each episode's simulated time (s)
+
+
+def _head_camera_episodes(tmp_path, positions, *, gait=None, odometry=None, **world_model) -> HeadCameraRun:
     """The scoring test through the emulator's head-camera MJPEG stream alone (CameraSource, the robot environment's
-    world model, the hand-coded behaviour): the robot's outcomes, the simulation's, and the belief's position error
-    (m) after every action. `gait`: GaitParams fields of the emulated robot; `odometry`: make_robot_env's;
-    `world_model`: WorldModelParams fields that differ (a world model made here, without `odometry`)."""
+    world model, the hand-coded behaviour). `gait`: GaitParams fields of the emulated robot; `odometry`:
+    make_robot_env's; `world_model`: WorldModelParams fields that differ (a world model made here, without
+    `odometry`)."""
     from dataclasses import replace
 
     from tasks.gait import GaitParams
@@ -262,7 +275,7 @@ def _head_camera_episodes(tmp_path, positions, *, gait=None, odometry=None, **wo
         wm = WorldModel(params=replace(WorldModelParams(), **world_model)) if world_model else None
         env = make_robot_env(rig.url, perception=rig.camera_spec(), world_model=wm, odometry=odometry, watchdog_s=None)
         wm = env.world_model
-        seen, truth, errors = [], [], []
+        seen, truth, errors, durations = [], [], [], []
         try:
             for k in positions:
                 policy = HandCodedPolicy()
@@ -272,25 +285,28 @@ def _head_camera_episodes(tmp_path, positions, *, gait=None, odometry=None, **wo
                     errors.append(np.hypot(*(backend.physics.robot_pose()[:2] - wm.pose[:2])))
                 seen.append(env.outcome)
                 truth.append(backend._env.task.outcome)
+                durations.append(round(backend.physics.data.time, 6))
         finally:
             env.close()
     finally:
         rig.close()
     assert not any(m.startswith("PERCEIVE") for m in rig.emulator.received)  # no ground truth reached the host
-    return seen, truth, np.asarray(errors)
+    return HeadCameraRun(seen, truth, np.asarray(errors), durations)
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(HandCodedPolicy is None, reason="tasks.behaviors.HandCodedPolicy is not there yet")
 def test_the_head_cameras_line_points_localise_the_robot_in_the_closed_loop(tmp_path):
     """The robot's own camera alone, through the real-camera code: the field markings' points (CameraSource ->
     Measurement.line_points_ego -> the world model) keep the belief's position error well below the posts-only one,
     and the robot scores (a small version of benchmarks/bench_hw_head_camera.py)."""
     positions = HEAD_POSITIONS_SMALL if SMALL else HEAD_POSITIONS
-    seen, truth, with_lines = _head_camera_episodes(tmp_path, positions)
-    _, _, posts_only = _head_camera_episodes(tmp_path, positions, field_lines=False)
-    p90, p90_posts = np.percentile(with_lines, 90), np.percentile(posts_only, 90)
-    print(f"head camera, positions {positions}: {seen} (simulation: {truth}); position error p90 {100 * p90:.1f} cm "
-          f"with line points, {100 * p90_posts:.1f} cm posts only")
-    assert truth == ["success"] * len(positions) and seen == truth
+    run = _head_camera_episodes(tmp_path, positions)
+    posts_only = _head_camera_episodes(tmp_path, positions, field_lines=False).errors
+    p90, p90_posts = np.percentile(run.errors, 90), np.percentile(posts_only, 90)
+    truth = [round(t, 6) for t in handcoded_durations(positions)]
+    print(f"head camera, positions {positions}: {run.seen} (simulation: {run.truth}) in {run.durations} s (from the "
+          f"exact state {truth} s); position error p90 {100 * p90:.1f} cm with line points, {100 * p90_posts:.1f} cm "
+          "posts only")
+    assert run.truth == ["success"] * len(positions) and run.seen == run.truth
+    assert np.mean(run.durations) <= 1.25 * np.mean(truth)
     assert p90 < 0.5 * p90_posts and p90 < 0.04

@@ -21,9 +21,9 @@ from tasks.hardware.executor import SIGTERM_EXIT_CODE, ActionExecutor  # noqa: E
 from tasks.hardware.perception import EmulatorPerception  # noqa: E402
 from tasks.hardware.rig import HOLD_TOLERANCE  # noqa: E402
 from tasks.hardware.transmitters import open_transmitter  # noqa: E402
+from tests.conftest import SMALL  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
 SPEEDUP = 20.0  # 160 ms of wall time per 3.2 s hold
 
 try:

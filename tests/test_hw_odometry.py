@@ -7,7 +7,6 @@ import math
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,11 +18,9 @@ from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.calibrate import build_calibration, load_odometry, odometry_from_calibration  # noqa: E402
 from tasks.hardware.errors import CalibrationError, ConfigError  # noqa: E402
 from tasks.perception.world_model import PRIMITIVE_ODOMETRY, WorldModel  # noqa: E402
+from tests.conftest import SMALL  # noqa: E402
+from tests.test_hw_camera_chain import _head_camera_episodes  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_hw_camera_chain import _head_camera_episodes  # noqa: E402
-
-SMALL = os.environ.get("ROBOSAPIEN_SMALL") == "1"
 FAST_ROBOT = {"stride_forward": 0.12, "stride_backward": 0.08, "turn": 0.085}  # 19 cm, 41 deg (the benchmark's `fast`)
 
 
@@ -121,12 +118,15 @@ def test_a_robot_that_walks_farther_is_believed_where_it_is_with_its_own_calibra
 
     positions = (4,) if SMALL else (0, 4, 8)
     calib = atomic.write_json(tmp_path / "calib.json", calibration_document(GaitParams(**FAST_ROBOT), repeats=5))
-    _, truth_own, own = _head_camera_episodes(tmp_path / "own", positions, gait=FAST_ROBOT, odometry=calib)
-    _, truth_model, model = _head_camera_episodes(tmp_path / "model", positions, gait=FAST_ROBOT)
-    print(f"fast robot, positions {positions}: {truth_own} with its calibration, {truth_model} with the model's table; "
-          f"belief error median {100 * np.median(own):.1f} / {100 * np.median(model):.1f} cm")
-    assert truth_own == ["success"] * len(positions)
-    assert np.median(own) < 0.5 * np.median(model) and np.median(own) < 0.02
+    own = _head_camera_episodes(tmp_path / "own", positions, gait=FAST_ROBOT, odometry=calib)
+    model = _head_camera_episodes(tmp_path / "model", positions, gait=FAST_ROBOT)
+    print(f"fast robot, positions {positions}: {own.truth} in {own.durations} s with its calibration, {model.truth} in "
+          f"{model.durations} s with the model's table; belief error median {100 * np.median(own.errors):.1f} / "
+          f"{100 * np.median(model.errors):.1f} cm")
+    assert own.truth == ["success"] * len(positions)
+    # What the belief buys: the robot plays no worse (as many goals, no slower) than on the model's table.
+    assert own.truth.count("success") >= model.truth.count("success") and sum(own.durations) <= sum(model.durations)
+    assert np.median(own.errors) < 0.5 * np.median(model.errors) and np.median(own.errors) < 0.02
 
 
 def test_the_simulation_records_and_uses_the_odometry_of_a_calibration_file(tmp_path):

@@ -15,8 +15,8 @@ from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noqa: E402
 from tasks.hardware.executor import MACRO_ACTION_S  # noqa: E402
 from tasks.hardware.progress import TrialProgress, battery_swapped, read_battery  # noqa: E402
+from tests.conftest import SMALL  # noqa: E402
 
-SMALL = os.environ.get("ROBOSAPIEN_SMALL", "") not in ("", "0")
 # A full run dry-runs at the robot's own pace (speed-up 1) with 3-action episodes (about 2 minutes for 3 trials); CI at
 # speed-up 20 (as tests/test_hw_emulator.py: a late STOP on a loaded machine stays within the hold tolerance) with
 # 10-action episodes. The protocol's episodes are 300 s.

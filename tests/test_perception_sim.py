@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 import pytest
@@ -12,8 +11,8 @@ import tasks
 from tasks.perception.camera import CameraConfigError
 from tasks.perception.sim import CameraPerception
 from tasks.state import INDEX, compute_state
+from tests.conftest import SMALL
 
-SMALL = os.environ.get("ROBOSAPIEN_SMALL", "") not in ("", "0")
 ANGLE_TOL = math.radians(3.0)
 DIST_TOL = 0.10
 
