@@ -92,16 +92,19 @@ def _duration_window(cfg: dict[str, Any]) -> int:
 _SUMMARY_KINDS = ("training", "scoring", "evaluate")
 
 
-def curves_blueprint(series: Sequence[str] = (), *, summaries: bool = True, curves: bool = True) -> rrb.ContainerLike:
-    """Learning curves beside per-episode returns and outcomes.
+def curves_blueprint(series: Sequence[str] = (), *, means: Sequence[str] = (), kinds: Sequence[str] = _SUMMARY_KINDS,
+                     summaries: bool = True, curves: bool = True) -> rrb.ContainerLike:
+    """Learning curves beside per-episode returns, durations, outcomes and the run's configuration.
 
-    `series` lists the curve prefixes (`curves/<setup>/seed<k>`, `curves/<setup>/mean`) to split into the success-rate
-    and duration plots: rerun's view filters match whole subtrees only (`/**` at the end), not a metric name inside.
-    Without it both plots show everything under `curves`. `summaries=False` leaves out the per-episode panels, and
+    `series` lists the curve prefixes (`curves/<setup>/seed<k>`) to split into the success-rate and duration plots,
+    and `means` those with a success rate only (`curves/<setup>/mean`): rerun's view filters match whole subtrees only
+    (`/**` at the end), not a metric name inside. Without either both plots show everything under `curves`.
+    `kinds`: the episode kinds whose summaries are shown (a command's own: `imitq train` "training" and "scoring",
+    `teach` "training", `evaluate` "evaluate"). `summaries=False` leaves out the per-episode panels, and
     `curves=False` the curves (a recording of `imitq teach` or `evaluate`, which learns nothing).
     """
-    if series:
-        rate: Any = [f"{p}/success_rate" for p in series]
+    if series or means:
+        rate: Any = [f"{p}/success_rate" for p in (*series, *means)]
         duration: Any = [f"{p}/duration_s" for p in series]
     else:
         rate = duration = "curves/**"
@@ -110,19 +113,32 @@ def curves_blueprint(series: Sequence[str] = (), *, summaries: bool = True, curv
         rrb.TimeSeriesView(name="mean successful duration (s)", origin="/", contents=duration),
     ] if curves else []
     if summaries:
+        def per_episode(name: str) -> list[str]:
+            return [f"experiment/{_part(k)}/{name}" for k in kinds]
+
         views.append(rrb.Horizontal(
-            rrb.TimeSeriesView(name="episode return", origin="/",
-                               contents=[f"experiment/{k}/return" for k in _SUMMARY_KINDS]),
-            rrb.TextLogView(name="outcomes", origin="/", contents=[f"experiment/{k}/outcome" for k in _SUMMARY_KINDS]),
+            rrb.TimeSeriesView(name="episode return", origin="/", contents=per_episode("return")),
+            rrb.TimeSeriesView(name="episode duration (s)", origin="/", contents=per_episode("duration_s")),
+            rrb.TimeSeriesView(name="actions per episode", origin="/", contents=per_episode("n_actions")),
+            rrb.TextLogView(name="outcomes", origin="/", contents=per_episode("outcome")),
         ))
+        views.append(rrb.TextDocumentView(name="configuration", origin="experiment/config"))
     return rrb.Vertical(*views, name="learning")
 
 
-def _blueprint(world_logger: Any, series: Sequence[str] = (), *, curves: bool = True) -> rrb.Blueprint:
+def _kinds(cfg: dict[str, Any]) -> tuple[str, ...]:
+    """The episode kinds a command's recorder logs, from its configuration (see `curves_blueprint`)."""
+    if "trials" in cfg:
+        return ("training", "scoring")
+    return ("evaluate",) if cfg.get("command") == "evaluate" else ("training",)
+
+
+def _blueprint(world_logger: Any, series: Sequence[str] = (), *, curves: bool = True,
+               kinds: Sequence[str] = _SUMMARY_KINDS) -> rrb.Blueprint:
     views: list[Any] = []
     if world_logger is not None and callable(getattr(world_logger, "blueprint", None)):
         views.append(world_logger.blueprint())
-    views.append(curves_blueprint(series, curves=curves))
+    views.append(curves_blueprint(series, curves=curves, kinds=kinds))
     root = rrb.Tabs(*views) if len(views) > 1 else views[0]
     return rrb.Blueprint(root, collapse_panels=True)
 
@@ -194,14 +210,15 @@ class Recorder(Callback):
         if prior and callable(resume):
             n = sum(int(r["actions"]) for r in prior)
             resume(n * MACRO_ACTION_S + len(prior), n)  # past the end even if every earlier episode was drawn
-        if "trials" not in cfg:  # `imitq teach` or `evaluate`: episodes, and no learning curve to plot
-            self.stream.send_blueprint(_blueprint(self.world_logger, curves=False))
-            return
-        for name in ("success_rate", "duration_s"):
-            self.stream.log(f"curves/{self._setup}/{self._seed}/{name}",
-                            rr.SeriesLines(names=f"{self._setup} {self._seed}"), static=True)
-        # Now that the run's name is known, the learning plots can pick its curves by path.
-        self.stream.send_blueprint(_blueprint(self.world_logger, [f"curves/{self._setup}/{self._seed}"]))
+        if "trials" in cfg:  # not `imitq teach` or `evaluate`, which learn nothing
+            for name in ("success_rate", "duration_s"):
+                self.stream.log(f"curves/{self._setup}/{self._seed}/{name}",
+                                rr.SeriesLines(names=f"{self._setup} {self._seed}"), static=True)
+        # The recording's one blueprint: now that the run's name is known, the learning plots can pick its curves by
+        # path, and the summaries show the command's own kinds of episode.
+        curves = "trials" in cfg
+        series = [f"curves/{self._setup}/{self._seed}"] if curves else []
+        self.stream.send_blueprint(_blueprint(self.world_logger, series, curves=curves, kinds=_kinds(cfg)))
 
     def wants(self, kind: str) -> bool:
         """Whether the next episode of `kind` is recorded in full (advances the per-kind counter).
@@ -367,10 +384,12 @@ def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: i
     stream = rr.RecordingStream(app_id, recording_id=recording_id(run_dir, path, resumable=resumable))
     # Logged time is simulated time: no wall-clock timeline, so seeded runs give the same recording.
     stream.set_log_time_enabled(False)
+    # A viewer's layout until the run starts; a file gets only the run's own (`Recorder.on_run_start`), so that the
+    # blueprint it holds is the one its viewer shows.
     blueprint = _blueprint(world_logger)
     server: subprocess.Popen | None = None
     if path is not None:
-        stream.save(path, default_blueprint=blueprint)
+        stream.save(path)
         description = str(path)
     elif target == "spawn":
         require_display("--rerun spawn", "record a file (--rerun run.rrd) or serve it (--rerun serve)")
@@ -579,41 +598,44 @@ def log_curves(run_dirs: Iterable[str | Path], path: str | Path, *, app_id: str 
     if out.suffix != ".rrd":
         raise ValueError(f"log_curves writes an .rrd file; got {str(out)!r}")
     runs = [(d, *_read_run(d)) for d in dirs]
-    gammas: dict[str, set[Any]] = {}
-    for _, cfg, _ in runs:
-        gammas.setdefault(str(_get(cfg, "setup", "run")), set()).add(_get(cfg, "gamma"))
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ValueError(f"cannot create the folder for {out}: {exc}") from exc
-    stream = rr.RecordingStream(app_id, recording_id=str(uuid.uuid5(uuid.NAMESPACE_URL, f"curves:{out.resolve()}")))
-    stream.set_log_time_enabled(False)
-    stream.save(out)
+    out = new_recording(out)  # an earlier recording is kept: FileExistsError names it
+    gammas: dict[str, set[Any]] = {}
+    for _, cfg, _ in runs:
+        gammas.setdefault(str(_get(cfg, "setup", "run")), set()).add(_get(cfg, "gamma"))
+    curves: list[tuple[str, list[dict[str, Any]]]] = []  # (series prefix, scoring rows) per run
     by_setup: dict[str, list[list[dict[str, Any]]]] = {}
-    prefixes: list[str] = []
     for d, cfg, rows in runs:
         setup = str(_get(cfg, "setup", "run"))
         name = _part(setup if len(gammas[setup]) <= 1 else f"{setup}_gamma{_get(cfg, 'gamma')}")
         seed = f"seed{_get(cfg, 'seed')}" if _get(cfg, "seed") is not None else _part(d.name)
         scoring = [r for r in _curve_rows(rows, _duration_window(cfg)) if not math.isnan(r["success_rate"])]
-        for metric in ("success_rate", "duration_s"):
-            stream.log(f"curves/{name}/{seed}/{metric}", rr.SeriesLines(names=f"{name} {seed}"), static=True)
-        _send_curves(stream, f"curves/{name}/{seed}", scoring)
-        prefixes.append(f"curves/{name}/{seed}")
+        curves.append((f"curves/{name}/{seed}", scoring))
         by_setup.setdefault(name, []).append(scoring)
+    means: list[tuple[str, np.ndarray, np.ndarray]] = []  # (setup, trials, mean success rate) over 2 seeds or more
     for name, series in by_setup.items():
-        if len(series) < 2:
-            continue
         n = min(len(s) for s in series)
-        if n == 0:
-            continue
-        trials = np.array([r["trial"] for r in series[0][:n]], dtype=np.int64)
-        mean = np.mean([[r["success_rate"] for r in s[:n]] for s in series], axis=0)
-        stream.log(f"curves/{name}/mean/success_rate", rr.SeriesLines(names=f"{name} mean", widths=3.0), static=True)
-        stream.send_columns(f"curves/{name}/mean/success_rate", indexes=[rr.TimeColumn("trial", sequence=trials)],
-                            columns=rr.Scalars.columns(scalars=mean))
-        prefixes.append(f"curves/{name}/mean")
-    stream.send_blueprint(rrb.Blueprint(curves_blueprint(prefixes, summaries=False), collapse_panels=True))
-    stream.flush()
-    stream.disconnect()
+        if len(series) >= 2 and n > 0:
+            means.append((name, np.array([r["trial"] for r in series[0][:n]], dtype=np.int64),
+                          np.mean([[r["success_rate"] for r in s[:n]] for s in series], axis=0)))
+    blueprint = rrb.Blueprint(curves_blueprint([p for p, _ in curves], means=[f"curves/{m}/mean" for m, _, _ in means],
+                                               summaries=False), collapse_panels=True)
+    stream = rr.RecordingStream(app_id, recording_id=str(uuid.uuid5(uuid.NAMESPACE_URL, f"curves:{out.resolve()}")))
+    stream.set_log_time_enabled(False)
+    with atomic.replacing(out) as tmp:  # the blueprint first, and the file whole or not at all
+        stream.save(tmp, default_blueprint=blueprint)
+        for prefix, scoring in curves:
+            label = prefix.removeprefix("curves/").replace("/", " ")
+            for metric in ("success_rate", "duration_s"):
+                stream.log(f"{prefix}/{metric}", rr.SeriesLines(names=label), static=True)
+            _send_curves(stream, prefix, scoring)
+        for name, trials, mean in means:
+            stream.log(f"curves/{name}/mean/success_rate", rr.SeriesLines(names=f"{name} mean", widths=3.0), static=True)
+            stream.send_columns(f"curves/{name}/mean/success_rate", indexes=[rr.TimeColumn("trial", sequence=trials)],
+                                columns=rr.Scalars.columns(scalars=mean))
+        stream.flush()
+        stream.disconnect()  # writes the footer before the file is renamed into place
     return out

@@ -438,11 +438,10 @@ class WorldLogger:
         self._bind_model(_raw_model(base.physics))
         if not self._in_episode:
             raise RuntimeError("WorldLogger.log_step called before log_reset")
-        start = self._offset + max(self._local_last, 0.0)
-        self._n_actions += 1
-        k = self._n_actions
-        times, qpos = self._trajectory(base)
-        self._sample_poses(times, qpos, k)
+        # Checked before anything is buffered, so that a refused step leaves the episode's log as it was.
+        if reward is None:
+            raise ValueError("reward is None: a dm_env FIRST time step, not a macro action (call env.reset() before "
+                             "the first env.step())")
         if state is None:
             state = (info or {}).get("state")
         if state is None:
@@ -450,6 +449,11 @@ class WorldLogger:
         state = np.asarray(state, dtype=np.float64).reshape(-1)
         if state.size != len(_state_names()):
             raise ValueError(f"state has {state.size} variables, expected {len(_state_names())} (tasks.state.STATE_NAMES)")
+        times, qpos = self._trajectory(base)
+        start = self._offset + max(self._local_last, 0.0)
+        self._n_actions += 1
+        k = self._n_actions
+        self._sample_poses(times, qpos, k)
         self._return += float(reward)
         b = self._buf
         b.labels.append(self._label(action))

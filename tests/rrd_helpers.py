@@ -47,18 +47,27 @@ def view_queries(path: Path, store_index: int | None = None) -> list[tuple[str, 
     return [(origins.get(v, "/"), q) for v, q in rules.items()]
 
 
-def assert_views_show_data(path: Path, entities: set[str], store_index: int | None = None) -> None:
-    """Every view's filter (rerun matches whole paths or `/**` subtrees only) selects at least one logged entity."""
-    views = view_queries(path, store_index)
+def _matches(rule: str, origin: str, entities: set[str]) -> list[str]:
+    """The entities a view filter rule selects (rerun matches whole paths, or `/**` subtrees only)."""
+    rule = rule.lstrip("+ ").replace("$origin", origin.strip("/")).strip("/")
+    assert "*" not in rule.removesuffix("/**"), f"unsupported wildcard in view filter {rule!r}"
+    if rule.endswith("/**"):
+        base = rule.removesuffix("/**").strip("/")
+        return [e for e in entities if not base or e == base or e.startswith(base + "/")]
+    return [e for e in entities if e == rule]
+
+
+def assert_views_show_data(path: Path, entities: set[str], unshown: set[str] = frozenset()) -> None:
+    """The recording holds one blueprint (the one its viewer shows; the file records no order between two), every rule
+    of its views selects a logged entity, and every logged entity but `unshown` is in some view."""
+    assert len(RrdReader(path).blueprints()) == 1, "a recording with more than one blueprint"
+    views = view_queries(path)
     assert views, "no views in the blueprint"
+    shown: set[str] = set()
     for origin, rules in views:
-        hits = []
         for rule in rules:
-            rule = rule.lstrip("+ ").replace("$origin", origin.strip("/")).strip("/")
-            assert "*" not in rule.removesuffix("/**"), f"unsupported wildcard in view filter {rule!r}"
-            if rule.endswith("/**"):
-                base = rule.removesuffix("/**").strip("/")
-                hits += [e for e in entities if not base or e == base or e.startswith(base + "/")]
-            else:
-                hits += [e for e in entities if e == rule]
-        assert hits, f"view at {origin!r} with filter {rules} shows nothing"
+            hits = _matches(rule, origin, entities)
+            assert hits, f"view at {origin!r}: its rule {rule!r} matches nothing logged"
+            shown.update(hits)
+    hidden = {e for e in entities - shown if not e.startswith("__")} - set(unshown)  # "__properties": rerun's own
+    assert not hidden, f"logged but in no view: {sorted(hidden)}"

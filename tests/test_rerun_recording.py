@@ -176,7 +176,7 @@ def test_the_native_viewer_is_bound_to_loopback(tmp_path: Path, capsys: pytest.C
 def _drive(rec, env, *, trials: int, actions: int, config: dict) -> list[tuple]:
     """Call the hook like imitq.experiment.run_experiment does (training then scoring episode per trial)."""
     ended = []
-    rec.on_run_start(config, None)
+    rec.on_run_start({"trials": trials, **config}, None)  # an experiment's config names its trials
     for trial in range(trials):
         for j, kind in enumerate(("training", "scoring")):
             ep = 2 * trial + j
@@ -374,6 +374,15 @@ def test_log_curves_from_run_folders(tmp_path: Path) -> None:
     np.testing.assert_allclose(dur, [71.0, 72.0])  # the learner's running mean, where there was a success
 
 
+def test_log_curves_keeps_an_earlier_file(tmp_path: Path) -> None:
+    runs = [_fake_run(tmp_path / f"iv_{k}", "iv", k, 0.98, [0.1, 0.6]) for k in range(2)]
+    out = log_curves(runs, tmp_path / "curves.rrd")
+    before = out.read_bytes()
+    with pytest.raises(FileExistsError, match="curves.rrd already exists and is not overwritten"):
+        log_curves(runs[:1], out)
+    assert out.read_bytes() == before and [p.name for p in tmp_path.iterdir() if p.is_file()] == ["curves.rrd"]
+
+
 def test_log_curves_tells_gammas_apart(tmp_path: Path) -> None:
     runs = [_fake_run(tmp_path / f"g{g}", "iv", 0, g, [0.5, 0.7]) for g in (0.97, 1.0)]
     data = read(log_curves(runs, tmp_path / "gamma.rrd"))
@@ -424,9 +433,8 @@ def test_imitq_evaluate_with_rerun_and_view_errors(tmp_path: Path, capsys: pytes
     # An evaluation learns nothing: no learning curves, and the blueprint sent once the recorder knows the command has
     # no empty plot waiting for them (the file's default one, made before, keeps the curves' place).
     assert not [e for e in data if e.startswith("curves")]
-    sent = [k for k in range(2) if not any("curves" in r for _, rules in view_queries(out / "ev.rrd", k) for r in rules)]
-    assert len(sent) == 1, "no blueprint without the learning curves"
-    assert_views_show_data(out / "ev.rrd", set(data), store_index=sent[0])
+    assert not any("curves" in r for _, rules in view_queries(out / "ev.rrd") for r in rules)
+    assert_views_show_data(out / "ev.rrd", set(data))  # and the evaluation's own summaries and config are shown
     assert cli.main(["view", str(tmp_path / "missing.rrd")]) == 2
     assert "no such recording" in capsys.readouterr().err
     assert cli.main(["evaluate", "--policy", "handcoded", "--episodes", "1", "--out", str(out), "--rerun", "ev.txt"]) == 2

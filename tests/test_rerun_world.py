@@ -333,6 +333,9 @@ def test_bad_trajectory_and_env_errors(tmp_path: Path) -> None:
     env.step(0)
     with pytest.raises(ValueError, match="expected 27"):
         logger.log_step(env, 0, -1.0, np.zeros(3))
+    with pytest.raises(ValueError, match="reward is None: a dm_env FIRST time step"):
+        logger.log_step(env, 0, None, np.zeros(len(STATE_NAMES)))
+    assert logger._n_actions == 0 and not logger._buf.labels  # a refused step buffers nothing
     with pytest.raises(TypeError, match="cannot find a MuJoCo physics"):
         logger.log_static(object())
     with pytest.raises(ValueError, match="rate_hz"):
@@ -343,6 +346,18 @@ def test_bad_trajectory_and_env_errors(tmp_path: Path) -> None:
 
 
 # -- the real soccer world ------------------------------------------------------------------------------------------
+
+
+def test_the_custom_loop_of_the_docs_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """docs/rerun.md's custom loop, as written: an episode recorded with its blueprint and its outcome."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "rerun.md").read_text()
+    code = doc.split("For a custom loop, use the logger directly:", 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "docs/rerun.md", "exec"), {})
+    data = read(tmp_path / "my.rrd")
+    assert len(series(data["action"], "TextLog:text", "sim_time")[1]) > 10
+    assert series(data["outcome"], "TextLog:text", "sim_time")[1] == ["episode 0: success"]
+    assert_views_show_data(tmp_path / "my.rrd", set(data))
 
 
 def _ball_and_trunk_qpos(env) -> tuple[int, int]:
