@@ -311,3 +311,18 @@ def test_field_table_matches_the_model(field) -> None:
     _close(m.body("ball").pos[0], start[0])
     _close(m.body("ball").pos[1], start[1])
     assert m.body("ball").pos[2] == ball.size[0]
+
+
+def test_the_goals_have_no_mass_and_the_scene_weighs_the_robot_and_the_ball(field) -> None:
+    for goal in ("opponent_goal", "own_goal"):
+        assert field.body(goal).mass[0] == 0 and field.body(goal).inertia.max() == 0, goal
+    scene = mujoco.MjModel.from_xml_path(str(MODELS / "scene.xml"))
+    (total,) = _search(r"the scene's total mass \d+ kg instead of # kg", _text(FIELD_README)).groups()
+    _close(mujoco.mj_getTotalmass(scene), total)
+    _close(mujoco.mj_getTotalmass(scene), f"{scene.body('trunk').subtreemass[0] + scene.body('ball').mass[0]:.3f}")
+
+
+@pytest.mark.parametrize("folder", ["robosapien", "field"])
+def test_each_model_ships_its_readme_changelog_and_licence(folder) -> None:
+    for name in ("README.md", "CHANGELOG.md", "LICENSE"):
+        assert (MODELS / folder / name).stat().st_size > 0, f"models/{folder}/{name}"

@@ -8,12 +8,13 @@
       </default>
       <!-- Posts and nets: friction 0.5 and the nets' solref 0.01 1.5 are assumptions. Neither reaches the ball
            (its priority sets its contacts' friction and solref), and against a robot geom MuJoCo takes the
-           larger friction (the robot's 1) and the mean solref (0.015 1.25). -->
+           larger friction (the robot's 1) and the mean solref (0.015 1.25). No mass: the goals are fixed to
+           the world, and MuJoCo's default density would give each 77 kg that enters no equation. -->
       <default class="goal_post">
-        <geom type="cylinder" group="0" friction="0.5 0.005 0.0001"/>
+        <geom type="cylinder" group="0" density="0" friction="0.5 0.005 0.0001"/>
       </default>
       <default class="net">
-        <geom type="box" group="0" material="net" friction="0.5 0.005 0.0001" solref="0.01 1.5"/>
+        <geom type="box" group="0" density="0" material="net" friction="0.5 0.005 0.0001" solref="0.01 1.5"/>
       </default>
     </default>
   </default>
