@@ -46,10 +46,10 @@ def roll(speed: float, damp_rotation: bool, seconds: float = 6.0) -> dict[str, f
             "stopped_s": float(t[np.argmax(v < STOPPED)]) if np.any(v < STOPPED) else float("inf")}
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--speed", type=float, default=0.8, help="initial rolling speed (m/s)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if not 0.0 < args.speed <= 5.0:
         parser.error(f"--speed: expected a speed in (0, 5] m/s, got {args.speed}")
     shipped, linear = roll(args.speed, True), roll(args.speed, False)

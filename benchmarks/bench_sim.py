@@ -288,14 +288,14 @@ def single_env(n_actions: int) -> float:
     return n_actions / (time.perf_counter() - start)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--actions", type=int, default=200, help="macro actions per measurement")
     parser.add_argument("--scenes-only", action="store_true", help="only the robot / scene / reference comparison")
     parser.add_argument("--stages", action="store_true", help="also MuJoCo's per-stage timers for the three models")
     parser.add_argument("--steps-only", choices=sorted(_compared_models()),
                         help="only step this model through --actions macro actions (for callgrind)")
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     if args.steps_only:
         if args.actions < 1:
             parser.error(f"--actions: expected at least 1, got {args.actions}")

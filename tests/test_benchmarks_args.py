@@ -160,13 +160,9 @@ SCRIPTS = sorted(p.stem for p in (_ROOT / "benchmarks").glob("*.py"))
 @pytest.mark.parametrize("script", SCRIPTS)
 def test_the_help_gives_the_first_paragraph_whole(script, capsys):
     source = (_ROOT / "benchmarks" / f"{script}.py").read_text()
-    if "__doc__" not in source:
-        pytest.skip("no description from the docstring")
-    main = bench(script).main
-    if "argv" not in main.__code__.co_varnames[:main.__code__.co_argcount]:
-        pytest.skip("main() takes no argv")
+    assert "__doc__" in source, "a benchmark's --help describes it with its docstring"
     with pytest.raises(SystemExit):
-        main(["--help"])
+        bench(script).main(["--help"])
     words = " ".join(capsys.readouterr().out.split())
     first = " ".join(bench(script).__doc__.split("\n\n")[0].split())
     assert first in words  # not cut at the docstring's first line break
