@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from dataclasses import asdict, dataclass, fields
 from functools import lru_cache
 from pathlib import Path
@@ -47,6 +48,21 @@ ACTUATOR_NAMES: tuple[str, ...] = (
 # the cycles get too fast for the feet to clear the floor (at 0.5 the turns reverse).
 TIME_SCALE_MIN = 0.8
 TIME_SCALE_MAX = MACRO_DURATION / ACTION_DURATION
+# The most step cycles in an action, far beyond any walk: 16 make a cycle of 0.2 s (0.16 s at TIME_SCALE_MIN), while
+# below 0.64 s (4 cycles at TIME_SCALE_MIN) the calibrated gait's feet no longer clear the floor; a cycle much shorter
+# only aliases against the 5 ms physics step (and a count of 400 digits, which JSON reads, is no float).
+MAX_CYCLES = 16
+
+
+def _finite_float(value: Any) -> bool:
+    """A real number (numpy's too, never a bool) that a float holds finitely: the gait computes in floats, so an int
+    beyond their range (JSON reads 400 digits as one) is as infinite to it as JSON's 1e400."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 @dataclass(frozen=True)
@@ -69,13 +85,15 @@ class GaitParams:
     ramp: float = 0.5  # raised-cosine ramp in and out of the amplitudes, in cycles
 
     def __post_init__(self) -> None:
-        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int) or self.cycles < 1:
-            raise ValueError(f"GaitParams.cycles must be a positive int, got {self.cycles!r}")
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, numbers.Integral) or not (
+                1 <= self.cycles <= MAX_CYCLES):
+            raise ValueError(f"GaitParams.cycles must be an int in [1, {MAX_CYCLES}], got {self.cycles!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            number = isinstance(value, int | float) and not isinstance(value, bool)
-            if f.name != "cycles" and not (number and math.isfinite(value)):
+            if f.name != "cycles" and not _finite_float(value):
                 raise ValueError(f"GaitParams.{f.name} must be a finite number, got {value!r}")
+            if not isinstance(value, int | float):  # a numpy scalar: a plain number, as a run's config.json records it
+                object.__setattr__(self, f.name, int(value) if f.name == "cycles" else float(value))
         for name in ("tip", "waist", "stride_forward", "stride_backward", "turn", "arm_swing"):
             if getattr(self, name) < 0:
                 raise ValueError(f"GaitParams.{name} is an amplitude and must be >= 0, got {getattr(self, name)!r}")
@@ -109,7 +127,7 @@ class GaitParams:
             raise ValueError(f"{path}: no such file (python -m tasks.sim2real CALIBRATION --out FILE writes one)") from None
         except (OSError, UnicodeDecodeError) as err:
             raise ValueError(f"{path}: cannot read it ({err})") from err
-        except json.JSONDecodeError as err:
+        except ValueError as err:  # not JSON, or an int of over 4300 digits
             raise ValueError(f"{path}: not valid JSON ({err})") from err
         return cls.from_dict(data, source=str(path))
 

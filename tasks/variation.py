@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -57,7 +58,10 @@ class Variation:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+            # Any real number but a bool (numpy's too); an int is finite however long (JSON reads 400 digits as one,
+            # which no float holds) and compares exactly, so its bound below refuses it.
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
+                    isinstance(value, numbers.Integral) or math.isfinite(value)):
                 raise ValueError(f"variation.{f.name} must be a finite number, got {value!r}")
             if value < 0:
                 raise ValueError(f"variation.{f.name} must be >= 0, got {value!r}")
@@ -68,6 +72,8 @@ class Variation:
             if f.name in MAX_NOISE and value > MAX_NOISE[f.name]:
                 raise ValueError(f"variation.{f.name} must be <= {MAX_NOISE[f.name]:.4g} ({_NOISE_BOUND[f.name]}: a "
                                  f"larger noise means nothing more), got {value!r}")
+            if not isinstance(value, int | float):  # a numpy scalar: a plain float, as a run's config.json records it
+                object.__setattr__(self, f.name, float(value))
 
     @classmethod
     def coerce(cls, value: Variation | dict[str, Any] | str | Path | None) -> Variation:
@@ -194,7 +200,7 @@ def load_variation(name_or_path: str | Path) -> Variation:
         raise ValueError(f"variation file not found: {path}")
     try:
         data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+    except (OSError, ValueError) as e:  # ValueError: not UTF-8, not JSON, or an int of over 4300 digits
         raise ValueError(f"variation file {path}: not readable JSON ({str(e).splitlines()[0]})") from None
     if not isinstance(data, dict):
         raise ValueError(f"variation file {path}: expected a JSON object of Variation fields, got "
@@ -202,6 +208,9 @@ def load_variation(name_or_path: str | Path) -> Variation:
     base = Variation()
     if "preset" in data:
         preset = data.pop("preset")
+        if not isinstance(preset, str):  # a list or an object names nothing (and is no key to look up)
+            raise ValueError(f"variation file {path}: field 'preset': expected a preset name, one of {sorted(PRESETS)}, "
+                             f"got {preset!r}")
         if preset not in PRESETS:
             raise ValueError(f"variation file {path}: field 'preset': unknown preset {preset!r}; expected one of "
                              f"{sorted(PRESETS)}")

@@ -148,6 +148,47 @@ def test_params_from_calibration_json(tmp_path) -> None:
         GaitParams.from_json(path)
 
 
+HUGE = "1" * 400  # an int JSON reads, which no float holds
+
+
+@pytest.mark.parametrize("content, message", [
+    (f'{{"turn": {HUGE}}}', r"GaitParams\.turn must be a finite number, got 1111"),
+    (f'{{"ramp": {HUGE}}}', r"GaitParams\.ramp must be a finite number, got 1111"),
+    (f'{{"cycles": {HUGE}, "ramp": 0}}', r"GaitParams\.cycles must be an int in \[1, 16\], got 1111"),
+    ('{"cycles": 17}', r"GaitParams\.cycles must be an int in \[1, 16\], got 17"),
+    ('{"turn": ' + "1" * 5000 + "}", r"not valid JSON \(Exceeds the limit \(4300 digits\)"),
+])
+def test_a_huge_number_in_a_gait_file_is_one_clear_line(tmp_path, content, message) -> None:
+    path = tmp_path / "gait.json"
+    path.write_text(content)
+    with pytest.raises(ValueError, match=r"gait\.json: " + message) as err:
+        GaitParams.from_json(path)
+    assert "\n" not in str(err.value)
+
+
+def test_the_emulator_cli_exits_2_on_a_huge_number_in_its_gait(tmp_path, capsys) -> None:
+    import io
+
+    from tasks.hardware.cli import main
+
+    path = tmp_path / "gait.json"
+    path.write_text(f'{{"cycles": {HUGE}, "ramp": 0}}')
+    assert main(["emulator", "--gait", str(path)], stdout=io.StringIO()) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--gait: " in err and "GaitParams.cycles must be an int in [1, 16]" in err, err
+
+
+def test_numpy_scalars_are_numbers_and_become_plain_ones(scene) -> None:
+    params = GaitParams.from_dict({"cycles": np.int64(2), "turn": np.float32(0.5), "ramp": np.int32(1)})
+    assert (params.cycles, params.turn, params.ramp) == (2, 0.5, 1.0)
+    assert (type(params.cycles), type(params.turn)) == (int, float)  # what a run's config.json records
+    assert params == GaitParams(cycles=2, turn=0.5, ramp=1.0)
+    macro_ctrl(scene, 2, params=params)
+    for field, bad in (("cycles", np.bool_(True)), ("cycles", np.float64(2.0)), ("tip", np.bool_(False))):
+        with pytest.raises(ValueError, match=f"GaitParams.{field} must be"):
+            GaitParams(**{field: bad})
+
+
 def test_actuators_found_by_name_in_a_bigger_model() -> None:
     """The robot attached under a prefix into a world with another actuator: columns follow the names."""
     plain = mujoco.MjModel.from_xml_path(str(SCENE_XML))

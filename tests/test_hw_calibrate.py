@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import logging
+import re
 
 import pytest
 
@@ -250,3 +251,125 @@ def test_a_calibration_in_progress_continues_only_on_its_robot_and_takes_the_rep
     assert [len(calib["primitives"][a]["samples"]) for a in ACTIONS] == [1, 1, 1, 1]
     assert calib["primitives"]["walk_forward"]["mean"]["dx"] == pytest.approx(MEASURED["walk_forward"][0][0])
     assert calib["primitives"]["turn_left"]["mean"]["dyaw"] == pytest.approx(MEASURED["turn_left"][0][2])
+
+
+HUGE = "1" * 400  # an int JSON reads, which no float holds
+
+
+def _write_with(tmp_path, data, old: str, new: str):
+    """`data` written as JSON with the text `old` replaced by `new` (a number json.dumps would not write)."""
+    path = tmp_path / "calib.json"
+    text = json.dumps(data)
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize("edit, message", [
+    # Beyond what a primitive moves the 35 cm toy (10-20 cm, 20-40 deg): the world model predicted NaN from them.
+    (lambda d: d["primitives"]["walk_forward"]["mean"].update(dx=1e300),
+     "primitives.walk_forward.mean.dx: expected a number in [-1, 1] m (a primitive moves the robot 10-20 cm), "
+     "got 1e+300"),
+    (lambda d: d["primitives"]["walk_forward"]["samples"][0].update(dx=1e6), "samples[0].dx: expected a number in [-1, 1] m"),
+    (lambda d: d["primitives"]["turn_left"]["samples"][1].update(dyaw=181.0),
+     "turn_left.samples[1].dyaw: expected a number in [-180, 180] deg (a half turn either way), got 181.0"),
+    (lambda d: d["primitives"]["turn_left"]["std"].update(dy=2.5),
+     "turn_left.std.dy: a spread must be <= 2 m (the width of [-1, 1]), got 2.5"),
+])
+def test_calibration_values_beyond_any_primitive_are_refused_by_name(tmp_path, edit, message):
+    from tasks.hardware.calibrate import load_odometry
+
+    data = _valid(tmp_path)
+    edit(data)
+    path = tmp_path / "calib.json"
+    path.write_text(json.dumps(data))
+    for load in (load_calibration, load_odometry):
+        with pytest.raises(CalibrationError, match="calib.json") as err:
+            load(path)
+        assert message in str(err.value) and "\n" not in str(err.value), err.value
+
+
+def test_the_displacement_bounds_themselves_are_accepted(tmp_path):
+    from tasks.hardware.calibrate import MAX_DISPLACEMENT, build_calibration
+
+    edge = {k: -b for k, b in MAX_DISPLACEMENT.items()}
+    calib = build_calibration({a: [dict(edge), {k: -v for k, v in edge.items()}] for a in ACTIONS})
+    means = load_calibration(write_calibration(tmp_path / "calib.json", calib))  # a spread of sqrt(2) m, sqrt(2) * 180 deg
+    assert means["turn_left"] == {"dx": 0.0, "dy": 0.0, "dyaw": 0.0}
+
+
+@pytest.mark.parametrize("where, message", [
+    ("samples", "primitives.walk_forward.samples[0].dx: expected a number in [-1, 1] m"),
+    ("mean", "primitives.walk_forward.mean.dx: expected a number in [-1, 1] m"),
+    ("std", "primitives.walk_forward.std.dx: a spread must be <= 2 m"),
+])
+def test_a_huge_integer_in_a_calibration_file_is_refused_by_its_bound(tmp_path, where, message):
+    data = _valid(tmp_path)
+    entry = data["primitives"]["walk_forward"]
+    (entry["samples"][0] if where == "samples" else entry[where]).update(dx=12345)
+    path = _write_with(tmp_path, data, "12345", HUGE)
+    with pytest.raises(CalibrationError, match=re.escape(message) + ".*, got 1111") as err:
+        load_calibration(path)
+    assert "\n" not in str(err.value)
+
+
+def test_a_binary_or_huge_calibration_file_is_one_line(tmp_path):
+    (tmp_path / "binary.json").write_bytes(b"\xff\xfe")
+    with pytest.raises(CalibrationError, match=r"binary\.json: cannot read the calibration file: 'utf-8' codec can't "
+                                               r"decode byte 0xff"):
+        load_calibration(tmp_path / "binary.json")
+    (tmp_path / "digits.json").write_text('{"schema": ' + "1" * 5000 + "}")
+    with pytest.raises(CalibrationError, match=r"digits\.json: not valid JSON: Exceeds the limit \(4300 digits\)"):
+        load_calibration(tmp_path / "digits.json")
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"\xff\xfe", "cannot read the calibration file: 'utf-8' codec can't decode byte 0xff"),
+    (None, "primitives.walk_forward.mean.dx: expected a number in [-1, 1] m"),
+])
+def test_imitq_odometry_of_a_bad_calibration_file_exits_2_in_one_line(tmp_path, capsys, content, message):
+    from imitq.cli import main as imitq_main
+
+    path = tmp_path / "calib.json"
+    if content is None:
+        data = _valid(tmp_path)
+        data["primitives"]["walk_forward"]["mean"].update(dx=12345)
+        path = _write_with(tmp_path, data, "12345", HUGE)
+    else:
+        path.write_bytes(content)
+    assert imitq_main(["evaluate", "--policy", "handcoded", "--perception", "camera", "--odometry", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--odometry: {path}: {message}" in err and "Traceback" not in err, err
+
+
+def test_a_measurement_beyond_any_primitive_is_asked_again():
+    _, ex = _executor()
+    out = io.StringIO()
+    answers = _answers(False).replace("0.12 0.01 2.0", "12 1 2")  # centimetres typed for metres, then metres
+    answers = answers.replace("\n12 1 2\n", "\n12 1 2\n0.12 0.01 2.0\n", 1)
+    calib = run_calibration(ex, repeats=2, input=io.StringIO(answers), output=out)
+    ex.close()
+    assert "measured.dx: expected a number in [-1, 1] m (a primitive moves the robot 10-20 cm), got 12.0" in out.getvalue()
+    assert calib["primitives"]["walk_forward"]["samples"][0] == pytest.approx({"dx": 0.12, "dy": 0.01, "dyaw": 2.0})
+
+
+def test_a_tracked_displacement_beyond_any_primitive_is_not_counted():
+    from tasks.hardware.perception import Measurement
+
+    class Poses:  # the robot is carried 1.5 m during the first walk; each pose is read once, in this order
+        name = "overhead:test"
+
+        def __init__(self) -> None:
+            self.poses = [(0.0, 0.0, 0.0), (1.5, 0.0, 0.0), (1.5, 0.0, 0.0), (1.62, 0.0, 0.0), (1.52, 0.0, 0.0),
+                          (1.52, 0.0, -0.5), (1.52, 0.0, 0.0)]
+
+        def measure(self) -> Measurement:
+            return Measurement(robot_pose=self.poses.pop(0), fallen=False)
+
+    _, ex = _executor()
+    out, poses = io.StringIO(), Poses()
+    calib = run_calibration(ex, repeats=1, input=io.StringIO(""), output=out, pose_source=poses)
+    ex.close()
+    assert "more than 1 m, farther than a primitive moves the robot: not counted" in out.getvalue()
+    assert calib["primitives"]["walk_forward"]["samples"] == [pytest.approx({"dx": 0.12, "dy": 0.0, "dyaw": 0.0})]
+    assert not poses.poses

@@ -77,3 +77,46 @@ def test_the_noise_bounds_themselves_are_accepted():
     from tasks.variation import MAX_NOISE, Variation
 
     assert Variation(**MAX_NOISE).position_noise == 4.5  # the field's length
+
+
+HUGE = "1" * 400  # an int JSON reads, which no float holds
+
+
+@pytest.mark.parametrize("content, message", [
+    (f'{{"friction": {HUGE}}}', r"variation\.friction must be <= 0\.5 \(a relative spread\), got 1111"),
+    (f'{{"position_noise": {HUGE}}}', r"variation\.position_noise must be <= 4\.5 \(m, the field's length"),
+    ('{"friction": ' + "1" * 5000 + "}", r"not readable JSON \(Exceeds the limit \(4300 digits\)"),
+    ('{"preset": ["x"]}', r"field 'preset': expected a preset name, one of \['actuators', .*\], got \['x'\]"),
+    ('{"preset": {}}', r"field 'preset': expected a preset name, one of \['actuators', .*\], got \{\}"),
+])
+def test_a_huge_number_or_a_preset_that_is_no_name_is_one_clear_line(tmp_path, content, message):
+    path = tmp_path / "bad.json"
+    path.write_text(content)
+    with pytest.raises(ValueError, match=r"variation file .*bad\.json: " + message) as err:
+        load_variation(path)
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("content, message", [
+    (f'{{"friction": {HUGE}}}', "variation.friction must be <= 0.5"),
+    ('{"preset": ["x"]}', "field 'preset': expected a preset name"),
+])
+def test_the_behaviour_cli_exits_2_on_a_huge_number_or_a_bad_preset(tmp_path, capsys, content, message):
+    from tasks.behaviors import main
+
+    path = tmp_path / "v.json"
+    path.write_text(content)
+    assert main(["--episodes", "1", "--variation", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and "Traceback" not in err, err
+
+
+def test_numpy_scalars_are_numbers_and_become_plain_floats():
+    import numpy as np
+
+    v = Variation.coerce({"friction": np.float32(0.25), "ball_mass": np.int64(0), "heading_noise": np.float64(0.1)})
+    assert (v.friction, v.ball_mass, v.heading_noise) == (0.25, 0, 0.1)
+    assert all(type(getattr(v, name)) is float for name in ("friction", "ball_mass"))  # what json.dumps takes
+    for bad in (np.bool_(True), True, np.float32("nan")):
+        with pytest.raises(ValueError, match="variation.friction must be a finite number"):
+            Variation(friction=bad)

@@ -50,6 +50,14 @@ BY_OPERATOR = "operator"  # `measured_by` of samples typed in from a tape measur
 # A tracked calibration asks for the robot to be moved back once it is this close to a line (m): a walk covers 13 cm,
 # the feet reach 7 cm ahead of the trunk, and the overhead tracker's marker must stay well inside the picture.
 EDGE_MARGIN_M = 0.35
+# The largest displacement a calibration holds (m, m, deg per macro action), and why: a primitive moves the 35 cm toy
+# 10-20 cm or turns it 20-40 deg; a metre in the 3.6 s is five times the longest walk, more than the toy covers
+# however its gait is tuned, and refuses a length typed in centimetres (12 for 0.12 m); a change of heading is at most
+# a half turn either way (a tracker's is wrapped to [-180, 180) by `tasks.state.pose_displacement`; one typed in may
+# read +180). The world model predicts with these numbers (`odometry_from_calibration`): at 1e6 m its belief was NaN.
+MAX_DISPLACEMENT = {"dx": 1.0, "dy": 1.0, "dyaw": 180.0}
+_DISPLACEMENT_WHY = {"dx": "a primitive moves the robot 10-20 cm", "dy": "a primitive moves the robot 10-20 cm",
+                     "dyaw": "a half turn either way"}
 
 
 def _stats(samples: list[dict[str, float]]) -> tuple[dict[str, float], dict[str, float]]:
@@ -103,7 +111,7 @@ def load_partial(path: str | Path, *, hold_s: float, pause_s: float, measured_by
         data = json.loads(path.read_text())
     except FileNotFoundError:
         return {a: [] for a in ACTIONS}
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+    except (OSError, ValueError) as e:  # ValueError: not UTF-8, not JSON, or an int of over 4300 digits
         raise CalibrationError(f"{path}: cannot read the calibration in progress ({e}); remove it to start "
                                "again") from None
     if not isinstance(data, dict) or data.get("schema") != PARTIAL_SCHEMA:
@@ -203,7 +211,11 @@ def _typed_sample(executor: ActionExecutor, index: int, inp: TextIO, out: TextIO
         except ValueError:
             values = []
         if len(values) == 3 and all(math.isfinite(v) for v in values):
-            return dict(zip(KEYS, values, strict=True))
+            try:  # refused here, not after the last measurement, when the file could not be written
+                return _triple("measured", dict(zip(KEYS, values, strict=True)))
+            except CalibrationError as e:  # e.g. centimetres typed for metres
+                out.write(f"  {e}\n")
+                continue
         out.write(f"  expected three numbers, e.g. '0.12 -0.01 2.5'; got {text!r}\n")
     raise CalibrationError(f"calibration: no valid measurement for {tag} after {attempts} tries")
 
@@ -249,10 +261,16 @@ def _tracked_sample(executor: ActionExecutor, index: int, pose_source: Any, inp:
         if m.robot_pose is not None and not m.fallen:
             sample = displacement(before, m.robot_pose)
             out.write(f"{tag} dx {sample['dx']:+.3f} m  dy {sample['dy']:+.3f} m  dyaw {sample['dyaw']:+.1f} deg\n")
-            return sample, m.robot_pose
-        # A fall or a lost marker: this repetition measured nothing; it is run again from wherever the robot is.
-        out.write(f"{tag} {'the robot fell' if m.fallen else 'the robot was not seen after the action'}: "
-                  "not counted\n")
+            if all(abs(sample[k]) <= MAX_DISPLACEMENT[k] for k in KEYS):
+                return sample, m.robot_pose
+            # The robot was moved, or the tracker took something else for its marker: no primitive moves it this far
+            # (and a calibration holding it could not be written).
+            out.write(f"{tag} more than {MAX_DISPLACEMENT['dx']:g} m, farther than a primitive moves the robot: "
+                      "not counted\n")
+        else:
+            # A fall or a lost marker: this repetition measured nothing; it is run again from wherever the robot is.
+            out.write(f"{tag} {'the robot fell' if m.fallen else 'the robot was not seen after the action'}: "
+                      "not counted\n")
         before = None
     raise CalibrationError(f"calibration: no valid measurement for {tag} after {attempts} tries")
 
@@ -266,16 +284,30 @@ def write_calibration(path: str | Path, calibration: dict[str, Any]) -> Path:
     return path
 
 
-def _number(where: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+def _number(where: str, value: Any) -> int | float:
+    # An int is finite however long (JSON reads 400 digits as one, which no float holds) and compares exactly: the
+    # caller's bound refuses it before it becomes a float.
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (isinstance(value, int) or math.isfinite(value)):
         raise CalibrationError(f"{where}: expected a finite number, got {value!r}")
-    return float(value)
+    return value
 
 
-def _triple(where: str, value: Any) -> dict[str, float]:
+def _triple(where: str, value: Any, *, spread: bool = False) -> dict[str, float]:
+    """{dx, dy, dyaw} as floats within `MAX_DISPLACEMENT`, or a `spread` (a standard deviation) of such values: at most
+    the width of their range (its sign is the caller's to check)."""
     if not isinstance(value, dict) or set(value) != set(KEYS):
         raise CalibrationError(f"{where}: expected an object with exactly {list(KEYS)}, got {value!r}")
-    return {k: _number(f"{where}.{k}", value[k]) for k in KEYS}
+    out = {}
+    for k in KEYS:
+        v, bound = _number(f"{where}.{k}", value[k]), MAX_DISPLACEMENT[k]
+        if spread and v > 2 * bound:
+            raise CalibrationError(f"{where}.{k}: a spread must be <= {2 * bound:g} {UNITS[k]} (the width of "
+                                   f"[-{bound:g}, {bound:g}]), got {v!r}")
+        if not spread and abs(v) > bound:
+            raise CalibrationError(f"{where}.{k}: expected a number in [-{bound:g}, {bound:g}] {UNITS[k]} "
+                                   f"({_DISPLACEMENT_WHY[k]}), got {v!r}")
+        out[k] = float(v)
+    return out
 
 
 def validate_calibration(data: Any, source: str = "calibration") -> dict[str, dict[str, float]]:
@@ -306,7 +338,7 @@ def validate_calibration(data: Any, source: str = "calibration") -> dict[str, di
             raise CalibrationError(f"{where}.samples: expected a non-empty list of {{dx, dy, dyaw}}")
         rows = [_triple(f"{where}.samples[{i}]", s) for i, s in enumerate(samples)]
         mean = _triple(f"{where}.mean", entry.get("mean"))
-        std = _triple(f"{where}.std", entry.get("std"))
+        std = _triple(f"{where}.std", entry.get("std"), spread=True)
         if min(std.values()) < 0:
             raise CalibrationError(f"{where}.std: a spread must be >= 0, got {std}")
         expected, _ = _stats(rows)
@@ -323,11 +355,11 @@ def _read(path: Path) -> Any:
         text = path.read_text()
     except FileNotFoundError:
         raise CalibrationError(f"{path}: calibration file not found") from None
-    except OSError as e:
+    except (OSError, UnicodeDecodeError) as e:
         raise CalibrationError(f"{path}: cannot read the calibration file: {e}") from None
     try:
         return json.loads(text)
-    except json.JSONDecodeError as e:
+    except ValueError as e:  # not JSON, or an int of over 4300 digits
         raise CalibrationError(f"{path}: not valid JSON: {e}") from None
 
 
