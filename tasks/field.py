@@ -15,6 +15,25 @@ from pathlib import Path
 
 from robosapien_io import atomic
 
+# The gymnasium observation space (tasks.gym_env) bounds every position and distance of an observation by this one
+# reach (m), the same for every field and time limit: vector envs, a learner's features and recorded datasets share
+# one space. A field takes up to FIELD_DIAGONAL_MAX of it: a point of the field is within half that of the centre
+# spot, and two points are within that of each other. The rest is the robot's walk off the field, along MuJoCo's
+# endless floor plane, in the longest episode (tasks.soccer.TIME_LIMIT_MAX is derived from it).
+OBSERVATION_REACH = 50.0
+# m: the longest diagonal a field may have (`FieldParams.diagonal`), the carpet and any goal standing beyond it; the
+# default's is 7.5 m, so a field several times the size of the default fits.
+FIELD_DIAGONAL_MAX = 20.0
+# m: how far the standing robot's feet reach from its trunk's axis, the farthest corner of a sole
+# (models/robosapien/robosapien.xml: 12 x 7 cm soles centred 1 cm ahead of the ankles, the ankles 4.5 cm either side
+# of the centre line; tests/test_field.py checks it against the compiled model).
+ROBOT_FOOT_REACH = math.hypot(0.06 + 0.01, 0.045 + 0.035)
+# The scoring test (tasks.soccer.scoring_situation) stands the robot on the centre circle's far point and puts the ball
+# on the circle's goal-side half: at least sqrt(2) radii from the robot (the chord to a quarter of the circle, a point
+# at +-90 deg). So the ball starts clear of the feet on a circle of radius at least (ROBOT_FOOT_REACH + ball_radius)
+# times this:
+_SCORING_BALL_CLEARANCE = 1.0 / math.sqrt(2.0)
+
 
 @dataclass(frozen=True)
 class FieldParams:
@@ -45,11 +64,23 @@ class FieldParams:
             value = getattr(self, f.name)
             if not (isinstance(value, int | float) and math.isfinite(value)) or value < 0:
                 raise ValueError(f"FieldParams.{f.name} must be a finite number >= 0, got {value!r}")
-        for name in ("length", "width", "goal_width", "goal_height", "ball_radius", "ball_mass"):
+        # Each of these is a size (or half-size) of a geom: MuJoCo refuses to build a zero one.
+        for name in ("length", "width", "line_width", "centre_circle_radius", "goal_width", "goal_depth",
+                     "goal_height", "post_radius", "net_thickness", "ball_radius", "ball_mass"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"FieldParams.{name} must be > 0, got {getattr(self, name)!r}")
         if self.goal_width >= self.width:
             raise ValueError(f"FieldParams.goal_width ({self.goal_width}) must be smaller than width ({self.width})")
+        smallest = self.min_centre_circle_radius
+        if self.centre_circle_radius < smallest:
+            raise ValueError(f"FieldParams.centre_circle_radius must be >= {smallest:.4g} m with ball_radius "
+                             f"{self.ball_radius}, so that the scoring test's ball, on the circle, starts clear of the "
+                             f"robot's feet at its far point, got {self.centre_circle_radius!r}")
+        if self.diagonal > FIELD_DIAGONAL_MAX:
+            raise ValueError(f"FieldParams: a field of length {self.length}, width {self.width}, margin {self.margin} "
+                             f"and goal_depth {self.goal_depth} is {self.diagonal:.4g} m across; it must be at most "
+                             f"{FIELD_DIAGONAL_MAX:g} m (tasks.field.FIELD_DIAGONAL_MAX), what the observation space's "
+                             "bounds leave a field")
 
     @property
     def half_length(self) -> float:
@@ -58,6 +89,17 @@ class FieldParams:
     @property
     def half_width(self) -> float:
         return 0.5 * self.width
+
+    @property
+    def diagonal(self) -> float:
+        """m: the diagonal of the box holding the carpet and both goals (a goal deeper than the margin stands out)."""
+        half_x = self.half_length + max(self.margin, self.goal_depth + 2.0 * self.net_thickness)
+        return 2.0 * math.hypot(half_x, self.half_width + self.margin)
+
+    @property
+    def min_centre_circle_radius(self) -> float:
+        """m: the smallest centre circle whose scoring-test ball starts clear of the robot's feet."""
+        return (ROBOT_FOOT_REACH + self.ball_radius) * _SCORING_BALL_CLEARANCE
 
 
 def _f(x: float) -> str:

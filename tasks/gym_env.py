@@ -13,6 +13,7 @@ import numpy as np
 
 from tasks import GYM_IDS, gl, soccer
 from tasks import state as state_lib
+from tasks.field import OBSERVATION_REACH
 from tasks.gait import ACTION_NAMES, MACRO_DURATION, check_action
 
 
@@ -40,7 +41,9 @@ class SoccerEnv(gym.Env):
     3 right_post_angle, 4 goal_dist, 5 goal_angle, 6-7 post distances, 8-15 egocentric x/y of ball, goal centre and posts,
     16-18 robot x, y, heading, 19-20 ball x, y, 21 sqrt_ball_dist, 22 sqrt_goal_dist, 23 ball_goal_dist,
     24 ball_goal_angle, 25 goal_aperture, 26 approach_angle. Distances in m, angles in rad. Bounds are the feature
-    ranges `tasks.state.STATE_LOW/HIGH`, widened to +-50 m where a value can leave them (the robot may walk off the pitch).
+    ranges `tasks.state.STATE_LOW/HIGH`, widened to +-`tasks.field.OBSERVATION_REACH` where a value can leave them (the
+    robot may walk off the pitch; the field's size and the time limit, at most `tasks.soccer.TIME_LIMIT_MAX`, are capped
+    to keep it there).
 
     ## Rewards
 
@@ -259,19 +262,19 @@ def _require_display() -> None:
 
 def _observation_bounds() -> tuple[np.ndarray, np.ndarray]:
     # Positions and distances can leave the feature ranges (nothing stops the robot walking off the carpet), but not
-    # by much: in 300 s the robot walks at most about 12 m. Angles keep their ranges.
+    # beyond the reach: FieldParams keeps a field within part of it, and soccer.TIME_LIMIT_MAX keeps the robot's walk
+    # within the rest. Angles keep their ranges.
     low, high = state_lib.STATE_LOW.copy(), state_lib.STATE_HIGH.copy()
     for i, name in enumerate(state_lib.STATE_NAMES):
         if name.startswith("sqrt"):
-            high[i] = np.sqrt(_REACH)
+            high[i] = np.sqrt(OBSERVATION_REACH)
         elif name.endswith("dist"):
-            high[i] = _REACH
+            high[i] = OBSERVATION_REACH
         elif not name.endswith(("angle", "heading", "aperture")):
-            low[i], high[i] = -_REACH, _REACH
+            low[i], high[i] = -OBSERVATION_REACH, OBSERVATION_REACH
     return low, high
 
 
-_REACH = 50.0
 _OBS_LOW, _OBS_HIGH = _observation_bounds()
 
 

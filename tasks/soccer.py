@@ -32,12 +32,21 @@ from robosapien_io.args import SEED_MAX
 from tasks import gait, rules
 from tasks import state as state_lib
 from tasks.assets import models_dir
-from tasks.field import FieldParams, field_xml
+from tasks.field import FIELD_DIAGONAL_MAX, OBSERVATION_REACH, FieldParams, field_xml
 from tasks.physics import MacroRunner, SoccerPhysics
 from tasks.variation import PhysicsScaler, Variation, check_draw, draw_scale
 
 # -- constants ---------------------------------------------------------------------------------------------------------
 TIME_LIMIT = 300.0  # s of simulated time (paper §7)
+# m: the most the robot's trunk moves in one macro action, with room to spare: walk_forward's 12.6 cm nominal
+# (models/robosapien/README.md, primitive table), 14 cm at the slowest gait timing; 4,000 mostly-forward actions of
+# training episodes, nominal and at the variation box's corners, moved it at most 21.5 cm (a fall's last action).
+WALK_PER_ACTION_MAX = 0.3
+# s: the longest episode. Nothing stops the robot walking off the carpet along the floor plane, and an observation
+# holds where it is; the observation space bounds that by OBSERVATION_REACH, leaving the robot what a field does not
+# take (tasks.field). So the time limit is capped at what the robot can walk in that, rather than the bounds widened
+# with it: one space, declared once, serves every env (vector envs and datasets need one), and the cap derives from it.
+TIME_LIMIT_MAX = math.floor((OBSERVATION_REACH - FIELD_DIAGONAL_MAX) / WALK_PER_ACTION_MAX) * gait.MACRO_DURATION
 STEP_REWARD = -1.0
 SUCCESS_REWARD = 1000.0
 FAILURE_REWARD = -400.0
@@ -112,8 +121,21 @@ def get_model_and_assets(field: FieldParams | None = None) -> tuple[str, dict[st
     return (root / "scene.xml").read_text(), assets
 
 
+# The named elements the tasks look up (SoccerPhysics, its `home` keyframe, camera perception), besides the gait's
+# actuators: a scene lacking one would fail later, at a reset, a step or a render, in MuJoCo's words and without the
+# file's name.
+REQUIRED_ELEMENTS: dict[str, tuple[str, ...]] = {
+    "body": ("trunk", "ball"),
+    "joint": ("root", "ball_root"),
+    "geom": ("ball",),
+    "site": ("opponent_goal_left_post", "opponent_goal_right_post"),
+    "camera": ("head_cam",),
+    "key": ("home",),
+}
+
+
 def load_physics(xml_path: str | Path | None = None, field: FieldParams | None = None) -> SoccerPhysics:
-    """Physics of the soccer scene, or of another MJCF file holding the same named bodies."""
+    """Physics of the soccer scene, or of another MJCF file holding the same named elements (REQUIRED_ELEMENTS)."""
     _check_field(field)
     if xml_path is None:
         return SoccerPhysics.from_xml_string(*get_model_and_assets(field))
@@ -121,9 +143,25 @@ def load_physics(xml_path: str | Path | None = None, field: FieldParams | None =
     if not path.is_file():
         raise FileNotFoundError(f"MJCF file not found: {path}")
     try:
-        return SoccerPhysics.from_xml_path(str(path))
+        physics = SoccerPhysics.from_xml_path(str(path))
     except Exception as err:  # mujoco raises a bare ValueError with the parser's message
         raise ValueError(f"malformed MJCF {path}: {err}") from err
+    model = physics.model.ptr
+    missing = []
+    for kind, names in REQUIRED_ELEMENTS.items():
+        for name in names:
+            try:
+                getattr(model, kind)(name)
+            except KeyError:
+                missing.append(f"{kind} {name!r}")
+    try:
+        gait.neutral_ctrl(model)  # the gait's actuators, by its own rule (a prefix of an attached robot allowed)
+    except ValueError:
+        missing.append(f"the actuators {', '.join(gait.ACTUATOR_NAMES)}")
+    if missing:
+        raise ValueError(f"MJCF {path} is not a soccer scene: it lacks {', '.join(missing)} (the tasks need the "
+                         "robot, the ball and the goals by these names, as models/scene.xml has them)")
+    return physics
 
 
 def _check_field(field: Any) -> None:
@@ -176,8 +214,12 @@ class SoccerTask(base.Task):
         self.camera = None  # tasks.perception.sim.CameraPerception, built with the physics
         self.world_model = None  # tasks.perception.world_model.WorldModel: camera mode, or noisy measurements
         self._last_action: int | None = None
-        if isinstance(time_limit, bool) or not (isinstance(time_limit, int | float) and 0 < time_limit < math.inf):
+        number = isinstance(time_limit, int | float | np.integer | np.floating) and not isinstance(time_limit, bool)
+        if not (number and 0 < time_limit < math.inf):
             raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
+        if time_limit > TIME_LIMIT_MAX:
+            raise ValueError(f"time_limit must be at most {TIME_LIMIT_MAX:g} s (tasks.soccer.TIME_LIMIT_MAX: a longer "
+                             f"episode could walk the robot out of the observation space's bounds), got {time_limit!r}")
         _check_field(field)
         if isinstance(gait_params, dict):  # plain data, as a run's config.json records it
             gait_params = gait.GaitParams.from_dict(gait_params, source="gait_params")

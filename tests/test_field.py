@@ -1,5 +1,7 @@
 """The field MJCF is generated from FieldParams; the shipped file must be that output."""
 
+import math
+
 import mujoco
 import pytest
 
@@ -78,3 +80,74 @@ def test_the_goal_parts_that_do_not_collide_are_out_of_reach():
     # The standing trunk plus its longest kinematic chain (0.58 m), and a ball on the carpet, stay below them.
     assert data.xpos[trunk][2] + reach < lowest
     assert 2 * ball.size[0] < lowest
+
+
+@pytest.mark.parametrize("name", ["net_thickness", "post_radius", "goal_depth", "line_width", "centre_circle_radius"])
+def test_a_zero_geom_size_is_refused_naming_the_parameter(name):
+    # Each is a size of a geom: MuJoCo would refuse the generated field, naming the geom instead of the parameter.
+    with pytest.raises(ValueError, match=rf"^FieldParams\.{name} must be > 0, got 0$"):
+        FieldParams(**{name: 0})
+
+
+def test_the_robot_foot_reach_is_the_models_sole_corner():
+    import numpy as np
+
+    from tasks.field import ROBOT_FOOT_REACH
+
+    model = mujoco.MjModel.from_xml_path(str(models_dir() / "robosapien" / "robosapien.xml"))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
+    mujoco.mj_forward(model, data)
+    trunk = data.body("trunk").xpos[:2]
+    corners = []
+    for side in ("l", "r"):
+        g = data.geom(f"{side}_foot_col")
+        half = model.geom(f"{side}_foot_col").size
+        for sx in (-1, 1):
+            for sy in (-1, 1):
+                corners.append(g.xpos + g.xmat.reshape(3, 3) @ (half * [sx, sy, 1]))
+    reach = max(np.hypot(*(c[:2] - trunk)) for c in corners)
+    assert ROBOT_FOOT_REACH == pytest.approx(reach, abs=1e-6)
+
+
+def test_the_centre_circle_must_keep_the_scoring_balls_clear_of_the_feet():
+    import numpy as np
+
+    import tasks
+
+    with pytest.raises(ValueError, match=r"^FieldParams\.centre_circle_radius must be >= 0\.09815 m with ball_radius "
+                                         r"0\.0325, so that the scoring test's ball, on the circle, starts clear of the "
+                                         r"robot's feet at its far point, got 0\.03$"):
+        FieldParams(centre_circle_radius=0.03)
+    with pytest.raises(ValueError, match=r"must be >= 0\.1211 m with ball_radius 0\.065"):
+        FieldParams(centre_circle_radius=0.1, ball_radius=0.065)  # a bigger ball needs a bigger circle
+    # On the smallest circle accepted, every one of the ten balls starts apart from every robot geom.
+    field = FieldParams(centre_circle_radius=FieldParams().min_centre_circle_radius)
+    env = tasks.load("scoring_test", field=field)
+    m, d = env.physics.model.ptr, env.physics.data.ptr
+    ball, trunk = m.geom("ball").id, m.body("trunk").id
+    robot = [g for g in range(m.ngeom) if m.body_rootid[m.geom_bodyid[g]] == trunk and m.geom_contype[g]]
+    gaps = []
+    for _ in range(10):
+        env.reset()
+        gaps.append(min(mujoco.mj_geomDistance(m, d, ball, g, 1.0, None) for g in robot))
+        start = env.physics.ball_position()
+        env.step(1)  # walking away from it leaves the ball where it was (0.03 m ejected it 8.7 cm and lifted it)
+        np.testing.assert_allclose(env.physics.ball_position(), start, atol=2e-4)
+    assert min(gaps) > 0 and np.argmin(gaps) in (0, 9)  # the nearest are the balls at +-81 degrees
+
+
+def test_a_field_larger_than_the_observation_space_allows_is_refused():
+    from tasks.field import FIELD_DIAGONAL_MAX
+
+    with pytest.raises(ValueError, match=r"^FieldParams: a field of length 1000, width 3\.0, margin 0\.75 and goal_depth "
+                                         r"0\.5 is 1002 m across; it must be at most 20 m \(tasks\.field\."
+                                         r"FIELD_DIAGONAL_MAX\), what the observation space's bounds leave a field$"):
+        FieldParams(length=1000)
+    assert FieldParams().diagonal == pytest.approx(7.5)  # 6 m x 4.5 m of carpet
+    # a goal deeper than the margin stands out of the carpet, and counts
+    assert FieldParams(goal_depth=1.0).diagonal == pytest.approx(2 * math.hypot(2.25 + 1.02, 2.25))
+    side = FIELD_DIAGONAL_MAX / math.sqrt(2) - 2 * 0.75  # a square field just inside the bound
+    assert FieldParams(length=side, width=side).diagonal == pytest.approx(FIELD_DIAGONAL_MAX)
+    with pytest.raises(ValueError, match="must be at most 20 m"):
+        FieldParams(length=side + 1e-3, width=side)

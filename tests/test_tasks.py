@@ -1,6 +1,7 @@
 """dm-control soccer tasks: the dm_env contract, outcomes and rewards, determinism and bad input."""
 
 import math
+import re
 import unittest
 
 import numpy as np
@@ -392,3 +393,47 @@ def test_load_refuses_an_unknown_argument_listing_the_accepted_ones():
     with pytest.raises(ValueError, match=r"unknown argument 'position' \(position is for 'scoring_test' only\)"):
         tasks.load("training", position=3)
     assert tasks.load("scoring_test", position=3).task.first_position == 3
+
+
+def test_a_scene_without_the_soccer_elements_is_refused_naming_the_file_and_what_it_lacks(tmp_path):
+    from tasks.assets import models_dir
+
+    empty = tmp_path / "empty.xml"
+    empty.write_text("<mujoco><worldbody/></mujoco>")
+    lacks = (r"it lacks body 'trunk', body 'ball', joint 'root', joint 'ball_root', geom 'ball', "
+             r"site 'opponent_goal_left_post', site 'opponent_goal_right_post', camera 'head_cam', key 'home', "
+             r"the actuators waist_roll_act, .*, r_shoulder_pitch_act \(the tasks need")
+    for name in ("scoring_test", "training"):
+        with pytest.raises(ValueError, match=rf"^MJCF {re.escape(str(empty))} is not a soccer scene: {lacks}"):
+            tasks.load(name, xml_path=empty)
+    # the robot alone has its own parts, and lacks the field's
+    robot = models_dir() / "robosapien" / "robosapien.xml"
+    with pytest.raises(ValueError, match=r"robosapien\.xml is not a soccer scene: it lacks body 'ball', "
+                                         r"joint 'ball_root', geom 'ball', site 'opponent_goal_left_post', "
+                                         r"site 'opponent_goal_right_post' \("):
+        tasks.load("scoring_test", xml_path=robot)
+    tasks.load("scoring_test", xml_path=models_dir() / "scene.xml").reset()
+
+
+def test_time_limit_takes_numpy_real_numbers_and_never_a_bool():
+    for limit in (np.float32(3.6), np.int64(4), np.float64(3.6), 4, soccer.TIME_LIMIT_MAX):
+        env = tasks.load("training", seed=0, time_limit=limit)
+        assert env.task.time_limit == float(limit) and type(env.task.time_limit) is float
+    for limit in (True, np.True_, 0, -1.0, np.float32("nan"), math.inf, "300", None):
+        with pytest.raises(ValueError, match=rf"^time_limit must be a positive number of seconds, got "
+                                             rf"{re.escape(repr(limit))}$"):
+            tasks.load("training", time_limit=limit)
+
+
+def test_time_limit_is_capped_where_the_robot_could_walk_out_of_the_observation_bounds():
+    from tasks.field import FIELD_DIAGONAL_MAX, OBSERVATION_REACH
+
+    # The cap leaves a field its share of the reach: a whole number of the robot's longest macro actions fills the rest.
+    actions = math.ceil(soccer.TIME_LIMIT_MAX / gait.MACRO_DURATION - 1e-9)
+    assert FIELD_DIAGONAL_MAX + actions * soccer.WALK_PER_ACTION_MAX <= OBSERVATION_REACH + 1e-9
+    assert soccer.TIME_LIMIT <= soccer.TIME_LIMIT_MAX == 360.0
+    for limit in (3000.0, np.float32(361.0)):
+        with pytest.raises(ValueError, match=rf"^time_limit must be at most 360 s \(tasks\.soccer\.TIME_LIMIT_MAX: a "
+                                             rf"longer episode could walk the robot out of the observation space's "
+                                             rf"bounds\), got {re.escape(repr(limit))}$"):
+            tasks.load("scoring_test", time_limit=limit)

@@ -2,6 +2,7 @@
 
 import ctypes
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -337,3 +338,35 @@ def test_human_render_with_a_display_that_cannot_open_raises_instead_of_exiting(
     assert out.stdout.startswith("refused: render_mode='human' needs a display, and ':99' cannot be opened: GLFW could "
                                  "not open it (X11: Failed to open display :99). Without one, use render_mode='rgb_array'")
     assert "rerun episode.rrd" in out.stdout
+
+
+def test_make_names_a_scene_file_without_the_soccer_elements_not_the_camera(tmp_path):
+    empty = tmp_path / "empty.xml"
+    empty.write_text("<mujoco><worldbody/></mujoco>")
+    with pytest.raises(ValueError, match=rf"^MJCF {re.escape(str(empty))} is not a soccer scene: it lacks body 'trunk', "):
+        gym.make("RoboSapien/Training-v0", xml_path=empty)
+
+
+def test_the_longest_episode_on_the_largest_field_stays_in_the_observation_space():
+    from tasks.field import FIELD_DIAGONAL_MAX, FieldParams
+    from tasks.soccer import TIME_LIMIT_MAX
+
+    with pytest.raises(ValueError, match=r"^time_limit must be at most 360 s \(tasks\.soccer\.TIME_LIMIT_MAX"):
+        gym.make("RoboSapien/Training-v0", time_limit=3000.0)  # 410 steps of this walked the robot out of the space
+    env = gym.make("RoboSapien/Training-v0", time_limit=np.float32(2 * 3.6))  # numpy reals are numbers of seconds
+    env.reset(seed=0)
+    assert env.step(0)[0] in env.observation_space and env.step(0)[3]
+    env = gym.make("RoboSapien/Training-v0", time_limit=TIME_LIMIT_MAX)
+    obs, _ = env.reset(seed=3)  # the robot walks away from the ball, and off the carpet, for the whole episode
+    steps, done = 0, False
+    while not done:
+        assert obs in env.observation_space, steps
+        obs, _, terminated, truncated, info = env.step(0)
+        steps, done = steps + 1, terminated or truncated
+    assert obs in env.observation_space and info["outcome"] == "timeout" and steps == 100
+    assert abs(obs[tasks.INDEX["robot_x"]]) > 10  # 12 m walked, well within the share a field leaves the robot
+    side = FIELD_DIAGONAL_MAX / np.sqrt(2) - 1.5  # a square field just inside the bound, with the default margin
+    for env_id in sorted(tasks.GYM_IDS.values()):
+        env = gym.make(env_id, field=FieldParams(length=side, width=side))
+        for seed in range(3):
+            assert env.reset(seed=seed)[0] in env.observation_space
