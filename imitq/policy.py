@@ -123,7 +123,13 @@ def load_policy(path: str | Path) -> GreedyPolicy:
         raise PolicyFileError(f"{js}: not an imitq policy (field 'format' should be {FORMAT!r})")
     if meta.get("version") != VERSION:
         raise PolicyFileError(f"{js}: unsupported policy version {meta.get('version')!r} (this imitq reads {VERSION})")
-    npz = js.parent / str(meta.get("npz", ""))
+    name = meta.get("npz")
+    # A bare file name, beside the json: a path would let a policy read weights from another run's folder (or from
+    # anywhere), and the pair of files would no longer move or copy as one.
+    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name or "\\" in name:
+        raise PolicyFileError(f"{js}: field 'npz' must be the weights file's bare name, beside {js.name} "
+                              f"(e.g. 'policy.npz'), got {name!r}")
+    npz = js.parent / name
     if not npz.is_file():
         raise PolicyFileError(f"{js}: weights file {npz} is missing")
     try:
@@ -138,10 +144,19 @@ def load_policy(path: str | Path) -> GreedyPolicy:
                                   f"{js.name} says {want['shape']} {want['dtype']}")
         if _sha256(W) != want["sha256"]:
             raise PolicyFileError(f"{npz}: checksum mismatch for array W (file corrupt or not the one {js.name} names)")
+        # The checksum vouches for the bytes, not for the numbers: NaN or inf weights would make every Q-value NaN or
+        # inf, and argmax would then pick an action without a word.
+        bad = int(np.count_nonzero(~np.isfinite(W)))
+        if bad:
+            raise PolicyFileError(f"{npz}: array W holds {bad} non-finite value(s) (NaN or inf) of {W.size}; a "
+                                  "policy's weights must be finite")
+        shared = meta["shared"]
+        if not isinstance(shared, bool):  # bool("no") is True: only JSON's true and false say it
+            raise PolicyFileError(f"{js}: field 'shared' must be true or false, got {shared!r}")
         spec = StateSpec.from_json(meta["state_spec"])
         groups = [(tuple(d), int(e)) for d, e in meta["features"]["groups"]]
         features = FeatureSet(spec.low, spec.high, groups)
-        q = LinearQ(spec, features, ActionMap.from_json(meta["action_map"]), shared=bool(meta["shared"]))
+        q = LinearQ(spec, features, ActionMap.from_json(meta["action_map"]), shared=shared)
         float(meta["gamma"])
     except PolicyFileError:
         raise

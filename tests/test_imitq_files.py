@@ -79,6 +79,48 @@ def test_bad_policy_files_name_file_and_problem(saved, damage, match):
     assert "policy." in str(exc.value)
 
 
+def _save_weights(d: Path, W: np.ndarray) -> None:  # noqa: N803
+    """Weights written in place with a matching checksum: only their values are wrong."""
+    np.savez(d / "policy.npz", W=W)
+    _edit_json(d, lambda m: m["arrays"]["W"].update(sha256=hashlib.sha256(np.ascontiguousarray(W, "<f8").tobytes())
+                                                    .hexdigest()))
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_weights_are_refused_even_with_a_matching_checksum(saved, bad):
+    d, q = saved
+    _save_weights(d, np.full(q.W.shape, bad))
+    with pytest.raises(PolicyFileError, match=rf"policy\.npz: array W holds {q.W.size} non-finite value\(s\) "
+                                              rf"\(NaN or inf\) of {q.W.size}; a policy's weights must be finite"):
+        load_policy(d)
+    W = q.W.copy()  # noqa: N806
+    W[3, 1] = bad  # one is enough
+    _save_weights(d, W)
+    with pytest.raises(PolicyFileError, match=r"holds 1 non-finite value"):
+        load_policy(d)
+
+
+@pytest.mark.parametrize("value", ["no", "yes", 0, 1, None])
+def test_shared_must_be_a_json_bool(saved, value):
+    d, _ = saved
+    _edit_json(d, lambda m: m.update(shared=value))
+    with pytest.raises(PolicyFileError, match=rf"policy\.json: field 'shared' must be true or false, got {value!r}"):
+        load_policy(d)
+
+
+@pytest.mark.parametrize("value", ["run1/policy.npz", "../run1/policy.npz", "/tmp/policy.npz", "..\\policy.npz",
+                                   "..", "", 3, None])
+def test_npz_must_be_a_bare_file_name_beside_the_json(saved, value):
+    d, q = saved
+    other = d / "run1"  # another run's weights, of the same shape: 'npz' as a path would read them
+    other.mkdir()
+    save_policy(other / "policy", q, 0.98)
+    _edit_json(d, lambda m: m.update(npz=value))
+    with pytest.raises(PolicyFileError, match=r"policy\.json: field 'npz' must be the weights file's bare name, "
+                                              r"beside policy\.json \(e\.g\. 'policy\.npz'\), got "):
+        load_policy(d)
+
+
 def test_a_policy_keeps_its_discount_action_map_and_shared_features(tmp_path):
     # a learner unlike the default one: no symmetry (four heads), no shared state-only features, gamma 0.9
     q = build_q(SPEC, setup_config("i", symmetry=False, shared_state_features=False))
