@@ -247,6 +247,7 @@ def test_a_setup_iv_policy_scores_through_the_camera_chain(tmp_path, capsys):
     assert not any(line.startswith("PERCEIVE") for line in rig.emulator.received)
     assert outcomes.count("success") >= 9, outcomes
     # The same policy from the simulator's exact state is the bar for its goals' durations.
+    capsys.readouterr()
     assert imitq_main(["-q", "evaluate", "--policy", str(run), "--episodes", "10", "--json"]) == 0
     _assert_not_slower_than_the_truth(res, [r["duration_s"] for r in json.loads(capsys.readouterr().out)["results"]])
 
