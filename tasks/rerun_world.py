@@ -366,8 +366,9 @@ class WorldLogger:
             self._log_camera_static(model)
         if lay.robot_bodies:
             self._label_entity = f"{lay.dynamic_paths[lay.dynamic.index(lay.robot_bodies[0])]}/action_label"
-            self._log(self._label_entity, rr.Points3D.from_fields(radii=0.004, colors=[255, 255, 255], show_labels=True),
-                      static=True)
+            # Where the label floats is fixed in the trunk's frame: logged once, and each action sends its label alone.
+            self._log(self._label_entity, rr.Points3D.from_fields(positions=[[0.0, 0.0, _LABEL_HEIGHT]], radii=0.004,
+                                                                  colors=[255, 255, 255], show_labels=True), static=True)
         for name in _state_names():
             self._log(f"state/{name}", rr.SeriesLines(names=name), static=True)
         self._log("reward", rr.SeriesPoints(names="reward", markers="circle"), static=True)
@@ -494,9 +495,8 @@ class WorldLogger:
                    rr.TimeColumn("episode", sequence=np.full(len(b.labels), ep))]
             self._send("action", idx, rr.TextLog.columns(text=b.labels))
             if self._label_entity is not None:
-                # The same label floats above the robot in the 3D view.
-                above = np.tile([0.0, 0.0, _LABEL_HEIGHT], (len(b.labels), 1))
-                self._send(self._label_entity, idx, rr.Points3D.columns(positions=above, labels=b.labels))
+                # The same label floats above the robot in the 3D view (at the static point logged with the geometry).
+                self._send(self._label_entity, idx, rr.Points3D.columns(labels=b.labels))
         if b.time:
             idx = [rr.TimeColumn("sim_time", duration=np.asarray(b.time)),
                    rr.TimeColumn("action", sequence=np.asarray(b.action_index)),

@@ -289,6 +289,9 @@ def test_series_actions_rewards_and_state(tmp_path: Path) -> None:
     assert labels == ["walk_forward", "walk_backward", "turn_right"] * 2
     _, floating = series(data["world/robot/trunk/action_label"], "Points3D:labels")
     assert floating == labels
+    # ... at one point above the trunk, logged once: the actions send their labels alone.
+    label_chunks = data["world/robot/trunk/action_label"]
+    assert [c.is_static for c in label_chunks if "Points3D:positions" in c.to_record_batch().schema.names] == [True]
     t_reward, rewards = series(data["reward"], "Scalars:scalars")
     assert rewards == [-1.0] * (2 * steps)
     _, returns = series(data["return"], "Scalars:scalars")
