@@ -1,7 +1,8 @@
 """RoboSapien soccer: the MJCF world, gait primitives, dm-control tasks and gymnasium envs.
 
-`import tasks` is light: it registers the gymnasium ids and exposes the state contract; MuJoCo and dm_control load with
-the first `tasks.load(...)` or `gymnasium.make(...)`. No GL backend is chosen and no GL context is made before the first
+`import tasks` is light: it registers the gymnasium ids and exposes the state contract; MuJoCo and the rest of
+dm_control load with the first `tasks.load(...)` or `gymnasium.make(...)`. Only dm_control's render module is imported
+now, so that its GL backend choice is deferred: no GL backend is chosen and no GL context is made before the first
 rendered frame (`tasks/gl.py` says why).
 """
 
