@@ -186,6 +186,27 @@ def _compose(pose: np.ndarray, cov: np.ndarray, mean: np.ndarray, sd: np.ndarray
     return np.array([x + dxy[0], y + dxy[1], _wrap(th + mean[2])]), f @ cov @ f.T + g @ np.diag(sd**2) @ g.T
 
 
+def _check_measurement(name: str, value: Any, size: int | None) -> None:
+    """A measurement as `update` takes it: finite numbers, `size` of them (None: points, x and y each)."""
+    try:
+        z = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        z = np.full(1, np.nan)
+    ok = z.shape == (size,) if size is not None else z.size % 2 == 0
+    if not ok or not np.all(np.isfinite(z)):
+        what = f"{size} finite numbers" if size is not None else "finite (x, y) points"
+        raise ValueError(f"WorldModel.update: {name} must be {what} (None: not seen), got {value!r}")
+
+
+def _capped(cov: np.ndarray, sd_max: np.ndarray) -> np.ndarray:
+    """`cov` with each standard deviation at most `sd_max`, the correlations kept (D cov D, D diagonal <= 1, stays
+    positive semi-definite): beyond the carpet's size, or a full turn of heading, a spread says nothing more. No
+    episode comes near either (a start "anywhere" is 1.5 m and half a turn)."""
+    sd = np.sqrt(np.diag(cov))
+    d = np.minimum(1.0, sd_max / np.maximum(sd, 1e-300))
+    return cov * np.outer(d, d) if np.any(d < 1.0) else cov
+
+
 def _largest_sd(cov: np.ndarray) -> float:
     """The position's standard deviation along its larger principal axis (m), from a pose covariance."""
     return float(math.sqrt(max(np.linalg.eigvalsh(cov[:2, :2]))))
@@ -204,6 +225,8 @@ class WorldModel:
         self.posts = post_positions(self.field)  # (left, right) on the goal line, as the state takes them
         self.own_posts = post_positions(self.field, "own_goal")  # the own goal's, as an attacker facing it sees them
         self.lines = FieldLines(self.field)  # the markings' map
+        carpet = max(self.field.length, self.field.width) + 2 * self.field.margin
+        self._pose_sd_max, self._ball_sd_max = np.array([carpet, carpet, 2 * math.pi]), np.array([carpet, carpet])
         self.reset()
 
     # -- lifecycle ---------------------------------------------------------------------------------------------------
@@ -247,8 +270,16 @@ class WorldModel:
         then whatever was measured now. Egocentric measurements (x ahead, y left, m) come from a camera; field-frame
         ones (`robot_pose_field` = (x, y, heading), `ball_field` = (x, y)) from an overhead tracker. None = not seen.
         """
+        shapes = {"ball_ego": 2, "left_post_ego": 2, "right_post_ego": 2, "own_left_post_ego": 2,
+                  "own_right_post_ego": 2, "line_points_ego": None, "robot_pose_field": 3, "ball_field": 2}
+        given = {"ball_ego": ball_ego, "left_post_ego": left_post_ego, "right_post_ego": right_post_ego,
+                 "own_left_post_ego": own_left_post_ego, "own_right_post_ego": own_right_post_ego,
+                 "line_points_ego": line_points_ego, "robot_pose_field": robot_pose_field, "ball_field": ball_field}
+        for name, value in given.items():  # checked before the filter moves: one NaN would poison it for good
+            if value is not None:
+                _check_measurement(name, value, shapes[name])
         if odometry is not None:
-            self.predict(int(odometry))
+            self.predict(odometry)
         if robot_pose_field is not None:
             self._update_pose_direct(np.asarray(robot_pose_field, dtype=np.float64), np.asarray(robot_pose_sd))
         goals = [("opponent_goal", (left_post_ego, right_post_ego), self.posts)]
@@ -279,19 +310,22 @@ class WorldModel:
     # -- prediction ------------------------------------------------------------------------------------------------
     def predict(self, action: int) -> None:
         """The motion model of one executed macro action: the robot's odometry and the ball it may push."""
-        if action not in self.odometry:
+        if isinstance(action, bool) or action not in self.odometry:
             raise ValueError(f"odometry: expected an action in {sorted(self.odometry)}, got {action!r}")
+        action = int(action)
         p = self.params
         mean, sd = self.odometry[action]
         sd = np.maximum(sd * p.odometry_inflation, p.odometry_floor)
         r = _rot(self.pose[2])
         old_xy = self.pose[:2].copy()
         self.pose, self.pose_cov = _compose(self.pose, self.pose_cov, mean, sd)
+        self.pose_cov = _capped(self.pose_cov, self._pose_sd_max)
         self.pose_age += 1
         if self._start_fix is not None:
             self._start_fix = _compose(*self._start_fix, mean, sd)
         step = float(mean[0])
         self.ball, self.ball_cov = self._predict_ball(self.ball, self.ball_cov, action, r.T @ (self.ball - old_xy), step)
+        self.ball_cov = _capped(self.ball_cov, self._ball_sd_max)
         self.ball_age += 1
         if self._ball_candidate is not None:  # a refused fix is a ball position too: it moves as the ball would
             z, cov = self._ball_candidate
