@@ -14,6 +14,7 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import tasks  # noqa: E402
+from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noqa: E402
 from tasks.hardware.errors import DeviceLostError, PerceptionError, TransmitterError  # noqa: E402
@@ -26,11 +27,6 @@ from tests.conftest import SMALL  # noqa: E402
 REPO = Path(__file__).resolve().parent.parent
 SPEEDUP = 20.0  # 160 ms of wall time per 3.2 s hold
 
-try:
-    from tasks.behaviors import HandCodedPolicy
-except ImportError:  # pragma: no cover - depends on the behaviour helper's progress
-    HandCodedPolicy = None
-needs_policy = pytest.mark.skipif(HandCodedPolicy is None, reason="tasks.behaviors.HandCodedPolicy is not there yet")
 
 
 class FakeClock:
@@ -110,7 +106,6 @@ def _direct(position: int, policy):
     return np.array(states), sim.task.outcome
 
 
-@needs_policy
 @pytest.mark.parametrize("perception", ["pose", "ego"])
 def test_chain_reproduces_the_simulation(perception):
     policy = HandCodedPolicy()
@@ -215,7 +210,6 @@ def test_cli_emulator_prints_its_pty_and_serves():
         proc.stderr.close()
 
 
-@needs_policy
 @pytest.mark.slow
 def test_hand_coded_behaviour_scores_through_the_emulator():
     """The scoring test on the emulated robot: the paper's hard-coded behaviour scores (10 positions; 2 when small)."""

@@ -58,7 +58,7 @@ def test_progress_line_and_battery_clock(tmp_path):
 
 @pytest.mark.slow
 def test_trials_alternate_and_resume_after_a_crash(tmp_path):
-    imitq_cli = pytest.importorskip("imitq.cli")
+    from imitq import cli as imitq_cli
     from imitq.agent import setup_config
     from imitq.callbacks import Hooks
     from imitq.experiment import ExperimentConfig, run_experiment

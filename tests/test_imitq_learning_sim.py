@@ -28,11 +28,10 @@ def _successes(run_dir) -> int:
 def sim(tmp_path_factory):
     """The soccer state spec, 36 recorded teacher episodes, and a scratch folder."""
     os.environ.setdefault("MUJOCO_GL", "egl")
-    behaviors = pytest.importorskip("tasks.behaviors", reason="tasks.behaviors (the hand-coded teacher) is not there yet")
-    pytest.importorskip("tasks.gym_env", reason="the gymnasium soccer envs are not there yet")
     from imitq.cli_world import sim_ids, soccer_state_spec
     from imitq.dataset import load_teacher_episodes, save_teacher_dataset
     from imitq.teaching import record_teacher_episodes
+    from tasks import behaviors
 
     tmp = tmp_path_factory.mktemp("learning_sim")
     spec = soccer_state_spec()

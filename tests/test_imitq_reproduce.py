@@ -19,7 +19,6 @@ def _rows(run_dir):
 
 def test_reproduce_runs_the_grid_and_skips_finished_runs(tmp_path):
     os.environ.setdefault("MUJOCO_GL", "egl")
-    pytest.importorskip("tasks.gym_env", reason="the gymnasium soccer envs are not there yet")
     from imitq.backends import run_local
     from imitq.reproduce import reproduce
 

@@ -117,7 +117,7 @@ def test_viewer_commands_without_a_display_say_so_in_one_line(tmp_path: Path, ca
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     """`imitq view` and `--rerun spawn` on a headless machine: one line naming what to do instead, exit status 2, and
     no viewer started (it would fail only after starting, with a Rust error; spawn raised a traceback)."""
-    cli = pytest.importorskip("imitq.cli")
+    from imitq import cli
     monkeypatch.setattr(sys, "platform", "linux")
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
@@ -153,7 +153,7 @@ def test_the_native_viewer_is_bound_to_loopback(tmp_path: Path, capsys: pytest.C
                                                 monkeypatch: pytest.MonkeyPatch) -> None:
     """`imitq view` and `--rerun spawn` start rerun's viewer with `--bind 127.0.0.1`: without it the viewer's own gRPC
     server listens on every interface (rr.spawn passes no bind address), which would publish the run to the network."""
-    cli = pytest.importorskip("imitq.cli")
+    from imitq import cli
     log = tmp_path / "viewer_args.jsonl"
     fake = tmp_path / "rerun"
     fake.write_text(_FAKE_VIEWER.format(python=sys.executable, log=str(log)))
@@ -198,8 +198,7 @@ def _drive(rec, env, *, trials: int, actions: int, config: dict) -> list[tuple]:
 
 @pytest.fixture(scope="module")
 def scoring_env():
-    gym = pytest.importorskip("gymnasium")
-    pytest.importorskip("tasks")
+    import gymnasium as gym
     env = gym.make("RoboSapien/ScoringTest-v0")
     yield env
     env.close()
@@ -281,8 +280,7 @@ def test_recorder_without_world_logger_records_curves_only(tmp_path: Path, scori
 
 
 def test_run_experiment_with_the_recorder(tmp_path: Path) -> None:
-    pytest.importorskip("tasks")
-    experiment = pytest.importorskip("imitq.experiment")
+    from imitq import experiment
     from imitq.agent import AgentConfig
     from imitq.cli import soccer_state_spec
     from tasks.rerun_world import WorldLogger
@@ -311,8 +309,7 @@ def test_run_experiment_with_the_recorder(tmp_path: Path) -> None:
 
 
 def test_a_resumed_run_draws_the_same_trials_and_plays_after_the_earlier_part(tmp_path: Path) -> None:
-    pytest.importorskip("tasks")
-    experiment = pytest.importorskip("imitq.experiment")
+    from imitq import experiment
     from imitq.agent import AgentConfig
     from imitq.cli import soccer_state_spec
     from tasks.rerun_world import WorldLogger
@@ -418,8 +415,7 @@ def test_series_name_reads_nested_configs() -> None:
 
 
 def test_imitq_evaluate_with_rerun_and_view_errors(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    pytest.importorskip("tasks.behaviors")
-    cli = pytest.importorskip("imitq.cli")
+    from imitq import cli
     out = tmp_path / "eval"
     code = cli.main(["evaluate", "--policy", "handcoded", "--episodes", "1", "--out", str(out), "--rerun", "ev.rrd",
                      "--rerun-every", "1", "--json"])
@@ -468,8 +464,7 @@ def test_serve_binds_loopback_only_and_stops(tmp_path: Path, monkeypatch: pytest
 def test_two_teach_commands_into_one_folder_are_two_recordings(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     """The same teach command twice (a redone teaching replaces the dataset): the second recording goes to
     teach.part1.rrd and must not merge into the first in the viewer, yet repeating it in a fresh folder repeats it."""
-    pytest.importorskip("tasks.behaviors")
-    cli = pytest.importorskip("imitq.cli")
+    from imitq import cli
 
     def teach(folder: Path) -> None:
         argv = ["-q", "teach", "--episodes", "1", "--seed", "0", "--out", str(folder / "teacher"), "--rerun",

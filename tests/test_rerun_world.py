@@ -369,7 +369,7 @@ def _ball_and_trunk_qpos(env) -> tuple[int, int]:
 
 
 def test_record_episode_dm_control_soccer(tmp_path: Path) -> None:
-    tasks = pytest.importorskip("tasks")
+    import tasks
     env = tasks.load("scoring_test", seed=0)
     path = record_episode(env, lambda s: 0, tmp_path / "sub" / "episode.rrd", seed=0, max_actions=2)
     assert path.is_file()
@@ -399,7 +399,7 @@ def test_record_episode_dm_control_soccer(tmp_path: Path) -> None:
 
 
 def test_an_interrupted_recording_leaves_the_earlier_file_whole(tmp_path: Path) -> None:
-    tasks = pytest.importorskip("tasks")
+    import tasks
     path = record_episode(tasks.load("scoring_test", seed=0), lambda s: 0, tmp_path / "episode.rrd", seed=0,
                           max_actions=1)
     before = path.read_bytes()
@@ -418,8 +418,7 @@ def test_an_interrupted_recording_leaves_the_earlier_file_whole(tmp_path: Path) 
 
 
 def test_record_episode_gymnasium(tmp_path: Path) -> None:
-    gym = pytest.importorskip("gymnasium")
-    pytest.importorskip("tasks")
+    import gymnasium as gym
     env = gym.make("RoboSapien/ScoringTest-v0")
     path = record_episode(env, lambda s: 2, tmp_path / "gym.rrd", seed=3, max_actions=2)
     data = read(path)
@@ -434,7 +433,6 @@ def test_record_episode_gymnasium(tmp_path: Path) -> None:
 
 
 def test_layout_of_the_soccer_scene() -> None:
-    pytest.importorskip("tasks")
     from tasks.soccer import load_physics
 
     model = load_physics().model.ptr
@@ -446,7 +444,6 @@ def test_layout_of_the_soccer_scene() -> None:
 
 
 def test_command_line_records_and_renders_stills(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    pytest.importorskip("tasks")
     out, png = tmp_path / "ep.rrd", tmp_path / "ep.png"
     assert rerun_world.main(["--policy", "0", "--max-actions", "1", "--out", str(out), "--png", str(png)]) == 0
     assert "wrote" in capsys.readouterr().out
@@ -478,7 +475,6 @@ def test_command_line_records_and_renders_stills(tmp_path: Path, capsys: pytest.
 
 
 def test_command_line_prints_the_episodes_outcome_as_recorded(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    pytest.importorskip("tasks")
     out = tmp_path / "ep.rrd"
     assert rerun_world.main(["--position", "3", "--out", str(out)]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -496,7 +492,6 @@ def test_command_line_prints_the_episodes_outcome_as_recorded(tmp_path: Path, ca
 
 
 def test_command_line_refuses_a_position_outside_the_scoring_test(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    pytest.importorskip("tasks")
     with pytest.raises(SystemExit) as exc:
         rerun_world.main(["--task", "training", "--position", "3", "--out", str(tmp_path / "t.rrd")])
     err = capsys.readouterr().err
@@ -514,7 +509,7 @@ def test_command_line_refuses_abbreviated_options(tmp_path: Path, capsys: pytest
 
 def test_command_line_refuses_an_existing_recording_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture,
                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
-    tasks = pytest.importorskip("tasks")
+    import tasks
     out = tmp_path / "ep.rrd"
     out.write_bytes(b"RRF2 an earlier recording")
 
@@ -533,7 +528,6 @@ def test_command_line_refuses_an_existing_recording_before_any_work(tmp_path: Pa
 
 def test_command_line_refuses_a_png_that_cannot_be_written_before_any_work(tmp_path: Path,
                                                                           capsys: pytest.CaptureFixture) -> None:
-    pytest.importorskip("tasks")
     (tmp_path / "afile").write_text("mine")
     (tmp_path / "folder").mkdir()
     for png, why in ((tmp_path / "afile" / "p.png", "is a file, so no file can be written there"),
@@ -546,7 +540,7 @@ def test_command_line_refuses_a_png_that_cannot_be_written_before_any_work(tmp_p
 
 
 def test_record_episode_with_head_camera_views(tmp_path: Path) -> None:
-    tasks = pytest.importorskip("tasks")
+    import tasks
     path = record_episode(tasks.load("scoring_test", seed=1), lambda s: 3, tmp_path / "cam.rrd", camera=True,
                           max_actions=1)
     data = read(path)
@@ -562,7 +556,7 @@ def test_the_logged_head_camera_image_is_the_robots_view(tmp_path: Path) -> None
     plain pinhole render, and its Pinhole carries the lens's camera matrix."""
     import cv2
 
-    tasks = pytest.importorskip("tasks")
+    import tasks
     from tasks.perception.sim import CameraPerception
 
     env = tasks.load("scoring_test", seed=0, position=2)
