@@ -27,7 +27,6 @@ from tasks.gait import ACTION_NAMES, macro_ctrl
 
 THRESHOLD = 0.10
 MAIN = {"walk_forward": 0, "walk_backward": 0, "turn_right": 2, "turn_left": 2}
-COMPONENTS = ("dx", "dy", "dyaw")
 
 
 def relative_changes(coarse: dict, fine: dict) -> dict[str, np.ndarray]:

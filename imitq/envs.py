@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-OUTCOMES = ("success", "failure", "fall", "timeout")
 MACRO_ACTION_S = 3.6  # one macro action (3.2 s gait + 0.4 s pause); duration fallback when an env reports no time
 
 

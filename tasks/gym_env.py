@@ -103,7 +103,6 @@ class SoccerEnv(gym.Env):
         own = {p for p in inspect.signature(SoccerEnv.__init__).parameters if p not in ("self", "task", "task_kwargs")}
         soccer.check_task_arguments(task, task_kwargs, where=GYM_IDS[task], task_label=GYM_IDS,
                                     accepted=own | soccer.task_arguments(task) - {"seed"})
-        self._task_name = task
         self._env = soccer.SUITE[task](seed=None, time_limit=time_limit, variation=variation, **task_kwargs)
         # Frames come from the model's offscreen buffer, which mujoco.Renderer refuses to outgrow; checked here so the
         # error comes at make and names the argument, not at the first render() in MuJoCo's words.

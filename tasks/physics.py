@@ -56,19 +56,11 @@ class SoccerPhysics(engine.Physics):
         """(x, y, z) of the ball's centre."""
         return self.named.data.xpos["ball"].copy()
 
-    def ball_velocity(self) -> np.ndarray:
-        """Linear velocity of the ball (world frame)."""
-        return self.named.data.qvel["ball_root"][:3].copy()
-
     def post_positions(self, goal: str = "opponent_goal") -> tuple[np.ndarray, np.ndarray]:
         """Ground positions (x, y) of the left and right posts, as an attacker facing `goal` sees them."""
         left = self.named.data.site_xpos[f"{goal}_left_post"][:2].copy()
         right = self.named.data.site_xpos[f"{goal}_right_post"][:2].copy()
         return left, right
-
-    def trunk_tilt(self) -> float:
-        """Angle (rad) between the trunk's up axis and the world vertical."""
-        return float(np.arccos(np.clip(self.named.data.xmat["trunk"][8], -1.0, 1.0)))
 
     def measurements(self) -> dict[str, np.ndarray]:
         """The world measurements the state is computed from (ground truth)."""

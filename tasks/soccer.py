@@ -240,7 +240,6 @@ class SoccerTask(base.Task):
         self._adopted: tuple[np.ndarray, np.ndarray] | None = None
         self.last_trajectory: dict[str, np.ndarray] = {}
         self.physics_scales: dict[str, float] = {}
-        self._noise = (0.0, 0.0)
 
     # -- dm_control hooks --------------------------------------------------------------------------------------------
     def action_spec(self, physics: SoccerPhysics) -> specs.DiscreteArray:

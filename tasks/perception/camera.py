@@ -303,11 +303,6 @@ class CameraModel:
         r, t = self.pose_ego(**attitude)
         return self.intrinsics.project((np.asarray(pts_ego, dtype=np.float64) - t) @ r)
 
-    def depth_ego(self, pts_ego: np.ndarray, **attitude: float) -> np.ndarray:
-        """Depth along the optical axis (m) of ego-frame points (..., 3)."""
-        r, t = self.pose_ego(**attitude)
-        return ((np.asarray(pts_ego, dtype=np.float64) - t) @ r)[..., 2]
-
     def to_dict(self) -> dict[str, Any]:
         return {"intrinsics": self.intrinsics.to_dict(), "extrinsics": self.extrinsics.to_dict()}
 

@@ -92,7 +92,7 @@ def ball_ego(det: Detections, cam: CameraModel, ball_radius: float, limits: Limi
     if dist > limits.ball_max_dist:
         return None
     # Range from the apparent size: the sphere's angular radius is asin(r / range).
-    r_cam, t_cam = cam.pose_ego(**attitude)
+    _, t_cam = cam.pose_ego(**attitude)
     centre = np.array([xy[0], xy[1], ball_radius])
     rng = float(np.linalg.norm(centre - t_cam))
     f = 0.5 * (cam.intrinsics.fx + cam.intrinsics.fy)

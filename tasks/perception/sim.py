@@ -73,14 +73,6 @@ class PerceptionStatus:
     time: float = 0.0
     unlabelled_posts: int = 0
 
-    def as_dict(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"frames": self.frames, "time": self.time, "unlabelled_posts": self.unlabelled_posts}
-        for name in TARGETS:
-            t: TargetStatus = getattr(self, name)
-            out[name] = {"visible": t.visible, "confidence": t.confidence, "age_s": t.age_s,
-                         "age_frames": t.age_frames, "ever_seen": t.ever_seen}
-        return out
-
 
 def _rot2(a: float) -> np.ndarray:
     c, s = math.cos(a), math.sin(a)
