@@ -21,8 +21,8 @@ import numpy as np
 from imitq.declare import option, validate
 
 # Resolutions (intervals per dimension) of the paper's feature set, which the paper leaves open. Chosen by measurement
-# (docs/experiments.md): before the shared-feature fix 8/5 beat 6/4 and 10/6 (setup iv, seed 0, 30 trials); on the
-# fixed learner it beat 12/8 and 16/10 (setup iv, tuning seeds 0-9, 125 against 103 and 93 of 200 in trials 1-20).
+# (docs/experiments.md, "The learner"): 8/5 beats 12/8 and 16/10 (setup iv, tuning seeds 0-9, 125 against 103 and 93
+# of 200 scoring successes in trials 1-20), as it had beaten 6/4 and 10/6 on a single seed.
 DEFAULT_RESOLUTION_2D = 8
 DEFAULT_RESOLUTION_3D = 5
 # Upper bounds of the resolutions. An n-D generic feature at resolution e has (e+1)^n weights per head, all held in

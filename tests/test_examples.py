@@ -16,7 +16,7 @@ EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "sb3_dqn.py"
 @pytest.mark.slow
 @pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None, reason="stable-baselines3 not installed")
 def test_sb3_example_trains_and_evaluates():
-    # MUJOCO_GL=egl as on a headless machine: the setting under which SB3's torch/triton used to segfault.
+    # MUJOCO_GL=egl as on a headless machine: the setting under which SB3's torch/triton can segfault (tasks/gl.py).
     res = subprocess.run([sys.executable, str(EXAMPLE), "--dqn-steps", "40", "--ppo-steps", "16", "--n-envs", "2"],
                          capture_output=True, text=True, timeout=900, env={**os.environ, "MUJOCO_GL": "egl"})
     assert res.returncode == 0, res.stderr[-3000:]

@@ -247,7 +247,7 @@ def test_a_hold_rejected_before_a_run_does_not_fail_it():
 
 def test_calibrate_against_the_emulator_takes_its_speedup(tmp_path):
     # `python -m tasks.hardware calibrate --robot serial:///dev/pts/N` without --speedup: holds timed at speed-up 1
-    # against an emulator at 20 were all rejected, and the operator typed in moves that never happened.
+    # against an emulator at 20 would all be rejected, and the operator would type in moves that never happened.
     import io
 
     from tasks.hardware.cli import main

@@ -360,7 +360,7 @@ def test_the_newest_frame_comes_within_a_few_frames_at_any_frame_rate(fps):
 @pytest.mark.parametrize("fps", [10.0, 30.0, 60.0])
 def test_a_read_right_after_another_takes_a_fresh_frame_without_draining(fps):
     # Nothing queues between two reads in a row, so every grab waits for the camera: the wait cannot tell a fresh frame
-    # from a queued one there, and the reader used to drain max_drop frames (20 s at 10 fps).
+    # from a queued one there, and the reader must not drain max_drop frames (20 s at 10 fps).
     from tasks.hardware.tracker import FrameReader
 
     cam = _Camera(fps, queued=4)

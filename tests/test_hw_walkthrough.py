@@ -16,7 +16,7 @@ from tasks.hardware.tracker import parse_tracker_spec
     ("overhead:0?calib=field.json&fall_tilt=40&frame=2", "'frame'"),
 ])
 def test_a_mistyped_tracker_parameter_is_named(spec, named):
-    # A typo beside calib= used to turn the whole query into the stream's own, then ask for the calib= it holds.
+    # A typo beside calib= must be named, not taken for part of the stream's own query (which then lacks the calib=).
     with pytest.raises(ConfigError, match=f"unknown parameter {named}") as e:
         parse_tracker_spec(spec)
     assert "calib=FILE is needed" not in str(e.value)
@@ -255,8 +255,8 @@ def test_clicked_corners_that_cannot_be_the_field_are_refused(tmp_path, corners,
 
 
 def test_a_head_calibration_of_another_aspect_ratio_is_one_line_at_the_first_frame(tmp_path):
-    # Found only when the first frame arrives (inside env.step): it was a bare CameraConfigError, a traceback from
-    # imitq; now a tasks.hardware ConfigError naming the file, exit 2.
+    # Found only when the first frame arrives (inside env.step): a tasks.hardware ConfigError naming the file, exit 2,
+    # not a bare CameraConfigError's traceback from imitq.
     import json
 
     import numpy as np
@@ -276,7 +276,7 @@ def test_a_head_calibration_of_another_aspect_ratio_is_one_line_at_the_first_fra
 
 def test_a_stream_that_stalls_is_one_line(capfd):
     # An MJPEG server that sends 30 frames and then nothing, its connection open (a camera on a hung Wi-Fi link):
-    # OpenCV's "Stream timeout triggered" warning used to come before the tracker's own line.
+    # the tracker's own line is all the user sees, without OpenCV's "Stream timeout triggered" warning before it.
     import socket
     import threading
     import time
@@ -343,7 +343,7 @@ def test_calibrate_field_out_that_cannot_be_written_names_the_option(tmp_path, c
 
 
 def test_a_stop_that_cannot_be_sent_is_one_line_telling_to_use_the_remote(caplog):
-    # The bridge unplugged while the robot walks: the STOP that fails was logged with two chained tracebacks.
+    # The bridge unplugged while the robot walks: the STOP that fails is one line, not two chained tracebacks.
     import logging
 
     from tasks.hardware.errors import DeviceLostError

@@ -60,7 +60,7 @@ def test_a_bad_gait_file_is_one_line_and_exit_2(tmp_path, capsys):
     assert "no such file" in capsys.readouterr().err
     assert main(["-q", "evaluate", "--policy", "handcoded", "--robot", "dry:", "--gait", str(bad)]) == 2
     assert "the real robot walks its own" in capsys.readouterr().err
-    # Every simulation option is refused with a robot, on evaluate too (it used to ignore them there).
+    # Every simulation option is refused with a robot, on evaluate too (not silently ignored).
     assert main(["-q", "evaluate", "--policy", "handcoded", "--robot", "dry:", "--variation", "ball"]) == 2
     assert "no meaning with --robot" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

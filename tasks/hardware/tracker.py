@@ -194,9 +194,9 @@ def detect_markers(image: np.ndarray) -> dict[int, np.ndarray]:
     # 1600 x 1200 view of the field, where corner-point refinement (SUBPIX) read its heading up to 3.9 deg off and the
     # turns 3 % large (benchmarks/bench_hw_calibrate.py; docs/experiments.md, 2026-12-18).
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_CONTOUR
-    # Each cell's bit read from 8 x 8 pixels of the rectified marker instead of 4 x 4: a marker about 20 pixels across
-    # through a soft lens was read in 31-38 of 50 frames, now 49-50 (benchmarks/bench_hw_tracker_sizing.py --blur 1;
-    # docs/experiments.md, 2026-12-18). Only the identification changes: the corners are the contour's either way.
+    # Each cell's bit read from 8 x 8 pixels of the rectified marker, not OpenCV's 4 x 4: a marker about 20 pixels
+    # across through a soft lens is read in 49-50 of 50 frames so, in 31-38 at 4 x 4 (benchmarks/bench_hw_tracker_sizing.py
+    # --blur 1; docs/experiments.md, 2026-12-18). Only the identification changes: the corners are the contour's either way.
     params.perspectiveRemovePixelPerCell = 8
     corners, ids, _ = cv2.aruco.ArucoDetector(markers.dictionary(), params).detectMarkers(grey)
     if ids is None:

@@ -11,7 +11,7 @@
 
 The function `detect.detect` is not re-exported: the name is the module's. Importing this package is light: the
 names below load their module (OpenCV's among them) on first use, so the robot environment and the world model, which
-need only `posts`, run where OpenCV is not installed; `sim` (mujoco rendering) and `real` (cameras) load on first use.
+need only `posts`, do not load OpenCV; `sim` (mujoco rendering) and `real` (cameras) load on first use.
 See tasks/perception/README.md.
 """
 
