@@ -26,10 +26,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-ACTION_NAMES: tuple[str, ...] = ("walk_forward", "walk_backward", "turn_right", "turn_left")
-ACTION_DURATION = 3.2
-PAUSE_DURATION = 0.4
-MACRO_DURATION = ACTION_DURATION + PAUSE_DURATION
+from tasks.actions import ACTION_DURATION, ACTION_NAMES, MACRO_DURATION, PAUSE_DURATION  # noqa: F401 (re-exported)
 
 # The gait writes these actuators; any other actuator in the model (a scene's) gets 0.
 ACTUATOR_NAMES: tuple[str, ...] = (

@@ -42,21 +42,13 @@ from robosapien_io import atomic
 from robosapien_io.args import ENV_SEED
 from robosapien_io.rrd import check_name, new_recording
 from tasks import gl
+from tasks.actions import ACTION_NAMES
 
-ACTION_FALLBACK_NAMES = ("walk_forward", "walk_backward", "turn_right", "turn_left")
 # MuJoCo's viewer shows geom groups 0-2 by default; Menagerie models put collision-only duplicates in group 3.
 _VISIBLE_GROUPS = 3
 _PLANE_THICKNESS = 0.002  # m: a plane is drawn as a thin box whose top face is the plane
 _INFINITE_PLANE_HALF = 10.0  # m: MuJoCo planes of size 0 are infinite; draw them this large
 _LABEL_HEIGHT = 0.3  # m above the robot's root body: where the action label floats
-
-
-def _action_names() -> tuple[str, ...]:
-    try:
-        from tasks.gait import ACTION_NAMES
-    except ImportError:  # the gait module is optional for logging; the order is fixed by the paper
-        return ACTION_FALLBACK_NAMES
-    return tuple(ACTION_NAMES)
 
 
 def _part(name: str) -> str:
@@ -280,7 +272,7 @@ class WorldLogger:
         self._physics: Any = None  # the bound model's physics, which the head camera is built from
         self._cam_entity: str | None = None
         self._label_entity: str | None = None
-        self._action_names = _action_names()
+        self._action_names = ACTION_NAMES
         self._buf = _Buffer()
         self._episode = 0
         self._offset = 0.0  # sim_time of this episode's t = 0

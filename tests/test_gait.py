@@ -340,3 +340,12 @@ def test_calibrate_command_refuses_a_bad_timestep_in_one_line(capsys):
     assert exc.value.code == 2
     assert "python -m tasks.calibrate: error: argument --timestep: expected a number in (0, 3.6], got '-1'" in \
         capsys.readouterr().err
+
+
+def test_the_learner_and_the_robot_time_a_macro_action_as_the_gait_does() -> None:
+    # imitq never imports tasks, so it keeps its own copy; the robot's executor takes the gait's declaration.
+    from imitq.envs import MACRO_ACTION_S
+    from tasks.hardware import executor
+
+    assert MACRO_ACTION_S == MACRO_DURATION == executor.MACRO_ACTION_S == ACTION_DURATION + PAUSE_DURATION
+    assert executor.ACTIONS == ACTION_NAMES and (executor.HOLD_S, executor.PAUSE_S) == (ACTION_DURATION, PAUSE_DURATION)

@@ -35,16 +35,17 @@ import weakref
 from collections.abc import Callable, Iterator
 from types import TracebackType
 
+from tasks import actions
 from tasks.hardware import ir
 from tasks.hardware.errors import EmergencyStop, HardwareError, WatchdogStop
 from tasks.hardware.transmitters import Transmitter
 
 log = logging.getLogger(__name__)
 
-ACTIONS: tuple[str, ...] = ("walk_forward", "walk_backward", "turn_right", "turn_left")
-HOLD_S = 3.2
-PAUSE_S = 0.4
-MACRO_ACTION_S = HOLD_S + PAUSE_S
+ACTIONS = actions.ACTION_NAMES
+HOLD_S = actions.ACTION_DURATION  # the command is held this long (the simulation's gait primitive) ...
+PAUSE_S = actions.PAUSE_DURATION  # ... then the robot stands
+MACRO_ACTION_S = actions.MACRO_DURATION
 KEEPALIVE_S = 60.0  # well inside the few idle minutes after which the robot sleeps (an assumption; see README)
 SIGTERM_EXIT_CODE = 128 + signal.SIGTERM
 
