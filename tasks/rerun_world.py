@@ -51,6 +51,13 @@ _INFINITE_PLANE_HALF = 10.0  # m: MuJoCo planes of size 0 are infinite; draw the
 _LABEL_HEIGHT = 0.3  # m above the robot's root body: where the action label floats
 
 
+def _sim_time(seconds: Any) -> rr.TimeColumn:
+    """The `sim_time` index of a column: seconds, rounded to the nanosecond (rerun's own conversion of float seconds
+    truncates, so 3.6 s became 3.599999999 s and an action's last pose fell just before its outcome)."""
+    ns = np.rint(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
+    return rr.TimeColumn("sim_time", duration=ns.astype("timedelta64[ns]"))
+
+
 def _part(name: str) -> str:
     """A rerun entity-path part from a MuJoCo name (no slashes or odd characters)."""
     return re.sub(r"[^A-Za-z0-9_\-]", "_", name)
@@ -464,7 +471,7 @@ class WorldLogger:
         """Write the episode's buffered data, and its outcome if given."""
         self.flush()
         if outcome is not None and np.isfinite(self._clock):
-            idx = [rr.TimeColumn("sim_time", duration=[self._clock]), rr.TimeColumn("action", sequence=[self._n_actions]),
+            idx = [_sim_time([self._clock]), rr.TimeColumn("action", sequence=[self._n_actions]),
                    rr.TimeColumn("episode", sequence=[self._episode])]
             self._send("outcome", idx, rr.TextLog.columns(text=[f"episode {self._episode}: {outcome}"]))
         self._in_episode = False
@@ -476,13 +483,13 @@ class WorldLogger:
         ep = self._episode
         if b.pose_time and lay is not None:
             t = np.concatenate(b.pose_time)
-            idx = [rr.TimeColumn("sim_time", duration=t), rr.TimeColumn("action", sequence=np.concatenate(b.pose_action)),
+            idx = [_sim_time(t), rr.TimeColumn("action", sequence=np.concatenate(b.pose_action)),
                    rr.TimeColumn("episode", sequence=np.full(t.size, ep))]
             xpos, xquat = np.concatenate(b.pose_xpos), np.concatenate(b.pose_xquat)
             for j, path in enumerate(lay.dynamic_paths):
                 self._send(path, idx, rr.Transform3D.columns(translation=xpos[:, j], quaternion=xquat[:, j]))
         if b.labels:
-            idx = [rr.TimeColumn("sim_time", duration=np.asarray(b.label_time)),
+            idx = [_sim_time(b.label_time),
                    rr.TimeColumn("action", sequence=np.asarray(b.label_action)),
                    rr.TimeColumn("episode", sequence=np.full(len(b.labels), ep))]
             self._send("action", idx, rr.TextLog.columns(text=b.labels))
@@ -490,7 +497,7 @@ class WorldLogger:
                 # The same label floats above the robot in the 3D view (at the static point logged with the geometry).
                 self._send(self._label_entity, idx, rr.Points3D.columns(labels=b.labels))
         if b.time:
-            idx = [rr.TimeColumn("sim_time", duration=np.asarray(b.time)),
+            idx = [_sim_time(b.time),
                    rr.TimeColumn("action", sequence=np.asarray(b.action_index)),
                    rr.TimeColumn("episode", sequence=np.full(len(b.time), ep))]
             self._send("reward", idx, rr.Scalars.columns(scalars=np.asarray(b.reward)))
@@ -574,7 +581,7 @@ class WorldLogger:
             self._log_camera_static(self._model)
         mujoco.mj_camlight(self._model, self._scratch)
         blob = _jpeg(self.head_camera().render_data(self._scratch))
-        self._send(self._cam_entity, [rr.TimeColumn("sim_time", duration=[t]),
+        self._send(self._cam_entity, [_sim_time([t]),
                                       rr.TimeColumn("action", sequence=[self._n_actions]),
                                       rr.TimeColumn("episode", sequence=[self._episode])],
                    rr.EncodedImage.columns(blob=[blob], media_type=["image/jpeg"]))

@@ -278,6 +278,10 @@ def test_decimation_to_rate_hz(tmp_path: Path) -> None:
     t, _ = series(read(path)["world/robot/trunk"], "Transform3D:translation")
     assert t.size == 1 + 2 * int(round(MACRO * 25.0))
     np.testing.assert_allclose(np.diff(t), 0.04, atol=1e-6)
+    # The sim_time stamps are the samples' times to the nanosecond (rerun's own float conversion truncates them).
+    (chunk,) = [c for c in read(path)["world/robot/trunk"] if not c.is_static]
+    ns = chunk.to_record_batch().column("sim_time").cast(pa.int64()).to_numpy()
+    assert np.all(ns % 40_000_000 == 0) and ns[-1] == round(2 * MACRO * 1e9), ns[-3:]
 
 
 def test_series_actions_rewards_and_state(tmp_path: Path) -> None:
