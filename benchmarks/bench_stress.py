@@ -29,6 +29,7 @@ from dm_control.rl import control  # noqa: E402
 import tasks  # noqa: E402
 from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.gait import ACTION_NAMES, MACRO_DURATION  # noqa: E402
+from tasks.soccer import TIME_LIMIT_MAX  # noqa: E402
 from tasks.variation import MAX_SPREAD, Variation  # noqa: E402
 
 STRESS = Variation(**MAX_SPREAD)
@@ -75,6 +76,11 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, name) <= 0:
             print(f"bench_stress: --{name} must be positive, got {getattr(args, name)}", file=sys.stderr)
             return 2
+    most = round(TIME_LIMIT_MAX / MACRO_DURATION)  # an episode's time limit is --actions macro actions
+    if args.actions > most:
+        print(f"bench_stress: --actions must be at most {most} (tasks.soccer.TIME_LIMIT_MAX), got {args.actions}",
+              file=sys.stderr)
+        return 2
     print(f"stress variation (each factor at 1 -/+ v): {STRESS}")
     base = run(args.baseline, args.actions, args.seed, Variation(), "uniform")
     stress = run(args.episodes, args.actions, args.seed + 1, STRESS, "extremes")

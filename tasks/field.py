@@ -91,6 +91,11 @@ class FieldParams:
         return 0.5 * self.width
 
     @property
+    def carpet_half_size(self) -> tuple[float, float]:
+        """m: the carpet's half-length and half-width, the field inside the lines plus the margin."""
+        return self.half_length + self.margin, self.half_width + self.margin
+
+    @property
     def diagonal(self) -> float:
         """m: the diagonal of the box holding the carpet and both goals (a goal deeper than the margin stands out)."""
         half_x = self.half_length + max(self.margin, self.goal_depth + 2.0 * self.net_thickness)
@@ -156,7 +161,7 @@ def _goal(name: str, side: int, p: FieldParams, material: str) -> list[str]:
 
 def field_xml(p: FieldParams = FieldParams()) -> str:
     """MJCF fragment (a whole <mujoco> element, meant for <include>) of the field, both goals and the ball."""
-    hl, hw, lw, m = p.half_length, p.half_width, p.line_width, p.margin
+    hl, hw, lw = p.half_length, p.half_width, p.line_width
     z = 0.0005  # lines sit just above the carpet so they render on top; they have no collision
     lines_xml = [
         f'    <geom name="line_left" class="line" pos="{_v(0, hw, z)}" size="{_v(hl + 0.5 * lw, 0.5 * lw, z)}"/>',
@@ -210,7 +215,7 @@ def field_xml(p: FieldParams = FieldParams()) -> str:
         "  <worldbody>",
         "    <!-- The carpet: the field plus its margin; torsional and rolling friction are MuJoCo's defaults, unused",
         "         (the robot's contacts have condim 3, the ball's priority sets its own). -->",
-        f'    <geom name="carpet" type="plane" size="{_v(hl + m, hw + m, 0.05)}" material="carpet" '
+        f'    <geom name="carpet" type="plane" size="{_v(*p.carpet_half_size, 0.05)}" material="carpet" '
         f'friction="{_v(p.carpet_friction, 0.005, 0.0001)}"/>',
         *lines_xml,
         *_goal("opponent_goal", GOALS["opponent_goal"], p, "goal_yellow"),

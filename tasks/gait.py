@@ -26,7 +26,14 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from tasks.actions import ACTION_DURATION, ACTION_NAMES, MACRO_DURATION, PAUSE_DURATION  # noqa: F401 (re-exported)
+from tasks.actions import (  # noqa: F401 (re-exported: the gait's actions and their one rule)
+    ACTION_DURATION,
+    ACTION_NAMES,
+    MACRO_DURATION,
+    PAUSE_DURATION,
+    check_action,
+    check_actions,
+)
 
 # The gait writes these actuators; any other actuator in the model (a scene's) gets 0.
 ACTUATOR_NAMES: tuple[str, ...] = (
@@ -145,41 +152,6 @@ def _actuator_columns(model: mujoco.MjModel) -> tuple[int, ...]:
             )
         columns.append(matches[0])
     return tuple(columns)
-
-
-def check_action(action: Any, *, name: str = "action") -> int:
-    """`action` as an int, or ValueError naming `name`: the one rule of the dm_control, gymnasium and vector envs.
-
-    An int, a numpy integer or a 0-d integer array in [0, 4), what gymnasium's `Discrete(4).contains` accepts and the
-    tasks' `action_spec` (an int64 `DiscreteArray`) describes; a float, even 2.0, is refused, as `Discrete` refuses it,
-    and so is a bool."""
-    is_int = isinstance(action, int | np.integer) or (
-        isinstance(action, np.ndarray) and action.shape == () and np.issubdtype(action.dtype, np.integer))
-    if isinstance(action, bool) or not is_int or not 0 <= int(action) < len(ACTION_NAMES):
-        raise ValueError(f"{name} must be an int in [0, {len(ACTION_NAMES)}) ({', '.join(ACTION_NAMES)}), got {action!r}")
-    return int(action)
-
-
-def check_actions(actions: Any, n: int) -> np.ndarray:
-    """`n` actions (a vector env's batch) as an int64 array, or ValueError naming the first bad element, actions[i]."""
-    a = np.asarray(actions)
-    if a.shape != (n,):
-        raise ValueError(f"step: expected {n} actions, got shape {a.shape}")
-    if np.issubdtype(a.dtype, np.integer) and bool(((a >= 0) & (a < len(ACTION_NAMES))).all()):
-        return a.astype(np.int64)  # the usual batch, at once; anything else is looked at element by element below
-    if a.dtype != object and not np.issubdtype(a.dtype, np.integer):
-        # A float array's elements are all floats, so the first one says little: name the first that is no action at
-        # all (nan, 1.7, 9), or else say the whole array needs casting.
-        given = isinstance(actions, list | tuple)  # a list's own elements: [0, "a"] is not a string array to the user
-        for i, value in enumerate(list(actions) if given else a.tolist()):
-            if not (isinstance(value, int | float) and not isinstance(value, bool) and float(value).is_integer()
-                    and 0 <= value < len(ACTION_NAMES)):
-                raise ValueError(f"actions[{i}] must be an int in [0, {len(ACTION_NAMES)}) "
-                                 f"({', '.join(ACTION_NAMES)}), got {value!r}{'' if given else f' (in a {a.dtype} array)'}")
-        raise ValueError(f"actions must be ints in [0, {len(ACTION_NAMES)}), got a {a.dtype} array {a.tolist()}; "
-                         "cast it with .astype(int)")
-    return np.array([check_action(a[i], name=f"actions[{i}]")
-                     for i in range(n)], dtype=np.int64)
 
 
 def _check_time_scale(time_scale: float) -> float:

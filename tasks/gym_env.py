@@ -26,7 +26,7 @@ class SoccerEnv(gym.Env):
 
     An action is an int (a Python or numpy integer), as `Discrete.contains` has it: a float, even 2.0, is refused, in
     this env, in `tasks.batch.SoccerVectorEnv` (which names the first bad element, `actions[i]`) and in the dm_control
-    env of `tasks.load` (`tasks.gait.check_action` is the one rule).
+    env of `tasks.load` (`tasks.actions.check_action` is the one rule).
 
     | action | name          | effect (nominal, per action; see models/robosapien/README.md) |
     |--------|---------------|----------------------------------------------------------------|

@@ -41,6 +41,7 @@ TIME_LIMIT = 300.0  # s of simulated time (paper §7)
 # m: the most the robot's trunk moves in one macro action, with room to spare: walk_forward's 12.6 cm nominal
 # (models/robosapien/README.md, primitive table), 14 cm at the slowest gait timing; 4,000 mostly-forward actions of
 # training episodes, nominal and at the variation box's corners, moved it at most 21.5 cm (a fall's last action).
+# An assumption for other `gait_params`: a tuned gait (tasks.sim2real fits a real robot's 10-20 cm) stays within it.
 WALK_PER_ACTION_MAX = 0.3
 # s: the longest episode. Nothing stops the robot walking off the carpet along the floor plane, and an observation
 # holds where it is; the observation space bounds that by OBSERVATION_REACH, leaving the robot what a field does not
@@ -442,7 +443,7 @@ class Training(SoccerTask):
 
     def _situation(self) -> tuple[tuple[float, float, float], tuple[float, float]]:
         f, rng = self._field, self.random
-        xmax, ymax = f.half_length + f.margin - TRAINING_ROBOT_BOX, f.half_width + f.margin - TRAINING_ROBOT_BOX
+        xmax, ymax = (half - TRAINING_ROBOT_BOX for half in f.carpet_half_size)
         bx, by = rng.uniform(*TRAINING_BALL_X), rng.uniform(*TRAINING_BALL_Y)
         for _ in range(10_000):  # rejection sampling keeps the robot on the carpet; most draws are inside
             dist, bearing = rng.uniform(*TRAINING_ROBOT_DIST), rng.uniform(-math.pi, math.pi)

@@ -56,6 +56,7 @@ BAD = [  # (script, argv, what the error line says)
     ("bench_perception", ["--json", "/proc/x.json"], "--json /proc/x.json: no file can be written in /proc"),
     ("bench_perception", ["--json", "TMP"], "is a folder; give a file name"),
     ("bench_perception", ["--seed", "-1"], "--seed: expected a whole number in [0, 4294967295]"),
+    ("bench_stress", ["--actions", "101"], "--actions must be at most 100 (tasks.soccer.TIME_LIMIT_MAX), got 101"),
     ("bench_learner", ["--episodes", "0"], "--episodes: expected a whole number >= 1"),
     ("bench_learner", ["--length", "0"], "--length: expected a whole number >= 1"),
     ("bench_learner", ["--repeats", "0"], "--repeats: expected a whole number >= 1"),

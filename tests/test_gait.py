@@ -342,10 +342,8 @@ def test_calibrate_command_refuses_a_bad_timestep_in_one_line(capsys):
         capsys.readouterr().err
 
 
-def test_the_learner_and_the_robot_time_a_macro_action_as_the_gait_does() -> None:
-    # imitq never imports tasks, so it keeps its own copy; the robot's executor takes the gait's declaration.
+def test_the_learner_times_a_macro_action_as_the_gait_does() -> None:
+    # imitq never imports tasks, so it keeps its own copy (the robot's executor takes tasks.actions' declaration).
     from imitq.envs import MACRO_ACTION_S
-    from tasks.hardware import executor
 
-    assert MACRO_ACTION_S == MACRO_DURATION == executor.MACRO_ACTION_S == ACTION_DURATION + PAUSE_DURATION
-    assert executor.ACTIONS == ACTION_NAMES and (executor.HOLD_S, executor.PAUSE_S) == (ACTION_DURATION, PAUSE_DURATION)
+    assert MACRO_ACTION_S == MACRO_DURATION == ACTION_DURATION + PAUSE_DURATION

@@ -322,7 +322,9 @@ def test_the_goals_have_no_mass_and_the_scene_weighs_the_robot_and_the_ball(fiel
     _close(mujoco.mj_getTotalmass(scene), f"{scene.body('trunk').subtreemass[0] + scene.body('ball').mass[0]:.3f}")
 
 
-@pytest.mark.parametrize("folder", ["robosapien", "field"])
-def test_each_model_ships_its_readme_changelog_and_licence(folder) -> None:
+@pytest.mark.parametrize("folder, describes", [("robosapien", "RoboSapien toy"), ("field", "KidSize-era pitch")])
+def test_each_model_ships_its_readme_changelog_and_licence(folder, describes) -> None:
     for name in ("README.md", "CHANGELOG.md", "LICENSE"):
         assert (MODELS / folder / name).stat().st_size > 0, f"models/{folder}/{name}"
+    licence = _text(MODELS / folder / "LICENSE")
+    assert "Apache License, Version 2.0" in licence and describes in licence  # the licence of this model, not a copy

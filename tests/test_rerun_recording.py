@@ -426,8 +426,8 @@ def test_imitq_evaluate_with_rerun_and_view_errors(tmp_path: Path, capsys: pytes
     assert outcome == result["results"][0]["outcome"]
     _, labels = series(data["action"], "TextLog:text", "sim_time")
     assert len(labels) == result["results"][0]["actions"]
-    # An evaluation learns nothing: no learning curves, and the blueprint sent once the recorder knows the command has
-    # no empty plot waiting for them (the file's default one, made before, keeps the curves' place).
+    # An evaluation learns nothing: no learning curves, and the file's one blueprint, sent once the recorder knows the
+    # command, has no empty plot waiting for them.
     assert not [e for e in data if e.startswith("curves")]
     assert not any("curves" in r for _, rules in view_queries(out / "ev.rrd") for r in rules)
     assert_views_show_data(out / "ev.rrd", set(data))  # and the evaluation's own summaries and config are shown

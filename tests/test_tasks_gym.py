@@ -347,7 +347,8 @@ def test_make_names_a_scene_file_without_the_soccer_elements_not_the_camera(tmp_
         gym.make("RoboSapien/Training-v0", xml_path=empty)
 
 
-def test_the_longest_episode_on_the_largest_field_stays_in_the_observation_space():
+def test_the_longest_episode_and_the_largest_field_stay_in_the_observation_space():
+    # The longest episode walking forward off the carpet (12 m), and the resets of a field just inside the bound.
     from tasks.field import FIELD_DIAGONAL_MAX, FieldParams
     from tasks.soccer import TIME_LIMIT_MAX
 

@@ -216,15 +216,22 @@ def test_an_overhead_trackers_measurements_enter_in_the_field_frame():
 
 
 def test_bad_odometry():
-    with pytest.raises(ValueError, match="odometry: expected an action"):
+    with pytest.raises(ValueError, match=r"^odometry must be an int in \[0, 4\) \(walk_forward, "):
         WorldModel().update(odometry=7)
-    with pytest.raises(ValueError, match="odometry: expected an action in \\[0, 1, 2, 3\\], got True"):
-        WorldModel().update(odometry=True)  # not walk_backward
+    for flag in (True, np.True_):  # not walk_backward
+        with pytest.raises(ValueError, match=r"^odometry must be an int in \[0, 4\)"):
+            WorldModel().update(odometry=flag)
+    wm = WorldModel()
+    wm.reset(robot_pose=(0.0, 0.0, 0.0))
+    wm.update(odometry=np.array(WALK_FORWARD))  # a 0-d integer array, as the envs take it
+    assert wm.pose[0] == pytest.approx(PRIMITIVE_ODOMETRY[WALK_FORWARD][0][0])
 
 
 @pytest.mark.parametrize("name, value", [("ball_ego", (np.nan, 0.0)), ("left_post_ego", (1.0, np.inf)),
                                          ("robot_pose_field", (np.nan, 0.0, 0.0)), ("ball_field", (0.0,)),
-                                         ("line_points_ego", [[0.3, np.nan]]), ("right_post_ego", "near")])
+                                         ("line_points_ego", [[0.3, np.nan]]), ("line_points_ego", np.ones((2, 3))),
+                                         ("right_post_ego", "near"), ("robot_pose_sd", (np.nan, 0.0, 0.0)),
+                                         ("ball_field_sd", -0.1)])
 def test_a_measurement_that_is_not_finite_numbers_is_refused_before_the_filter_moves(name, value):
     wm = WorldModel()
     wm.reset(robot_pose=(-0.6, 0.0, 0.0), ball_xy=(0.0, 0.0))
@@ -240,7 +247,7 @@ def test_the_spreads_stay_within_the_carpet_and_a_turn_when_nothing_is_seen():
     wm.reset()
     for k in range(3000):  # unbounded, the pose's spread would reach 75 m
         wm.update(odometry=k % 4)
-    carpet = max(wm.field.length, wm.field.width) + 2 * wm.field.margin
+    carpet = 2 * max(wm.field.carpet_half_size)
     assert np.all(wm.pose_sd <= np.array([carpet, carpet, 2 * math.pi]) + 1e-9) and wm.ball_sd <= carpet * math.sqrt(2)
     assert max(wm.pose_sd[:2]) > 0.9 * carpet  # at the bound, not far below it
     assert np.all(np.linalg.eigvalsh(wm.pose_cov) >= -1e-9) and np.all(np.isfinite(wm.state()))

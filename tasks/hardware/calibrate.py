@@ -56,8 +56,8 @@ EDGE_MARGIN_M = 0.35
 # a half turn either way (a tracker's is wrapped to [-180, 180) by `tasks.state.pose_displacement`; one typed in may
 # read +180). The world model predicts with these numbers (`odometry_from_calibration`): at 1e6 m its belief was NaN.
 MAX_DISPLACEMENT = {"dx": 1.0, "dy": 1.0, "dyaw": 180.0}
-_DISPLACEMENT_WHY = {"dx": "a primitive moves the robot 10-20 cm", "dy": "a primitive moves the robot 10-20 cm",
-                     "dyaw": "a half turn either way"}
+_MOVES = "a primitive moves the robot 10-20 cm"
+_DISPLACEMENT_WHY = {"dx": _MOVES, "dy": _MOVES, "dyaw": "a half turn either way"}
 
 
 def _stats(samples: list[dict[str, float]]) -> tuple[dict[str, float], dict[str, float]]:

@@ -59,6 +59,7 @@ from typing import Any
 import numpy as np
 
 from tasks import state as state_lib
+from tasks.actions import check_action
 from tasks.field import FieldParams
 from tasks.perception.lines import FieldLines
 from tasks.perception.posts import pose_from_posts, post_positions
@@ -192,9 +193,9 @@ def _check_measurement(name: str, value: Any, size: int | None) -> None:
         z = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         z = np.full(1, np.nan)
-    ok = z.shape == (size,) if size is not None else z.size % 2 == 0
+    ok = z.shape == (size,) if size is not None else z.size == 0 or (z.ndim == 2 and z.shape[1] == 2)
     if not ok or not np.all(np.isfinite(z)):
-        what = f"{size} finite numbers" if size is not None else "finite (x, y) points"
+        what = f"{size} finite numbers" if size is not None else "finite (x, y) points, (n, 2)"
         raise ValueError(f"WorldModel.update: {name} must be {what} (None: not seen), got {value!r}")
 
 
@@ -225,7 +226,7 @@ class WorldModel:
         self.posts = post_positions(self.field)  # (left, right) on the goal line, as the state takes them
         self.own_posts = post_positions(self.field, "own_goal")  # the own goal's, as an attacker facing it sees them
         self.lines = FieldLines(self.field)  # the markings' map
-        carpet = max(self.field.length, self.field.width) + 2 * self.field.margin
+        carpet = 2 * max(self.field.carpet_half_size)  # the carpet's longer side
         self._pose_sd_max, self._ball_sd_max = np.array([carpet, carpet, 2 * math.pi]), np.array([carpet, carpet])
         self.reset()
 
@@ -278,6 +279,14 @@ class WorldModel:
         for name, value in given.items():  # checked before the filter moves: one NaN would poison it for good
             if value is not None:
                 _check_measurement(name, value, shapes[name])
+        for name, sd, shape in (("robot_pose_sd", robot_pose_sd, (3,)), ("ball_field_sd", ball_field_sd, ())):
+            try:
+                s = np.asarray(sd, dtype=np.float64)
+            except (TypeError, ValueError):
+                s = np.full(1, np.nan)
+            if s.shape != shape or not np.all(np.isfinite(s)) or np.any(s < 0):
+                what = "3 finite spreads >= 0" if shape else "a finite spread >= 0"
+                raise ValueError(f"WorldModel.update: {name} must be {what}, got {sd!r}")
         if odometry is not None:
             self.predict(odometry)
         if robot_pose_field is not None:
@@ -310,9 +319,7 @@ class WorldModel:
     # -- prediction ------------------------------------------------------------------------------------------------
     def predict(self, action: int) -> None:
         """The motion model of one executed macro action: the robot's odometry and the ball it may push."""
-        if isinstance(action, bool) or action not in self.odometry:
-            raise ValueError(f"odometry: expected an action in {sorted(self.odometry)}, got {action!r}")
-        action = int(action)
+        action = check_action(action, name="odometry")  # the envs' rule: checked_odometry holds every action
         p = self.params
         mean, sd = self.odometry[action]
         sd = np.maximum(sd * p.odometry_inflation, p.odometry_floor)
