@@ -2,19 +2,22 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from tasks.calibrate import measure_primitives
 from tasks.gait import GaitParams
 from tasks.sim2real import main, tune_gait
+from tests.conftest import handcoded_durations
+
+CALIBRATION = {"walk_forward": {"dx": 0.10, "dy": 0.0, "dyaw": 0.0},  # a robot 20 % shorter in stride and turn
+               "walk_backward": {"dx": -0.07, "dy": 0.0, "dyaw": 0.0},
+               "turn_right": {"dx": 0.0, "dy": 0.0, "dyaw": -25.0},
+               "turn_left": {"dx": 0.0, "dy": 0.0, "dyaw": 25.0}}
 
 
 def test_tune_gait_matches_the_targets():
-    calibration = {"walk_forward": {"dx": 0.10, "dy": 0.0, "dyaw": 0.0},
-                   "walk_backward": {"dx": -0.07, "dy": 0.0, "dyaw": 0.0},
-                   "turn_right": {"dx": 0.0, "dy": 0.0, "dyaw": -25.0},
-                   "turn_left": {"dx": 0.0, "dy": 0.0, "dyaw": 25.0}}
-    params, report = tune_gait(calibration, n=3, iterations=3)
+    params, report = tune_gait(CALIBRATION, n=3, iterations=3)
     for field, r in report.items():
         assert abs(r["after"] / r["target"] - 1) < 0.08, (field, r)
         assert abs(r["after"] - r["target"]) < abs(r["before"] - r["target"]), (field, r)
@@ -27,6 +30,14 @@ def test_tune_gait_matches_the_targets():
     for action, (c, target) in want.items():  # measure_primitives reports cm, cm, deg
         assert tuned[action]["mean"][c] == pytest.approx(target, rel=0.06), (action, tuned[action]["mean"])
         assert nominal[action]["mean"][c] != pytest.approx(target, rel=0.1), (action, nominal[action]["mean"])
+
+
+def test_the_hand_coded_behaviour_scores_on_the_tuned_gait_in_the_time_its_shorter_steps_take():
+    # What the simulation trains and evaluates on for that robot: every scoring-test goal still scored, later than on
+    # the nominal gait (its walks and turns are about 20-25 % shorter, so more of them), but not by more than that.
+    params, _ = tune_gait(CALIBRATION, n=3, iterations=3)
+    tuned, nominal = (float(np.mean(handcoded_durations(range(10), **kw))) for kw in ({"gait_params": params}, {}))
+    assert 1.05 * nominal < tuned < 1.5 * nominal, (tuned, nominal)
 
 
 def test_cli_rejects_a_bad_file(tmp_path, capsys):
