@@ -122,15 +122,14 @@ def get_model_and_assets(field: FieldParams | None = None) -> tuple[str, dict[st
     return (root / "scene.xml").read_text(), assets
 
 
-# The named elements the tasks look up (SoccerPhysics, its `home` keyframe, camera perception), besides the gait's
-# actuators: a scene lacking one would fail later, at a reset, a step or a render, in MuJoCo's words and without the
-# file's name.
+# The named elements every task looks up (SoccerPhysics and its `home` keyframe), besides the gait's actuators: a
+# scene lacking one would fail later, at a reset or a step, in MuJoCo's words and without the file's name. The head
+# camera is camera perception's alone, which names it when a scene lacks it.
 REQUIRED_ELEMENTS: dict[str, tuple[str, ...]] = {
     "body": ("trunk", "ball"),
     "joint": ("root", "ball_root"),
     "geom": ("ball",),
     "site": ("opponent_goal_left_post", "opponent_goal_right_post"),
-    "camera": ("head_cam",),
     "key": ("home",),
 }
 

@@ -401,7 +401,7 @@ def test_a_scene_without_the_soccer_elements_is_refused_naming_the_file_and_what
     empty = tmp_path / "empty.xml"
     empty.write_text("<mujoco><worldbody/></mujoco>")
     lacks = (r"it lacks body 'trunk', body 'ball', joint 'root', joint 'ball_root', geom 'ball', "
-             r"site 'opponent_goal_left_post', site 'opponent_goal_right_post', camera 'head_cam', key 'home', "
+             r"site 'opponent_goal_left_post', site 'opponent_goal_right_post', key 'home', "
              r"the actuators waist_roll_act, .*, r_shoulder_pitch_act \(the tasks need")
     for name in ("scoring_test", "training"):
         with pytest.raises(ValueError, match=rf"^MJCF {re.escape(str(empty))} is not a soccer scene: {lacks}"):
@@ -437,3 +437,19 @@ def test_time_limit_is_capped_where_the_robot_could_walk_out_of_the_observation_
                                              rf"longer episode could walk the robot out of the observation space's "
                                              rf"bounds\), got {re.escape(repr(limit))}$"):
             tasks.load("scoring_test", time_limit=limit)
+
+
+def test_a_scene_without_the_head_camera_plays_from_the_state_and_camera_mode_names_what_it_lacks(tmp_path):
+    import shutil
+
+    from tasks.assets import models_dir
+
+    models = shutil.copytree(models_dir(), tmp_path / "models")
+    robot = models / "robosapien" / "robosapien.xml"
+    text = robot.read_text()
+    assert text.count('<camera name="head_cam"') == 1
+    robot.write_text(re.sub(r'\s*<camera name="head_cam"[^>]*/>', "", text))
+    env = tasks.load("scoring_test", xml_path=models / "scene.xml")
+    assert env.reset().observation["state"].shape == (27,) and env.step(0).reward == -1.0
+    with pytest.raises(ValueError, match="camera 'head_cam' not found in the model"):
+        tasks.load("scoring_test", xml_path=models / "scene.xml", perception="camera").reset()
