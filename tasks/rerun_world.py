@@ -21,12 +21,12 @@ Timelines: `sim_time` (duration: simulated seconds; each logged episode starts w
 ended, so one recording plays like a film of the recorded episodes), `action` (sequence: macro actions logged so far),
 `episode` (sequence: the caller's episode index). Body poses are sampled from the task's `last_trajectory` (qpos at
 50 Hz of simulated time) by `mj_kinematics` on a scratch `MjData`, never from the live simulation state, so logging does
-not perturb the physics. Series are buffered per episode and written column-wise with `send_columns`.
+not perturb the physics. Series are buffered per episode and written column-wise with `send_columns`. The geoms'
+archetypes and the bodies' entity paths come from `tasks.rerun_geometry`.
 """
 
 from __future__ import annotations
 
-import re
 import uuid
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -43,11 +43,8 @@ from robosapien_io.args import ENV_SEED
 from robosapien_io.rrd import check_name, new_recording
 from tasks import gl
 from tasks.actions import ACTION_NAMES
+from tasks.rerun_geometry import Layout, entity_name, geom_archetype, layout, part, visual_geoms, xyzw
 
-# MuJoCo's viewer shows geom groups 0-2 by default; Menagerie models put collision-only duplicates in group 3.
-_VISIBLE_GROUPS = 3
-_PLANE_THICKNESS = 0.002  # m: a plane is drawn as a thin box whose top face is the plane
-_INFINITE_PLANE_HALF = 10.0  # m: MuJoCo planes of size 0 are infinite; draw them this large
 _LABEL_HEIGHT = 0.3  # m above the robot's root body: where the action label floats
 
 
@@ -56,23 +53,6 @@ def _sim_time(seconds: Any) -> rr.TimeColumn:
     truncates, so 3.6 s became 3.599999999 s and an action's last pose fell just before its outcome)."""
     ns = np.rint(np.asarray(seconds, dtype=np.float64) * 1e9).astype(np.int64)
     return rr.TimeColumn("sim_time", duration=ns.astype("timedelta64[ns]"))
-
-
-def _part(name: str) -> str:
-    """A rerun entity-path part from a MuJoCo name (no slashes or odd characters)."""
-    return re.sub(r"[^A-Za-z0-9_\-]", "_", name)
-
-
-def _xyzw(quat_wxyz: np.ndarray) -> np.ndarray:
-    """MuJoCo quaternions are (w, x, y, z); rerun's are (x, y, z, w)."""
-    q = np.asarray(quat_wxyz, dtype=np.float64)
-    return q[..., [1, 2, 3, 0]]
-
-
-def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
-    out = np.zeros(3)
-    mujoco.mju_rotVecQuat(out, np.asarray(v, dtype=np.float64), np.asarray(quat_wxyz, dtype=np.float64))
-    return out
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -113,112 +93,6 @@ def _raw_data(physics: Any) -> mujoco.MjData:
 
 def _physics_time(physics: Any) -> float:
     return float(physics.time()) if callable(getattr(physics, "time", None)) else float(_raw_data(physics).time)
-
-
-# --------------------------------------------------------------------------------------------------------------------
-# Static geometry
-
-
-def _geom_color(model: mujoco.MjModel, g: int) -> np.ndarray:
-    matid = int(model.geom_matid[g])
-    rgba = model.mat_rgba[matid] if matid >= 0 else model.geom_rgba[g]
-    return np.clip(np.round(np.asarray(rgba) * 255.0), 0, 255).astype(np.uint8)
-
-
-def geom_archetype(model: mujoco.MjModel, g: int) -> Any | None:
-    """A rerun archetype drawing geom `g` in its body's frame, or None for types rerun cannot draw (hfield, sdf)."""
-    gtype = int(model.geom_type[g])
-    size = np.asarray(model.geom_size[g], dtype=np.float64)
-    pos = np.asarray(model.geom_pos[g], dtype=np.float64)
-    quat = np.asarray(model.geom_quat[g], dtype=np.float64)
-    q = _xyzw(quat)[None]
-    color = _geom_color(model, g)[None]
-    # Translucent geoms (the goal nets) are drawn as wireframes, so they never hide what is behind them.
-    fill = "solid" if color[0, 3] == 255 else "majorwireframe"
-    T = mujoco.mjtGeom
-    if gtype == T.mjGEOM_PLANE:
-        half = np.where(size[:2] > 0, size[:2], _INFINITE_PLANE_HALF)
-        centre = pos + _rotate(quat, [0.0, 0.0, -0.5 * _PLANE_THICKNESS])
-        return rr.Boxes3D(half_sizes=[[half[0], half[1], 0.5 * _PLANE_THICKNESS]], centers=[centre], quaternions=q,
-                          colors=color, fill_mode=fill)
-    if gtype == T.mjGEOM_BOX:
-        return rr.Boxes3D(half_sizes=[size], centers=[pos], quaternions=q, colors=color, fill_mode=fill)
-    if gtype in (T.mjGEOM_SPHERE, T.mjGEOM_ELLIPSOID):
-        half = np.full(3, size[0]) if gtype == T.mjGEOM_SPHERE else size
-        return rr.Ellipsoids3D(half_sizes=[half], centers=[pos], quaternions=q, colors=color, fill_mode=fill)
-    if gtype == T.mjGEOM_CAPSULE:
-        # rerun's capsule runs from its origin along +z; MuJoCo's is centred on the geom frame.
-        start = pos + _rotate(quat, [0.0, 0.0, -size[1]])
-        return rr.Capsules3D(lengths=[2.0 * size[1]], radii=[size[0]], translations=[start], quaternions=q,
-                             colors=color, fill_mode=fill)
-    if gtype == T.mjGEOM_CYLINDER:
-        return rr.Cylinders3D(lengths=[2.0 * size[1]], radii=[size[0]], centers=[pos], quaternions=q, colors=color,
-                              fill_mode=fill)
-    if gtype == T.mjGEOM_MESH:
-        mid = int(model.geom_dataid[g])
-        v0, nv = int(model.mesh_vertadr[mid]), int(model.mesh_vertnum[mid])
-        f0, nf = int(model.mesh_faceadr[mid]), int(model.mesh_facenum[mid])
-        mat = np.zeros(9)
-        mujoco.mju_quat2Mat(mat, quat)
-        verts = model.mesh_vert[v0:v0 + nv] @ mat.reshape(3, 3).T + pos
-        return rr.Mesh3D(vertex_positions=verts, triangle_indices=model.mesh_face[f0:f0 + nf],
-                         albedo_factor=color[0])
-    return None
-
-
-def visual_geoms(model: mujoco.MjModel, body: int) -> list[int]:
-    """The geoms of `body` to draw: those MuJoCo's viewer shows by default (groups 0-2) if the body has any, else all.
-
-    Menagerie-style models duplicate each shape as a visual geom (group 2) and a collision geom (group 3): drawing only
-    the visible groups avoids the duplicates, while bodies whose only geoms are collision geoms (goal posts) still show.
-    Fully transparent geoms are never drawn.
-    """
-    start, num = int(model.body_geomadr[body]), int(model.body_geomnum[body])
-    if start < 0:
-        return []
-    geoms = [g for g in range(start, start + num) if model.geom_rgba[g][3] > 0 or model.geom_matid[g] >= 0]
-    visible = [g for g in geoms if model.geom_group[g] < _VISIBLE_GROUPS]
-    return visible or geoms
-
-
-def _name(model: mujoco.MjModel, objtype: mujoco.mjtObj, i: int, prefix: str) -> str:
-    name = mujoco.mj_id2name(model, objtype, i)
-    return _part(name) if name else f"{prefix}{i}"
-
-
-@dataclass
-class _Layout:
-    """Where each MuJoCo body goes in the entity tree, computed once per model."""
-
-    dynamic: list[int] = field(default_factory=list)  # bodies with a pose to log per sample
-    dynamic_paths: list[str] = field(default_factory=list)
-    static: list[int] = field(default_factory=list)  # bodies (0 = world) whose pose is fixed
-    static_paths: list[str] = field(default_factory=list)
-    robot_bodies: list[int] = field(default_factory=list)
-    ball_body: int = -1
-
-
-def layout(model: mujoco.MjModel, robot_root: str = "trunk", ball: str = "ball") -> _Layout:
-    """Map bodies to entity paths: robot subtree -> `world/robot/<body>`, ball -> `world/ball`, statics -> `world/field`."""
-    out = _Layout()
-    root = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, robot_root)
-    robot_rootid = int(model.body_rootid[root]) if root >= 0 else -1
-    out.ball_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, ball)
-    for b in range(model.nbody):
-        name = _name(model, mujoco.mjtObj.mjOBJ_BODY, b, "body")
-        moves = b > 0 and (int(model.body_weldid[b]) != 0 or int(model.body_mocapid[b]) >= 0)
-        if b == out.ball_body:
-            path = "world/ball"
-        elif robot_rootid >= 0 and int(model.body_rootid[b]) == robot_rootid:
-            path = f"world/robot/{name}"
-            out.robot_bodies.append(b)
-        elif moves:
-            path = f"world/objects/{name}"
-        else:
-            path = "world/field" if b == 0 else f"world/field/{name}"
-        (out.dynamic if moves else out.static).append(b)
-        (out.dynamic_paths if moves else out.static_paths).append(path)
-    return out
 
 
 # --------------------------------------------------------------------------------------------------------------------
@@ -274,7 +148,7 @@ class WorldLogger:
         self._static_keys: set[tuple] = set()
         self._model: mujoco.MjModel | None = None
         self._scratch: mujoco.MjData | None = None
-        self._layout: _Layout | None = None
+        self._layout: Layout | None = None
         self._head: Any = None  # tasks.perception.sim.CameraPerception: the robot's own view, lens and all
         self._physics: Any = None  # the bound model's physics, which the head camera is built from
         self._cam_entity: str | None = None
@@ -306,7 +180,7 @@ class WorldLogger:
         """The episode layout: the 3D world (and the head camera) beside reward, state and action views."""
         world: Any = rrb.Spatial3DView(name="world", origin="world")
         if self.camera:
-            cam = self._cam_entity or f"world/robot/head/{_part(self.camera_name)}"
+            cam = self._cam_entity or f"world/robot/head/{part(self.camera_name)}"
             world = rrb.Vertical(world, rrb.Spatial2DView(name="head camera", origin=cam), row_shares=[2, 1])
         return rrb.Horizontal(
             world,
@@ -356,11 +230,11 @@ class WorldLogger:
         mujoco.mj_kinematics(model, d)
         for b, path in zip(lay.static + lay.dynamic, lay.static_paths + lay.dynamic_paths, strict=True):
             if b in lay.static and b > 0:
-                self._log(path, rr.Transform3D(translation=d.xpos[b], quaternion=_xyzw(d.xquat[b])), static=True)
+                self._log(path, rr.Transform3D(translation=d.xpos[b], quaternion=xyzw(d.xquat[b])), static=True)
             for g in visual_geoms(model, b):
                 arch = geom_archetype(model, g)
                 if arch is not None:
-                    self._log(f"{path}/{_name(model, mujoco.mjtObj.mjOBJ_GEOM, g, 'geom')}", arch, static=True)
+                    self._log(f"{path}/{entity_name(model, mujoco.mjtObj.mjOBJ_GEOM, g, 'geom')}", arch, static=True)
         if self.camera:
             self._log_camera_static(model)
         if lay.robot_bodies:
@@ -392,9 +266,9 @@ class WorldLogger:
         lay = self._layout
         assert lay is not None
         paths = dict(zip(lay.dynamic + lay.static, lay.dynamic_paths + lay.static_paths, strict=True))
-        self._cam_entity = f"{paths[int(model.cam_bodyid[cam])]}/{_part(self.camera_name)}"
+        self._cam_entity = f"{paths[int(model.cam_bodyid[cam])]}/{part(self.camera_name)}"
         intr = self.head_camera().camera.intrinsics
-        self._log(self._cam_entity, rr.Transform3D(translation=model.cam_pos[cam], quaternion=_xyzw(model.cam_quat[cam])),
+        self._log(self._cam_entity, rr.Transform3D(translation=model.cam_pos[cam], quaternion=xyzw(model.cam_quat[cam])),
                   static=True)
         # The logged images are the robot's view: the wide-angle lens's distorted image (tasks/perception/lens.py).
         # rerun's Pinhole has no distortion model, so it carries the lens's camera matrix (its centre focal length and
@@ -571,7 +445,7 @@ class WorldLogger:
         b.pose_time.append(self._offset + times)
         b.pose_action.append(np.full(times.size, action_index))
         b.pose_xpos.append(xpos)
-        b.pose_xquat.append(_xyzw(xquat))
+        b.pose_xquat.append(xyzw(xquat))
         self._local_last = float(times[-1])
         self._clock = self._offset + self._local_last
 
