@@ -160,10 +160,8 @@ class DmEnvAdapter:
 
 
 def is_dm_env(env: Any) -> bool:
-    try:
-        import dm_env
-    except ImportError:  # pragma: no cover
-        return False
+    import dm_env  # lazily: a gymnasium-only caller never loads it
+
     return isinstance(env, dm_env.Environment) or (hasattr(env, "action_spec") and hasattr(env, "observation_spec")
                                                    and not hasattr(env, "action_space"))
 

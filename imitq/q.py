@@ -31,14 +31,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from imitq.features import FeatureSet, StateSpec
-
-try:  # numba is a declared dependency; the fallback keeps the learner importable (slowly) without it
-    from numba import njit
-except ImportError:  # pragma: no cover
-    def njit(*_a, **_k):
-        return lambda f: f
 
 IDENTITY, MIRROR, HALF = 0, 1, 2
 MODE_NAMES = {"identity": IDENTITY, "mirror": MIRROR, "half": HALF}
