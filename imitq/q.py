@@ -23,7 +23,7 @@ divides alpha by the number of tilings, moves Q(s, a) by eta * delta only on gri
 for a typical input; it started setup iv at half the successes: docs/experiments.md.) With one-hot features |phi|^2 =
 1 and the update is tabular Q-learning exactly.
 
-The hot loops are numba kernels on cached (index, activation) arrays; they fall back to plain Python without numba.
+The hot loops are numba kernels on cached (index, activation) arrays.
 """
 
 from __future__ import annotations

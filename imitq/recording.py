@@ -210,13 +210,13 @@ class Recorder(Callback):
         if prior and callable(resume):
             n = sum(int(r["actions"]) for r in prior)
             resume(n * MACRO_ACTION_S + len(prior), n)  # past the end even if every earlier episode was drawn
-        if "trials" in cfg:  # not `imitq teach` or `evaluate`, which learn nothing
+        curves = "trials" in cfg  # not `imitq teach` or `evaluate`, which learn nothing
+        if curves:
             for name in ("success_rate", "duration_s"):
                 self.stream.log(f"curves/{self._setup}/{self._seed}/{name}",
                                 rr.SeriesLines(names=f"{self._setup} {self._seed}"), static=True)
         # The recording's one blueprint: now that the run's name is known, the learning plots can pick its curves by
         # path, and the summaries show the command's own kinds of episode.
-        curves = "trials" in cfg
         series = [f"curves/{self._setup}/{self._seed}"] if curves else []
         self.stream.send_blueprint(_blueprint(self.world_logger, series, curves=curves, kinds=_kinds(cfg)))
 

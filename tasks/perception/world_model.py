@@ -187,16 +187,27 @@ def _compose(pose: np.ndarray, cov: np.ndarray, mean: np.ndarray, sd: np.ndarray
     return np.array([x + dxy[0], y + dxy[1], _wrap(th + mean[2])]), f @ cov @ f.T + g @ np.diag(sd**2) @ g.T
 
 
-def _check_measurement(name: str, value: Any, size: int | None) -> None:
-    """A measurement as `update` takes it: finite numbers, `size` of them (None: points, x and y each)."""
+# What `update` takes: the shape of each measurement and spread (None: points, (n, 2)).
+_SHAPES: dict[str, tuple[int, ...] | None] = {
+    "ball_ego": (2,), "left_post_ego": (2,), "right_post_ego": (2,), "own_left_post_ego": (2,),
+    "own_right_post_ego": (2,), "line_points_ego": None, "robot_pose_field": (3,), "ball_field": (2,),
+    "robot_pose_sd": (3,), "ball_field_sd": ()}
+
+
+def _checked(name: str, value: Any, *, spread: bool = False) -> np.ndarray:
+    """`value` as a float array of `_SHAPES[name]`, finite (and >= 0 for a `spread`), or ValueError naming `name`."""
+    shape = _SHAPES[name]
     try:
         z = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         z = np.full(1, np.nan)
-    ok = z.shape == (size,) if size is not None else z.size == 0 or (z.ndim == 2 and z.shape[1] == 2)
-    if not ok or not np.all(np.isfinite(z)):
-        what = f"{size} finite numbers" if size is not None else "finite (x, y) points, (n, 2)"
-        raise ValueError(f"WorldModel.update: {name} must be {what} (None: not seen), got {value!r}")
+    ok = z.shape == shape if shape is not None else z.size == 0 or (z.ndim == 2 and z.shape[1] == 2)
+    if not ok or not np.all(np.isfinite(z)) or (spread and np.any(z < 0)):
+        what = "finite (x, y) points, (n, 2)" if shape is None else (
+            f"{shape[0]} finite numbers" if shape else "a finite number")
+        raise ValueError(f"WorldModel.update: {name} must be {what}{' >= 0' if spread else ' (None: not seen)'}, "
+                         f"got {value!r}")
+    return z
 
 
 def _capped(cov: np.ndarray, sd_max: np.ndarray) -> np.ndarray:
@@ -271,39 +282,30 @@ class WorldModel:
         then whatever was measured now. Egocentric measurements (x ahead, y left, m) come from a camera; field-frame
         ones (`robot_pose_field` = (x, y, heading), `ball_field` = (x, y)) from an overhead tracker. None = not seen.
         """
-        shapes = {"ball_ego": 2, "left_post_ego": 2, "right_post_ego": 2, "own_left_post_ego": 2,
-                  "own_right_post_ego": 2, "line_points_ego": None, "robot_pose_field": 3, "ball_field": 2}
         given = {"ball_ego": ball_ego, "left_post_ego": left_post_ego, "right_post_ego": right_post_ego,
                  "own_left_post_ego": own_left_post_ego, "own_right_post_ego": own_right_post_ego,
                  "line_points_ego": line_points_ego, "robot_pose_field": robot_pose_field, "ball_field": ball_field}
-        for name, value in given.items():  # checked before the filter moves: one NaN would poison it for good
-            if value is not None:
-                _check_measurement(name, value, shapes[name])
-        for name, sd, shape in (("robot_pose_sd", robot_pose_sd, (3,)), ("ball_field_sd", ball_field_sd, ())):
-            try:
-                s = np.asarray(sd, dtype=np.float64)
-            except (TypeError, ValueError):
-                s = np.full(1, np.nan)
-            if s.shape != shape or not np.all(np.isfinite(s)) or np.any(s < 0):
-                what = "3 finite spreads >= 0" if shape else "a finite spread >= 0"
-                raise ValueError(f"WorldModel.update: {name} must be {what}, got {sd!r}")
+        # Checked before the filter moves: one NaN would poison it for good.
+        z = {name: _checked(name, value) for name, value in given.items() if value is not None}
+        pose_sd = _checked("robot_pose_sd", robot_pose_sd, spread=True)
+        ball_sd = float(_checked("ball_field_sd", ball_field_sd, spread=True))
         if odometry is not None:
             self.predict(odometry)
-        if robot_pose_field is not None:
-            self._update_pose_direct(np.asarray(robot_pose_field, dtype=np.float64), np.asarray(robot_pose_sd))
-        goals = [("opponent_goal", (left_post_ego, right_post_ego), self.posts)]
+        if "robot_pose_field" in z:
+            self._update_pose_direct(z["robot_pose_field"], pose_sd)
+        goals = [("opponent_goal", ("left_post_ego", "right_post_ego"), self.posts)]
         if self.params.own_goal_posts:
-            goals.append(("own_goal", (own_left_post_ego, own_right_post_ego), self.own_posts))
-        for goal, seen, landmarks in goals:
-            posts = [(np.asarray(z, dtype=np.float64), m) for z, m in zip(seen, landmarks, strict=True) if z is not None]
+            goals.append(("own_goal", ("own_left_post_ego", "own_right_post_ego"), self.own_posts))
+        for goal, names, landmarks in goals:
+            posts = [(z[n], m) for n, m in zip(names, landmarks, strict=True) if n in z]
             if posts:
                 self._update_posts(posts, goal)
-        if line_points_ego is not None and self.params.field_lines and len(line_points_ego):
-            self._update_lines(np.asarray(line_points_ego, dtype=np.float64).reshape(-1, 2))
-        if ball_field is not None:
-            self._update_ball(np.asarray(ball_field, dtype=np.float64), np.eye(2) * ball_field_sd**2)
-        elif ball_ego is not None:
-            self._update_ball_ego(np.asarray(ball_ego, dtype=np.float64))
+        if "line_points_ego" in z and self.params.field_lines and len(z["line_points_ego"]):
+            self._update_lines(z["line_points_ego"])
+        if "ball_field" in z:
+            self._update_ball(z["ball_field"], np.eye(2) * ball_sd**2)
+        elif "ball_ego" in z:
+            self._update_ball_ego(z["ball_ego"])
 
     def update_from(self, measurement: Any, odometry: int | None = None) -> None:
         """One step from a robot environment's `tasks.hardware.perception.Measurement` (any `PerceptionSource`: the
