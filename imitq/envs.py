@@ -83,9 +83,9 @@ class DmEnvAdapter:
     dm_env's `reset()` takes no seed, so seeds and positions reach the environment by duck typing:
 
     - seed: an env whose `task` owns its RNG the dm_control way (`task._random`, a `numpy.random.RandomState`, as
-      `dm_control.suite.base.Task` keeps it) gets that RNG replaced by `RandomState(seed)`, and a task with
-      `select_position` restarts its cycle at 0: what the gymnasium env's seeded reset does (one made without a
-      `position`), so the same seed gives the same situation through either.
+      `dm_control.suite.base.Task` keeps it) is re-seeded by the task's `reseed(seed)` (the soccer tasks': their
+      RNG and the scoring cycle, what the gymnasium env's seeded reset does, so the same seed gives the same
+      situation through either), or else gets that RNG replaced by `RandomState(seed)`.
     - position: the task's `select_position(k)`, else the env's `reset(position=k)` (the robot's).
 
     What cannot reach the env is not pretended: `seeds_reach_env` / `positions_reach_env` say whether a seed / a
@@ -103,19 +103,19 @@ class DmEnvAdapter:
         self.n_actions = int(n)
         task = getattr(env, "task", None)
         self._task = task if isinstance(getattr(task, "_random", None), np.random.RandomState) else None
-        self._select = getattr(self._task, "select_position", None) if self._task is not None else None
+        self._reseed = getattr(self._task, "reseed", None)
+        self._select = getattr(self._task, "select_position", None)
         self._reset_takes_position = "position" in inspect.signature(env.reset).parameters
         self.seeds_reach_env = self._task is not None
         self.positions_reach_env = callable(self._select) or self._reset_takes_position
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> np.ndarray:
         position = (options or {}).get("position")
-        if seed is not None and self._task is not None:
-            # The task draws every situation from its own RNG; re-seeding it (and restarting the scoring cycle) is
-            # how a seeded reset repeats, exactly as tasks.gym_env's reset does it.
+        if seed is not None and callable(self._reseed):
+            self._reseed(int(seed))  # the soccer tasks' own: exactly what tasks.gym_env's seeded reset does
+        elif seed is not None and self._task is not None:
+            # Another dm_control task draws every situation from its own RNG: re-seeding it repeats them.
             self._task._random = np.random.RandomState(int(seed))
-            if callable(self._select):
-                self._select(0)
         if position is not None and callable(self._select):
             self._select(int(position))  # the scoring position k, so a resumed run plays the one it logs
             ts = self.env.reset()

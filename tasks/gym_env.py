@@ -153,10 +153,7 @@ class SoccerEnv(gym.Env):
             seed = soccer.check_seed(seed)
         super().reset(seed=seed)
         if seed is not None:
-            # The task owns its RNG; re-seeding it (and restarting the scoring cycle) makes a seeded reset repeat.
-            task._random = np.random.RandomState(seed)
-            if isinstance(task, soccer.ScoringTest):
-                task.select_position(task.first_position)
+            task.reseed(seed)  # the task owns its RNG (and the scoring cycle): a seeded reset repeats
         if position is not None:
             task.select_position(position)
         ts = self._env.reset()

@@ -241,6 +241,11 @@ class SoccerTask(base.Task):
         self.last_trajectory: dict[str, np.ndarray] = {}
         self.physics_scales: dict[str, float] = {}
 
+    def reseed(self, seed: int) -> None:
+        """Restart the task's draws from `seed` (a whole number in [0, 2**32 - 1]): what a seeded reset does, through
+        gymnasium or a dm_env adapter alike, so the same seed gives the same situations."""
+        self._random = np.random.RandomState(check_seed(seed))
+
     # -- dm_control hooks --------------------------------------------------------------------------------------------
     def action_spec(self, physics: SoccerPhysics) -> specs.DiscreteArray:
         return specs.DiscreteArray(NUM_ACTIONS, dtype=np.int64, name="action")
@@ -430,6 +435,11 @@ class ScoringTest(SoccerTask):
 
     def select_position(self, k: int) -> None:
         self._next = self.checked_position(k)
+
+    def reseed(self, seed: int) -> None:
+        """As every task's, and the scoring cycle restarts at the position the task was made with."""
+        super().reseed(seed)
+        self.select_position(self.first_position)
 
     def _situation(self) -> tuple[tuple[float, float, float], tuple[float, float]]:
         self.position = self._next

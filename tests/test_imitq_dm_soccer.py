@@ -76,3 +76,13 @@ def test_a_dm_env_that_cannot_be_seeded_logs_situation_minus_one(tmp_path):
     run_experiment(CFG, tmp_path, soccer_state_spec(), train_env=env,
                    test_env=_Unseedable(tasks.load("scoring_test", time_limit=LIMIT)))
     assert {r["situation"] for r in metrics_rows(tmp_path)} == {"-1"}
+
+
+def test_a_seeded_dm_reset_restarts_the_scoring_cycle_where_the_gymnasium_one_does():
+    import gymnasium as gym
+
+    adapter = DmEnvAdapter(tasks.load("scoring_test", position=3))
+    genv = gym.make("RoboSapien/ScoringTest-v0", position=3)
+    for seed in (0, 0, 5):  # each seeded reset starts the cycle again at the make-time position
+        np.testing.assert_array_equal(adapter.reset(seed=seed), genv.reset(seed=seed)[0])
+        assert adapter.env.task.position == genv.unwrapped._env.task.position == 3

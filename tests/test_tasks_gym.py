@@ -283,7 +283,9 @@ def test_a_seeded_reset_restarts_the_cycle_at_the_make_time_position():
     assert env.reset(seed=0)[1]["position"] == 3  # as tasks.load("scoring_test", position=3) starts there
     assert env.reset(seed=0, options={"position": 7})[1]["position"] == 7
     assert env.reset(seed=0)[1]["position"] == 3
-    assert tasks.load("scoring_test", position=3).reset().observation is not None
+    dm = tasks.load("scoring_test", position=3)
+    dm.reset()
+    assert dm.task.position == 3
     assert gym.make("RoboSapien/ScoringTest-v0").reset(seed=0)[1]["position"] == 0
 
 
