@@ -11,18 +11,9 @@ import argparse
 from typing import Any
 
 from imitq.declare import check_value, leaf_fields
+from robosapien_io.args import Parser  # noqa: F401 (re-exported: the parser of every imitq command)
 
 DEST_PREFIX = "cfg__"
-
-
-class Parser(argparse.ArgumentParser):
-    """The parser of every imitq command and script: a flag counts only spelt out in full. argparse's default takes
-    a prefix for the flag it begins, so `train --teacher keyboard` (a flag of `teach`) ran as `--teacher-data
-    keyboard` and `--trial 1` as `--trials 1`, silently. `add_subparsers` makes its parsers of the parent's class, so
-    every subcommand refuses prefixes too."""
-
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
-        super().__init__(*args, **{"allow_abbrev": False, **kwargs})
 
 
 def flag_name(path: str) -> str:

@@ -6,9 +6,19 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Callable
-from typing import TypeVar
+from typing import Any, TypeVar
 
 T = TypeVar("T")
+
+
+class Parser(argparse.ArgumentParser):
+    """The parser of every command and script of the project: a flag counts only spelt out in full. argparse's default takes
+    a prefix for the flag it begins, so `train --teacher keyboard` (a flag of `teach`) ran as `--teacher-data
+    keyboard` and `--trial 1` as `--trials 1`, silently. `add_subparsers` makes its parsers of the parent's class, so
+    every subcommand refuses prefixes too."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **{"allow_abbrev": False, **kwargs})
 
 
 def int_at_least(low: int) -> Callable[[str], int]:

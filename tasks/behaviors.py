@@ -8,7 +8,6 @@ Run it: `python -m tasks.behaviors [--task scoring_test] [--episodes 10]` prints
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -17,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from robosapien_io.args import ENV_SEED
+from robosapien_io.args import ENV_SEED, Parser
 from tasks.state import INDEX
 
 WALK_FORWARD, WALK_BACKWARD, TURN_RIGHT, TURN_LEFT = range(4)
@@ -154,8 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     from tasks import TASK_NAMES
     from tasks.soccer import PERCEPTION_MODES, START_POSES
 
-    parser = argparse.ArgumentParser(prog="python -m tasks.behaviors", allow_abbrev=False,
-                                     description="Score the hand-coded behaviour.")
+    parser = Parser(prog="python -m tasks.behaviors",
+                    description="Score the hand-coded behaviour.")
     parser.add_argument("--task", choices=TASK_NAMES, default="scoring_test")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=ENV_SEED, default=0, help="the first episode's reset seed (default 0)")

@@ -11,7 +11,6 @@ counter-clockwise seen from above. A fall is a trunk tilt of more than 45 deg fr
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import sys
 from pathlib import Path
@@ -21,7 +20,7 @@ import numpy as np
 from mujoco import rollout
 
 from robosapien_io import atomic
-from robosapien_io.args import ENV_SEED, int_at_least, number_in
+from robosapien_io.args import ENV_SEED, Parser, int_at_least, number_in
 from tasks.assets import model_path
 from tasks.gait import ACTION_NAMES, MACRO_DURATION, GaitParams, macro_ctrl
 from tasks.physics import sensors_skipped
@@ -233,8 +232,8 @@ def write_readme_table(table: str, readme: Path | None = None) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tasks.calibrate", allow_abbrev=False,
-                                     description=__doc__.split("\n\n")[0])
+    parser = Parser(prog="python -m tasks.calibrate",
+                    description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int_at_least(1), default=100, help="trials per primitive (default 100)")
     parser.add_argument("--seed", type=ENV_SEED, default=0)
     parser.add_argument("--sequence", type=int_at_least(0), default=1000,

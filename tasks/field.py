@@ -7,13 +7,13 @@ Sources and assumptions for each default are in `models/field/README.md`.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from robosapien_io import atomic
+from robosapien_io.args import Parser
 
 # The gymnasium observation space (tasks.gym_env) bounds every position and distance of an observation by this one
 # reach (m), the same for every field and time limit: vector envs, a learner's features and recorded datasets share
@@ -241,8 +241,8 @@ def default_field_path() -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tasks.field", allow_abbrev=False,
-                                     description="Write models/field/field.xml from the default FieldParams.")
+    parser = Parser(prog="python -m tasks.field",
+                    description="Write models/field/field.xml from the default FieldParams.")
     parser.add_argument("--out", type=Path, default=None, help="output path (default: models/field/field.xml)")
     args = parser.parse_args(argv)
     path = args.out or default_field_path()

@@ -39,7 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from robosapien_io import atomic
-from robosapien_io.args import ENV_SEED
+from robosapien_io.args import ENV_SEED, Parser
 from robosapien_io.rrd import check_name, new_recording
 from tasks import gl
 from tasks.actions import ACTION_NAMES
@@ -677,11 +677,10 @@ def render_stills(model: mujoco.MjModel, samples: list[tuple[float, np.ndarray, 
 
 def main(argv: list[str] | None = None) -> int:
     """`python -m tasks.rerun_world`: record one episode of a task to an .rrd file (and optionally a PNG of stills)."""
-    import argparse
 
     import tasks
 
-    parser = argparse.ArgumentParser(prog="python -m tasks.rerun_world", allow_abbrev=False, description=main.__doc__)
+    parser = Parser(prog="python -m tasks.rerun_world", description=main.__doc__)
     parser.add_argument("--task", default="scoring_test", choices=tasks.TASK_NAMES)
     parser.add_argument("--policy", default="handcoded", help="'handcoded', 'random', or an action index 0-3")
     parser.add_argument("--seed", type=ENV_SEED, default=0)

@@ -13,14 +13,13 @@ so a few secant steps on the simulated mean (`tasks.calibrate.measure_primitives
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from pathlib import Path
 
 import numpy as np
 
 from robosapien_io import atomic
-from robosapien_io.args import int_at_least
+from robosapien_io.args import Parser, int_at_least
 from tasks.calibrate import TO_CALIBRATION_UNITS, measure_primitives
 from tasks.gait import GaitParams
 
@@ -78,8 +77,8 @@ def tune_gait(calibration: dict[str, dict[str, float]], params: GaitParams | Non
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tasks.sim2real", allow_abbrev=False,
-                                     description="Fit the gait to a real robot's calibration JSON.")
+    parser = Parser(prog="python -m tasks.sim2real",
+                    description="Fit the gait to a real robot's calibration JSON.")
     parser.add_argument("calibration", type=Path, help="JSON written by `imitq hardware calibrate`")
     parser.add_argument("--out", type=Path, required=True, help="where to write the tuned GaitParams JSON")
     # At least one of each: no iteration would write the untuned gait as if it were fitted, and no repetition has no mean.

@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
-from robosapien_io.args import ENV_SEED, int_at_least, number_in, positive_number
+from robosapien_io.args import ENV_SEED, Parser, int_at_least, number_in, positive_number
 from tasks.hardware import ir
 from tasks.hardware.errors import EXIT_BAD_INPUT, EXIT_OPERATOR, HardwareError, OperatorAbort, exit_status, missing_package
 
@@ -50,16 +50,12 @@ def _marker_px(text: str) -> int:
 
 
 def _parser(prog: str) -> argparse.ArgumentParser:
-    # allow_abbrev=False throughout: a prefix such as --rep would silently stand for --repeats (or for another option
-    # added later), and a subparser does not inherit the setting from its parent.
-    p = argparse.ArgumentParser(prog=prog, description="RoboSapien over infrared: calibrate, emulate, send.",
-                                allow_abbrev=False)
+    # Parser: a prefix such as --rep would silently stand for --repeats (or for another option added later); its
+    # subparsers are of its class, so they refuse prefixes too.
+    p = Parser(prog=prog, description="RoboSapien over infrared: calibrate, emulate, send.")
     sub = p.add_subparsers(dest="command", required=True)
 
-    def command(name: str, summary: str) -> argparse.ArgumentParser:
-        return sub.add_parser(name, help=summary, allow_abbrev=False)
-
-    c = command("calibrate", "measure each primitive's displacement on the robot")
+    c = sub.add_parser("calibrate", help="measure each primitive's displacement on the robot")
     c.add_argument("--robot", required=True, help="transmitter URL: lirc://..., serial://..., dry:")
     c.add_argument("--out", required=True, help="calibration JSON to write")
     c.add_argument("--repeats", type=int_at_least(1), default=5, help="repetitions per action (default 5)")
@@ -67,7 +63,7 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                    help="divide the action timing (rehearsal; default: the emulator's own, else 1)")
     c.add_argument("--tracker", metavar="overhead:SOURCE?calib=FILE", default=None,
                    help="measure each displacement with the overhead camera instead of typing it in (no start mark)")
-    e = command("emulator", "serve the IR bridge protocol on a pty, the robot simulated in MuJoCo")
+    e = sub.add_parser("emulator", help="serve the IR bridge protocol on a pty, the robot simulated in MuJoCo")
     e.add_argument("--speedup", type=positive_number, default=1.0, help="robot seconds per wall second (default 1)")
     e.add_argument("--seed", type=ENV_SEED, default=0, help="the simulation's seed (default 0)")
     e.add_argument("--perception", choices=("pose", "ego"), default="pose",
@@ -86,21 +82,21 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                    help="the simulated robot walks this tasks.gait.GaitParams JSON (a robot unlike the model's own)")
     e.add_argument("--sleep-after", type=positive_number, default=None, metavar="S",
                    help="the robot falls asleep after S seconds of robot time without a frame (default: never)")
-    s = command("send", "send one command: a name or a raw code such as 0xEF")
+    s = sub.add_parser("send", help="send one command: a name or a raw code such as 0xEF")
     s.add_argument("cmd", help=f"one of: {', '.join(ir.COMMANDS)}, or a code 0x80..0xFF")
     s.add_argument("--robot", required=True, help="transmitter URL")
-    command("codes", "print the command table with each frame's timing")
-    f = command("calibrate-field", "the overhead camera's field homography, from corner markers or corners")
+    sub.add_parser("codes", help="print the command table with each frame's timing")
+    f = sub.add_parser("calibrate-field", help="the overhead camera's field homography, from corner markers or corners")
     f.add_argument("--camera", required=True, help="an image file, or a camera index, device, video or stream URL")
     f.add_argument("--out", required=True, help="field calibration JSON to write")
     f.add_argument("--corners", default=None, help="the field's corners in pixels instead of markers: 'u,v u,v u,v u,v' "
                    "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2), or 'click' to click them in a window")
     f.add_argument("--camera-at", default=None, metavar="X,Y,Z",
                    help="the camera's position in the field frame, m (corrects the head marker's parallax)")
-    b = command("battery", "the robot time since the last battery swap of a learning run")
+    b = sub.add_parser("battery", help="the robot time since the last battery swap of a learning run")
     b.add_argument("--run", required=True, help="the run folder (imitq train --out)")
     b.add_argument("--swapped", action="store_true", help="fresh batteries: start the clock again")
-    m = command("markers", "write the tracker's ArUco markers as PNG files to print")
+    m = sub.add_parser("markers", help="write the tracker's ArUco markers as PNG files to print")
     m.add_argument("--out", required=True, help="folder to write marker_<id>.png into")
     m.add_argument("--px", type=_marker_px, default=600, help="marker side in pixels (default 600; at least 6, a pixel "
                    "per cell)")

@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 
 from robosapien_io import atomic
-from robosapien_io.args import int_at_least
+from robosapien_io.args import Parser, int_at_least
 from tasks.field import FieldParams
 from tasks.hardware.errors import (
     EXIT_BAD_INPUT,
@@ -296,16 +296,16 @@ def _write_json(path: Path, data: dict[str, Any]) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tasks.perception.real", allow_abbrev=False,
-                                 description=__doc__.split("\n\n")[0])
+    ap = Parser(prog="python -m tasks.perception.real",
+                description=__doc__.split("\n\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
-    c = sub.add_parser("calibrate", help="intrinsics from checkerboard images", allow_abbrev=False)
+    c = sub.add_parser("calibrate", help="intrinsics from checkerboard images")
     c.add_argument("--images", type=Path, required=True, help="folder of checkerboard photos")
     c.add_argument("--out", type=Path, required=True, help="calibration JSON to write")
     c.add_argument("--board", type=_parse_board, default=(9, 6), help="inner corners COLSxROWS (default 9x6)")
     c.add_argument("--square", type=float, default=0.025, help="square size in metres (default 0.025)")
     c.add_argument("--min-images", type=int_at_least(1), default=5, help="images the board must be found in (default 5)")
-    m = sub.add_parser("measure", help="print the camera's measurements as JSON lines", allow_abbrev=False)
+    m = sub.add_parser("measure", help="print the camera's measurements as JSON lines")
     m.add_argument("--camera", required=True, help="camera index, URL or file VideoCapture opens")
     m.add_argument("--calib", type=Path, required=True, help="the head camera's calibration JSON (calibrate --out)")
     m.add_argument("--frames", type=int_at_least(1), default=10, help="measurements to print (default 10)")
