@@ -23,33 +23,23 @@ class Parser(argparse.ArgumentParser):
 
 def int_at_least(low: int) -> Callable[[str], int]:
     """A whole number >= `low`: `type=int_at_least(1)` for counts, `int_at_least(0)` for trial numbers."""
+    return int_in(low, None)
+
+
+def int_in(low: int, high: int | None) -> Callable[[str], int]:
+    """A whole number in [low, high] (`high` None: no upper bound): `type=int_in(0, 9)`."""
+    expected = f"whole number >= {low}" if high is None else f"whole number in [{low}, {high}]"
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number >= {low}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected a whole number >= {low}, got {text!r}")
+            raise argparse.ArgumentTypeError(f"expected a {expected}, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"expected a {expected}, got {text!r}")
         return value
 
-    parse.__name__ = f"whole number >= {low}"  # argparse names the type in some messages
-    return parse
-
-
-def int_in(low: int, high: int) -> Callable[[str], int]:
-    """A whole number in [low, high]: `type=int_in(0, 9)`."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number in [{low}, {high}], got {text!r}") from None
-        if not low <= value <= high:
-            raise argparse.ArgumentTypeError(f"expected a whole number in [{low}, {high}], got {text!r}")
-        return value
-
-    parse.__name__ = f"whole number in [{low}, {high}]"  # argparse names the type in some messages
+    parse.__name__ = expected  # argparse names the type in some messages
     return parse
 
 
