@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium.vector.utils import batch_space
 
 from robosapien_io.args import SEED_MAX
-from tasks.gait import check_actions
+from tasks.actions import check_actions
 from tasks.gym_env import SoccerEnv
 from tasks.physics import sensors_skipped
 from tasks.soccer import check_seed

@@ -26,14 +26,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from tasks.actions import (  # noqa: F401 (re-exported: the gait's actions and their one rule)
-    ACTION_DURATION,
-    ACTION_NAMES,
-    MACRO_DURATION,
-    PAUSE_DURATION,
-    check_action,
-    check_actions,
-)
+from tasks.actions import ACTION_DURATION, ACTION_NAMES, MACRO_DURATION, check_action  # noqa: F401 (also re-exported)
 
 # The gait writes these actuators; any other actuator in the model (a scene's) gets 0.
 ACTUATOR_NAMES: tuple[str, ...] = (

@@ -38,8 +38,6 @@ def _rotate(quat_wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
     return out
 
 
-
-
 def _geom_color(model: mujoco.MjModel, g: int) -> np.ndarray:
     matid = int(model.geom_matid[g])
     rgba = model.mat_rgba[matid] if matid >= 0 else model.geom_rgba[g]

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from tasks import calibrate
+from tasks.actions import PAUSE_DURATION
 from tasks.assets import model_path
 from tasks.gait import (
     ACTION_DURATION,
     ACTION_NAMES,
     MACRO_DURATION,
-    PAUSE_DURATION,
     GaitParams,
     macro_ctrl,
     neutral_ctrl,

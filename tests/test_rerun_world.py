@@ -16,6 +16,7 @@ import rerun as rr
 from dm_control import mujoco as dm_mujoco
 
 from tasks import rerun_world
+from tasks.rerun_geometry import layout
 from tasks.rerun_world import WorldLogger, record_episode
 from tasks.state import STATE_NAMES
 from tests.rrd_helpers import assert_views_show_data, private_home, read, view_queries  # noqa: F401 (fixture)
@@ -440,7 +441,7 @@ def test_layout_of_the_soccer_scene() -> None:
     from tasks.soccer import load_physics
 
     model = load_physics().model.ptr
-    lay = rerun_world.layout(model)
+    lay = layout(model)
     assert "world/ball" in lay.dynamic_paths
     assert "world/robot/trunk" in lay.dynamic_paths
     assert all(p.startswith(("world/robot/", "world/ball")) for p in lay.dynamic_paths)
