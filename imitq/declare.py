@@ -55,13 +55,21 @@ def check_value(name: str, meta: dict, value: Any) -> None:
         raise ValueError(f"{name} must be {allowed(meta, many=isinstance(value, tuple))}, got {value!r}")
 
 
+def _whole(value: Any) -> bool:
+    """An int (numpy's too, by `__index__`), not a bool."""
+    return not isinstance(value, bool) and hasattr(value, "__index__") and not isinstance(value, float)
+
+
 def validate(obj: Any, prefix: str = "") -> None:
-    """Check every field of a config dataclass (and of nested ones) against its declaration."""
+    """Check every field of a config dataclass (and of nested ones) against its declaration; a field whose default
+    is a whole number takes whole numbers only (1.5 or True would otherwise run as 1)."""
     for f in fields(obj):
         value = getattr(obj, f.name)
         if is_dataclass(value):
             validate(value, prefix=f"{prefix}{f.name}.")
         elif "help" in f.metadata:
+            if _whole(f.default) and not _whole(value):
+                raise ValueError(f"{prefix}{f.name} must be a whole number, got {value!r} ({type(value).__name__})")
             check_value(prefix + f.name, f.metadata, value)
 
 

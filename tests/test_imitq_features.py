@@ -120,3 +120,11 @@ def test_every_subset_of_the_configured_sizes_gets_a_generic_feature():
         FeatureSet.from_spec(spec, FeatureConfig(subset_sizes=(3,)))
     with pytest.raises(ValueError, match=r"subset_sizes must be one or more whole numbers in \[1, 3\], got \(2, 4\)"):
         FeatureConfig(subset_sizes=(2, 4))
+
+
+@pytest.mark.parametrize("value", [8.5, 8.0, True])
+def test_a_whole_number_field_takes_whole_numbers_only(value):
+    # The config mechanism's rule for every field whose default is a whole number (1.5 would run as 1).
+    with pytest.raises(ValueError, match=rf"^resolution_2d must be a whole number, got {value!r} \("):
+        FeatureConfig(resolution_2d=value)
+    assert FeatureConfig(resolution_2d=np.int64(8)).resolution_2d == 8
