@@ -246,14 +246,47 @@ def _load_checkpoint(run_dir: Path) -> tuple[dict, dict[str, np.ndarray], list[d
             raise KeyError(f"expected {', '.join(sorted(missing))}")
         done = int(meta["trials_done"])
         rows = [r for r in _load_rows(run_dir / "metrics.csv") if int(r["trial"]) < done]
+        _check_rows(rows, done)
     except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"{run_dir}: cannot resume, unreadable checkpoint or metrics ({exc}); "
                          "start the run in a new folder") from exc
     return meta, arrays, rows
 
 
+_NUMERIC_FIELDS = ("return", "actions", "duration_s", "success_rate", "mean_success_duration_s",
+                   "training_success_rate", "teacher_in_memory")
+
+
+def _check_rows(rows: list[dict], done: int) -> None:
+    """ValueError unless `rows` are the two complete episodes of each of trials 0..done-1, in order. A resume carries
+    these rows on: a truncated, emptied or edited metrics.csv would otherwise become part of the finished run."""
+    if len(rows) != 2 * done:
+        raise ValueError(f"metrics.csv holds {count(len(rows), 'episode')} of the {2 * done} the checkpoint's "
+                         f"{count(done, 'trial')} played")
+    for i, row in enumerate(rows):
+        expected = {"trial": str(i // 2), "kind": ("training", "scoring")[i % 2], "episode": str(i)}
+        if None in row or any(row.get(k) is None for k in METRICS_FIELDS):  # a cut row, or one with extra cells
+            raise ValueError(f"metrics.csv row {i + 1} is incomplete")
+        if any(row[k] != v for k, v in expected.items()):
+            raise ValueError(f"metrics.csv row {i + 1} is not episode {i} (trial {i // 2}, {expected['kind']})")
+        for k in _NUMERIC_FIELDS:
+            try:
+                float(row[k])
+            except ValueError:  # a cell cut short or emptied
+                raise ValueError(f"metrics.csv row {i + 1}: {k} is not a number ({row[k]!r})") from None
+
+
 def _has_checkpoint(run_dir: Path) -> bool:
     return (run_dir / "checkpoint.npz").is_file() or (run_dir / "checkpoint.json").is_file()
+
+
+def _played_past_first_trial(run_dir: Path) -> bool:
+    """Whether metrics.csv holds more than trial 0's rows. Those alone are what a crash before the first checkpoint
+    leaves (metrics are written first), and a resume plays that trial again; more mean the checkpoint went missing."""
+    try:
+        return len(_load_rows(run_dir / "metrics.csv")) > 2
+    except (OSError, ValueError, csv.Error):
+        return False
 
 
 def completed_rows(run_dir: Path) -> list[dict]:
@@ -266,8 +299,13 @@ def read_config(cfg_path: Path) -> ExperimentConfig:
     """A run folder's config.json, through the dataclass, so options added since the run started are at their
     defaults. Raises ValueError (one line) where it cannot be read."""
     try:
-        return ExperimentConfig.from_json(json.loads(cfg_path.read_text()))
-    except (OSError, TypeError, KeyError, ValueError) as exc:
+        data = json.loads(cfg_path.read_text())
+        if not isinstance(data, dict):
+            raise TypeError(f"expected a JSON object, got {type(data).__name__}")
+        return ExperimentConfig.from_json(data)
+    except KeyError as exc:
+        raise ValueError(f"{cfg_path}: unreadable run configuration (no field {exc})") from exc
+    except (OSError, TypeError, ValueError) as exc:
         raise ValueError(f"{cfg_path}: unreadable run configuration ({exc})") from exc
 
 
@@ -370,7 +408,13 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         differences = config_differences(cfg_path, cfg_json)
         if differences:
             raise ResumeRefused(cfg_path, differences)
-    elif not resume and (ck_json.exists() or (run_dir / "metrics.csv").exists()):
+    elif resume and _has_checkpoint(run_dir):  # nothing would say which configuration the checkpoint was trained under
+        raise ValueError(f"{run_dir}: cannot resume, the checkpoint has no config.json beside it; "
+                         "start the run in a new folder")
+    if resume and not _has_checkpoint(run_dir) and _played_past_first_trial(run_dir):
+        raise ValueError(f"{run_dir}: cannot resume, its checkpoint is missing and its metrics.csv shows trials "
+                         "played: resuming would play them again; restore checkpoint.npz or start in a new folder")
+    if not resume and (ck_json.exists() or (run_dir / "metrics.csv").exists()):
         raise RunExists(run_dir)
 
     train = adapt(train_env if train_env is not None else config.train_env, **config.env_kwargs)
@@ -530,14 +574,33 @@ class _ParentWatch(Callback):
         self.check()
 
 
+def parent_watch(job: dict) -> tuple[Callback, ...]:
+    """The callbacks that stop a pool job at its next episode once its parent is gone (checked at once): none for a
+    job that no pool handed out (no "parent_pid": a Ray task, or one run in the calling process)."""
+    if job.get("parent_pid") is None:
+        return ()
+    watch = _ParentWatch(job["parent_pid"])
+    watch.check()
+    return (watch,)
+
+
+def _finished_summary(path: Path) -> dict | None:
+    """A run folder's summary.json, or None where there is none or it cannot be read: the summary is written last,
+    from the checkpoint's state, so a damaged one is written again by resuming (which plays no trial once all are
+    done)."""
+    try:
+        summary = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return summary if isinstance(summary, dict) else None
+
+
 def run_job(job: dict) -> dict:
     """One run from plain data (picklable for a process pool): {"config", "run_dir", "spec"}, and "parent_pid" in a
     pool, whose death stops the run at its next episode; resumes if it can."""
     import os
 
-    watch = _ParentWatch(job["parent_pid"]) if job.get("parent_pid") is not None else None
-    if watch is not None:
-        watch.check()
+    watch = parent_watch(job)
     os.environ.setdefault("MUJOCO_GL", "egl")
     cfg = ExperimentConfig.from_json(job["config"])
     run_dir = Path(job["run_dir"])
@@ -554,12 +617,10 @@ def run_job(job: dict) -> dict:
         if differences:
             raise ValueError(f"{run_dir} holds a run whose configuration differs in {described(differences)}; "
                              "give the grid another --out, or remove the folder")
-    done = run_dir / "summary.json"
-    if done.is_file():
-        summary = json.loads(done.read_text())
-        if summary.get("trials") == cfg.trials:
-            return {"run_dir": str(run_dir), **summary, "skipped": True}
+    summary = _finished_summary(run_dir / "summary.json")
+    if summary is not None and summary.get("trials") == cfg.trials:
+        return {"run_dir": str(run_dir), **summary, "skipped": True}
     resume = (run_dir / "config.json").is_file()
     summary = run_experiment(cfg, run_dir, spec, teacher=teacher, resume=resume, progress=False,
-                             callbacks=() if watch is None else (watch,))
+                             callbacks=watch)
     return {"run_dir": str(run_dir), **summary}

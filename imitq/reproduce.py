@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from imitq.atomic import make_folder
+from imitq.callbacks import Callback
 from imitq.config import MEMORY_SIZE, SETUPS, SUCCESS_WINDOW
 from imitq.presets import DEFAULT_PRESET, agent_config
 from imitq.words import count, noun
@@ -64,7 +65,8 @@ def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence
     return jobs
 
 
-def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: dict[str, Any] | None = None) -> str:
+def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: dict[str, Any] | None = None,
+                   callbacks: Sequence[Callback] = ()) -> str:
     """OUT/teacher, recorded with the hand-coded behaviour on training situations (seed 0) unless it is there, under
     the same conditions (`env_kwargs`: perception, variation) as the grid's runs."""
     from imitq.dataset import has_teacher_dataset
@@ -78,7 +80,8 @@ def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: 
 
         train_id, scoring_id = sim_ids()
         kw = dict(env_kwargs or {})
-        eps = record_teacher_episodes(hand_coded(), adapt(train_id, **kw), episodes, seed=0, progress=progress)
+        eps = record_teacher_episodes(hand_coded(), adapt(train_id, **kw), episodes, seed=0, progress=progress,
+                                      callbacks=callbacks)
         save_teacher_dataset(path, eps, description="hand-coded teacher episodes",
                              info={"teacher": "scripted", "seed": 0, "env_kwargs": kw},
                              env_id=train_id, eval_env_id=scoring_id)
@@ -86,8 +89,12 @@ def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: 
 
 
 def record_teacher(job: dict) -> dict:
-    """A grid's teacher job (`kind` "teacher", run by a backend like the runs): `ensure_teacher` in a worker."""
-    return {"teacher": ensure_teacher(Path(job["out"]), job["episodes"], progress=False, env_kwargs=job["env_kwargs"])}
+    """A grid's teacher job (`kind` "teacher", run by a backend like the runs): `ensure_teacher` in a worker, which
+    stops, as a run does, once the pool's process is gone ("parent_pid")."""
+    from imitq.experiment import parent_watch
+
+    return {"teacher": ensure_teacher(Path(job["out"]), job["episodes"], progress=False, env_kwargs=job["env_kwargs"],
+                                      callbacks=parent_watch(job))}
 
 
 def with_teacher_job(out: Path, runs: list[dict], episodes: int, env_kwargs: dict[str, Any] | None) -> list[dict]:
@@ -124,7 +131,7 @@ def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) 
             f"learner {learn_s:.0f} s ({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
 
 
-def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = MEMORY_SIZE,
+def reproduce(out: str | Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = MEMORY_SIZE,
               progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
     """Teach (once, where a run of the grid learns from the teacher and no `teacher_data` is given), run the grid
     (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
@@ -133,6 +140,7 @@ def reproduce(out: Path, *, jobs: int = 1, teacher_data: str | None = None, teac
     from imitq.dataset import has_teacher_dataset, holds_only_a_dataset
     from imitq.figures import make_figures
 
+    out = Path(out)
     if backend is None:
         from imitq.backends import run_local as backend
     spec = soccer_state_spec()

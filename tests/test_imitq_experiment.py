@@ -20,7 +20,7 @@ from imitq.features import FeatureSet
 from imitq.q import ActionMap, LinearQ
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_imitq_toys import GridSoccerEnv, chain_spec, grid_spec, grid_state, planner_episodes  # noqa: E402
+from test_imitq_toys import GridSoccerEnv, PlannerTeacher, chain_spec, grid_spec, grid_state, planner_episodes  # noqa: E402
 
 from tests.conftest import metrics_rows, policy_weights  # noqa: E402
 
@@ -132,6 +132,71 @@ def test_a_resume_that_cannot_continue_names_the_folder(tmp_path, teacher_episod
         run(few, "iv", 2, teacher_episodes[:2], seed=1, resume=True)
 
 
+def _cut(text: str) -> str:
+    return text[:-30]
+
+
+def _without_trial_1(text: str) -> str:
+    lines = text.splitlines(keepends=True)
+    return "".join(lines[:3] + lines[5:])  # the header, trial 0's two rows, then trial 2's
+
+
+def _trial_0_twice(text: str) -> str:
+    lines = text.splitlines(keepends=True)
+    return "".join(lines[:3] + lines[1:3] + lines[5:])
+
+
+@pytest.mark.parametrize("damage,match", [
+    (_cut, r"metrics.csv row 6: \w+ is not a number|metrics.csv row 6 is incomplete"),
+    (_without_trial_1, "metrics.csv holds 4 episodes of the 6 the checkpoint's 3 trials played"),
+    (lambda text: "", "metrics.csv holds 0 episodes of the 6"),
+    (_trial_0_twice, r"metrics.csv row 3 is not episode 2 \(trial 1, training\)"),
+])
+def test_a_resume_refuses_metrics_that_are_not_the_checkpoint_s_trials(tmp_path, teacher_episodes, damage, match):
+    """A resume carries the finished trials' rows on: a damaged metrics.csv would become the finished run's."""
+    part = tmp_path / "part"
+    run(part, "iv", 3, teacher_episodes, seed=1)
+    metrics = part / "metrics.csv"
+    metrics.write_text(damage(metrics.read_text()))
+    damaged = metrics.read_bytes()
+    with pytest.raises(ValueError, match=r"part: cannot resume, unreadable checkpoint or metrics \(" + match):
+        run(part, "iv", 6, teacher_episodes, seed=1, resume=True)
+    assert metrics.read_bytes() == damaged  # refused before anything is written
+
+
+@pytest.mark.parametrize("config, says", [("[]", "expected a JSON object, got list"), ("{}", "no field 'agent'"),
+                                          ('{"agent"', "Expecting")])
+def test_a_damaged_config_is_named_on_resume(tmp_path, teacher_episodes, config, says):
+    run(tmp_path, "iv", 1, teacher_episodes)
+    (tmp_path / "config.json").write_text(config)
+    with pytest.raises(ValueError, match=rf"config.json: unreadable run configuration \({says}"):
+        run(tmp_path, "iv", 2, teacher_episodes, resume=True)
+    assert (tmp_path / "config.json").read_text() == config
+
+
+def test_a_resume_without_config_or_checkpoint_is_refused_unless_only_trial_0_would_repeat(tmp_path, teacher_episodes):
+    no_config, no_checkpoint, first, whole = (tmp_path / n for n in ("no_config", "no_checkpoint", "first", "whole"))
+    for folder in (no_config, no_checkpoint):
+        run(folder, "iv", 3, teacher_episodes, seed=1)
+    # without config.json nothing says what the checkpoint was trained under: another gamma would go on from it
+    (no_config / "config.json").unlink()
+    with pytest.raises(ValueError, match=r"no_config: cannot resume, the checkpoint has no config.json beside it"):
+        run(no_config, "iv", 6, teacher_episodes, seed=1, gamma=0.5, resume=True)
+    assert not (no_config / "config.json").exists()
+    # three trials played and their checkpoint gone: a resume would play them all again
+    for name in ("checkpoint.npz", "checkpoint.json"):
+        (no_checkpoint / name).unlink()
+    with pytest.raises(ValueError, match=r"no_checkpoint: cannot resume, its checkpoint is missing"):
+        run(no_checkpoint, "iv", 6, teacher_episodes, seed=1, resume=True)
+    # a crash before the first checkpoint leaves trial 0's rows only (metrics come first): that trial is played again
+    run(first, "iv", 1, teacher_episodes, seed=1)
+    for name in ("checkpoint.npz", "checkpoint.json", "summary.json"):
+        (first / name).unlink()
+    assert run(first, "iv", 3, teacher_episodes, seed=1, resume=True)["resumed_from_trial"] == 0
+    run(whole, "iv", 3, teacher_episodes, seed=1)
+    assert (first / "metrics.csv").read_bytes() == (whole / "metrics.csv").read_bytes()
+
+
 def test_a_run_whose_teacher_data_cannot_be_read_writes_nothing(tmp_path, teacher_episodes):
     """A failed start leaves no config.json: the corrected command's --resume would refuse it as another
     configuration (one that differs in teacher_data)."""
@@ -161,6 +226,21 @@ def test_a_grid_does_not_reuse_a_folder_that_holds_another_configuration(tmp_pat
         run_job(job)
     (tmp_path / "config.json").write_text(json.dumps(cfg.to_json()))  # the same configuration: finished, skipped
     assert run_job(job)["skipped"]
+
+
+@pytest.mark.parametrize("summary", ["[1, 2]", '{"trials": 2, "set', ""])
+def test_a_grid_run_whose_summary_is_damaged_writes_it_again_from_its_checkpoint(tmp_path, summary):
+    from imitq.experiment import run_job
+
+    run(tmp_path, "iii", 2, ())  # the grid world's run; the job below plays no trial, so its envs are never stepped
+    cfg = ExperimentConfig(agent=setup_config("iii"), trials=2)
+    job = {"config": cfg.to_json(), "run_dir": str(tmp_path), "spec": SPEC.to_json()}
+    metrics = (tmp_path / "metrics.csv").read_bytes()
+    (tmp_path / "summary.json").write_text(summary)
+    again = run_job(job)
+    assert not again.get("skipped") and again["resumed_from_trial"] == 2  # no trial played again
+    assert json.loads((tmp_path / "summary.json").read_text())["trials"] == 2
+    assert (tmp_path / "metrics.csv").read_bytes() == metrics
 
 
 def test_a_robot_run_is_not_resumed_in_the_simulation_nor_the_reverse(tmp_path):
@@ -377,6 +457,29 @@ def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_pat
     run(tmp_path / "r", "iii", 4, (), resume=True)
     run(tmp_path / "whole", "iii", 4, ())
     assert metrics_rows(tmp_path / "r") == metrics_rows(tmp_path / "whole")
+
+
+def test_the_grid_s_teacher_job_stops_when_its_parent_is_gone(tmp_path):
+    from imitq.experiment import ParentGone, _ParentWatch
+    from imitq.reproduce import record_teacher
+    from imitq.teaching import record_teacher_episodes
+
+    job = {"kind": "teacher", "out": str(tmp_path), "episodes": 1, "env_kwargs": {}, "parent_pid": os.getppid() + 1_000_000}
+    with pytest.raises(ParentGone):  # queued: records nothing
+        record_teacher(job)
+    assert not (tmp_path / "teacher").exists()
+    watch, started = _ParentWatch(os.getppid()), []
+
+    class Orphan(Callback):  # the parent "dies" once the second attempt has begun
+        def on_episode_start(self, trial, kind, index, env):
+            started.append(index)
+            if index == 1:
+                watch.parent_pid = -1
+
+    env = GridSoccerEnv("training")
+    with pytest.raises(ParentGone):
+        record_teacher_episodes(PlannerTeacher(env), env, 5, seed=0, progress=False, callbacks=[Orphan(), watch])
+    assert started == [0, 1]
 
 
 def test_every_seed_stream_of_a_run_is_its_own():
