@@ -238,37 +238,79 @@ def _duration_text(seconds: float | None, label: str) -> str:
 
 
 # -- teach ------------------------------------------------------------------------------------------------------------
+def _teaching_so_far(out: Path, conditions: dict[str, Any]) -> Any:
+    """`teach --resume`: the recording kept in `out` (its episodes and attempts), checked to be one of the same
+    teacher, seed and conditions; an empty one where `out` holds no dataset yet."""
+    from imitq.dataset import TeacherDataError, has_teacher_dataset, load_teacher_episodes, teacher_info
+    from imitq.teaching import Teaching
+
+    if not has_teacher_dataset(out):
+        return Teaching()
+    try:
+        info = teacher_info(out)
+        episodes = load_teacher_episodes(out)
+    except TeacherDataError as exc:
+        raise CliError(f"--resume: {exc}") from exc
+    if not isinstance(info.get("attempts"), int):
+        raise CliError(f"--resume: {out} does not record its attempts (a dataset written elsewhere or by an earlier "
+                       "version): record into a new --out")
+    differ = [f"{k} ({info.get(k)!r} in the dataset, {v!r} asked)" for k, v in conditions.items() if info.get(k) != v]
+    if differ:
+        raise CliError(f"--resume: {out} was recorded with another {'; '.join(differ)}")
+    return Teaching(episodes, info["attempts"])
+
+
 def cmd_teach(args: argparse.Namespace) -> int:
     from imitq.dataset import TeacherDataError, check_replaceable, save_teacher_dataset
-    from imitq.teaching import TeachingError, record_teacher_episodes
+    from imitq.teaching import Teaching, TeachingError, record_teacher_episodes
 
     out = Path(args.out)
     try:  # before any episode: a robot's teaching run is not to be lost to a bad --out
         check_replaceable(out)
     except TeacherDataError as exc:
         raise CliError(f"--out: {exc}") from exc
+    env_kwargs = _sim_options(args)
+    conditions = {"teacher": args.teacher, "seed": args.seed, "robot": args.robot, "env_kwargs": env_kwargs}
+    so_far = _teaching_so_far(out, conditions) if args.resume else Teaching()
+    kept = len(so_far.episodes)
     teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
     train_env = _env(args, "training")
     env_ids = (None, None) if args.robot else _sim_ids()
-    # A teaching run is never resumed, so it is a recording of its own, apart from earlier ones in the folder.
+
+    def save() -> None:
+        eps = so_far.episodes
+        save_teacher_dataset(out, eps, description=count(len(eps), f"successful {args.teacher} teacher episode"),
+                             info={**conditions, "attempts": so_far.attempts},
+                             env_id=env_ids[0], eval_env_id=env_ids[1], env_kwargs=env_kwargs)
+
+    # A teaching run is a recording of its own, apart from earlier ones in the folder (a resumed one too).
     callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."), resumable=False)
     for cb in callbacks:
         cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
     try:
-        eps = record_teacher_episodes(teacher, train_env, args.episodes, args.seed, progress=not args.quiet,
-                                      callbacks=callbacks)
-    except TeachingError as exc:
-        raise CliError(str(exc)) from exc
+        record_teacher_episodes(teacher, train_env, args.episodes, args.seed, progress=not args.quiet,
+                                callbacks=callbacks, so_far=so_far)
+    except BaseException as exc:
+        # Whatever ended it (Ctrl-C, a lost link, the operator's quit, too few successes), the episodes recorded are
+        # kept: on a robot they are hours of teaching. --resume goes on from them.
+        if len(so_far.episodes) > kept:
+            save()
+            print(f"imitq: kept {count(len(so_far.episodes), 'teacher episode')} of {args.episodes} in {out}; "
+                  "the same command with --resume records the rest", file=sys.stderr)
+        if isinstance(exc, TeachingError):
+            raise CliError(str(exc)) from exc
+        raise
     finally:
         for cb in callbacks:
             cb.on_run_end()
         _close(train_env)
         if args.teacher == "keyboard":
             teacher.close()  # the terminal back in its normal mode, whatever ended the teaching
-    env_kwargs = _sim_options(args)
-    save_teacher_dataset(out, eps, description=count(len(eps), f"successful {args.teacher} teacher episode"),
-                         info={"teacher": args.teacher, "seed": args.seed, "robot": args.robot, "env_kwargs": env_kwargs},
-                         env_id=env_ids[0], eval_env_id=env_ids[1], env_kwargs=env_kwargs)
+    eps = so_far.episodes
+    if args.resume and len(eps) == kept:
+        print(f"{out} holds {count(kept, 'teacher episode')} already; none recorded")
+        return 0
+    save()
     mean_len = sum(len(e) for e in eps) / len(eps)
     print(f"wrote {count(len(eps), 'teacher episode')} (mean {mean_len:.1f} actions) to {out}")
     return 0
@@ -314,6 +356,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     agent = agent_from_args(args)
     if agent.needs_teacher and not args.teacher_data:
         raise CliError(f"setup {agent.setup} needs --teacher-data DIR (create it with `imitq teach --out DIR`)")
+    if args.teacher_data and not agent.needs_teacher:  # config.json would name a teacher the run never saw
+        raise CliError(f"--teacher-data: setup {agent.setup} learns from no teacher (setups ii and iv do); leave it out")
     out = Path(args.out) if args.out else DEFAULT_LOGS / f"setup-{agent.setup}_seed{args.seed}"
     if args.window is None:  # a resumed run keeps its own; a new one takes the paper's for where it runs
         args.window = ((_resumed_window(out) if args.resume else None)
@@ -508,6 +552,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed of the training situations' reset seeds (default %(default)s)")
     t.add_argument("--teacher", choices=("scripted", "keyboard"), default="scripted",
                    help="the hand-coded behaviour, or you at the keyboard (default %(default)s)")
+    t.add_argument("--resume", action="store_true",
+                   help="go on from the episodes an interrupted teach kept in --out (the same options)")
     _add_world(t)
     _add_rerun(t)
     t.set_defaults(func=cmd_teach)
@@ -581,8 +627,8 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-# How an interrupted command picks up where it stopped; teach and evaluate start again from the beginning.
-_RESUME_HINT = {"train": " (the run resumes with --resume)",
+# How an interrupted command picks up where it stopped; evaluate starts again from the beginning.
+_RESUME_HINT = {"train": " (the run resumes with --resume)", "teach": " (teach --resume goes on from the episodes kept)",
                 "reproduce": " (the same command again skips finished runs and resumes the others)"}
 
 

@@ -237,6 +237,26 @@ def teacher_conditions(path: str | Path) -> dict[str, Any] | None:
     return {"robot": info.get("robot") or None, "env_kwargs": info.get("env_kwargs") or {}}
 
 
+def _info(folder: Path) -> Any:
+    """The info file `teach` wrote in a dataset's folder, as parsed ({} where there is none)."""
+    if not (folder / INFO_FILE).is_file():
+        return {}
+    try:
+        return json.loads((folder / INFO_FILE).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise TeacherDataError(f"{folder / INFO_FILE}: not valid JSON ({exc})") from exc
+
+
+def teacher_info(path: str | Path) -> dict[str, Any]:
+    """What `teach` recorded beside the dataset at `path` (teacher, seed, robot, env_kwargs, attempts), {} where it
+    recorded nothing; TeacherDataError where that cannot be read."""
+    folder = _find_dataset(Path(path))
+    info = _info(folder)
+    if not isinstance(info, dict):
+        raise TeacherDataError(f"{folder / INFO_FILE}: expected a JSON object")
+    return info
+
+
 def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_actions: int | None = None,
                           successful_only: bool = False) -> list[Episode]:
     """Read the teacher episodes of the dataset at `path` (the folder `teach` wrote, the dataset's folder, or its
@@ -258,12 +278,7 @@ def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_acti
         raise TeacherDataError(f"{p}: observations have shape {shape}, the learner's state has ({state_dim},)")
     if n_actions is not None and getattr(act_space, "n", None) != n_actions:
         raise TeacherDataError(f"{p}: action space {act_space}, expected Discrete({n_actions})")
-    info: dict[str, Any] = {}
-    if (folder / INFO_FILE).is_file():
-        try:
-            info = json.loads((folder / INFO_FILE).read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise TeacherDataError(f"{folder / INFO_FILE}: not valid JSON ({exc})") from exc
+    info = _info(folder)
     legacy = info.get("episodes", []) if isinstance(info, dict) else None
     if not isinstance(legacy, list) or not all(isinstance(m, dict) for m in legacy):
         raise TeacherDataError(f"{folder / INFO_FILE}: expected a JSON object whose 'episodes' (if any) is a list of "

@@ -25,7 +25,7 @@ def allowed(meta: dict, *, many: bool = False) -> str:
     lo, hi = meta.get("low"), meta.get("high")
     if many:
         bounds = (f" in [{lo:g}, {hi:g}]" if hi is not None else f" >= {lo:g}") if lo is not None else ""
-        return f"one or more whole numbers{bounds}"
+        return f"one or more different whole numbers{bounds}"
     if lo is not None and hi is not None:
         return f"a number in {'(' if meta.get('low_open') else '['}{lo:g}, {hi:g}]"
     if lo is not None:
@@ -49,8 +49,8 @@ def check_value(name: str, meta: dict, value: Any) -> None:
             ok = value <= hi
     elif isinstance(value, tuple):
         lo, hi = meta.get("low"), meta.get("high")
-        ok = bool(value) and all(isinstance(v, int) and (lo is None or v >= lo) and (hi is None or v <= hi)
-                                 for v in value)
+        ok = bool(value) and len(set(value)) == len(value) and all(
+            isinstance(v, int) and (lo is None or v >= lo) and (hi is None or v <= hi) for v in value)
     if not ok:
         raise ValueError(f"{name} must be {allowed(meta, many=isinstance(value, tuple))}, got {value!r}")
 

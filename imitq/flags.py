@@ -24,6 +24,9 @@ def _dest(path: str) -> str:
     return DEST_PREFIX + path.replace(".", "__")
 
 
+_KINDS = {tuple: "whole numbers separated by commas (2,3)", int: "a whole number", float: "a number", str: "text"}
+
+
 def _parser_of(path: str, meta: dict, kind: type, label: str | None = None):
     def parse(text: str) -> Any:
         try:
@@ -36,7 +39,7 @@ def _parser_of(path: str, meta: dict, kind: type, label: str | None = None):
             else:
                 value = text
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{label or flag_name(path)} expects {kind.__name__} ({text!r})") from None
+            raise argparse.ArgumentTypeError(f"{label or flag_name(path)} expects {_KINDS[kind]}, got {text!r}") from None
         try:
             check_value(path, meta, value)
         except ValueError as exc:

@@ -38,7 +38,7 @@ def test_variant_values_take_their_declared_types():
     _, agent = _sweep().variant_config("iv", 0.98, "v:gamma=1,symmetry=false,features.resolution_1d=12")
     assert agent.gamma == 1.0 and isinstance(agent.gamma, float) and agent.symmetry is False
     assert agent.features.resolution_1d == 12
-    with pytest.raises(ValueError, match="features.resolution_1d expects int"):
+    with pytest.raises(ValueError, match="features.resolution_1d expects a whole number"):
         _sweep().variant_config("iv", 0.98, "v:features.resolution_1d=1.5")
 
 

@@ -117,7 +117,7 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--trials", "-3"], "whole number >= 0"),
     (["train", "--setup", "i", "--gamma", "1.5"], r"gamma must be a number in \(0, 1\]"),
     (["train", "--setup", "i", "--gamma", "nan"], r"gamma must be a number in \(0, 1\]"),
-    (["train", "--setup", "i", "--eta", "abc"], "--eta expects float"),
+    (["train", "--setup", "i", "--eta", "abc"], "--eta expects a number"),
     (["train", "--setup", "i", "--eta", "0"], "eta must be a finite number > 0"),
     (["train", "--setup", "i", "--epsilon", "-0.1"], r"epsilon must be a number in \[0, 1\]"),
     (["reproduce", "--step-norm", "l2"], "unrecognized arguments: --step-norm"),
@@ -126,11 +126,12 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--resolution-2d", "100000"], r"features.resolution_2d must be a number in \[1, 100\]"),
     (["train", "--setup", "i", "--resolution-3d", "31"], r"features.resolution_3d must be a number in \[1, 30\]"),
     (["train", "--setup", "i", "--window", "99999999999"], "argument --window: expected a whole number <= 10000"),
-    (["reproduce", "--subset-sizes", "2,x"], "--subset-sizes expects tuple"),
+    (["reproduce", "--subset-sizes", "2,x"], "--subset-sizes expects whole numbers separated by commas"),
     # each size is checked where the flag is read, so the message names the flag
     (["train", "--setup", "i", "--subset-sizes", "2,9"],
-     r"argument --subset-sizes: features.subset_sizes must be one or more whole numbers in \[1, 3\], got \(2, 9\)"),
+     r"argument --subset-sizes: features.subset_sizes must be one or more different whole numbers in \[1, 3\], got \(2, 9\)"),
     (["reproduce", "--subset-sizes", "0"], r"argument --subset-sizes: .* in \[1, 3\], got \(0,\)"),
+    (["train", "--setup", "i", "--subset-sizes", "2,2"], r"different whole numbers in \[1, 3\], got \(2, 2\)"),
     (["train", "--setup", "i", "--preset", "dqfd"], "invalid choice"),
     (["reproduce", "--gamma", "0.9"], "unrecognized arguments: --gamma 0.9"),  # the grid sets gamma (--gammas)
     # a prefix is not its flag: `--teacher` (teach's) is not `--teacher-data`, `--trial` not `--trials`
@@ -153,6 +154,9 @@ def test_bad_arguments_exit_2(argv, match, capsys):
     err = capsys.readouterr().err
     assert __import__("re").search(match, err), err
     assert "Traceback" not in err
+    # one line, from the subcommand's parser, whose --help lists the flags it takes (not argparse's usage block)
+    prog = f"imitq {argv[0]}" if argv[0] in ("train", "teach", "evaluate", "reproduce") else "imitq"
+    assert err.count("\n") == 1 and err.startswith(f"{prog}: error: ") and err.endswith(f" (see {prog} --help)\n"), err
 
 
 def test_no_parser_of_the_command_line_takes_a_prefix_for_a_flag():
@@ -182,6 +186,8 @@ def test_train_without_setup_and_bad_combinations_exit_2(capsys):
     (["reproduce", "--teacher-data", "OUT", "--teacher-episodes", "3", "--out", "OUT"],
      "--teacher-episodes sizes the teacher the grid records: with --teacher-data it records none"),
     (["reproduce", "--backend", "ray", "--jobs", "2", "--out", "OUT"], "--jobs is the local pool's number of processes"),
+    (["train", "--setup", "iii", "--teacher-data", "OUT", "--out", "OUT"],
+     "--teacher-data: setup iii learns from no teacher (setups ii and iv do); leave it out"),
 ])
 def test_a_flag_nothing_would_read_is_refused_in_one_line(tmp_path, capsys, argv, message):
     """A flag given where the command ignores it: one line, exit 2, before anything runs or is written."""
@@ -588,6 +594,44 @@ def test_an_interrupted_command_says_how_it_resumes_only_where_it_can(monkeypatc
     assert main(command) == 130
     err = capsys.readouterr().err.strip()
     assert err.startswith("imitq: interrupted") and (hint in err if hint else err == "imitq: interrupted"), err
+
+
+def test_an_interrupted_teach_keeps_its_episodes_and_resume_records_the_rest_as_one_run_would(tmp_path, capsys,
+                                                                                              monkeypatch):
+    import numpy as np
+
+    import imitq.experiment
+    from imitq.dataset import load_teacher_episodes, teacher_info
+
+    whole, part = tmp_path / "whole", tmp_path / "part"
+    assert main(["-q", "teach", "--out", str(whole), "--episodes", "3"]) == 0
+    play, calls = imitq.experiment.run_episode, []
+
+    def interrupted_at_the_third_attempt(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return play(*args, **kwargs)
+
+    monkeypatch.setattr(imitq.experiment, "run_episode", interrupted_at_the_third_attempt)
+    assert main(["-q", "teach", "--out", str(part), "--episodes", "3"]) == 130
+    err = capsys.readouterr().err
+    kept = len(load_teacher_episodes(part))
+    assert kept >= 1 and f"kept {kept} teacher episode" in err and "with --resume records the rest" in err, err
+    assert teacher_info(part)["attempts"] == 2
+    monkeypatch.setattr(imitq.experiment, "run_episode", play)
+    assert main(["-q", "teach", "--out", str(part), "--episodes", "3", "--seed", "1", "--resume"]) == 2
+    assert "recorded with another seed (0 in the dataset, 1 asked)" in capsys.readouterr().err
+    assert main(["-q", "teach", "--out", str(part), "--episodes", "3", "--resume"]) == 0
+    a, b = load_teacher_episodes(whole), load_teacher_episodes(part)
+    assert len(a) == len(b) == 3 and teacher_info(part)["attempts"] == teacher_info(whole)["attempts"]
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x.states, y.states)
+        np.testing.assert_array_equal(x.actions, y.actions)
+        assert x.meta == y.meta
+    capsys.readouterr()
+    assert main(["-q", "teach", "--out", str(part), "--episodes", "2", "--resume"]) == 0
+    assert "holds 3 teacher episodes already; none recorded" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("taught, noted", [({}, False), ({"perception": "camera"}, True)])

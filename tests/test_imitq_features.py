@@ -118,7 +118,7 @@ def test_every_subset_of_the_configured_sizes_gets_a_generic_feature():
     assert [dims for dims, _ in fs.groups] == [(0,), (1,), (0, 1), (0,), (1,), (2,), (0, 1), (0, 2), (1, 2)]
     with pytest.raises(ValueError, match="exceeds representation size 2"):
         FeatureSet.from_spec(spec, FeatureConfig(subset_sizes=(3,)))
-    with pytest.raises(ValueError, match=r"subset_sizes must be one or more whole numbers in \[1, 3\], got \(2, 4\)"):
+    with pytest.raises(ValueError, match=r"subset_sizes must be one or more different whole numbers in \[1, 3\], got \(2, 4\)"):
         FeatureConfig(subset_sizes=(2, 4))
 
 
