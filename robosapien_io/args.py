@@ -1,12 +1,13 @@
-"""Argument types shared by the project's command lines (argparse `type=`): a bad value is argparse's one-line usage
-error naming the option, with the same wording in every command."""
+"""The parser and argument types shared by the project's command lines (argparse `type=`): a bad value is one line
+naming the option, with the same wording in every command."""
 
 from __future__ import annotations
 
 import argparse
 import math
+import sys
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 T = TypeVar("T")
 
@@ -19,6 +20,28 @@ class Parser(argparse.ArgumentParser):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **{"allow_abbrev": False, **kwargs})
+
+    def parse_args(self, args: Any = None, namespace: Any = None) -> argparse.Namespace:  # type: ignore[override]
+        argv = list(sys.argv[1:] if args is None else args)
+        ns, extra = self.parse_known_args(argv, namespace)
+        if extra:  # said by the parser whose part of the line holds it: a subcommand's --help lists its own flags
+            self._parser_of(argv, argv.index(extra[0]), ns).error(f"unrecognized arguments: {' '.join(extra)}")
+        return ns
+
+    def _parser_of(self, argv: list[str], at: int, ns: argparse.Namespace) -> argparse.ArgumentParser:
+        """The parser of the subcommand that word `at` of `argv` comes after (innermost), or this one."""
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                name = getattr(ns, action.dest, None)
+                chosen = action.choices.get(name or "")
+                if chosen is not None and name in argv[:at]:
+                    return chosen._parser_of(argv, at, ns) if isinstance(chosen, Parser) else chosen
+        return self
+
+    def error(self, message: str) -> NoReturn:
+        # One line: argparse's default puts the whole usage first, 16 lines for `imitq reproduce`, above the one that
+        # says what is wrong; --help is named for the rest.
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def int_at_least(low: int) -> Callable[[str], int]:

@@ -24,7 +24,7 @@ def test_an_abbreviated_option_is_refused(argv, says, capsys, tmp_path, monkeypa
     monkeypatch.chdir(tmp_path)
     assert cli.main(argv, stdin=io.StringIO("q\n")) == 2  # taken for --robot, calibrate would prompt: q quits it
     err = capsys.readouterr().err
-    assert f"error: {says}\n" in err and "Traceback" not in err, err
+    assert f"error: {says} (see " in err and err.count("\n") == 1 and "Traceback" not in err, err  # one line
     assert not list(tmp_path.iterdir())
 
 

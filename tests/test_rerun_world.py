@@ -500,7 +500,7 @@ def test_command_line_refuses_a_position_outside_the_scoring_test(tmp_path: Path
     with pytest.raises(SystemExit) as exc:
         rerun_world.main(["--task", "training", "--position", "3", "--out", str(tmp_path / "t.rrd")])
     err = capsys.readouterr().err
-    assert exc.value.code == 2 and "error: --position applies to --task scoring_test only, not training\n" in err
+    assert exc.value.code == 2 and "error: --position applies to --task scoring_test only, not training (see " in err
     assert "Traceback" not in err and not list(tmp_path.iterdir())
 
 
