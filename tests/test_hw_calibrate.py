@@ -48,7 +48,7 @@ def _answers(bad_first: bool = True) -> str:
 def _executor():
     clock = Clock()
     tx = DryTransmitter(clock=clock)
-    return tx, ActionExecutor(tx, clock=clock, sleep=clock.sleep, watchdog_s=None, handle_sigterm=False)
+    return tx, ActionExecutor(tx, clock=clock, sleep=clock.sleep, watchdog_s=None, handle_signals=False)
 
 
 def test_calibration_runs_each_action_and_averages(tmp_path):

@@ -78,6 +78,29 @@ def test_tracked_calibration_measures_the_robots_true_displacements(tmp_path):
     assert not (tmp_path / "calib.json.partial").exists()
 
 
+class AsleepBackend(DmControlBackend):
+    """A robot that takes no command (asleep, out of the transmitter's range, flat batteries): it never moves."""
+
+    def step(self, action: int) -> None:
+        pass
+
+
+def test_a_robot_that_never_moves_is_not_calibrated(tmp_path, capsys):
+    rig = EmulatedRig(AsleepBackend(seed=0, cameras=SimCameras(views=("overhead",))), tmp_path)
+    try:
+        out = tmp_path / "calib.json"
+        printed = io.StringIO()
+        status = hw_main(["calibrate", "--robot", rig.url, "--out", str(out), "--repeats", "1", "--tracker",
+                          rig.tracker_spec()], stdin=io.StringIO("\n" * 10), stdout=printed)
+    finally:
+        rig.close()
+    # zeros would have been a calibration of a robot that stands still, which the world model then predicts with
+    assert status != 0 and not out.exists()
+    err = capsys.readouterr().err
+    assert "no valid measurement for [walk_forward 1/1] after 5 tries" in err, err
+    assert printed.getvalue().count("the robot did not move") + err.count("the robot did not move") == 5
+
+
 def test_a_typed_progress_file_is_not_continued_by_the_tracker(tmp_path):
     progress = tmp_path / "calib.json.partial"
     progress.write_text(json.dumps({"schema": "robosapien-calibration-partial/1", "hold_s": 3.2, "pause_s": 0.4,

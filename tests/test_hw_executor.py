@@ -16,7 +16,7 @@ import pytest
 from tasks.hardware import ir
 from tasks.hardware.emulator import Emulator, PtyServer, TcpServer
 from tasks.hardware.errors import EmergencyStop, TransmitterError, WatchdogStop
-from tasks.hardware.executor import SIGTERM_EXIT_CODE, ActionExecutor, emergency_stop_all
+from tasks.hardware.executor import ActionExecutor, emergency_stop_all
 from tasks.hardware.transmitters import DryTransmitter, SerialTransmitter, open_transmitter
 from tests.test_hw_transmitters import FakeBridge
 
@@ -42,7 +42,7 @@ class FakeTime:
 def _executor(speedup: float = 1.0, **kw):
     t = FakeTime()
     tx = DryTransmitter(clock=t.clock)
-    ex = ActionExecutor(tx, speedup=speedup, clock=t.clock, sleep=t.sleep, watchdog_s=None, handle_sigterm=False,
+    ex = ActionExecutor(tx, speedup=speedup, clock=t.clock, sleep=t.sleep, watchdog_s=None, handle_signals=False,
                         **kw)
     return t, tx, ex
 
@@ -92,7 +92,7 @@ def test_bad_actions_are_refused_before_anything_is_sent(bad):
                                        ({"watchdog_s": 0}, "watchdog_s")])
 def test_bad_configuration(kw, field):
     with pytest.raises(ValueError, match=field):
-        ActionExecutor(DryTransmitter(), handle_sigterm=False, **kw)
+        ActionExecutor(DryTransmitter(), handle_signals=False, **kw)
 
 
 @pytest.mark.parametrize("error", [RuntimeError("controller bug"), KeyboardInterrupt()])
@@ -102,7 +102,7 @@ def test_stop_is_sent_when_the_hold_is_interrupted(error):
     def sleep(dt: float) -> None:
         raise error
 
-    ex = ActionExecutor(tx, sleep=sleep, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, sleep=sleep, watchdog_s=None, handle_signals=False)
     with pytest.raises(type(error)):
         ex.execute(0)
     assert tx.sent == ["walk_forward", "stop"]
@@ -117,7 +117,7 @@ def test_stop_is_sent_when_the_command_itself_fails():
             super()._send(code)
 
     tx = FlakyTx()
-    ex = ActionExecutor(tx, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, watchdog_s=None, handle_signals=False)
     with pytest.raises(TransmitterError):
         ex.execute(1)
     assert tx.sent == ["stop"]  # the failing walk_backward may have reached the robot: STOP anyway
@@ -141,7 +141,7 @@ def test_watchdog_stops_a_robot_whose_controller_hangs():
         time.sleep(1.0 if calls["n"] == 1 else dt)  # the controller hangs for 1.0 s in the middle of a hold
 
     # Generous margins: on a loaded 2-core CI machine a thread can wake 100+ ms late.
-    ex = ActionExecutor(tx, hold_s=1.6, pause_s=0.0, watchdog_s=0.3, sleep=sleep, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=1.6, pause_s=0.0, watchdog_s=0.3, sleep=sleep, handle_signals=False)
     t0 = time.monotonic()
     with pytest.raises(WatchdogStop):  # when the controller wakes up, it learns its action was cut short
         ex.execute(0)
@@ -156,7 +156,7 @@ def test_watchdog_stops_a_robot_whose_controller_hangs():
 
 def test_watchdog_stays_quiet_while_the_controller_ticks():
     tx = DryTransmitter()
-    ex = ActionExecutor(tx, hold_s=0.6, pause_s=0.1, watchdog_s=0.5, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=0.6, pause_s=0.1, watchdog_s=0.5, handle_signals=False)
     ex.execute(2)
     time.sleep(0.8)  # idle and stopped: nothing to guard
     assert tx.sent == ["turn_right", "stop"] and ex.watchdog_trips == 0
@@ -173,7 +173,7 @@ def test_a_slow_stop_on_the_link_is_no_stall():
             super()._send(code)
 
     tx = SlowStopTx()
-    ex = ActionExecutor(tx, hold_s=0.3, pause_s=0.5, watchdog_s=0.3, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=0.3, pause_s=0.5, watchdog_s=0.3, handle_signals=False)
     ex.execute(0)
     assert tx.sent == ["walk_forward", "stop"] and ex.watchdog_trips == 0 and ex.actions_done == 1
     ex.close()
@@ -247,7 +247,7 @@ def test_a_lost_link_is_one_error_after_the_transmitters_retries_not_a_watchdog_
 
     tx.send = spy
     ex = ActionExecutor(tx, hold_s=1.0, pause_s=0.0, repeat_every_s=repeat_every_s, watchdog_s=0.3, keepalive_s=None,
-                        handle_sigterm=False)
+                        handle_signals=False)
     lost: list[float] = []
     timer = threading.Timer(0.5, lambda: (lost.append(time.monotonic()), wire.drop()))
     try:
@@ -297,7 +297,7 @@ def test_watchdog_stops_a_robot_whose_controller_hangs_after_a_slow_frame():
         time.sleep(dt)
 
     ex = ActionExecutor(tx, hold_s=1.6, pause_s=0.0, repeat_every_s=0.5, watchdog_s=0.3, sleep=sleep,
-                        keepalive_s=None, handle_sigterm=False)
+                        keepalive_s=None, handle_signals=False)
     with pytest.raises(WatchdogStop):
         ex.execute(0)
     # walk, the slow repeat (at 0.5 s, out at 1.1 s), the one due at 1.0 s at once, then the hang: the watchdog's STOP
@@ -310,7 +310,7 @@ def test_a_controller_waiting_behind_a_failing_emergency_stop_is_no_stall():
     controller's STOP on the way out waits for it and then spends its own: two STOPs, no watchdog STOP between."""
     wire = DeafBridge()
     tx = wire.open()
-    ex = ActionExecutor(tx, hold_s=3.0, pause_s=0.0, watchdog_s=0.3, keepalive_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=3.0, pause_s=0.0, watchdog_s=0.3, keepalive_s=None, handle_signals=False)
     operator = threading.Timer(0.5, ex.emergency_stop)
     try:
         threading.Timer(0.3, wire.drop).start()
@@ -349,7 +349,7 @@ def test_the_watchdog_tries_stop_again_while_a_hung_controllers_robot_walks():
         time.sleep(dt)
 
     ex = ActionExecutor(tx, hold_s=1.6, pause_s=0.0, watchdog_s=0.3, sleep=sleep, keepalive_s=None,
-                        handle_sigterm=False)
+                        handle_signals=False)
     with pytest.raises(WatchdogStop):
         ex.execute(0)
     # The watchdog's STOP that failed, its second that went out, the controller's on the way out.
@@ -366,7 +366,7 @@ def test_no_move_goes_out_after_an_emergency_stop_in_the_last_slice_of_a_wait():
             ex.emergency_stop()
 
     tx = DryTransmitter(clock=t.clock)
-    ex = ActionExecutor(tx, repeat_every_s=1.0, clock=t.clock, sleep=sleep, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, repeat_every_s=1.0, clock=t.clock, sleep=sleep, watchdog_s=None, handle_signals=False)
     with pytest.raises(EmergencyStop):
         ex.execute(0)
     assert tx.sent == ["walk_forward", "stop", "stop"]  # the emergency's STOP and the one on the way out: no repeat
@@ -386,7 +386,7 @@ def test_a_late_emergency_thread_cannot_stop_the_next_action(monkeypatch):
 
     monkeypatch.setattr(executor.log, "warning", slow_warning)
     tx = DryTransmitter()
-    ex = ActionExecutor(tx, hold_s=5.0, pause_s=0.0, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=5.0, pause_s=0.0, watchdog_s=None, handle_signals=False)
     operator = threading.Thread(target=ex.emergency_stop)
     threading.Timer(0.1, operator.start).start()
     with pytest.raises(EmergencyStop):
@@ -402,7 +402,7 @@ def test_a_late_emergency_thread_cannot_stop_the_next_action(monkeypatch):
 
 def test_emergency_stop_from_another_thread():
     tx = DryTransmitter()
-    ex = ActionExecutor(tx, hold_s=5.0, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=5.0, watchdog_s=None, handle_signals=False)
     timer = threading.Timer(0.2, emergency_stop_all)
     timer.start()
     t0 = time.monotonic()
@@ -436,8 +436,9 @@ _CHILD = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("when", ["holding", "idle"])
-def test_sigterm_sends_stop_on_the_wire(when):
+@pytest.mark.parametrize("when, signum", [("holding", signal.SIGTERM), ("idle", signal.SIGTERM),
+                                          ("holding", signal.SIGHUP)])  # SIGHUP: the ssh connection dropped
+def test_a_stop_signal_sends_stop_on_the_wire(when, signum):
     emulator = Emulator(backend=None, speedup=1.0)  # the wire recorder; no simulation needed
     with PtyServer(emulator) as server:
         hold = "30" if when == "holding" else "0.1"
@@ -451,8 +452,8 @@ def test_sigterm_sends_stop_on_the_wire(when):
             deadline = time.monotonic() + 10
             while "SEND 86" not in emulator.received and time.monotonic() < deadline:
                 time.sleep(0.01)
-            child.send_signal(signal.SIGTERM)
-            assert child.wait(timeout=15) == SIGTERM_EXIT_CODE
+            child.send_signal(signum)
+            assert child.wait(timeout=15) == 128 + signum
         finally:
             if child.poll() is None:
                 child.kill()

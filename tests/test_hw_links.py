@@ -16,7 +16,7 @@ import pytest
 from tasks.hardware import ir, make_robot_env, transmitters
 from tasks.hardware.emulator import Emulator, TcpServer, _LineServer
 from tasks.hardware.errors import CommandRefusedError, ConfigError, DeviceLostError, exit_status
-from tasks.hardware.executor import ActionExecutor
+from tasks.hardware.executor import ACTIONS, HOLD_S, ActionExecutor
 from tasks.hardware.transmitters import (
     BRIDGE_NAME,
     EMULATOR_NAME,
@@ -280,13 +280,13 @@ def test_emulated_robot_sleeps_and_wakes():
 
 def test_idle_executor_sends_the_keepalive_and_not_while_moving():
     tx = DryTransmitter()
-    with ActionExecutor(tx, hold_s=0.6, pause_s=0.0, watchdog_s=None, keepalive_s=0.15, handle_sigterm=False) as ex:
+    with ActionExecutor(tx, hold_s=0.6, pause_s=0.0, watchdog_s=None, keepalive_s=0.15, handle_signals=False) as ex:
         ex.execute(0)
         assert tx.sent == ["walk_forward", "stop"]  # nothing between a command and its STOP
         time.sleep(0.5)
         assert ex.keepalives_sent >= 2 and set(tx.sent[2:]) == {"noop"}
     off = DryTransmitter()
-    with ActionExecutor(off, watchdog_s=None, keepalive_s=None, handle_sigterm=False):
+    with ActionExecutor(off, watchdog_s=None, keepalive_s=None, handle_signals=False):
         time.sleep(0.3)
     assert off.sent == ["stop"]  # only the one from close()
 
@@ -299,9 +299,9 @@ def test_an_idle_executor_on_a_shared_link_sends_no_keepalive_into_the_others_ac
     a, b = _SharedLink.open("dry:"), _SharedLink.open("dry:")
     inner = a._inner
     try:
-        with ActionExecutor(b, watchdog_s=None, keepalive_s=0.15, handle_sigterm=False) as idle, \
+        with ActionExecutor(b, watchdog_s=None, keepalive_s=0.15, handle_signals=False) as idle, \
                 ActionExecutor(a, hold_s=0.8, pause_s=0.0, watchdog_s=None, keepalive_s=None,
-                               handle_sigterm=False) as busy:
+                               handle_signals=False) as busy:
             time.sleep(0.3)  # both idle at first: keep-alives go out
             start = len(inner.sent)
             busy.execute(0)
@@ -320,7 +320,7 @@ def test_keepalive_keeps_the_emulated_robot_awake_between_episodes(keepalive):
     emulator.sleep_after_s = 1.5
     with TcpServer(emulator) as server, open_transmitter(f"{server.url}?timeout=1") as tx, \
             ActionExecutor(tx, hold_s=0.3, pause_s=0.0, watchdog_s=None, keepalive_s=0.3 if keepalive else None,
-                           handle_sigterm=False) as ex:
+                           handle_signals=False) as ex:
         ex.execute(2)
         time.sleep(2.5)  # the operator resets the field
         if keepalive:
@@ -344,7 +344,7 @@ def test_a_robot_env_wakes_a_robot_that_fell_asleep_before_it():
     emulator.sleep_after_s = 0.2
     with TcpServer(emulator) as server, open_transmitter(f"{server.url}?timeout=1") as tx, \
             ActionExecutor(tx, hold_s=0.3, pause_s=0.0, watchdog_s=None, keepalive_s=None,
-                           handle_sigterm=False) as ex:
+                           handle_signals=False) as ex:
         time.sleep(0.5)  # the robot waits on the field before the link opens
         with pytest.raises(CommandRefusedError, match="asleep"):
             ex.execute(2)
@@ -354,7 +354,7 @@ def test_a_robot_env_wakes_a_robot_that_fell_asleep_before_it():
         while not emulator.backend.actions and time.monotonic() < deadline:
             time.sleep(0.01)
     assert emulator.backend.actions == [2]
-    env = make_robot_env("dry:", watchdog_s=None, keepalive_s=None, handle_sigterm=False)
+    env = make_robot_env("dry:", watchdog_s=None, keepalive_s=None, handle_signals=False)
     try:
         assert env.executor.transmitter.sent == ["wake_up"]  # first, before any episode
     finally:
@@ -363,7 +363,7 @@ def test_a_robot_env_wakes_a_robot_that_fell_asleep_before_it():
 
 def test_raw_commands_wait_for_stop():
     tx = DryTransmitter()
-    with ActionExecutor(tx, watchdog_s=None, keepalive_s=None, handle_sigterm=False) as ex:
+    with ActionExecutor(tx, watchdog_s=None, keepalive_s=None, handle_signals=False) as ex:
         ex.send_raw("wake_up")
         ex.send_raw(0xA3)
     assert tx.sent == ["wake_up", "sleep", "stop"]
@@ -420,6 +420,8 @@ struct Print {
   template <typename T> void println(T s) { print(s); println(); }
 };
 static void sendFrame(uint8_t code) { std::printf("# frame %02X\r\n", code); }
+static unsigned long fakeMs = 0;  // Arduino's millis(), set by the test's main
+static unsigned long millis() { return fakeMs; }
 // Arduino's Stream as far as the sketch's feed() uses it: the bytes of one read from the wire.
 struct Stream {
   const char *data = "";
@@ -468,10 +470,10 @@ def _compile_sketch(tmp_path: Path, main: str, *, upto: str) -> Path:
     machine against stand-ins for Arduino's Print and Stream, with `main`; returns the executable."""
     sketch = SKETCH.read_text()
     defines = "\n".join(f'#define {name} "{_define(sketch, name)}"' for name in ("BRIDGE_IDENTITY", "NO_CODE"))
-    [max_line] = re.findall(r"^#define MAX_LINE ([0-9]+)$", sketch, re.M)
+    limits = re.findall(r"^#define (?:MAX_LINE|WALK_CODES|STOP_CODE|FAILSAFE_MS) .*$", sketch, re.M)
     [reader] = re.findall(r"^struct LineReader \{$.*?^\};$", sketch, re.M | re.S)
     code = "static int hexDigit" + sketch.split("static int hexDigit", 1)[1].split(upto, 1)[0]
-    return _gxx(tmp_path / "bridge", [_ARDUINO_STUB, defines, f"#define MAX_LINE {max_line}", reader, code, main])
+    return _gxx(tmp_path / "bridge", [_ARDUINO_STUB, defines, *limits, reader, code, main])
 
 
 def _gxx(binary: Path, parts: list[str]) -> Path:
@@ -546,11 +548,60 @@ def _emulator_answers(data: bytes) -> list[bytes]:
     return bytes(out).replace(emulated + b" speedup=1\r\n", bridge + b"\r\n").split(_NEXT)
 
 
+# The failsafe, on a clock the test sets: each input line is "<ms> <request>" (a request line read at that time) or
+# "<ms>" (the loop's failsafe check at that time); the frames and the failsafe's log come out in order.
+_FAILSAFE_MAIN = r"""
+int main() {
+  char line[256];
+  LineReader reader;
+  while (std::fgets(line, sizeof line, stdin)) {
+    char *rest = nullptr;
+    fakeMs = std::strtoul(line, &rest, 10);
+    Print out;
+    if (*rest == ' ') {
+      Stream in;
+      in.data = rest + 1;  // the request and its '\n'
+      in.len = std::strlen(in.data);
+      feed(reader, in, out);
+    } else {
+      failsafe(false, out);
+    }
+    std::fputs(out.text.c_str(), stdout);
+    std::fflush(stdout);
+  }
+}
+"""
+
+
+def test_the_bridge_s_failsafe_codes_are_the_host_s_held_primitives():
+    sketch = SKETCH.read_text()
+    [walks] = re.findall(r"^#define WALK_CODES \{([^}]*)\}$", sketch, re.M)
+    assert sorted(int(c, 16) for c in walks.split(",")) == sorted(ir.COMMANDS[a] for a in ACTIONS)
+    assert f"#define STOP_CODE 0x{ir.COMMANDS[ir.STOP]:02X}\n" in sketch
+    [ms] = re.findall(r"^#define FAILSAFE_MS ([0-9]+)UL", sketch, re.M)
+    assert int(ms) / 1000 > HOLD_S  # never within a hold the host times itself
+
+
+@needs_gxx
+def test_the_bridge_stops_a_walk_the_host_fell_silent_after(tmp_path):
+    bridge = _compile_sketch(tmp_path, _FAILSAFE_MAIN, upto="void setup()")
+    lines = ["0 SEND 86", "3200 SEND 8E", "9000",  # a hold the host ended itself: nothing more
+             "10000 SEND 88", "14999", "15000", "16000",  # the host went silent mid-turn: one STOP at 5 s
+             "20000 SEND 87", "24000 PING", "28999", "29000",  # any request shows the host alive
+             "30000 SEND A6", "40000",  # a single step ends by itself
+             ]
+    run = subprocess.run([str(bridge)], input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=10,
+                         check=True)
+    events = [line for line in run.stdout.splitlines() if line.startswith("#")]
+    assert events == ["# frame 86", "# frame 8E", "# frame 88", "# frame 8E", "# failsafe: STOP sent",
+                      "# frame 87", "# frame 8E", "# failsafe: STOP sent", "# frame A6"], run.stdout
+
+
 @needs_gxx
 def test_emulator_answers_every_line_as_the_bridge_sketch(tmp_path):
     # The emulator stands in for the board, so each line gets the sketch's answer byte for byte ("\r\n" included) and
     # the same frames: the sketch's line reader and handler, compiled, against the emulator's line server.
-    bridge = _compile_sketch(tmp_path, _FEED_MAIN, upto="void setup()")
+    bridge = _compile_sketch(tmp_path, _FEED_MAIN, upto="// STOP for a walk or turn")
     data = b"".join(line + b"\n" for line in _DIFF_REQUESTS) + b"PING"  # a line never ended is never answered
     sketch = subprocess.run([str(bridge)], input=data, capture_output=True, timeout=10, check=True).stdout.split(_NEXT)
     emulated = _emulator_answers(data)

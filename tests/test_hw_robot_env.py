@@ -52,7 +52,7 @@ class Clock:
 def _env(source, **kw) -> tuple[RobotEnv, DryTransmitter]:
     clock = Clock()
     tx = DryTransmitter(clock=clock)
-    ex = ActionExecutor(tx, clock=clock, sleep=clock.sleep, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, clock=clock, sleep=clock.sleep, watchdog_s=None, handle_signals=False)
     return RobotEnv(ex, source, **kw), tx
 
 
@@ -236,7 +236,7 @@ def test_emergency_stop_aborts_the_episode():
     import threading
 
     tx = DryTransmitter()
-    ex = ActionExecutor(tx, hold_s=5.0, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=5.0, watchdog_s=None, handle_signals=False)
     env = RobotEnv(ex, Scripted(M(), M()))
     env.reset()
     threading.Timer(0.1, emergency_stop_all).start()
@@ -328,8 +328,8 @@ def test_make_robot_env_configuration_errors():
     with pytest.raises(ValueError, match="scheme"):
         make_robot_env("ir:///dev/lirc0")
     with pytest.raises(ValueError, match="time_limit_s"):
-        make_robot_env("dry:", time_limit_s=-1, handle_sigterm=False)
-    env = make_robot_env("dry:", handle_sigterm=False, watchdog_s=None)
+        make_robot_env("dry:", time_limit_s=-1, handle_signals=False)
+    env = make_robot_env("dry:", handle_signals=False, watchdog_s=None)
     assert isinstance(env.perception, OperatorConsole) and env.fallback is env.perception
     env.close()
 
@@ -426,7 +426,7 @@ def test_a_training_start_turns_in_place_until_posts_and_ball_are_seen():
 
     clock = Clock()
     tx = DryTransmitter(clock=clock)
-    ex = ActionExecutor(tx, clock=clock, sleep=clock.sleep, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, clock=clock, sleep=clock.sleep, watchdog_s=None, handle_signals=False)
     start = (0.5, 0.3, math.radians(-120))  # facing away from the yellow goal: nothing in view
     cam = TurningRobot(tx, start, ball=(1.2, 0.0))
     env = RobotEnv(ex, cam, task="training", world_model=WorldModel())

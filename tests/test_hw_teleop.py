@@ -63,7 +63,7 @@ def test_space_while_waiting_stops_and_raises():
 
 def test_space_during_an_action_stops_the_robot_at_once():
     tx = DryTransmitter()
-    ex = ActionExecutor(tx, hold_s=5.0, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=5.0, watchdog_s=None, handle_signals=False)
 
     class World:
         def reset(self, task, episode):

@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 
+from tasks.hardware import markers
 from tasks.hardware.errors import ConfigError, DeviceLostError, PerceptionError, exit_status
 from tasks.hardware.executor import ActionExecutor
 from tasks.hardware.robot_env import RobotEnv
@@ -24,7 +25,7 @@ from tasks.hardware.tracker import (
     write_field_calibration,
 )
 from tasks.hardware.transmitters import DryTransmitter
-from tests.hw_frames import CAMERA_XYZ, FIELD, FrameList, draw, floor_to_image
+from tests.hw_frames import CAMERA_XYZ, FIELD, FrameList, draw, floor_to_image, to_image
 
 
 @pytest.fixture(scope="module")
@@ -55,6 +56,17 @@ def test_calibration_needs_all_four_corner_markers():
     img = draw()
     img[:, :200] = (40, 120, 40)  # the left corners out of view
     with pytest.raises(PerceptionError, match=r"corner marker\(s\) \[1, 4\] not seen"):
+        calibrate_from_markers(img, FIELD)
+
+
+@pytest.mark.parametrize("swapped", [(1, 2), (2, 3), (1, 3)])  # neighbours, and corners across the field
+def test_corner_markers_taped_at_each_other_s_corners_are_refused(swapped):
+    """A homography through four points fits any four exactly (residual 0): the order is checked by itself."""
+    img, where = draw(), markers.corner_positions(FIELD)
+    a, b = swapped
+    for i, at in ((a, where[b]), (b, where[a])):
+        markers.paste_marker(img, i, to_image(markers.square_corners(at, 0.0, 0.2)))
+    with pytest.raises(PerceptionError, match="the corner markers do not go round the field in order"):
         calibrate_from_markers(img, FIELD)
 
 
@@ -185,6 +197,15 @@ def test_spec_parsing():
             parse_tracker_spec(bad)
 
 
+@pytest.mark.parametrize("marker", [60, -1, 2])  # outside the dictionary (never seen), and a corner's id
+def test_a_robot_marker_id_that_cannot_be_the_robot_s_is_refused_before_the_camera_opens(tmp_path, calib, marker):
+    cal = tmp_path / "field.json"
+    write_field_calibration(cal, calib)
+    with pytest.raises(ConfigError, match=rf"--tracker: marker: expected an id in 0-49 other than the corners' 1, 2, "
+                                          rf"3, 4, got {marker}"):
+        open_tracker(f"overhead:{tmp_path}/nothing.avi?calib={cal}&marker={marker}")  # no such file: not opened
+
+
 def test_a_video_file_through_videocapture(tmp_path, calib):
     video = str(tmp_path / "overhead.avi")
     out = cv2.VideoWriter(video, cv2.VideoWriter_fourcc(*"MJPG"), 10, (1280, 960))
@@ -211,12 +232,44 @@ def test_missing_camera(tmp_path):
             open_tracker(f"overhead:{tmp_path}/nothing.avi?calib={cal}&timeout={bad}")
 
 
+def test_a_camera_is_asked_for_the_frame_size_of_its_calibration(tmp_path, monkeypatch):
+    """A V4L2 camera opens at 640x480 whatever it can do: the tracker asks for its calibration's size, calibrate-field
+    for --size; a file or a stream is read at the size it holds."""
+    import tasks.hardware.tracker as tracker
+
+    asked: dict[str, dict[int, float]] = {}
+
+    class Camera:  # cv2.VideoCapture of a device that opens (none exists here), recording what it is asked
+        def __init__(self, source, *args):
+            self.source = str(source)
+            asked[self.source] = {}
+
+        def isOpened(self):  # noqa: N802 - OpenCV's name
+            return True
+
+        def set(self, prop, value):
+            asked[self.source][prop] = value
+            return True
+
+    monkeypatch.setattr(tracker.cv2, "VideoCapture", Camera)
+    for source in ("0", "/dev/video2", "http://127.0.0.1:1/o.mjpg", str(tmp_path / "o.avi")):
+        tracker.open_capture(source, size=(1920, 1080))
+    width, height = cv2.CAP_PROP_FRAME_WIDTH, cv2.CAP_PROP_FRAME_HEIGHT
+    assert asked["0"] == asked["/dev/video2"] == {width: 1920, height: 1080}
+    assert asked["http://127.0.0.1:1/o.mjpg"] == asked[str(tmp_path / "o.avi")] == {}
+    cal = tmp_path / "field.json"
+    write_field_calibration(cal, calibrate_from_markers(draw(), FIELD))  # 1280x960
+    monkeypatch.setattr(tracker, "OverheadTracker", lambda cap, *a, **kw: cap)
+    tracker.open_tracker(f"overhead:/dev/video4?calib={cal}")
+    assert asked["/dev/video4"] == {width: 1280, height: 960}
+
+
 def test_the_robot_environment_needs_no_operator(calib):
     """Reset, one action, then the camera sees the ball in the goal: the episode ends as a goal, nobody typed."""
     start = draw((0.0, 0.0, 0.0), (0.4, 0.0))
     goal = draw((0.6, 0.0, 0.0), (FIELD.half_length + 0.1, 0.1))
     tx = DryTransmitter()
-    ex = ActionExecutor(tx, hold_s=0.01, pause_s=0.0, watchdog_s=None, handle_sigterm=False)
+    ex = ActionExecutor(tx, hold_s=0.01, pause_s=0.0, watchdog_s=None, handle_signals=False)
     env = RobotEnv(ex, _tracker([start, start, goal, goal], calib), task="scoring_test")
     ts = env.reset()
     assert ts.first() and env.estimate_age_s == {"robot": 0.0, "ball": 0.0}
@@ -243,6 +296,9 @@ def test_calibrate_field_command(tmp_path, capsys):
     assert "--corners" in capsys.readouterr().err
     assert main(["calibrate-field", "--camera", str(tmp_path / "none.png"), "--out", str(out)]) == 2
     assert Path(out).exists()
+    capsys.readouterr()
+    assert main(["calibrate-field", "--camera", "0", "--out", str(out), "--size", "1920"]) == 2
+    assert "expected WIDTHxHEIGHT in pixels (e.g. 1920x1080), got '1920'" in capsys.readouterr().err
 
 
 # -- the factory and the source wrappers -------------------------------------------------------------------------------
@@ -268,7 +324,7 @@ def test_factory_with_a_tracker_prompts_only_for_resets(calib, monkeypatch):
     out = draw((-0.4, 0.0, 0.0), (0.5, FIELD.half_width + 0.1))
     frames = [start, start, start, out, out]  # the first one is the reset prompt's live view
     env = make_robot_env("dry:", tracker=_tracker(frames, calib), hold_s=0.01, pause_s=0.0,
-                         watchdog_s=None, handle_sigterm=False)
+                         watchdog_s=None, handle_signals=False)
     from tasks.soccer import SCORING_BALL_ANGLES_DEG
 
     env.reset()

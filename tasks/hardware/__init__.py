@@ -36,7 +36,7 @@ from tasks.hardware.ir import COMMANDS, STOP
 from tasks.hardware.perception import EmulatorPerception, Measurement, OperatorConsole, PerceptionSource
 from tasks.hardware.transmitters import Transmitter, open_transmitter
 
-_EXECUTOR_KW = ("hold_s", "pause_s", "repeat_every_s", "watchdog_s", "keepalive_s", "clock", "sleep", "handle_sigterm")
+_EXECUTOR_KW = ("hold_s", "pause_s", "repeat_every_s", "watchdog_s", "keepalive_s", "clock", "sleep", "handle_signals")
 _ENV_KW = ("field", "time_limit_s", "max_age_s", "fallback")
 _TRANSMITTER_KW = ("timeout", "retries", "retry_delay", "boot_wait")
 
@@ -63,7 +63,7 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
     `odometry`: the robot's primitive calibration (a `calibrate --out` file, or its table from
     `tasks.hardware.calibrate.load_odometry`), the motion model of the world model made by default; without it the
     model's own table, which leaves a robot that walks or turns other than the model believed off by the difference.
-    Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_sigterm`;
+    Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_signals`;
     environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`.
     """
     from tasks.hardware.robot_env import TASKS, RobotEnv

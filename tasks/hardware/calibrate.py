@@ -56,6 +56,11 @@ EDGE_MARGIN_M = 0.35
 # a half turn either way (a tracker's is wrapped to [-180, 180) by `tasks.state.pose_displacement`; one typed in may
 # read +180). The world model predicts with these numbers (`odometry_from_calibration`): at 1e6 m its belief was NaN.
 MAX_DISPLACEMENT = {"dx": 1.0, "dy": 1.0, "dyaw": 180.0}
+# The least a primitive moves the robot (m for the walks, deg for the turns), a quarter of the least its nominal gait
+# and the variation box give (about 12 cm, 20 deg): a tracked repetition below it is a robot that did not take the
+# command (asleep, out of the transmitter's range, flat batteries), whose zeros would calibrate a robot that never
+# moves.
+MIN_WALK_M, MIN_TURN_DEG = 0.03, 5.0
 _MOVES = "a primitive moves the robot 10-20 cm"
 _DISPLACEMENT_WHY = {"dx": _MOVES, "dy": _MOVES, "dyaw": "a half turn either way"}
 
@@ -247,6 +252,13 @@ def _standing_pose(pose_source: Any, inp: TextIO, out: TextIO, tag: str, attempt
     raise CalibrationError(f"calibration: no pose to start {tag} from after {attempts} tries")
 
 
+def _moved(action: str, sample: dict[str, float]) -> bool:
+    """Whether a measured displacement is one the primitive makes at all (`MIN_WALK_M`, `MIN_TURN_DEG`)."""
+    if action.startswith("turn"):
+        return abs(sample["dyaw"]) >= MIN_TURN_DEG
+    return math.hypot(sample["dx"], sample["dy"]) >= MIN_WALK_M
+
+
 def _tracked_sample(executor: ActionExecutor, index: int, pose_source: Any, inp: TextIO, out: TextIO, tag: str,
                     attempts: int, field: FieldParams,
                     before: Any = None) -> tuple[dict[str, float], tuple[float, float, float]]:
@@ -261,12 +273,16 @@ def _tracked_sample(executor: ActionExecutor, index: int, pose_source: Any, inp:
         if m.robot_pose is not None and not m.fallen:
             sample = displacement(before, m.robot_pose)
             out.write(f"{tag} dx {sample['dx']:+.3f} m  dy {sample['dy']:+.3f} m  dyaw {sample['dyaw']:+.1f} deg\n")
-            if all(abs(sample[k]) <= MAX_DISPLACEMENT[k] for k in KEYS):
+            if not _moved(ACTIONS[index], sample):
+                _ask(inp, out, f"{tag} the robot did not move: is it awake, in the transmitter's range, its batteries "
+                               "charged? Not counted; press Enter to run it again (q quits): ")
+            elif all(abs(sample[k]) <= MAX_DISPLACEMENT[k] for k in KEYS):
                 return sample, m.robot_pose
-            # The robot was moved, or the tracker took something else for its marker: no primitive moves it this far
-            # (and a calibration holding it could not be written).
-            out.write(f"{tag} more than {MAX_DISPLACEMENT['dx']:g} m, farther than a primitive moves the robot: "
-                      "not counted\n")
+            else:
+                # The robot was moved, or the tracker took something else for its marker: no primitive moves it this
+                # far (and a calibration holding it could not be written).
+                out.write(f"{tag} more than {MAX_DISPLACEMENT['dx']:g} m, farther than a primitive moves the robot: "
+                          "not counted\n")
         else:
             # A fall or a lost marker: this repetition measured nothing; it is run again from wherever the robot is.
             out.write(f"{tag} {'the robot fell' if m.fallen else 'the robot was not seen after the action'}: "

@@ -49,6 +49,18 @@ def _marker_px(text: str) -> int:
     return value
 
 
+def _frame_size(text: str) -> tuple[int, int]:
+    """`WxH` in pixels, e.g. 1920x1080."""
+    w, sep, h = text.lower().partition("x")
+    try:
+        size = (int(w), int(h))
+    except ValueError:
+        size = (0, 0)
+    if not sep or not all(16 <= v <= 16384 for v in size):
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in pixels (e.g. 1920x1080), got {text!r}")
+    return size
+
+
 def _parser(prog: str) -> argparse.ArgumentParser:
     # Parser: a prefix such as --rep would silently stand for --repeats (or for another option added later); its
     # subparsers are of its class, so they refuse prefixes too.
@@ -93,6 +105,9 @@ def _parser(prog: str) -> argparse.ArgumentParser:
                    "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2), or 'click' to click them in a window")
     f.add_argument("--camera-at", default=None, metavar="X,Y,Z",
                    help="the camera's position in the field frame, m (corrects the head marker's parallax)")
+    f.add_argument("--size", type=_frame_size, default=None, metavar="WxH",
+                   help="the frame size to ask of a camera (index or device), e.g. 1920x1080; its driver's default "
+                        "otherwise, often 640x480. The tracker asks for the size the calibration was made at")
     b = sub.add_parser("battery", help="the robot time since the last battery swap of a learning run")
     b.add_argument("--run", required=True, help="the run folder (imitq train --out)")
     b.add_argument("--swapped", action="store_true", help="fresh batteries: start the clock again")
@@ -168,7 +183,7 @@ def variation_arg(text: str) -> Variation:
 
 def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
     from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer, TcpServer
-    from tasks.hardware.executor import install_sigterm_handler
+    from tasks.hardware.executor import install_signal_handlers
 
     if args.fov is not None and args.perception != "ego":
         raise ValueError("--fov applies to --perception ego only")
@@ -184,7 +199,7 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
             task_kw["gait_params"] = GaitParams.from_json(args.gait)
         except ValueError as e:
             raise ValueError(f"--gait: {e}") from None
-    install_sigterm_handler()
+    install_signal_handlers()
     cameras = None
     if cameras_at is not None:
         from tasks.hardware.sim_cameras import SimCameras
@@ -292,7 +307,7 @@ def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
         if frame is None:
             raise ConfigError(f"--camera {args.camera}: not an image OpenCV can read")
     else:
-        cap = tracker.open_capture(args.camera)
+        cap = tracker.open_capture(args.camera, size=args.size)
         try:
             frame = tracker.FrameReader(cap, live=tracker.is_live(args.camera), name=args.camera).latest()
         finally:

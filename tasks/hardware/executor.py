@@ -67,20 +67,29 @@ def emergency_stop_all() -> int:
     return len(executors)
 
 
+# The signals whose default action ends the process without running `finally` blocks, leaving the robot walking:
+# SIGTERM (kill, systemd), SIGHUP (an ssh connection or terminal closed under a running command), SIGQUIT (Ctrl-\\).
+# Ctrl-C's SIGINT is Python's KeyboardInterrupt already.
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
+
+
 class Terminated(SystemExit):
-    """Raised in the main thread by the SIGTERM handler, so that `finally` blocks (and STOP) run."""
+    """Raised in the main thread by the handler of a `STOP_SIGNALS` signal, so that `finally` blocks (and STOP) run;
+    its exit status is the shell's for that signal (128 + its number)."""
 
 
 def _raise_terminated(signum: int, frame: object) -> None:
-    raise Terminated(SIGTERM_EXIT_CODE)
+    raise Terminated(128 + signum)
 
 
-def install_sigterm_handler() -> bool:
-    """Turn SIGTERM into `Terminated` (a SystemExit) in the main thread; returns False where that is impossible."""
+def install_signal_handlers() -> bool:
+    """Turn each of `STOP_SIGNALS` into `Terminated` (a SystemExit) in the main thread, where its handler is still the
+    default; returns False where that is impossible (not the main thread)."""
     if threading.current_thread() is not threading.main_thread():
         return False
-    if signal.getsignal(signal.SIGTERM) in (signal.SIG_DFL, None):
-        signal.signal(signal.SIGTERM, _raise_terminated)
+    for signum in STOP_SIGNALS:
+        if signal.getsignal(signum) in (signal.SIG_DFL, None):
+            signal.signal(signum, _raise_terminated)
     return True
 
 
@@ -109,7 +118,7 @@ class ActionExecutor:
     def __init__(self, transmitter: Transmitter, *, hold_s: float = HOLD_S, pause_s: float = PAUSE_S,
                  speedup: float = 1.0, repeat_every_s: float | None = None, watchdog_s: float | None = 1.0,
                  keepalive_s: float | None = KEEPALIVE_S, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep, handle_sigterm: bool = True) -> None:
+                 sleep: Callable[[float], None] = time.sleep, handle_signals: bool = True) -> None:
         for field, value in (("hold_s", hold_s), ("speedup", speedup)):
             if not value > 0:
                 raise ValueError(f"{field}: expected a positive number, got {value!r}")
@@ -149,8 +158,8 @@ class ActionExecutor:
         if watchdog_s is not None or keepalive_s is not None:
             self._watchdog = threading.Thread(target=self._watch, name="robosapien-watchdog", daemon=True)
             self._watchdog.start()
-        if handle_sigterm:
-            install_sigterm_handler()
+        if handle_signals:
+            install_signal_handlers()
         _live.add(self)
 
     # -- heartbeat and safety -------------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ import numpy as np
 from tasks.field import FieldParams
 
 DICTIONARY = cv2.aruco.DICT_4X4_50
+MARKER_IDS = range(50)  # the dictionary's ids
 ROBOT_MARKER_ID = 0
 CORNER_MARKER_IDS = (1, 2, 3, 4)
 CORNER_MARKER_SIZE_M = 0.2  # the corner markers' black square, edge to edge: advice for printing (the homography uses

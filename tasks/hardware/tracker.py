@@ -204,6 +204,17 @@ def detect_markers(image: np.ndarray) -> dict[int, np.ndarray]:
     return {int(i): c.reshape(4, 2).astype(np.float64) for i, c in zip(ids.ravel(), corners, strict=True)}
 
 
+_CORNER_ORDER = "(-L/2, +W/2), 2 (+L/2, +W/2), 3 (+L/2, -W/2), 4 (-L/2, -W/2)"
+
+
+def _way_round(px: np.ndarray) -> int:
+    """+1 or -1 (the sign of each turn) where the points, in order, go round a convex polygon; 0 where they cross."""
+    edges = np.roll(px, -1, axis=0) - px
+    nxt = np.roll(edges, -1, axis=0)
+    turns = edges[:, 0] * nxt[:, 1] - edges[:, 1] * nxt[:, 0]
+    return 1 if np.all(turns > 0) else -1 if np.all(turns < 0) else 0
+
+
 def calibrate_from_markers(image: np.ndarray, field: FieldParams | None = None, *, camera: str = "",
                            camera_xyz: tuple[float, float, float] | None = None) -> FieldCalibration:
     """The homography from the corner markers (ids 1-4 on the field's corners) seen in one frame."""
@@ -216,6 +227,13 @@ def calibrate_from_markers(image: np.ndarray, field: FieldParams | None = None, 
         raise PerceptionError(f"field calibration: corner marker(s) {missing} not seen (found {found}); check that all "
                               "four corners are in view and lit, or give the corners by pixel (--corners)")
     pixels = np.array([seen[i].mean(axis=0) for i in found])
+    # Each marker lies face up, its corners (as ArUco gives them) going round it the way corners 1-4 go round the
+    # field seen from above: markers taped at each other's corners go round the other way, or cross (a homography
+    # through four points fits them exactly, so its residual cannot tell).
+    way = _way_round(pixels)
+    if way == 0 or any(_way_round(seen[i]) != way for i in found):
+        raise PerceptionError("field calibration: the corner markers do not go round the field in order (1 at "
+                              f"{_CORNER_ORDER}): two are taped at each other's corner?")
     return _fit(pixels, np.array([where[i] for i in found]), (image.shape[1], image.shape[0]), "markers", camera,
                 camera_xyz)
 
@@ -235,11 +253,9 @@ def calibrate_from_corners(pixels: Sequence[Sequence[float]], image_size: tuple[
         raise ConfigError(f"--corners: corner(s) {outside} lie outside the {w}x{h} frame: {px.tolist()}")
     # A rectangle seen by a camera, its image mirrored or not, is a convex quadrilateral whose corners, in order, all
     # turn the same way: a crossed one has two corners swapped.
-    edges = np.roll(px, -1, axis=0) - px
-    turns = edges[:, 0] * np.roll(edges, -1, axis=0)[:, 1] - edges[:, 1] * np.roll(edges, -1, axis=0)[:, 0]
-    if not (np.all(turns > 0) or np.all(turns < 0)):
-        raise ConfigError("--corners: the four corners do not go round the field in order (1 at (-L/2, +W/2), "
-                          "2 (+L/2, +W/2), 3 (+L/2, -W/2), 4 (-L/2, -W/2)): two are swapped?")
+    if _way_round(px) == 0:
+        raise ConfigError(f"--corners: the four corners do not go round the field in order (1 at {_CORNER_ORDER}): "
+                          "two are swapped?")
     where = markers.corner_positions(field)
     return _fit(px, np.array([where[i] for i in markers.CORNER_MARKER_IDS]), image_size, "corners", camera,
                 camera_xyz)
@@ -279,13 +295,18 @@ def _opencv_errors_only() -> Iterator[None]:
         cv_log.setLogLevel(level)
 
 
-def open_capture(source: int | str, *, timeout_s: float = 5.0) -> Any:
-    """`cv2.VideoCapture` for a camera index, a device, a file or a stream URL, with open and read time-outs."""
+def open_capture(source: int | str, *, timeout_s: float = 5.0, size: tuple[int, int] | None = None) -> Any:
+    """`cv2.VideoCapture` for a camera index, a device, a file or a stream URL, with open and read time-outs. `size`
+    (w, h) is asked of a camera (an index or a device): a driver opens one at its own default otherwise (OpenCV's V4L2
+    backend at 640x480, whatever the camera can do); a file or stream gives the size it holds."""
     src: int | str = int(source) if isinstance(source, str) and source.isdigit() else source
     ms = int(timeout_s * 1000)
     params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, ms, cv2.CAP_PROP_READ_TIMEOUT_MSEC, ms]
     with _opencv_errors_only():
         cap = cv2.VideoCapture(src, cv2.CAP_FFMPEG, params) if "://" in str(src) else cv2.VideoCapture(src)
+    if size is not None and cap.isOpened() and (isinstance(src, int) or str(src).startswith("/dev/")):
+        cap.set(cv2.CAP_PROP_FRAME_WIDTH, size[0])
+        cap.set(cv2.CAP_PROP_FRAME_HEIGHT, size[1])
     if not cap.isOpened():
         cap.release()
         # A file or folder the operator named is bad input (2); only a device or stream that does not answer is a
@@ -417,6 +438,11 @@ class OverheadTracker:
         for key, value in (("fall_frames", fall_frames), ("frames", frames)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"{key}: expected a whole number >= 1, got {value!r}")
+        # An id outside the dictionary is never seen, and a corner's would track that corner as the robot.
+        free = [i for i in markers.MARKER_IDS if i not in markers.CORNER_MARKER_IDS]
+        if isinstance(marker_id, bool) or not isinstance(marker_id, int) or marker_id not in free:
+            raise ConfigError(f"marker_id: expected an id in {markers.MARKER_IDS[0]}-{markers.MARKER_IDS[-1]} other "
+                              f"than the corners' {', '.join(map(str, markers.CORNER_MARKER_IDS))}, got {marker_id!r}")
         if not 0 < marker_size_m < math.inf:
             raise ConfigError(f"marker_size_m: expected metres > 0, got {marker_size_m!r}")
         if not 0 <= marker_height_m < math.inf:
@@ -622,7 +648,9 @@ def open_tracker(spec: str, *, field: FieldParams | None = None, capture: Any = 
     except ConfigError as e:
         arg, sep, rest = str(e).partition(":")
         raise ConfigError(f"--tracker: {spec_key.get(arg, arg)}{sep}{rest}") from None
-    cap = capture if capture is not None else open_capture(source, timeout_s=params.get("timeout", 5.0))
+    # A camera is asked for the frame size it was calibrated at (the frames are checked against it all the same).
+    cap = capture if capture is not None else open_capture(source, timeout_s=params.get("timeout", 5.0),
+                                                           size=calib.image_size)
     try:
         return OverheadTracker(cap, calib, live=is_live(source), name=f"camera {source!r}", field=field, **kw)
     except BaseException:

@@ -17,6 +17,11 @@
 // bridge, with a warning to re-flash this sketch.
 // Host side: serial:///dev/ttyUSB0, serial://COM3, or socket://<board's address>:7777.
 //
+// Failsafe: a walk or turn goes on until the robot's next command. The host sends STOP after each 3.2 s hold, on every
+// error and signal, but a host that dies, sleeps or loses the link mid-hold cannot; so the bridge itself sends STOP
+// when a walk or turn (the codes of WALK_CODES) has been followed by no request for FAILSAFE_MS, longer than any
+// hold, or when the TCP host that sent it disconnects. It logs "# failsafe: STOP sent".
+//
 // Frame (tasks/hardware/ir.py is the reference): unit = 1/1200 s = 833 us; header 8 units on; then 8 bits MSB first,
 // each a gap (off) of 1 unit (0) or 4 units (1) followed by 1 unit on. "On" is the carrier: IRremote takes whole kHz,
 // so 39 kHz (0.5 % below the remote's 39.2 kHz, well inside a receiver module's band).
@@ -60,6 +65,11 @@
 #define UNIT_US 833
 #define CARRIER_KHZ 39
 #define MAX_LINE 32
+// The four primitives the host holds (turn_right, walk_forward, walk_backward, turn_left: tasks/hardware/ir.py), each
+// of which the robot carries on until told otherwise, and STOP; a test checks them against the host's table.
+#define WALK_CODES {0x80, 0x86, 0x87, 0x88}
+#define STOP_CODE 0x8E
+#define FAILSAFE_MS 5000UL  // the host's hold is 3.2 s, and a lossy link's repeats come more often
 
 #if !DRIVE_RECEIVER_LINE
 #include <IRremote.hpp>
@@ -75,6 +85,7 @@
 #endif
 static WiFiServer server(BRIDGE_PORT);
 static WiFiClient client;
+static bool hadClient = false;  // a TCP host was connected at the last loop
 #endif
 
 // One line buffer per input stream: USB serial and (with WIFI_BRIDGE) the TCP client.
@@ -125,6 +136,19 @@ static int hexDigit(char c) {
   return -1;
 }
 
+// The failsafe's state (the header): whether the robot walks or turns on a code of WALK_CODES, and since when the host
+// has been silent.
+static const uint8_t walkCodes[] = WALK_CODES;
+static bool walking = false;
+static unsigned long lastRequestMs = 0;  // millis() at the last request line
+
+static bool isWalk(uint8_t code) {
+  for (uint8_t walk : walkCodes) {
+    if (code == walk) return true;
+  }
+  return false;
+}
+
 // Starts the refusal of a SEND, "ERR <echo> ", the echo being the code (or NO_CODE); the caller ends the line with its
 // reason. Every SEND refusal goes through here, so each names the request it answers.
 static void refuseSend(Print &out, const char *echo) {
@@ -134,6 +158,7 @@ static void refuseSend(Print &out, const char *echo) {
 }
 
 static void handle(const char *req, Print &out) {
+  lastRequestMs = millis();  // any request: the host is alive
   if (strcmp(req, "PING") == 0) {
     out.println(F("PONG " BRIDGE_IDENTITY));
   } else if (strncmp(req, "SEND ", 5) == 0) {
@@ -153,6 +178,7 @@ static void handle(const char *req, Print &out) {
       return;
     }
     sendFrame(code);
+    walking = isWalk(code);
     out.print(F("OK "));
     out.println(hex);
   } else {
@@ -176,6 +202,15 @@ static void feed(LineReader &r, Stream &in, Print &out) {
     } else {
       r.overflow = true;
     }
+  }
+}
+
+// STOP for a walk or turn the host has gone silent after (the header's failsafe), or at once with `now` true.
+static void failsafe(bool now, Print &log) {
+  if (walking && (now || millis() - lastRequestMs >= FAILSAFE_MS)) {
+    sendFrame(STOP_CODE);
+    walking = false;
+    log.println(F("# failsafe: STOP sent"));
   }
 }
 
@@ -204,9 +239,12 @@ void loop() {
   feed(serialReader, Serial, Serial);
 #if WIFI_BRIDGE
   if (!client || !client.connected()) {
+    if (hadClient) failsafe(true, Serial);  // the TCP host is gone: a walk it sent must not go on
+    hadClient = false;
     WiFiClient next = server.available();  // one host at a time, as on a serial port
     if (next) {
       client = next;
+      hadClient = true;
       client.setNoDelay(true);
       tcpReader.len = 0;
       tcpReader.overflow = false;
@@ -214,4 +252,5 @@ void loop() {
   }
   if (client && client.connected()) feed(tcpReader, client, client);
 #endif
+  failsafe(false, Serial);
 }
