@@ -47,6 +47,28 @@ def _board_views(folder, n: int = 8, seed: int = 0, size=(640, 480)) -> None:
         cv2.imwrite(str(folder / f"board_{k:02d}.png"), img)
 
 
+def test_a_fit_the_loader_would_refuse_is_not_written(tmp_path, capsys):
+    """Views that no pinhole camera gives (each a homography of its own, jittered corners) fit a lens model that folds
+    the image: refused in one line, as `load_calibration` would refuse the file, and nothing written."""
+    board = np.full((9 * 60, 12 * 60), 255, np.uint8)
+    for r in range(7):
+        for c in range(10):
+            if (r + c) % 2 == 0:
+                board[(r + 1) * 60:(r + 2) * 60, (c + 1) * 60:(c + 2) * 60] = 0
+    h, w = board.shape
+    rng = np.random.default_rng(0)
+    (tmp_path / "boards").mkdir()
+    for k in range(8):
+        dst = np.float32([[100, 80], [1180, 80], [1180, 880], [100, 880]]) + rng.uniform(-80, 80, (4, 2)).astype(np.float32)
+        m = cv2.getPerspectiveTransform(np.float32([[0, 0], [w, 0], [w, h], [0, h]]), dst)
+        cv2.imwrite(str(tmp_path / "boards" / f"img{k}.png"), cv2.warpPerspective(board, m, (1280, 960), borderValue=128))
+    out = tmp_path / "head_cam.json"
+    assert main(["calibrate", "--images", str(tmp_path / "boards"), "--out", str(out), "--board", "9x6"]) == 2
+    err = capsys.readouterr().err
+    assert "calibration from 8 images" in err and "not monotonic" in err and "some in the frame's corners" in err, err
+    assert err.count("\n") == 1 and not out.exists()
+
+
 def test_calibration_recovers_the_intrinsics(tmp_path, capsys):
     _board_views(tmp_path / "boards")
     out = tmp_path / "calib.json"

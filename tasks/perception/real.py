@@ -56,6 +56,9 @@ from tasks.perception.ego import EgoMeasurement, Limits, ego_measurement, post_p
 from tasks.perception.lines import LineConfig, line_points
 
 _LINES = LineConfig()  # the simulated camera's defaults (tasks/perception/sim.py)
+# The reprojection error (px) above which a chessboard calibration is suspect: an assumption, the common rule of thumb
+# (sub-pixel corners on a flat, sharp board give a few tenths of a pixel).
+RMS_WARN_PX = 1.0
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 _CALIB_KEYS = {"image_size", "camera_matrix", "dist_coeffs", "extrinsics", "detector", "rms_px", "images_used",
                "images_rejected", "board", "square_m", "created"}
@@ -72,6 +75,14 @@ def model_extrinsics() -> Extrinsics:
     return from_mujoco(model, "head_cam").extrinsics
 
 
+def _intrinsics(data: dict[str, Any], where: str) -> Intrinsics:
+    """The lens of a calibration, checked: CameraConfigError naming `where` for one this project cannot use."""
+    intr = Intrinsics.from_dict(data, where)
+    if intr.dist:  # as for the simulated lens: a model that folds inside the image would map two rays to one pixel
+        check_monotonic(intr.dist, min(89.0, intr.max_ray_angle_deg() + 1.0), where)
+    return intr
+
+
 def load_calibration(path: str | Path) -> tuple[Intrinsics, Extrinsics | None, DetectorConfig | None]:
     """Intrinsics, and the optional extrinsics and detector settings, from a calibration JSON file."""
     data = read_json(path, "calibration")
@@ -83,9 +94,7 @@ def load_calibration(path: str | Path) -> tuple[Intrinsics, Extrinsics | None, D
     unknown = sorted(set(data) - _CALIB_KEYS)
     if unknown:
         raise CameraConfigError(f"{where}: unknown field(s) {unknown}; expected some of {sorted(_CALIB_KEYS)}")
-    intr = Intrinsics.from_dict(data, where)
-    if intr.dist:  # as for the simulated lens: a model that folds inside the image would map two rays to one pixel
-        check_monotonic(intr.dist, min(89.0, intr.max_ray_angle_deg() + 1.0), where)
+    intr = _intrinsics(data, where)
     ex = Extrinsics.from_dict(data["extrinsics"], f"{where}: extrinsics") if "extrinsics" in data else None
     try:
         det = DetectorConfig.from_dict(data["detector"], f"{where}: detector") if "detector" in data else None
@@ -285,10 +294,15 @@ def calibrate(images: str | Path, board: tuple[int, int] = (9, 6), square_m: flo
             f"{' ...' if len(rejected) > 10 else ''}); check --board (inner corners) and the lighting")
     assert size is not None
     rms, k, dist, _, _ = cv2.calibrateCamera(obj, img_pts, size, None, None)
-    return {"image_size": [int(size[0]), int(size[1])], "camera_matrix": np.asarray(k).tolist(),
+    data = {"image_size": [int(size[0]), int(size[1])], "camera_matrix": np.asarray(k).tolist(),
             "dist_coeffs": np.asarray(dist).reshape(-1).tolist(), "rms_px": float(rms), "images_used": used,
             "images_rejected": rejected, "board": [cols, rows], "square_m": float(square_m),
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")}
+    # The checks `load_calibration` makes, here: a fit it would refuse is not written (a few views of the board, all
+    # near the centre, leave the distortion free to fold the image's edges).
+    _intrinsics(data, f"calibration from {len(used)} images in {folder} (rms {rms:.2f} px; use more views of the "
+                      "board, some in the frame's corners)")
+    return data
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
@@ -326,6 +340,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"wrote {args.out}: {w}x{h}, fx {k[0][0]:.1f} fy {k[1][1]:.1f}"
                   f" cx {k[0][2]:.1f} cy {k[1][2]:.1f}, rms {data['rms_px']:.3f} px, {len(data['images_used'])} images "
                   f"used, {len(data['images_rejected'])} rejected")
+            if data["rms_px"] > RMS_WARN_PX:
+                print(f"note: an rms of {data['rms_px']:.2f} px is high (a good calibration gives under "
+                      f"{RMS_WARN_PX:g} px): check that the board is flat and sharp in every image", file=sys.stderr)
         else:
             src = CameraSource(args.camera, args.calib)
             try:
