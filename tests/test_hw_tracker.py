@@ -358,6 +358,22 @@ def test_the_reset_prompt_shows_where_the_ball_goes_in_the_live_view(calib, monk
     assert shown[v, u].tolist() == frame[v, u].tolist()  # its centre leaves the floor visible
 
 
+def test_the_operator_console_tells_where_to_put_robot_and_ball_as_the_camera_s_prompt_does():
+    """Without a camera the operator places robot and ball by hand: at the coordinates the simulation uses."""
+    import io
+
+    from tasks.hardware.perception import OperatorConsole
+    from tasks.hardware.sources import ResetPrompt
+    from tasks.soccer import scoring_situation
+
+    out = io.StringIO()
+    OperatorConsole(io.StringIO("\n"), out).reset("scoring_test", 13)
+    robot, ball = scoring_situation(FIELD, 3)
+    told = ResetPrompt(field=FIELD).where("scoring_test", 13)
+    assert told in out.getvalue() and f"position 4 of 10 ({ball[0]:+.2f}, {ball[1]:+.2f}) m" in told
+    assert f"the robot at ({robot[0]:+.2f}, {robot[1]:+.2f}) m" in told
+
+
 def test_the_live_view_without_windows_in_opencv_still_writes_the_view(calib, monkeypatch, tmp_path):
     """The project installs opencv-python-headless: on an operator's desktop (DISPLAY set) `cv2.imshow` raises, and
     the reset prompt must go on with the PNG instead of ending the run with a traceback."""

@@ -122,6 +122,27 @@ _EVENT_KEYS = {"": "none", "n": "none", "none": "none", "g": "success", "goal": 
                "o": "failure", "out": "failure", "failure": "failure", "f": "fall", "fall": "fall"}
 
 
+def placement_targets(task: str, episode: int, field: Any = None) -> dict[str, tuple[float, float]]:
+    """Where the ball and the robot go for an episode (field m, the simulation's own scoring situations); nothing fixed
+    for a training situation."""
+    if task != "scoring_test":
+        return {}
+    from tasks.field import FieldParams
+    from tasks.soccer import SCORING_BALL_ANGLES_DEG, scoring_situation  # the simulation's: one declaration
+
+    robot, ball = scoring_situation(field or FieldParams(), episode % len(SCORING_BALL_ANGLES_DEG))
+    return {"ball": ball, "robot": robot[:2]}
+
+
+def placement(task: str, episode: int, field: Any = None) -> str:
+    """The operator's instruction for placing robot and ball before an episode, with the coordinates to put them at."""
+    if task != "scoring_test":
+        return f"[{task} situation {episode + 1}] place the robot and the ball anywhere on the field"
+    (bx, by), (rx, ry) = placement_targets(task, episode, field).values()
+    return (f"[scoring_test episode {episode + 1}] place the ball at position {episode % 10 + 1} of 10 "
+            f"({bx:+.2f}, {by:+.2f}) m, the robot at ({rx:+.2f}, {ry:+.2f}) m facing the goal")
+
+
 class OperatorConsole:
     """A person is the perception: prompts for the pose, the ball and the outcome on a terminal.
 
@@ -198,11 +219,7 @@ class OperatorConsole:
             return self._event(f"perception suggests '{suggested}': Enter to confirm, or n/g/o/f: ", default=suggested)
 
     def _reset(self, task: str, episode: int) -> None:
-        where = ""
-        if task == "scoring_test":
-            where = (f" (scoring position {episode % 10 + 1} of 10: robot at the centre circle's far point facing the "
-                     "goal, ball on the goal-side half of the circle)")
-        self._ask(f"[{task} episode {episode + 1}]{where} place robot and ball, then press Enter: ")
+        self._ask(f"{placement(task, episode)}, then press Enter: ")
 
     def _measure(self) -> Measurement:
         pose = self._numbers("robot 'x y heading_deg' (m, m, deg) or '-': ", 3)

@@ -19,7 +19,7 @@ from typing import Any, TextIO
 
 from tasks.field import FieldParams
 from tasks.hardware.errors import ConfigError, OperatorQuit, missing_package
-from tasks.hardware.perception import EVENTS, Measurement, PerceptionSource
+from tasks.hardware.perception import EVENTS, Measurement, PerceptionSource, placement, placement_targets
 
 PREFIXES = ("camera:", "overhead:")
 # The measured pieces Merged takes from the first source that has them: every field but the events.
@@ -152,20 +152,10 @@ class ResetPrompt:
 
     def targets(self, task: str, episode: int) -> dict[str, tuple[float, float]]:
         """Where the ball and the robot go (field m); nothing fixed for a training situation."""
-        if task != "scoring_test":
-            return {}
-        from tasks.soccer import SCORING_BALL_ANGLES_DEG, scoring_situation  # the simulation's: one declaration
-
-        robot, ball = scoring_situation(self.field, episode % len(SCORING_BALL_ANGLES_DEG))
-        return {"ball": ball, "robot": robot[:2]}
+        return placement_targets(task, episode, self.field)
 
     def where(self, task: str, episode: int) -> str:
-        if task != "scoring_test":
-            return f"[{task} situation {episode + 1}] place the robot and the ball anywhere on the field"
-        (bx, by), (rx, ry) = self.targets(task, episode).values()
-        k = episode % 10
-        return (f"[scoring_test episode {episode + 1}] place the ball at position {k + 1} of 10 "
-                f"({bx:+.2f}, {by:+.2f}) m, the robot at ({rx:+.2f}, {ry:+.2f}) m facing the goal")
+        return placement(task, episode, self.field)
 
     def reset(self, task: str, episode: int) -> None:
         if self.live_view is not None:
