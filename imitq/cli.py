@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from imitq.backends import BACKENDS
+from imitq.callbacks import Callback
 from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
 from imitq.config import MAX_SUCCESS_WINDOW, MEMORY_SIZE, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
 from imitq.flags import Parser, add_config_flags, config_overrides
@@ -402,6 +403,19 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 # -- evaluate ---------------------------------------------------------------------------------------------------------
+class _EpisodeLines(Callback):
+    """One stderr line per finished evaluation episode: an evaluation cut short (Ctrl-C on the robot, a lost link)
+    has still said how its episodes went."""
+
+    def __init__(self, episodes: int) -> None:
+        self.episodes = episodes
+
+    def on_episode_end(self, trial: int, kind: str, episode_index: int, outcome: str, episode_return: float,
+                       n_actions: int, duration_s: float, success_rate: float) -> None:
+        print(f"episode {episode_index + 1}/{self.episodes}: {outcome} after {duration_s:.1f} s "
+              f"({count(n_actions, 'action')})", file=sys.stderr, flush=True)
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from imitq.experiment import evaluate_policy
     from imitq.policy import PolicyFileError, load_policy
@@ -425,6 +439,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     env = _env(args, task)
     out_dir = Path(args.out) if args.out else Path(".")
     callbacks = _recorder(args, out_dir, resumable=False)  # evaluations into one folder are separate recordings
+    if not args.quiet:
+        callbacks.append(_EpisodeLines(args.episodes))
     for cb in callbacks:
         cb.on_run_start({"command": "evaluate", "policy": args.policy}, out_dir)
     try:

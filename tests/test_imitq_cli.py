@@ -596,6 +596,24 @@ def test_an_interrupted_command_says_how_it_resumes_only_where_it_can(monkeypatc
     assert err.startswith("imitq: interrupted") and (hint in err if hint else err == "imitq: interrupted"), err
 
 
+def test_evaluate_says_how_each_episode_went_as_it_ends(capsys, monkeypatch):
+    import imitq.experiment
+
+    play, calls = imitq.experiment.run_episode, []
+
+    def interrupted_in_the_third(*args, **kwargs):  # Ctrl-C during the third episode, on a robot say
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return play(*args, **kwargs)
+
+    monkeypatch.setattr(imitq.experiment, "run_episode", interrupted_in_the_third)
+    assert main(["evaluate", "--policy", "handcoded", "--episodes", "5"]) == 130
+    err = capsys.readouterr().err.splitlines()
+    assert [line.split(":")[0] for line in err] == ["episode 1/5", "episode 2/5", "imitq"], err
+    assert all(" after " in line and " s (" in line and "actions)" in line for line in err[:2]), err
+
+
 def test_an_interrupted_teach_keeps_its_episodes_and_resume_records_the_rest_as_one_run_would(tmp_path, capsys,
                                                                                               monkeypatch):
     import numpy as np
