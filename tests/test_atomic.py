@@ -149,3 +149,17 @@ def test_an_output_folder_that_cannot_be_made_is_named_with_its_reason(tmp_path)
         make_folder("/proc/run", "run folder")
     with pytest.raises(OutputPathError, match=r"no dataset can be written in /proc \("):
         check_writable("/proc/data", "dataset")
+
+
+def test_a_refused_write_names_the_file_asked_for_not_its_temporary_name(tmp_path, monkeypatch):
+    """A read-only or full file system refuses the temporary file: the message (`imitq: error: FILE: ...`) names the
+    file the user knows."""
+    import errno
+
+    def read_only(name, *args, **kwargs):
+        raise OSError(errno.EROFS, "Read-only file system", str(name))
+
+    monkeypatch.setattr(atomic.os, "open", read_only)
+    with pytest.raises(OSError) as refused:
+        atomic.write_text(tmp_path / "config.json", "{}")
+    assert refused.value.filename == str(tmp_path / "config.json") and refused.value.errno == errno.EROFS
