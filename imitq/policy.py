@@ -15,12 +15,15 @@ from __future__ import annotations
 import hashlib
 import json
 import zipfile
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from imitq import atomic
+from imitq.config import AgentConfig
+from imitq.declare import check_value
 from imitq.features import FeatureSet, StateSpec
 from imitq.q import ActionMap, LinearQ
 
@@ -34,6 +37,9 @@ class PolicyFileError(ValueError):
 
 def _sha256(a: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(a, dtype=a.dtype.newbyteorder("<")).tobytes()).hexdigest()
+
+
+_GAMMA = next(f for f in fields(AgentConfig) if f.name == "gamma")
 
 
 def save_policy(path: str | Path, q: LinearQ, gamma: float, info: dict[str, Any] | None = None) -> Path:
@@ -157,7 +163,10 @@ def load_policy(path: str | Path) -> GreedyPolicy:
         groups = [(tuple(d), int(e)) for d, e in meta["features"]["groups"]]
         features = FeatureSet(spec.low, spec.high, groups)
         q = LinearQ(spec, features, ActionMap.from_json(meta["action_map"]), shared=shared)
-        float(meta["gamma"])
+        gamma = meta["gamma"]
+        if isinstance(gamma, bool) or not isinstance(gamma, (int, float)):
+            raise PolicyFileError(f"{js}: field 'gamma' must be a number, got {gamma!r}")
+        check_value("gamma", _GAMMA.metadata, gamma)  # AgentConfig's declaration: ValueError naming the field
     except PolicyFileError:
         raise
     except (KeyError, TypeError, ValueError) as exc:

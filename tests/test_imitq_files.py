@@ -228,3 +228,14 @@ def test_a_file_of_a_finished_run_folder_is_named_as_no_policy_not_as_an_unfinis
                                f"{run / 'policy.npz'}")
     # the folder itself, or its npz, is the policy
     assert load_policy(run).gamma == load_policy(run / "policy.npz").gamma == 0.98
+
+
+@pytest.mark.parametrize("value, says", [(3.0, r"gamma must be a number in \(0, 1\], got 3.0"),
+                                         (0, r"gamma must be a number in \(0, 1\], got 0"),
+                                         ("0.98", "field 'gamma' must be a number, got '0.98'"),
+                                         (True, "field 'gamma' must be a number, got True")])
+def test_a_policy_s_gamma_is_checked_by_name(saved, value, says):
+    d, _ = saved
+    _edit_json(d, lambda m: m.update(gamma=value))
+    with pytest.raises(PolicyFileError, match=rf"policy\.json: .*{says}"):
+        load_policy(d)
