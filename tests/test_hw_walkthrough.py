@@ -467,3 +467,37 @@ def test_the_usage_names_the_command_as_typed(capsys):
     assert cli.main(["--help"]) == 0 and capsys.readouterr().out.startswith("usage: imitq hardware ")
     assert cli.main(["--help"], prog="python -m tasks.hardware") == 0
     assert capsys.readouterr().out.startswith("usage: python -m tasks.hardware ")
+
+
+def test_the_command_line_emulator_s_head_camera_can_be_rehearsed_with_its_calibration(tmp_path):
+    """`emulator --cameras ... --head-calib FILE`: the head camera's stream and its lens, for `--perception camera:`."""
+    import json
+    import re
+    import subprocess
+    import sys
+
+    calib = tmp_path / "head_cam.json"
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    emulator = subprocess.Popen([sys.executable, "-m", "tasks.hardware", "emulator", "--cameras", "127.0.0.1:0",
+                                 "--head-calib", str(calib)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True, env=env)
+    try:
+        said = ""
+        while "the head camera is" not in said:
+            line = emulator.stderr.readline()
+            assert line, f"the emulator ended: {said}"
+            said += line
+        [url] = re.findall(r"--perception camera:(\S+)\?calib=" + re.escape(str(calib)), said)
+        measured = subprocess.run([sys.executable, "-m", "tasks.perception.real", "measure", "--camera", url,
+                                   "--calib", str(calib), "--frames", "1"], capture_output=True, text=True,
+                                  timeout=60, env=env)
+    finally:
+        emulator.terminate()
+        emulator.wait(timeout=20)
+        emulator.stderr.close()
+    assert measured.returncode == 0, measured.stderr
+    m = json.loads(measured.stdout.splitlines()[-1])
+    # the robot at the scoring test's start: the ball ahead, the opponent goal's posts either side of its axis
+    assert m["ball_ego"] is not None and m["ball_ego"][0] > 0
+    (lx, ly), (rx, ry) = m["left_post_ego"], m["right_post_ego"]
+    assert lx > 1 and rx > 1 and ly > 0 > ry

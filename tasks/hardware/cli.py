@@ -87,6 +87,9 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     e.add_argument("--cameras", metavar="HOST:PORT", default=None,
                    help="serve the overhead view (with the ArUco markers) and the head camera as MJPEG over HTTP: "
                    "http://HOST:PORT/overhead.mjpg and /head.mjpg (port 0: any free one)")
+    e.add_argument("--head-calib", metavar="FILE", default=None,
+                   help="with --cameras: write the head camera's calibration (the simulated lens, exact) to FILE, "
+                        "for --perception camera:http://HOST:PORT/head.mjpg?calib=FILE")
     e.add_argument("--variation", metavar="NAME|FILE|JSON", default=None,
                    help="the simulated physics' spreads: a tasks.variation.PRESETS name, a JSON file, or an inline "
                         "object of Variation fields, e.g. '{\"friction\": 0.2}'")
@@ -187,6 +190,10 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
 
     if args.fov is not None and args.perception != "ego":
         raise ValueError("--fov applies to --perception ego only")
+    if args.head_calib is not None:
+        if args.cameras is None:
+            raise ValueError("--head-calib is the head camera's calibration: it needs --cameras")
+        _check_writable(Path(args.head_calib), "--head-calib")
     listen = _host_port(args.listen, "--listen") if args.listen is not None else None
     cameras_at = _host_port(args.cameras, "--cameras") if args.cameras is not None else None
     task_kw = {}
@@ -218,6 +225,10 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
         raise ValueError(f"--listen {args.listen}: cannot listen there ({e.strerror or e})") from None
     mjpeg = None
     if cameras_at is not None:
+        if args.head_calib is not None:
+            from robosapien_io.atomic import write_json
+
+            write_json(args.head_calib, cameras.head_calibration(backend.model_physics()))
         try:
             mjpeg = emulator.serve_cameras(*cameras_at)
         except OSError as e:
@@ -231,6 +242,9 @@ def _emulator(args: argparse.Namespace, stdout: TextIO) -> int:
             x, y, z = cameras.camera_xyz
             sys.stderr.write(f"emulator: cameras at {mjpeg.url('overhead')} and {mjpeg.url('head')}; calibrate with "
                              f"--camera {mjpeg.url('overhead')} --camera-at {x:g},{y:g},{z:g}\n")
+            if args.head_calib is not None:
+                sys.stderr.write(f"emulator: the head camera is --perception camera:{mjpeg.url('head')}"
+                                 f"?calib={args.head_calib}\n")
         server.serve_forever()
     except KeyboardInterrupt:
         pass

@@ -102,6 +102,11 @@ class DmControlBackend:
         """The current episode's `tasks.physics.SoccerPhysics` (None before the first RESET): the simulation's own record."""
         return None if self._env is None else self._env.physics
 
+    def model_physics(self, task: str = "scoring_test") -> Any:
+        """The physics of `task`'s environment (made if need be, not reset): for what depends on the model alone, such
+        as the head camera's lens."""
+        return self._load(task).physics
+
     def _load(self, task: str) -> Any:
         if task not in self._envs:
             import tasks

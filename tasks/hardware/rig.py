@@ -50,9 +50,7 @@ class EmulatedRig:
     def _calibrate(self, cams: Any, folder: str) -> None:
         from robosapien_io.atomic import write_json
         from tasks.hardware.cli import main as hw_main
-        from tasks.hardware.sim_cameras import HEAD_CAMERA
         from tasks.hardware.transmitters import open_transmitter
-        from tasks.perception.camera import from_mujoco
 
         self.mjpeg = self.emulator.serve_cameras()
         with open_transmitter(self.line.url) as tx:
@@ -71,9 +69,7 @@ class EmulatedRig:
             self.marker_height = float(top[2])
         if "head" in cams.views:
             self.head_calibration = os.path.join(folder, "head.json")
-            width, height = cams.head_size
-            lens = from_mujoco(self.backend.physics.model.ptr, HEAD_CAMERA, width=width, height=height)
-            write_json(self.head_calibration, lens.intrinsics.to_dict())
+            write_json(self.head_calibration, cams.head_calibration(self.backend.physics))
 
     @property
     def url(self) -> str:

@@ -69,6 +69,14 @@ class SimCameras:
     def camera_xyz(self) -> tuple[float, float, float]:
         return (0.0, 0.0, self.camera_height_m)
 
+    def head_calibration(self, physics: Any) -> dict[str, Any]:
+        """The head camera's intrinsics, exact (the model's lens at `head_size`), as the JSON `tasks.perception.real
+        calibrate` writes of a real one: the file `camera:URL?calib=FILE` reads."""
+        from tasks.perception.camera import from_mujoco
+
+        width, height = self.head_size
+        return from_mujoco(physics.model.ptr, HEAD_CAMERA, width=width, height=height).intrinsics.to_dict()
+
     def _renderer(self, name: str, model: Any, width: int, height: int) -> Any:
         from tasks import gl
 
