@@ -520,7 +520,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     except BackendError as exc:
         raise CliError(str(exc)) from exc
     except TeacherDataError as exc:
-        raise CliError(f"--teacher-data: {exc}") from exc
+        # the teacher given, or the one the grid recorded in OUT/teacher (whose message names its folder)
+        raise CliError(f"--teacher-data: {exc}" if args.teacher_data else str(exc)) from exc
     except (FileExistsError, ValueError) as exc:  # a run folder that cannot be reused or resumed, named in the message
         raise CliError(str(exc)) from exc
     print(f"report: {report}")

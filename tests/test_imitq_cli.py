@@ -671,3 +671,13 @@ def test_a_teacher_from_other_conditions_is_noted_in_one_line(tmp_path, capsys, 
                        "this run plays in the simulation with its defaults\n")
     else:
         assert "note" not in err, err
+
+
+def test_a_damaged_teacher_the_grid_recorded_is_not_blamed_on_a_flag_never_given(tmp_path, capsys):
+    data = tmp_path / "teacher" / "robosapien" / "teacher-scripted-v0" / "data"
+    data.mkdir(parents=True)
+    (data / "metadata.json").write_text("{garbage")
+    assert main(["-q", "reproduce", "--quick", "--setups", "iv", "--gammas", "--jobs", "1", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"imitq: error: {tmp_path / 'teacher'}: cannot read the Minari dataset") and \
+        "--teacher-data" not in err and err.count("\n") == 1, err
