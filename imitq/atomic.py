@@ -5,6 +5,7 @@ from robosapien_io.atomic import (
     OutputPathError,
     check_writable,
     make_folder,
+    remove_leftovers,
     replacing,
     replacing_dir,
     write_bytes,
@@ -14,5 +15,5 @@ from robosapien_io.atomic import (
     write_text,
 )
 
-__all__ = ["OutputPathError", "check_writable", "make_folder", "replacing", "replacing_dir", "write_bytes",
+__all__ = ["OutputPathError", "check_writable", "make_folder", "remove_leftovers", "replacing", "replacing_dir", "write_bytes",
            "write_csv", "write_json", "write_npz", "write_text"]

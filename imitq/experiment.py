@@ -436,6 +436,8 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
             raise ValueError(f"{run_dir}: cannot resume, the checkpoint does not fit this run's agent or teacher "
                              f"data ({type(exc).__name__}: {exc})") from exc
     atomic.make_folder(run_dir, "run folder")
+    if resume:  # a process killed mid-write leaves its temporary file, which nothing else removes
+        atomic.remove_leftovers(run_dir)
     atomic.write_json(cfg_path, cfg_json)
 
     _call(callbacks, "on_run_start", cfg_json, run_dir)

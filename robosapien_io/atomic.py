@@ -15,6 +15,7 @@ share a temporary file; the last rename wins.
     make_folder(path, "run folder")     # mkdir -p, or one line saying why not (OutputPathError)
     check_writable(path, "dataset")     # before a long recording that will write `path` at its end
     check_writable_file(path)           # the same for a file, and no folder in its place
+    remove_leftovers(folder)            # the temporary files killed writers left in a folder one owns
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import csv
 import io
 import json
 import os
+import re
 import secrets
 import shutil
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -77,6 +79,19 @@ def check_writable_file(path: str | os.PathLike, *, choose: str = "choose anothe
 def _temp_name(path: Path) -> Path:
     # Keep the suffix last: libraries that pick a format from the name (savefig, cv2.imwrite) see the target's.
     return path.with_name(f".{path.stem}.{secrets.token_hex(6)}.tmp{path.suffix}")
+
+
+_TEMP_FILE = re.compile(r"\..+\.[0-9a-f]{12}\.tmp(\.[^.]+)?")  # `_temp_name`'s files
+
+
+def remove_leftovers(folder: str | os.PathLike) -> list[Path]:
+    """Delete the temporary files that writers into `folder` left when their process died between creating one and
+    renaming it (`.<name>.<random>.tmp<suffix>`); returns them. For a caller that owns the folder (a run resuming its
+    own): a writer still at work there would lose its temporary file."""
+    found = [p for p in Path(folder).glob(".*.tmp*") if _TEMP_FILE.fullmatch(p.name) and p.is_file()]
+    for p in found:
+        p.unlink(missing_ok=True)
+    return found
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -174,6 +174,16 @@ def test_a_damaged_config_is_named_on_resume(tmp_path, teacher_episodes, config,
     assert (tmp_path / "config.json").read_text() == config
 
 
+def test_a_resume_removes_the_temporary_files_a_killed_run_left(tmp_path, teacher_episodes):
+    run(tmp_path, "iv", 1, teacher_episodes)
+    left = [tmp_path / ".metrics.0123456789ab.tmp.csv", tmp_path / ".checkpoint.abcdef012345.tmp.npz"]
+    kept = [tmp_path / ".notes", tmp_path / ".metrics.mine.tmp.csv", tmp_path / "metrics.0123456789ab.tmp.csv"]
+    for f in left + kept:
+        f.write_text("x")
+    run(tmp_path, "iv", 2, teacher_episodes, resume=True)
+    assert not any(f.exists() for f in left) and all(f.exists() for f in kept)
+
+
 def test_a_resume_without_config_or_checkpoint_is_refused_unless_only_trial_0_would_repeat(tmp_path, teacher_episodes):
     no_config, no_checkpoint, first, whole = (tmp_path / n for n in ("no_config", "no_checkpoint", "first", "whole"))
     for folder in (no_config, no_checkpoint):
