@@ -239,9 +239,25 @@ def _duration_text(seconds: float | None, label: str) -> str:
 
 
 # -- teach ------------------------------------------------------------------------------------------------------------
+def _kept_teaching(out: Path) -> dict[str, Any] | None:
+    """What `teach` recorded beside a dataset at `out` that an interrupted teach kept (fewer episodes than it was asked
+    for), else None."""
+    from imitq.dataset import TeacherDataError, has_teacher_dataset, teacher_info
+
+    if not has_teacher_dataset(out):
+        return None
+    try:
+        info = teacher_info(out)
+    except TeacherDataError:
+        return None  # not a dataset teach can go on from; a resume says why, a new teach replaces it
+    kept, wanted = info.get("n_episodes"), info.get("wanted")
+    return info if isinstance(kept, int) and isinstance(wanted, int) and kept < wanted else None
+
+
 def _teaching_so_far(out: Path, conditions: dict[str, Any]) -> Any:
     """`teach --resume`: the recording kept in `out` (its episodes and attempts), checked to be one of the same
-    teacher, seed and conditions; an empty one where `out` holds no dataset yet."""
+    teacher, seed and world, on a robot or not (a robot is known by its URL only, which a replug may change); an empty
+    one where `out` holds no dataset yet."""
     from imitq.dataset import TeacherDataError, has_teacher_dataset, load_teacher_episodes, teacher_info
     from imitq.teaching import Teaching
 
@@ -255,7 +271,11 @@ def _teaching_so_far(out: Path, conditions: dict[str, Any]) -> Any:
     if not isinstance(info.get("attempts"), int):
         raise CliError(f"--resume: {out} does not record its attempts (a dataset written elsewhere or by an earlier "
                        "version): record into a new --out")
-    differ = [f"{k} ({info.get(k)!r} in the dataset, {v!r} asked)" for k, v in conditions.items() if info.get(k) != v]
+    differ = [f"{k} ({info.get(k)!r} in the dataset, {v!r} asked)" for k, v in conditions.items()
+              if k != "robot" and info.get(k) != v]
+    if bool(info.get("robot")) != bool(conditions["robot"]):
+        differ.append("robot (" + ("a robot in the dataset, the simulation asked" if info.get("robot")
+                                   else "the simulation in the dataset, a robot asked") + ")")
     if differ:
         raise CliError(f"--resume: {out} was recorded with another {'; '.join(differ)}")
     return Teaching(episodes, info["attempts"])
@@ -272,6 +292,10 @@ def cmd_teach(args: argparse.Namespace) -> int:
         raise CliError(f"--out: {exc}") from exc
     env_kwargs = _sim_options(args)
     conditions = {"teacher": args.teacher, "seed": args.seed, "robot": args.robot, "env_kwargs": env_kwargs}
+    if not args.resume and (kept_info := _kept_teaching(out)) is not None:  # hours of teaching, one flag away
+        raise CliError(f"--out: {out} holds {kept_info['n_episodes']} of {kept_info['wanted']} teacher episodes kept "
+                       "from an interrupted teach: --resume goes on from them (to record anew, delete it or choose "
+                       "another --out)")
     so_far = _teaching_so_far(out, conditions) if args.resume else Teaching()
     kept = len(so_far.episodes)
     teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
@@ -281,7 +305,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
     def save() -> None:
         eps = so_far.episodes
         save_teacher_dataset(out, eps, description=count(len(eps), f"successful {args.teacher} teacher episode"),
-                             info={**conditions, "attempts": so_far.attempts},
+                             info={**conditions, "attempts": so_far.attempts, "wanted": args.episodes},
                              env_id=env_ids[0], eval_env_id=env_ids[1], env_kwargs=env_kwargs)
 
     # A teaching run is a recording of its own, apart from earlier ones in the folder (a resumed one too).

@@ -57,7 +57,7 @@ class ExperimentConfig:
     test_env: str = SCORING_ID
     scoring_positions: int = 10  # 0: reset the scoring env without a position option
     max_steps: int = 1000  # safety cap; the envs themselves time out after 300 s (84 actions)
-    teacher_data: str | None = None
+    teacher_data: str | None = None  # the teacher dataset of setups ii and iv; None for i and iii, whatever is given
     env_kwargs: dict = field(default_factory=dict)
     label: str = ""
     # True: the run is on a real robot (`imitq train --robot`), whose envs the caller passes in, so that a resume in
@@ -75,6 +75,8 @@ class ExperimentConfig:
         for name, low, high in (("seed", 0, SEED_MAX), ("trials", 0, None), ("window", 1, None),
                                 ("duration_window", 1, None), ("scoring_positions", 0, None), ("max_steps", 1, None)):
             setattr(self, name, _whole(name, getattr(self, name), low, high))
+        if not self.agent.needs_teacher:  # a grid hands every run its teacher: config.json names only one it learns from
+            self.teacher_data = None
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -281,12 +283,15 @@ def _has_checkpoint(run_dir: Path) -> bool:
 
 
 def _played_past_first_trial(run_dir: Path) -> bool:
-    """Whether metrics.csv holds more than trial 0's rows. Those alone are what a crash before the first checkpoint
-    leaves (metrics are written first), and a resume plays that trial again; more mean the checkpoint went missing."""
+    """Whether metrics.csv holds more than trial 0's rows, or cannot be read. Trial 0's rows alone are what a crash
+    before the first checkpoint leaves (metrics are written first), and a resume plays that trial again; more mean the
+    checkpoint went missing."""
     try:
         return len(_load_rows(run_dir / "metrics.csv")) > 2
-    except (OSError, ValueError, csv.Error):
+    except FileNotFoundError:
         return False
+    except (OSError, ValueError, csv.Error):  # unreadable: it may hold any number of trials, so count it as played
+        return True
 
 
 def completed_rows(run_dir: Path) -> list[dict]:
@@ -413,7 +418,8 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
                          "start the run in a new folder")
     if resume and not _has_checkpoint(run_dir) and _played_past_first_trial(run_dir):
         raise ValueError(f"{run_dir}: cannot resume, its checkpoint is missing and its metrics.csv shows trials "
-                         "played: resuming would play them again; restore checkpoint.npz or start in a new folder")
+                         "played (or cannot be read): resuming would play them again; restore checkpoint.npz or start "
+                         "in a new folder")
     if not resume and (ck_json.exists() or (run_dir / "metrics.csv").exists()):
         raise RunExists(run_dir)
 

@@ -24,7 +24,7 @@ def _dest(path: str) -> str:
     return DEST_PREFIX + path.replace(".", "__")
 
 
-_KINDS = {tuple: "whole numbers separated by commas (2,3)", int: "a whole number", float: "a number", str: "text"}
+_KINDS = {tuple: "whole numbers separated by commas (2,3)", int: "a whole number", float: "a number"}  # text never fails
 
 
 def _parser_of(path: str, meta: dict, kind: type, label: str | None = None):

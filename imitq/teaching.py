@@ -41,8 +41,10 @@ def record_teacher_episodes(teacher: Any, train_env: Any, n: int, seed: int, max
 
     callbacks = checked(callbacks)
     env = adapt(train_env)
-    max_attempts = max_attempts or 5 * n + 20
     so_far = Teaching() if so_far is None else so_far
+    # 5 attempts a success still wanted, and 20: a resumed recording (so_far) gets its own allowance, so one that
+    # stopped for too few successes can go on.
+    max_attempts = max_attempts or so_far.attempts + 5 * max(n - len(so_far.episodes), 0) + 20
     episodes = so_far.episodes
     bar = None
     if progress:

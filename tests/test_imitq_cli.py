@@ -640,6 +640,10 @@ def test_an_interrupted_teach_keeps_its_episodes_and_resume_records_the_rest_as_
     monkeypatch.setattr(imitq.experiment, "run_episode", play)
     assert main(["-q", "teach", "--out", str(part), "--episodes", "3", "--seed", "1", "--resume"]) == 2
     assert "recorded with another seed (0 in the dataset, 1 asked)" in capsys.readouterr().err
+    # the same command without --resume would record over them: refused, the kept episodes untouched
+    assert main(["-q", "teach", "--out", str(part), "--episodes", "3"]) == 2
+    assert f"holds {kept} of 3 teacher episodes kept from an interrupted teach: --resume goes on" in \
+        capsys.readouterr().err and len(load_teacher_episodes(part)) == kept
     assert main(["-q", "teach", "--out", str(part), "--episodes", "3", "--resume"]) == 0
     a, b = load_teacher_episodes(whole), load_teacher_episodes(part)
     assert len(a) == len(b) == 3 and teacher_info(part)["attempts"] == teacher_info(whole)["attempts"]

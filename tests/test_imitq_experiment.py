@@ -164,6 +164,19 @@ def test_a_resume_refuses_metrics_that_are_not_the_checkpoint_s_trials(tmp_path,
     assert metrics.read_bytes() == damaged  # refused before anything is written
 
 
+def test_a_setup_without_a_teacher_records_none_whatever_it_is_given(tmp_path):
+    # a grid hands every run its teacher dataset: a setup-i run's config.json must not name it
+    cfg = ExperimentConfig(agent=setup_config("i"), trials=1, teacher_data="logs/teacher")
+    assert cfg.teacher_data is None
+    assert ExperimentConfig(agent=setup_config("iv"), trials=1, teacher_data="logs/teacher").teacher_data == "logs/teacher"
+    run(tmp_path, "i", 1, ())
+    data = json.loads((tmp_path / "config.json").read_text())
+    data["teacher_data"] = "logs/teacher"  # a folder written before: still resumes, and says nothing of a teacher
+    (tmp_path / "config.json").write_text(json.dumps(data))
+    run(tmp_path, "i", 2, (), resume=True)
+    assert json.loads((tmp_path / "config.json").read_text())["teacher_data"] is None
+
+
 @pytest.mark.parametrize("config, says", [("[]", "expected a JSON object, got list"), ("{}", "no field 'agent'"),
                                           ('{"agent"', "Expecting")])
 def test_a_damaged_config_is_named_on_resume(tmp_path, teacher_episodes, config, says):
@@ -196,6 +209,9 @@ def test_a_resume_without_config_or_checkpoint_is_refused_unless_only_trial_0_wo
     # three trials played and their checkpoint gone: a resume would play them all again
     for name in ("checkpoint.npz", "checkpoint.json"):
         (no_checkpoint / name).unlink()
+    with pytest.raises(ValueError, match=r"no_checkpoint: cannot resume, its checkpoint is missing"):
+        run(no_checkpoint, "iv", 6, teacher_episodes, seed=1, resume=True)
+    (no_checkpoint / "metrics.csv").write_bytes(b"\xff\xfe not text")  # unreadable: not taken for "nothing played"
     with pytest.raises(ValueError, match=r"no_checkpoint: cannot resume, its checkpoint is missing"):
         run(no_checkpoint, "iv", 6, teacher_episodes, seed=1, resume=True)
     # a crash before the first checkpoint leaves trial 0's rows only (metrics come first): that trial is played again
@@ -469,27 +485,38 @@ def test_a_pool_worker_stops_when_its_parent_is_gone_and_the_run_resumes(tmp_pat
     assert metrics_rows(tmp_path / "r") == metrics_rows(tmp_path / "whole")
 
 
-def test_the_grid_s_teacher_job_stops_when_its_parent_is_gone(tmp_path):
-    from imitq.experiment import ParentGone, _ParentWatch
+def test_the_grid_s_teacher_job_stops_when_its_parent_is_gone(tmp_path, monkeypatch):
+    from imitq.experiment import ParentGone
     from imitq.reproduce import record_teacher
-    from imitq.teaching import record_teacher_episodes
 
-    job = {"kind": "teacher", "out": str(tmp_path), "episodes": 1, "env_kwargs": {}, "parent_pid": os.getppid() + 1_000_000}
+    parent = os.getppid()
+    job = {"kind": "teacher", "out": str(tmp_path), "episodes": 3, "env_kwargs": {}, "parent_pid": parent + 1_000_000}
     with pytest.raises(ParentGone):  # queued: records nothing
         record_teacher(job)
     assert not (tmp_path / "teacher").exists()
-    watch, started = _ParentWatch(os.getppid()), []
+    # running: the parent "dies" once the first attempt has begun (the checks: the job's start, then each attempt's)
+    checks = []
 
-    class Orphan(Callback):  # the parent "dies" once the second attempt has begun
-        def on_episode_start(self, trial, kind, index, env):
-            started.append(index)
-            if index == 1:
-                watch.parent_pid = -1
+    def getppid():
+        checks.append(1)
+        return parent if len(checks) <= 2 else 1
+
+    monkeypatch.setattr(os, "getppid", getppid)
+    with pytest.raises(ParentGone):
+        record_teacher({**job, "parent_pid": parent})
+    assert len(checks) == 3 and not (tmp_path / "teacher").exists()
+
+
+def test_a_resumed_recording_that_stopped_for_too_few_successes_gets_attempts_of_its_own():
+    from imitq.teaching import Teaching, TeachingError, record_teacher_episodes
 
     env = GridSoccerEnv("training")
-    with pytest.raises(ParentGone):
-        record_teacher_episodes(PlannerTeacher(env), env, 5, seed=0, progress=False, callbacks=[Orphan(), watch])
-    assert started == [0, 1]
+    with pytest.raises(TeachingError):  # 35 attempts, the allowance of 3 episodes, all spent
+        record_teacher_episodes(PlannerTeacher(env), env, 3, seed=0, progress=False, max_attempts=35,
+                                so_far=Teaching(attempts=35))
+    so_far = Teaching(attempts=35)
+    assert len(record_teacher_episodes(PlannerTeacher(env), env, 3, seed=0, progress=False, so_far=so_far)) == 3
+    assert so_far.attempts > 35
 
 
 def test_every_seed_stream_of_a_run_is_its_own():
