@@ -25,17 +25,17 @@ class Parser(argparse.ArgumentParser):
         argv = list(sys.argv[1:] if args is None else args)
         ns, extra = self.parse_known_args(argv, namespace)
         if extra:  # said by the parser whose part of the line holds it: a subcommand's --help lists its own flags
-            self._parser_of(argv, argv.index(extra[0]), ns).error(f"unrecognized arguments: {' '.join(extra)}")
+            self._parser_for_word(argv, argv.index(extra[0]), ns).error(f"unrecognized arguments: {' '.join(extra)}")
         return ns
 
-    def _parser_of(self, argv: list[str], at: int, ns: argparse.Namespace) -> argparse.ArgumentParser:
+    def _parser_for_word(self, argv: list[str], at: int, ns: argparse.Namespace) -> argparse.ArgumentParser:
         """The parser of the subcommand that word `at` of `argv` comes after (innermost), or this one."""
         for action in self._actions:
             if isinstance(action, argparse._SubParsersAction):
                 name = getattr(ns, action.dest, None)
                 chosen = action.choices.get(name or "")
                 if chosen is not None and name in argv[:at]:
-                    return chosen._parser_of(argv, at, ns) if isinstance(chosen, Parser) else chosen
+                    return chosen._parser_for_word(argv, at, ns) if isinstance(chosen, Parser) else chosen
         return self
 
     def error(self, message: str) -> NoReturn:

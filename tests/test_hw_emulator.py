@@ -18,7 +18,7 @@ from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.emulator import DmControlBackend, Emulator, PtyServer  # noqa: E402
 from tasks.hardware.errors import DeviceLostError, PerceptionError, TransmitterError  # noqa: E402
-from tasks.hardware.executor import SIGTERM_EXIT_CODE, ActionExecutor  # noqa: E402
+from tasks.hardware.executor import ActionExecutor  # noqa: E402
 from tasks.hardware.perception import EmulatorPerception  # noqa: E402
 from tasks.hardware.rig import HOLD_TOLERANCE  # noqa: E402
 from tasks.hardware.transmitters import open_transmitter  # noqa: E402
@@ -201,7 +201,7 @@ def test_cli_emulator_prints_its_pty_and_serves():
         finally:
             env.close()
         proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=20) == SIGTERM_EXIT_CODE
+        assert proc.wait(timeout=20) == 128 + signal.SIGTERM  # the shell's status for it
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -441,7 +441,7 @@ _CHILD = textwrap.dedent("""
 def test_a_stop_signal_sends_stop_on_the_wire(when, signum):
     emulator = Emulator(backend=None, speedup=1.0)  # the wire recorder; no simulation needed
     with PtyServer(emulator) as server:
-        hold = "30" if when == "holding" else "0.1"
+        hold = "4.5" if when == "holding" else "0.1"  # within the bridge's failsafe, which refuses longer holds
         env = {**os.environ, "PYTHONPATH": str(REPO)}
         child = subprocess.Popen([sys.executable, "-c", _CHILD, f"serial://{server.path}", hold],
                                  stdout=subprocess.PIPE, text=True, env=env, cwd=REPO)

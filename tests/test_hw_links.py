@@ -579,7 +579,12 @@ def test_the_bridge_s_failsafe_codes_are_the_host_s_held_primitives():
     assert sorted(int(c, 16) for c in walks.split(",")) == sorted(ir.COMMANDS[a] for a in ACTIONS)
     assert f"#define STOP_CODE 0x{ir.COMMANDS[ir.STOP]:02X}\n" in sketch
     [ms] = re.findall(r"^#define FAILSAFE_MS ([0-9]+)UL", sketch, re.M)
-    assert int(ms) / 1000 > HOLD_S  # never within a hold the host times itself
+    assert int(ms) / 1000 == transmitters.BRIDGE_FAILSAFE_S == SerialTransmitter.failsafe_s > HOLD_S
+    # the host times its holds within it: a longer one must be re-sent inside it
+    with pytest.raises(ValueError, match="a 6 s hold is cut short by the bridge's failsafe"):
+        ActionExecutor(SerialTransmitter.__new__(SerialTransmitter), hold_s=6.0, watchdog_s=None, handle_signals=False)
+    ActionExecutor(SerialTransmitter.__new__(SerialTransmitter), hold_s=6.0, repeat_every_s=1.0, watchdog_s=None,
+                   handle_signals=False).close()
 
 
 @needs_gxx

@@ -299,6 +299,9 @@ def test_calibrate_field_command(tmp_path, capsys):
     capsys.readouterr()
     assert main(["calibrate-field", "--camera", "0", "--out", str(out), "--size", "1920"]) == 2
     assert "expected WIDTHxHEIGHT in pixels (e.g. 1920x1080), got '1920'" in capsys.readouterr().err
+    for not_a_camera in (str(image), "http://127.0.0.1:1/overhead.mjpg"):  # a file or a stream holds its own size
+        assert main(["calibrate-field", "--camera", not_a_camera, "--out", str(out), "--size", "1920x1080"]) == 2
+        assert "--size is asked of a camera (an index or a device)" in capsys.readouterr().err
 
 
 # -- the factory and the source wrappers -------------------------------------------------------------------------------

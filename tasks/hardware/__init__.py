@@ -114,7 +114,7 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
             if getattr(transmitter, "is_emulator", False):
                 perception = EmulatorPerception(transmitter)
             else:
-                perception = OperatorConsole()
+                perception = OperatorConsole(field=field)
                 env_kw.setdefault("fallback", perception)
         executor = ActionExecutor(transmitter, speedup=speedup, **{k: kw[k] for k in _EXECUTOR_KW if k in kw})
         executor.wake()  # it may have fallen asleep before the link opened

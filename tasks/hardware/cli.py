@@ -105,7 +105,8 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     f.add_argument("--camera", required=True, help="an image file, or a camera index, device, video or stream URL")
     f.add_argument("--out", required=True, help="field calibration JSON to write")
     f.add_argument("--corners", default=None, help="the field's corners in pixels instead of markers: 'u,v u,v u,v u,v' "
-                   "at (-L/2,+W/2) (+L/2,+W/2) (+L/2,-W/2) (-L/2,-W/2), or 'click' to click them in a window")
+                   "in the corner markers' order, 1 to 4 (the error of a wrong order names them), or 'click' to "
+                   "click them in a window")
     f.add_argument("--camera-at", default=None, metavar="X,Y,Z",
                    help="the camera's position in the field frame, m (corrects the head marker's parallax)")
     f.add_argument("--size", type=_frame_size, default=None, metavar="WxH",
@@ -311,6 +312,9 @@ def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
         if not all(math.isfinite(v) and abs(v) <= CAMERA_AT_MAX_M for v in xyz):
             raise ConfigError(f"--camera-at: {args.camera_at!r} is more than {CAMERA_AT_MAX_M:g} m from the field's "
                               "centre; X,Y,Z are in metres (centimetres typed?)")
+    if args.size is not None and not (args.camera.isdigit() or args.camera.startswith("/dev/")):
+        raise ConfigError(f"--size is asked of a camera (an index or a device); {args.camera} gives frames of the "
+                          "size it holds")
     click = args.corners == "click"
     corners = tracker.parse_corners(args.corners) if args.corners is not None and not click else None
     if Path(args.camera).suffix.lower() in (".png", ".jpg", ".jpeg", ".bmp"):

@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 
 from tasks.hardware.errors import ConfigError, OperatorAbort
+from tasks.hardware.markers import CORNER_NAMES  # the corners, in the markers' order
 
-CORNER_NAMES = ("1 (-L/2, +W/2)", "2 (+L/2, +W/2)", "3 (+L/2, -W/2)", "4 (-L/2, -W/2)")
 NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template"}  # matplotlib's file-only backends
 
 

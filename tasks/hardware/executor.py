@@ -47,7 +47,6 @@ HOLD_S = actions.ACTION_DURATION  # the command is held this long (the simulatio
 PAUSE_S = actions.PAUSE_DURATION  # ... then the robot stands
 MACRO_ACTION_S = actions.MACRO_DURATION
 KEEPALIVE_S = 60.0  # well inside the few idle minutes after which the robot sleeps (an assumption; see README)
-SIGTERM_EXIT_CODE = 128 + signal.SIGTERM
 
 _live: weakref.WeakSet[ActionExecutor] = weakref.WeakSet()
 
@@ -130,6 +129,11 @@ class ActionExecutor:
             raise ValueError(f"watchdog_s: expected a positive number or None, got {watchdog_s!r}")
         if keepalive_s is not None and not keepalive_s > 0:
             raise ValueError(f"keepalive_s: expected a positive number or None, got {keepalive_s!r}")
+        failsafe = getattr(transmitter, "failsafe_s", None)  # a bridge's own stop of a walk the host fell silent after
+        if failsafe is not None and hold_s / speedup >= failsafe and (repeat_every_s is None
+                                                                      or repeat_every_s / speedup >= failsafe):
+            raise ValueError(f"hold_s: a {hold_s:g} s hold is cut short by the bridge's failsafe, which stops a walk "
+                             f"after {failsafe:g} s without a request; give repeat_every_s below {failsafe:g} s")
         self.transmitter = transmitter
         self.hold_s, self.pause_s, self.speedup = hold_s, pause_s, speedup
         self.repeat_every_s, self.watchdog_s, self.keepalive_s = repeat_every_s, watchdog_s, keepalive_s

@@ -18,9 +18,13 @@ import numpy as np
 from tasks.field import FieldParams
 
 DICTIONARY = cv2.aruco.DICT_4X4_50
-MARKER_IDS = range(50)  # the dictionary's ids
+# Every id the dictionary holds: one outside it can never be seen, so a tracker told to follow it would wait forever.
+MARKER_IDS = range(cv2.aruco.getPredefinedDictionary(DICTIONARY).bytesList.shape[0])
 ROBOT_MARKER_ID = 0
-CORNER_MARKER_IDS = (1, 2, 3, 4)
+# The corner markers, in the order they go round the field: id -> the corner (signs of x and y) it lies on.
+CORNER_SIGNS = {1: (-1, 1), 2: (1, 1), 3: (1, -1), 4: (-1, -1)}
+CORNER_MARKER_IDS = tuple(CORNER_SIGNS)
+CORNER_NAMES = tuple(f"{i} ({'-+'[sx > 0]}L/2, {'-+'[sy > 0]}W/2)" for i, (sx, sy) in CORNER_SIGNS.items())
 CORNER_MARKER_SIZE_M = 0.2  # the corner markers' black square, edge to edge: advice for printing (the homography uses
                             # their centres only), and the size the emulator's overhead view draws them at
 
@@ -32,7 +36,7 @@ def dictionary() -> cv2.aruco.Dictionary:
 def corner_positions(field: FieldParams) -> dict[int, tuple[float, float]]:
     """Field positions (m) of the corner markers' centres, by id (the module doc's layout)."""
     hl, hw = field.half_length, field.half_width
-    return {1: (-hl, hw), 2: (hl, hw), 3: (hl, -hw), 4: (-hl, -hw)}
+    return {i: (sx * hl, sy * hw) for i, (sx, sy) in CORNER_SIGNS.items()}
 
 
 def marker_image(marker_id: int, side_px: int = 200, border_cells: int = 1) -> np.ndarray:

@@ -128,10 +128,17 @@ def placement_targets(task: str, episode: int, field: Any = None) -> dict[str, t
     if task != "scoring_test":
         return {}
     from tasks.field import FieldParams
-    from tasks.soccer import SCORING_BALL_ANGLES_DEG, scoring_situation  # the simulation's: one declaration
+    from tasks.soccer import scoring_situation  # the simulation's: one declaration
 
-    robot, ball = scoring_situation(field or FieldParams(), episode % len(SCORING_BALL_ANGLES_DEG))
+    robot, ball = scoring_situation(field or FieldParams(), _position(episode))
     return {"ball": ball, "robot": robot[:2]}
+
+
+def _position(episode: int) -> int:
+    """The scoring position of scoring-test episode `episode`: the positions in turn."""
+    from tasks.soccer import SCORING_BALL_ANGLES_DEG
+
+    return episode % len(SCORING_BALL_ANGLES_DEG)
 
 
 def placement(task: str, episode: int, field: Any = None) -> str:
@@ -139,7 +146,10 @@ def placement(task: str, episode: int, field: Any = None) -> str:
     if task != "scoring_test":
         return f"[{task} situation {episode + 1}] place the robot and the ball anywhere on the field"
     (bx, by), (rx, ry) = placement_targets(task, episode, field).values()
-    return (f"[scoring_test episode {episode + 1}] place the ball at position {episode % 10 + 1} of 10 "
+    from tasks.soccer import SCORING_BALL_ANGLES_DEG
+
+    return (f"[scoring_test episode {episode + 1}] place the ball at position {_position(episode) + 1} of "
+            f"{len(SCORING_BALL_ANGLES_DEG)} "
             f"({bx:+.2f}, {by:+.2f}) m, the robot at ({rx:+.2f}, {ry:+.2f}) m facing the goal")
 
 
@@ -151,10 +161,12 @@ class OperatorConsole:
     estimate). End of input raises OperatorQuit. `input`/`output` default to stdin/stderr and are injectable.
     """
 
-    def __init__(self, input: TextIO | None = None, output: TextIO | None = None, *, attempts: int = 5) -> None:
+    def __init__(self, input: TextIO | None = None, output: TextIO | None = None, *, attempts: int = 5,
+                 field: Any = None) -> None:
         self._in = input if input is not None else sys.stdin
         self._out = output if output is not None else sys.stderr
         self.attempts = attempts
+        self.field = field  # a tasks.field.FieldParams, None for the default field: where the reset prompt's positions are
 
     def _ask(self, prompt: str) -> str:
         self._out.write(prompt)
@@ -219,7 +231,7 @@ class OperatorConsole:
             return self._event(f"perception suggests '{suggested}': Enter to confirm, or n/g/o/f: ", default=suggested)
 
     def _reset(self, task: str, episode: int) -> None:
-        self._ask(f"{placement(task, episode)}, then press Enter: ")
+        self._ask(f"{placement(task, episode, self.field)}, then press Enter: ")
 
     def _measure(self) -> Measurement:
         pose = self._numbers("robot 'x y heading_deg' (m, m, deg) or '-': ", 3)

@@ -204,7 +204,7 @@ def detect_markers(image: np.ndarray) -> dict[int, np.ndarray]:
     return {int(i): c.reshape(4, 2).astype(np.float64) for i, c in zip(ids.ravel(), corners, strict=True)}
 
 
-_CORNER_ORDER = "(-L/2, +W/2), 2 (+L/2, +W/2), 3 (+L/2, -W/2), 4 (-L/2, -W/2)"
+_CORNER_ORDER = ", ".join(markers.CORNER_NAMES)
 
 
 def _way_round(px: np.ndarray) -> int:
@@ -232,8 +232,8 @@ def calibrate_from_markers(image: np.ndarray, field: FieldParams | None = None, 
     # through four points fits them exactly, so its residual cannot tell).
     way = _way_round(pixels)
     if way == 0 or any(_way_round(seen[i]) != way for i in found):
-        raise PerceptionError("field calibration: the corner markers do not go round the field in order (1 at "
-                              f"{_CORNER_ORDER}): two are taped at each other's corner?")
+        raise PerceptionError(f"field calibration: the corner markers do not go round the field in order "
+                              f"({_CORNER_ORDER}): two are taped at each other's corner?")
     return _fit(pixels, np.array([where[i] for i in found]), (image.shape[1], image.shape[0]), "markers", camera,
                 camera_xyz)
 
@@ -254,7 +254,7 @@ def calibrate_from_corners(pixels: Sequence[Sequence[float]], image_size: tuple[
     # A rectangle seen by a camera, its image mirrored or not, is a convex quadrilateral whose corners, in order, all
     # turn the same way: a crossed one has two corners swapped.
     if _way_round(px) == 0:
-        raise ConfigError(f"--corners: the four corners do not go round the field in order (1 at {_CORNER_ORDER}): "
+        raise ConfigError(f"--corners: the four corners do not go round the field in order ({_CORNER_ORDER}): "
                           "two are swapped?")
     where = markers.corner_positions(field)
     return _fit(px, np.array([where[i] for i in markers.CORNER_MARKER_IDS]), image_size, "corners", camera,

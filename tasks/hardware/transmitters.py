@@ -58,6 +58,9 @@ PROTOCOL_VERSION = 2  # what PONG's identity carries after the name: "robosapien
 BRIDGE_NAME = "robosapien-ir-bridge"
 EMULATOR_NAME = "robosapien-emulator"
 ERR = "ERR"
+# The bridge's failsafe (the sketch's FAILSAFE_MS): it stops a walk or turn itself once the host has sent nothing for
+# this long, so a hold the host times must be shorter, or re-sent within it (`repeat_every_s`).
+BRIDGE_FAILSAFE_S = 5.0
 NO_CODE = "?"  # what a SEND refusal echoes when SEND's argument is not two hex digits (it names no code)
 MAX_LINE = 32  # the longest request line the bridge reads ('\r' not counted); a longer one gets ERR too-long
 SKETCH = "tasks/hardware/firmware/robosapien_ir_bridge/robosapien_ir_bridge.ino"
@@ -298,6 +301,8 @@ class SerialTransmitter(_Reconnecting):
     is still driven, any ERR taken as the answer as that protocol has it, and one warning says to re-flash the sketch
     (SKETCH). A PONG naming no version is taken for protocol 1; one naming a newer protocol than this host's is refused.
     """
+
+    failsafe_s = BRIDGE_FAILSAFE_S  # the longest the bridge lets a walk go on without hearing from the host
 
     def __init__(self, port: str, *, baud: int = 115200, timeout: float = 2.0, retries: int = 3,
                  retry_delay: float = 0.2, boot_wait: float = 3.0, url: str = "") -> None:

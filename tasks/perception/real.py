@@ -1,12 +1,12 @@
 """A real head camera: the robot environment's perception source, and checkerboard calibration.
 
-    python -m tasks.perception.real calibrate --images DIR --out calib.json [--board 9x6] [--square 0.025]
-    python -m tasks.perception.real measure --camera 0 --calib calib.json [--frames 10]
+    python -m tasks.perception.real calibrate --images DIR --out head_cam.json [--board 9x6] [--square 0.025]
+    python -m tasks.perception.real measure --camera 0 --calib head_cam.json [--frames 10]
 
 (exit status 2 for bad input, 3 for a camera that cannot be opened or read, 1 on Ctrl-C, as in tasks.hardware)
 
-    env = make_robot_env("serial:///dev/ttyUSB0", perception="camera:0?calib=calib.json", fallback=OperatorConsole())
-    src = CameraSource(0, "calib.json")   # the source alone: 0, a URL or a file pattern that cv2.VideoCapture opens
+    env = make_robot_env("serial:///dev/ttyUSB0", perception="camera:0?calib=head_cam.json", fallback=OperatorConsole())
+    src = CameraSource(0, "head_cam.json")   # the source alone: 0, a URL or a file pattern that cv2.VideoCapture opens
 
 `CameraSource` implements `tasks.hardware.perception.PerceptionSource`: each `measure()` takes the newest frame (older,
 buffered frames are dropped first: the robot walked while they were taken), finds the ball, both goals' posts (yellow

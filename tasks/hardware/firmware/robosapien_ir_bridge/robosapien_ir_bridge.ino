@@ -85,7 +85,7 @@
 #endif
 static WiFiServer server(BRIDGE_PORT);
 static WiFiClient client;
-static bool hadClient = false;  // a TCP host was connected at the last loop
+static bool hadClient = false;  // a TCP host was connected: its going is seen once, so its walk is stopped once
 #endif
 
 // One line buffer per input stream: USB serial and (with WIFI_BRIDGE) the TCP client.
