@@ -441,6 +441,10 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         except (IndexError, KeyError, TypeError) as exc:  # e.g. a teacher episode the dataset no longer holds
             raise ValueError(f"{run_dir}: cannot resume, the checkpoint does not fit this run's agent or teacher "
                              f"data ({type(exc).__name__}: {exc})") from exc
+    if start_trial == config.trials and (run_dir / "policy.json").is_file() and (run_dir / "policy.npz").is_file():
+        done = _finished_summary(run_dir / "summary.json")
+        if done is not None and done.get("trials") == config.trials:
+            return done  # finished: its summary (and the timing of the calls that ran it) stays as it was written
     atomic.make_folder(run_dir, "run folder")
     if resume:  # a process killed mid-write leaves its temporary file, which nothing else removes
         atomic.remove_leftovers(run_dir)

@@ -187,6 +187,17 @@ def test_a_damaged_config_is_named_on_resume(tmp_path, teacher_episodes, config,
     assert (tmp_path / "config.json").read_text() == config
 
 
+def test_resuming_a_finished_run_keeps_its_summary_and_writes_a_lost_policy_again(tmp_path, teacher_episodes):
+    first = run(tmp_path, "iv", 2, teacher_episodes)
+    summary = (tmp_path / "summary.json").read_bytes()
+    assert run(tmp_path, "iv", 2, teacher_episodes, resume=True) == first  # its timing is the run's, not zeros
+    assert (tmp_path / "summary.json").read_bytes() == summary
+    weights = policy_weights(tmp_path)
+    (tmp_path / "policy.json").unlink()
+    assert run(tmp_path, "iv", 2, teacher_episodes, resume=True)["resumed_from_trial"] == 2  # no trial played again
+    np.testing.assert_array_equal(policy_weights(tmp_path), weights)
+
+
 def test_a_resume_removes_the_temporary_files_a_killed_run_left(tmp_path, teacher_episodes):
     run(tmp_path, "iv", 1, teacher_episodes)
     left = [tmp_path / ".metrics.0123456789ab.tmp.csv", tmp_path / ".checkpoint.abcdef012345.tmp.npz"]
