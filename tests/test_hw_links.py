@@ -64,6 +64,11 @@ class FakeClock:
         return self.now
 
 
+class SleepingClock(FakeClock):
+    def sleep(self, dt: float) -> None:
+        self.now += dt
+
+
 # -- URLs ----------------------------------------------------------------------------------------------------------
 def test_urls_for_serial_for_url():
     assert parse_url("serial://COM3") == ("serial", "COM3", {})
@@ -655,9 +660,32 @@ def test_a_device_without_its_scheme_gets_the_url_it_meant(bare, meant):
     assert exit_status(e.value) == 2
 
 
-def test_dry_with_a_parameter_says_it_takes_none():
-    with pytest.raises(ConfigError, match="unknown parameter 'x'; it takes none"):
+def test_dry_with_a_link_parameter_says_it_takes_only_repeat():
+    with pytest.raises(ConfigError, match="unknown parameter 'x'; expected one of repeat"):
         transmitters.parse_url("dry:?x=1")
+
+
+@pytest.mark.parametrize("url", ["dry:?repeat=0.5", "serial:///dev/null?repeat=0.5", "lirc-dev:///dev/null?repeat=0.5",
+                                 "lirc:///nowhere?repeat=0.5", "socket://127.0.0.1:1?repeat=0.5"])
+def test_every_link_takes_the_hold_s_repeat_and_the_executor_follows_it(url):
+    """A lossy IR path, from any command line that takes --robot URL: `repeat=S` re-sends the held command."""
+    assert transmitters.parse_url(url)[2]["repeat"] == 0.5
+    with pytest.raises(ConfigError, match="parameter 'repeat'"):
+        transmitters.parse_url(url.replace("0.5", "-1"))
+
+
+def test_a_url_s_repeat_re_sends_the_held_command_as_the_executor_s_own_does():
+    sent = {}
+    for name, url, kw in (("url", "dry:?repeat=0.5", {}), ("keyword", "dry:", {"repeat_every_s": 0.5}),
+                          ("once", "dry:", {})):
+        clock = SleepingClock()
+        tx = open_transmitter(url, clock=clock)
+        ex = ActionExecutor(tx, hold_s=1.6, pause_s=0.0, clock=clock, sleep=clock.sleep, watchdog_s=None,
+                            keepalive_s=None, handle_signals=False, **kw)
+        ex.execute(0)
+        ex.close()
+        sent[name] = [c for c in tx.sent if c != "stop"]
+    assert sent["url"] == sent["keyword"] == ["walk_forward"] * 4 and sent["once"] == ["walk_forward"]
 
 
 # Arduino's pin and timing calls, and IRremote's sendRaw, as far as the sketch's sendFrame uses them. The clock is

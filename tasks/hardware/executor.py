@@ -123,6 +123,8 @@ class ActionExecutor:
                 raise ValueError(f"{field}: expected a positive number, got {value!r}")
         if not pause_s >= 0:
             raise ValueError(f"pause_s: expected a number >= 0, got {pause_s!r}")
+        if repeat_every_s is None:  # the transmitter's, from its URL's repeat=
+            repeat_every_s = getattr(transmitter, "repeat_every_s", None)
         if repeat_every_s is not None and not repeat_every_s > 0:
             raise ValueError(f"repeat_every_s: expected a positive number or None, got {repeat_every_s!r}")
         if watchdog_s is not None and not watchdog_s > 0:

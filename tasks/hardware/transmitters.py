@@ -95,6 +95,9 @@ class Transmitter(ABC):
     """Sends RoboSapien commands: a name from `tasks.hardware.ir.COMMANDS` or a raw code 0x80..0xFF."""
 
     url: str = ""
+    # Re-send the held command every this many seconds of the hold (the URL's `repeat=`), for a lossy IR path; None:
+    # once. The executor takes it where it is given no repeat_every_s of its own.
+    repeat_every_s: float | None = None
 
     def send(self, command: str | int) -> None:
         """Send one command frame; raises UnknownCommandError for names outside the table and codes outside
@@ -702,6 +705,7 @@ def _duty(field: str, value: str) -> int:
 
 SCHEMES = ("serial", "socket", "rfc2217", "lirc-dev", "lirc", "dry")
 _LINK = {"timeout": _positive_float, "retries": _count, "boot_wait": _positive_float, "retry_delay": _positive_float}
+_EVERY_LINK = {"repeat": _positive_float}  # how the executor holds a command, whatever carries it (Transmitter.repeat_every_s)
 
 
 def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
@@ -713,8 +717,7 @@ def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
     parts = urlsplit(url)
     scheme = parts.scheme.lower()
     if scheme == "dry":
-        _params(scheme, parts.query, {})
-        return scheme, "", {}
+        return scheme, "", _params(scheme, parts.query, dict(_EVERY_LINK))
     if scheme == "serial":
         if parts.netloc and not parts.path:
             port = parts.netloc  # serial://COM3 (Windows)
@@ -723,7 +726,7 @@ def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
                               "serial:///dev/ttyUSB0 or serial://COM3")
         else:
             port = parts.path
-        return scheme, port, _params(scheme, parts.query, {"baud": _baud, **_LINK})
+        return scheme, port, _params(scheme, parts.query, {"baud": _baud, **_LINK, **_EVERY_LINK})
     if scheme in ("socket", "rfc2217"):
         try:
             host, port_number = parts.hostname, parts.port
@@ -731,16 +734,18 @@ def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
             raise ConfigError(f"{scheme} URL {url!r}: port: {e}") from None
         if not host or port_number is None or parts.path not in ("", "/"):
             raise ConfigError(f"{scheme} URL {url!r}: expected {scheme}://HOST:PORT, e.g. {scheme}://192.168.4.1:7777")
-        params = _params(scheme, parts.query, {"baud": _baud, **_LINK} if scheme == "rfc2217" else dict(_LINK))
+        params = _params(scheme, parts.query, {**({"baud": _baud} if scheme == "rfc2217" else {}), **_LINK,
+                                               **_EVERY_LINK})
         return scheme, f"{scheme}://{parts.netloc}", params
     if scheme == "lirc-dev":
         if parts.netloc or not parts.path:
             raise ConfigError(f"lirc-dev URL {url!r}: the device path goes after 'lirc-dev://', e.g. "
                               "lirc-dev:///dev/lirc0")
-        return scheme, parts.path, _params(scheme, parts.query, {"duty_cycle": _duty, "retries": _count})
+        return scheme, parts.path, _params(scheme, parts.query, {"duty_cycle": _duty, "retries": _count,
+                                                                 **_EVERY_LINK})
     if scheme == "lirc":
         params = _params(scheme, parts.query, {"remote": _name, "timeout": _positive_float, "retries": _count,
-                                               "retry_delay": _positive_float})
+                                               "retry_delay": _positive_float, **_EVERY_LINK})
         if parts.netloc:
             try:
                 host, port = parts.hostname, parts.port
@@ -771,10 +776,15 @@ def open_transmitter(url: str, **overrides: Any) -> Transmitter:
     """Open the transmitter a URL names; keyword overrides (e.g. `timeout=0.5`) win over URL parameters."""
     scheme, address, params = parse_url(url)
     params.update(overrides)
+    repeat = params.pop("repeat", None)
+    tx: Transmitter
     if scheme == "dry":
-        return DryTransmitter(url, **params)
-    if scheme in ("serial", "socket", "rfc2217"):
-        return SerialTransmitter(str(address), url=url, **params)
-    if scheme == "lirc-dev":
-        return LircDevTransmitter(str(address), url=url, **params)
-    return LircTransmitter(address, url=url, **params)
+        tx = DryTransmitter(url, **params)
+    elif scheme in ("serial", "socket", "rfc2217"):
+        tx = SerialTransmitter(str(address), url=url, **params)
+    elif scheme == "lirc-dev":
+        tx = LircDevTransmitter(str(address), url=url, **params)
+    else:
+        tx = LircTransmitter(address, url=url, **params)
+    tx.repeat_every_s = repeat
+    return tx
