@@ -185,7 +185,10 @@ def _find_dataset(p: Path) -> Path:
     """The dataset folder (the one holding data/metadata.json) that `p` names: a teacher root, the dataset folder, or
     its data/ folder."""
     if not p.exists():
-        raise TeacherDataError(f"teacher dataset not found: {p}")
+        # A teach killed between replacing_dir's two renames leaves the previous dataset aside, under this name.
+        aside = sorted(p.parent.glob(f".{p.name}.*.old")) if p.name else []
+        hint = f" ({aside[-1]} is the dataset a killed teach set aside: rename it to {p.name})" if aside else ""
+        raise TeacherDataError(f"teacher dataset not found: {p}{hint}")
     if p.name == "data" and (p / "metadata.json").is_file():
         return p.parent
     if (p / "data" / "metadata.json").is_file():  # a dataset folder, or the previous layout (DIR/data)

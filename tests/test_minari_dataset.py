@@ -180,3 +180,16 @@ def test_writing_loses_nothing_and_honours_the_umask(tmp_path):
     folders = [root, *[p for p in root.rglob("*") if p.is_dir()]]
     assert {oct(p.stat().st_mode & 0o777) for p in folders} == {oct(0o755)}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["ds", "notes.txt", "other"]  # no staging or .old left
+
+
+def test_a_dataset_a_killed_teach_set_aside_is_named_where_it_is_missing(tmp_path):
+    """replacing_dir renames the old dataset aside, then the new one in: killed between the two, only the old one is
+    left, under a hidden name; the message says where it is."""
+    save_teacher_dataset(tmp_path / "teacher", _episodes(), info={"teacher": "scripted"})
+    aside = tmp_path / ".teacher.0123456789ab.old"
+    (tmp_path / "teacher").rename(aside)
+    with pytest.raises(TeacherDataError, match=rf"not found: .*teacher \({aside} is the dataset a killed teach set "
+                                               r"aside: rename it to teacher\)"):
+        load_teacher_episodes(tmp_path / "teacher")
+    aside.rename(tmp_path / "teacher")
+    assert len(load_teacher_episodes(tmp_path / "teacher")) == len(_episodes())
