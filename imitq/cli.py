@@ -216,6 +216,8 @@ def _check_flags(args: argparse.Namespace) -> None:
         for flag, (dest, what) in rerun_only.items():
             if getattr(args, dest, None) is not None:
                 raise CliError(f"{flag} {what}: it needs --rerun PATH|spawn|serve")
+    if args.command == "train" and args.teacher_data and not (agent := agent_from_args(args)).needs_teacher:
+        raise CliError(f"--teacher-data: setup {agent.setup} learns from no teacher (setups ii and iv do); leave it out")
     if args.command != "reproduce":
         return
     from imitq.reproduce import FIG2_GAMMA, extra_gammas
@@ -381,8 +383,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     agent = agent_from_args(args)
     if agent.needs_teacher and not args.teacher_data:
         raise CliError(f"setup {agent.setup} needs --teacher-data DIR (create it with `imitq teach --out DIR`)")
-    if args.teacher_data and not agent.needs_teacher:  # config.json would name a teacher the run never saw
-        raise CliError(f"--teacher-data: setup {agent.setup} learns from no teacher (setups ii and iv do); leave it out")
     out = Path(args.out) if args.out else DEFAULT_LOGS / f"setup-{agent.setup}_seed{args.seed}"
     if args.window is None:  # a resumed run keeps its own; a new one takes the paper's for where it runs
         args.window = ((_resumed_window(out) if args.resume else None)

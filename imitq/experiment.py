@@ -441,10 +441,9 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         except (IndexError, KeyError, TypeError) as exc:  # e.g. a teacher episode the dataset no longer holds
             raise ValueError(f"{run_dir}: cannot resume, the checkpoint does not fit this run's agent or teacher "
                              f"data ({type(exc).__name__}: {exc})") from exc
-    if start_trial == config.trials and (run_dir / "policy.json").is_file() and (run_dir / "policy.npz").is_file():
-        done = _finished_summary(run_dir / "summary.json")
-        if done is not None and done.get("trials") == config.trials:
-            return done  # finished: its summary (and the timing of the calls that ran it) stays as it was written
+    policy = all((run_dir / name).is_file() for name in ("policy.json", "policy.npz"))
+    if start_trial == config.trials and policy and (done := finished_summary(run_dir, config.trials)) is not None:
+        return done  # finished: its summary (and the timing of the calls that ran it) stays as it was written
     atomic.make_folder(run_dir, "run folder")
     if resume:  # a process killed mid-write leaves its temporary file, which nothing else removes
         atomic.remove_leftovers(run_dir)
@@ -596,15 +595,15 @@ def parent_watch(job: dict) -> tuple[Callback, ...]:
     return (watch,)
 
 
-def _finished_summary(path: Path) -> dict | None:
-    """A run folder's summary.json, or None where there is none or it cannot be read: the summary is written last,
-    from the checkpoint's state, so a damaged one is written again by resuming (which plays no trial once all are
-    done)."""
+def finished_summary(run_dir: Path, trials: int) -> dict | None:
+    """The summary.json of a run folder that has finished `trials` trials, or None: not finished, or no readable
+    summary. The summary is written last, from the checkpoint's state, so a resume writes it again, playing no trial
+    once all are done."""
     try:
-        summary = json.loads(path.read_text())
+        summary = json.loads((run_dir / "summary.json").read_text())
     except (OSError, ValueError):
         return None
-    return summary if isinstance(summary, dict) else None
+    return summary if isinstance(summary, dict) and summary.get("trials") == trials else None
 
 
 def run_job(job: dict) -> dict:
@@ -629,8 +628,8 @@ def run_job(job: dict) -> dict:
         if differences:
             raise ValueError(f"{run_dir} holds a run whose configuration differs in {described(differences)}; "
                              "give the grid another --out, or remove the folder")
-    summary = _finished_summary(run_dir / "summary.json")
-    if summary is not None and summary.get("trials") == cfg.trials:
+    summary = finished_summary(run_dir, cfg.trials)
+    if summary is not None:
         return {"run_dir": str(run_dir), **summary, "skipped": True}
     resume = (run_dir / "config.json").is_file()
     summary = run_experiment(cfg, run_dir, spec, teacher=teacher, resume=resume, progress=False,

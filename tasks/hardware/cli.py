@@ -312,7 +312,7 @@ def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
         if not all(math.isfinite(v) and abs(v) <= CAMERA_AT_MAX_M for v in xyz):
             raise ConfigError(f"--camera-at: {args.camera_at!r} is more than {CAMERA_AT_MAX_M:g} m from the field's "
                               "centre; X,Y,Z are in metres (centimetres typed?)")
-    if args.size is not None and not (args.camera.isdigit() or args.camera.startswith("/dev/")):
+    if args.size is not None and not tracker.is_camera(args.camera):
         raise ConfigError(f"--size is asked of a camera (an index or a device); {args.camera} gives frames of the "
                           "size it holds")
     click = args.corners == "click"

@@ -123,33 +123,26 @@ _EVENT_KEYS = {"": "none", "n": "none", "none": "none", "g": "success", "goal": 
 
 
 def placement_targets(task: str, episode: int, field: Any = None) -> dict[str, tuple[float, float]]:
-    """Where the ball and the robot go for an episode (field m, the simulation's own scoring situations); nothing fixed
-    for a training situation."""
+    """Where the ball and the robot go for an episode (field m, the simulation's own scoring situations, the positions
+    in turn); nothing fixed for a training situation."""
     if task != "scoring_test":
         return {}
     from tasks.field import FieldParams
-    from tasks.soccer import scoring_situation  # the simulation's: one declaration
+    from tasks.soccer import SCORING_BALL_ANGLES_DEG, scoring_situation  # the simulation's: one declaration
 
-    robot, ball = scoring_situation(field or FieldParams(), _position(episode))
+    robot, ball = scoring_situation(field or FieldParams(), episode % len(SCORING_BALL_ANGLES_DEG))
     return {"ball": ball, "robot": robot[:2]}
-
-
-def _position(episode: int) -> int:
-    """The scoring position of scoring-test episode `episode`: the positions in turn."""
-    from tasks.soccer import SCORING_BALL_ANGLES_DEG
-
-    return episode % len(SCORING_BALL_ANGLES_DEG)
 
 
 def placement(task: str, episode: int, field: Any = None) -> str:
     """The operator's instruction for placing robot and ball before an episode, with the coordinates to put them at."""
     if task != "scoring_test":
         return f"[{task} situation {episode + 1}] place the robot and the ball anywhere on the field"
-    (bx, by), (rx, ry) = placement_targets(task, episode, field).values()
     from tasks.soccer import SCORING_BALL_ANGLES_DEG
 
-    return (f"[scoring_test episode {episode + 1}] place the ball at position {_position(episode) + 1} of "
-            f"{len(SCORING_BALL_ANGLES_DEG)} "
+    (bx, by), (rx, ry) = placement_targets(task, episode, field).values()
+    n = len(SCORING_BALL_ANGLES_DEG)
+    return (f"[scoring_test episode {episode + 1}] place the ball at position {episode % n + 1} of {n} "
             f"({bx:+.2f}, {by:+.2f}) m, the robot at ({rx:+.2f}, {ry:+.2f}) m facing the goal")
 
 

@@ -273,10 +273,15 @@ def parse_corners(text: str) -> list[tuple[float, float]]:
 
 
 # -- frames ----------------------------------------------------------------------------------------------------------
+def is_camera(source: int | str) -> bool:
+    """A camera index or device, whose frame size is asked of its driver (a file or a stream holds its own)."""
+    text = str(source)  # a camera index often arrives as text ("overhead:0?calib=...")
+    return isinstance(source, int) or text.isdigit() or text.startswith("/dev/")
+
+
 def is_live(source: int | str) -> bool:
     """A camera or a stream (frames queue up while nobody reads), as opposed to a file read at its own pace."""
-    text = str(source)  # a camera index often arrives as text ("overhead:0?calib=...")
-    return isinstance(source, int) or text.isdigit() or "://" in text or text.startswith("/dev/")
+    return is_camera(source) or "://" in str(source)
 
 
 @contextlib.contextmanager
@@ -304,7 +309,7 @@ def open_capture(source: int | str, *, timeout_s: float = 5.0, size: tuple[int, 
     params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, ms, cv2.CAP_PROP_READ_TIMEOUT_MSEC, ms]
     with _opencv_errors_only():
         cap = cv2.VideoCapture(src, cv2.CAP_FFMPEG, params) if "://" in str(src) else cv2.VideoCapture(src)
-    if size is not None and cap.isOpened() and (isinstance(src, int) or str(src).startswith("/dev/")):
+    if size is not None and cap.isOpened() and is_camera(src):
         cap.set(cv2.CAP_PROP_FRAME_WIDTH, size[0])
         cap.set(cv2.CAP_PROP_FRAME_HEIGHT, size[1])
     if not cap.isOpened():
