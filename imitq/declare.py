@@ -5,6 +5,7 @@ share. Standard library only."""
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import MISSING, field, fields, is_dataclass
 from typing import Any
 
@@ -40,7 +41,7 @@ def check_value(name: str, meta: dict, value: Any) -> None:
         ok = value in meta["choices"]
     elif isinstance(value, bool):
         ok = True
-    elif isinstance(value, (int, float)):
+    elif isinstance(value, numbers.Real):  # numpy's scalars too
         lo, hi = meta.get("low"), meta.get("high")
         ok = math.isfinite(value)
         if ok and lo is not None:
@@ -55,22 +56,33 @@ def check_value(name: str, meta: dict, value: Any) -> None:
         raise ValueError(f"{name} must be {allowed(meta, many=isinstance(value, tuple))}, got {value!r}")
 
 
+def _number(value: Any) -> bool:
+    """A real number (numpy's scalars too), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def _whole(value: Any) -> bool:
-    """An int (numpy's too, by `__index__`), not a bool."""
-    return not isinstance(value, bool) and hasattr(value, "__index__") and not isinstance(value, float)
+    """A whole number (numpy's integers too), not a bool."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def validate(obj: Any, prefix: str = "") -> None:
     """Check every field of a config dataclass (and of nested ones) against its declaration; a field whose default
-    is a whole number takes whole numbers only (1.5 or True would otherwise run as 1)."""
+    is a whole number takes whole numbers only (1.5 or True would otherwise run as 1), one whose default is a number
+    takes numbers only, and a numpy scalar is kept as the plain number (config.json holds only those)."""
     for f in fields(obj):
         value = getattr(obj, f.name)
         if is_dataclass(value):
             validate(value, prefix=f"{prefix}{f.name}.")
         elif "help" in f.metadata:
+            name = prefix + f.name
             if _whole(f.default) and not _whole(value):
-                raise ValueError(f"{prefix}{f.name} must be a whole number, got {value!r} ({type(value).__name__})")
-            check_value(prefix + f.name, f.metadata, value)
+                raise ValueError(f"{name} must be a whole number, got {value!r} ({type(value).__name__})")
+            if _number(f.default) and not _number(value):
+                raise ValueError(f"{name} must be a number, got {value!r} ({type(value).__name__})")
+            check_value(name, f.metadata, value)
+            if _number(value) and type(value) not in (int, float):
+                object.__setattr__(obj, f.name, int(value) if _whole(value) else float(value))
 
 
 def leaf_fields(cls: type, prefix: str = "") -> list[tuple[str, Any]]:

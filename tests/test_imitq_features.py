@@ -128,3 +128,20 @@ def test_a_whole_number_field_takes_whole_numbers_only(value):
     with pytest.raises(ValueError, match=rf"^resolution_2d must be a whole number, got {value!r} \("):
         FeatureConfig(resolution_2d=value)
     assert FeatureConfig(resolution_2d=np.int64(8)).resolution_2d == 8
+
+
+def test_numpy_numbers_are_held_to_the_same_bounds_and_kept_as_plain_numbers():
+    """A numpy scalar passed the whole-number rule but skipped the range check: a (10**6 + 1)**3 weight table."""
+    import json
+
+    from imitq.config import AgentConfig
+
+    with pytest.raises(ValueError, match=r"resolution_3d must be a number in \[1, 30\], got np.int64\(1000000\)"):
+        FeatureConfig(resolution_3d=np.int64(10**6))
+    with pytest.raises(ValueError, match="eta must be a finite number > 0"):
+        AgentConfig(eta=np.int64(-3))
+    with pytest.raises(ValueError, match=r"gamma must be a number, got '0.9' \(str\)"):
+        AgentConfig(gamma="0.9")
+    cfg = AgentConfig(eta=np.float32(0.5), features=FeatureConfig(resolution_2d=np.int64(8)))
+    assert type(cfg.eta) is float and type(cfg.features.resolution_2d) is int
+    json.dumps(cfg.to_json())  # config.json holds it
