@@ -126,13 +126,6 @@ def curves_blueprint(series: Sequence[str] = (), *, means: Sequence[str] = (), k
     return rrb.Vertical(*views, name="learning")
 
 
-def _kinds(cfg: dict[str, Any]) -> tuple[str, ...]:
-    """The episode kinds a command's recorder logs, from its configuration (see `curves_blueprint`)."""
-    if "trials" in cfg:
-        return ("training", "scoring")
-    return ("evaluate",) if cfg.get("command") == "evaluate" else ("training",)
-
-
 def _blueprint(world_logger: Any, series: Sequence[str] = (), *, curves: bool = True,
                kinds: Sequence[str] = _SUMMARY_KINDS) -> rrb.Blueprint:
     views: list[Any] = []
@@ -218,7 +211,8 @@ class Recorder(Callback):
         # The recording's one blueprint: now that the run's name is known, the learning plots can pick its curves by
         # path, and the summaries show the command's own kinds of episode.
         series = [f"curves/{self._setup}/{self._seed}"] if curves else []
-        self.stream.send_blueprint(_blueprint(self.world_logger, series, curves=curves, kinds=_kinds(cfg)))
+        kinds = ("training", "scoring") if curves else ("evaluate",) if cfg.get("command") == "evaluate" else ("training",)
+        self.stream.send_blueprint(_blueprint(self.world_logger, series, curves=curves, kinds=kinds))
 
     def wants(self, kind: str) -> bool:
         """Whether the next episode of `kind` is recorded in full (advances the per-kind counter).
@@ -384,9 +378,8 @@ def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: i
     stream = rr.RecordingStream(app_id, recording_id=recording_id(run_dir, path, resumable=resumable))
     # Logged time is simulated time: no wall-clock timeline, so seeded runs give the same recording.
     stream.set_log_time_enabled(False)
-    # A viewer's layout until the run starts; a file gets only the run's own (`Recorder.on_run_start`), so that the
-    # blueprint it holds is the one its viewer shows.
-    blueprint = _blueprint(world_logger)
+    # A viewer's layout until the run starts (`default_blueprint`); a file gets only the run's own
+    # (`Recorder.on_run_start`), so that the blueprint it holds is the one its viewer shows.
     server: subprocess.Popen | None = None
     if path is not None:
         stream.save(path)
@@ -394,13 +387,13 @@ def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: i
     elif target == "spawn":
         require_display("--rerun spawn", "record a file (--rerun run.rrd) or serve it (--rerun serve)")
         try:  # rerun-sdk's own binary (an unactivated venv has no `rerun` on PATH), bound to loopback
-            stream.connect_grpc(spawn_viewer(), default_blueprint=blueprint)
+            stream.connect_grpc(spawn_viewer(), default_blueprint=_blueprint(world_logger))
         except RuntimeError as exc:
             raise ValueError(f"--rerun spawn: the rerun viewer did not start ({str(exc).splitlines()[0]})") from None
         description = "a spawned rerun viewer"
     else:  # serve
         server, uri, web = start_server()
-        stream.connect_grpc(uri, default_blueprint=blueprint)
+        stream.connect_grpc(uri, default_blueprint=_blueprint(world_logger))
         description = f"rerun server {uri}, web viewer {web}"
         print(f"rerun: open the web viewer at {web} (native viewer: rerun {uri}); it stops when the run ends",
               file=sys.stderr)

@@ -153,7 +153,6 @@ class WorldLogger:
         self._physics: Any = None  # the bound model's physics, which the head camera is built from
         self._cam_entity: str | None = None
         self._label_entity: str | None = None
-        self._action_names = ACTION_NAMES
         self._buf = _Buffer()
         self._episode = 0
         self._offset = 0.0  # sim_time of this episode's t = 0
@@ -394,7 +393,7 @@ class WorldLogger:
             a = int(np.asarray(action).reshape(-1)[0])
         except (TypeError, ValueError, IndexError):
             return str(action)
-        return self._action_names[a] if 0 <= a < len(self._action_names) else f"action {a}"
+        return ACTION_NAMES[a] if 0 <= a < len(ACTION_NAMES) else f"action {a}"
 
     # -- sampling ------------------------------------------------------------------------------------------------
 
