@@ -14,6 +14,7 @@ from pathlib import Path
 
 from robosapien_io import atomic
 from robosapien_io.args import Parser
+from robosapien_io.checks import finite_float
 
 # The gymnasium observation space (tasks.gym_env) bounds every position and distance of an observation by this one
 # reach (m), the same for every field and time limit: vector envs, a learner's features and recorded datasets share
@@ -62,8 +63,11 @@ class FieldParams:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if not (isinstance(value, int | float) and math.isfinite(value)) or value < 0:
+            # Computed with in floats (the MJCF's sizes, the world model's geometry): finite as a float.
+            if not finite_float(value) or value < 0:
                 raise ValueError(f"FieldParams.{f.name} must be a finite number >= 0, got {value!r}")
+            if not isinstance(value, int | float):  # a numpy scalar: a plain number, as a run's config.json records it
+                object.__setattr__(self, f.name, float(value))
         # Each of these is a size (or half-size) of a geom: MuJoCo refuses to build a zero one.
         for name in ("length", "width", "line_width", "centre_circle_radius", "goal_width", "goal_depth",
                      "goal_height", "post_radius", "net_thickness", "ball_radius", "ball_mass"):

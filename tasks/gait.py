@@ -16,7 +16,6 @@ comes from position actuators and foot contacts.
 from __future__ import annotations
 
 import json
-import math
 import numbers
 from dataclasses import asdict, dataclass, fields
 from functools import lru_cache
@@ -26,6 +25,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from robosapien_io.checks import finite_float
 from tasks.actions import ACTION_DURATION, ACTION_NAMES, MACRO_DURATION, check_action  # noqa: F401 (also re-exported)
 
 # The gait writes these actuators; any other actuator in the model (a scene's) gets 0.
@@ -49,17 +49,6 @@ TIME_SCALE_MAX = MACRO_DURATION / ACTION_DURATION
 # below 0.64 s (4 cycles at TIME_SCALE_MIN) the calibrated gait's feet no longer clear the floor; a cycle much shorter
 # only aliases against the 5 ms physics step (and a count of 400 digits, which JSON reads, is no float).
 MAX_CYCLES = 16
-
-
-def _finite_float(value: Any) -> bool:
-    """A real number (numpy's too, never a bool) that a float holds finitely: the gait computes in floats, so an int
-    beyond their range (JSON reads 400 digits as one) is as infinite to it as JSON's 1e400."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:
-        return False
 
 
 @dataclass(frozen=True)
@@ -87,7 +76,7 @@ class GaitParams:
             raise ValueError(f"GaitParams.cycles must be an int in [1, {MAX_CYCLES}], got {self.cycles!r}")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name != "cycles" and not _finite_float(value):
+            if f.name != "cycles" and not finite_float(value):
                 raise ValueError(f"GaitParams.{f.name} must be a finite number, got {value!r}")
             if not isinstance(value, int | float):  # a numpy scalar: a plain number, as a run's config.json records it
                 object.__setattr__(self, f.name, int(value) if f.name == "cycles" else float(value))

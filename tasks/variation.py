@@ -17,13 +17,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import numbers
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from robosapien_io.checks import finite_number
 from tasks.field import FieldParams
 
 # How a scale is drawn from [1 - v, 1 + v]: uniformly (training), or at one of its two ends (stress tests).
@@ -58,10 +58,7 @@ class Variation:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            # Any real number but a bool (numpy's too); an int is finite however long (JSON reads 400 digits as one,
-            # which no float holds) and compares exactly, so its bound below refuses it.
-            if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (
-                    isinstance(value, numbers.Integral) or math.isfinite(value)):
+            if not finite_number(value):  # an int of 400 digits too, which its bound below refuses
                 raise ValueError(f"variation.{f.name} must be a finite number, got {value!r}")
             if value < 0:
                 raise ValueError(f"variation.{f.name} must be >= 0, got {value!r}")

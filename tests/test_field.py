@@ -151,3 +151,15 @@ def test_a_field_larger_than_the_observation_space_allows_is_refused():
     assert FieldParams(length=side, width=side).diagonal == pytest.approx(FIELD_DIAGONAL_MAX)
     with pytest.raises(ValueError, match="must be at most 20 m"):
         FieldParams(length=side + 1e-3, width=side)
+
+
+def test_field_sizes_are_checked_as_the_floats_they_are_computed_with():
+    """An int beyond a float's range (JSON reads 400 digits as one) had raised OverflowError out of the check."""
+    import numpy as np
+
+    from tasks.field import FieldParams
+
+    with pytest.raises(ValueError, match=r"FieldParams.length must be a finite number >= 0, got 1000"):
+        FieldParams(length=10**400)
+    field = FieldParams(length=np.float32(4.5))
+    assert field.length == 4.5 and type(field.length) is float  # a plain number, as config.json records it

@@ -35,6 +35,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from robosapien_io import atomic
+from robosapien_io.checks import finite_number
 from tasks.field import FieldParams
 from tasks.hardware.errors import CalibrationError, OperatorQuit
 from tasks.hardware.executor import ACTIONS, ActionExecutor
@@ -301,9 +302,7 @@ def write_calibration(path: str | Path, calibration: dict[str, Any]) -> Path:
 
 
 def _number(where: str, value: Any) -> int | float:
-    # An int is finite however long (JSON reads 400 digits as one, which no float holds) and compares exactly: the
-    # caller's bound refuses it before it becomes a float.
-    if isinstance(value, bool) or not isinstance(value, int | float) or not (isinstance(value, int) or math.isfinite(value)):
+    if not finite_number(value):  # an int of 400 digits too, which the caller's bound refuses
         raise CalibrationError(f"{where}: expected a finite number, got {value!r}")
     return value
 
