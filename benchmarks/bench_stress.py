@@ -10,6 +10,8 @@ strength, timing) is set to its largest accepted spread and drawn at one of the 
 - each primitive's displacement (mean and standard deviation of dx, dy in the robot's frame at the action's start, and
   dyaw), under stress and in a nominal baseline of `--baseline` episodes from the same run, with the ratio of the
   standard deviations;
+- the longest a macro action moved the trunk, under stress and nominal, against `tasks.soccer.WALK_PER_ACTION_MAX`
+  (the bound `TIME_LIMIT_MAX` is derived from);
 - wall time per macro action under stress against the baseline.
 """
 
@@ -29,7 +31,7 @@ from dm_control.rl import control  # noqa: E402
 import tasks  # noqa: E402
 from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.gait import ACTION_NAMES, MACRO_DURATION  # noqa: E402
-from tasks.soccer import TIME_LIMIT_MAX  # noqa: E402
+from tasks.soccer import TIME_LIMIT_MAX, WALK_PER_ACTION_MAX  # noqa: E402
 from tasks.variation import MAX_SPREAD, Variation  # noqa: E402
 
 STRESS = Variation(**MAX_SPREAD)
@@ -41,7 +43,7 @@ def run(episodes: int, actions: int, seed: int, variation: Variation, draw: str)
                      time_limit=actions * MACRO_DURATION)
     policy = HandCodedPolicy()
     moves: list[list[tuple[float, float, float]]] = [[] for _ in ACTION_NAMES]
-    diverged, falls, steps = 0, 0, 0
+    diverged, falls, steps, longest = 0, 0, 0, 0.0
     start = time.perf_counter()
     for _ in range(episodes):
         ts = env.reset()
@@ -57,11 +59,12 @@ def run(episodes: int, actions: int, seed: int, variation: Variation, draw: str)
             after = env.physics.robot_pose()
             c, s = math.cos(before[2]), math.sin(before[2])
             d = after[:2] - before[:2]
+            longest = max(longest, math.hypot(*d))
             dyaw = (after[2] - before[2] + math.pi) % (2 * math.pi) - math.pi
             moves[a].append((c * d[0] + s * d[1], -s * d[0] + c * d[1], dyaw))
         falls += env.task.outcome == "fall"
     wall = time.perf_counter() - start
-    return {"diverged": diverged, "falls": falls, "steps": steps, "wall_per_action": wall / max(steps, 1),
+    return {"diverged": diverged, "falls": falls, "steps": steps, "wall_per_action": wall / max(steps, 1), "longest": longest,
             "moves": [np.array(m).reshape(-1, 3) for m in moves]}
 
 
@@ -101,6 +104,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{100 * bm[0]:+.1f} +- {100 * bs[0]:.1f} | {100 * ss[1]:.1f} / {100 * bs[1]:.1f} | "
               f"{math.degrees(sm[2]):+.1f} +- {math.degrees(ss[2]):.1f} | {math.degrees(bm[2]):+.1f} +- "
               f"{math.degrees(bs[2]):.1f} | {ss[0] / max(bs[0], 1e-9):.1f} / {ss[2] / max(bs[2], 1e-9):.1f} |")
+    print(f"longest trunk move in one macro action: stress {100 * stress['longest']:.1f} cm, nominal "
+          f"{100 * base['longest']:.1f} cm, bound WALK_PER_ACTION_MAX {100 * WALK_PER_ACTION_MAX:.0f} cm (stress at "
+          f"{stress['longest'] / WALK_PER_ACTION_MAX:.2f} of it)")
     print(f"wall time per macro action: stress {1e3 * stress['wall_per_action']:.1f} ms, nominal "
           f"{1e3 * base['wall_per_action']:.1f} ms, ratio {stress['wall_per_action'] / base['wall_per_action']:.2f}")
     return 1 if stress["diverged"] else 0

@@ -29,6 +29,7 @@ from dm_control.utils import containers
 from dm_env import specs
 
 from robosapien_io.args import SEED_MAX
+from robosapien_io.checks import finite_number
 from tasks import gait, rules
 from tasks import state as state_lib
 from tasks.assets import models_dir
@@ -39,8 +40,9 @@ from tasks.variation import PhysicsScaler, Variation, check_draw, draw_scale
 # -- constants ---------------------------------------------------------------------------------------------------------
 TIME_LIMIT = 300.0  # s of simulated time (paper §7)
 # m: the most the robot's trunk moves in one macro action, with room to spare: walk_forward's 12.6 cm nominal
-# (models/robosapien/README.md, primitive table), 14 cm at the slowest gait timing; 4,000 mostly-forward actions of
-# training episodes, nominal and at the variation box's corners, moved it at most 21.5 cm (a fall's last action).
+# (models/robosapien/README.md, primitive table), 14 cm at the slowest gait timing; at most 18.6 cm over 4,078 actions
+# of training episodes at the variation box's corners, 14.1 cm over 1,200 nominal ones (`python
+# benchmarks/bench_stress.py --episodes 340 --actions 12 --baseline 100`, 2026-12-18; tests/test_physics_stress.py).
 # An assumption for other `gait_params`: a tuned gait (tasks.sim2real fits a real robot's 10-20 cm) stays within it.
 WALK_PER_ACTION_MAX = 0.3
 # s: the longest episode. Nothing stops the robot walking off the carpet along the floor plane, and an observation
@@ -214,8 +216,7 @@ class SoccerTask(base.Task):
         self.camera = None  # tasks.perception.sim.CameraPerception, built with the physics
         self.world_model = None  # tasks.perception.world_model.WorldModel: camera mode, or noisy measurements
         self._last_action: int | None = None
-        number = isinstance(time_limit, int | float | np.integer | np.floating) and not isinstance(time_limit, bool)
-        if not (number and 0 < time_limit < math.inf):
+        if not (finite_number(time_limit) and time_limit > 0):
             raise ValueError(f"time_limit must be a positive number of seconds, got {time_limit!r}")
         if time_limit > TIME_LIMIT_MAX:
             raise ValueError(f"time_limit must be at most {TIME_LIMIT_MAX:g} s (tasks.soccer.TIME_LIMIT_MAX: a longer "

@@ -6,6 +6,7 @@ import pytest
 import tasks
 from tasks.behaviors import HandCodedPolicy
 from tasks.gait import MACRO_DURATION
+from tasks.soccer import WALK_PER_ACTION_MAX
 from tasks.variation import MAX_SPREAD, PhysicsScaler, Variation
 
 from .conftest import SMALL
@@ -33,14 +34,19 @@ def test_no_divergence_at_the_corners_of_the_variation_box():
     env = tasks.load("scoring_test", seed=3, variation=Variation(**MAX_SPREAD), variation_draw="extremes",
                      time_limit=actions * MACRO_DURATION)
     policy = HandCodedPolicy()
-    masses = set()
+    masses, walked = set(), []
     for _ in range(episodes):
         ts = env.reset()
         masses.add(round(env.task.physics_scales["ball_mass"], 3))
         while not ts.last():
+            before = env.physics.robot_pose()[:2]
             ts = env.step(policy(ts.observation["state"]))  # a PhysicsError fails the test
+            walked.append(np.hypot(*(env.physics.robot_pose()[:2] - before)))
         assert np.all(np.isfinite(env.physics.data.qvel))
     assert masses <= {0.5, 1.5} and len(masses) == 2
+    # TIME_LIMIT_MAX, and with it the observation space's reach, rests on this bound (benchmarks/bench_stress.py
+    # prints the largest step over many more actions)
+    assert max(walked) < WALK_PER_ACTION_MAX
 
 
 def test_bad_draw():
