@@ -30,7 +30,7 @@ from imitq.flags import Parser, add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
 from imitq.words import count
-from robosapien_io.args import ENV_SEED, int_at_least
+from robosapien_io.args import ENV_SEED, INTERRUPTED, int_at_least
 
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
@@ -216,6 +216,12 @@ def _check_flags(args: argparse.Namespace) -> None:
         for flag, (dest, what) in rerun_only.items():
             if getattr(args, dest, None) is not None:
                 raise CliError(f"{flag} {what}: it needs --rerun PATH|spawn|serve")
+    # teach draws training episodes only, evaluate scoring ones (whichever --task): the other filter would draw none,
+    # and leave the recording's episode views empty.
+    only = {"teach": "training", "evaluate": "scoring"}.get(args.command)
+    if only and getattr(args, "rerun", None) and args.rerun_episodes not in (None, "all", only):
+        raise CliError(f"--rerun-episodes {args.rerun_episodes} would draw no episode: imitq {args.command}'s are all "
+                       f"{only} ones to the recording; leave it out")
     if args.command == "train" and args.teacher_data and not (agent := agent_from_args(args)).needs_teacher:
         raise CliError(f"--teacher-data: setup {agent.setup} learns from no teacher (setups ii and iv do); leave it out")
     if args.command != "reproduce":
@@ -378,7 +384,7 @@ _RESUME_WHERE = {True: "this run is on a robot; give --robot URL again",
 
 def cmd_train(args: argparse.Namespace) -> int:
     from imitq.dataset import TeacherDataError
-    from imitq.experiment import ExperimentConfig, ResumeRefused, RunExists, run_experiment
+    from imitq.experiment import ExperimentConfig, ResumeRefused, RunExists, check_run_folder, run_experiment
 
     agent = agent_from_args(args)
     if agent.needs_teacher and not args.teacher_data:
@@ -403,6 +409,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         except TeacherDataError as exc:
             raise CliError(f"--teacher-data: {exc}") from exc
         _note_teacher_conditions(args.teacher_data, args.robot, cfg.env_kwargs)
+    try:  # before the recorder writes its file into the folder
+        check_run_folder(out)
+    except FileExistsError as exc:
+        raise CliError(str(exc)) from exc
     envs: dict[str, Any] = {}
     callbacks = _recorder(args, out, resumable=True)  # a resumed run continues its recording
     if args.robot:
@@ -700,7 +710,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         print(f"imitq: interrupted{_RESUME_HINT.get(args.command, '')}", file=sys.stderr)
-        return 130
+        return INTERRUPTED
     except Exception as exc:
         # Robot errors (a lost device, lost perception, the operator's quit or e-stop) come from tasks.hardware, which
         # only a --robot or --teacher keyboard run has imported; the executor has already sent STOP.

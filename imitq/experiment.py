@@ -381,6 +381,19 @@ def _env_name(given: Any, env_id: str) -> str:
     return env_id if given is None else type(getattr(given, "env", given)).__name__
 
 
+def check_run_folder(run_dir: str | Path) -> None:
+    """FileExistsError where `run_dir` can hold no run: a file, or a teacher dataset's folder (`imitq teach --out`
+    replaces such a folder whole: the run would go with it). A caller that writes beside the run (a --rerun
+    recording) asks first, since its file would make the folder no longer a dataset's alone."""
+    run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise FileExistsError(f"{run_dir} is a file, not a run folder; choose a new folder")
+    from imitq.dataset import holds_only_a_dataset
+
+    if holds_only_a_dataset(run_dir):
+        raise FileExistsError(f"{run_dir} holds a teacher dataset (imitq teach); a run needs a folder of its own")
+
+
 def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpec, *, train_env: Any = None,
                    test_env: Any = None, teacher: Sequence[Episode] | None = None, callbacks: Sequence[Callback] = (),
                    resume: bool = False, progress: bool = False) -> dict:
@@ -390,12 +403,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         raise ValueError("the configuration says the run is on a robot: pass its train_env and test_env "
                          "(imitq train --robot URL)")
     run_dir = Path(run_dir)
-    if run_dir.exists() and not run_dir.is_dir():
-        raise FileExistsError(f"{run_dir} is a file, not a run folder; choose a new folder")
-    from imitq.dataset import holds_only_a_dataset
-
-    if holds_only_a_dataset(run_dir):  # `imitq teach --out` replaces such a folder whole: the run would go with it
-        raise FileExistsError(f"{run_dir} holds a teacher dataset (imitq teach); a run needs a folder of its own")
+    check_run_folder(run_dir)
     # Everything that can refuse the run (teacher data, folder, envs, checkpoint) is checked before the folder and its
     # config.json are written: a config left by a failed start would make the corrected command's --resume refuse it
     # as a different configuration.

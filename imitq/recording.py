@@ -26,6 +26,7 @@ import json
 import math
 import os
 import re
+import shlex
 import socket
 import subprocess
 import sys
@@ -45,7 +46,7 @@ import rerun.blueprint as rrb
 from imitq import atomic
 from imitq.callbacks import Callback
 from imitq.envs import MACRO_ACTION_S
-from robosapien_io.rrd import new_recording
+from robosapien_io.rrd import existing_parts, new_recording
 
 EPISODE_FILTERS = ("all", "scoring", "training")
 _RRD_MAGIC = b"RRF2"
@@ -136,8 +137,9 @@ def _blueprint(world_logger: Any, series: Sequence[str] = (), *, curves: bool = 
     return rrb.Blueprint(root, collapse_panels=True)
 
 
-def _resolve_rrd(target: str, run_dir: Path) -> Path:
-    """The .rrd file to write for `target`, creating its folder; never overwrites an earlier recording."""
+def _resolve_rrd(target: str, run_dir: Path) -> tuple[Path, list[Path]]:
+    """The .rrd file to write for `target`, creating its folder, and the earlier parts beside it; never overwrites an
+    earlier recording."""
     path = Path(target).expanduser()
     if not path.is_absolute():
         path = Path(run_dir) / path
@@ -151,7 +153,32 @@ def _resolve_rrd(target: str, run_dir: Path) -> Path:
         atomic.make_folder(out.parent, "recording's folder", choose="choose another --rerun")
     except atomic.OutputPathError as exc:
         raise ValueError(f"rerun target {target!r}: {exc}") from None
-    return out
+    return out, existing_parts(path)
+
+
+def _timeline_ends(paths: Sequence[Path]) -> tuple[float, int]:
+    """The last `sim_time` (s) and `action` logged in the recordings at `paths` (0 where none): a run interrupted in
+    the middle of a trial drew episodes that its metrics.csv does not count. A file that cannot be read adds nothing."""
+    import pyarrow as pa  # rerun-sdk's own dependency: its chunks are arrow record batches
+    import pyarrow.compute as pc
+    from rerun.chunk import RrdReader
+
+    end_s, end_action = 0.0, 0
+    for path in paths:
+        try:
+            chunks = list(RrdReader(path).stream().collect().stream())
+        except (OSError, ValueError, RuntimeError):
+            continue
+        for chunk in chunks:
+            if chunk.is_static or chunk.num_rows == 0:
+                continue
+            batch = chunk.to_record_batch()
+            names = chunk.timeline_names
+            if "sim_time" in names:  # duration[ns]: compared as integers
+                end_s = max(end_s, pc.max(batch.column("sim_time").cast(pa.int64())).as_py() / 1e9)
+            if "action" in names:
+                end_action = max(end_action, pc.max(batch.column("action")).as_py())
+    return end_s, end_action
 
 
 class Recorder(Callback):
@@ -162,9 +189,11 @@ class Recorder(Callback):
     """
 
     def __init__(self, stream: rr.RecordingStream, *, every: int = 10, episodes: str = "all",
-                 world_logger: Any = None, description: str = "", path: Path | None = None) -> None:
+                 world_logger: Any = None, description: str = "", path: Path | None = None,
+                 earlier: Sequence[Path] = ()) -> None:
         self.stream = stream
         self.path = path
+        self.earlier = list(earlier)  # a resumed run's earlier parts: this one's timelines start after theirs
         self.server: subprocess.Popen | None = None  # the `serve` target's rerun server, stopped on close
         self.every = every
         self.episodes = episodes
@@ -202,7 +231,9 @@ class Recorder(Callback):
         resume = getattr(self.world_logger, "continue_after", None)
         if prior and callable(resume):
             n = sum(int(r["actions"]) for r in prior)
-            resume(n * MACRO_ACTION_S + len(prior), n)  # past the end even if every earlier episode was drawn
+            end_s, end_action = _timeline_ends(self.earlier)  # episodes of an interrupted trial are not in `prior`
+            # past the end even if every earlier episode was drawn
+            resume(max(n * MACRO_ACTION_S + len(prior), end_s), max(n, end_action))
         curves = "trials" in cfg  # not `imitq teach` or `evaluate`, which learn nothing
         if curves:
             for name in ("success_rate", "duration_s"):
@@ -374,7 +405,7 @@ def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: i
     if target not in ("spawn", "serve") and not target.endswith(".rrd"):
         raise ValueError(f"unknown rerun target {target!r}: expected a path ending in .rrd, 'spawn' or 'serve'")
     # The file is chosen first: a one-off command's recording is named by it.
-    path = _resolve_rrd(target, run_dir) if target.endswith(".rrd") else None
+    path, earlier = _resolve_rrd(target, run_dir) if target.endswith(".rrd") else (None, [])
     stream = rr.RecordingStream(app_id, recording_id=recording_id(run_dir, path, resumable=resumable))
     # Logged time is simulated time: no wall-clock timeline, so seeded runs give the same recording.
     stream.set_log_time_enabled(False)
@@ -398,7 +429,7 @@ def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: i
         print(f"rerun: open the web viewer at {web} (native viewer: rerun {uri}); it stops when the run ends",
               file=sys.stderr)
     recorder = Recorder(stream, every=every, episodes=episodes, world_logger=world_logger, description=description,
-                        path=path)
+                        path=path, earlier=earlier)
     if target == "serve":
         recorder.server = server
     return recorder
@@ -519,10 +550,11 @@ def stop_server(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
 def view(path: str | Path) -> int:
     """Open a recording in the native rerun viewer; returns the viewer's exit status (blocks until it closes)."""
     p = check_rrd(path)
-    require_display("imitq view", f"on a headless machine run `rerun --serve-web --bind 127.0.0.1 {p}` and open the "
-                                  "printed address")
+    exe = rerun_binary()  # by its path: a venv that is not activated has no `rerun` on PATH
+    serve = shlex.join([exe, "--serve-web", "--bind", "127.0.0.1", str(p)])
+    require_display("imitq view", f"on a headless machine run `{serve}` and open the printed address")
     # --bind: the viewer's own gRPC server would otherwise listen on every interface and publish the recording.
-    return subprocess.call([rerun_binary(), "--bind", "127.0.0.1", str(p)])
+    return subprocess.call([exe, "--bind", "127.0.0.1", str(p)])
 
 
 # ------------------------------------------------------------------------------------------------------------------
@@ -581,8 +613,8 @@ def log_curves(run_dirs: Iterable[str | Path], path: str | Path, *, app_id: str 
     """Write the success-rate and duration curves of finished runs (folders with metrics.csv) to one .rrd file.
 
     One series per run, `curves/<setup>/seed<k>/...`, plus the mean over the seeds of each setup,
-    `curves/<setup>/mean/success_rate`. Runs of one setup with different gammas (Fig. 3) are told apart as
-    `<setup>_gamma<g>`.
+    `curves/<setup>/mean/success_rate`, over the trials every one of its runs reached. Runs of one setup with
+    different gammas (Fig. 3) are told apart as `<setup>_gamma<g>`; two runs of one setup and seed are refused.
     """
     dirs = [Path(d) for d in run_dirs]
     if not dirs:
@@ -601,12 +633,18 @@ def log_curves(run_dirs: Iterable[str | Path], path: str | Path, *, app_id: str 
         gammas.setdefault(str(_get(cfg, "setup", "run")), set()).add(_get(cfg, "gamma"))
     curves: list[tuple[str, list[dict[str, Any]]]] = []  # (series prefix, scoring rows) per run
     by_setup: dict[str, list[list[dict[str, Any]]]] = {}
+    folders: dict[str, Path] = {}  # series prefix -> the run that named it
     for d, cfg, rows in runs:
         setup = str(_get(cfg, "setup", "run"))
         name = _part(setup if len(gammas[setup]) <= 1 else f"{setup}_gamma{_get(cfg, 'gamma')}")
         seed = f"seed{_get(cfg, 'seed')}" if _get(cfg, "seed") is not None else _part(d.name)
+        prefix = f"curves/{name}/{seed}"
+        if prefix in folders:  # one series would interleave both runs' trials, and the mean count that seed twice
+            raise ValueError(f"runs {folders[prefix]} and {d} are both {name} {seed}: give log_curves one run per setup "
+                             "and seed (runs of other options, e.g. presets, in a file of their own)")
+        folders[prefix] = d
         scoring = [r for r in _curve_rows(rows, _duration_window(cfg)) if not math.isnan(r["success_rate"])]
-        curves.append((f"curves/{name}/{seed}", scoring))
+        curves.append((prefix, scoring))
         by_setup.setdefault(name, []).append(scoring)
     means: list[tuple[str, np.ndarray, np.ndarray]] = []  # (setup, trials, mean success rate) over 2 seeds or more
     for name, series in by_setup.items():

@@ -1,5 +1,6 @@
 """The parser and argument types shared by the project's command lines (argparse `type=`): a bad value is one line
-naming the option, with the same wording in every command."""
+naming the option, with the same wording in every command; and `run_script`, how a `python -m` script ends on
+Ctrl-C."""
 
 from __future__ import annotations
 
@@ -10,6 +11,20 @@ from collections.abc import Callable
 from typing import Any, NoReturn, TypeVar
 
 T = TypeVar("T")
+
+INTERRUPTED = 130  # the shell's status for a command ended by SIGINT (128 + 2), as `imitq` returns it
+
+
+def run_script(main: Callable[[], int | None]) -> int:
+    """`main()`'s exit status, and on Ctrl-C one line (`python -m tasks.x: interrupted`) and 130 instead of a
+    traceback: what the script writes is atomic, so an interrupted one has left its earlier files as they were."""
+    try:
+        return int(main() or 0)
+    except KeyboardInterrupt:
+        spec = getattr(main, "__globals__", {}).get("__spec__")  # the module `main` is defined in, run with -m
+        prog = f"python -m {spec.name}" if spec is not None else sys.argv[0]
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return INTERRUPTED
 
 
 class Parser(argparse.ArgumentParser):

@@ -31,10 +31,20 @@ def new_recording(path: str | os.PathLike, *, parts: bool = False) -> Path:
     p = check_name(path)
     if p.exists() and not parts:
         raise FileExistsError(f"{p} already exists and is not overwritten; choose another name or delete it")
-    out = p
-    k = 1
-    while out.exists():
-        out = p.with_name(f"{p.stem}.part{k}{SUFFIX}")
-        k += 1
+    out = _part(p, len(existing_parts(p)))
     check_writable(out, "recording", choose="choose another path")
     return out
+
+
+def existing_parts(path: str | os.PathLike) -> list[Path]:
+    """The files a recording asked for at `path` already has, in order: `path` itself, then `<stem>.part1.rrd`, ...
+    up to the first missing one (the name `new_recording(path, parts=True)` takes next)."""
+    p = Path(path)
+    found: list[Path] = []
+    while _part(p, len(found)).exists():
+        found.append(_part(p, len(found)))
+    return found
+
+
+def _part(path: Path, k: int) -> Path:
+    return path if k == 0 else path.with_name(f"{path.stem}.part{k}{SUFFIX}")

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from robosapien_io.args import ENV_SEED, Parser
+from robosapien_io.args import ENV_SEED, Parser, run_script
 from tasks.state import INDEX
 
 WALK_FORWARD, WALK_BACKWARD, TURN_RIGHT, TURN_LEFT = range(4)
@@ -190,4 +190,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_script(main))

@@ -20,7 +20,7 @@ import numpy as np
 from mujoco import rollout
 
 from robosapien_io import atomic
-from robosapien_io.args import ENV_SEED, Parser, int_at_least, number_in
+from robosapien_io.args import ENV_SEED, Parser, int_at_least, number_in, run_script
 from tasks.assets import model_path
 from tasks.gait import ACTION_NAMES, MACRO_DURATION, GaitParams, macro_ctrl
 from tasks.physics import sensors_skipped
@@ -256,4 +256,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_script(main))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robosapien_io import atomic
-from robosapien_io.args import Parser
+from robosapien_io.args import Parser, run_script
 from robosapien_io.checks import finite_float
 
 # The gymnasium observation space (tasks.gym_env) bounds every position and distance of an observation by this one
@@ -256,4 +256,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_script(main))

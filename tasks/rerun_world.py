@@ -39,7 +39,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from robosapien_io import atomic
-from robosapien_io.args import ENV_SEED, Parser
+from robosapien_io.args import ENV_SEED, Parser, int_at_least, run_script
 from robosapien_io.rrd import check_name, new_recording
 from tasks import gl
 from tasks.actions import ACTION_NAMES
@@ -562,7 +562,9 @@ def _record(env: Any, policy: Any, path: str | Path, *, seed: int | None, camera
     act = _policy_fn(policy)
     if callable(getattr(policy, "reset", None)):
         policy.reset()
-    rec = rr.RecordingStream(app_id, recording_id=str(uuid.uuid5(uuid.NAMESPACE_URL, f"{p.name}:{seed}")))
+    # Named by the file (as imitq's one-off recordings are): the viewer merges the files that share an id, and two
+    # episodes recorded under one file name in two folders are two recordings; the same command repeated, one.
+    rec = rr.RecordingStream(app_id, recording_id=str(uuid.uuid5(uuid.NAMESPACE_URL, f"robosapien-file:{p.resolve()}")))
     rec.set_log_time_enabled(False)
     logger = WorldLogger(rec, camera=camera)
     # Written beside `path` and renamed over it once complete: an error or Ctrl-C leaves an earlier file as it was.
@@ -684,12 +686,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policy", default="handcoded", help="'handcoded', 'random', or an action index 0-3")
     parser.add_argument("--seed", type=ENV_SEED, default=0)
     parser.add_argument("--position", type=int, default=None, help="scoring-test ball position 0-9")
-    parser.add_argument("--max-actions", type=int, default=None)
+    parser.add_argument("--max-actions", type=int_at_least(1), default=None,
+                        help="stop after this many macro actions (default: when the episode ends)")
     parser.add_argument("--camera", action="store_true", help="also log head-camera images (slow)")
-    parser.add_argument("--png", default=None, help="also render four stills of the episode into this PNG")
+    parser.add_argument("--png", default=None, help="also render four stills of the episode into this .png file")
     parser.add_argument("--out", default="logs/episode.rrd",
                         help="the .rrd file to write (default %(default)s); an existing file is refused, not replaced")
     args = parser.parse_args(argv)
+    args.out = str(Path(args.out).expanduser())
 
     if args.position is not None and args.task != "scoring_test":  # the training task draws its own situations
         parser.error(f"--position applies to --task scoring_test only, not {args.task}")
@@ -697,17 +701,18 @@ def main(argv: list[str] | None = None) -> int:
     def refuse(message: str) -> NoReturn:  # a file's problem, not the command line's: one line, no usage block
         parser.exit(2, f"{parser.prog}: error: {message}\n")
 
-    if args.max_actions is not None and args.max_actions < 0:  # a negative cap recorded an empty episode
-        parser.error(f"--max-actions must be >= 0, got {args.max_actions}")
     try:  # before the episode is set up: a recording is never overwritten (imitq's recorder keeps earlier files too)
         new_recording(args.out)
     except (FileExistsError, ValueError) as exc:
-        refuse(str(exc))
+        refuse(f"--out {exc}")
     if args.png is not None:
+        args.png = str(Path(args.png).expanduser())
         try:  # the stills are rendered after the .rrd is written: a --png that cannot be would leave that alone
             atomic.check_writable_file(args.png)
         except atomic.OutputPathError as exc:
             refuse(f"--png {exc}")
+        if Path(args.png).suffix.lower() != ".png":  # the stills are PNG bytes; an .rrd name would replace a recording
+            parser.error(f"--png names the stills' PNG file, which must end in .png, got {args.png!r}")
 
     kwargs = {"position": args.position} if args.position is not None else {}
     try:
@@ -739,4 +744,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_script(main))

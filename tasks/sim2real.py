@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from robosapien_io import atomic
-from robosapien_io.args import Parser, int_at_least
+from robosapien_io.args import Parser, int_at_least, run_script
 from tasks.calibrate import TO_CALIBRATION_UNITS, measure_primitives
 from tasks.gait import GaitParams
 
@@ -106,4 +106,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_script(main))

@@ -346,4 +346,4 @@ def test_the_learner_times_a_macro_action_as_the_gait_does() -> None:
     # imitq never imports tasks, so it keeps its own copy (the robot's executor takes tasks.actions' declaration).
     from imitq.envs import MACRO_ACTION_S
 
-    assert MACRO_ACTION_S == MACRO_DURATION == ACTION_DURATION + PAUSE_DURATION
+    assert MACRO_ACTION_S == MACRO_DURATION

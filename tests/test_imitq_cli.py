@@ -186,6 +186,11 @@ def test_train_without_setup_and_bad_combinations_exit_2(capsys):
     (["reproduce", "--teacher-data", "OUT", "--teacher-episodes", "3", "--out", "OUT"],
      "--teacher-episodes sizes the teacher the grid records: with --teacher-data it records none"),
     (["reproduce", "--backend", "ray", "--jobs", "2", "--out", "OUT"], "--jobs is the local pool's number of processes"),
+    (["teach", "--out", "OUT", "--rerun", "t.rrd", "--rerun-episodes", "scoring"],  # it had drawn nothing, exit 0
+     "--rerun-episodes scoring would draw no episode: imitq teach's are all training ones to the recording"),
+    (["evaluate", "--policy", "handcoded", "--task", "training", "--out", "OUT", "--rerun", "e.rrd",
+      "--rerun-episodes", "training"],
+     "--rerun-episodes training would draw no episode: imitq evaluate's are all scoring ones to the recording"),
     (["train", "--setup", "iii", "--teacher-data", "OUT", "--out", "OUT"],
      "--teacher-data: setup iii learns from no teacher (setups ii and iv do); leave it out"),
 ])
@@ -362,7 +367,9 @@ def test_a_run_is_not_written_into_a_teacher_dataset(tmp_path, capsys):
     save_teacher_dataset(teacher, [Episode(np.zeros((2, 27)), np.zeros(1, int), -np.ones(1), True, source="teacher",
                                            outcome="success")], info={"teacher": "scripted"})
     before = sorted(p.name for p in teacher.iterdir())
-    for argv in (["train", "--setup", "i", "--trials", "0"], ["reproduce", "--quick", "--setups", "i", "--jobs", "1"]):
+    # A --rerun recording would be written into the folder first, so that it no longer held a dataset alone.
+    for argv in (["train", "--setup", "i", "--trials", "0"], ["train", "--setup", "i", "--trials", "0", "--rerun", "r.rrd"],
+                 ["reproduce", "--quick", "--setups", "i", "--jobs", "1"]):
         assert main(["-q", *argv, "--out", str(teacher)]) == 2
         assert f"imitq: error: {teacher} holds a teacher dataset (imitq teach)" in capsys.readouterr().err
     assert sorted(p.name for p in teacher.iterdir()) == before

@@ -124,11 +124,13 @@ def test_viewer_commands_without_a_display_say_so_in_one_line(tmp_path: Path, ca
     started: list[object] = []
     monkeypatch.setattr(recording.subprocess, "call", lambda *a, **k: started.append(a) or 0)
     monkeypatch.setattr(recording, "spawn_viewer", lambda *a, **k: started.append(a))
-    rrd = tmp_path / "run.rrd"
+    rrd = tmp_path / "a run" / "run.rrd"  # the hint is a command to paste: the path quoted, the binary by its path
+    rrd.parent.mkdir()
     rrd.write_bytes(recording._RRD_MAGIC + b"\0" * 16)
     assert cli.main(["view", str(rrd)]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "imitq view needs a display" in err and "--serve-web --bind 127.0.0.1" in err, err
+    assert err.count("\n") == 1 and "imitq view needs a display" in err, err
+    assert f"run `{recording.rerun_binary()} --serve-web --bind 127.0.0.1 '{rrd}'` and open" in err, err
     run = tmp_path / "run"
     assert cli.main(["-q", "train", "--setup", "i", "--trials", "0", "--out", str(run), "--rerun", "spawn"]) == 2
     err = capsys.readouterr().err
@@ -333,6 +335,37 @@ def test_a_resumed_run_draws_the_same_trials_and_plays_after_the_earlier_part(tm
     assert a1.min() > a0.max()
 
 
+def test_a_run_resumed_after_an_interrupted_trial_plays_after_all_it_drew(tmp_path: Path) -> None:
+    """Ctrl-C in the middle of a trial: its drawn training episode is in run.rrd but not in metrics.csv, and the
+    resumed part, placed after the completed trials alone, had played over it."""
+    from imitq import experiment
+    from imitq.agent import AgentConfig
+    from imitq.callbacks import Callback
+    from imitq.cli import soccer_state_spec
+    from tasks.rerun_world import WorldLogger
+
+    class CtrlC(Callback):
+        def on_episode_start(self, trial: int, kind: str, episode_index: int, env) -> None:
+            if trial == 1 and kind == "scoring":
+                raise KeyboardInterrupt
+
+    run_dir = tmp_path / "run"
+    cfg = experiment.ExperimentConfig(agent=AgentConfig(setup="i"), trials=3, seed=0, max_steps=2)
+    rec = make_recorder("run.rrd", run_dir=run_dir, every=1, world_logger=WorldLogger())
+    with pytest.raises(KeyboardInterrupt):
+        experiment.run_experiment(cfg, run_dir, soccer_state_spec(), callbacks=[rec, CtrlC()])
+    rec.close()
+    rec = make_recorder("run.rrd", run_dir=run_dir, every=1, world_logger=WorldLogger())
+    experiment.run_experiment(cfg, run_dir, soccer_state_spec(), callbacks=[rec], resume=True)
+    t0, ep0 = series(read(run_dir / "run.rrd")["world/ball"], "episode", "sim_time")
+    t1, _ = series(read(run_dir / "run.part1.rrd")["world/ball"], "episode", "sim_time")
+    assert sorted(set(ep0)) == [0, 1, 2]  # trial 1's training episode was drawn before the interruption
+    assert t1.min() > t0.max()
+    a0, _ = series(read(run_dir / "run.rrd")["action"], "TextLog:text", "action")
+    a1, _ = series(read(run_dir / "run.part1.rrd")["action"], "TextLog:text", "action")
+    assert a1.min() > a0.max()
+
+
 # -- curves from finished runs -----------------------------------------------------------------------------------------
 
 
@@ -384,6 +417,17 @@ def test_log_curves_tells_gammas_apart(tmp_path: Path) -> None:
     runs = [_fake_run(tmp_path / f"g{g}", "iv", 0, g, [0.5, 0.7]) for g in (0.97, 1.0)]
     data = read(log_curves(runs, tmp_path / "gamma.rrd"))
     assert {"curves/iv_gamma0.97/seed0/success_rate", "curves/iv_gamma1.0/seed0/success_rate"} <= set(data)
+
+
+def test_log_curves_refuses_two_runs_of_one_setup_and_seed(tmp_path: Path) -> None:
+    """Two presets' seed-0 runs had been merged into one series (trials 0-2 and 0-4 interleaved) and the setup's
+    mean had counted seed 0 twice, without a word."""
+    a = _fake_run(tmp_path / "paper" / "iv_s0", "iv", 0, 0.98, [0.1, 0.6])
+    b = _fake_run(tmp_path / "other" / "iv_s0", "iv", 0, 0.98, [0.0, 0.2, 0.4])
+    c = _fake_run(tmp_path / "paper" / "iv_s1", "iv", 1, 0.98, [0.3, 0.5])
+    with pytest.raises(ValueError, match=f"runs {a} and {b} are both iv seed0: give log_curves one run per setup"):
+        log_curves([a, c, b], tmp_path / "c.rrd")
+    assert not (tmp_path / "c.rrd").exists()
 
 
 def test_log_curves_errors(tmp_path: Path) -> None:

@@ -14,6 +14,7 @@ import pyarrow as pa
 import pytest
 import rerun as rr
 from dm_control import mujoco as dm_mujoco
+from rerun.chunk import RrdReader
 
 from tasks import rerun_world
 from tasks.rerun_geometry import layout
@@ -466,9 +467,11 @@ def test_command_line_records_and_renders_stills(tmp_path: Path, capsys: pytest.
         rerun_world.main(["--position", "12", "--out", str(tmp_path / "p.rrd")])
     assert exc.value.code == 2
     assert "error: scoring_test position must be an int in [0, 10), got 12" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        rerun_world.main(["--max-actions", "-1", "--out", str(tmp_path / "m.rrd")])
-    assert exc.value.code == 2 and "error: --max-actions must be >= 0, got -1" in capsys.readouterr().err
+    for cap in ("-1", "0"):  # either recorded an episode of no action: the field and no outcome
+        with pytest.raises(SystemExit) as exc:
+            rerun_world.main(["--max-actions", cap, "--out", str(tmp_path / "m.rrd")])
+        assert exc.value.code == 2
+        assert f"argument --max-actions: expected a whole number >= 1, got '{cap}'" in capsys.readouterr().err
     assert not (tmp_path / "m.rrd").exists()
     with pytest.raises(SystemExit) as exc:
         rerun_world.main(["--seed", "-1", "--out", str(tmp_path / "s.rrd")])
@@ -526,7 +529,7 @@ def test_command_line_refuses_an_existing_recording_before_any_work(tmp_path: Pa
         rerun_world.main(["--policy", "0", "--max-actions", "1", "--out", str(out)])
     err = capsys.readouterr().err
     assert exc.value.code == 2
-    assert f"error: {out} already exists and is not overwritten; choose another name or delete it\n" in err
+    assert f"error: --out {out} already exists and is not overwritten; choose another name or delete it\n" in err
     assert err.count("error:") == 1 and "Traceback" not in err and len(err.strip().splitlines()) == 1  # no usage
     assert out.read_bytes() == b"RRF2 an earlier recording" and sorted(f.name for f in tmp_path.iterdir()) == ["ep.rrd"]
 
@@ -542,6 +545,51 @@ def test_command_line_refuses_a_png_that_cannot_be_written_before_any_work(tmp_p
         err = capsys.readouterr().err
         assert exc.value.code == 2 and f"error: --png {png}: " in err and why in err, err
         assert len(err.strip().splitlines()) == 1 and not (tmp_path / "ep.rrd").exists()  # the name stays free
+
+
+def test_command_line_never_writes_the_stills_over_a_recording(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """--png naming the --out file (or any .rrd) had written the PNG over the recording just made, exit 0."""
+    keep = tmp_path / "keep.rrd"
+    keep.write_bytes(b"RRF2 an earlier recording")
+    for png in (tmp_path / "ep.rrd", keep, tmp_path / "stills.jpg"):
+        with pytest.raises(SystemExit) as exc:
+            rerun_world.main(["--policy", "0", "--max-actions", "1", "--out", str(tmp_path / "ep.rrd"), "--png", str(png)])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and f"error: --png names the stills' PNG file, which must end in .png, got '{png}'" in err
+    assert keep.read_bytes() == b"RRF2 an earlier recording" and sorted(f.name for f in tmp_path.iterdir()) == ["keep.rrd"]
+
+
+def test_episodes_recorded_under_one_name_in_two_folders_are_two_recordings(tmp_path: Path) -> None:
+    """The id had been the file's name and the seed: the viewer merged unrelated episodes saved as episode.rrd."""
+    def rid(path: Path) -> str:
+        rerun_world.record_episode("scoring_test", lambda s: 0, path, seed=0, max_actions=1)
+        (store,) = RrdReader(path).recordings()
+        return store.recording_id
+
+    a, b, again = (rid(tmp_path / d / "episode.rrd") for d in ("a", "b", "b2"))
+    assert len({a, b, again}) == 3
+    (tmp_path / "b" / "episode.rrd").unlink()
+    assert rid(tmp_path / "b" / "episode.rrd") == b  # derived, not drawn: the same command at the same place
+
+
+def test_an_interrupted_command_says_so_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C in `python -m tasks.rerun_world` had printed a 25-line traceback; the module's own __main__ is run."""
+    import runpy
+    import sys
+
+    import tasks
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(tasks, "load", interrupted)
+    monkeypatch.setattr(sys, "argv", ["rerun_world", "--out", str(tmp_path / "ep.rrd")])
+    with pytest.raises(SystemExit) as exc:
+        runpy.run_module("tasks.rerun_world", run_name="__main__")
+    assert exc.value.code == 130
+    assert capsys.readouterr().err == "python -m tasks.rerun_world: interrupted\n"
+    assert not list(tmp_path.iterdir())
 
 
 def test_record_episode_with_head_camera_views(tmp_path: Path) -> None:
