@@ -17,9 +17,10 @@ so Minari's own tools work on it:
     MINARI_DATASETS_PATH=DIR minari show robosapien/teacher-scripted-v0
     minari.load_dataset("robosapien/teacher-scripted-v0").recover_environment()   # with MINARI_DATASETS_PATH=DIR
 
-`infos` (one entry per observation, T+1, as the envs' `info`): `outcome` ("success", ... on the last observation, ""
-before), and the situation the episode started from: `situation` ("scoring" or "training"), `position` (the scoring
-test's ball position, -1 for a training situation) and `reset_seed` (the reset seed, -1 if none).
+`infos` (one entry per observation, T+1, as Minari stores them; their own keys, not the envs' `info`): `outcome`
+("success", ... on the last observation, "" before, where an env's `info` has None), and the situation the episode
+started from: `situation` ("scoring" or "training"), `position` (the scoring test's ball position, -1 for a training
+situation) and `reset_seed` (the reset seed, -1 if none).
 
 Minari places datasets under `MINARI_DATASETS_PATH` (default: the user's home). That variable points at a staging folder
 beside DIR only while creating; the folder is then renamed into place, so nothing is written to the home folder and an

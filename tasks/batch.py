@@ -26,13 +26,21 @@ from tasks.soccer import check_seed
 class SoccerVectorEnv(gym.vector.VectorEnv):
     """`num_envs` soccer worlds whose macro actions run in one multi-threaded rollout."""
 
-    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+    # rgb_array only: render() gives one frame per world; "human" shows one world (gymnasium.make).
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"],
+                "render_fps": SoccerEnv.metadata["render_fps"]}
 
-    def __init__(self, task: str = "training", num_envs: int = 2, *, nthread: int = 2, **env_kwargs: Any) -> None:
-        if not (isinstance(num_envs, int) and num_envs >= 1):
-            raise ValueError(f"num_envs must be a positive int, got {num_envs!r}")
-        if not (isinstance(nthread, int) and nthread >= 1):
-            raise ValueError(f"nthread must be a positive int, got {nthread!r}")
+    def __init__(self, task: str = "training", num_envs: int = 2, *, nthread: int = 2, max_episode_steps: int | None = None,
+                 **env_kwargs: Any) -> None:
+        for name, value in (("num_envs", num_envs), ("nthread", nthread), ("max_episode_steps", max_episode_steps)):
+            if value is None and name == "max_episode_steps":
+                continue
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+                raise ValueError(f"{name} must be a positive int, got {value!r}")
+        num_envs, nthread = int(num_envs), int(nthread)
+        # gymnasium's make_vec passes a spec's max_episode_steps to a vector entry point, which then truncates each
+        # world's episode after that many steps, as the TimeLimit wrapper does a single env's.
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         if env_kwargs.get("render_mode") == "human":
             raise ValueError("SoccerVectorEnv: render_mode='human' shows one world; use gymnasium.make for it, or "
                              "render_mode='rgb_array' here (render() returns one frame per world)")
@@ -47,6 +55,7 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         self._datas = [mujoco.MjData(model) for _ in range(min(nthread, num_envs))]
         self._pool = mujoco.rollout.Rollout(nthread=len(self._datas))
         self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._steps = np.zeros(num_envs, dtype=np.int64)  # steps since each world's reset
         self._started = False
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -69,6 +78,7 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
             obs.append(o)
             infos = self._add_info(infos, info, i)
         self._needs_reset[:] = False
+        self._steps[:] = 0
         self._started = True
         return np.stack(obs), infos
 
@@ -86,9 +96,13 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         for i, env in enumerate(self.envs):
             if self._needs_reset[i]:
                 obs[i], info = env.reset()
+                self._steps[i] = 0
             else:
                 obs[i], rewards[i], terminated[i], truncated[i], info = env.step(actions[i])
+                self._steps[i] += 1
             infos = self._add_info(infos, info, i)
+        if self.max_episode_steps is not None:
+            truncated |= ~self._needs_reset & (self._steps >= self.max_episode_steps)
         self._needs_reset = terminated | truncated
         return obs, rewards, terminated, truncated, infos
 

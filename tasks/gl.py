@@ -24,6 +24,13 @@ import sys
 from typing import Any
 
 _MUJOCO_GL = "MUJOCO_GL"
+_context_made = False  # whether this process has made a GL context (`renderer`, or dm_control's first frame)
+
+
+def holds_gl_context() -> bool:
+    """Whether this process has made a GL context through `tasks`. A process forked from it (a fork-started
+    multiprocessing worker) then hangs in its first render under EGL, without an error: start workers with `spawn`."""
+    return _context_made
 
 
 def defer_dm_control_renderer() -> None:
@@ -60,7 +67,9 @@ def _first_frame_chooses(render_module: Any):
     """A stand-in for dm_control's `_render.Renderer` that runs dm_control's own backend choice at the first call."""
 
     def renderer(*args: Any, **kwargs: Any):
+        global _context_made
         prepare_gl_context()
+        _context_made = True
         importlib.reload(render_module)  # re-runs dm_control's selection under the MUJOCO_GL in force now
         return render_module.Renderer(*args, **kwargs)
 
@@ -78,5 +87,7 @@ def renderer(model: Any, height: int = 240, width: int = 320):
     """A `mujoco.Renderer` for `model`, made so that importing triton afterwards is safe."""
     import mujoco
 
+    global _context_made
     prepare_gl_context()
+    _context_made = True
     return mujoco.Renderer(model, height=height, width=width)

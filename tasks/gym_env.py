@@ -55,6 +55,8 @@ class SoccerEnv(gym.Env):
     | trunk tilts more than 45 degrees       | -400   | terminated        | "fall"          |
     | 300 s of simulated time (84 actions)   | 0      | truncated         | "timeout"       |
 
+    The time-out ends the first action that ends at or after 300 s: the 84th, at 302.4 s.
+
     A terminal step's reward adds the event's reward to the action's -1.
 
     ## Starting state
@@ -71,7 +73,8 @@ class SoccerEnv(gym.Env):
     ## Arguments
 
     `gymnasium.make("RoboSapien/ScoringTest-v0", render_mode="rgb_array", variation={...}, width=320, height=240,
-    camera="overview")`; `variation` is a `tasks.variation.Variation` or a dict of its fields. The other keywords of
+    camera="overview")`; `variation` is a `tasks.variation.Variation`, a dict of its fields, a preset's name or a JSON
+    file (`tasks.variation.load_variation`). The other keywords of
     `tasks.load` go to the task too (`perception`, `start_pose`, ..., and `position`, the scoring test's first position).
 
     ## Rendering
@@ -204,6 +207,7 @@ class SoccerEnv(gym.Env):
             self._viewer.sync()
 
     def close(self) -> None:
+        self._env.close()  # the task's head camera, in camera perception
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -279,12 +283,17 @@ def make_vector_env(task: str = "training", num_envs: int = 2, *, backend: str =
     """Several worlds at once, using several cores.
 
     `backend="rollout"` (default): `tasks.batch.SoccerVectorEnv`, all worlds' macro actions in one multi-threaded
-    `mujoco.rollout` call. `backend="async"`: gymnasium's AsyncVectorEnv, one process per world.
+    `mujoco.rollout` call. `backend="async"`: gymnasium's AsyncVectorEnv, one process per world, forked; started
+    fresh (`spawn`, so a script needs its `if __name__ == "__main__":`) where this process has rendered or run camera
+    perception already: a process forked from one holding an EGL context hangs in its first render, without an error.
     """
     if backend == "rollout":
         from tasks.batch import SoccerVectorEnv
 
         return SoccerVectorEnv(task, num_envs, nthread=nthread, **kwargs)
     if backend == "async":
-        return gym.vector.AsyncVectorEnv([lambda: SoccerEnv(task, **kwargs) for _ in range(num_envs)])
+        from tasks.gl import holds_gl_context
+
+        return gym.vector.AsyncVectorEnv([lambda: SoccerEnv(task, **kwargs) for _ in range(num_envs)],
+                                         context="spawn" if holds_gl_context() else None)
     raise ValueError(f"backend must be 'rollout' or 'async', got {backend!r}")

@@ -590,9 +590,11 @@ def _play(env: Any, act: Callable[[Any], Any], logger: WorldLogger, seed: int | 
         obs, info = env.reset(seed=seed)
     else:
         base = unwrap_env(env)
-        task_random = getattr(getattr(base, "task", None), "random", None)
-        if seed is not None and task_random is not None:
-            task_random.seed(seed)
+        task = getattr(base, "task", None)
+        if seed is not None and callable(getattr(task, "reseed", None)):
+            task.reseed(seed)  # what a seeded gymnasium reset does: the scoring cycle restarts at its first position
+        elif seed is not None and getattr(task, "random", None) is not None:
+            task.random.seed(seed)  # another dm_control task
         ts = env.reset()
         obs, info = ts.observation, {}
     logger.log_static(env)

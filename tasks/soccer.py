@@ -172,11 +172,19 @@ def _check_field(field: Any) -> None:
 
 
 # -- factories ---------------------------------------------------------------------------------------------------------
+class _Environment(control.Environment):
+    """dm_control's Environment, whose close() (a no-op there) releases what the task holds: the head camera's GL
+    context and renderer, about 25 MB each."""
+
+    def close(self) -> None:
+        self.task.close()
+
+
 def _environment(task: SoccerTask, physics: SoccerPhysics) -> control.Environment:
     # One control step is one macro action: the task's before_step runs all but the last physics step natively. The
     # task, not the Environment, applies the time limit: dm_control counts physics steps and would let a time-out
     # mask a goal scored in the last action.
-    return control.Environment(physics, task, n_sub_steps=1)
+    return _Environment(physics, task, n_sub_steps=1)
 
 
 @SUITE.add("benchmarking")
@@ -247,6 +255,13 @@ class SoccerTask(base.Task):
         gymnasium or a dm_env adapter alike, so the same seed gives the same situations."""
         self._random = np.random.RandomState(check_seed(seed))
 
+    def close(self) -> None:
+        """Release the head camera's renderer and GL context (the environment's close()); a later episode makes them
+        again."""
+        if self.camera is not None:
+            self.camera.close()
+            self.camera = None
+
     # -- dm_control hooks --------------------------------------------------------------------------------------------
     def action_spec(self, physics: SoccerPhysics) -> specs.DiscreteArray:
         return specs.DiscreteArray(NUM_ACTIONS, dtype=np.int64, name="action")
@@ -255,16 +270,16 @@ class SoccerTask(base.Task):
         if self._runner is None:
             self._runner = MacroRunner(physics)
             self._scaler = PhysicsScaler(physics.model.ptr)
-            if self.perception_mode == "camera":
-                from tasks.gl import prepare_gl_context
-                from tasks.perception.sim import CameraPerception
-
-                prepare_gl_context()  # the camera makes a GL context (tasks/gl.py says why this comes first)
-                self.camera = CameraPerception(physics, field=self._field)
             if has_world_model(self.perception_mode, self._variation):
                 from tasks.perception.world_model import WorldModel
 
                 self.world_model = WorldModel(self._field, odometry=self._odometry)
+        if self.perception_mode == "camera" and self.camera is None:  # the first episode's, or one after close()
+            from tasks.gl import prepare_gl_context
+            from tasks.perception.sim import CameraPerception
+
+            prepare_gl_context()  # the camera makes a GL context (tasks/gl.py says why this comes first)
+            self.camera = CameraPerception(physics, field=self._field)
         if self.camera is not None:
             self.camera.reset()
         self._last_action = None

@@ -11,6 +11,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from tasks.hardware import ir
@@ -78,10 +79,12 @@ def test_repeat_option_resends_during_the_hold():
     ex.close()
 
 
-@pytest.mark.parametrize("bad", [4, -1, 1.5, "0", None, True])
+# 1.0, np.float64(2.0): the simulation refuses them (tasks.actions.check_action), so the robot does too: a policy
+# moved onto the robot meets the rule it was trained under; np.array([1]) as well.
+@pytest.mark.parametrize("bad", [4, -1, 1.5, "0", None, True, 1.0, np.float64(2.0), np.array([1])])
 def test_bad_actions_are_refused_before_anything_is_sent(bad):
     _, tx, ex = _executor()
-    with pytest.raises(ValueError, match="action"):
+    with pytest.raises(ValueError, match=r"^action must be an int in \[0, 4\)"):
         ex.execute(bad)
     assert tx.sent == []
     ex.close()

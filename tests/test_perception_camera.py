@@ -106,6 +106,12 @@ def test_upright_view_makes_vertical_lines_columns():
     ({"fx": -1.0}, "focal lengths must be > 0"),
     ({"cy": float("nan")}, "cy must be finite"),
     ({"dist": (0.1, 0.2, 0.3)}, "dist must have"),
+    # finite but no lens: 1e300 had overflowed the level view into an OpenCV traceback, 1e-9 and a principal point
+    # far outside the image had measured nothing, exit 0
+    ({"fx": 1e300, "fy": 1e300}, r"focal lengths must be 0.05 to 100 x the image's larger side \(320 px\)"),
+    ({"fx": 1e-9}, "focal lengths must be 0.05 to 100"),
+    ({"cx": 1e9}, "the principal point must lie in the 320 x 240 image, got cx=1000000000.0"),
+    ({"cy": -3.0}, "the principal point must lie in the 320 x 240 image"),
 ])
 def test_bad_intrinsics(kw, match):
     args = {"width": 320, "height": 240, "fx": 200.0, "fy": 200.0, "cx": 160.0, "cy": 120.0} | kw

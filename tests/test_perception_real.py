@@ -94,6 +94,9 @@ def test_calibration_errors(tmp_path):
     blank.mkdir()
     for k in range(3):
         cv2.imwrite(str(blank / f"b{k}.png"), np.full((120, 160), 200, np.uint8))
+    for square in (math.inf, 1e300, 0.0, math.nan):  # inf and 1e300 had reached OpenCV's solver: a traceback, exit 1
+        with pytest.raises(CameraConfigError, match=r"square size must be in \(0, 1\] m"):
+            calibrate(blank, square_m=square)
     with pytest.raises(CameraConfigError, match=r"found in 0 of 3 images.*check --board"):
         calibrate(blank, min_images=2)
     with pytest.raises(CameraConfigError, match=r"found in 0 of 3 images"):  # OpenCV needs one view, whatever is asked
@@ -109,17 +112,16 @@ def test_calibration_errors(tmp_path):
 
 def test_bad_calibration_file(tmp_path):
     p = tmp_path / "calib.json"
-    p.write_text(json.dumps({"image_size": [320, 240], "camera_matrix": np.eye(3).tolist(), "fx": 3}))
+    k = [[260.0, 0.0, 159.5], [0.0, 260.0, 119.5], [0.0, 0.0, 1.0]]
+    p.write_text(json.dumps({"image_size": [320, 240], "camera_matrix": k, "fx": 3}))
     with pytest.raises(CameraConfigError, match=r"calib.json: unknown field\(s\) \['fx'\]"):
         load_calibration(p)
-    p.write_text(json.dumps({"image_size": [320, 240], "camera_matrix": np.eye(3).tolist(),
-                             "extrinsics": {"pitch_down_deg": 30}}))
+    p.write_text(json.dumps({"image_size": [320, 240], "camera_matrix": k, "extrinsics": {"pitch_down_deg": 30}}))
     with pytest.raises(CameraConfigError, match=r"extrinsics: missing field\(s\)"):
         load_calibration(p)
     with pytest.raises(CameraConfigError, match="calibration file not found"):
         CameraSource(0, tmp_path / "nope.json")
     # a lens whose image radius turns back inside the image (a strong negative k1) would fold two rays onto one pixel
-    k = [[260.0, 0.0, 159.5], [0.0, 260.0, 119.5], [0.0, 0.0, 1.0]]
     p.write_text(json.dumps({"image_size": [320, 240], "camera_matrix": k, "dist_coeffs": [-0.9, 0.0, 0.0, 0.0]}))
     with pytest.raises(CameraConfigError, match=r"calib.json: distortion .* is not monotonic"):
         load_calibration(p)

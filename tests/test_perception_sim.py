@@ -307,3 +307,47 @@ def test_a_post_whose_top_is_in_view_stands_as_high_as_the_goal(training):
     assert len(heights) >= 10
     assert min(heights) >= 0.85 * cp.field.goal_height
     assert np.median(heights) == pytest.approx(cp.field.goal_height, rel=0.1)
+
+
+def test_closing_an_env_releases_its_head_camera():
+    """close() had left each camera env's renderer and GL context (about 25 MB) held, through gymnasium and dm_control
+    alike; an episode after close() makes them again, and plays as before."""
+    from tasks.gym_env import SoccerEnv
+
+    env = SoccerEnv("scoring_test", perception="camera")
+    first, _ = env.reset(seed=0)
+    cam = env.task.camera
+    env.close()
+    assert env.task.camera is None and cam._renderer is None
+    again, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(first, again)
+    env.close()
+    env.close()  # twice, as gymnasium allows
+    dm = tasks.load("scoring_test", perception="camera")
+    dm.reset()
+    cam = dm.task.camera
+    dm.close()
+    assert dm.task.camera is None and cam._renderer is None
+
+
+def test_a_frame_of_another_size_than_the_camera_models_is_refused():
+    """A 640 x 480 frame read through the 320 x 240 model had put the ball 0.6 m off and lost a post, without a
+    word; a transposed one was accepted too."""
+    import cv2
+
+    from tasks.perception.detect import FrameError
+    from tasks.perception.lines import line_points
+
+    env = tasks.load("scoring_test", seed=0, position=4)
+    env.reset()
+    ph = env.physics
+    with CameraPerception(ph) as cp:
+        img = cp.render(ph)
+        h, w = img.shape[:2]
+        for bad in (cv2.resize(img, (2 * w, 2 * h)), np.ascontiguousarray(img.transpose(1, 0, 2))):
+            with pytest.raises(FrameError, match=rf"{bad.shape[1]} x {bad.shape[0]} pixels, but the camera model is "
+                                                 rf"{w} x {h}"):
+                cp.ego_measurements(ph, image=bad)
+            with pytest.raises(FrameError, match="line_points: the frame"):
+                line_points(bad, cp.camera)
+        assert cp.ego_measurements(ph, image=img).ball is not None  # the frame of the model's size still measures

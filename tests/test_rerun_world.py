@@ -559,6 +559,19 @@ def test_command_line_never_writes_the_stills_over_a_recording(tmp_path: Path, c
     assert keep.read_bytes() == b"RRF2 an earlier recording" and sorted(f.name for f in tmp_path.iterdir()) == ["keep.rrd"]
 
 
+def test_a_seeded_recording_of_a_dm_control_env_repeats_its_situation(tmp_path: Path) -> None:
+    """seed= had reseeded the task's draws but not its scoring cycle: three calls with seed 0 recorded positions 0, 1
+    and 2 of one dm_control env (0, 0, 0 of a gymnasium env)."""
+    import tasks
+
+    env = tasks.load("scoring_test", seed=5)
+    positions = []
+    for k in range(3):
+        record_episode(env, lambda s: 0, tmp_path / f"e{k}.rrd", seed=0, max_actions=1)
+        positions.append(env.task.position)
+    assert positions == [0, 0, 0]
+
+
 def test_episodes_recorded_under_one_name_in_two_folders_are_two_recordings(tmp_path: Path) -> None:
     """The id had been the file's name and the seed: the viewer merged unrelated episodes saved as episode.rrd."""
     def rid(path: Path) -> str:

@@ -7,6 +7,7 @@ import shutil
 import signal
 import subprocess
 import sys
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -184,6 +185,11 @@ def test_vector_env_bad_actions():
         venv.step(np.array([0.0, 1.0]))  # as gymnasium's Discrete refuses 1.0, and the single envs do
     with pytest.raises(ValueError, match=r"^actions\[1\] must be .*, got 'a'$"):
         venv.step([0, "a"])
+    # A list's elements by the single envs' rule: numpy had read [0, True] as ints (True taken for 1, which a single
+    # env refuses) and [0, 2.0] as a float array, without naming the element.
+    for bad, shown in (([0, True], "True"), ([0, 2.0], "2.0"), ((0, np.bool_(True)), "np.True_")):
+        with pytest.raises(ValueError, match=rf"^actions\[1\] must be an int in \[0, 4\) \(.*\), got {re.escape(shown)}$"):
+            venv.step(bad)
     venv.step([0, 1])
     with pytest.raises(gym.error.ResetNeeded):
         make_vector_env("training", num_envs=2).step(np.array([0, 0]))
@@ -212,6 +218,29 @@ def test_make_vec_vector_entry_point_builds_the_batched_env():
     assert venv.spec.id == "RoboSapien/Training-v0"
     assert isinstance(gym.make_vec("RoboSapien/ScoringTest-v0", num_envs=2).unwrapped, SoccerVectorEnv)  # the default
     venv.close()
+
+
+def test_make_vec_max_episode_steps_truncates_each_world_in_every_mode():
+    """make_vec passes max_episode_steps to a vector entry point, which had refused it ('unknown argument'), so the
+    default mode failed where sync worked."""
+    runs = {}
+    for mode in ("vector_entry_point", "sync"):
+        venv = gym.make_vec("RoboSapien/Training-v0", num_envs=2, vectorization_mode=mode, max_episode_steps=2)
+        venv.reset(seed=3)
+        runs[mode] = [venv.step(np.array([0, 2]))[1:4] for _ in range(4)]
+        assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+        venv.close()
+    for (rew, term, trunc), (rew_s, term_s, trunc_s) in zip(runs["vector_entry_point"], runs["sync"], strict=True):
+        np.testing.assert_array_equal(trunc, trunc_s)
+        np.testing.assert_array_equal(term, term_s)
+        np.testing.assert_array_equal(rew, rew_s)
+    assert [list(t) for _, _, t in runs["sync"]] == [[False, False], [True, True], [False, False], [False, False]]
+    from tasks.batch import SoccerVectorEnv
+
+    for bad in (0, True, 1.5):
+        with pytest.raises(ValueError, match=f"max_episode_steps must be a positive int, got {bad!r}"):
+            SoccerVectorEnv("training", 2, max_episode_steps=bad)
+    assert SoccerVectorEnv("training", np.int64(2)).num_envs == 2  # numpy counts, as everywhere else
 
 
 def test_vector_env_conformance_against_gymnasium_sync():
@@ -373,3 +402,26 @@ def test_the_longest_episode_and_the_largest_field_stay_in_the_observation_space
         env = gym.make(env_id, field=FieldParams(length=side, width=side))
         for seed in range(3):
             assert env.reset(seed=seed)[0] in env.observation_space
+
+
+def test_async_workers_render_after_the_parent_has(tmp_path):
+    """make_vector_env(backend="async") forked its workers: after the parent had rendered (an EGL context), a camera
+    worker hung in its first frame for good, without an error; it spawns them then. A process of its own: the test
+    must not leave a context in pytest's."""
+    script = tmp_path / "parent_renders.py"
+    script.write_text(
+        "import numpy as np\n"
+        "from tasks.gym_env import SoccerEnv, make_vector_env\n"
+        "if __name__ == '__main__':\n"
+        "    env = SoccerEnv('scoring_test', render_mode='rgb_array')\n"
+        "    env.reset(seed=0)\n"
+        "    env.render()\n"
+        "    venv = make_vector_env('scoring_test', 2, backend='async', perception='camera')\n"
+        "    obs, _ = venv.reset(seed=0)\n"
+        "    venv.step(np.array([0, 1]))\n"
+        "    venv.close()\n"
+        "    print('stepped', obs.shape)\n")
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=180, env=env,
+                          cwd=tmp_path)
+    assert done.returncode == 0 and "stepped (2, 27)" in done.stdout, done.stderr[-2000:]

@@ -215,6 +215,40 @@ def test_an_overhead_trackers_measurements_enter_in_the_field_frame():
     assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.04 and np.hypot(*(wm.ball - ball)) < 0.04
 
 
+def test_a_tracker_fix_far_from_the_belief_is_refused_and_a_second_that_agrees_moves_the_robot():
+    """A marker misread had been fused: the belief went halfway, to a pose neither source supports, with a spread
+    that claimed it known, and nothing was counted as refused."""
+    wm = WorldModel()
+    wm.reset(robot_pose=(0.0, 0.0, 0.0))
+    far, sd = np.array([2.0, 1.0, 2.5]), (0.02, 0.02, 0.03)
+    wm.update(robot_pose_field=far, robot_pose_sd=sd)
+    np.testing.assert_array_equal(wm.pose, [0.0, 0.0, 0.0])  # refused: the belief stays where it was
+    assert wm.rejections == 1 and wm.kidnaps == 0
+    wm.update(robot_pose_field=(-1.0, 1.2, -2.0), robot_pose_sd=sd)  # another misread elsewhere: refused too
+    assert wm.rejections == 2 and wm.kidnaps == 0 and np.allclose(wm.pose, 0.0)
+    # The robot really was put down at `far`: seen there after a step, where the odometry moves the refused fix to.
+    wm.update(robot_pose_field=far, robot_pose_sd=sd)
+    moved = far + np.array([0.126 * np.cos(2.5), 0.126 * np.sin(2.5), 0.0])
+    wm.update(odometry=WALK_FORWARD, robot_pose_field=moved, robot_pose_sd=sd)
+    assert wm.kidnaps == 1 and np.allclose(wm.pose, moved) and np.sqrt(np.linalg.eigvalsh(wm.pose_cov[:2, :2])).max() < 0.03
+    wm.update(robot_pose_field=moved + 0.01, robot_pose_sd=sd)  # from there on, fixes are fused as before
+    assert wm.kidnaps == 1 and wm.rejections == 3 and np.allclose(wm.pose, moved + 0.005, atol=0.004)
+
+
+def test_a_start_that_is_not_finite_numbers_is_refused():
+    """reset took a NaN pose (poisoning the whole episode's belief) and a 2-number pose (an IndexError at the first
+    step); a heading beyond a turn is kept wrapped."""
+    wm = WorldModel()
+    for kwargs, name in (({"robot_pose": (np.nan, 0.0, 0.0)}, "robot_pose"), ({"robot_pose": (1.0, 2.0)}, "robot_pose"),
+                         ({"ball_xy": (np.nan, 0.0)}, "ball_xy"), ({"ball_xy": (1e300, 0.0)}, "ball_xy")):
+        with pytest.raises(ValueError, match=f"^WorldModel.reset: {name} must be"):
+            wm.reset(**kwargs)
+    wm.reset(robot_pose=(0.5, 0.2, 10.0))
+    assert wm.pose[2] == pytest.approx(10.0 - 4 * np.pi) and -np.pi <= wm.pose[2] < np.pi
+    wm.reset(robot_pose=(0.5, 0.2, 0.1))
+    assert wm.pose[2] == 0.1  # a heading in range is kept exactly
+
+
 def test_bad_odometry():
     with pytest.raises(ValueError, match=r"^odometry must be an int in \[0, 4\) \(walk_forward, "):
         WorldModel().update(odometry=7)
@@ -231,7 +265,10 @@ def test_bad_odometry():
                                          ("robot_pose_field", (np.nan, 0.0, 0.0)), ("ball_field", (0.0,)),
                                          ("line_points_ego", [[0.3, np.nan]]), ("line_points_ego", np.ones((2, 3))),
                                          ("right_post_ego", "near"), ("robot_pose_sd", (np.nan, 0.0, 0.0)),
-                                         ("ball_field_sd", -0.1)])
+                                         ("ball_field_sd", -0.1),
+                                         # finite, beyond any field: an OverflowError had escaped the filter's squares
+                                         ("ball_ego", (1e200, 0.0)), ("left_post_ego", (1e200, 0.0)),
+                                         ("ball_field", (0.0, -60.0)), ("robot_pose_sd", (1e200, 0.0, 0.0))])
 def test_a_measurement_that_is_not_finite_numbers_is_refused_before_the_filter_moves(name, value):
     wm = WorldModel()
     wm.reset(robot_pose=(-0.6, 0.0, 0.0), ball_xy=(0.0, 0.0))

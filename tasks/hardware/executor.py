@@ -93,16 +93,9 @@ def install_signal_handlers() -> bool:
 
 
 def action_name(action: object) -> str:
-    """The command of an action index 0..3 (ints and integer numpy scalars/arrays of size 1)."""
-    try:
-        index = int(action)  # type: ignore[call-overload]
-        exact = index == action and not isinstance(action, bool)
-    except (TypeError, ValueError):
-        index, exact = -1, False
-    if not exact or not 0 <= index < len(ACTIONS):
-        raise ValueError(f"action: expected an integer 0..{len(ACTIONS) - 1} "
-                         f"({', '.join(f'{i} {n}' for i, n in enumerate(ACTIONS))}), got {action!r}")
-    return ACTIONS[index]
+    """The command of an action index: the simulation's rule (`tasks.actions.check_action`), so that a policy that
+    runs there runs here, and one refused here is refused there (a float such as 1.0, a bool, a 1-element array)."""
+    return ACTIONS[actions.check_action(action)]
 
 
 class ActionExecutor:

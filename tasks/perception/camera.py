@@ -58,6 +58,9 @@ def _finite(name: str, value: Any, where: str) -> float:
     return out
 
 
+F_MIN, F_MAX = 0.05, 100.0  # focal length bounds, in units of the image's larger side (Intrinsics)
+
+
 @dataclass(frozen=True)
 class Intrinsics:
     """Pinhole intrinsics of a width x height image; `dist` are OpenCV's (k1, k2, p1, p2[, k3, ...]) coefficients."""
@@ -80,6 +83,15 @@ class Intrinsics:
             object.__setattr__(self, name, _finite(name, getattr(self, name), where))
         if self.fx <= 0 or self.fy <= 0:
             raise CameraConfigError(f"{where}: focal lengths must be > 0 pixels, got fx={self.fx}, fy={self.fy}")
+        # Bounds no lens comes near, that keep the level view's image finite: a field of view between about 0.6 and
+        # 180 degrees across the larger side (a fisheye's 180 is about 0.3 of it), the principal point in the image.
+        side = max(self.width, self.height)
+        if not (F_MIN * side <= self.fx <= F_MAX * side and F_MIN * side <= self.fy <= F_MAX * side):
+            raise CameraConfigError(f"{where}: focal lengths must be {F_MIN:g} to {F_MAX:g} x the image's larger side "
+                                    f"({side} px), got fx={self.fx}, fy={self.fy}")
+        if not (-0.5 <= self.cx <= self.width - 0.5 and -0.5 <= self.cy <= self.height - 0.5):
+            raise CameraConfigError(f"{where}: the principal point must lie in the {self.width} x {self.height} "
+                                    f"image, got cx={self.cx}, cy={self.cy}")
         dist = tuple(_finite("dist", d, where) for d in self.dist)
         if len(dist) not in (0, 4, 5, 8, 12, 14):
             raise CameraConfigError(f"{where}: dist must have 0, 4, 5, 8, 12 or 14 coefficients, got {len(dist)}")

@@ -171,6 +171,15 @@ def check_frame(image: Any, where: str = "frame") -> np.ndarray:
     return image
 
 
+def check_frame_size(width: int, height: int, intrinsics: Any, where: str = "frame") -> None:
+    """FrameError unless a `width` x `height` frame is of the size the camera model (`intrinsics`) was made for: its
+    pixels would be read through another image's focal length and centre, and every measurement come out wrong
+    without a sign (a 640 x 480 frame through a 320 x 240 model put the ball 0.6 m off and lost a post)."""
+    if (width, height) != (intrinsics.width, intrinsics.height):
+        raise FrameError(f"{where}: {width} x {height} pixels, but the camera model is {intrinsics.width} x "
+                         f"{intrinsics.height}: give frames of the calibrated size, or a calibration of this one")
+
+
 def _fit_circle(pts: np.ndarray) -> tuple[float, float, float] | None:
     """Least-squares (Kasa) circle through points (N, 2): centre and radius, or None if degenerate."""
     if len(pts) < 5:

@@ -25,7 +25,7 @@ import numpy as np
 
 from tasks.field import GOALS, FieldParams, goal_posts
 from tasks.perception.camera import CameraModel
-from tasks.perception.detect import Detections, PostBlob
+from tasks.perception.detect import Detections, PostBlob, check_frame_size
 
 
 @dataclass(frozen=True)
@@ -214,6 +214,7 @@ def ego_measurement(det: Detections, cam: CameraModel, *, ball_radius: float, po
     """Everything one frame tells: the ball and both goals' labelled posts in the ego frame (the own goal's with its
     own prediction and normal). With `post_height` (the goals' height), a post blob whose top is in view and stands
     less than half that high (`PostBlob.top_height`) is dropped."""
+    check_frame_size(det.width, det.height, cam.intrinsics, "ego_measurement: the detections' frame")
     ball = ball_ego(det, cam, ball_radius, limits, **attitude)
     labelled, unlabelled = [], 0
     for blobs, predicted, normal in ((det.posts, predicted_posts, goal_normal),

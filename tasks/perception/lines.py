@@ -42,6 +42,10 @@ def line_points(frame: np.ndarray, cam: CameraModel, cfg: LineConfig = LineConfi
     """Ego ground points (n, 2) of the white markings seen in an RGB frame (n may be 0)."""
     import cv2  # detection only: the world model uses this module's map without OpenCV
 
+    from tasks.perception.detect import check_frame, check_frame_size
+
+    frame = check_frame(frame, "line_points")
+    check_frame_size(frame.shape[1], frame.shape[0], cam.intrinsics, "line_points: the frame")
     sub = frame[cfg.step // 2::cfg.step, cfg.step // 2::cfg.step]
     hsv = cv2.cvtColor(np.ascontiguousarray(sub), cv2.COLOR_RGB2HSV)
     mask = (hsv[..., 1] <= cfg.s_max) & (hsv[..., 2] >= cfg.v_min)

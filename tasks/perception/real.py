@@ -37,7 +37,8 @@ import cv2
 import numpy as np
 
 from robosapien_io import atomic
-from robosapien_io.args import Parser, int_at_least
+from robosapien_io.args import Parser, int_at_least, number_in
+from robosapien_io.checks import finite_number
 from tasks.field import FieldParams
 from tasks.hardware.errors import (
     EXIT_BAD_INPUT,
@@ -249,6 +250,9 @@ def _parse_board(text: str) -> tuple[int, int]:
     return cols, rows
 
 
+SQUARE_MAX_M = 1.0  # m: a checkerboard's square, at most (a printed board's are a few centimetres)
+
+
 def calibrate(images: str | Path, board: tuple[int, int] = (9, 6), square_m: float = 0.025, *,
               min_images: int = 5) -> dict[str, Any]:
     """Intrinsics from checkerboard photos in folder `images` (`board` = inner corners, columns x rows).
@@ -261,8 +265,8 @@ def calibrate(images: str | Path, board: tuple[int, int] = (9, 6), square_m: flo
     files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     if not files:
         raise CameraConfigError(f"calibration images: no image files ({', '.join(IMAGE_SUFFIXES)}) in {folder}")
-    if not square_m > 0:
-        raise CameraConfigError(f"calibration: square size must be > 0 m, got {square_m!r}")
+    if not (finite_number(square_m) and 0 < square_m <= SQUARE_MAX_M):  # inf had reached OpenCV's solver
+        raise CameraConfigError(f"calibration: square size must be in (0, {SQUARE_MAX_M:g}] m, got {square_m!r}")
     cols, rows = board
     grid = np.zeros((cols * rows, 3), np.float32)
     grid[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square_m
@@ -317,7 +321,8 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--images", type=Path, required=True, help="folder of checkerboard photos")
     c.add_argument("--out", type=Path, required=True, help="calibration JSON to write")
     c.add_argument("--board", type=_parse_board, default=(9, 6), help="inner corners COLSxROWS (default 9x6)")
-    c.add_argument("--square", type=float, default=0.025, help="square size in metres (default 0.025)")
+    c.add_argument("--square", type=number_in(0.0, SQUARE_MAX_M, low_open=True), default=0.025,
+                   help="square size in metres (default 0.025)")
     c.add_argument("--min-images", type=int_at_least(1), default=5, help="images the board must be found in (default 5)")
     m = sub.add_parser("measure", help="print the camera's measurements as JSON lines")
     m.add_argument("--camera", required=True, help="camera index, URL or file VideoCapture opens")

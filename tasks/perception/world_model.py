@@ -16,13 +16,14 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   each labelled goal post seen egocentrically (the opponent goal's yellow ones and the own goal's blue ones) is a
   range-and-bearing fix on a known landmark; each ground point of the
   white field markings (`line_points_ego`, tasks/perception/lines.py) is a 1-D fix, its distance to the nearest
-  marking of the map (a boundary line, the halfway line, the centre circle); an overhead tracker's
-  field-frame pose is a direct fix (`robot_pose_field`). While the heading is unknown (its standard deviation above
-  `prior_heading_sd`: a start "anywhere"), posts and lines are not linearised at the belief: a goal's two posts
-  initialise the pose, with their fixes' spread carried through the geometry, where that places the robot within
-  `start_position_sd`; a far goal seen obliquely does not, and its pairs of successive frames are fused (moved by
-  the odometry, combined where they agree) until together they do. Nothing else but a direct fix moves the pose;
-  line points wait, too, while the position is less certain than their matching gate (`line_gate`).
+  marking of the map (a boundary line, the halfway line, the centre circle); an overhead tracker's field-frame pose
+  is a direct fix (`robot_pose_field`), gated as the ball's fixes are (below): a fix outside the gate is refused, and
+  a second refused one that agrees with it re-initialises the pose there. While the heading is unknown (its standard
+  deviation above `prior_heading_sd`: a start "anywhere"), posts and lines are not linearised at the belief: a goal's
+  two posts initialise the pose, with their fixes' spread carried through the geometry, where that places the robot
+  within `start_position_sd`; a far goal seen obliquely does not, and its pairs of successive frames are fused
+  (moved by the odometry, combined where they agree) until together they do. Nothing else but a direct fix moves the
+  pose; line points wait, too, while the position is less certain than their matching gate (`line_gate`).
   Post and ball fixes outside a 99.9 % Mahalanobis
   gate are rejected (a line point, beyond 3 standard deviations of its own residual); after `kidnap_after` frames
   whose two posts of one goal are both rejected, with no fix of that goal accepted between them, and each pair
@@ -35,8 +36,9 @@ Two extended Kalman filters, numpy only (no MuJoCo), so the simulation's head ca
   forward walk's swept corridor (the feet's width, from the toes to the toes' end position) contains the ball's
   estimate, the ball is pushed to just ahead of the toes' end position, with a large spread along the walk and a
   small one across it; an estimate inside the feet is moved out of them. Its uncertainty grows
-  every action (`ball_process_sd`), so a ball out of view is predicted, not frozen, and the behaviour can see how
-  stale it is. Correction: the egocentric measurement, turned into the field frame with the pose belief (the pose's
+  every action (`ball_process_sd`), so a ball out of view is predicted, not frozen; `ball_age` and the spread say how
+  stale it is (the 27 state variables do not carry them: the start-up phase, `ready`, and the robot environment read
+  them). Correction: the egocentric measurement, turned into the field frame with the pose belief (the pose's
   uncertainty is added to the measurement's), or a tracker's field-frame measurement. A fix outside the gate is
   refused and kept as the candidate: its field-frame position and covariance, moved by each action as the ball would
   be (the same drift, the same push). A later refused fix is believed only when it agrees with the candidate (a
@@ -60,7 +62,7 @@ import numpy as np
 
 from tasks import state as state_lib
 from tasks.actions import check_action
-from tasks.field import FieldParams
+from tasks.field import OBSERVATION_REACH, FieldParams
 from tasks.perception.lines import FieldLines
 from tasks.perception.posts import pose_from_posts, post_positions
 
@@ -169,6 +171,13 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
+def _pose_difference(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a - b for poses (x, y, heading), the heading's difference wrapped."""
+    d = a - b
+    d[2] = _wrap(d[2])
+    return d
+
+
 def _d2(d: np.ndarray, s: np.ndarray) -> float:
     """The squared Mahalanobis distance of a difference `d` with covariance `s`."""
     return float(d @ np.linalg.solve(s, d))
@@ -187,26 +196,29 @@ def _compose(pose: np.ndarray, cov: np.ndarray, mean: np.ndarray, sd: np.ndarray
     return np.array([x + dxy[0], y + dxy[1], _wrap(th + mean[2])]), f @ cov @ f.T + g @ np.diag(sd**2) @ g.T
 
 
-# What `update` takes: the shape of each measurement and spread (None: points, (n, 2)).
+# What `update` (and `reset`) take: the shape of each measurement and spread (None: points, (n, 2)).
 _SHAPES: dict[str, tuple[int, ...] | None] = {
     "ball_ego": (2,), "left_post_ego": (2,), "right_post_ego": (2,), "own_left_post_ego": (2,),
     "own_right_post_ego": (2,), "line_points_ego": None, "robot_pose_field": (3,), "ball_field": (2,),
-    "robot_pose_sd": (3,), "ball_field_sd": ()}
+    "robot_pose_sd": (3,), "ball_field_sd": (), "robot_pose": (3,), "ball_xy": (2,)}
 
 
-def _checked(name: str, value: Any, *, spread: bool = False) -> np.ndarray:
-    """`value` as a float array of `_SHAPES[name]`, finite (and >= 0 for a `spread`), or ValueError naming `name`."""
+def _checked(name: str, value: Any, *, spread: bool = False, where: str = "WorldModel.update") -> np.ndarray:
+    """`value` as a float array of `_SHAPES[name]`, finite, within +-OBSERVATION_REACH (and >= 0 for a `spread`),
+    or ValueError naming `name`. No field reaches farther (tasks.field): a value beyond is a source's fault, and its
+    squares would overflow the filter."""
     shape = _SHAPES[name]
     try:
         z = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         z = np.full(1, np.nan)
     ok = z.shape == shape if shape is not None else z.size == 0 or (z.ndim == 2 and z.shape[1] == 2)
-    if not ok or not np.all(np.isfinite(z)) or (spread and np.any(z < 0)):
+    if not ok or not np.all(np.isfinite(z)) or (spread and np.any(z < 0)) or np.any(np.abs(z) > OBSERVATION_REACH):
         what = "finite (x, y) points, (n, 2)" if shape is None else (
             f"{shape[0]} finite numbers" if shape else "a finite number")
-        raise ValueError(f"WorldModel.update: {name} must be {what}{' >= 0' if spread else ' (None: not seen)'}, "
-                         f"got {value!r}")
+        seen = "" if where != "WorldModel.update" else " (None: not seen)"
+        raise ValueError(f"{where}: {name} must be {what}{' >= 0' if spread else ''} within +-{OBSERVATION_REACH:g}"
+                         f"{seen}, got {value!r}")
     return z
 
 
@@ -246,17 +258,21 @@ class WorldModel:
               ) -> None:
         """Start an episode: from a known pose (and ball), or knowing nothing (pose and ball anywhere)."""
         p = self.params
-        if robot_pose is None:
+        # Checked as update's measurements are: a NaN start would poison the belief for the whole episode.
+        pose = None if robot_pose is None else _checked("robot_pose", robot_pose, where="WorldModel.reset")
+        ball = None if ball_xy is None else _checked("ball_xy", ball_xy, where="WorldModel.reset")
+        if pose is None:
             self.pose = np.zeros(3)
             self.pose_cov = np.diag(np.square(p.unknown_pose_sd))
         else:
-            self.pose = np.asarray(robot_pose, dtype=np.float64).copy()
+            # wrapped only where needed: (a + pi) % 2pi - pi moves a heading already in range by a rounding error
+            self.pose = pose if -math.pi <= pose[2] <= math.pi else np.array([pose[0], pose[1], _wrap(pose[2])])
             self.pose_cov = np.diag(np.square(p.initial_pose_sd))
         if ball_xy is None:
             self.ball = np.zeros(2)  # the centre spot
             self.ball_cov = np.eye(2) * p.unknown_ball_sd**2
         else:
-            self.ball = np.asarray(ball_xy, dtype=np.float64).copy()
+            self.ball = ball
             self.ball_cov = np.eye(2) * p.ball_sd**2
         self.ball_age = 0 if ball_xy is not None else math.inf  # actions since the ball was last measured
         self.pose_age = 0 if robot_pose is not None else math.inf
@@ -266,11 +282,14 @@ class WorldModel:
         # The last refused ball fix (field-frame position and covariance), until a fix is accepted: the candidate
         # that a later refused fix must agree with for the ball to be believed moved.
         self._ball_candidate: tuple[np.ndarray, np.ndarray] | None = None
+        # The last refused direct pose fix (an overhead tracker's), until one is accepted, moved by each action as the
+        # robot would be: the pose a later refused fix must agree with for the robot to be believed moved.
+        self._pose_candidate: tuple[np.ndarray, np.ndarray] | None = None
         # While the heading is unknown: the pose that the far pairs seen so far give together (pose, covariance), each
         # too uncertain alone to start from (`_fuse_start_fix`); moved by each action as the belief is.
         self._start_fix: tuple[np.ndarray, np.ndarray] | None = None
         self.rejections = 0  # measurements the gates refused, in this episode
-        self.kidnaps = 0  # re-initialisations from the posts, in this episode
+        self.kidnaps = 0  # re-initialisations from the posts or from a tracker's fixes, in this episode
 
     # -- the one entry point -------------------------------------------------------------------------------------------
     def update(self, *, odometry: int | None = None, ball_ego: Any = None, left_post_ego: Any = None,
@@ -332,6 +351,8 @@ class WorldModel:
         self.pose_age += 1
         if self._start_fix is not None:
             self._start_fix = _compose(*self._start_fix, mean, sd)
+        if self._pose_candidate is not None:
+            self._pose_candidate = _compose(*self._pose_candidate, mean, sd)
         step = float(mean[0])
         self.ball, self.ball_cov = self._predict_ball(self.ball, self.ball_cov, action, r.T @ (self.ball - old_xy), step)
         self.ball_cov = _capped(self.ball_cov, self._ball_sd_max)
@@ -361,11 +382,27 @@ class WorldModel:
 
     # -- corrections -----------------------------------------------------------------------------------------------
     def _update_pose_direct(self, z: np.ndarray, sd: np.ndarray) -> None:
-        h = np.eye(3)
+        """A field-frame pose fix (an overhead tracker's), gated as the ball's are: one outside the 99.9 % gate is
+        refused and kept as the candidate (a marker misread); a later refused fix that agrees with it (a 99.9 % gate
+        on their difference, the candidate moved by the actions since) re-initialises the pose at the fix: the robot
+        was picked up and put down, or the belief was lost. Fused, a refused fix had put the belief halfway between
+        two poses, neither supported, with a spread that claimed it was known."""
+        r = np.diag(sd**2)
         nu = z - self.pose
         nu[2] = _wrap(nu[2])
-        s = self.pose_cov + np.diag(sd**2)
-        self._kalman_pose(nu, h, s)
+        s = self.pose_cov + r
+        if _d2(nu, s) > _GATE_3D:
+            before, self._pose_candidate = self._pose_candidate, (z, r)
+            if before is None or _d2(_pose_difference(z, before[0]), before[1] + r) > _GATE_3D:
+                self.rejections += 1
+                return
+            self.pose, self.pose_cov = np.array([z[0], z[1], _wrap(z[2])]), r.copy()
+            self._pose_candidate, self._start_fix = None, None
+            self.kidnaps += 1
+            self.pose_age = 0
+            return
+        self._pose_candidate = None
+        self._kalman_pose(nu, np.eye(3), s)
 
     def _post_model(self, landmark: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Predicted ego position of a map point and its Jacobian with respect to the pose."""
