@@ -70,8 +70,9 @@ def measure(q, items: list[EncodedEpisode]) -> tuple[float, float]:
     return qmax / n, agree / n
 
 
-def run_rule(rule: str, gamma: float, episodes, spec, eta: float | None = None) -> list[tuple[int, float, float]]:
-    cfg = setup_config("ii", gamma=gamma, eta=eta)
+def run_rule(rule: str, gamma: float, episodes, spec, eta: float | None = None, shared: bool = True,
+             ) -> list[tuple[int, float, float]]:
+    cfg = setup_config("ii", gamma=gamma, eta=eta, shared_state_features=shared)
     q = build_q(spec, cfg)
     items = [EncodedEpisode.build(e, q) for e in episodes]
     rows = []
@@ -124,6 +125,8 @@ def main(argv: list[str] | None = None) -> None:
                     help=f"episodes the least-squares fit sees, the rest are held out (default {TRAIN_EPISODES}, or all "
                          "but one of a smaller dataset)")
     ap.add_argument("--ridge", type=float, default=1.0, help="penalty of the least-squares fit")
+    ap.add_argument("--no-shared-state-features", action="store_true",
+                    help="replay without the state-only features all actions share (the runaway's main channel)")
     args = ap.parse_args(argv)
 
     spec = soccer_state_spec()
@@ -146,7 +149,8 @@ def main(argv: list[str] | None = None) -> None:
         for rule in args.rules:
             for eta in args.etas:
                 t0 = time.perf_counter()
-                for p, qmax, agree in run_rule(rule, gamma, episodes, spec, eta):
+                for p, qmax, agree in run_rule(rule, gamma, episodes, spec, eta,
+                                               shared=not args.no_shared_state_features):
                     print(f"{rule:>9} {eta:>5g} {p:>6} {qmax:>12.0f} {agree:>6.0%}")
                 print(f"{'':>9} ({time.perf_counter() - t0:.1f} s)")
     tr, te, common = lstsq_agreement(episodes, spec, n_train, args.ridge)

@@ -256,8 +256,10 @@ VISIBLE = 0.05  # the smallest difference of success rates that the report calls
 def what_you_see(groups: dict) -> str:
     """One paragraph on Fig. 2's ordering: each setup's mean success rate (gamma 0.98, mean over seeds) over the second
     half of the trials all its curves reach, its share of scoring successes up to there, and whether the paper's order
-    holds there (iv above ii, both above i and iii). A half, not the last trial: one point of a short window's curve
-    swings by 1/window with every episode."""
+    holds there: iv above ii and iii, ii above i. A half, not the last trial: one point of a short window's curve swings
+    by 1/window with every episode. ii against iii is not judged: in the paper ii is at about 70 % after a few trials
+    while iii "starts more slowly but leads after 200 trials to a success rate near 100%", so which is higher depends
+    on how long the run is."""
     fig2 = {setup: runs for (setup, gamma), runs in groups.items() if abs(gamma - 0.98) < 1e-9}
     if not fig2:
         return ""
@@ -273,9 +275,9 @@ def what_you_see(groups: dict) -> str:
     text = (f"What Fig. 2 shows (gamma 0.98): over {span}, the second half of what all its curves reach, the mean "
             "success rates are " + ", ".join(parts))
     if all(s in level for s in ("i", "ii", "iii", "iv")):
-        holds = level["iv"] - level["ii"] >= VISIBLE and level["ii"] - max(level["i"], level["iii"]) >= VISIBLE
-        text += (f". The paper's order, iv above ii and both above i and iii (each by at least {VISIBLE:g}), "
-                 f"{'holds' if holds else 'does not hold'} over {span}.")
+        holds = (level["iv"] - max(level["ii"], level["iii"]) >= VISIBLE and level["ii"] - level["i"] >= VISIBLE)
+        text += (f". The paper's order, iv above ii and iii and ii above i (each by at least {VISIBLE:g}; ii against iii "
+                 f"depends on the run's length), {'holds' if holds else 'does not hold'} over {span}.")
     return text + "\n"
 
 

@@ -254,3 +254,25 @@ def test_the_rerun_docstring_gives_the_default_repeats():
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-q"]))
+
+
+def test_the_teacher_replay_diagnosis_can_leave_out_the_shared_state_features(monkeypatch):
+    """The README cites the replay without the state-only features all actions share: the flag must reach the Q."""
+    import numpy as np
+
+    from imitq.cli_world import soccer_state_spec
+    from imitq.replay import Episode
+
+    diag = bench("diag_teacher_replay")
+    monkeypatch.setattr(diag, "CHECKPOINTS", (1, 2))
+    rng = np.random.default_rng(0)
+    spec = soccer_state_spec()
+    lo, hi = np.asarray(spec.low), np.asarray(spec.high)
+    episodes = [Episode(rng.uniform(lo, hi, (4, spec.dim)), rng.integers(0, 4, 3), np.array([-1.0, -1.0, 999.0]), True,
+                        source="teacher", outcome="success") for _ in range(3)]
+    built = []
+    real = diag.build_q
+    monkeypatch.setattr(diag, "build_q", lambda s, cfg: built.append(cfg.shared_state_features) or real(s, cfg))
+    shared = diag.run_rule("q", 0.99, episodes, spec)
+    alone = diag.run_rule("q", 0.99, episodes, spec, shared=False)
+    assert built == [True, False] and shared != alone

@@ -586,6 +586,11 @@ def test_the_report_says_whether_fig2s_order_holds():
             ("iv", 0.98): [{"success_rate": np.array([0.0, 1.0, 1.0, 1.0]), "success": np.ones(4) > 0}],
             ("i", 0.98): [{"success_rate": np.zeros(4), "success": np.zeros(4) > 0}]}
     assert "holds over trials 3-4" in what_you_see(half)
+    # The paper's 200 trials: iii "near 100%" passes ii's 70 % and stays under iv; ii had been required above iii, so
+    # the paper's own curves did not hold. iii above iv does not hold.
+    late = {**order, ("ii", 0.98): runs(0.7), ("iii", 0.98): runs(0.85), ("iv", 0.98): runs(0.98)}
+    assert "holds over trials 2-2" in what_you_see(late)
+    assert "does not hold" in what_you_see({**late, ("iii", 0.98): runs(1.0)})
 
 
 @pytest.mark.parametrize("command, hint", [(["train", "--setup", "i"], "--resume"),
