@@ -11,11 +11,10 @@ acts on all six dofs alike; on the rotational ones it, not the rolling friction,
 
 from __future__ import annotations
 
-import argparse
-
 import mujoco
 import numpy as np
 
+from robosapien_io.args import Parser
 from tasks.soccer import get_model_and_assets
 
 STOPPED = 1e-3  # m/s
@@ -47,7 +46,7 @@ def roll(speed: float, damp_rotation: bool, seconds: float = 6.0) -> dict[str, f
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--speed", type=float, default=0.8, help="initial rolling speed (m/s)")
     args = parser.parse_args(argv)
     if not 0.0 < args.speed <= 5.0:

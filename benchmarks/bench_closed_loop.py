@@ -29,7 +29,6 @@ synthetic measurements against one rendering, measured in the same run.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -42,7 +41,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
-from robosapien_io.args import ENV_SEED, comma_separated  # noqa: E402
+from robosapien_io.args import ENV_SEED, SEED_MAX, Parser, comma_separated  # noqa: E402
 from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.perception.world_model import WorldModel  # noqa: E402
 
@@ -121,7 +120,7 @@ def filter_step_cost(n: int = 2000, seed: int = 0) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = Parser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=comma_separated(ENV_SEED), default="10,11,12,13,14",
                     help="comma-separated seeds (0-9 were used for tuning)")
     ap.add_argument("--conditions", default="ground_truth,camera,noise", help=f"some of {list(CONDITIONS)}")
@@ -132,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_closed_loop: --episodes must be positive, got {args.episodes}", file=sys.stderr)
         return 2
     seeds = args.seeds
+    if args.task == "training" and 1000 * max(seeds) + args.episodes - 1 > SEED_MAX:  # situation k: 1000 * seed + k
+        ap.error(f"--seeds: training situation k of seed s is drawn with seed 1000 * s + k, at most {SEED_MAX}; "
+                 f"got seed {max(seeds)} with {args.episodes} episodes")
     conditions = args.conditions.split(",")
     unknown = [c for c in conditions if c not in CONDITIONS]
     if unknown or "ground_truth" not in conditions:

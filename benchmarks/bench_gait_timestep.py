@@ -15,13 +15,12 @@ mujoco.rollout with 1 and 2 threads, with the ratio of each against the baseline
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import mujoco
 import numpy as np
 
-from robosapien_io.args import ENV_SEED, int_at_least, positive_number
+from robosapien_io.args import ENV_SEED, Parser, int_at_least, number_in, positive_number
 from tasks import calibrate
 from tasks.gait import ACTION_NAMES, macro_ctrl
 
@@ -45,24 +44,20 @@ def relative_changes(coarse: dict, fine: dict) -> dict[str, np.ndarray]:
 
 
 def ball_push(timestep: float, n: int = 24, seed: int = 0) -> float:
-    """Mean forward displacement (cm) of a 6.5 cm, 57 g ball placed 9-15 cm ahead of the trunk during walk_forward."""
-    spec = mujoco.MjSpec.from_file(str(calibrate.model_path("robosapien", "scene.xml")))
-    body = spec.worldbody.add_body(name="ball", pos=[0.3, 0, 0.0325])
-    body.add_freejoint(name="ball_root")
-    body.add_geom(
-        type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.0325, 0, 0], mass=0.057, condim=6, friction=[0.8, 0.005, 0.002], priority=1
-    )
-    model = spec.compile()
+    """Mean forward displacement (cm) of the shipped ball (models/scene.xml: the soccer scene, its ball as
+    tasks.field.FieldParams declares it, damping included) placed 9-15 cm ahead of the trunk during walk_forward."""
+    model = mujoco.MjModel.from_xml_path(str(calibrate.model_path("scene.xml")))
     model.opt.timestep = timestep
     data = mujoco.MjData(model)
     adr = model.jnt_qposadr[model.joint("ball_root").id]
+    radius = float(model.geom("ball").size[0])
     rng = np.random.default_rng(seed)
     ctrl = macro_ctrl(model, 0)
     pushes = []
     for _ in range(n):
         bx, by = rng.uniform(0.09, 0.15), rng.uniform(-0.04, 0.04)
         mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
-        data.qpos[adr : adr + 3] = (bx, by, 0.0325)
+        data.qpos[adr : adr + 3] = (bx, by, radius)
         for row in ctrl:
             data.ctrl[:] = row
             mujoco.mj_step(model, data)
@@ -88,7 +83,7 @@ def speed(timestep: float, seconds: float = 20.0) -> dict[str, float]:
     out["python mj_step loop (baseline)"] = n_steps / (time.perf_counter() - t0)
 
     mujoco.mj_resetDataKeyframe(model, data, model.key("home").id)
-    data.ctrl[:] = ctrl[min(100, ctrl.shape[0] - 1)]  # a row inside walk_forward; a long --dt leaves fewer rows
+    data.ctrl[:] = ctrl[100]  # a row inside walk_forward (a macro action is 180 rows at the longest --dt)
     t0 = time.perf_counter()
     mujoco.mj_step(model, data, nstep=n_steps)
     out["mj_step(nstep) in C, fixed ctrl"] = n_steps / (time.perf_counter() - t0)
@@ -106,11 +101,12 @@ def speed(timestep: float, seconds: float = 20.0) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--n", type=int_at_least(1), default=50, help="trials per primitive at each timestep")
     parser.add_argument("--seed", type=ENV_SEED, default=0)
-    parser.add_argument("--dt", type=calibrate.TIMESTEP, default=None,
-                        help=f"timestep to test (s, at most the {calibrate.MAX_TIMESTEP:g} s macro action; default: the "
+    # dt/2 is run too, so dt is at least twice the smallest timestep the model takes
+    parser.add_argument("--dt", type=number_in(2 * calibrate.MIN_TIMESTEP, calibrate.MAX_TIMESTEP), default=None,
+                        help=f"timestep to test (s, {2 * calibrate.MIN_TIMESTEP:g} to {calibrate.MAX_TIMESTEP:g}; default: the "
                              "model's)")
     parser.add_argument("--speed-seconds", type=positive_number, default=20.0, help="simulated seconds per speed figure")
     args = parser.parse_args(argv)

@@ -14,7 +14,6 @@ a tracked sample.
 
 from __future__ import annotations
 
-import argparse
 import io
 import math
 import os
@@ -26,7 +25,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from robosapien_io.args import ENV_SEED, comma_separated, int_at_least, positive_number  # noqa: E402
+from robosapien_io.args import ENV_SEED, Parser, comma_separated, int_at_least, positive_number  # noqa: E402
 from tasks.hardware.cli import robot_marker_size, variation_arg  # noqa: E402
 
 KEYS = ("dx", "dy", "dyaw")
@@ -78,7 +77,7 @@ def _means(rows: dict[str, list[dict[str, float]]]) -> dict[str, dict[str, float
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = Parser(description=__doc__.split("\n\n")[0])
     p.add_argument("--repeats", type=int_at_least(1), default=5, help="repetitions per primitive (default 5, the CLI's)")
     p.add_argument("--seeds", type=comma_separated(ENV_SEED), default="0,1,2",
                    help="comma-separated emulator seeds (one robot each)")

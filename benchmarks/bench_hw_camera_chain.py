@@ -26,7 +26,7 @@ import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from robosapien_io.args import ENV_SEED, int_at_least, positive_number  # noqa: E402
+from robosapien_io.args import ENV_SEED, Parser, int_at_least, positive_number  # noqa: E402
 from tasks.hardware.cli import robot_marker_size  # noqa: E402
 from tasks.soccer import SCORING_BALL_ANGLES_DEG  # noqa: E402
 
@@ -101,7 +101,7 @@ def overhead_size_arg(text: str) -> tuple[int, int]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = Parser(description=__doc__.split("\n\n")[0])
     p.add_argument("--positions", type=positions_arg, default=POSITIONS, help=f"scoring-test positions (1..{POSITIONS})")
     p.add_argument("--speedup", type=positive_number, default=40.0)
     p.add_argument("--seed", type=ENV_SEED, default=0)

@@ -33,7 +33,6 @@ simulation's goals, the belief's position and heading error against the simulati
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -43,7 +42,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from robosapien_io.args import ENV_SEED, positive_number
+from robosapien_io.args import ENV_SEED, Parser, positive_number
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -110,7 +109,7 @@ def run(condition: str, positions: int, speedup: float, seed: int, task: str = "
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = Parser(description=__doc__.split("\n\n")[0])
     p.add_argument("--task", default="scoring_test", choices=("scoring_test", "training"))
     p.add_argument("--positions", type=int, default=10, help="scoring-test positions (1..10)")
     p.add_argument("--episodes", type=int, default=10, help="training situations (--task training)")

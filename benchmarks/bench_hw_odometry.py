@@ -27,7 +27,6 @@ condition to the first.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -37,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robosapien_io.args import ENV_SEED, positive_number
+from robosapien_io.args import ENV_SEED, Parser, positive_number
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -111,7 +110,7 @@ def run(robot: str, condition: str, episodes: int, speedup: float, seed: int, re
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = Parser(description=__doc__.split("\n\n")[0])
     p.add_argument("--robots", default="fast,slow", help=f"some of {list(ROBOTS)} (default fast,slow)")
     p.add_argument("--task", default="scoring_test", choices=("scoring_test", "training"))
     p.add_argument("--positions", type=int, default=10, help="scoring-test positions (1..10)")

@@ -20,12 +20,13 @@ What a frame alone cannot say, a closed loop does: `bench_hw_camera_chain.py --o
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
 
 import numpy as np
+
+from robosapien_io.args import Parser
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -94,7 +95,7 @@ def measure(size: tuple[int, int], marker_m: float, seeds: list[int], starts: in
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = Parser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="0,1", help="comma-separated training seeds")
     ap.add_argument("--starts", type=int, default=25, help="robot placements per seed")
     ap.add_argument("--sizes", default="640x480,1280x720,1600x1200,1920x1080", help="camera sizes, WIDTHxHEIGHT")
@@ -102,7 +103,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--blur", type=float, default=0.0, help="Gaussian blur sigma in pixels before compression")
     a = ap.parse_args(argv)
     try:
-        seeds = [int(s) for s in a.seeds.split(",")]
+        try:
+            seeds = [int(s) for s in a.seeds.split(",")]
+        except ValueError:
+            raise ValueError(f"--seeds: expected comma-separated whole numbers, got {a.seeds!r}") from None
         sizes = _sizes(a.sizes)
         marker_sizes = [float(m) for m in a.markers.split(",")]
         if a.starts < 1 or not a.blur >= 0 or not all(0.02 <= m <= 0.3 for m in marker_sizes):
@@ -111,7 +115,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_hw_tracker_sizing: {e}", file=sys.stderr)
         return 2
     configs = [BASELINE] + [(s, m) for s in sizes for m in marker_sizes if (s, m) != BASELINE]
-    rows = [measure(s, m, seeds, a.starts, a.blur) for s, m in configs]
+    from tasks.hardware.errors import PerceptionError
+
+    try:
+        rows = [measure(s, m, seeds, a.starts, a.blur) for s, m in configs]
+    except PerceptionError as e:  # a camera too small to see the corner markers cannot be calibrated at all
+        print(f"bench_hw_tracker_sizing: {e}", file=sys.stderr)
+        return 1
     base = rows[0]
     print(f"overhead tracker per frame: seeds {seeds}, {a.starts} placements each, JPEG as streamed"
           + (f", blur sigma {a.blur:g} px" if a.blur else ""))

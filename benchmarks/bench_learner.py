@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from robosapien_io.args import int_at_least
+from robosapien_io.args import Parser, int_at_least
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -141,7 +141,7 @@ def bench_sim(trials: int, teacher_data: str | None, out: Path) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--episodes", type=int_at_least(1), default=36)
     p.add_argument("--length", type=int_at_least(1), default=40)
     p.add_argument("--repeats", type=int_at_least(1), default=20)

@@ -36,7 +36,7 @@ import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
 from robosapien_io import atomic  # noqa: E402
-from robosapien_io.args import ENV_SEED, int_at_least  # noqa: E402
+from robosapien_io.args import ENV_SEED, Parser, int_at_least  # noqa: E402
 from tasks.perception.camera import CameraConfigError, Intrinsics  # noqa: E402
 from tasks.perception.sim import TARGETS, CameraPerception  # noqa: E402
 
@@ -101,7 +101,7 @@ def fovy_arg(text: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = Parser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--frames", type=int_at_least(1), default=60 if SMALL else 300)
     ap.add_argument("--actions", type=int_at_least(0), default=1,
                     help="random macro actions after each reset (each one a view)")

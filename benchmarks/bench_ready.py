@@ -15,7 +15,6 @@ ready (median / p90), and the wall time of a reset with the ready phase against 
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -26,7 +25,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
-from robosapien_io.args import ENV_SEED, comma_separated  # noqa: E402
+from robosapien_io.args import ENV_SEED, SEED_MAX, Parser, comma_separated  # noqa: E402
 
 
 def _reset(env, seed: int, start: int) -> float:
@@ -37,7 +36,7 @@ def _reset(env, seed: int, start: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = Parser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", type=comma_separated(ENV_SEED), default="10,11,12,13,14,15,16,17,18,19",
                     help="comma-separated seeds (0-9 are the tuning seeds)")
     ap.add_argument("--starts", type=int, default=20, help="training situations per seed")
@@ -47,6 +46,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.starts <= 0 or not args.wrong > 0:
         print(f"bench_ready: --starts and --wrong must be positive, got {args.starts} and {args.wrong}", file=sys.stderr)
         return 2
+    if 1000 * max(seeds) + args.starts - 1 > SEED_MAX:  # start k of seed s: 1000 * s + k
+        ap.error(f"--seeds: start k of seed s is drawn with seed 1000 * s + k, at most {SEED_MAX}; got seed "
+                 f"{max(seeds)} with {args.starts} starts")
     turns: list[int] = []
     never: list[tuple[int, int, list[float]]] = []
     wrong: list[tuple[int, int, list[float], float]] = []

@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402, F401  (registers the gymnasium ids)
 from imitq.recording import make_recorder  # noqa: E402
-from robosapien_io.args import ENV_SEED, int_at_least  # noqa: E402
+from robosapien_io.args import ENV_SEED, SEED_MAX, Parser, int_at_least  # noqa: E402
 from tasks.rerun_world import WorldLogger  # noqa: E402
 
 BUDGET = 1.10
@@ -151,7 +151,7 @@ def bench_experiment(args: argparse.Namespace, out_dir: Path) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p = Parser(description=__doc__.split("\n\n")[0])
     p.add_argument("--trials", type=int_at_least(1), default=10)
     p.add_argument("--actions", type=int_at_least(1), default=30, help="cap on actions per episode")
     p.add_argument("--every", type=int_at_least(1), default=10)
@@ -159,6 +159,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=ENV_SEED, default=0)
     p.add_argument("--experiment", action="store_true", help="also time run_experiment with and without the recorder")
     args = p.parse_args(argv)
+    if 1000 * args.seed + 2 * args.trials - 1 > SEED_MAX:  # episode k of the loop resets with 1000 * seed + k
+        p.error(f"--seed: episode k is reset with seed 1000 * seed + k, at most {SEED_MAX}; got seed {args.seed} with "
+                f"{args.trials} trials")
     print(f"bench_rerun: {time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores, python {sys.version.split()[0]}")
     with tempfile.TemporaryDirectory(prefix="bench_rerun_") as tmp:
         ratio = bench_loop(args, Path(tmp))

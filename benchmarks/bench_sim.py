@@ -28,7 +28,6 @@ Prints, from one run (the machine is shared and noisy, so only same-run ratios m
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -38,6 +37,7 @@ import mujoco.rollout
 import numpy as np
 
 import tasks
+from robosapien_io.args import Parser
 from tasks import gait
 from tasks.gym_env import SoccerEnv, make_vector_env
 from tasks.physics import sensors_skipped
@@ -289,7 +289,7 @@ def single_env(n_actions: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--actions", type=int, default=200, help="macro actions per measurement")
     parser.add_argument("--scenes-only", action="store_true", help="only the robot / scene / reference comparison")
     parser.add_argument("--stages", action="store_true", help="also MuJoCo's per-stage timers for the three models")

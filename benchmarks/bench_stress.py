@@ -17,11 +17,12 @@ strength, timing) is set to its largest accepted spread and drawn at one of the 
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
 import time
+
+from robosapien_io.args import SEED_MAX, Parser, int_in
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -69,11 +70,11 @@ def run(episodes: int, actions: int, seed: int, variation: Variation, draw: str)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = Parser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=500)
     parser.add_argument("--actions", type=int, default=12, help="macro actions per episode at most")
     parser.add_argument("--baseline", type=int, default=100, help="nominal episodes for the baseline")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int_in(0, SEED_MAX - 1), default=0, help="the baseline's; the stress run takes seed + 1")
     args = parser.parse_args(argv)
     for name in ("episodes", "actions", "baseline"):
         if getattr(args, name) <= 0:

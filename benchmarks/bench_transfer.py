@@ -19,7 +19,6 @@ The baseline of every ratio is the row's ground-truth column, printed in the sam
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -29,7 +28,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 
 import tasks  # noqa: E402
-from robosapien_io.args import ENV_SEED  # noqa: E402
+from robosapien_io.args import ENV_SEED, Parser  # noqa: E402
 from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.variation import PRESETS  # noqa: E402
 
@@ -87,7 +86,7 @@ def cell_text(c: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = Parser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", action="append", default=[], metavar="NAME=PATH", help="a policy file (repeatable)")
     ap.add_argument("--situations", type=int, default=50, help="training situations per cell")
     ap.add_argument("--columns", default=None, help=f"comma-separated, default all: {','.join(columns())}")

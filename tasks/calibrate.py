@@ -32,18 +32,21 @@ TABLE_END = "<!-- primitive-table:end -->"
 _STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 _JOINT_NOISE = 0.02  # rad, uniform, on every actuated joint of the start pose
 _TIME_SCALE_JITTER = (0.95, 1.05)
-# A physics step may be at most one macro action: tasks.gait.macro_ctrl gives round(MACRO_DURATION / timestep) control
-# rows, so a longer step has at most one row standing for the whole gait (none at all from twice the macro action on).
-MAX_TIMESTEP = MACRO_DURATION
-TIMESTEP = number_in(0.0, MAX_TIMESTEP, low_open=True)  # the command lines' timestep (s): this one, the benchmarks'
+# The timesteps the command lines take (s): from 0.1 ms (36,000 control rows a macro action, 50 x finer than the
+# model's 5 ms) to 20 ms, the coarsest at which the gait still walks and turns (2026-12-18, `--n 3`: walk_forward
+# 16.3 cm and the turns 45 degrees against 12.6 cm and 32 at 5 ms). Coarser, the contacts are not resolved and the
+# table printed physics that had diverged: at 30 ms a turn came out 58 degrees, at 50 ms the robot fell, at 70 ms a
+# turn moved it 291 m, and from 0.1 s MuJoCo's own reset of the diverged state read as displacements of 0.
+MIN_TIMESTEP, MAX_TIMESTEP = 1e-4, 0.02
+TIMESTEP = number_in(MIN_TIMESTEP, MAX_TIMESTEP)  # this one's --timestep, bench_gait_timestep's --dt
 
 
 def load_model(timestep: float | None = None) -> mujoco.MjModel:
     """The robot alone on a flat floor (models/robosapien/scene.xml), optionally with another timestep."""
     model = mujoco.MjModel.from_xml_path(str(model_path("robosapien", "scene.xml")))
     if timestep is not None:
-        if not timestep > 0:
-            raise ValueError(f"timestep must be > 0, got {timestep!r}")
+        if not MIN_TIMESTEP <= timestep <= MAX_TIMESTEP:  # nan fails too
+            raise ValueError(f"timestep must be in [{MIN_TIMESTEP:g}, {MAX_TIMESTEP:g}] s, got {timestep!r}")
         model.opt.timestep = timestep
     return model
 
@@ -239,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sequence", type=int_at_least(0), default=1000,
                         help="consecutive random actions for the fall count")
     parser.add_argument("--timestep", type=TIMESTEP, default=None,
-                        help=f"override the model's timestep (s, at most the {MAX_TIMESTEP:g} s macro action)")
+                        help=f"override the model's timestep (s, {MIN_TIMESTEP:g} to {MAX_TIMESTEP:g})")
     parser.add_argument("--write-readme", action="store_true", help="write the table into models/robosapien/README.md")
     args = parser.parse_args(argv)
 

@@ -28,6 +28,9 @@ FIELD_DIAGONAL_MAX = 20.0
 # m: how far the standing robot's feet reach from its trunk's axis, the farthest corner of a sole
 # (models/robosapien/robosapien.xml: 12 x 7 cm soles centred 1 cm ahead of the ankles, the ankles 4.5 cm either side
 # of the centre line; tests/test_field.py checks it against the compiled model).
+# The sliding friction of the robot's soles (models/robosapien/robosapien.xml; tests/test_field.py checks it). MuJoCo
+# takes the larger of two geoms' friction, so a carpet below it changes nothing.
+SOLE_FRICTION = 1.0
 ROBOT_FOOT_REACH = math.hypot(0.06 + 0.01, 0.045 + 0.035)
 # The scoring test (tasks.soccer.scoring_situation) stands the robot on the centre circle's far point and puts the ball
 # on the circle's goal-side half: at least sqrt(2) radii from the robot (the chord to a quarter of the circle, a point
@@ -73,6 +76,10 @@ class FieldParams:
                      "goal_height", "post_radius", "net_thickness", "ball_radius", "ball_mass"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"FieldParams.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.carpet_friction < SOLE_FRICTION:  # it had been accepted and changed nothing
+            raise ValueError(f"FieldParams.carpet_friction must be >= {SOLE_FRICTION:g}, the robot's soles': MuJoCo "
+                             f"takes the larger of two geoms' friction, so {self.carpet_friction!r} would change nothing "
+                             "(a slipperier floor: tasks.variation.Variation(friction=...), which scales every geom's)")
         if self.goal_width >= self.width:
             raise ValueError(f"FieldParams.goal_width ({self.goal_width}) must be smaller than width ({self.width})")
         smallest = self.min_centre_circle_radius

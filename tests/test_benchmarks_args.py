@@ -67,10 +67,10 @@ BAD = [  # (script, argv, what the error line says)
     ("bench_rerun", ["--repeats", "0"], "--repeats: expected a whole number >= 1"),
     ("bench_rerun", ["--actions", "0"], "--actions: expected a whole number >= 1"),
     ("bench_gait_timestep", ["--n", "0"], "--n: expected a whole number >= 1"),
-    ("bench_gait_timestep", ["--dt", "-0.005"], "--dt: expected a number in (0, 3.6]"),
-    ("bench_gait_timestep", ["--dt", "nan"], "--dt: expected a number in (0, 3.6]"),
-    ("bench_gait_timestep", ["--dt", "0"], "--dt: expected a number in (0, 3.6]"),
-    ("bench_gait_timestep", ["--dt", "10"], "--dt: expected a number in (0, 3.6]"),
+    ("bench_gait_timestep", ["--dt", "-0.005"], "--dt: expected a number in [0.0002, 0.02]"),
+    ("bench_gait_timestep", ["--dt", "nan"], "--dt: expected a number in [0.0002, 0.02]"),
+    ("bench_gait_timestep", ["--dt", "0"], "--dt: expected a number in [0.0002, 0.02]"),
+    ("bench_gait_timestep", ["--dt", "10"], "--dt: expected a number in [0.0002, 0.02]"),
     ("diag_teacher_replay", ["--teacher-data", "x", "--train-episodes", "-1"], "--train-episodes: expected a whole "
                                                                                 "number >= 1"),
     ("diag_teacher_replay", ["--teacher-data", "x", "--train-episodes", "0"], "--train-episodes: expected a whole"),
@@ -91,8 +91,18 @@ BAD = [  # (script, argv, what the error line says)
     ("bench_transfer", ["--seed", "-1"], "--seed: expected a whole number in [0, 4294967295]"),
     ("diag_greedy_loops", ["--seed", "-5"], "--seed: expected a whole number in [0, 4294967295]"),
     ("tasks.calibrate", ["--seed", "-1"], "--seed: expected a whole number in [0, 4294967295]"),
-    ("tasks.calibrate", ["--n", "1", "--sequence", "1", "--timestep", "10"], "--timestep: expected a number in (0, 3.6]"),
-    ("tasks.calibrate", ["--timestep", "inf"], "--timestep: expected a number in (0, 3.6]"),
+    ("tasks.calibrate", ["--n", "1", "--sequence", "1", "--timestep", "10"], "--timestep: expected a number in [0.0001, 0.02]"),
+    ("tasks.calibrate", ["--timestep", "inf"], "--timestep: expected a number in [0.0001, 0.02]"),
+    # coarser, the table had printed diverged physics (a turn moving the robot 291 m at 0.07 s), exit 0
+    ("tasks.calibrate", ["--timestep", "0.05"], "--timestep: expected a number in [0.0001, 0.02]"),
+    ("bench_gait_timestep", ["--dt", "0.0001"], "--dt: expected a number in [0.0002, 0.02]"),
+    # seeds whose derived seeds (seed + 1, 1000 * seed + k) leave the tasks' 32 bits had ended in numpy's traceback
+    ("bench_stress", ["--seed", "4294967295"], "--seed: expected a whole number in [0, 4294967294]"),
+    ("bench_stress", ["--seed", "-1"], "--seed: expected a whole number in [0, 4294967294]"),
+    ("bench_ready", ["--seeds", "4294967295", "--starts", "1"], "--seeds: start k of seed s is drawn with seed 1000"),
+    ("bench_closed_loop", ["--seeds", "4294967295", "--task", "training", "--episodes", "1"],
+     "--seeds: training situation k of seed s is drawn with seed 1000 * s + k"),
+    ("bench_rerun", ["--seed", "4294967295"], "--seed: episode k is reset with seed 1000 * seed + k"),
     ("tasks.hardware.cli", ["markers", "--out", "TMP", "--robot-size", "5"], "--robot-size: expected a number in "
                                                                              "[0.02, 0.3]"),
     ("tasks.hardware.cli", ["markers", "--out", "TMP", "--robot-size", "0.001"], "--robot-size: expected a number in"),
@@ -169,8 +179,10 @@ def test_the_help_gives_the_first_paragraph_whole(script, capsys):
     assert first in words  # not cut at the docstring's first line break
 
 
-def test_the_gait_benchmark_speed_runs_at_a_long_timestep():
-    figures = bench("bench_gait_timestep").speed(1.0, seconds=1.0)  # 4 control rows a macro action, under row 100
+def test_the_gait_benchmark_speed_runs_at_its_longest_timestep():
+    from tasks.calibrate import MAX_TIMESTEP
+
+    figures = bench("bench_gait_timestep").speed(MAX_TIMESTEP, seconds=1.0)
     assert all(v > 0 for v in figures.values())
 
 

@@ -89,6 +89,18 @@ def test_a_zero_geom_size_is_refused_naming_the_parameter(name):
         FieldParams(**{name: 0})
 
 
+def test_a_carpet_below_the_soles_friction_is_refused():
+    """MuJoCo takes the larger of two geoms' friction: a carpet at 0.3 had been accepted and walked as at 1.0."""
+    from tasks.field import SOLE_FRICTION, FieldParams
+
+    model = mujoco.MjModel.from_xml_path(str(models_dir() / "robosapien" / "robosapien.xml"))
+    for side in ("l", "r"):
+        assert model.geom(f"{side}_foot_col").friction[0] == SOLE_FRICTION
+    with pytest.raises(ValueError, match=r"carpet_friction must be >= 1, the robot's soles'.*0.3 would change nothing"):
+        FieldParams(carpet_friction=0.3)
+    assert FieldParams(carpet_friction=1.2).carpet_friction == 1.2
+
+
 def test_the_robot_foot_reach_is_the_models_sole_corner():
     import numpy as np
 

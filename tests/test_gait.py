@@ -338,7 +338,7 @@ def test_calibrate_command_refuses_a_bad_timestep_in_one_line(capsys):
     with pytest.raises(SystemExit) as exc:
         calibrate.main(["--n", "1", "--timestep", "-1"])
     assert exc.value.code == 2
-    assert "python -m tasks.calibrate: error: argument --timestep: expected a number in (0, 3.6], got '-1'" in \
+    assert "python -m tasks.calibrate: error: argument --timestep: expected a number in [0.0001, 0.02], got '-1'" in \
         capsys.readouterr().err
 
 
