@@ -78,7 +78,8 @@ def _means(rows: dict[str, list[dict[str, float]]]) -> dict[str, dict[str, float
 
 def main(argv: list[str] | None = None) -> int:
     p = Parser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--repeats", type=int_at_least(1), default=5, help="repetitions per primitive (default 5, the CLI's)")
+    p.add_argument("--repeats", type=int_at_least(2), default=5,
+                   help="repetitions per primitive (default 5, the CLI's; 2 at least, for a spread)")
     p.add_argument("--seeds", type=comma_separated(ENV_SEED), default="0,1,2",
                    help="comma-separated emulator seeds (one robot each)")
     p.add_argument("--variation", default="actuators", metavar="NAME|FILE|JSON",

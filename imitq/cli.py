@@ -216,6 +216,10 @@ def _check_flags(args: argparse.Namespace) -> None:
         for flag, (dest, what) in rerun_only.items():
             if getattr(args, dest, None) is not None:
                 raise CliError(f"{flag} {what}: it needs --rerun PATH|spawn|serve")
+    elif args.command == "evaluate" and args.out is not None and (
+            args.rerun in ("spawn", "serve") or Path(args.rerun).expanduser().is_absolute()):
+        raise CliError(f"--out is the folder of evaluate's relative --rerun paths, and --rerun {args.rerun} names no "
+                       "file in it; leave --out out")
     # teach draws training episodes only, evaluate scoring ones (whichever --task): the other filter would draw none,
     # and leave the recording's episode views empty.
     only = {"teach": "training", "evaluate": "scoring"}.get(args.command)

@@ -103,6 +103,7 @@ BAD = [  # (script, argv, what the error line says)
     ("bench_closed_loop", ["--seeds", "4294967295", "--task", "training", "--episodes", "1"],
      "--seeds: training situation k of seed s is drawn with seed 1000 * s + k"),
     ("bench_rerun", ["--seed", "4294967295"], "--seed: episode k is reset with seed 1000 * seed + k"),
+    ("bench_hw_calibrate", ["--repeats", "1"], "--repeats: expected a whole number >= 2"),  # it printed sd nan
     ("tasks.hardware.cli", ["markers", "--out", "TMP", "--robot-size", "5"], "--robot-size: expected a number in "
                                                                              "[0.02, 0.3]"),
     ("tasks.hardware.cli", ["markers", "--out", "TMP", "--robot-size", "0.001"], "--robot-size: expected a number in"),

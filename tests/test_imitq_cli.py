@@ -186,6 +186,9 @@ def test_train_without_setup_and_bad_combinations_exit_2(capsys):
     (["reproduce", "--teacher-data", "OUT", "--teacher-episodes", "3", "--out", "OUT"],
      "--teacher-episodes sizes the teacher the grid records: with --teacher-data it records none"),
     (["reproduce", "--backend", "ray", "--jobs", "2", "--out", "OUT"], "--jobs is the local pool's number of processes"),
+    (["evaluate", "--policy", "handcoded", "--out", "OUT", "--rerun", "/tmp/e.rrd"],  # --out had been ignored
+     "--out is the folder of evaluate's relative --rerun paths, and --rerun /tmp/e.rrd names no file in it"),
+    (["evaluate", "--policy", "handcoded", "--out", "OUT", "--rerun", "serve"], "--out is the folder of evaluate's"),
     (["teach", "--out", "OUT", "--rerun", "t.rrd", "--rerun-episodes", "scoring"],  # it had drawn nothing, exit 0
      "--rerun-episodes scoring would draw no episode: imitq teach's are all training ones to the recording"),
     (["evaluate", "--policy", "handcoded", "--task", "training", "--out", "OUT", "--rerun", "e.rrd",
