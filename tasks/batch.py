@@ -14,6 +14,7 @@ import gymnasium as gym
 import mujoco
 import mujoco.rollout
 import numpy as np
+from dm_control.rl.control import PhysicsError
 from gymnasium.vector.utils import batch_space
 
 from robosapien_io.args import SEED_MAX
@@ -118,8 +119,15 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         models = [p.model.ptr for p in physics]
         with sensors_skipped(models):
             states, _ = self._pool.rollout(models, self._datas, starts, ctrls[:, :-1], initial_warmstart=warm)
+        # Every world checked before any adopts its states: a step that raises leaves all of them where they were,
+        # and says which diverged.
+        for i, task, st in zip(worlds, tasks_, states, strict=True):
+            try:
+                task.runner.check(st)  # each runner kept its world's start state from begin()
+            except PhysicsError as exc:
+                raise PhysicsError(f"world {i}: {exc}") from exc
         for task, ctrl, st in zip(tasks_, ctrls, states, strict=True):
-            task.adopt(ctrl, st)  # each runner kept its world's start state from begin(), for the divergence check
+            task.adopt(ctrl, st)
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One frame per world with render_mode="rgb_array", else None."""

@@ -137,20 +137,26 @@ class MacroRunner:
         # The warm start keeps the next solve identical to a stepped loop.
         return self.finish(physics, self._out[0], ctrl, warmstart=self._scratch.qacc_warmstart)
 
-    def finish(self, physics: SoccerPhysics, states: np.ndarray, ctrl: np.ndarray,
-               warmstart: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Check the rollout `states` (n_steps, nstate) that started from `begin`'s state, and adopt the last one."""
-        model, data = self._model, physics.data.ptr
+    def check(self, states: np.ndarray) -> None:
+        """PhysicsError unless the rollout `states` from `begin`'s state ran its whole macro action (what went bad is
+        named from this runner's own data, which ran it unless a batch did: `tasks.batch`)."""
         t0, final = self._state0[0], states[-1]
         # MuJoCo answers a non-finite or huge state by resetting the data (time back to 0) and carrying on: inside a
         # rollout that would silently teleport the world, so the clock must have advanced by exactly n steps.
-        expected = t0 + len(states) * model.opt.timestep
-        if not np.all(np.isfinite(final)) or abs(final[0] - expected) > 0.5 * model.opt.timestep:
+        expected = t0 + len(states) * self._model.opt.timestep
+        if not np.all(np.isfinite(final)) or abs(final[0] - expected) > 0.5 * self._model.opt.timestep:
             bad = [name for w, name in _DIVERGED.items() if self._scratch.warning[w].number > 0]
             where = f" (bad {'/'.join(bad)})" if bad else ""
             raise control.PhysicsError(
                 f"simulation diverged during a macro action at t={t0:.2f} s{where}; "
                 "the episode cannot continue: reset the environment")
+
+    def finish(self, physics: SoccerPhysics, states: np.ndarray, ctrl: np.ndarray,
+               warmstart: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Check the rollout `states` (n_steps, nstate) that started from `begin`'s state, and adopt the last one."""
+        model, data = self._model, physics.data.ptr
+        self.check(states)
+        final = states[-1]
         # Restoring the rollout's final state.
         mujoco.mj_setState(model, data, final, _FULL)
         if warmstart is not None:

@@ -425,3 +425,19 @@ def test_async_workers_render_after_the_parent_has(tmp_path):
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=180, env=env,
                           cwd=tmp_path)
     assert done.returncode == 0 and "stepped (2, 27)" in done.stdout, done.stderr[-2000:]
+
+
+def test_a_vector_step_whose_world_diverges_names_it_and_moves_none():
+    """World 1 diverging had left world 0 advanced by 3.6 s (its result lost) and the error named no world."""
+    from dm_control.rl.control import PhysicsError
+
+    venv = gym.make_vec("RoboSapien/Training-v0", num_envs=2)
+    venv.reset(seed=0)
+    w0, w1 = venv.unwrapped.envs
+    w1.physics.named.data.qvel["ball_root"] = [1e30, 0, 0, 0, 0, 0]
+    before = w0.physics.data.qpos.copy(), w0.physics.data.time
+    with pytest.raises(PhysicsError, match="^world 1: simulation diverged during a macro action"):
+        venv.step(np.array([0, 0]))
+    np.testing.assert_array_equal(w0.physics.data.qpos, before[0])
+    assert w0.physics.data.time == before[1]
+    venv.close()
