@@ -59,7 +59,12 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         self._steps = np.zeros(num_envs, dtype=np.int64)  # steps since each world's reset
         self._started = False
 
+    def _check_open(self) -> None:
+        if self.closed:  # gymnasium's flag, set by close(): the rollout pool is gone, and MuJoCo's error named no env
+            raise gym.error.ClosedEnvironmentError("SoccerVectorEnv: the env is closed; make a new one")
+
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        self._check_open()
         # Every seed is checked before any world resets: a refused reset leaves all of them as they were.
         if seed is None:
             seeds = [None] * self.num_envs
@@ -84,6 +89,7 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         return np.stack(obs), infos
 
     def step(self, actions):
+        self._check_open()
         if not self._started:
             raise gym.error.ResetNeeded("call reset() before step()")
         actions = check_actions(actions, self.num_envs)  # all of them, before any world moves

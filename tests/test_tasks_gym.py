@@ -441,3 +441,14 @@ def test_a_vector_step_whose_world_diverges_names_it_and_moves_none():
     np.testing.assert_array_equal(w0.physics.data.qpos, before[0])
     assert w0.physics.data.time == before[1]
     venv.close()
+
+
+def test_a_closed_vector_env_says_so():
+    """A step after close() had raised MuJoCo's 'rollout requested after thread pool shutdown'."""
+    venv = gym.make_vec("RoboSapien/Training-v0", num_envs=2)
+    venv.reset(seed=0)
+    venv.close()
+    for call in (lambda: venv.step(np.array([0, 0])), lambda: venv.reset(seed=0)):
+        with pytest.raises(gym.error.ClosedEnvironmentError, match="the env is closed"):
+            call()
+    venv.close()  # twice, as gymnasium allows
