@@ -16,11 +16,12 @@ import argparse
 import csv
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
 from imitq.flags import Parser
-from robosapien_io.args import int_at_least
+from robosapien_io.args import SEED_MAX, int_at_least
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -31,9 +32,12 @@ def parse_seeds(text: str) -> list[int]:
             seeds = range(int(lo), int(hi or lo) + 1)
             if not seeds:  # a reversed range: it would run nothing and print an empty row
                 raise ValueError
+            if seeds.start < 0 or seeds.stop - 1 > SEED_MAX:  # the runs' seeds (a range to 2**32 would be built whole)
+                raise ValueError
             out.extend(seeds)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seeds like 0-4 or 0,2,5 (a range low-high), got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected seeds in [0, {SEED_MAX}] like 0-4 or 0,2,5 (a range low-high), "
+                                         f"got {text!r}") from None
     return out
 
 
@@ -42,9 +46,13 @@ def variant_config(setup: str, gamma: float, spec_text: str):
     from imitq.flags import parse_option
 
     name, _, assigns = spec_text.partition(":")
-    if not name or "=" in name:
-        raise ValueError(f"bad variant {spec_text!r}")
+    # A folder's name: no '/', and not '.' or '..' (--variant ../../x had written outside --out).
+    if not re.fullmatch(r"[\w.+-]+", name) or not name.strip("."):
+        raise ValueError(f"bad variant {spec_text!r} (a name of letters, digits and _ . + -)")
     over = dict(item.partition("=")[::2] for item in filter(None, assigns.split(",")))
+    fixed = sorted(set(over) & {"setup", "gamma"})
+    if fixed:  # the sweep's own --setup and --gamma name its folders and its table
+        raise ValueError(f"variant {name!r} sets {', '.join(fixed)}: give --setup / --gamma (a sweep of its own)")
     return name, with_overrides(setup_config(setup, gamma=gamma),
                                 {k: parse_option(AgentConfig, k, v) for k, v in over.items()})
 
@@ -85,6 +93,10 @@ def main(argv: list[str] | None = None) -> int:
     table = []
     try:  # every variant is built before the first run, so a typo costs no run
         variants = [variant_config(a.setup, a.gamma, text) for text in a.variant or ["paper"]]
+        names = [name for name, _ in variants]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:  # each is a folder: the second would run into the first's
+            raise ValueError(f"variant name(s) {', '.join(twice)} given twice")
     except (TypeError, ValueError) as exc:
         p.error(f"--variant: {exc} (expected NAME or NAME:FIELD=VALUE,...)")
     # a file where the output folder goes (a typo'd --out) fails here, not as a traceback of the first run

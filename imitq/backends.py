@@ -15,6 +15,7 @@ cluster"), whose nodes have this package installed and see the output folder at 
 from __future__ import annotations
 
 import os
+import signal
 import socket
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -80,6 +81,10 @@ def _after(jobs: Sequence[dict]) -> list[list[int]]:
     return out
 
 
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_local(jobs: Sequence[dict], n_workers: int = 1, progress: bool = True) -> list[dict]:
     """Run the jobs in `n_workers` spawned processes (1: in this process, in job order); results in job order.
 
@@ -103,7 +108,9 @@ def run_local(jobs: Sequence[dict], n_workers: int = 1, progress: bool = True) -
         me, n = os.getpid(), min(n_workers, len(jobs))
         finished: queue.SimpleQueue = queue.SimpleQueue()  # (index, error or None, result), as jobs end
         waiting, done, running = list(range(len(jobs))), set(), 0
-        pool = mp.get_context("spawn").Pool(n, maxtasksperchild=1)
+        # Ctrl-C reaches the whole process group: the workers leave it to this process, which stops the pool,
+        # instead of each printing its own KeyboardInterrupt traceback.
+        pool = mp.get_context("spawn").Pool(n, initializer=_ignore_sigint, maxtasksperchild=1)
         try:
             while waiting or running:
                 for i in [i for i in waiting if done.issuperset(after[i])][: n - running]:
@@ -177,7 +184,9 @@ def run_ray(jobs: Sequence[dict], address: str | None = None, progress: bool = T
                 except ray.exceptions.RayTaskError as exc:
                     for ref in pending:
                         ray.cancel(ref, force=True)
-                    raise exc.as_instanceof_cause() from None
+                    # The run's own error, as the local pool raises it: the wrapper's text is Ray's coloured
+                    # traceback of the task (7 lines where a user error is one).
+                    raise (exc.cause if isinstance(exc.cause, BaseException) else exc.as_instanceof_cause()) from None
                 bar.update(1)
         return results
     finally:

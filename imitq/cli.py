@@ -30,7 +30,7 @@ from imitq.flags import Parser, add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
 from imitq.words import count
-from robosapien_io.args import ENV_SEED, INTERRUPTED, int_at_least
+from robosapien_io.args import ENV_SEED, INTERRUPTED, SEED_MAX, int_at_least
 
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
@@ -549,10 +549,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             agent_config("iv", grid["preset"], {**grid["overrides"], "gamma": gamma})
         except (TypeError, ValueError) as exc:
             raise CliError(f"--gammas {gamma:g}: {exc}") from exc
+    # The runs' seeds, checked before any folder is made: first_seed .. first_seed + seeds - 1.
+    first, seeds, gamma_seeds = grid["first_seed"], grid["seeds"], grid["gamma_seeds"]
+    last = first + max(seeds, gamma_seeds or 0) - 1
+    if last > SEED_MAX:
+        counts = f"--seeds {seeds}" + ("" if gamma_seeds is None else f" and --gamma-seeds {gamma_seeds}")
+        raise CliError(f"--first-seed {first} with {counts} reaches seed {last}; the last may be at most {SEED_MAX}")
     out = Path(args.out) if args.out else REPRODUCE_OUT[args.quick]
     _note_teacher_conditions(args.teacher_data, None, grid["env_kwargs"])
     try:
-        report = reproduce(out, jobs=args.jobs or os.cpu_count() or 1, teacher_data=args.teacher_data,
+        jobs = None if args.backend == "ray" else args.jobs or os.cpu_count() or 1  # Ray places its tasks itself
+        report = reproduce(out, jobs=jobs, teacher_data=args.teacher_data,
                            teacher_episodes=args.teacher_episodes or TEACHER_EPISODES, progress=not args.quiet,
                            backend=backend, **grid)
     except BackendError as exc:
@@ -663,7 +670,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--teacher-data", metavar="DIR", help="reuse a teacher dataset instead of recording one")
     r.add_argument("--teacher-episodes", type=int_at_least(1),
                    help=f"episodes of the teacher it records (default {TEACHER_EPISODES}; not with --teacher-data)")
-    r.add_argument("--setups", nargs="+", choices=SETUP_ORDER, default=None)
+    r.add_argument("--setups", nargs="+", choices=SETUP_ORDER, default=None,
+                   help="Fig. 2's setups to run (default all four); Fig. 3's setup iv runs at --gammas come besides "
+                        "them unless --gammas is given empty")
     r.add_argument("--gammas", nargs="*", type=float, default=None,
                    help="Fig. 3's discounts for setup iv (default 0.97 0.98 0.99 1.0; none: Fig. 2's setups only)")
     r.add_argument("--gamma-seeds", type=int_at_least(1), default=None, help="seeds per extra gamma (default --seeds)")

@@ -111,7 +111,7 @@ def with_teacher_job(out: Path, runs: list[dict], episodes: int, env_kwargs: dic
     return [teacher, *({**j, "after": [0]} if learn else j for j, learn in zip(runs, learns, strict=True))]
 
 
-def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) -> str:
+def run_line(job_list: list[dict], results: list[dict], jobs: int | None, wall: float) -> str:
     """The report's "Run:" line: the grid, and the time of this call. The runs finished before it (skipped) are
     counted apart, as their timing is an earlier call's; a resumed run's timing is its part run now."""
     ran = [r for r in results if not r.get("skipped")]
@@ -122,7 +122,7 @@ def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) 
     done = len(results) - len(ran)
     seeds = f"seed {n_seeds[0]}" if len(n_seeds) == 1 else f"seeds {n_seeds[0]}-{n_seeds[-1]}"
     line = (f"Run: {count(len(job_list), 'run')} x {'/'.join(map(str, n_trials))} {noun(max(n_trials), 'trial')}, "
-            f"{seeds}, {count(jobs, 'worker process', 'worker processes')}")
+            f"{seeds}, {count(jobs, 'worker process', 'worker processes') if jobs else 'one cluster task per run'}")
     if not ran:
         finished = "it was already finished" if done == 1 else f"all {done} were already finished"
         return f"{line}; {finished}, so none ran now (wall {wall:.0f} s)."
@@ -131,10 +131,11 @@ def run_line(job_list: list[dict], results: list[dict], jobs: int, wall: float) 
             f"learner {learn_s:.0f} s ({100 * learn_s / max(env_s + learn_s, 1e-9):.1f} % outside physics).")
 
 
-def reproduce(out: str | Path, *, jobs: int = 1, teacher_data: str | None = None, teacher_episodes: int = MEMORY_SIZE,
+def reproduce(out: str | Path, *, jobs: int | None = 1, teacher_data: str | None = None, teacher_episodes: int = MEMORY_SIZE,
               progress: bool = True, backend: Backend | None = None, **grid: Any) -> Path:
     """Teach (once, where a run of the grid learns from the teacher and no `teacher_data` is given), run the grid
-    (`grid_jobs` keywords) on `backend`, and write figures and report.md."""
+    (`grid_jobs` keywords) on `backend`, and write figures and report.md. `jobs`: the local pool's processes, or
+    None where the backend places the runs itself (a Ray cluster: one task per run)."""
     from imitq.backends import BackendError
     from imitq.cli_world import soccer_state_spec
     from imitq.dataset import has_teacher_dataset, holds_only_a_dataset
@@ -153,15 +154,15 @@ def reproduce(out: str | Path, *, jobs: int = 1, teacher_data: str | None = None
     if holds_only_a_dataset(out):  # `imitq teach --out` replaces such a folder whole: the grid would go with it
         raise FileExistsError(f"{out} holds a teacher dataset (imitq teach); the grid needs a folder of its own "
                               "(give the dataset as --teacher-data)")
+    teacher = str(Path(teacher_data).resolve()) if teacher_data else str((out / "teacher").resolve())
+    job_list = grid_jobs(out, spec.to_json(), teacher, **grid)  # a bad grid is refused before any folder is made
     made = [p for p in (out, *out.parents) if not p.exists()]  # the folders this call makes, innermost first
     make_folder(out, "output folder")
     t0 = time.perf_counter()
-    teacher = str(Path(teacher_data).resolve()) if teacher_data else str((out / "teacher").resolve())
-    job_list = grid_jobs(out, spec.to_json(), teacher, **grid)
     queued = (job_list if teacher_data or has_teacher_dataset(out / "teacher")
               else with_teacher_job(out, job_list, teacher_episodes, grid.get("env_kwargs")))
     try:
-        results = backend(queued, jobs, progress=progress)[len(queued) - len(job_list):]
+        results = backend(queued, jobs or 1, progress=progress)[len(queued) - len(job_list):]
     except BackendError:  # the backend could not start (no cluster there): take back the folders made, if still empty
         for folder in made:
             try:

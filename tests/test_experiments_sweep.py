@@ -16,10 +16,18 @@ def test_seed_ranges():
 
 
 @pytest.mark.parametrize(("extra", "match"), [
-    (["--seeds", "zz"], "--seeds: expected seeds like 0-4"),
+    (["--seeds", "zz"], "--seeds: expected seeds in [0, 4294967295] like 0-4"),
     (["--variant", "x:bogus=1"], "--variant: AgentConfig"),
     (["--variant", "x:features.nope=2"], "--variant: FeatureConfig"),
     (["--variant", "gamma=0.9"], "--variant: bad variant"),
+    # the sweep's --setup and --gamma name its folders and table: a variant's own had run under another's label
+    (["--variant", "b:setup=i"], "--variant: variant 'b' sets setup: give --setup / --gamma"),
+    (["--variant", "a:gamma=0.5"], "--variant: variant 'a' sets gamma"),
+    (["--variant", "a", "--variant", "a:eta=0.1"], "--variant: variant name(s) a given twice"),
+    (["--variant", "../../evil"], "--variant: bad variant '../../evil'"),  # it had written outside --out
+    (["--variant", ".."], "--variant: bad variant '..'"),
+    (["--seeds", "4294967296"], "--seeds: expected seeds in [0, 4294967295]"),  # a traceback, exit 1
+    (["--seeds", "0-4294967296"], "--seeds: expected seeds in [0, 4294967295]"),
     (["--teacher-data", "MISSING"], "--teacher-data: teacher dataset not found"),
 ])
 def test_bad_grids_exit_2_before_any_run(tmp_path, capsys, extra, match):
@@ -35,8 +43,8 @@ def test_bad_grids_exit_2_before_any_run(tmp_path, capsys, extra, match):
 
 
 def test_variant_values_take_their_declared_types():
-    _, agent = _sweep().variant_config("iv", 0.98, "v:gamma=1,symmetry=false,features.resolution_1d=12")
-    assert agent.gamma == 1.0 and isinstance(agent.gamma, float) and agent.symmetry is False
+    _, agent = _sweep().variant_config("iv", 0.98, "v:eta=1,symmetry=false,features.resolution_1d=12")
+    assert agent.eta == 1.0 and isinstance(agent.eta, float) and agent.symmetry is False
     assert agent.features.resolution_1d == 12
     with pytest.raises(ValueError, match="features.resolution_1d expects a whole number"):
         _sweep().variant_config("iv", 0.98, "v:features.resolution_1d=1.5")

@@ -140,6 +140,12 @@ def test_ray_runs_the_grid_into_the_same_files_as_the_local_pool(tmp_path, teach
         assert ray.is_initialized()  # a running instance is used, not shut down
         # resume by folder: a finished run is skipped on a second call, on Ray as locally
         again = make_backend("ray")(_grid(tmp_path / "ray", own, **kw), 2, progress=False)
+        # A run's error is the run's own, as the local pool raises it, not Ray's 7-line coloured task traceback.
+        good = _grid(tmp_path / "ray-bad", own, setups=("i",), gammas=(), seeds=1, trials=1)
+        bad = dict(good[0], config={**good[0]["config"], "trials": -1})
+        with pytest.raises(ValueError) as failed:
+            make_backend("ray")([bad], 2, progress=False)
+        assert str(failed.value).startswith("trials must be >= 0") and "\n" not in str(failed.value)
     finally:
         ray.shutdown()
     assert remote[0] == {"teacher": own}

@@ -194,6 +194,9 @@ def test_train_without_setup_and_bad_combinations_exit_2(capsys):
     (["evaluate", "--policy", "handcoded", "--task", "training", "--out", "OUT", "--rerun", "e.rrd",
       "--rerun-episodes", "training"],
      "--rerun-episodes training would draw no episode: imitq evaluate's are all scoring ones to the recording"),
+    # the grid's last seed past 32 bits: refused after its folder was made, naming no flag
+    (["reproduce", "--quick", "--setups", "i", "--first-seed", "4294967295", "--seeds", "2", "--out", "OUT"],
+     "--first-seed 4294967295 with --seeds 2 reaches seed 4294967296; the last may be at most 4294967295"),
     (["train", "--setup", "iii", "--teacher-data", "OUT", "--out", "OUT"],
      "--teacher-data: setup iii learns from no teacher (setups ii and iv do); leave it out"),
 ])

@@ -69,6 +69,19 @@ def test_the_run_line_sums_only_the_runs_run_now():
                     "summed over the 1 run that ran now: env (physics) 10 s, learner 1 s (9.1 % outside physics).")
     one = run_line(jobs[:1], [{**timed, "skipped": True}], 1, 3.0)
     assert one == "Run: 1 run x 5 trials, seed 0, 1 worker process; it was already finished, so none ran now (wall 3 s)."
+    # On Ray the cluster places the runs: the line had given this machine's core count as "worker processes".
+    assert run_line(jobs[:1], [{**timed, "skipped": True}], None, 3.0).startswith(
+        "Run: 1 run x 5 trials, seed 0, one cluster task per run;")
+
+
+def test_a_grid_that_cannot_be_built_makes_no_folder(tmp_path):
+    """A seed past 32 bits had been refused after the output folder was made, which stayed behind empty."""
+    from imitq.reproduce import reproduce
+
+    out = tmp_path / "new" / "grid"
+    with pytest.raises(ValueError, match="seed must be in"):
+        reproduce(out, setups=("i",), gammas=(), seeds=2, trials=1, first_seed=2**32 - 1, teacher_data=None)
+    assert not (tmp_path / "new").exists()
 
 
 def test_the_command_line_builds_the_grid_it_asks_for():
