@@ -14,6 +14,7 @@ cluster"), whose nodes have this package installed and see the output folder at 
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import socket
@@ -165,7 +166,9 @@ def run_ray(jobs: Sequence[dict], address: str | None = None, progress: bool = T
         if address is not None:
             _check_reachable(address)
         try:
-            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+            # quiet (imitq -q): Ray's INFO lines ("Started a local Ray instance") stay out too
+            ray.init(address=address, include_dashboard=False, log_to_driver=False,
+                     logging_level=logging.INFO if progress else logging.WARNING)
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise BackendError(f"--address {address}: cannot reach a Ray cluster there ({exc})") from exc
     try:

@@ -155,3 +155,12 @@ def test_ray_runs_the_grid_into_the_same_files_as_the_local_pool(tmp_path, teach
         for f in ("metrics.csv", "policy.npz"):
             a, b = tmp_path / "local" / "runs" / name / f, tmp_path / "ray" / "runs" / name / f
             assert a.read_bytes() == b.read_bytes(), (name, f)
+
+
+def test_a_quiet_ray_grid_prints_no_ray_info_lines(capfd):
+    """imitq -q reproduce --backend ray had still printed Ray's 'Started a local Ray instance' INFO line."""
+    pytest.importorskip("ray", reason="Ray is an optional extra (pip install '.[ray]')")
+    from imitq.backends import run_ray
+
+    assert run_ray([], progress=False) == []
+    assert "Started a local Ray instance" not in capfd.readouterr().err
