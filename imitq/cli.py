@@ -240,6 +240,12 @@ def _check_flags(args: argparse.Namespace) -> None:
                                f"this grid has none; give --gammas, or leave {flag} out")
     if args.teacher_data and args.teacher_episodes is not None:
         raise CliError("--teacher-episodes sizes the teacher the grid records: with --teacher-data it records none")
+    # Setups ii and iv learn from the teacher, and every extra gamma is a setup iv run: a grid of i and iii alone
+    # neither records nor reads one, so these flags would be ignored without a word.
+    learns = any(s in ("ii", "iv") for s in grid["setups"]) or bool(extra_gammas(grid["setups"], grid["gammas"]))
+    for flag, value in (("--teacher-data", args.teacher_data), ("--teacher-episodes", args.teacher_episodes)):
+        if value is not None and not learns:
+            raise CliError(f"{flag}: no run of this grid learns from a teacher (setups ii and iv do); leave it out")
     if args.backend == "ray" and args.jobs is not None:
         raise CliError("--jobs is the local pool's number of processes: --backend ray runs each run as a task of "
                        "one CPU, as many at once as the cluster has CPUs")

@@ -197,6 +197,11 @@ def test_train_without_setup_and_bad_combinations_exit_2(capsys):
     # the grid's last seed past 32 bits: refused after its folder was made, naming no flag
     (["reproduce", "--quick", "--setups", "i", "--first-seed", "4294967295", "--seeds", "2", "--out", "OUT"],
      "--first-seed 4294967295 with --seeds 2 reaches seed 4294967296; the last may be at most 4294967295"),
+    # a grid of setups i and iii records and reads no teacher: the flags had been ignored without a word
+    (["reproduce", "--quick", "--setups", "i", "iii", "--gammas", "--teacher-episodes", "3", "--out", "OUT"],
+     "--teacher-episodes: no run of this grid learns from a teacher (setups ii and iv do); leave it out"),
+    (["reproduce", "--setups", "iii", "--gammas", "--teacher-data", "OUT", "--out", "OUT"],
+     "--teacher-data: no run of this grid learns from a teacher"),
     (["train", "--setup", "iii", "--teacher-data", "OUT", "--out", "OUT"],
      "--teacher-data: setup iii learns from no teacher (setups ii and iv do); leave it out"),
 ])
