@@ -41,7 +41,14 @@ def main(argv: list[str] | None = None, setups=("i", "ii", "iii", "iv"), gammas=
     code = imitq(argv)
     if code:
         return code
-    print("\n".join(rows(sorted((Path(a.out) / "runs").iterdir()))))
+    # This grid's runs only, named as imitq.reproduce names them: OUT/runs may hold other grids' runs too (another
+    # --seeds or --setups into the same --out), which the table had counted in.
+    from imitq.cli_world import soccer_state_spec
+    from imitq.reproduce import grid_jobs
+
+    jobs = grid_jobs(Path(a.out), soccer_state_spec().to_json(), "", setups=tuple(a.setups), gammas=tuple(gammas),
+                     seeds=a.seeds, first_seed=a.first_seed, trials=a.trials)
+    print("\n".join(rows(sorted(Path(j["run_dir"]) for j in jobs))))
     return 0
 
 
