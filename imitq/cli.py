@@ -25,7 +25,7 @@ from typing import Any
 from imitq.backends import BACKENDS
 from imitq.callbacks import Callback
 from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
-from imitq.config import MAX_SUCCESS_WINDOW, MEMORY_SIZE, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig
+from imitq.config import MAX_SUCCESS_WINDOW, MEMORY_SIZE, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig, setup_config
 from imitq.flags import Parser, add_config_flags, config_overrides
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
@@ -242,7 +242,8 @@ def _check_flags(args: argparse.Namespace) -> None:
         raise CliError("--teacher-episodes sizes the teacher the grid records: with --teacher-data it records none")
     # Setups ii and iv learn from the teacher, and every extra gamma is a setup iv run: a grid of i and iii alone
     # neither records nor reads one, so these flags would be ignored without a word.
-    learns = any(s in ("ii", "iv") for s in grid["setups"]) or bool(extra_gammas(grid["setups"], grid["gammas"]))
+    learns = (any(setup_config(s).needs_teacher for s in grid["setups"])
+              or bool(extra_gammas(grid["setups"], grid["gammas"])))
     for flag, value in (("--teacher-data", args.teacher_data), ("--teacher-episodes", args.teacher_episodes)):
         if value is not None and not learns:
             raise CliError(f"{flag}: no run of this grid learns from a teacher (setups ii and iv do); leave it out")

@@ -46,7 +46,7 @@ import rerun.blueprint as rrb
 from imitq import atomic
 from imitq.callbacks import Callback
 from imitq.envs import MACRO_ACTION_S
-from robosapien_io.rrd import existing_parts, new_recording
+from robosapien_io.rrd import existing_parts, file_recording_id, new_recording
 
 EPISODE_FILTERS = ("all", "scoring", "training")
 _RRD_MAGIC = b"RRF2"
@@ -380,7 +380,7 @@ def recording_id(run_dir: Path, path: Path | None = None, *, resumable: bool = T
     if resumable:
         return str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitq:{Path(run_dir).resolve()}"))
     if path is not None:
-        return str(uuid.uuid5(uuid.NAMESPACE_URL, f"imitq-file:{Path(path).resolve()}"))
+        return file_recording_id(path, "imitq")
     return str(uuid.uuid4())
 
 

@@ -5,6 +5,7 @@ is refused (`python -m tasks.rerun_world --out`). Only paths are checked here; n
 from __future__ import annotations
 
 import os
+import uuid
 from pathlib import Path
 
 from robosapien_io.atomic import check_writable
@@ -34,6 +35,13 @@ def new_recording(path: str | os.PathLike, *, parts: bool = False) -> Path:
     out = _part(p, len(existing_parts(p)))
     check_writable(out, "recording", choose="choose another path")
     return out
+
+
+def file_recording_id(path: str | os.PathLike, namespace: str) -> str:
+    """The rerun recording id of a one-off recording named by its file: derived from the resolved path, so the same
+    command at the same place writes the same recording, and same-named files in two folders are two recordings (the
+    viewer merges files that share an id). `namespace` keeps the commands' ids apart ("imitq", "robosapien")."""
+    return str(uuid.uuid5(uuid.NAMESPACE_URL, f"{namespace}-file:{Path(path).resolve()}"))
 
 
 def existing_parts(path: str | os.PathLike) -> list[Path]:

@@ -33,9 +33,10 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
 
     def __init__(self, task: str = "training", num_envs: int = 2, *, nthread: int = 2, max_episode_steps: int | None = None,
                  **env_kwargs: Any) -> None:
-        for name, value in (("num_envs", num_envs), ("nthread", nthread), ("max_episode_steps", max_episode_steps)):
-            if value is None and name == "max_episode_steps":
-                continue
+        counts = {"num_envs": num_envs, "nthread": nthread}
+        if max_episode_steps is not None:
+            counts["max_episode_steps"] = max_episode_steps
+        for name, value in counts.items():
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"{name} must be a positive int, got {value!r}")
         num_envs, nthread = int(num_envs), int(nthread)

@@ -27,7 +27,6 @@ archetypes and the bodies' entity paths come from `tasks.rerun_geometry`.
 
 from __future__ import annotations
 
-import uuid
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,7 +39,7 @@ import rerun.blueprint as rrb
 
 from robosapien_io import atomic
 from robosapien_io.args import ENV_SEED, Parser, int_at_least, run_script
-from robosapien_io.rrd import check_name, new_recording
+from robosapien_io.rrd import check_name, file_recording_id, new_recording
 from tasks import gl
 from tasks.actions import ACTION_NAMES
 from tasks.rerun_geometry import Layout, entity_name, geom_archetype, layout, part, visual_geoms, xyzw
@@ -562,9 +561,7 @@ def _record(env: Any, policy: Any, path: str | Path, *, seed: int | None, camera
     act = _policy_fn(policy)
     if callable(getattr(policy, "reset", None)):
         policy.reset()
-    # Named by the file (as imitq's one-off recordings are): the viewer merges the files that share an id, and two
-    # episodes recorded under one file name in two folders are two recordings; the same command repeated, one.
-    rec = rr.RecordingStream(app_id, recording_id=str(uuid.uuid5(uuid.NAMESPACE_URL, f"robosapien-file:{p.resolve()}")))
+    rec = rr.RecordingStream(app_id, recording_id=file_recording_id(p, "robosapien"))  # as imitq's one-off recordings
     rec.set_log_time_enabled(False)
     logger = WorldLogger(rec, camera=camera)
     # Written beside `path` and renamed over it once complete: an error or Ctrl-C leaves an earlier file as it was.
@@ -591,10 +588,8 @@ def _play(env: Any, act: Callable[[Any], Any], logger: WorldLogger, seed: int | 
     else:
         base = unwrap_env(env)
         task = getattr(base, "task", None)
-        if seed is not None and callable(getattr(task, "reseed", None)):
+        if seed is not None and task is not None:
             task.reseed(seed)  # what a seeded gymnasium reset does: the scoring cycle restarts at its first position
-        elif seed is not None and getattr(task, "random", None) is not None:
-            task.random.seed(seed)  # another dm_control task
         ts = env.reset()
         obs, info = ts.observation, {}
     logger.log_static(env)

@@ -209,7 +209,7 @@ def _checked(name: str, value: Any, *, spread: bool = False, where: str = "World
     squares would overflow the filter."""
     shape = _SHAPES[name]
     try:
-        z = np.asarray(value, dtype=np.float64)
+        z = np.array(value, dtype=np.float64)  # a copy: the filter keeps some (a start, a refused fix) past the call
     except (TypeError, ValueError):
         z = np.full(1, np.nan)
     ok = z.shape == shape if shape is not None else z.size == 0 or (z.ndim == 2 and z.shape[1] == 2)
@@ -388,8 +388,7 @@ class WorldModel:
         was picked up and put down, or the belief was lost. Fused, a refused fix had put the belief halfway between
         two poses, neither supported, with a spread that claimed it was known."""
         r = np.diag(sd**2)
-        nu = z - self.pose
-        nu[2] = _wrap(nu[2])
+        nu = _pose_difference(z, self.pose)
         s = self.pose_cov + r
         if _d2(nu, s) > _GATE_3D:
             before, self._pose_candidate = self._pose_candidate, (z, r)
@@ -503,8 +502,7 @@ class WorldModel:
         `start_position_sd`, it starts the belief, as one nearer pair would."""
         if self._start_fix is not None:
             fused, fused_cov = self._start_fix
-            nu = pose - fused
-            nu[2] = _wrap(nu[2])
+            nu = _pose_difference(pose, fused)
             s = fused_cov + cov
             if _d2(nu, s) <= _GATE_3D:
                 k = fused_cov @ np.linalg.inv(s)
