@@ -33,8 +33,8 @@ MAX_TIMING_JITTER = 0.125  # a slower gait would not fit in the 3.6 s macro acti
 # - friction and actuator strength +-50 %: the robot does not fall anywhere in that box (bench_stress.py's corners),
 #   but it walks much less at its worst corner: at friction x1.5 with actuators x0.5 a walk_forward goes 2.4 cm, a
 #   walk_backward 0.4 cm and a turn 16 degrees, against 12.1, 8.2 and 32 nominal (each factor alone: friction x1.5
-#   7.9 cm, actuators x0.5 5.8 cm; 2026-12-18, one action each after another); much weaker motors are a different
-#   robot, which falls in half its episodes;
+#   7.9 cm, actuators x0.5 5.8 cm; `python benchmarks/bench_primitives_variation.py`, 2026-12-18); much weaker
+#   motors are a different robot, which falls in half its episodes;
 # - ball mass +-50 %: the required range (0.5-1.5x nominal) for balls of the same size;
 # - ball damping +-90 %: it only sets how far a pushed ball rolls, harmless over the whole range;
 # - timing: the gait must fit in the 3.6 s macro action.

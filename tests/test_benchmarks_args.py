@@ -289,3 +289,12 @@ def test_the_teacher_replay_diagnosis_can_leave_out_the_shared_state_features(mo
     shared = diag.run_rule("q", 0.99, episodes, spec)
     alone = diag.run_rule("q", 0.99, episodes, spec, shared=False)
     assert built == [True, False] and shared != alone
+
+
+def test_the_variation_primitives_benchmark_prints_every_case_against_nominal(capsys):
+    """The figures the robot README and tasks.variation cite: one row per case, each cell with its ratio."""
+    module = bench("bench_primitives_variation")
+    assert module.main([]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 1 + len(module.CASES)
+    assert lines[1].startswith("nominal") and lines[1].count("(1.00x)") == 4
