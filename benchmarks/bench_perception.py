@@ -108,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=ENV_SEED, default=0)
     ap.add_argument("--fovy", type=fovy_arg, default=None, help="vertical field of view to render (deg); default: model")
     ap.add_argument("--attitude", default="nominal", choices=("nominal", "imu", "true"))
+    ap.add_argument("--multisample", action="store_true",
+                    help="render with the model's multisampling (4x) instead of the camera's default, none")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
     args = ap.parse_args(argv)
     if args.json:
@@ -120,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
     env = tasks.load("training", seed=args.seed)
     env.reset()
     physics = env.physics
-    cp = CameraPerception(physics, fovy_deg=args.fovy, attitude=args.attitude)
+    cp = CameraPerception(physics, fovy_deg=args.fovy, attitude=args.attitude, multisample=args.multisample)
     seg_r = mujoco.Renderer(physics.model.ptr, cp.render_size[1], cp.render_size[0])
     seg_r.enable_segmentation_rendering()
     rng = np.random.default_rng(args.seed)

@@ -5,7 +5,7 @@
 Loop mode (default): trials of one training + one scoring episode on the real soccer envs, seeded random actions
 (at most --actions per episode), driving the recorder through the same hook `imitq.experiment.run_experiment` calls.
 Baseline and recorded passes alternate (--repeats times each) and the fastest of each is compared: other processes
-only ever add time. The verdict uses CPU time (this process, rerun's writer threads included), which other workers
+only ever add time. The verdict uses CPU time (this process, rerun's writer threads included), which other processes
 on a shared machine disturb far less than wall time; both are printed. Loop mode excludes the learner's own time, so
 its ratio is an upper bound for a real training run. `--experiment` also times `run_experiment` (setup i) itself with
 and without the recorder. Prints the overhead ratio against the 1.10 budget, the cost per drawn action and file sizes.

@@ -1,4 +1,4 @@
-"""The README's results table from run folders: one row per (setup, gamma), the issue's criteria per seed.
+"""The README's results table from run folders: one row per (setup, gamma), the paper's figures per seed.
 
     python experiments/table.py logs/fig2/runs/*
 

@@ -21,8 +21,8 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {p.name: p for p in (
-    Preset("paper", "the paper's algorithm as written (§2-7), eta 0.2 read as the step of Q itself: one update moves "
-           "Q(s, a) by 0.2 * delta (normalised LMS)",
+    Preset("paper", "the paper's algorithm (§2-7), eta 0.2 read as the step of Q itself: one update moves "
+           "Q(s, a) by 0.2 * delta (normalised LMS; eq. 4 as printed would move it by 0.2 * |phi|^2 * delta)",
            {}, "python experiments/fig2.py && python experiments/fig3.py"),
 )}
 DEFAULT_PRESET = "paper"

@@ -35,7 +35,7 @@ MAX_TIMING_JITTER = 0.125  # a slower gait would not fit in the 3.6 s macro acti
 #   walk_backward 0.4 cm and a turn 16 degrees, against 12.1, 8.2 and 32 nominal (each factor alone: friction x1.5
 #   7.9 cm, actuators x0.5 5.8 cm; `python benchmarks/bench_primitives_variation.py`, 2026-12-18); much weaker
 #   motors are a different robot, which falls in half its episodes;
-# - ball mass +-50 %: the required range (0.5-1.5x nominal) for balls of the same size;
+# - ball mass +-50 %: balls of the same size from a hollow toy ball to a solid one (0.5-1.5x nominal);
 # - ball damping +-90 %: it only sets how far a pushed ball rolls, harmless over the whole range;
 # - timing: the gait must fit in the 3.6 s macro action.
 MAX_SPREAD = {"friction": 0.5, "ball_mass": 0.5, "ball_damping": 0.9, "actuator_strength": 0.5,
@@ -172,7 +172,7 @@ PRESETS: dict[str, tuple[Variation, str]] = {
                "the toy's firmware runs its gait from a cheap oscillator and battery voltage: +-5 % per action"),
     "measurement_noise": (Variation(position_noise=0.05, heading_noise=0.08),
                           "an overhead tracker's or a camera's errors: 5 cm and 0.08 rad (about 4.6 deg) standard "
-                          "deviation, the issue's target for the hand-coded behaviour"),
+                          "deviation, which the hand-coded behaviour must survive (>= 9/10)"),
     "camera_noise": (Variation(position_noise=0.02, heading_noise=0.03),
                      "a head camera's residual calibration and attitude error on top of its pixel quantisation: "
                      "2 cm and 0.03 rad (about 1.7 deg)"),

@@ -93,7 +93,7 @@ def test_scores_from_the_head_camera_and_the_world_model():
         durations.append(env.physics.data.time)
         assert env.task.world_model.pose_age < 30  # the posts were seen on the way
     assert outcomes.count("success") >= (len(positions) if SMALL else 9), outcomes
-    # The target: at most 1.25x the ground-truth duration, over the same starts.
+    # The target for the robot's own view: at most 1.25x the ground-truth duration, over the same starts.
     ok = [(d, t) for o, d, t in zip(outcomes, durations, handcoded_durations(positions), strict=True) if o == "success"]
     assert np.mean([d for d, _ in ok]) <= 1.25 * np.mean([t for _, t in ok]), ok
 

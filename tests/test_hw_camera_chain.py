@@ -117,7 +117,7 @@ def test_handcoded_scores_through_the_camera_chain(tmp_path, capsys):
 
 
 def _assert_not_slower_than_the_truth(res: dict, truth: list[float]) -> None:
-    """The issue's bar for the robot's own view: its goals take at most 1.25x the ground-truth duration, over the
+    """The bar for the robot's own view: its goals take at most 1.25x the ground-truth duration, over the
     same starts."""
     ok = [(r["duration_s"], t) for r, t in zip(res["results"], truth, strict=True) if r["outcome"] == "success"]
     assert np.mean([d for d, _ in ok]) <= 1.25 * np.mean([t for _, t in ok]), ok
