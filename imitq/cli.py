@@ -317,8 +317,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
                        "another --out)")
     so_far = _teaching_so_far(out, conditions) if args.resume else Teaching()
     kept = len(so_far.episodes)
-    teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
-    train_env = _env(args, "training")
+    train_env = _env(args, "training")  # before the keyboard teacher takes the terminal: a bad --robot leaves it as it was
     env_ids = (None, None) if args.robot else _sim_ids()
 
     def save() -> None:
@@ -327,11 +326,14 @@ def cmd_teach(args: argparse.Namespace) -> int:
                              info={**conditions, "attempts": so_far.attempts, "wanted": args.episodes},
                              env_id=env_ids[0], eval_env_id=env_ids[1], env_kwargs=env_kwargs)
 
-    # A teaching run is a recording of its own, apart from earlier ones in the folder (a resumed one too).
-    callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."), resumable=False)
-    for cb in callbacks:
-        cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
+    teacher, started = None, []
     try:
+        teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
+        # A teaching run is a recording of its own, apart from earlier ones in the folder (a resumed one too).
+        callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."), resumable=False)
+        for cb in callbacks:
+            cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
+            started.append(cb)
         record_teacher_episodes(teacher, train_env, args.episodes, args.seed, progress=not args.quiet,
                                 callbacks=callbacks, so_far=so_far)
     except BaseException as exc:
@@ -345,10 +347,10 @@ def cmd_teach(args: argparse.Namespace) -> int:
             raise CliError(str(exc)) from exc
         raise
     finally:
-        for cb in callbacks:
+        for cb in started:
             cb.on_run_end()
         _close(train_env)
-        if args.teacher == "keyboard":
+        if teacher is not None and args.teacher == "keyboard":
             teacher.close()  # the terminal back in its normal mode, whatever ended the teaching
     eps = so_far.episodes
     if args.resume and len(eps) == kept:
