@@ -779,3 +779,28 @@ def test_bridge_sketch_transmits_every_code_as_the_host_encodes_it(tmp_path):
         # fall are the frame's marks (low) and spaces (high), mark first.
         assert (level_after, fights, wrong_pin) == (1, 0, 0), hex(code)
         _frame_ok(timings, code)
+
+
+class _Standing(Steps):
+    """Steps whose robot stands where the scoring test puts it: enough for a robot environment's measurements."""
+
+    def measurement(self):
+        from tasks.hardware.perception import Measurement
+
+        return Measurement(robot_pose=(-0.6, 0.0, 0.0), ball_xy=(0.0, 0.0), fallen=False, outcome="none")
+
+
+def test_a_url_s_repeat_reaches_the_executor_of_a_robot_env():
+    """make_robot_env shares one link per URL: the URL's repeat= must come through the shared handle too."""
+    emulator = Emulator(_Standing(), speedup=10.0)
+    with TcpServer(emulator) as server:
+        env = make_robot_env(f"{server.url}?repeat=0.8", watchdog_s=None, keepalive_s=None)
+        try:
+            assert env.executor.repeat_every_s == 0.8
+            env.reset()
+            emulator.received.clear()
+            env.step(0)
+        finally:
+            env.close()
+    sends = [line for line in emulator.received if line.startswith("SEND")]
+    assert sends[:4] == ["SEND 86"] * 4 and sends[4] == "SEND 8E"  # 3.2 s held, re-sent every 0.8 s

@@ -204,6 +204,11 @@ class _SharedLink(Transmitter):
         last = _SharedLink._last.get(self.url)
         return last is not None and last[1] in _MOVES
 
+    @property
+    def repeat_every_s(self) -> float | None:  # type: ignore[override]
+        """The link's URL `repeat=`: the base class's None would shadow it, as `__getattr__` sees missing names only."""
+        return self._inner.repeat_every_s
+
     def __getattr__(self, name: str) -> Any:  # identity, is_emulator, request, sent ...
         return getattr(self._inner, name)
 
