@@ -19,11 +19,26 @@ from tasks.hardware.transmitters import DryTransmitter
 
 def test_keys_map_to_the_four_actions_in_order():
     out = io.StringIO()
-    teacher = KeyboardTeacher(io.StringIO("wsda\nxWq"), out)
+    teacher = KeyboardTeacher(io.StringIO("wsda\nxWwq"), out)
     assert [teacher(None) for _ in range(4)] == [0, 1, 2, 3]
-    assert teacher(None) == 0  # x is refused with a message, W counts as w
-    assert "unknown key 'x'" in out.getvalue()
+    assert teacher(None) == 0  # x and W are refused with a message, then w
+    assert "unknown key 'x'" in out.getvalue() and "unknown key 'W' (caps lock?)" in out.getvalue()
     with pytest.raises(OperatorQuit, match="quit"):
+        teacher(None)
+
+
+@pytest.mark.parametrize("keys", ["\x1b[A", "\x1b[D", "\x1bOA", "\x1b[1;5C", "\x1bw", "\x1b[A\x1b[B\x1bOD\x1b[15~"])
+def test_escape_sequences_move_nothing(keys):
+    """An arrow key arrives as ESC [ A one character at a time: its A (or a function key's ~) is no key."""
+    out = io.StringIO()
+    teacher = KeyboardTeacher(io.StringIO(keys + "s"), out)
+    assert teacher(None) == 1  # the first key after the sequences
+    assert "unknown key" not in out.getvalue()
+
+
+def test_end_of_input_inside_an_escape_sequence_quits():
+    teacher = KeyboardTeacher(io.StringIO("\x1b["), io.StringIO())
+    with pytest.raises(OperatorQuit, match="end of input"):
         teacher(None)
 
 
