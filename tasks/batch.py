@@ -58,6 +58,8 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         self._pool = mujoco.rollout.Rollout(nthread=len(self._datas))
         self._needs_reset = np.zeros(num_envs, dtype=bool)
         self._steps = np.zeros(num_envs, dtype=np.int64)  # steps since each world's reset
+        self._obs = np.zeros((num_envs,) + self.single_observation_space.shape,
+                             dtype=self.single_observation_space.dtype)  # a masked reset returns the others'
         self._started = False
 
     def _check_open(self) -> None:
@@ -65,7 +67,11 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
             raise gym.error.ClosedEnvironmentError("SoccerVectorEnv: the env is closed; make a new one")
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset every world, or with `options={"reset_mask": mask}` (a bool array, one per world, as gymnasium's own
+        vector envs take it) only the chosen ones; the others keep their episodes and return their last observation."""
         self._check_open()
+        options = dict(options or {})
+        mask = self._reset_mask(options.pop("reset_mask", None))
         # Every seed is checked before any world resets: a refused reset leaves all of them as they were.
         if seed is None:
             seeds = [None] * self.num_envs
@@ -79,15 +85,52 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
                 if self.num_envs > 1 else ""
             first = check_seed(seed, high=high, why=why)
             seeds = [first + i for i in range(self.num_envs)]
-        obs, infos = [], {}
+        infos: dict[str, Any] = {}
         for i, (env, s) in enumerate(zip(self.envs, seeds, strict=True)):
-            o, info = env.reset(seed=s, options=options)
-            obs.append(o)
-            infos = self._add_info(infos, info, i)
-        self._needs_reset[:] = False
-        self._steps[:] = 0
+            if mask[i]:
+                self._obs[i], info = env.reset(seed=s, options=options or None)
+                infos = self._add_info(infos, info, i)
+        self._needs_reset[mask] = False
+        self._steps[mask] = 0
         self._started = True
-        return np.stack(obs), infos
+        return self._obs.copy(), infos
+
+    def _reset_mask(self, mask: Any) -> np.ndarray:
+        """Which worlds a reset resets: all, or those of `reset_mask`; every world on the first reset."""
+        if mask is None:
+            return np.ones(self.num_envs, dtype=bool)
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
+            raise ValueError(f"reset: options['reset_mask'] must be a numpy bool array of shape ({self.num_envs},), "
+                             f"got {mask!r}")
+        if not mask.any():
+            raise ValueError("reset: options['reset_mask'] resets no world; give at least one True")
+        if not self._started and not mask.all():
+            raise gym.error.ResetNeeded("reset: the first reset resets every world (leave out reset_mask)")
+        return mask.copy()
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Each world's method `name` called with the arguments (an attribute that is not callable: its value), as
+        gymnasium's SyncVectorEnv does."""
+        self._check_open()
+        out = []
+        for env in self.envs:
+            value = env.get_wrapper_attr(name)
+            out.append(value(*args, **kwargs) if callable(value) else value)
+        return tuple(out)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """Each world's attribute `name` (e.g. "task", "physics")."""
+        return self.call(name)
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Set each world's attribute `name`: one value for all, or a list or tuple of one per world."""
+        self._check_open()
+        if not isinstance(values, list | tuple):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"set_attr: expected {self.num_envs} values (one per world), got {len(values)}")
+        for env, value in zip(self.envs, values, strict=True):
+            env.set_wrapper_attr(name, value)
 
     def step(self, actions):
         self._check_open()
@@ -112,6 +155,7 @@ class SoccerVectorEnv(gym.vector.VectorEnv):
         if self.max_episode_steps is not None:
             truncated |= ~self._needs_reset & (self._steps >= self.max_episode_steps)
         self._needs_reset = terminated | truncated
+        self._obs[:] = obs
         return obs, rewards, terminated, truncated, infos
 
     def _rollout(self, worlds: list[int], actions: np.ndarray) -> None:

@@ -452,3 +452,50 @@ def test_a_closed_vector_env_says_so():
         with pytest.raises(gym.error.ClosedEnvironmentError, match="the env is closed"):
             call()
     venv.close()  # twice, as gymnasium allows
+
+
+def test_vector_env_masked_reset_and_attributes_as_gymnasium_sync():
+    """reset(options={"reset_mask": ...}) resets only the chosen worlds, and call/get_attr/set_attr reach each world,
+    the same as gymnasium's own SyncVectorEnv of the same worlds."""
+    kw = {"num_envs": 3, "time_limit": 10 * 3.6}
+    ours = gym.make_vec("RoboSapien/Training-v0", vectorization_mode="vector_entry_point", **kw)
+    ref = gym.make_vec("RoboSapien/Training-v0", vectorization_mode="sync", **kw)
+    try:
+        with pytest.raises(gym.error.ResetNeeded, match="first reset"):
+            ours.reset(seed=1, options={"reset_mask": np.array([True, False, True])})
+        np.testing.assert_array_equal(ours.reset(seed=1)[0], ref.reset(seed=1)[0])
+        actions = np.array([0, 1, 2])
+        stepped, *_ = ours.step(actions)
+        ref.step(actions)
+        mask = np.array([False, True, False])
+        obs, info = ours.reset(seed=[None, 7, None], options={"reset_mask": mask})
+        robs, rinfo = ref.reset(seed=[None, 7, None], options={"reset_mask": mask})
+        np.testing.assert_allclose(obs, robs, atol=1e-9)
+        np.testing.assert_array_equal(obs[~mask], stepped[~mask])  # the others kept their episodes
+        assert not np.array_equal(obs[1], stepped[1])
+        assert list(info["_sim_time"]) == list(rinfo["_sim_time"]) == [False, True, False]
+        for _ in range(2):  # the worlds not reset go on from where they were, as in gymnasium's
+            o, r, *_ = ours.step(actions)
+            ro, rr, *_ = ref.step(actions)
+            np.testing.assert_allclose(o, ro, atol=1e-9)
+            np.testing.assert_array_equal(r, rr)
+        for bad in (np.array([1, 0, 0]), np.array([True, False]), [True, False, True], np.zeros(3, dtype=bool)):
+            with pytest.raises(ValueError, match="reset_mask"):
+                ours.reset(options={"reset_mask": bad})
+
+        assert ours.get_attr("render_mode") == ref.get_attr("render_mode") == (None, None, None)
+        sims = ours.call("render")  # a method: called in every world (no render mode: None from each)
+        assert sims == ref.call("render") == (None, None, None)
+        tasks_ = ours.get_attr("task")
+        assert len({id(t) for t in tasks_}) == 3  # each world's own
+        ours.set_attr("note", ["a", "b", "c"])
+        assert ours.get_attr("note") == ("a", "b", "c")
+        ours.set_attr("note", "x")
+        assert ours.get_attr("note") == ("x", "x", "x")
+        with pytest.raises(ValueError, match="3 values"):
+            ours.set_attr("note", ["a", "b"])
+    finally:
+        ours.close()
+        ref.close()
+    with pytest.raises(gym.error.ClosedEnvironmentError):
+        ours.get_attr("task")
