@@ -7,8 +7,10 @@ every key as it is typed, so the emergency stop works at any time, also while an
 `emergency_stop_all()` (STOP goes out at once and the running episode ends as "aborted"); pressed while the teacher is
 waiting for a key, it also raises EmergencyStop. q (or end of input) raises OperatorQuit. An operator console on the
 same terminal reads its lines through the teacher (`read_line`); while a line is typed, space is a space and Ctrl-C
-is the emergency stop (the robot is stopped then anyway: measurements come after STOP). On a terminal the keys are read
-unbuffered (cbreak mode, restored on close); any text stream can be injected instead (tests).
+is the emergency stop (the robot is stopped then anyway: measurements come after STOP). Keys count as typed, lower
+case (W with caps lock on is an unknown key), and a terminal's escape sequences (the arrow keys, function keys,
+Alt+key) are dropped whole. On a terminal the keys are read unbuffered (cbreak mode, restored on close); any text
+stream can be injected instead (tests).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ def active_reader(stream: object) -> KeyboardTeacher | None:
 KEYS: dict[str, int] = {"w": 0, "s": 1, "d": 2, "a": 3}
 STOP_KEY, QUIT_KEY = " ", "q"
 _IGNORED = "\r\n\t"
+ESC = "\x1b"  # starts a terminal's escape sequence: an arrow key is ESC [ A, one character at a time
 _EOF = object()
 
 
@@ -79,12 +82,31 @@ class KeyboardTeacher:
         tty.setcbreak(fd)
         self._restore = lambda: termios.tcsetattr(fd, termios.TCSADRAIN, saved)
 
+    def _read1(self) -> str:
+        try:
+            return self._in.read(1)
+        except (OSError, ValueError):
+            return ""
+
+    def _skip_escape(self) -> str:
+        """Read the rest of an escape sequence whose ESC was just read: CSI (ESC [ ... final byte, the arrow keys),
+        SS3 (ESC O x, arrows and F1-F4 in keypad mode), or ESC x (Alt+x). Its characters are no keys: the A of an
+        up arrow would otherwise be taken for a letter. "" at end of input. A lone Escape takes the next key with it."""
+        key = self._read1()
+        if key == "[":
+            while (key := self._read1()) and not "@" <= key <= "~":  # parameter and intermediate bytes
+                pass
+        elif key == "O":
+            key = self._read1()
+        return key
+
     def _read_keys(self) -> None:
         while True:
-            try:
-                key = self._in.read(1)
-            except (OSError, ValueError):
-                key = ""
+            key = self._read1()
+            if key == ESC:
+                if self._skip_escape():
+                    continue  # read whole: no key
+                key = ""  # end of input inside it
             if not key:
                 self._keys.put(_EOF)
                 return
@@ -101,7 +123,7 @@ class KeyboardTeacher:
                 if waiting:  # during an action the aborted step is the whole effect
                     self._keys.put(STOP_KEY)
             elif key not in _IGNORED:
-                self._keys.put(key.lower())
+                self._keys.put(key)  # as typed: no letter of any other key's sequence becomes a command
 
     def reset(self) -> None:
         """A new episode: on a terminal, drop keys typed ahead during the last one (a script's keys are all kept)."""
@@ -139,7 +161,8 @@ class KeyboardTeacher:
                     self._out.write(f"{ACTIONS[KEYS[key]]}\n")
                 return KEYS[key]
             if self._prompt:
-                self._out.write(f"\n  unknown key {key!r}; ")
+                hint = " (caps lock?)" if isinstance(key, str) and key.lower() in (*KEYS, QUIT_KEY) else ""
+                self._out.write(f"\n  unknown key {key!r}{hint}; ")
 
     def read_line(self, echo: TextIO | None = None) -> str:
         """One line typed on this teacher's stream (for the operator console); "" at end of input.
