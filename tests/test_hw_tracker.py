@@ -83,6 +83,10 @@ def test_calibration_file_round_trip_is_atomic(tmp_path, calib):
     (lambda d: d.update(image_size=[640]), "image_size"),
     (lambda d: d.update(homography=[[1, 0], [0, 1]]), "homography"),
     (lambda d: d.update(camera_xyz=[0, 0, -1]), "camera_xyz"),
+    (lambda d: d.update(camera_xyz=[0, float("nan"), 3]), "camera_xyz: expected X,Y,Z in metres, three finite"),
+    (lambda d: d.update(camera_xyz=[0, 0, float("inf")]), "camera_xyz: expected X,Y,Z in metres, three finite"),
+    (lambda d: d.update(camera_xyz=[0, True, 3]), "camera_xyz: expected X,Y,Z in metres, three finite"),
+    (lambda d: d.update(camera_xyz=[0, 0, 250]), "camera_xyz: .*centimetres typed"),
     (lambda d: d.update(colour="red"), "unknown field"),
 ])
 def test_bad_calibration_files_name_the_field(tmp_path, calib, edit, field):
@@ -93,6 +97,20 @@ def test_bad_calibration_files_name_the_field(tmp_path, calib, edit, field):
     with pytest.raises(ConfigError, match=field) as info:
         load_field_calibration(path)
     assert exit_status(info.value) == 2 and str(path) in str(info.value)
+
+
+@pytest.mark.parametrize("height", [0.3, 0.36, 0.6])
+def test_a_camera_not_well_above_the_head_marker_is_refused_by_name(tmp_path, calib, height):
+    """At or below the marker the parallax correction mirrors the pose through the camera's nadir (a robot at
+    (-0.6, 0) facing the goal read as (+0.45, 0) facing away); just above, it shrinks every pose towards it."""
+    path = write_field_calibration(tmp_path / "field.json", replace(calib, camera_xyz=(0.0, 0.0, height)))
+    with pytest.raises(ConfigError, match=rf"--tracker: field calibration {path}: camera_xyz: the camera at "
+                                          rf"{height:g} m is not 0.5 m above the head marker at 0.36 m") as info:
+        open_tracker(f"overhead:57?calib={path}")  # refused before camera 57 (not there) is opened
+    assert exit_status(info.value) == 2
+    with pytest.raises(ConfigError, match="marker at 0.2 m"):  # the marker height in use decides
+        open_tracker(f"overhead:57?calib={path}&marker_height=0.2")
+    assert OverheadTracker(None, replace(calib, camera_xyz=(0.0, 0.0, 2.0)), live=False, marker_height_m=0.9)
 
 
 def test_missing_calibration_file(tmp_path):

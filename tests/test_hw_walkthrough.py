@@ -208,7 +208,10 @@ def test_the_learner_without_opencv_names_it(tmp_path, world):
 @pytest.mark.parametrize("param, says", [
     ("fall_tilt=-5", "--tracker: fall_tilt: expected degrees in (0, 90)"),
     ("marker_size=0", "--tracker: marker_size: expected metres > 0"),
-    ("marker_height=-0.3", "--tracker: marker_height: expected metres >= 0"),
+    ("marker_height=-0.3", "--tracker: marker_height: expected metres in (0, 1]"),
+    ("marker_height=20", "--tracker: marker_height: expected metres in (0, 1]"),
+    ("marker_offset=5", "--tracker: marker_offset: expected metres in [-0.3, 0.3], got 5.0"),
+    ("marker_offset=nan", "--tracker: marker_offset: expected metres in [-0.3, 0.3], got nan"),
     ("fall_frames=0", "--tracker: fall_frames: expected a whole number >= 1"),
 ])
 def test_a_bad_tracker_value_is_named_as_typed_before_the_camera_opens(tmp_path, param, says):
@@ -429,7 +432,8 @@ def test_calibrate_field_refuses_a_camera_position_in_centimetres(tmp_path, caps
     from tasks.hardware import cli
 
     out = tmp_path / "field.json"
-    for typed in ("0,0,250", "0,-350,2.4", "0,0,inf"):
+    for typed in ("0,0,250", "0,-350,2.4", "0,0,inf", "0,0,nan", "0,0", "0,0,x",
+                  "0,0,0.2", "0,0,0.8"):  # the last two at or just above the head marker (0.36 m)
         assert cli.main(["calibrate-field", "--camera", str(tmp_path / "s.png"), "--out", str(out),
                          "--camera-at", typed]) == 2
         err = capsys.readouterr().err

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
-import math
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
@@ -33,7 +32,6 @@ if TYPE_CHECKING:
     from tasks.variation import Variation
 
 log = logging.getLogger(__name__)
-CAMERA_AT_MAX_M = 30.0  # --camera-at: the farthest a camera may be from the field's centre, on any axis
 # The head marker's edge (m) that `markers --robot-size` and the benchmarks' marker sizes take: at 2 cm it is 5.5 px in
 # the emulator's 1600x1200 overhead view (8 cm is 22 px), less than a pixel for each of its 6 cells across; 30 cm is
 # most of the robot's height (35 cm), more than a plate on its head holds.
@@ -302,16 +300,13 @@ def _calibrate_field(args: argparse.Namespace, stdout: TextIO) -> int:
     xyz = None
     if args.camera_at is not None:
         try:
-            xyz = tuple(float(v) for v in args.camera_at.split(","))
+            typed = tuple(float(v) for v in args.camera_at.split(","))
         except ValueError:
-            xyz = ()
-        if len(xyz) != 3 or not xyz[2] > 0:
-            raise ConfigError(f"--camera-at: expected X,Y,Z in metres with Z > 0, got {args.camera_at!r}")
-        # A room's camera is a few metres from the field's centre (the emulator's, 10 m up): anything beyond
-        # CAMERA_AT_MAX_M is centimetres typed as metres, and would silently scale the marker's parallax correction.
-        if not all(math.isfinite(v) and abs(v) <= CAMERA_AT_MAX_M for v in xyz):
-            raise ConfigError(f"--camera-at: {args.camera_at!r} is more than {CAMERA_AT_MAX_M:g} m from the field's "
-                              "centre; X,Y,Z are in metres (centimetres typed?)")
+            typed = args.camera_at
+        xyz = tracker.checked_camera_xyz(typed, "--camera-at", shown=repr(args.camera_at))
+        # The tracker's marker height is its own option; the calibration is checked against the default here, and
+        # against the one in use when a tracker opens it.
+        tracker.check_camera_clearance(xyz, tracker.MARKER_HEIGHT_M, "--camera-at")
     if args.size is not None and not tracker.is_camera(args.camera):
         raise ConfigError(f"--size is asked of a camera (an index or a device); {args.camera} gives frames of the "
                           "size it holds")

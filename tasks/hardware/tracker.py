@@ -48,6 +48,7 @@ import cv2
 import numpy as np
 
 from robosapien_io import atomic
+from robosapien_io.checks import finite_float, finite_number
 from tasks.field import FieldParams
 from tasks.hardware import markers
 from tasks.hardware.errors import ConfigError, DeviceLostError, PerceptionError
@@ -75,6 +76,16 @@ def marker_offset_for(marker_size_m: float) -> float:
 
 
 MARKER_OFFSET_M = marker_offset_for(MARKER_SIZE_M)  # -0.06
+# What a marker's mounting can be: on a plate on the head of a 35 cm robot, not a metre up, and reaching at most a
+# robot's length from the head's centre (more is centimetres typed as metres, or a sign that went astray in a typo).
+MARKER_HEIGHT_MAX_M = 1.0
+MARKER_OFFSET_MAX_M = 0.3
+# Where the camera can be: within this of the field's centre on every axis (a room's camera is a few metres from it, the
+# emulator's 10 m up; more is centimetres typed as metres), and its lens at least CAMERA_CLEARANCE_M above the head
+# marker. A camera that sees the field from above is far higher; at or below the marker the parallax correction
+# would mirror the robot's pose through the point below the camera, and just above it would shrink every pose to it.
+CAMERA_AT_MAX_M = 30.0
+CAMERA_CLEARANCE_M = 0.5
 # The ball seen from above: bright orange. Dimmer orange-brown (a goal's frame in shade) is not the ball.
 BALL_COLOUR = ColorRange(4, 22, 120, 120)
 
@@ -121,6 +132,28 @@ def _fail(path: str | Path, message: str) -> ConfigError:
     return ConfigError(f"field calibration {path}: {message}")
 
 
+def checked_camera_xyz(values: Any, name: str, *, shown: str | None = None) -> tuple[float, float, float]:
+    """The camera's position (m, field frame) as three floats, or ConfigError naming `name` (and `shown`, the value as
+    the user gave it): finite numbers (no bools), each within CAMERA_AT_MAX_M of the field's centre, Z above the
+    floor."""
+    shown = repr(values) if shown is None else shown
+    if not (isinstance(values, list | tuple) and len(values) == 3 and all(finite_float(v) for v in values)
+            and values[2] > 0):
+        raise ConfigError(f"{name}: expected X,Y,Z in metres, three finite numbers with Z > 0, got {shown}")
+    if not all(abs(v) <= CAMERA_AT_MAX_M for v in values):
+        raise ConfigError(f"{name}: {shown} is more than {CAMERA_AT_MAX_M:g} m from the field's centre; X,Y,Z are "
+                          "in metres (centimetres typed?)")
+    return float(values[0]), float(values[1]), float(values[2])
+
+
+def check_camera_clearance(camera_xyz: tuple[float, float, float], marker_height_m: float, name: str) -> None:
+    """ConfigError naming `name` unless the camera is CAMERA_CLEARANCE_M or more above the head marker."""
+    if not camera_xyz[2] >= marker_height_m + CAMERA_CLEARANCE_M:
+        raise ConfigError(f"{name}: the camera at {camera_xyz[2]:g} m is not {CAMERA_CLEARANCE_M:g} m above the head "
+                          f"marker at {marker_height_m:g} m (marker_height): Z is the lens's height above the floor, "
+                          "in metres, and a camera seeing the field from above is higher")
+
+
 def load_field_calibration(path: str | Path) -> FieldCalibration:
     """Read and validate a field calibration file; `ConfigError` names the file and the field."""
     try:
@@ -151,10 +184,7 @@ def load_field_calibration(path: str | Path) -> FieldCalibration:
         raise _fail(path, "homography: expected an invertible 3 x 3 matrix of numbers")
     xyz = data.get("camera_xyz")
     if xyz is not None:
-        if not (isinstance(xyz, list) and len(xyz) == 3 and all(isinstance(v, int | float) for v in xyz)
-                and xyz[2] > 0):
-            raise _fail(path, f"camera_xyz: expected [x, y, height] in metres with height > 0, got {xyz!r}")
-        xyz = tuple(float(v) for v in xyz)
+        xyz = checked_camera_xyz(xyz, f"field calibration {path}: camera_xyz")
     rms = data.get("rms_m", 0.0)
     if not isinstance(rms, int | float) or not rms >= 0:
         raise _fail(path, f"rms_m: expected a number >= 0, got {rms!r}")
@@ -450,8 +480,16 @@ class OverheadTracker:
                               f"than the corners' {', '.join(map(str, markers.CORNER_MARKER_IDS))}, got {marker_id!r}")
         if not 0 < marker_size_m < math.inf:
             raise ConfigError(f"marker_size_m: expected metres > 0, got {marker_size_m!r}")
-        if not 0 <= marker_height_m < math.inf:
-            raise ConfigError(f"marker_height_m: expected metres >= 0, got {marker_height_m!r}")
+        if not (finite_number(marker_height_m) and 0 < marker_height_m <= MARKER_HEIGHT_MAX_M):
+            raise ConfigError(f"marker_height_m: expected metres in (0, {MARKER_HEIGHT_MAX_M:g}], got "
+                              f"{marker_height_m!r}")
+        if marker_offset_m is not None and not (finite_number(marker_offset_m)
+                                                and abs(marker_offset_m) <= MARKER_OFFSET_MAX_M):
+            raise ConfigError(f"marker_offset_m: expected metres in [-{MARKER_OFFSET_MAX_M:g}, "
+                              f"{MARKER_OFFSET_MAX_M:g}], got {marker_offset_m!r}")
+        if calibration.camera_xyz is not None:
+            which = f"field calibration {calibration.path}" if calibration.path else "field calibration"
+            check_camera_clearance(calibration.camera_xyz, marker_height_m, f"{which}: camera_xyz")
         self.calibration, self.field = calibration, field or FieldParams()
         self.reader = FrameReader(capture, live=live, name=name)
         self.name = name
