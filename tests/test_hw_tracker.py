@@ -245,8 +245,10 @@ def test_missing_camera(tmp_path):
     write_field_calibration(cal, calibrate_from_markers(draw(), FIELD))
     with pytest.raises(DeviceLostError, match="cannot be opened"):
         open_tracker(f"overhead:{tmp_path}/nothing.avi?calib={cal}")
-    for bad in ("inf", "0", "nan"):  # checked before any camera is opened
-        with pytest.raises(ConfigError, match="timeout: expected a finite number of seconds > 0"):
+    # Checked before any camera is opened: 3e6 s overflowed OpenCV's milliseconds, 0.0001 s became 0 ms, its default.
+    for bad in ("inf", "0", "nan", "3e6", "0.0001", "x"):
+        with pytest.raises(ConfigError, match=rf"^--tracker: timeout: expected seconds in \[0.001, 3600\], "
+                                              rf"got '{bad}'$"):
             open_tracker(f"overhead:{tmp_path}/nothing.avi?calib={cal}&timeout={bad}")
 
 

@@ -57,6 +57,14 @@ def test_url_selection():
     ("serial://dev/ttyUSB0", "device path"),
     ("lirc:///run/lircd?remote=a b", "'remote'"),
     ("lirc:///run/lircd?timeout=0", "'timeout'"),
+    # Bounded: 1e10 s overflowed the clock's deadline arithmetic (a traceback), and an hour is already no time-out.
+    ("socket://127.0.0.1:1?timeout=1e10", "'timeout': expected seconds in [0.001, 3600], got '1e10'"),
+    ("serial:///dev/ttyUSB0?timeout=0.0001", "'timeout': expected seconds in [0.001, 3600]"),
+    ("serial:///dev/ttyUSB0?retry_delay=1e10", "'retry_delay': expected seconds in [0.001, 3600]"),
+    ("serial:///dev/ttyUSB0?boot_wait=nan", "'boot_wait': expected seconds in [0.001, 3600]"),
+    ("dry:?repeat=7200", "'repeat': expected seconds in [0.001, 3600]"),
+    ("serial:///dev/ttyUSB0?retries=101", "'retries': expected a whole number in [0, 100], got '101'"),
+    ("lirc-dev:///dev/lirc0?retries=-1", "'retries': expected a whole number in [0, 100]"),
     ("lirc://", "socket path"),
     ("lirc://localhost", "host and port"),
     ("usb:///dev/ttyUSB0", "scheme"),
@@ -66,6 +74,14 @@ def test_url_selection():
 def test_bad_urls_name_the_field(url, field):
     with pytest.raises(ValueError, match=re.escape(field)):
         open_transmitter(url)
+
+
+def test_send_with_a_huge_timeout_is_one_line_naming_it(capsys):
+    from tasks.hardware.cli import main
+
+    assert main(["send", "stop", "--robot", "socket://127.0.0.1:1?timeout=1e10"]) == 2
+    err = capsys.readouterr().err
+    assert err == ("error: socket URL parameter 'timeout': expected seconds in [0.001, 3600], got '1e10'\n"), err
 
 
 def test_dry_records_and_refuses_unknown_commands():

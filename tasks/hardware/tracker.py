@@ -53,6 +53,7 @@ from tasks.field import FieldParams
 from tasks.hardware import markers
 from tasks.hardware.errors import ConfigError, DeviceLostError, PerceptionError
 from tasks.hardware.perception import Measurement
+from tasks.hardware.transmitters import seconds
 from tasks.perception.detect import ColorRange
 from tasks.rules import ball_event
 
@@ -335,7 +336,7 @@ def open_capture(source: int | str, *, timeout_s: float = 5.0, size: tuple[int, 
     (w, h) is asked of a camera (an index or a device): a driver opens one at its own default otherwise (OpenCV's V4L2
     backend at 640x480, whatever the camera can do); a file or stream gives the size it holds."""
     src: int | str = int(source) if isinstance(source, str) and source.isdigit() else source
-    ms = int(timeout_s * 1000)
+    ms = max(1, round(timeout_s * 1000))  # 0 ms would be OpenCV's default, not no wait
     params = [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, ms, cv2.CAP_PROP_READ_TIMEOUT_MSEC, ms]
     with _opencv_errors_only():
         cap = cv2.VideoCapture(src, cv2.CAP_FFMPEG, params) if "://" in str(src) else cv2.VideoCapture(src)
@@ -659,6 +660,9 @@ def parse_tracker_spec(spec: str) -> tuple[str, dict[str, Any]]:
                 if key not in _SPEC_KEYS:
                     raise ConfigError(f"--tracker {spec!r}: unknown parameter {key!r}; expected one of "
                                       f"{', '.join(_SPEC_KEYS)}")
+                if key == "timeout":  # the links' rule for seconds; OpenCV takes it in whole milliseconds
+                    params[key] = seconds(f"--tracker: {key}", value)
+                    continue
                 try:
                     params[key] = _SPEC_KEYS[key](value)
                 except ValueError:
@@ -684,8 +688,6 @@ def open_tracker(spec: str, *, field: FieldParams | None = None, capture: Any = 
         spec_key[arg] = key
         if key in params:
             kw[arg] = params[key]
-    if "timeout" in params and not 0 < params["timeout"] < math.inf:
-        raise ConfigError(f"--tracker: timeout: expected a finite number of seconds > 0, got {params['timeout']!r}")
     try:  # the values' checks are the tracker's, made before the camera is opened
         OverheadTracker(None, calib, live=False, field=field, **kw)
     except ConfigError as e:

@@ -657,23 +657,33 @@ def _params(scheme: str, query: str, allowed: dict[str, Callable[[str, str], Any
     return out
 
 
-def _positive_float(field: str, value: str) -> float:
+# What a link's seconds (timeout, retry_delay, boot_wait, repeat) may be: from a millisecond, the finest time-out
+# OpenCV's captures take (in whole milliseconds; the overhead tracker's timeout shares the bound), to an hour. Longer
+# is a typo, and a huge one overflowed the clock's deadline arithmetic. Reconnect tries are bounded likewise.
+SECONDS_MIN, SECONDS_MAX = 0.001, 3600.0
+RETRIES_MAX = 100
+
+
+def seconds(field: str, value: str) -> float:
+    """`value` as seconds in [SECONDS_MIN, SECONDS_MAX], or ConfigError naming `field`."""
+    expected = f"expected seconds in [{SECONDS_MIN:g}, {SECONDS_MAX:g}], got {value!r}"
     try:
         x = float(value)
     except ValueError:
-        raise ConfigError(f"{field}: expected a positive number, got {value!r}") from None
-    if not x > 0 or x == float("inf"):
-        raise ConfigError(f"{field}: expected a positive number, got {value!r}")
+        raise ConfigError(f"{field}: {expected}") from None
+    if not SECONDS_MIN <= x <= SECONDS_MAX:  # nan fails too
+        raise ConfigError(f"{field}: {expected}")
     return x
 
 
 def _count(field: str, value: str) -> int:
+    expected = f"expected a whole number in [0, {RETRIES_MAX}], got {value!r}"
     try:
         n = int(value)
     except ValueError:
-        raise ConfigError(f"{field}: expected a whole number >= 0, got {value!r}") from None
-    if n < 0:
-        raise ConfigError(f"{field}: expected a whole number >= 0, got {value!r}")
+        raise ConfigError(f"{field}: {expected}") from None
+    if not 0 <= n <= RETRIES_MAX:
+        raise ConfigError(f"{field}: {expected}")
     return n
 
 
@@ -704,8 +714,8 @@ def _duty(field: str, value: str) -> int:
 
 
 SCHEMES = ("serial", "socket", "rfc2217", "lirc-dev", "lirc", "dry")
-_LINK = {"timeout": _positive_float, "retries": _count, "boot_wait": _positive_float, "retry_delay": _positive_float}
-_EVERY_LINK = {"repeat": _positive_float}  # how the executor holds a command, whatever carries it (Transmitter.repeat_every_s)
+_LINK = {"timeout": seconds, "retries": _count, "boot_wait": seconds, "retry_delay": seconds}
+_EVERY_LINK = {"repeat": seconds}  # how the executor holds a command, whatever carries it (Transmitter.repeat_every_s)
 
 
 def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
@@ -744,8 +754,8 @@ def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
         return scheme, parts.path, _params(scheme, parts.query, {"duty_cycle": _duty, "retries": _count,
                                                                  **_EVERY_LINK})
     if scheme == "lirc":
-        params = _params(scheme, parts.query, {"remote": _name, "timeout": _positive_float, "retries": _count,
-                                               "retry_delay": _positive_float, **_EVERY_LINK})
+        params = _params(scheme, parts.query, {"remote": _name, "timeout": seconds, "retries": _count,
+                                               "retry_delay": seconds, **_EVERY_LINK})
         if parts.netloc:
             try:
                 host, port = parts.hostname, parts.port
