@@ -35,20 +35,27 @@ def test_new_files_get_the_umask_permissions(tmp_path, umask):
 
 
 def test_file_and_folder_are_fsynced(tmp_path, monkeypatch):
-    synced = []
-    real = os.fsync
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
 
-    def spy(fd):
-        synced.append(stat.S_ISDIR(os.fstat(fd).st_mode))
-        return real(fd)
+    def fsync(fd):
+        events.append("fsync folder" if stat.S_ISDIR(os.fstat(fd).st_mode) else "fsync file")
+        return real_fsync(fd)
 
-    monkeypatch.setattr(os, "fsync", spy)
+    def replace(src, dst):
+        events.append("rename")
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    monkeypatch.setattr(os, "replace", replace)
+    # The file's data before its new name, and the folder after the rename: a folder synced before it would not hold
+    # the new name after a power cut.
     atomic.write_bytes(tmp_path / "f.bin", b"1")
-    assert synced == [False, True]  # the file's data first, then the folder holding the new name
-    synced.clear()
+    assert events == ["fsync file", "rename", "fsync folder"]
+    events.clear()
     with atomic.replacing(tmp_path / "g.png") as tmp:
         tmp.write_bytes(b"2")
-    assert synced == [False, True]
+    assert events == ["fsync file", "rename", "fsync folder"]
 
 
 def test_a_failed_write_keeps_the_old_file_and_leaves_no_temp(tmp_path):

@@ -18,6 +18,7 @@ from imitq.envs import adapt
 from imitq.experiment import ExperimentConfig, run_episode, run_experiment
 from imitq.features import FeatureSet
 from imitq.q import ActionMap, LinearQ
+from imitq.replay import EncodedEpisode, Episode, reverse_replay
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_imitq_toys import GridSoccerEnv, PlannerTeacher, chain_spec, grid_spec, grid_state, planner_episodes  # noqa: E402
@@ -323,6 +324,26 @@ def test_ii_and_iv_learn_from_the_same_first_36_episodes_of_a_larger_teacher_set
     ii, iv = (Agent(SPEC, setup_config(s), episodes, seed=0) for s in ("ii", "iv"))
     assert [t.episode for t in ii.teacher] == episodes[:36]
     assert [t.episode for t in iv.memory] == episodes[:36]
+
+
+def test_setup_ii_replays_every_teacher_episode_reversed_in_dataset_order_after_each_episode():
+    # Setup ii's after-episode step is, exactly, one reversed replay of each teacher episode, first to last (§5, §7.1),
+    # and nothing of its own.
+    episodes = planner_episodes(5)
+    agent = Agent(SPEC, setup_config("ii"), episodes, seed=0)
+    rng = np.random.default_rng(3)
+    agent.q.W[...] = rng.normal(size=agent.q.W.shape)
+    in_order, reversed_order = (build_q(SPEC, setup_config("ii")) for _ in range(2))
+    in_order.W[...] = reversed_order.W[...] = agent.q.W
+    own = Episode(rng.uniform(SPEC.low, SPEC.high, (4, SPEC.dim)), [0, 1, 2], [-1.0, -1.0, 999.0], True)
+    agent.after_episode(EncodedEpisode.build(own, agent.q))
+    for t in agent.teacher:
+        reverse_replay(in_order, t, agent.config.gamma, agent.config.eta)
+    for t in reversed(agent.teacher):
+        reverse_replay(reversed_order, t, agent.config.gamma, agent.config.eta)
+    np.testing.assert_array_equal(agent.q.W, in_order.W)
+    assert not np.allclose(agent.q.W, reversed_order.W)  # the order matters, so the check above tells them apart
+    assert len(agent.memory) == 0
 
 
 def test_callbacks_are_called(tmp_path, teacher_episodes):

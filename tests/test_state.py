@@ -25,6 +25,8 @@ def test_hand_computed_values():
     assert v["right_post_angle"] == pytest.approx(math.atan2(-2.25, -0.75))
     assert v["sqrt_ball_dist"] == pytest.approx(1.0) and v["sqrt_goal_dist"] == pytest.approx(1.5)
     assert v["ball_goal_dist"] == pytest.approx(math.hypot(2.25, 1.0))
+    # the direction from the ball to the goal, egocentric: ball (1, 0), goal (0, -2.25) in the robot's frame
+    assert v["ball_goal_angle"] == pytest.approx(math.atan2(-2.25, -1.0))
     assert v["goal_aperture"] == pytest.approx(2 * math.atan2(0.75, 2.25))
     assert v["approach_angle"] == pytest.approx(math.atan2(-2.25, -1.0))
 

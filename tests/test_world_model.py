@@ -35,6 +35,21 @@ def test_odometry_is_the_readme_primitive_table():
         assert (100 * sd[0], 100 * sd[1], math.degrees(sd[2])) == pytest.approx((dxs, dys, dyaws), abs=0.051)
 
 
+def test_odometry_is_what_the_simulated_primitives_do():
+    # The table is the motion model of every belief; measured again here, from 10 random starts per primitive, each
+    # mean must agree with it within 4 of the table's standard errors and the table's rounding (1 mm, 0.1 deg).
+    from tasks.calibrate import measure_primitives
+    from tasks.gait import ACTION_NAMES
+
+    measured = measure_primitives(10, seed=0)
+    assert measured["falls"] == 0
+    for action, (mean, sd) in PRIMITIVE_ODOMETRY.items():
+        got = np.asarray(measured["primitives"][ACTION_NAMES[action]]["mean"])  # cm, cm, deg
+        want = np.array([100 * mean[0], 100 * mean[1], math.degrees(mean[2])])
+        tol = 4 * np.array([100 * sd[0], 100 * sd[1], math.degrees(sd[2])]) / math.sqrt(10) + 0.1
+        assert np.all(np.abs(got - want) <= tol), (ACTION_NAMES[action], got, want, tol)
+
+
 def test_the_filter_converges_on_noisy_post_measurements():
     rng = np.random.default_rng(0)
     wm = WorldModel()
@@ -91,6 +106,68 @@ def test_a_ball_beside_the_walk_is_not_pushed():
     before = wm.ball.copy()
     wm.update(odometry=WALK_FORWARD)
     np.testing.assert_allclose(wm.ball, before)
+
+
+def test_a_ball_inside_the_walks_corridor_is_pushed_to_the_toes():
+    # The corridor is the feet's outer edges plus the ball's radius (`foot_half_width`): a ball 7.5 cm off the
+    # centre line, in front of the feet, is swept ahead of the toes, keeping its place across them.
+    wm = WorldModel()
+    p = wm.params
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0))
+    y = 0.75 * p.foot_half_width
+    wm.update(ball_ego=(0.15, y))
+    wm.update(odometry=WALK_FORWARD)
+    ego = wm.ball_ego()
+    assert ego[0] == pytest.approx(p.toe_x + p.push_ahead, abs=1e-9)
+    assert ego[1] == pytest.approx(y, abs=1e-9)
+
+
+def test_a_ball_fix_inside_the_feet_is_moved_to_the_toes():
+    # A state constraint: the ball cannot overlap the robot, so a fix under the feet is put just ahead of the toes.
+    wm = WorldModel()
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0))
+    wm.update(ball_ego=(0.06, 0.0))
+    ego = wm.ball_ego()
+    assert ego[0] == pytest.approx(wm.params.toe_x + wm.field.ball_radius, abs=1e-9)
+    assert ego[1] == pytest.approx(0.0, abs=1e-9)
+
+
+def _ball_fix_gate_distance(wm: WorldModel, ego_x: float) -> float:
+    """How far along x a fix at ego (ego_x, 0) may lie from the estimate and still pass the ball's 99.9 % gate, for a
+    belief whose pose is exact: the chi-square quantile of 2 degrees of freedom, -2 ln(0.001), over the estimate's and
+    the fix's variance (`ball_sd` + `ball_sd_per_m` x range)."""
+    sd = wm.params.ball_sd + wm.params.ball_sd_per_m * ego_x
+    return math.sqrt(-2 * math.log(0.001) * (wm.ball_cov[0, 0] + sd**2))
+
+
+@pytest.mark.parametrize("factor, accepted", [(0.97, True), (1.03, False)])
+def test_the_ball_gate_is_the_99_9_percent_ellipse(factor, accepted):
+    wm = WorldModel()
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0))
+    wm.pose_cov = np.eye(3) * 1e-12  # the pose known exactly: only the ball's and the fix's spread count
+    for _ in range(5):
+        wm.update(ball_ego=(0.4, 0.0))
+    before = wm.ball.copy()
+    # the fix at x0 + d must be d from the estimate with the fix's own range: solve d = gate(x0 + d) by iteration
+    x0, d = float(wm.ball_ego()[0]), 0.1
+    for _ in range(50):
+        d = factor * _ball_fix_gate_distance(wm, x0 + d)
+    wm.update(ball_ego=(x0 + d, 0.0))
+    assert (wm.rejections == 0) == accepted
+    assert np.array_equal(wm.ball, before) != accepted
+
+
+def test_an_uncertain_pose_widens_the_ball_gate():
+    # The pose's uncertainty moves a fix's field position too, so a lost robot believes a ball 30 cm from its estimate
+    # where a localised one refuses it as a false detection.
+    for pose_sd, accepted in ((0.01, False), (0.3, True)):
+        wm = WorldModel()
+        wm.reset(robot_pose=(-0.6, 0.0, 0.0))
+        for _ in range(5):
+            wm.update(ball_ego=(0.4, 0.0))
+        wm.pose_cov = np.diag([pose_sd**2, pose_sd**2, math.radians(2.0) ** 2])
+        wm.update(ball_ego=(0.7, 0.0))
+        assert (wm.rejections == 0) == accepted, pose_sd
 
 
 def test_localisation_recovers_from_a_kidnapped_pose():
