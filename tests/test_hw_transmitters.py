@@ -193,6 +193,26 @@ def test_lirc_sends_every_command_as_send_once(lircd):
     assert lircd.commands == [f"SEND_ONCE ROBOSAPIEN {name} 0" for name in ir.COMMANDS]
 
 
+def test_every_backend_takes_every_link_keyword(lircd, tmp_path):
+    """The link settings are make_robot_env's keywords whatever the URL: a backend drops those it has no use for."""
+    from tasks.hardware import make_robot_env
+    from tasks.hardware.errors import exit_status
+    from tasks.hardware.transmitters import LINK_KW, LircDevTransmitter
+    from tests.test_hw_links import FakeLircIoctl
+
+    link = dict(zip(LINK_KW, (0.5, 1, 0.01, 0.2), strict=True))
+    dev = tmp_path / "lirc0"
+    dev.write_bytes(b"")
+    with open_transmitter(f"lirc://{lircd.path}", **link) as tx:
+        assert isinstance(tx, LircTransmitter) and (tx.timeout, tx.retries, tx.retry_delay) == (0.5, 1, 0.01)
+    with open_transmitter(f"lirc-dev://{dev}", ioctl=FakeLircIoctl(), **link) as tx:
+        assert isinstance(tx, LircDevTransmitter) and tx.retries == 1
+    assert isinstance(open_transmitter("dry:", **link), DryTransmitter)
+    with pytest.raises(DeviceLostError, match="cannot connect to lircd") as info:  # not a TypeError for boot_wait
+        make_robot_env(f"lirc://{tmp_path}/nowhere", boot_wait=3, retries=0)
+    assert exit_status(info.value) == 3
+
+
 def test_lirc_refusal_is_command_refused(lircd):
     with open_transmitter(f"lirc://{lircd.path}?remote=OTHER") as tx:
         with pytest.raises(CommandRefusedError, match='unknown remote: "OTHER"'):

@@ -34,11 +34,10 @@ from tasks.hardware.errors import (
 from tasks.hardware.executor import ACTIONS, ActionExecutor, emergency_stop_all
 from tasks.hardware.ir import COMMANDS, STOP
 from tasks.hardware.perception import EmulatorPerception, Measurement, OperatorConsole, PerceptionSource
-from tasks.hardware.transmitters import Transmitter, open_transmitter
+from tasks.hardware.transmitters import LINK_KW, Transmitter, open_transmitter
 
 _EXECUTOR_KW = ("hold_s", "pause_s", "repeat_every_s", "watchdog_s", "keepalive_s", "clock", "sleep", "handle_signals")
 _ENV_KW = ("field", "time_limit_s", "max_age_s", "fallback")
-_TRANSMITTER_KW = ("timeout", "retries", "retry_delay", "boot_wait")
 
 
 def make_robot_env(url: str, *, task: str = "scoring_test", perception: PerceptionSource | str | None = None,
@@ -64,14 +63,15 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
     `tasks.hardware.calibrate.load_odometry`), the motion model of the world model made by default; without it the
     model's own table, which leaves a robot that walks or turns other than the model believed off by the difference.
     Other keywords: executor `hold_s, pause_s, repeat_every_s, watchdog_s, keepalive_s, clock, sleep, handle_signals`;
-    environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`.
+    environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`
+    (`transmitters.LINK_KW`; a backend without a use for one, such as a dry run or lircd's boot wait, drops it).
     """
     from tasks.hardware.robot_env import TASKS, RobotEnv
 
-    unknown = sorted(set(kw) - set(_EXECUTOR_KW) - set(_ENV_KW) - set(_TRANSMITTER_KW))
+    unknown = sorted(set(kw) - set(_EXECUTOR_KW) - set(_ENV_KW) - set(LINK_KW))
     if unknown:
         raise TypeError(f"make_robot_env: unknown keyword(s) {unknown}; expected some of "
-                        f"{sorted(_EXECUTOR_KW + _ENV_KW + _TRANSMITTER_KW)}")
+                        f"{sorted(_EXECUTOR_KW + _ENV_KW + LINK_KW)}")
     if task not in TASKS:
         raise ConfigError(f"task: expected one of {list(TASKS)}, got {task!r}")
     if speedup is not None and not (isinstance(speedup, int | float) and speedup > 0):
@@ -86,7 +86,7 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
     if table is not None and not made:  # before the link opens: bad input moves nothing
         raise ConfigError("odometry: it is the motion model of the world model that make_robot_env makes for a head "
                           "camera (perception='camera:...'); give your own WorldModel its odometry instead")
-    transmitter = _SharedLink.open(url, **{k: kw[k] for k in _TRANSMITTER_KW if k in kw})
+    transmitter = _SharedLink.open(url, **{k: kw[k] for k in LINK_KW if k in kw})
     executor = None
     opened: list[Any] = []
     try:

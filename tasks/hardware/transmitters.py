@@ -154,11 +154,7 @@ class _Reconnecting(Transmitter):
 class DryTransmitter(Transmitter):
     """Sends nothing: logs each command and appends it to `sent` (tests, rehearsals)."""
 
-    def __init__(self, url: str = "dry:", *, clock: Callable[[], float] = time.monotonic, **link: Any) -> None:
-        # Link settings (timeout, retries, ...) mean nothing without a link; they are accepted so URLs can be swapped.
-        unknown = sorted(set(link) - {"timeout", "retries", "retry_delay", "boot_wait"})
-        if unknown:
-            raise TypeError(f"DryTransmitter: unknown keyword(s) {unknown}")
+    def __init__(self, url: str = "dry:", *, clock: Callable[[], float] = time.monotonic) -> None:
         self.url = url
         self.sent: list[str] = []
         self.times: list[float] = []
@@ -555,12 +551,8 @@ class LircDevTransmitter(Transmitter):
     """
 
     def __init__(self, path: str, *, duty_cycle: int = 33, retries: int = 1, url: str = "",
-                 ioctl: Callable[[int, int, bytes], bytes] | None = None, **link: Any) -> None:
-        # The kernel blocks in write() until the frame is out; link time-outs mean nothing here and are accepted so
-        # that URLs can be swapped.
-        unknown = sorted(set(link) - {"timeout", "retry_delay", "boot_wait"})
-        if unknown:
-            raise TypeError(f"LircDevTransmitter: unknown keyword(s) {unknown}")
+                 ioctl: Callable[[int, int, bytes], bytes] | None = None) -> None:
+        # The kernel blocks in write() until the frame is out: the link's time-outs mean nothing here.
         self.url = url or f"lirc-dev://{path}"
         self.path, self.duty_cycle, self.retries = path, duty_cycle, retries
         if ioctl is None:
@@ -713,9 +705,26 @@ def _duty(field: str, value: str) -> int:
     return n
 
 
-SCHEMES = ("serial", "socket", "rfc2217", "lirc-dev", "lirc", "dry")
-_LINK = {"timeout": seconds, "retries": _count, "boot_wait": seconds, "retry_delay": seconds}
+# The link settings, declared once with how a URL's value is read: every backend is opened with those it has, from
+# its URL or from keywords (`open_transmitter`, `make_robot_env`).
+LINK = {"timeout": seconds, "retries": _count, "retry_delay": seconds, "boot_wait": seconds}
+LINK_KW = tuple(LINK)
+# Each scheme's URL parameters: a bridge link has them all, lircd no boot (it is up or not), the kernel's device only
+# its write retries, and a dry run none.
+URL_PARAMS: dict[str, dict[str, Callable[[str, str], Any]]] = {
+    "serial": {"baud": _baud, **LINK},
+    "socket": dict(LINK),
+    "rfc2217": {"baud": _baud, **LINK},
+    "lirc-dev": {"duty_cycle": _duty, "retries": _count},
+    "lirc": {"remote": _name, **{k: LINK[k] for k in ("timeout", "retries", "retry_delay")}},
+    "dry": {},
+}
+SCHEMES = tuple(URL_PARAMS)
 _EVERY_LINK = {"repeat": seconds}  # how the executor holds a command, whatever carries it (Transmitter.repeat_every_s)
+
+
+def _scheme_params(scheme: str, query: str) -> dict[str, Any]:
+    return _params(scheme, query, {**URL_PARAMS[scheme], **_EVERY_LINK})
 
 
 def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
@@ -727,7 +736,7 @@ def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
     parts = urlsplit(url)
     scheme = parts.scheme.lower()
     if scheme == "dry":
-        return scheme, "", _params(scheme, parts.query, dict(_EVERY_LINK))
+        return scheme, "", _scheme_params(scheme, parts.query)
     if scheme == "serial":
         if parts.netloc and not parts.path:
             port = parts.netloc  # serial://COM3 (Windows)
@@ -736,7 +745,7 @@ def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
                               "serial:///dev/ttyUSB0 or serial://COM3")
         else:
             port = parts.path
-        return scheme, port, _params(scheme, parts.query, {"baud": _baud, **_LINK, **_EVERY_LINK})
+        return scheme, port, _scheme_params(scheme, parts.query)
     if scheme in ("socket", "rfc2217"):
         try:
             host, port_number = parts.hostname, parts.port
@@ -744,18 +753,14 @@ def parse_url(url: str) -> tuple[str, str | tuple[str, int], dict[str, Any]]:
             raise ConfigError(f"{scheme} URL {url!r}: port: {e}") from None
         if not host or port_number is None or parts.path not in ("", "/"):
             raise ConfigError(f"{scheme} URL {url!r}: expected {scheme}://HOST:PORT, e.g. {scheme}://192.168.4.1:7777")
-        params = _params(scheme, parts.query, {**({"baud": _baud} if scheme == "rfc2217" else {}), **_LINK,
-                                               **_EVERY_LINK})
-        return scheme, f"{scheme}://{parts.netloc}", params
+        return scheme, f"{scheme}://{parts.netloc}", _scheme_params(scheme, parts.query)
     if scheme == "lirc-dev":
         if parts.netloc or not parts.path:
             raise ConfigError(f"lirc-dev URL {url!r}: the device path goes after 'lirc-dev://', e.g. "
                               "lirc-dev:///dev/lirc0")
-        return scheme, parts.path, _params(scheme, parts.query, {"duty_cycle": _duty, "retries": _count,
-                                                                 **_EVERY_LINK})
+        return scheme, parts.path, _scheme_params(scheme, parts.query)
     if scheme == "lirc":
-        params = _params(scheme, parts.query, {"remote": _name, "timeout": seconds, "retries": _count,
-                                               "retry_delay": seconds, **_EVERY_LINK})
+        params = _scheme_params(scheme, parts.query)
         if parts.netloc:
             try:
                 host, port = parts.hostname, parts.port
@@ -783,9 +788,13 @@ def _did_you_mean(url: str) -> str:
 
 
 def open_transmitter(url: str, **overrides: Any) -> Transmitter:
-    """Open the transmitter a URL names; keyword overrides (e.g. `timeout=0.5`) win over URL parameters."""
+    """Open the transmitter a URL names; keyword overrides (e.g. `timeout=0.5`) win over URL parameters.
+
+    A link setting (LINK_KW) that the URL's backend has no use for (a dry run's time-out, lircd's boot wait) is
+    dropped, so that code written for one URL runs with another; other keywords go to the backend (a dry run's
+    `clock`)."""
     scheme, address, params = parse_url(url)
-    params.update(overrides)
+    params.update({k: v for k, v in overrides.items() if k not in LINK or k in URL_PARAMS[scheme]})
     repeat = params.pop("repeat", None)
     tx: Transmitter
     if scheme == "dry":
