@@ -265,10 +265,6 @@ def test_the_rerun_docstring_gives_the_default_repeats():
     assert f"[--repeats {parser_default}]" in textwrap.dedent(module.__doc__)
 
 
-if __name__ == "__main__":
-    sys.exit(pytest.main([__file__, "-q"]))
-
-
 def test_the_teacher_replay_diagnosis_can_leave_out_the_shared_state_features(monkeypatch):
     """The README cites the replay without the state-only features all actions share: the flag must reach the Q."""
     import numpy as np
@@ -298,3 +294,7 @@ def test_the_variation_primitives_benchmark_prints_every_case_against_nominal(ca
     lines = capsys.readouterr().out.splitlines()
     assert len(lines) == 1 + len(module.CASES)
     assert lines[1].startswith("nominal") and lines[1].count("(1.00x)") == 4
+
+
+if __name__ == "__main__":
+    sys.exit(pytest.main([__file__, "-q"]))
