@@ -65,3 +65,22 @@ def test_a_broken_pipe_of_a_link_is_no_reader_gone(monkeypatch, capsys):
     monkeypatch.setattr(cli, "_codes", link_breaks)
     assert cli.main(["codes"], stdout=io.StringIO()) == 2
     assert capsys.readouterr().err == "error: [Errno 32] Broken pipe\n"
+
+
+def test_the_emulator_s_cameras_render_without_mujoco_gl_set(tmp_path):
+    """On a machine without a display MuJoCo's default GL (GLFW) fails at the first frame with a traceback: the
+    command line picks offscreen EGL, as imitq does, where MUJOCO_GL is not set."""
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+    proc = subprocess.Popen([sys.executable, "-m", "tasks.hardware", "emulator", "--cameras", "127.0.0.1:0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=ROOT, env=env, text=True)
+    try:
+        lines = []
+        for line in proc.stderr:  # the cameras' line comes once the first frames are rendered and served
+            lines.append(line)
+            if "cameras at" in line:
+                break
+    finally:
+        proc.terminate()
+        rest = proc.communicate(timeout=60)[1]
+    err = "".join(lines) + rest
+    assert "cameras at http://127.0.0.1:" in err and "Traceback" not in err, err

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import os
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
@@ -421,8 +422,6 @@ def _reader_gone(stream: TextIO) -> int:
     that the interpreter's last flush of what is still buffered raises nothing, and nothing is said (the reader took
     what it wanted). Status 1 (this command line's "stopped", here by the reader): not 0, as a command that SIGPIPE
     ends is not (the shells' 141), so a pipeline under `set -o pipefail` knows the output was cut short."""
-    import os
-
     with contextlib.suppress(AttributeError, OSError, ValueError):  # a stream without a file descriptor (a test's)
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, stream.fileno())
@@ -434,6 +433,9 @@ def main(argv: list[str] | None = None, *, stdin: TextIO | None = None, stdout: 
          prog: str = "imitq hardware") -> int:
     """Run a subcommand; returns the exit status (module doc: 2 bad input, 3 hardware fault, 1 operator stop). `prog`
     is the command as the user typed it, for the usage lines."""
+    # The emulator's cameras render offscreen: without a display MuJoCo's default (GLFW) fails with a traceback. As
+    # `imitq` does, before anything imports mujoco (nothing here has yet).
+    os.environ.setdefault("MUJOCO_GL", "egl")
     stdin = stdin if stdin is not None else sys.stdin
     out = stdout if stdout is not None else sys.stdout
     parser = _parser(prog)
