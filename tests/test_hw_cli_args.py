@@ -57,6 +57,16 @@ def test_codes_into_a_closed_pipe_says_nothing(tmp_path):
     assert (done.returncode, done.stderr) == (1, "")
 
 
+def test_codes_into_head_exits_0_however_stdout_is_buffered():
+    """`codes | head -1`: the table goes into the pipe in one write, so head finds it there and the status does not
+    depend on which process runs first (written line by line, unbuffered, it was 1 about as often as 0)."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    line = f"{sys.executable} -m tasks.hardware codes | head -1 >/dev/null; echo ${{PIPESTATUS[0]}}"
+    statuses = [subprocess.run(["bash", "-c", line], capture_output=True, text=True, cwd=ROOT, env=env,
+                               timeout=120).stdout.strip() for _ in range(5)]
+    assert statuses == ["0"] * 5
+
+
 def test_a_broken_pipe_of_a_link_is_no_reader_gone(monkeypatch, capsys):
     # A socket's or a device's BrokenPipeError is a fault to report, not stdout's reader leaving.
     def link_breaks(stdout):

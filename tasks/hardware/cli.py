@@ -11,8 +11,8 @@
     python -m tasks.hardware.cli battery --run DIR [--swapped]  # a learning run's robot time since the last swap
 
 Exit status: 0 done, 2 bad input (a URL, an option, a file; one line naming it), 3 a hardware fault (the device, the
-link, the camera; STOP has been sent where a transmitter was open), 1 stopped by the operator (or by the reader of its
-output, gone before the end: `codes | head -1`, quietly).
+link, the camera; STOP has been sent where a transmitter was open), 1 stopped by the operator (Ctrl-C too), or
+quietly by the reader of its output, gone before a write (`codes | head -1` finds the table in the pipe: 0).
 """
 
 from __future__ import annotations
@@ -383,10 +383,15 @@ def _markers(args: argparse.Namespace, stdout: TextIO) -> int:
 
 
 def _codes(stdout: TextIO) -> int:
+    lines = []
     for name, code in ir.COMMANDS.items():
         timings = ir.encode(code)
-        stdout.write(f"{name:14s} {code:#04x}  {ir.frame_duration_us(timings) / 1000:5.2f} ms  "
+        lines.append(f"{name:14s} {code:#04x}  {ir.frame_duration_us(timings) / 1000:5.2f} ms  "
                      f"{' '.join(map(str, timings))}\n")
+    # One write, under a pipe's buffer: a reader that stops after a line (`codes | head -1`) finds the table in the
+    # pipe, and the exit status is 0 however stdout is buffered (line by line under PYTHONUNBUFFERED it was 0 or 1 by
+    # which process ran first).
+    stdout.write("".join(lines))
     return 0
 
 
