@@ -300,6 +300,29 @@ def _teaching_so_far(out: Path, conditions: dict[str, Any]) -> Any:
     return Teaching(episodes, info["attempts"])
 
 
+def _check_rerun_outside(args: argparse.Namespace, run_dir: Path, out: Path) -> None:
+    """CliError where teach's --rerun file (resolved as the recorder resolves it, under `run_dir`) lies inside the
+    dataset folder `out`, which the save replaces whole and refuses to replace once it holds more than a dataset."""
+    if not getattr(args, "rerun", None):
+        return
+    try:
+        from imitq.recording import target_path
+    except ImportError:
+        return  # the recorder says that --rerun is not available
+    path = target_path(args.rerun, run_dir)
+    if path is not None and path.resolve().is_relative_to(out.resolve()):
+        raise CliError(f"--rerun {args.rerun}: the recording would be written inside --out {out}, which holds the "
+                       "teacher dataset alone; give a path beside it (e.g. --rerun teach.rrd)")
+
+
+def _aside(out: Path) -> Path:
+    """A new folder beside `out` (`out`.kept, .kept2, ...) for recorded episodes that `out` can no longer take."""
+    k = 1
+    while (aside := out.with_name(f"{out.name}.kept{'' if k == 1 else k}")).exists():
+        k += 1
+    return aside
+
+
 def cmd_teach(args: argparse.Namespace) -> int:
     from imitq.dataset import TeacherDataError, check_replaceable, save_teacher_dataset
     from imitq.teaching import Teaching, TeachingError, record_teacher_episodes
@@ -315,22 +338,33 @@ def cmd_teach(args: argparse.Namespace) -> int:
         raise CliError(f"--out: {out} holds {kept_info['n_episodes']} of {kept_info['wanted']} teacher episodes kept "
                        "from an interrupted teach: --resume goes on from them (to record anew, delete it or choose "
                        "another --out)")
+    # A teaching run is a recording of its own, apart from earlier ones in the folder (a resumed one too), written
+    # beside the dataset: inside it, the recording would make the folder more than a dataset, which the save refuses.
+    rerun_dir = out.parent if out.parent != Path("") else Path(".")
+    _check_rerun_outside(args, rerun_dir, out)
     so_far = _teaching_so_far(out, conditions) if args.resume else Teaching()
     kept = len(so_far.episodes)
     train_env = _env(args, "training")  # before the keyboard teacher takes the terminal: a bad --robot leaves it as it was
     env_ids = (None, None) if args.robot else _sim_ids()
 
-    def save() -> None:
+    def save_to(path: Path) -> None:
         eps = so_far.episodes
-        save_teacher_dataset(out, eps, description=count(len(eps), f"successful {args.teacher} teacher episode"),
+        save_teacher_dataset(path, eps, description=count(len(eps), f"successful {args.teacher} teacher episode"),
                              info={**conditions, "attempts": so_far.attempts, "wanted": args.episodes},
                              env_id=env_ids[0], eval_env_id=env_ids[1], env_kwargs=env_kwargs)
+
+    def save() -> None:
+        try:
+            save_to(out)
+        except TeacherDataError as exc:  # --out changed under the recording: the episodes go to a folder of their own
+            save_to(aside := _aside(out))
+            raise CliError(f"--out: {exc}; kept the {count(len(so_far.episodes), 'teacher episode')} recorded in "
+                           f"{aside} instead (teach --out {aside} --resume goes on from them)") from exc
 
     teacher, started = None, []
     try:
         teacher = _world("keyboard_teacher") if args.teacher == "keyboard" else _hand_coded()
-        # A teaching run is a recording of its own, apart from earlier ones in the folder (a resumed one too).
-        callbacks = _recorder(args, out.parent if out.parent != Path("") else Path("."), resumable=False)
+        callbacks = _recorder(args, rerun_dir, resumable=False)
         for cb in callbacks:
             cb.on_run_start({"command": "teach", "episodes": args.episodes}, out.parent)
             started.append(cb)

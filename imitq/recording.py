@@ -137,12 +137,19 @@ def _blueprint(world_logger: Any, series: Sequence[str] = (), *, curves: bool = 
     return rrb.Blueprint(root, collapse_panels=True)
 
 
+def target_path(target: str, run_dir: Path) -> Path | None:
+    """The .rrd path that `target` names (a relative one under `run_dir`), before any part number is added; None for
+    a viewer (`spawn`, `serve`). Nothing is made."""
+    if not target.endswith(".rrd"):
+        return None
+    path = Path(target).expanduser()
+    return path if path.is_absolute() else Path(run_dir) / path
+
+
 def _resolve_rrd(target: str, run_dir: Path) -> tuple[Path, list[Path]]:
     """The .rrd file to write for `target`, creating its folder, and the earlier parts beside it; never overwrites an
     earlier recording."""
-    path = Path(target).expanduser()
-    if not path.is_absolute():
-        path = Path(run_dir) / path
+    path = target_path(target, run_dir)
     # A resumed run keeps the earlier file and writes the next part; both share the run's recording id, so the viewer
     # shows them as one recording.
     try:
