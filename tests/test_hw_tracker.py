@@ -243,8 +243,13 @@ def test_a_video_file_through_videocapture(tmp_path, calib):
 def test_missing_camera(tmp_path):
     cal = tmp_path / "field.json"
     write_field_calibration(cal, calibrate_from_markers(draw(), FIELD))
-    with pytest.raises(DeviceLostError, match="cannot be opened"):
+    # A video file that is not there is a path mistyped (2), as a missing snapshot is; a camera not there is a fault.
+    with pytest.raises(ConfigError, match="nothing.avi': no such file") as info:
         open_tracker(f"overhead:{tmp_path}/nothing.avi?calib={cal}")
+    assert exit_status(info.value) == 2
+    with pytest.raises(DeviceLostError, match="camera '/dev/video57': cannot be opened") as info:
+        open_tracker(f"overhead:/dev/video57?calib={cal}")
+    assert exit_status(info.value) == 3
     # Checked before any camera is opened: 3e6 s overflowed OpenCV's milliseconds, 0.0001 s became 0 ms, its default.
     for bad in ("inf", "0", "nan", "3e6", "0.0001", "x"):
         with pytest.raises(ConfigError, match=rf"^--tracker: timeout: expected seconds in \[0.001, 3600\], "

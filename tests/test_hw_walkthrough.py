@@ -96,10 +96,14 @@ def test_head_camera_measure_with_no_camera_is_a_hardware_fault(tmp_path, capsys
     calib = tmp_path / "calib.json"
     calib.write_text(json.dumps({"image_size": [640, 480],
                                  "camera_matrix": [[520.0, 0, 320], [0, 520.0, 240], [0, 0, 1]]}))
-    assert main(["measure", "--camera", str(tmp_path / "no_such_video.avi"), "--calib", str(calib),
-                 "--frames", "1"]) == 3
+    assert main(["measure", "--camera", "/dev/video57", "--calib", str(calib), "--frames", "1"]) == 3
     err = capsys.readouterr().err
     assert err.startswith("hardware error: camera ") and err.count("\n") == 1, err
+    # A video file that is not there is a path mistyped: bad input, as python -m tasks.hardware has it.
+    assert main(["measure", "--camera", str(tmp_path / "no_such_video.avi"), "--calib", str(calib),
+                 "--frames", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: camera ") and "no such file" in err and err.count("\n") == 1, err
 
 
 def test_markers_into_a_file_names_the_option(tmp_path, capsys):
@@ -426,6 +430,15 @@ def test_a_camera_source_that_is_a_file_or_folder_opencv_cannot_read_is_bad_inpu
                                  "camera_matrix": [[520.0, 0, 320], [0, 520.0, 240], [0, 0, 1]]}))
     assert head_camera(["measure", "--camera", str(script), "--calib", str(calib), "--frames", "1"]) == 2
     assert capfd.readouterr().err == f"error: camera {str(script)!r}: not an image or video file OpenCV can read\n"
+
+
+def test_calibrate_field_on_a_video_file_that_is_not_there_is_bad_input(tmp_path, capsys):
+    from tasks.hardware import cli
+
+    nope = tmp_path / "nope.mp4"
+    assert cli.main(["calibrate-field", "--camera", str(nope), "--out", str(tmp_path / "field.json")]) == 2
+    assert capsys.readouterr().err.startswith(f"error: camera {str(nope)!r}: no such file")
+    assert not (tmp_path / "field.json").exists()
 
 
 def test_calibrate_field_refuses_a_camera_position_in_centimetres(tmp_path, capsys):

@@ -345,14 +345,18 @@ def open_capture(source: int | str, *, timeout_s: float = 5.0, size: tuple[int, 
         cap.set(cv2.CAP_PROP_FRAME_HEIGHT, size[1])
     if not cap.isOpened():
         cap.release()
-        # A file or folder the operator named is bad input (2); only a device or stream that does not answer is a
-        # hardware fault (3). A device node is no regular file, so a camera that is unplugged or in use stays a fault.
+        # A file or folder the operator named, there or not, is bad input (2); only a live source (a camera index or
+        # device, a stream) that does not answer is a hardware fault (3): a camera unplugged or in use. An image
+        # sequence's pattern (frame_%03d.png) names no one file, so it cannot be said to be missing.
         path = Path(str(source))
         if not is_live(source):
             if path.is_dir():
                 raise ConfigError(f"camera {source!r}: is a folder, not an image or video file")
             if path.is_file():
                 raise ConfigError(f"camera {source!r}: not an image or video file OpenCV can read")
+            if "%" not in path.name:
+                raise ConfigError(f"camera {source!r}: no such file (a camera is an index such as 0 or a "
+                                  "/dev/video* device, a stream a URL)")
         raise DeviceLostError(f"camera {source!r}: cannot be opened (no such device, file or stream, or in use)")
     return cap
 
