@@ -35,6 +35,14 @@ def test_an_emulator_seed_numpy_would_refuse_is_argparses_line(seed, capsys):
     assert f"error: argument --seed: expected a whole number in [0, 4294967295], got '{seed}'" in err
 
 
+@pytest.mark.parametrize("tolerance", ["1.5", "1", "0", "-0.2", "nan", "x"])
+def test_an_emulator_hold_tolerance_out_of_range_is_argparses_line_naming_the_option(tolerance, capsys):
+    assert cli.main(["emulator", "--hold-tolerance", tolerance]) == 2
+    err = capsys.readouterr().err
+    assert f"error: argument --hold-tolerance: expected a number in (0, 1), got '{tolerance}'" in err, err
+    assert err.count("\n") == 1
+
+
 class _ClosedPipe(io.StringIO):
     def write(self, text: str) -> int:
         raise BrokenPipeError(32, "Broken pipe")

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
+import math
 import os
 import sys
 from pathlib import Path
@@ -27,7 +28,9 @@ from typing import TYPE_CHECKING, TextIO
 
 from robosapien_io.args import ENV_SEED, Parser, int_at_least, number_in, positive_number
 from tasks.hardware import ir
+from tasks.hardware.emulator import HOLD_TOLERANCE, PERCEPTIONS
 from tasks.hardware.errors import EXIT_BAD_INPUT, EXIT_OPERATOR, HardwareError, OperatorAbort, exit_status, missing_package
+from tasks.hardware.executor import HOLD_S
 
 if TYPE_CHECKING:
     from tasks.variation import Variation
@@ -45,6 +48,17 @@ def _marker_px(text: str) -> int:
     value = int_at_least(1)(text)
     if value < 6:
         raise argparse.ArgumentTypeError(f"expected at least 6 pixels (one per cell of the 6-cell marker), got {text!r}")
+    return value
+
+
+def _hold_tolerance(text: str) -> float:
+    """--hold-tolerance: a fraction in (0, 1), as the emulator takes it (at 1 a STOP at once would still walk)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value < 1:  # nan fails too
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
     return value
 
 
@@ -77,10 +91,11 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     e = sub.add_parser("emulator", help="serve the IR bridge protocol on a pty, the robot simulated in MuJoCo")
     e.add_argument("--speedup", type=positive_number, default=1.0, help="robot seconds per wall second (default 1)")
     e.add_argument("--seed", type=ENV_SEED, default=0, help="the simulation's seed (default 0)")
-    e.add_argument("--perception", choices=("pose", "ego"), default="pose",
+    e.add_argument("--perception", choices=PERCEPTIONS, default=PERCEPTIONS[0],
                    help="serve the robot pose and ball (pose) or egocentric ball and posts (ego)")
     e.add_argument("--fov", type=positive_number, default=None, help="ego: the ball is unseen beyond this field of view, deg")
-    e.add_argument("--hold-tolerance", type=positive_number, default=0.5, help="accepted relative error of a 3.2 s hold")
+    e.add_argument("--hold-tolerance", type=_hold_tolerance, default=HOLD_TOLERANCE,
+                   help=f"accepted relative error of a {HOLD_S:g} s hold, in (0, 1) (default {HOLD_TOLERANCE:g})")
     e.add_argument("--listen", metavar="HOST:PORT", default=None,
                    help="serve on a TCP port (socket://HOST:PORT, as the Wi-Fi bridge) instead of a pty")
     e.add_argument("--cameras", metavar="HOST:PORT", default=None,

@@ -60,6 +60,8 @@ from tasks.hardware.transmitters import EMULATOR_NAME, ERR, MAX_LINE, NO_CODE, P
 log = logging.getLogger(__name__)
 
 IDENTITY = f"{EMULATOR_NAME} {PROTOCOL_VERSION}"
+PERCEPTIONS = ("pose", "ego")  # what PERCEIVE serves: the robot's pose and the ball, or what a head camera would see
+HOLD_TOLERANCE = 0.5  # the relative error of a hold that still runs a macro action; a fraction in (0, 1)
 SIM_OUTCOMES = {None: "none", "success": "success", "failure": "failure", "fall": "fall", "timeout": "none"}
 # The sketch's own refusals, word for word: the emulator stands in for the board, so a host must see what a board says.
 TOO_LONG = f"{ERR} too-long"
@@ -85,10 +87,10 @@ class DmControlBackend:
     egocentric ball and posts (from `tasks.state.compute_state`), the ball left out beyond `fov_deg`.
     """
 
-    def __init__(self, seed: int = 0, *, perception: str = "pose", fov_deg: float | None = None,
+    def __init__(self, seed: int = 0, *, perception: str = PERCEPTIONS[0], fov_deg: float | None = None,
                  cameras: Any = None, **task_kwargs: Any) -> None:
-        if perception not in ("pose", "ego"):
-            raise ValueError(f"perception: expected 'pose' or 'ego', got {perception!r}")
+        if perception not in PERCEPTIONS:
+            raise ValueError(f"perception: expected one of {', '.join(map(repr, PERCEPTIONS))}, got {perception!r}")
         if fov_deg is not None and not 0 < fov_deg <= 360:
             raise ValueError(f"fov_deg: expected a number in (0, 360], got {fov_deg!r}")
         self.seed, self.perception, self.fov_deg, self._task_kwargs = seed, perception, fov_deg, task_kwargs
@@ -167,7 +169,7 @@ class Emulator:
     """The bridge protocol and the emulated robot's timing, independent of any wire (see `PtyServer`)."""
 
     def __init__(self, backend: SimBackend, *, speedup: float = 1.0, hold_s: float = HOLD_S,
-                 hold_tolerance: float = 0.5, clock: Callable[[], float] = time.monotonic,
+                 hold_tolerance: float = HOLD_TOLERANCE, clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep) -> None:
         if not speedup > 0:
             raise ValueError(f"speedup: expected a positive number, got {speedup!r}")
