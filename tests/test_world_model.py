@@ -519,3 +519,18 @@ def test_two_false_post_pairs_at_unrelated_places_do_not_relocalise():
             wm.update(odometry=a)
             truth = _move(truth, a, rng)
     assert np.hypot(*(wm.pose[:2] - truth[:2])) < 0.05 and abs(wm.pose[2] - truth[2]) < math.radians(3)
+
+
+@pytest.mark.parametrize("start", ["known", "unknown"])
+def test_two_posts_measured_at_one_place_are_refused_not_an_error(start):
+    # A detector that labels one blob as both posts gives no fix (the posts stand a goal's width apart), whether the
+    # heading is known or the pair would start the pose.
+    wm = WorldModel()
+    wm.reset(robot_pose=(-0.6, 0.0, 0.0) if start == "known" else None)
+    pose, cov = wm.pose.copy(), wm.pose_cov.copy()
+    wm.update(left_post_ego=(2.8, 0.1), right_post_ego=(2.8, 0.1))
+    np.testing.assert_array_equal(wm.pose, pose)
+    np.testing.assert_array_equal(wm.pose_cov, cov)
+    assert wm.rejections == 1
+    wm.update(own_left_post_ego=(-1.7, 0.2), own_right_post_ego=(-1.7, 0.2))
+    assert wm.rejections == 2

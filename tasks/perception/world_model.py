@@ -82,6 +82,7 @@ WALK_FORWARD = 0
 # circle of this robot's turn (`WorldModel.ready_turns_max`: 11 of the model's 32.5 degrees). Action indices are
 # tasks.gait.ACTION_NAMES' (tests/test_world_model.py).
 READY_TURN = 3
+_SAME_PLACE_M = 1e-6  # two posts measured closer than this are one blob taken for both
 _GATE_2D = 13.82  # chi-square, 2 degrees of freedom, 99.9 %
 _GATE_3D = 16.27  # chi-square, 3 degrees of freedom, 99.9 %
 _GATE_4D = 18.47  # chi-square, 4 degrees of freedom, 99.9 %
@@ -317,6 +318,11 @@ class WorldModel:
             goals.append(("own_goal", ("own_left_post_ego", "own_right_post_ego"), self.own_posts))
         for goal, names, landmarks in goals:
             posts = [(z[n], m) for n, m in zip(names, landmarks, strict=True) if n in z]
+            if len(posts) == 2 and np.hypot(*(posts[0][0] - posts[1][0])) < _SAME_PLACE_M:
+                # One blob labelled as both posts (the posts stand a goal's width apart): neither is a fix, and the
+                # pair would fix no heading.
+                self.rejections += 1
+                continue
             if posts:
                 self._update_posts(posts, goal)
         if "line_points_ego" in z and self.params.field_lines and len(z["line_points_ego"]):
