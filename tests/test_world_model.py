@@ -116,10 +116,12 @@ def test_a_ball_inside_the_walks_corridor_is_pushed_to_the_toes():
     wm.reset(robot_pose=(-0.6, 0.0, 0.0))
     y = 0.75 * p.foot_half_width
     wm.update(ball_ego=(0.15, y))
+    across = wm.ball_ego()[1]  # the fix, fused with the prior
+    assert across == pytest.approx(y, abs=0.001)
     wm.update(odometry=WALK_FORWARD)
     ego = wm.ball_ego()
     assert ego[0] == pytest.approx(p.toe_x + p.push_ahead, abs=1e-9)
-    assert ego[1] == pytest.approx(y, abs=1e-9)
+    assert ego[1] == pytest.approx(across, abs=1e-9)
 
 
 def test_a_ball_fix_inside_the_feet_is_moved_to_the_toes():
