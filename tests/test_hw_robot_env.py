@@ -461,3 +461,13 @@ def test_the_ready_phase_gives_up_after_a_full_circle_of_the_robots_turn_and_a_k
     env, tx = _env(Scripted(M()), task="training")  # no world model: the measurement is all there is
     env.reset()
     assert env.ready_turns == 0 and "turn_left" not in tx.sent
+
+
+def test_the_robot_s_rewards_and_time_limit_are_the_simulation_s():
+    """robot_env spells them again (tasks.soccer loads MuJoCo, which the robot's side does without): held equal here."""
+    from tasks import soccer
+    from tasks.hardware import robot_env
+
+    assert robot_env.TIME_LIMIT_S == soccer.TIME_LIMIT and robot_env.STEP_REWARD == soccer.STEP_REWARD
+    assert robot_env.EVENT_REWARD == {"success": soccer.SUCCESS_REWARD, "failure": soccer.FAILURE_REWARD,
+                                      "fall": soccer.FALL_REWARD}

@@ -66,14 +66,15 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
     environment `field, time_limit_s, max_age_s, fallback`; transmitter `timeout, retries, retry_delay, boot_wait`
     (`transmitters.LINK_KW`; a backend without a use for one, such as a dry run or lircd's boot wait, drops it).
     """
-    from tasks.hardware.robot_env import TASKS, RobotEnv
+    from tasks import TASK_NAMES
+    from tasks.hardware.robot_env import RobotEnv
 
     unknown = sorted(set(kw) - set(_EXECUTOR_KW) - set(_ENV_KW) - set(LINK_KW))
     if unknown:
         raise TypeError(f"make_robot_env: unknown keyword(s) {unknown}; expected some of "
                         f"{sorted(_EXECUTOR_KW + _ENV_KW + LINK_KW)}")
-    if task not in TASKS:
-        raise ConfigError(f"task: expected one of {list(TASKS)}, got {task!r}")
+    if task not in TASK_NAMES:
+        raise ConfigError(f"task: expected one of {list(TASK_NAMES)}, got {task!r}")
     if speedup is not None and not (isinstance(speedup, int | float) and speedup > 0):
         raise ConfigError(f"speedup: expected a positive number, got {speedup!r}")
     from tasks.hardware import sources

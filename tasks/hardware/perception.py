@@ -25,6 +25,7 @@ import sys
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Protocol, TextIO, runtime_checkable
 
+from tasks.actions import ACTION_DURATION
 from tasks.hardware.errors import OperatorQuit, PerceptionError
 
 # The robot environment's outcome names are the simulation's (tasks/soccer.py), plus "none" for "nothing happened".
@@ -263,8 +264,8 @@ class EmulatorPerception:
         if rejected > self._rejected:
             self._rejected = rejected
             raise PerceptionError(
-                f"emulator ignored an action held {last_hold:.2f} s (robot time) instead of about 3.2 s: do the speed-ups "
-                "of the emulator and of the robot environment match?")
+                f"emulator ignored an action held {last_hold:.2f} s (robot time) instead of about {ACTION_DURATION:g} s: "
+                "do the speed-ups of the emulator and of the robot environment match?")
         try:
             return Measurement(**data)
         except (TypeError, ValueError) as e:

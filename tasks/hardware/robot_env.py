@@ -35,6 +35,7 @@ import dm_env
 import numpy as np
 from dm_env import specs
 
+from tasks import TASK_NAMES
 from tasks.field import FieldParams
 from tasks.hardware.errors import EmergencyStop, PerceptionError
 from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor, action_name
@@ -44,7 +45,8 @@ from tasks.perception.posts import pose_from_posts, post_positions
 from tasks.rules import ball_event
 from tasks.state import STATE_DIM, compute_state
 
-TASKS = ("scoring_test", "training")
+# The simulation's rewards and time limit (tasks/soccer.py): spelt again here because tasks.soccer loads MuJoCo, which
+# the robot's side does without; a test holds them equal.
 TIME_LIMIT_S = 300.0
 STEP_REWARD = -1.0
 EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
@@ -57,8 +59,8 @@ class RobotEnv(dm_env.Environment):
                  field: FieldParams | None = None, time_limit_s: float = TIME_LIMIT_S,
                  max_age_s: float = 3 * MACRO_ACTION_S, fallback: PerceptionSource | None = None,
                  owns_transmitter: bool = True, world_model: Any = None) -> None:
-        if task not in TASKS:
-            raise ValueError(f"task: expected one of {list(TASKS)}, got {task!r}")
+        if task not in TASK_NAMES:
+            raise ValueError(f"task: expected one of {list(TASK_NAMES)}, got {task!r}")
         if not time_limit_s > 0:
             raise ValueError(f"time_limit_s: expected a positive number, got {time_limit_s!r}")
         if not max_age_s >= 0:
