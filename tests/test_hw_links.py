@@ -804,3 +804,17 @@ def test_a_url_s_repeat_reaches_the_executor_of_a_robot_env():
             env.close()
     sends = [line for line in emulator.received if line.startswith("SEND")]
     assert sends[:4] == ["SEND 86"] * 4 and sends[4] == "SEND 8E"  # 3.2 s held, re-sent every 0.8 s
+
+
+def test_the_guide_s_one_action_check_of_a_wifi_bridge_walks_once():
+    """Over socket:// the bridge stops the robot when `send` hangs up: the guide's step 4 holds a whole action over
+    one connection instead. Its command, run against the emulator on a TCP port, is one walk_forward."""
+    import sys
+
+    guide = (Path(transmitters.__file__).parent / "README.md").read_text()
+    command = re.search(r'`python -c "(from tasks\.hardware import\s+ActionExecutor.*?)"`', guide, re.S).group(1)
+    emulator = Emulator(Steps(), speedup=1.0)
+    with TcpServer(emulator) as server:
+        code = re.sub(r"\s+", " ", command).replace("socket://ADDRESS:7777", server.url)
+        subprocess.run([sys.executable, "-c", code], check=True, timeout=60, cwd=Path(transmitters.__file__).parents[2])
+    assert emulator.backend.actions == [0] and emulator.rejected_holds == 0
