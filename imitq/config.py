@@ -39,7 +39,10 @@ class AgentConfig:
                         "iv + own-episode replay with the memory starting as the teacher episodes",
                         choices=tuple(SETUPS))
     gamma: float = option(0.98, "discount factor", low=0.0, high=1.0, low_open=True)
-    eta: float = option(0.2, "step size of eq. 4: one update moves Q(s, a) by eta * delta", low=0.0, low_open=True)
+    # At most 1: a step of 1 moves Q(s, a) onto its target; a larger one overshoots it, and at 2 or more each update
+    # leaves Q(s, a) at least as far from its target as it was, so the weights grow without bound.
+    eta: float = option(0.2, "step size of eq. 4: one update moves Q(s, a) by eta * delta (1: onto the target)",
+                        low=0.0, high=1.0, low_open=True)
     epsilon: float = option(0.0, "epsilon-greedy exploration", low=0.0, high=1.0)
     symmetry: bool = option(True, "the mirror symmetry: one turn head for both turns, forward/backward learned on "
                             "one half of the state space")

@@ -295,11 +295,14 @@ def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_acti
             raise TeacherDataError(f"{p}: episode {k} has observations {obs.shape} for {n} actions")
         if not np.all(np.isfinite(obs)):
             raise TeacherDataError(f"{p}: episode {k} has non-finite observations")
+        rewards = np.asarray(ep.rewards, np.float64)
+        if not np.all(np.isfinite(rewards)):  # a replay of them would make the weights NaN or inf
+            raise TeacherDataError(f"{p}: episode {k} has non-finite rewards")
         term = np.asarray(ep.terminations, dtype=bool)
         outcome, meta = _per_episode_meta(ep, legacy, k)
         if successful_only and outcome not in (None, "success"):
             continue
-        episodes.append(Episode(obs, np.asarray(ep.actions, dtype=np.int64), np.asarray(ep.rewards, np.float64),
+        episodes.append(Episode(obs, np.asarray(ep.actions, dtype=np.int64), rewards,
                                 bool(term[-1]) if n else False, source="teacher", outcome=outcome, meta=meta))
     if not episodes:
         raise TeacherDataError(f"{p}: the dataset holds no usable episodes")

@@ -357,6 +357,16 @@ class ResumeRefused(ValueError):
         super().__init__(f"{cfg_path}: cannot resume, the configuration differs in {described(differences)}")
 
 
+class Diverged(ValueError):
+    """The weights became NaN or inf in `trial`: the run stops before that trial is written, so the folder keeps its
+    last finite checkpoint."""
+
+    def __init__(self, run_dir: Path, trial: int, agent: AgentConfig):
+        self.run_dir, self.trial = run_dir, trial
+        super().__init__(f"{run_dir}: the weights became non-finite (NaN or inf) in trial {trial} (eta {agent.eta:g}, "
+                         f"gamma {agent.gamma:g}), so the run stopped; the folder keeps {count(trial, 'completed trial')}")
+
+
 class RunExists(FileExistsError):
     """A new run asked into a folder that holds one already; `run_dir` for a caller's own wording of what to do."""
 
@@ -501,6 +511,8 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
                 })
                 _call(callbacks, "on_episode_end", trial, kind, ep_index, res.outcome, res.ret, res.n_actions,
                       res.duration_s, prog.success_rate)
+            if not np.all(np.isfinite(agent.q.W)):  # not written: a resume would go on from NaN or inf weights
+                raise Diverged(run_dir, trial, config.agent)
             # metrics first, then the checkpoint that says they are complete: a crash in between only repeats a trial
             atomic.write_csv(run_dir / "metrics.csv", METRICS_FIELDS, rows)
             arrays, ameta = agent.state_dict()

@@ -78,7 +78,7 @@ def test_every_option_is_declared_with_help_and_checked_in_one_place():
         assert f.metadata.get("help"), path  # the flag's help text comes from the field
     with pytest.raises(ValueError, match=r"resolution_3d must be a number in \[1, 30\], got 0"):
         AgentConfig(features=__import__("imitq.features").features.FeatureConfig(resolution_3d=0))
-    with pytest.raises(ValueError, match=r"eta must be a finite number > 0, got -1"):
+    with pytest.raises(ValueError, match=r"eta must be a number in \(0, 1\], got -1"):
         setup_config("iv", eta=-1.0)
 
 
@@ -118,7 +118,7 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--gamma", "1.5"], r"gamma must be a number in \(0, 1\]"),
     (["train", "--setup", "i", "--gamma", "nan"], r"gamma must be a number in \(0, 1\]"),
     (["train", "--setup", "i", "--eta", "abc"], "--eta expects a number"),
-    (["train", "--setup", "i", "--eta", "0"], "eta must be a finite number > 0"),
+    (["train", "--setup", "i", "--eta", "0"], r"eta must be a number in \(0, 1\]"),
     (["train", "--setup", "i", "--epsilon", "-0.1"], r"epsilon must be a number in \[0, 1\]"),
     (["reproduce", "--step-norm", "l2"], "unrecognized arguments: --step-norm"),
     (["reproduce", "--resolution-2d", "0"], r"features.resolution_2d must be a number in \[1, 100\], got 0"),

@@ -64,3 +64,60 @@ def test_a_save_that_fails_keeps_the_episodes_beside_out_in_one_line(tmp_path, c
     assert f"kept the 1 teacher episode recorded in {aside} instead (teach --out {aside} --resume" in err, err
     assert len(load_teacher_episodes(aside)) == 1 and teacher_info(aside)["attempts"] == 1
     assert (out / "notes.txt").read_text() == "mine"
+
+
+# -- a run whose values blow up ----------------------------------------------------------------------------------------
+@pytest.mark.parametrize("eta", ["3", "2", "1.0001", "1e300"])
+def test_eta_beyond_one_is_refused_by_its_flag(capsys, eta):
+    """The normalised step moves Q(s, a) by eta * delta: beyond 1 it overshoots the target, from 2 on it diverges
+    (eta 1e300 had finished exit 0 with a policy of NaN that evaluate then refused)."""
+    from imitq.cli import build_parser
+
+    with pytest.raises(SystemExit) as exc:  # the parser alone: a value it took would not start a run here
+        build_parser().parse_args(["train", "--setup", "i", "--eta", eta])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument --eta: eta must be a number in (0, 1], got {float(eta)!r}" in err, err
+
+
+def test_eta_one_moves_q_onto_its_target():
+    from imitq.config import setup_config
+
+    assert setup_config("i", eta=1.0).eta == 1.0
+
+
+def test_a_teacher_with_non_finite_rewards_is_refused_when_read(tmp_path):
+    from imitq.dataset import TeacherDataError, load_teacher_episodes, save_teacher_dataset
+    from imitq.replay import Episode
+
+    path = tmp_path / "t"
+    save_teacher_dataset(path, [_episode(), Episode(np.zeros((3, 27)), np.zeros(2, int), np.array([-1.0, np.inf]),
+                                                    True, source="teacher", outcome="success")],
+                         info={"teacher": "scripted"})
+    with pytest.raises(TeacherDataError, match=r"t: episode 1 has non-finite rewards"):
+        load_teacher_episodes(path, state_dim=27)
+
+
+def test_weights_that_become_non_finite_stop_the_run_before_the_trial_is_written(tmp_path, capsys, monkeypatch):
+    """One line, exit 2; the folder keeps the last finite checkpoint (trial 0), and writes no policy of NaN."""
+    import json
+
+    from imitq.agent import Agent
+
+    after = Agent.after_episode
+
+    def poisoned(self, item):
+        after(self, item)
+        if item.episode.meta.get("trial") == 1:
+            self.q.W[0, 0] = np.nan
+
+    monkeypatch.setattr(Agent, "after_episode", poisoned)
+    run = tmp_path / "run"
+    assert main(["-q", "train", "--setup", "i", "--trials", "3", "--out", str(run)]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert (f"{run}: the weights became non-finite (NaN or inf) in trial 1 (eta 0.2, gamma 0.98), so the run stopped; "
+            "the folder keeps 1 completed trial") in err, err
+    assert json.loads((run / "checkpoint.json").read_text())["trials_done"] == 1
+    assert len((run / "metrics.csv").read_text().splitlines()) == 3  # the header and trial 0's two episodes
+    assert not (run / "policy.npz").exists()
