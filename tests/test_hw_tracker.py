@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -334,8 +335,12 @@ def test_bad_source_specs_fail_before_any_device_is_opened(tmp_path):
     from tasks.hardware import make_robot_env
 
     for kw, what in (({"tracker": "overhead:0"}, "calib=FILE"), ({"perception": "camera:0"}, "camera:DEVICE"),
-                     ({"tracker": "webcam:0"}, "--tracker: expected one of camera:..., overhead:...")):
-        with pytest.raises(ConfigError, match=what):
+                     ({"tracker": "webcam:0"}, "--tracker: expected one of camera:..., overhead:..."),
+                     # A typo in the head camera's parameters is named, not read as part of the file's name.
+                     ({"perception": "camera:http://h:1/head.mjpg?calib=head.json&x=1"},
+                      "unknown parameter 'x'; the head camera takes calib=FILE only"),
+                     ({"perception": "camera:0?calib=a.json&calib=b.json"}, "parameter 'calib' given twice")):
+        with pytest.raises(ConfigError, match=re.escape(what)):
             make_robot_env(f"serial://{tmp_path}/ttyNOPE", **kw)  # no DeviceLostError: the spec is checked first
 
 

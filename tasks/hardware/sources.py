@@ -16,6 +16,7 @@ import os
 import sys
 import tempfile
 from typing import Any, TextIO
+from urllib.parse import parse_qsl
 
 from tasks.field import FieldParams
 from tasks.hardware.errors import ConfigError, OperatorQuit, missing_package
@@ -47,8 +48,15 @@ def check_spec(spec: str, option: str) -> None:
 
 def _camera_spec(spec: str) -> tuple[str, str]:
     device, _, query = spec[len("camera:"):].rpartition("?")
-    key, _, calib = query.partition("=")
-    if not device or key != "calib" or not calib:
+    pairs = parse_qsl(query, keep_blank_values=True)
+    unknown = [key for key, _ in pairs if key != "calib"]
+    if device and unknown:  # a typo, refused by name as the tracker's are (it had become part of the file's name)
+        raise ConfigError(f"--perception {spec!r}: unknown parameter {unknown[0]!r}; the head camera takes calib=FILE "
+                          "only")
+    if len(pairs) > 1:
+        raise ConfigError(f"--perception {spec!r}: parameter 'calib' given twice")
+    calib = pairs[0][1] if pairs else ""
+    if not device or not calib:
         raise ConfigError(f"--perception {spec!r}: expected camera:DEVICE?calib=FILE (a camera calibration from "
                           "python -m tasks.perception.real calibrate)")
     return device, calib
