@@ -54,6 +54,15 @@ def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence
     plan: dict[tuple[str, float], tuple[int, int]] = {(s, FIG2_GAMMA): (seeds, trials) for s in setups}
     for g in extra_gammas(setups, gammas):
         plan[("iv", g)] = (seeds if gamma_seeds is None else gamma_seeds, trials if gamma_trials is None else gamma_trials)
+    # A folder is named by the discount's %g (6 significant digits): two discounts that print alike would share
+    # their runs' folders, the second refused as a different configuration after the first had run.
+    named: dict[str, float] = {}
+    for setup, gamma in plan:
+        other = named.setdefault(_config_name(setup, gamma), gamma)
+        if other != gamma:
+            raise ValueError(f"gammas {other!r} and {gamma!r} would share the run folders "
+                             f"{_config_name(setup, gamma)}_seed*: give discounts that differ within 6 significant "
+                             "digits")
     jobs = []
     for (setup, gamma), (n_seeds, n_trials) in plan.items():
         agent = agent_config(setup, preset, {**over, "gamma": gamma})
@@ -61,8 +70,13 @@ def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence
             cfg = ExperimentConfig(agent=agent, trials=n_trials, seed=seed, window=window, teacher_data=teacher_data,
                                    env_kwargs=dict(env_kwargs or {}), label=f"{setup}/g{gamma:g}/s{seed}")
             jobs.append({"config": cfg.to_json(), "spec": spec_json,
-                         "run_dir": str(out / "runs" / f"setup-{setup}_gamma{gamma:g}_seed{seed}")})
+                         "run_dir": str(out / "runs" / f"{_config_name(setup, gamma)}_seed{seed}")})
     return jobs
+
+
+def _config_name(setup: str, gamma: float) -> str:
+    """The run folders' name of a (setup, gamma) of the grid, before its `_seed<k>`."""
+    return f"setup-{setup}_gamma{gamma:g}"
 
 
 def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: dict[str, Any] | None = None,

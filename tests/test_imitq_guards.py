@@ -121,3 +121,18 @@ def test_weights_that_become_non_finite_stop_the_run_before_the_trial_is_written
     assert json.loads((run / "checkpoint.json").read_text())["trials_done"] == 1
     assert len((run / "metrics.csv").read_text().splitlines()) == 3  # the header and trial 0's two episodes
     assert not (run / "policy.npz").exists()
+
+
+# -- reproduce: the grid's folders --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("setups, gammas, clash", [(["i"], ["0.97", "0.9700001"], "0.97 and 0.9700001"),
+                                                    (["iv"], ["0.98000001"], "0.98 and 0.98000001")])
+def test_gammas_that_name_the_same_run_folder_are_refused_naming_them(tmp_path, capsys, setups, gammas, clash):
+    """Run folders are named by the discount's %g: 0.97 and 0.9700001 had shared one, the second run refused after
+    the first had played ("give the grid another --out")."""
+    out = tmp_path / "rpg"
+    argv = ["-q", "reproduce", "--setups", *setups, "--gammas", *gammas, "--seeds", "1", "--trials", "1", "--out", str(out)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert f"gammas {clash} would share the run folders setup-iv_gamma0.9" in err, err
+    assert not out.exists()
