@@ -18,7 +18,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from tasks.behaviors import HandCodedPolicy  # noqa: E402
 from tasks.hardware import make_robot_env  # noqa: E402
 from tasks.hardware.emulator import DmControlBackend  # noqa: E402
-from tasks.hardware.errors import DeviceLostError, exit_status  # noqa: E402
+from tasks.hardware.errors import ConfigError, DeviceLostError, exit_status  # noqa: E402
 from tasks.hardware.rig import EmulatedRig  # noqa: E402
 from tasks.hardware.sim_cameras import SimCameras  # noqa: E402
 from tasks.hardware.tracker import load_field_calibration, open_tracker  # noqa: E402
@@ -88,6 +88,53 @@ def test_a_stream_that_stops_is_a_hardware_fault(rig):
         env.close()
     sends = [line for line in rig.emulator.received if line.startswith("SEND")]
     assert sends[-1] == "SEND 8E"  # the robot was stopped
+
+
+class _Counted:
+    """A capture whose release is recorded."""
+
+    def __init__(self, cap, released: list) -> None:
+        self.cap, self._released = cap, released
+
+    def release(self) -> None:
+        self._released.append(self)
+        self.cap.release()
+
+    def __getattr__(self, name: str):
+        return getattr(self.cap, name)
+
+
+def test_environments_on_one_camera_share_its_stream(rig, monkeypatch):
+    """The learner's training and scoring environments on one `--tracker` spec: a webcam refuses a second streaming
+    handle, so the camera is opened once, and released with the last environment (and after an open that failed)."""
+    import tasks.hardware.tracker as tracker
+
+    opened, released = [], []
+    real = tracker.open_capture
+
+    def counting(*args, **kw):
+        opened.append(_Counted(real(*args, **kw), released))
+        return opened[-1]
+
+    monkeypatch.setattr(tracker, "open_capture", counting)
+    spec = rig.tracker_spec()
+    training = make_robot_env(rig.url, tracker=spec, watchdog_s=None)
+    scoring = make_robot_env(rig.url, tracker=spec, watchdog_s=None)
+    try:
+        assert len(opened) == 1
+        training.reset()
+        training.close()
+        assert not released  # the scoring environment still measures with it
+        assert scoring.reset().observation["state"].shape == (27,)
+    finally:
+        training.close()
+        scoring.close()
+    assert released == opened
+    # A later source that fails to open leaves nothing of the earlier one open.
+    with pytest.raises(ConfigError, match="nowhere.json"):
+        make_robot_env(rig.url, tracker=spec, perception=f"camera:{rig.camera_url('head')}?calib=nowhere.json",
+                       watchdog_s=None)
+    assert len(opened) == 2 and released == opened
 
 
 @pytest.mark.slow

@@ -103,7 +103,7 @@ def make_robot_env(url: str, *, task: str = "scoring_test", perception: Percepti
         # A source object alone keeps its own resets (tests, custom set-ups); named sources and the tracker do not.
         for spec in (tracker, perception if isinstance(perception, str) or tracker is not None else None):
             if spec is not None:
-                opened.append(sources.open_source(spec, field=field) if isinstance(spec, str) else spec)
+                opened.append(sources.SharedSource.open(spec, field=field) if isinstance(spec, str) else spec)
         if opened:
             measured = opened[0] if len(opened) == 1 else sources.Merged(opened)
             emulated = getattr(transmitter, "is_emulator", False)

@@ -6,7 +6,7 @@
 `ResetBy` lets one party set up each episode (the emulator's RESET, or the operator told where to put the ball) while
 the cameras measure, so nobody types during an episode. `Merged` combines several sources' measurements piece by piece
 (the first source that measured a piece wins; a fall or an event from any source counts) until a filter fusing them
-takes its place.
+takes its place. `SharedSource` opens each spec once in a process, for all the environments that measure with it.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ import dataclasses
 import os
 import sys
 import tempfile
+import threading
 from typing import Any, TextIO
 from urllib.parse import parse_qsl
 
@@ -80,6 +81,45 @@ def open_source(spec: str, *, field: FieldParams | None = None) -> PerceptionSou
         return CameraSource(device, calib, field=field)
     except CameraConfigError as e:
         raise ConfigError(str(e)) from None
+
+
+class SharedSource:
+    """One opened source per spec (and field) in a process, shared by reference count and closed with its last user.
+
+    The learner measures its training and its scoring environment with the same camera, and a webcam refuses a second
+    streaming handle. The two take turns episode by episode, so the source's per-episode state (its `reset`) is never
+    in use by both at once.
+    """
+
+    _open: dict[tuple[str, FieldParams | None], list[Any]] = {}  # (spec, field) -> [source, users]
+    _lock = threading.Lock()
+
+    def __init__(self, key: tuple[str, FieldParams | None], inner: PerceptionSource) -> None:
+        self._key, self._inner, self._closed = key, inner, False
+
+    @classmethod
+    def open(cls, spec: str, *, field: FieldParams | None = None) -> SharedSource:
+        key = (spec, field)
+        with cls._lock:  # held while opening: a second user waits for the first's source rather than opening another
+            entry = cls._open.get(key)
+            if entry is None:
+                entry = cls._open[key] = [open_source(spec, field=field), 0]
+            entry[1] += 1
+            return cls(key, entry[0])
+
+    def __getattr__(self, name: str) -> Any:  # reset, measure, set_prior, live_view ...: the source's own
+        return getattr(self._inner, name)
+
+    def close(self) -> None:
+        with self._lock:  # closed under the lock too: a camera is released before anyone opens it again
+            if self._closed:
+                return
+            self._closed = True
+            entry = self._open[self._key]
+            entry[1] -= 1
+            if entry[1] == 0:
+                del self._open[self._key]
+                self._inner.close()
 
 
 def _set_prior(source: Any, pose: Any) -> None:
