@@ -88,6 +88,9 @@ def test_calibration_file_round_trip_is_atomic(tmp_path, calib):
     (lambda d: d.update(camera_xyz=[0, 0, float("inf")]), "camera_xyz: expected X,Y,Z in metres, three finite"),
     (lambda d: d.update(camera_xyz=[0, True, 3]), "camera_xyz: expected X,Y,Z in metres, three finite"),
     (lambda d: d.update(camera_xyz=[0, 0, 250]), "camera_xyz: .*centimetres typed"),
+    (lambda d: d.update(image_size=[True, 960]), "image_size"),
+    (lambda d: d.update(rms_m=float("nan")), "rms_m"),
+    (lambda d: d.update(rms_m=True), "rms_m"),
     (lambda d: d.update(colour="red"), "unknown field"),
 ])
 def test_bad_calibration_files_name_the_field(tmp_path, calib, edit, field):

@@ -175,7 +175,8 @@ def load_field_calibration(path: str | Path) -> FieldCalibration:
     if unknown:
         raise _fail(path, f"unknown field(s) {unknown}; expected some of {sorted(_CALIB_KEYS)}")
     size = data.get("image_size")
-    if not (isinstance(size, list) and len(size) == 2 and all(isinstance(v, int) and v > 0 for v in size)):
+    if not (isinstance(size, list) and len(size) == 2
+            and all(isinstance(v, int) and not isinstance(v, bool) and v > 0 for v in size)):
         raise _fail(path, f"image_size: expected [width, height] in pixels, got {size!r}")
     try:
         hom = np.array(data.get("homography"), dtype=np.float64)
@@ -187,7 +188,7 @@ def load_field_calibration(path: str | Path) -> FieldCalibration:
     if xyz is not None:
         xyz = checked_camera_xyz(xyz, f"field calibration {path}: camera_xyz")
     rms = data.get("rms_m", 0.0)
-    if not isinstance(rms, int | float) or not rms >= 0:
+    if not (finite_float(rms) and rms >= 0):
         raise _fail(path, f"rms_m: expected a number >= 0, got {rms!r}")
     points = data.get("points", 4)
     if isinstance(points, bool) or not isinstance(points, int) or points < 4:
