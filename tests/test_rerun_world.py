@@ -585,6 +585,8 @@ def test_episodes_recorded_under_one_name_in_two_folders_are_two_recordings(tmp_
     assert rid(tmp_path / "b" / "episode.rrd") == b  # derived, not drawn: the same command at the same place
 
 
+# runpy warns when the module was imported earlier in the same process (another test did); __main__ runs all the same
+@pytest.mark.filterwarnings("ignore:'tasks.rerun_world' found in sys.modules:RuntimeWarning")
 def test_an_interrupted_command_says_so_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture,
                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """Ctrl-C in `python -m tasks.rerun_world` had printed a 25-line traceback; the module's own __main__ is run."""
