@@ -79,10 +79,14 @@ def _config_name(setup: str, gamma: float) -> str:
     return f"setup-{setup}_gamma{gamma:g}"
 
 
+# The teacher a grid records into OUT/teacher: the hand-coded behaviour, from reset seed 0.
+GRID_TEACHER = {"teacher": "scripted", "seed": 0}
+
+
 def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: dict[str, Any] | None = None,
                    callbacks: Sequence[Callback] = ()) -> str:
     """OUT/teacher, recorded with the hand-coded behaviour on training situations (seed 0) unless it is there, under
-    the same conditions (`env_kwargs`: perception, variation) as the grid's runs."""
+    the same conditions (`env_kwargs`: perception, variation) as the grid's runs, which its env_spec records."""
     from imitq.dataset import has_teacher_dataset
 
     path = out / "teacher"
@@ -94,12 +98,30 @@ def ensure_teacher(out: Path, episodes: int, progress: bool = True, env_kwargs: 
 
         train_id, scoring_id = sim_ids()
         kw = dict(env_kwargs or {})
-        eps = record_teacher_episodes(hand_coded(), adapt(train_id, **kw), episodes, seed=0, progress=progress,
-                                      callbacks=callbacks)
+        eps = record_teacher_episodes(hand_coded(), adapt(train_id, **kw), episodes, seed=GRID_TEACHER["seed"],
+                                      progress=progress, callbacks=callbacks)
         save_teacher_dataset(path, eps, description="hand-coded teacher episodes",
-                             info={"teacher": "scripted", "seed": 0, "env_kwargs": kw},
-                             env_id=train_id, eval_env_id=scoring_id)
+                             info={**GRID_TEACHER, "env_kwargs": kw},
+                             env_id=train_id, eval_env_id=scoring_id, env_kwargs=kw)
     return str(path.resolve())
+
+
+def check_recorded_teacher(path: Path, episodes: int, env_kwargs: dict[str, Any] | None) -> None:
+    """TeacherDataError where the teacher an earlier call recorded at `path` (OUT/teacher) is not the one this grid
+    would record: another number of episodes, another teacher or seed, or other conditions (perception, variation).
+    The grid would otherwise go on with it without a word; given as `--teacher-data` it is used as it is."""
+    from imitq.dataset import TeacherDataError, teacher_info
+
+    info = teacher_info(path)
+    kw = dict(env_kwargs or {})
+    differ = [f"{k} {info[k]!r} ({v!r} asked)" for k, v in GRID_TEACHER.items() if k in info and info[k] != v]
+    if "n_episodes" in info and info["n_episodes"] != episodes:
+        differ.append(f"{count(info['n_episodes'], 'episode')} ({episodes} asked)")
+    if "env_kwargs" in info and (info["env_kwargs"] or {}) != kw:
+        differ.append(f"conditions {info['env_kwargs'] or 'the defaults'} ({kw or 'the defaults'} asked)")
+    if differ:
+        raise TeacherDataError(f"{path} holds the teacher an earlier grid recorded, with {'; '.join(differ)}: "
+                               f"give it as --teacher-data {path} to use it as it is, or choose another --out")
 
 
 def record_teacher(job: dict) -> dict:
@@ -153,6 +175,7 @@ def reproduce(out: str | Path, *, jobs: int | None = 1, teacher_data: str | None
     from imitq.backends import BackendError
     from imitq.cli_world import soccer_state_spec
     from imitq.dataset import has_teacher_dataset, holds_only_a_dataset
+    from imitq.experiment import ExperimentConfig
     from imitq.figures import make_figures
 
     out = Path(out)
@@ -170,6 +193,9 @@ def reproduce(out: str | Path, *, jobs: int | None = 1, teacher_data: str | None
                               "(give the dataset as --teacher-data)")
     teacher = str(Path(teacher_data).resolve()) if teacher_data else str((out / "teacher").resolve())
     job_list = grid_jobs(out, spec.to_json(), teacher, **grid)  # a bad grid is refused before any folder is made
+    if not teacher_data and has_teacher_dataset(out / "teacher") and any(
+            ExperimentConfig.from_json(j["config"]).agent.needs_teacher for j in job_list):
+        check_recorded_teacher(out / "teacher", teacher_episodes, grid.get("env_kwargs"))
     made = [p for p in (out, *out.parents) if not p.exists()]  # the folders this call makes, innermost first
     make_folder(out, "output folder")
     t0 = time.perf_counter()

@@ -136,3 +136,58 @@ def test_gammas_that_name_the_same_run_folder_are_refused_naming_them(tmp_path, 
     _one_error_line(err)
     assert f"gammas {clash} would share the run folders setup-iv_gamma0.9" in err, err
     assert not out.exists()
+
+
+def _fake_recording(monkeypatch, calls=None):
+    """The teacher's recording as a grid makes it, without playing: one episode per one asked."""
+    import imitq.teaching
+
+    def record(teacher, env, n, seed, progress=True, callbacks=(), so_far=None):
+        if calls is not None:
+            calls.append((n, seed))
+        return [_episode(k) for k in range(n)]
+
+    monkeypatch.setattr(imitq.teaching, "record_teacher_episodes", record)
+
+
+def test_the_teacher_a_grid_records_keeps_its_world_in_the_env_spec(tmp_path, monkeypatch):
+    """OUT/teacher of a grid under --variation: recover_environment() had made the nominal env."""
+    from dataclasses import asdict
+
+    from imitq.dataset import _find_dataset
+    from imitq.reproduce import ensure_teacher
+    from tasks.variation import load_variation
+
+    _fake_recording(monkeypatch)
+    kw = {"variation": asdict(load_variation("friction"))}
+    ensure_teacher(tmp_path, 2, progress=False, env_kwargs=kw)
+    import minari
+
+    ds = minari.MinariDataset(str(_find_dataset(tmp_path / "teacher") / "data"))
+    for spec in (ds.spec.env_spec, ds.recover_environment(eval_env=True).spec):
+        assert spec.kwargs["variation"] == kw["variation"], spec.kwargs
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["--teacher-episodes", "3"], "with 2 episodes (3 asked)"),
+    (["--teacher-episodes", "2", "--variation", "friction"], "with conditions the defaults ({'variation': {"),
+])
+def test_a_grid_refuses_the_teacher_an_earlier_grid_recorded_in_other_conditions(tmp_path, capsys, monkeypatch, argv,
+                                                                                  says):
+    calls = []
+    _fake_recording(monkeypatch, calls)
+    out = tmp_path / "grid"
+    base = ["-q", "reproduce", "--setups", "iv", "--gammas", "--seeds", "1", "--trials", "1", "--jobs", "1",
+            "--out", str(out)]
+    assert main([*base, "--teacher-episodes", "2"]) == 0, capsys.readouterr().err
+    assert calls == [(2, 0)]
+    capsys.readouterr()
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    assert main([*base, *argv]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert f"imitq: error: {out / 'teacher'} holds the teacher an earlier grid recorded, {says}" in err, err
+    assert f"give it as --teacher-data {out / 'teacher'} to use it as it is" in err, err
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before and calls == [(2, 0)]
+    # the same command again goes on with it
+    assert main([*base, "--teacher-episodes", "2"]) == 0, capsys.readouterr().err
