@@ -515,6 +515,10 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise CliError(f"--policy {args.policy}: trained on a state of {pol.q.spec.dim} variables "
                            f"({', '.join(pol.q.spec.names[:3])}, ...), the soccer world's has {world.dim} "
                            f"({', '.join(world.names[:3])}, ...)")
+        actions = _world("action_names")
+        if pol.q.action_map.names != actions:  # an action the world has not would fail mid-episode
+            raise CliError(f"--policy {args.policy}: its actions are {', '.join(pol.q.action_map.names)}, the soccer "
+                           f"world's {', '.join(actions)}")
         choose, reset = pol.act, None
     task = args.task
     env = _env(args, task)

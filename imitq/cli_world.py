@@ -24,6 +24,13 @@ def soccer_state_spec() -> StateSpec:
                      S.MIRROR_HALF_INDEX)
 
 
+def action_names() -> tuple[str, ...]:
+    """The soccer world's actions, in the envs' order (tasks.actions)."""
+    from tasks.actions import ACTION_NAMES
+
+    return tuple(ACTION_NAMES)
+
+
 def sim_ids() -> tuple[str, str]:
     """The gymnasium ids of the simulated training and scoring tasks."""
     from imitq.experiment import SCORING_ID, TRAINING_ID

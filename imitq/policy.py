@@ -162,16 +162,19 @@ def load_policy(path: str | Path) -> GreedyPolicy:
         spec = StateSpec.from_json(meta["state_spec"])
         groups = [(tuple(d), int(e)) for d, e in meta["features"]["groups"]]
         features = FeatureSet(spec.low, spec.high, groups)
-        q = LinearQ(spec, features, ActionMap.from_json(meta["action_map"]), shared=shared)
+        action_map = ActionMap.from_json(meta["action_map"])
+        # Compared before Q is built: the groups alone (one of a million intervals) can ask for terabytes of weights.
+        need = (features.size, action_map.n_heads + int(shared))
+        if W.shape != need:
+            raise PolicyFileError(f"{js}: feature configuration needs weights {need}, {npz.name} has {W.shape}")
+        q = LinearQ(spec, features, action_map, shared=shared)
         gamma = meta["gamma"]
         if isinstance(gamma, bool) or not isinstance(gamma, (int, float)):
             raise PolicyFileError(f"{js}: field 'gamma' must be a number, got {gamma!r}")
         check_value("gamma", _GAMMA.metadata, gamma)  # AgentConfig's declaration: ValueError naming the field
     except PolicyFileError:
         raise
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise PolicyFileError(f"{js}: bad or missing field ({type(exc).__name__}: {exc})") from exc
-    if q.W.shape != W.shape:
-        raise PolicyFileError(f"{js}: feature configuration needs weights {q.W.shape}, {npz.name} has {W.shape}")
     q.W[...] = W
     return GreedyPolicy(q, meta, js)

@@ -3,6 +3,8 @@ learned work is never thrown away by a check that could have run first."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -191,3 +193,44 @@ def test_a_grid_refuses_the_teacher_an_earlier_grid_recorded_in_other_conditions
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before and calls == [(2, 0)]
     # the same command again goes on with it
     assert main([*base, "--teacher-episodes", "2"]) == 0, capsys.readouterr().err
+
+
+# -- evaluate: a crafted policy file -----------------------------------------------------------------------------------
+@pytest.fixture
+def soccer_policy(tmp_path):
+    run = tmp_path / "run"
+    assert main(["-q", "train", "--setup", "i", "--trials", "0", "--out", str(run)]) == 0
+    return run
+
+
+def _edit_policy(run, edit) -> None:
+    import json
+
+    path = run / "policy.json"
+    meta = json.loads(path.read_text())
+    edit(meta)
+    path.write_text(json.dumps(meta))
+
+
+def test_a_feature_group_that_asks_for_terabytes_is_refused_before_allocating(soccer_policy, capsys):
+    """[[0, 1], 1000000] had built a Q of 10^12 x 4 weights first: a 29 TiB ArrayMemoryError traceback."""
+    _edit_policy(soccer_policy, lambda m: m["features"]["groups"].__setitem__(0, [[0, 1], 1000000]))
+    assert main(["-q", "evaluate", "--policy", str(soccer_policy), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert re.search(r"policy.json: feature configuration needs weights \(\d{13}, 4\), policy.npz has \(20790, 4\)", err), err
+
+
+def test_a_policy_with_actions_the_world_has_not_is_refused_before_any_episode(soccer_policy, capsys):
+    def fifth(m):
+        amap = m["action_map"]
+        amap["names"].append("kick")
+        amap["heads"].append(0)
+        amap["modes"].append(amap["modes"][0])
+
+    _edit_policy(soccer_policy, fifth)
+    assert main(["-q", "evaluate", "--policy", str(soccer_policy), "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert ("its actions are walk_forward, walk_backward, turn_right, turn_left, kick, the soccer world's "
+            "walk_forward, walk_backward, turn_right, turn_left") in err, err
