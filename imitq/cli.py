@@ -579,6 +579,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from imitq.dataset import TeacherDataError
     from imitq.presets import agent_config
     from imitq.reproduce import reproduce
+    from imitq.teaching import TeachingError
 
     grid = reproduce_grid(args)
     grid["env_kwargs"] = _sim_options(args)
@@ -611,6 +612,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                            backend=backend, **grid)
     except BackendError as exc:
         raise CliError(str(exc)) from exc
+    except TeachingError as exc:  # the hand-coded teacher of OUT/teacher failed too often; the runs keep their folders
+        raise CliError(f"recording {out / 'teacher'}: {exc}") from exc
     except TeacherDataError as exc:
         # the teacher given, or the one the grid recorded in OUT/teacher (whose message names its folder)
         raise CliError(f"--teacher-data: {exc}" if args.teacher_data else str(exc)) from exc

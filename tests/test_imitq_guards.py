@@ -234,3 +234,19 @@ def test_a_policy_with_actions_the_world_has_not_is_refused_before_any_episode(s
     _one_error_line(err)
     assert ("its actions are walk_forward, walk_backward, turn_right, turn_left, kick, the soccer world's "
             "walk_forward, walk_backward, turn_right, turn_left") in err, err
+
+
+def test_a_grid_whose_teacher_fails_too_often_ends_in_one_line(tmp_path, capsys, monkeypatch):
+    import imitq.teaching
+
+    def record(teacher, env, n, seed, progress=True, callbacks=(), so_far=None):
+        raise imitq.teaching.TeachingError(f"the teacher succeeded in only 1 of 25 episodes; wanted {n}")
+
+    monkeypatch.setattr(imitq.teaching, "record_teacher_episodes", record)
+    out = tmp_path / "grid"
+    assert main(["-q", "reproduce", "--setups", "iv", "--gammas", "--seeds", "1", "--trials", "1", "--jobs", "1",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert err == (f"imitq: error: recording {out / 'teacher'}: the teacher succeeded in only 1 of 25 episodes; "
+                   "wanted 36\n"), err
