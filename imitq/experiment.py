@@ -282,6 +282,11 @@ def _has_checkpoint(run_dir: Path) -> bool:
     return (run_dir / "checkpoint.npz").is_file() or (run_dir / "checkpoint.json").is_file()
 
 
+def _holds_run(run_dir: Path) -> bool:
+    """Whether `run_dir` holds (part of) a run: its config.json, a checkpoint or metrics.csv."""
+    return (run_dir / "config.json").exists() or _has_checkpoint(run_dir) or (run_dir / "metrics.csv").exists()
+
+
 def _played_past_first_trial(run_dir: Path) -> bool:
     """Whether metrics.csv holds more than trial 0's rows, or cannot be read. Trial 0's rows alone are what a crash
     before the first checkpoint leaves (metrics are written first), and a resume plays that trial again; more mean the
@@ -404,16 +409,85 @@ def check_run_folder(run_dir: str | Path) -> None:
         raise FileExistsError(f"{run_dir} holds a teacher dataset (imitq teach); a run needs a folder of its own")
 
 
+LOCK_FILE = ".lock"  # in a run folder: held (flock) by the process writing the run, for its lifetime
+
+
+class RunLocked(FileExistsError):
+    """Another process is writing the run in `run_dir` (it holds the folder's lock)."""
+
+    def __init__(self, run_dir: Path, detail: str = "is writing this run"):
+        self.run_dir = run_dir
+        super().__init__(f"{run_dir}: another process {detail}; wait for it to end, or choose another folder")
+
+
+class _RunLock:
+    """An advisory lock on a run folder (`fcntl.flock` on its LOCK_FILE, holding the writer's pid): a second writer
+    is refused instead of interleaving its trials with the first's. The system releases it when the process ends,
+    however it ends, so a killed run resumes. Where `fcntl` or the file system offers no lock (Windows, some network
+    file systems), runs are not locked."""
+
+    def __init__(self) -> None:
+        self.fd: int | None = None
+
+    def acquire(self, run_dir: Path) -> None:
+        import os
+
+        try:
+            import fcntl
+        except ImportError:
+            return
+        if self.fd is not None:
+            return
+        try:
+            fd = os.open(run_dir / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)  # the umask applies
+        except OSError:
+            return  # a folder that takes no file: the run's own writes say why
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 32).decode("ascii", "replace").strip()
+            os.close(fd)
+            raise RunLocked(run_dir, f"(pid {holder}) is writing this run" if holder.isdigit() else
+                            "is writing this run") from None
+        except OSError:  # no locks here
+            os.close(fd)
+            return
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is not None:
+            import os
+
+            os.close(self.fd)  # closing the file releases its lock
+            self.fd = None
+
+
 def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpec, *, train_env: Any = None,
                    test_env: Any = None, teacher: Sequence[Episode] | None = None, callbacks: Sequence[Callback] = (),
                    resume: bool = False, progress: bool = False) -> dict:
-    """Run (or resume) one learning run; returns the summary also written to summary.json."""
+    """Run (or resume) one learning run; returns the summary also written to summary.json. The run folder is locked
+    for the call (`_RunLock`): a second process writing the same run is refused (RunLocked)."""
+    lock = _RunLock()
+    try:
+        return _run_experiment(config, Path(run_dir), spec, lock, train_env=train_env, test_env=test_env,
+                               teacher=teacher, callbacks=callbacks, resume=resume, progress=progress)
+    finally:
+        lock.release()
+
+
+def _run_experiment(config: ExperimentConfig, run_dir: Path, spec: StateSpec, lock: _RunLock, *, train_env: Any,
+                    test_env: Any, teacher: Sequence[Episode] | None, callbacks: Sequence[Callback], resume: bool,
+                    progress: bool) -> dict:
     callbacks = checked(callbacks)
     if config.robot and (train_env is None or test_env is None):
         raise ValueError("the configuration says the run is on a robot: pass its train_env and test_env "
                          "(imitq train --robot URL)")
-    run_dir = Path(run_dir)
     check_run_folder(run_dir)
+    existed = _holds_run(run_dir)
+    if existed:  # locked before its files are read, so that what they say holds until this run ends
+        lock.acquire(run_dir)
     # Everything that can refuse the run (teacher data, folder, envs, checkpoint) is checked before the folder and its
     # config.json are written: a config left by a failed start would make the corrected command's --resume refuse it
     # as a different configuration.
@@ -438,7 +512,7 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
         raise ValueError(f"{run_dir}: cannot resume, its checkpoint is missing and its metrics.csv shows trials "
                          "played (or cannot be read): resuming would play them again; restore checkpoint.npz or start "
                          "in a new folder")
-    if not resume and (ck_json.exists() or (run_dir / "metrics.csv").exists()):
+    if not resume and _holds_run(run_dir):  # config.json alone too: a run killed in its first trial
         raise RunExists(run_dir)
 
     train = adapt(train_env if train_env is not None else config.train_env, **config.env_kwargs)
@@ -463,6 +537,10 @@ def run_experiment(config: ExperimentConfig, run_dir: str | Path, spec: StateSpe
     if start_trial == config.trials and policy and (done := finished_summary(run_dir, config.trials)) is not None:
         return done  # finished: its summary (and the timing of the calls that ran it) stays as it was written
     atomic.make_folder(run_dir, "run folder")
+    if not existed:  # no run there before: another process may have started one since the checks above
+        lock.acquire(run_dir)
+        if _holds_run(run_dir):
+            raise RunLocked(run_dir, "started a run in this folder meanwhile")
     if resume:  # a process killed mid-write leaves its temporary file, which nothing else removes
         atomic.remove_leftovers(run_dir)
     atomic.write_json(cfg_path, cfg_json)

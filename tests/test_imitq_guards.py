@@ -4,6 +4,8 @@ learned work is never thrown away by a check that could have run first."""
 from __future__ import annotations
 
 import re
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -250,3 +252,80 @@ def test_a_grid_whose_teacher_fails_too_often_ends_in_one_line(tmp_path, capsys,
     _one_error_line(err)
     assert err == (f"imitq: error: recording {out / 'teacher'}: the teacher succeeded in only 1 of 25 episodes; "
                    "wanted 36\n"), err
+
+
+# -- train: a folder that holds a run, a run another process writes ------------------------------------------------------
+def test_a_folder_holding_only_config_json_is_a_run(tmp_path, capsys):
+    """A run killed in its first trial leaves config.json alone: a new run of another configuration had overwritten
+    it without a word."""
+    import json
+
+    from imitq.agent import setup_config
+    from imitq.experiment import ExperimentConfig
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.json").write_text(text := json.dumps(ExperimentConfig(agent=setup_config("iv")).to_json()))
+    assert main(["-q", "train", "--setup", "i", "--seed", "3", "--trials", "1", "--out", str(run)]) == 2
+    assert capsys.readouterr().err == f"imitq: error: {run} already holds a run; pass --resume or choose another --out\n"
+    assert (run / "config.json").read_text() == text
+    assert sorted(p.name for p in run.iterdir()) == [".lock", "config.json"]  # the run's lock, taken to read it
+
+
+def _hold_lock(path):
+    """A process that holds the flock on `path` until it is killed (as a run's writer does)."""
+    import subprocess
+
+    code = ("import fcntl, os, sys\nfd = os.open(sys.argv[1], os.O_RDWR | os.O_CREAT)\nfcntl.flock(fd, fcntl.LOCK_EX)\n"
+            "os.write(fd, str(os.getpid()).encode())\nprint('held', flush=True)\nsys.stdin.read()\n")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(path)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                              text=True)
+    assert holder.stdout.readline().strip() == "held"
+    return holder
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="flock is POSIX")
+def test_a_second_writer_of_a_run_is_refused_and_a_killed_one_leaves_it_resumable(tmp_path, capsys):
+    run = tmp_path / "run"
+    argv = ["-q", "train", "--setup", "i", "--trials", "1", "--out", str(run)]
+    assert main(argv) == 0
+    capsys.readouterr()
+    holder = _hold_lock(run / ".lock")  # another `imitq train ... --resume` at work in the folder
+    try:
+        assert main([*argv[:-4], "--trials", "2", "--out", str(run), "--resume"]) == 2
+        err = capsys.readouterr().err
+        assert err == (f"imitq: error: {run}: another process (pid {holder.pid}) is writing this run; wait for it to "
+                       "end, or choose another folder\n"), err
+    finally:
+        holder.kill()  # killed, as by a power cut or kill -9: the system releases its lock
+        holder.wait()
+    assert main([*argv[:-4], "--trials", "2", "--out", str(run), "--resume"]) == 0, capsys.readouterr().err
+    assert len((run / "metrics.csv").read_text().splitlines()) == 5
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="flock is POSIX")
+def test_two_new_runs_into_one_folder_do_not_both_run(tmp_path, capsys):
+    """The second's checks came before the first wrote anything: it is refused once it finds the folder locked."""
+    run = tmp_path / "run"
+    run.mkdir()
+    holder = _hold_lock(run / ".lock")
+    try:
+        assert main(["-q", "train", "--setup", "i", "--trials", "1", "--out", str(run)]) == 2
+        assert f"another process (pid {holder.pid}) is writing this run" in capsys.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait()
+    assert not (run / "config.json").exists()
+
+
+def test_runs_go_on_where_the_system_has_no_flock(tmp_path, monkeypatch):
+    from imitq.agent import setup_config
+    from imitq.experiment import ExperimentConfig, run_experiment
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_imitq_toys import GridSoccerEnv, grid_spec
+
+    monkeypatch.setitem(sys.modules, "fcntl", None)  # as on Windows: `import fcntl` fails
+    summary = run_experiment(ExperimentConfig(agent=setup_config("i"), trials=1), tmp_path / "run", grid_spec(),
+                             train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"))
+    assert summary["trials"] == 1 and not (tmp_path / "run" / ".lock").exists()
