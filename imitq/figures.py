@@ -149,11 +149,11 @@ def _plot(groups: dict, key: str, ylabel: str, title: str, path: Path, label_of,
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp)
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        with atomic.replacing(path) as tmp:  # a unique temporary name, fsynced, renamed over the figure
+            fig.savefig(tmp)
+    finally:
+        plt.close(fig)
     return path
 
 

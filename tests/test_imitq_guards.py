@@ -329,3 +329,45 @@ def test_runs_go_on_where_the_system_has_no_flock(tmp_path, monkeypatch):
     summary = run_experiment(ExperimentConfig(agent=setup_config("i"), trials=1), tmp_path / "run", grid_spec(),
                              train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"))
     assert summary["trials"] == 1 and not (tmp_path / "run" / ".lock").exists()
+
+
+# -- figures -----------------------------------------------------------------------------------------------------------
+def _toy_run(path, setup="i", gamma=0.98):
+    from imitq.agent import setup_config
+    from imitq.experiment import ExperimentConfig, run_experiment
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_imitq_toys import GridSoccerEnv, grid_spec
+
+    run_experiment(ExperimentConfig(agent=setup_config(setup, gamma=gamma), trials=2, window=2), path, grid_spec(),
+                   train_env=GridSoccerEnv("training"), test_env=GridSoccerEnv("scoring"))
+    return path
+
+
+def test_a_figure_that_fails_to_save_leaves_no_temporary_file_and_keeps_the_earlier_one(tmp_path, monkeypatch):
+    import matplotlib.figure
+
+    run, out = _toy_run(tmp_path / "run"), tmp_path / "fig"
+    out.mkdir()
+    (out / "fig2_success_rate.png").write_bytes(b"the earlier figure")
+
+    def half_written(self, fname, *args, **kwargs):
+        Path(fname).write_bytes(b"half a png")
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", half_written)
+    with pytest.raises(OSError):
+        __import__("imitq.figures").figures.make_figures([run], out)
+    assert sorted(p.name for p in out.iterdir()) == ["fig2_success_rate.png"]  # no temporary file left
+    assert (out / "fig2_success_rate.png").read_bytes() == b"the earlier figure"
+
+
+def test_figures_are_written_beside_a_stale_file_in_the_old_temporary_name(tmp_path):
+    """A fixed temporary name (.fig2_success_rate.png.tmp.png) is shared by every writer, and a leftover in its
+    place (here a folder) broke the next call."""
+    from imitq.figures import make_figures
+
+    run, out = _toy_run(tmp_path / "run"), tmp_path / "fig"
+    (out / ".fig2_success_rate.png.tmp.png").mkdir(parents=True)
+    make_figures([run], out)
+    assert (out / "fig2_success_rate.png").read_bytes()[:4] == b"\x89PNG"
