@@ -120,6 +120,18 @@ def _note_teacher_conditions(teacher_data: str | None, robot: str | None, env_kw
           file=sys.stderr)
 
 
+def _note_partial_teacher(teacher_data: str | None) -> None:
+    """One line on stderr where the teacher dataset is what an interrupted `teach` kept (fewer episodes than it was
+    asked for): the run learns from the episodes it holds, which may not be meant."""
+    if not teacher_data:
+        return
+    info = _kept_teaching(Path(teacher_data))
+    if info is not None:
+        print(f"imitq: note: the teacher in {teacher_data} holds {info['n_episodes']} of the {info['wanted']} episodes "
+              f"its teach was asked for (it was interrupted); `imitq teach --out {teacher_data} --resume` records the "
+              "rest", file=sys.stderr)
+
+
 def _env(args: argparse.Namespace, task: str) -> Any:
     """The `task` ("training" or "scoring_test") env of a command line: the robot's, or the simulation's (a gymnasium
     id, made under `--perception` / `--variation`)."""
@@ -324,7 +336,7 @@ def _aside(out: Path) -> Path:
 
 
 def cmd_teach(args: argparse.Namespace) -> int:
-    from imitq.dataset import TeacherDataError, check_replaceable, save_teacher_dataset
+    from imitq.dataset import TeacherDataError, check_replaceable, save_teacher_dataset, update_teacher_info
     from imitq.teaching import Teaching, TeachingError, record_teacher_episodes
 
     out = Path(args.out)
@@ -344,6 +356,11 @@ def cmd_teach(args: argparse.Namespace) -> int:
     _check_rerun_outside(args, rerun_dir, out)
     so_far = _teaching_so_far(out, conditions) if args.resume else Teaching()
     kept = len(so_far.episodes)
+    partial = _kept_teaching(out) if args.resume else None  # an interrupted teach's dataset, to be finished
+    if partial is not None and args.episodes < kept:
+        raise CliError(f"--episodes {args.episodes}: {out} holds {kept} teacher episodes already, kept from an "
+                       f"interrupted teach of {partial['wanted']}; give --episodes {kept} to finish it with them, or "
+                       "more to record the rest")
     train_env = _env(args, "training")  # before the keyboard teacher takes the terminal: a bad --robot leaves it as it was
     env_ids = (None, None) if args.robot else _sim_ids()
 
@@ -388,6 +405,11 @@ def cmd_teach(args: argparse.Namespace) -> int:
             teacher.close()  # the terminal back in its normal mode, whatever ended the teaching
     eps = so_far.episodes
     if args.resume and len(eps) == kept:
+        if partial is not None:  # finished at the count asked: no longer an interrupted teach's
+            update_teacher_info(out, wanted=args.episodes)
+            print(f"{out} holds {count(kept, 'teacher episode')}, the {args.episodes} asked; none recorded, the dataset "
+                  "is complete")
+            return 0
         print(f"{out} holds {count(kept, 'teacher episode')} already; none recorded")
         return 0
     save()
@@ -456,6 +478,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         except TeacherDataError as exc:
             raise CliError(f"--teacher-data: {exc}") from exc
         _note_teacher_conditions(args.teacher_data, args.robot, cfg.env_kwargs)
+        _note_partial_teacher(args.teacher_data)
     try:  # before the recorder writes its file into the folder
         check_run_folder(out)
     except FileExistsError as exc:
@@ -605,6 +628,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise CliError(f"--first-seed {first} with {counts} reaches seed {last}; the last may be at most {SEED_MAX}")
     out = Path(args.out) if args.out else REPRODUCE_OUT[args.quick]
     _note_teacher_conditions(args.teacher_data, None, grid["env_kwargs"])
+    _note_partial_teacher(args.teacher_data)
     try:
         jobs = None if args.backend == "ray" else args.jobs or os.cpu_count() or 1  # Ray places its tasks itself
         report = reproduce(out, jobs=jobs, teacher_data=args.teacher_data,

@@ -261,6 +261,14 @@ def teacher_info(path: str | Path) -> dict[str, Any]:
     return info
 
 
+def update_teacher_info(path: str | Path, **fields: Any) -> None:
+    """Set `fields` in the info file `teach` wrote beside the dataset at `path` (atomically; the episodes are not
+    touched): `teach --resume` marks a kept dataset complete at the count asked (`wanted`)."""
+    folder = _find_dataset(Path(path))
+    info = teacher_info(folder)
+    atomic.write_json(folder / INFO_FILE, {**info, **fields})
+
+
 def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_actions: int | None = None,
                           successful_only: bool = False) -> list[Episode]:
     """Read the teacher episodes of the dataset at `path` (the folder `teach` wrote, the dataset's folder, or its

@@ -371,3 +371,41 @@ def test_figures_are_written_beside_a_stale_file_in_the_old_temporary_name(tmp_p
     (out / ".fig2_success_rate.png.tmp.png").mkdir(parents=True)
     make_figures([run], out)
     assert (out / "fig2_success_rate.png").read_bytes()[:4] == b"\x89PNG"
+
+
+# -- teach --resume at or below the episodes kept; a partial teacher noted -----------------------------------------------
+def _partial_teacher(path, kept=2, wanted=3):
+    from imitq.dataset import save_teacher_dataset
+
+    save_teacher_dataset(path, [_episode(k) for k in range(kept)],
+                         info={"teacher": "scripted", "seed": 0, "robot": None, "env_kwargs": {}, "attempts": kept,
+                               "wanted": wanted})
+    return path
+
+
+def test_teach_resume_finishes_an_interrupted_dataset_at_the_episodes_it_holds(tmp_path, capsys):
+    """--resume --episodes N with N the episodes kept had said 'none recorded' and left the dataset marked interrupted
+    (wanted 3), so that every later teach refused it."""
+    from imitq.cli import _kept_teaching
+    from imitq.dataset import load_teacher_episodes, teacher_info
+
+    teacher = _partial_teacher(tmp_path / "t")
+    assert main(["-q", "teach", "--out", str(teacher), "--episodes", "1", "--resume"]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert (f"--episodes 1: {teacher} holds 2 teacher episodes already, kept from an interrupted teach of 3; give "
+            "--episodes 2 to finish it with them, or more to record the rest") in err, err
+    assert main(["-q", "teach", "--out", str(teacher), "--episodes", "2", "--resume"]) == 0
+    out = capsys.readouterr().out
+    assert out == f"{teacher} holds 2 teacher episodes, the 2 asked; none recorded, the dataset is complete\n", out
+    assert teacher_info(teacher)["wanted"] == 2 and _kept_teaching(teacher) is None
+    assert len(load_teacher_episodes(teacher)) == 2
+
+
+def test_train_notes_a_teacher_that_an_interrupted_teach_kept(tmp_path, capsys):
+    teacher = _partial_teacher(tmp_path / "t")
+    assert main(["-q", "train", "--setup", "ii", "--trials", "0", "--teacher-data", str(teacher),
+                 "--out", str(tmp_path / "r")]) == 0
+    err = capsys.readouterr().err
+    assert err == (f"imitq: note: the teacher in {teacher} holds 2 of the 3 episodes its teach was asked for (it was "
+                   f"interrupted); `imitq teach --out {teacher} --resume` records the rest\n"), err
