@@ -26,7 +26,7 @@ from imitq.backends import BACKENDS
 from imitq.callbacks import Callback
 from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
 from imitq.config import MAX_SUCCESS_WINDOW, MEMORY_SIZE, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig, setup_config
-from imitq.flags import Parser, add_config_flags, config_overrides
+from imitq.flags import Parser, add_config_flags, config_overrides, flag_name
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import SETUP_ORDER
 from imitq.words import count
@@ -429,9 +429,25 @@ def agent_from_args(args: argparse.Namespace, setup: str | None = None) -> Agent
         raise CliError(f"train needs --setup (one of {', '.join(SETUP_ORDER)})")
     over.pop("setup", None)
     try:
-        return agent_config(setup, args.preset, over)
+        agent = agent_config(setup, args.preset, over)
     except (TypeError, ValueError) as exc:
         raise CliError(str(exc)) from exc
+    _check_resolutions(over, agent)
+    return agent
+
+
+def _check_resolutions(over: dict[str, Any], agent: AgentConfig) -> None:
+    """CliError for a resolution flag of a subset size that no generic feature has: it would change nothing in the
+    run but its config.json, whose --resume would then refuse the same command without it."""
+    from imitq.features import MAX_SUBSET_SIZE, resolution_field
+
+    sizes = agent.features.subset_sizes
+    for n in range(1, MAX_SUBSET_SIZE + 1):
+        path = f"features.{resolution_field(n)}"
+        if path in over and n not in sizes:
+            raise CliError(f"{flag_name(path)} sets the generic features on {count(n, 'variable')}, and --subset-sizes "
+                           f"{','.join(map(str, sizes))} makes none; add {n} to --subset-sizes, or leave "
+                           f"{flag_name(path)} out")
 
 
 def _resumed_window(out: Path) -> int | None:
@@ -611,10 +627,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     except BackendError as exc:
         raise CliError(str(exc)) from exc
     try:  # a bad combination fails here, before any run starts or any folder is made
-        for setup in grid["setups"]:
-            agent_config(setup, grid["preset"], grid["overrides"])
+        agents = [agent_config(setup, grid["preset"], grid["overrides"]) for setup in grid["setups"]]
     except (TypeError, ValueError) as exc:
         raise CliError(str(exc)) from exc
+    for agent in agents:
+        _check_resolutions(grid["overrides"], agent)
     for gamma in grid["gammas"]:  # Fig. 3's extra discounts, each a setup iv run
         try:
             agent_config("iv", grid["preset"], {**grid["overrides"], "gamma": gamma})

@@ -120,6 +120,11 @@ class StateSpec:
         )
 
 
+def resolution_field(n: int) -> str:
+    """The FeatureConfig field holding the resolution of the generic features on `n` variables."""
+    return f"resolution_{n}d"
+
+
 @dataclass(frozen=True)
 class FeatureConfig:
     """Which generic features to build: every `subset_sizes`-subset of every representation's variables, at the
@@ -138,7 +143,7 @@ class FeatureConfig:
         validate(self)
 
     def resolution(self, n: int) -> int:
-        return (self.resolution_1d, self.resolution_2d, self.resolution_3d)[n - 1]
+        return getattr(self, resolution_field(n))
 
     def to_json(self) -> dict:
         d = asdict(self)

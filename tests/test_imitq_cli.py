@@ -87,7 +87,7 @@ AGENT_ARGV = {
     "setup": (["--setup", "iii"], "iii"), "gamma": (["--gamma", "0.9"], 0.9), "eta": (["--eta", "0.1"], 0.1),
     "epsilon": (["--epsilon", "0.05"], 0.05),
     "symmetry": (["--no-symmetry"], False), "shared_state_features": (["--no-shared-state-features"], False),
-    "features.subset_sizes": (["--subset-sizes", "1,2"], (1, 2)),
+    "features.subset_sizes": (["--subset-sizes", "1,2,3"], (1, 2, 3)),  # every size, so each resolution counts
     "features.resolution_1d": (["--resolution-1d", "4"], 4), "features.resolution_2d": (["--resolution-2d", "6"], 6),
     "features.resolution_3d": (["--resolution-3d", "4"], 4),
 }

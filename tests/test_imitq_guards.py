@@ -409,3 +409,30 @@ def test_train_notes_a_teacher_that_an_interrupted_teach_kept(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err == (f"imitq: note: the teacher in {teacher} holds 2 of the 3 episodes its teach was asked for (it was "
                    f"interrupted); `imitq teach --out {teacher} --resume` records the rest\n"), err
+
+
+# -- a learner flag that changes nothing ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("argv, says", [
+    (["train", "--setup", "i", "--trials", "1", "--resolution-1d", "4"],
+     "--resolution-1d sets the generic features on 1 variable, and --subset-sizes 2,3 makes none; add 1 to "
+     "--subset-sizes, or leave --resolution-1d out"),
+    (["train", "--setup", "i", "--trials", "1", "--subset-sizes", "2", "--resolution-3d", "4"],
+     "--resolution-3d sets the generic"),
+    (["reproduce", "--quick", "--setups", "i", "--trials", "1", "--jobs", "1", "--subset-sizes", "1,3",
+      "--resolution-2d", "4"], "--resolution-2d sets the generic"),
+])
+def test_a_resolution_flag_of_a_subset_size_not_built_is_refused(tmp_path, capsys, argv, says):
+    """It left the policy byte-identical, but config.json recorded it and a --resume without it was refused."""
+    out = tmp_path / "out"
+    assert main(["-q", *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    _one_error_line(err)
+    assert err.startswith(f"imitq: error: {says}"), err
+    assert not out.exists()
+
+
+def test_a_resolution_flag_of_a_subset_size_built_reaches_the_features():
+    from imitq.cli import agent_from_args, build_parser
+
+    args = build_parser().parse_args(["train", "--setup", "i", "--subset-sizes", "1,2", "--resolution-1d", "4"])
+    assert agent_from_args(args).features.resolution(1) == 4
