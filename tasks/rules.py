@@ -11,6 +11,14 @@ import numpy as np
 
 from tasks.field import FieldParams
 
+# The paper's rewards and episode length (§7), the same in the simulation (tasks/soccer.py) and on the robot
+# (tasks/hardware/robot_env.py): declared here, numpy-free, so the robot's side reads them without loading MuJoCo.
+TIME_LIMIT = 300.0  # s of simulated (or robot) time per episode
+STEP_REWARD = -1.0  # each action
+# The event that ends an episode, added to its action's -1. The fall is not one of the paper's outcomes: a simulated
+# biped can fall, and a fall ends the episode as a failure does.
+EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
+
 
 def ball_in_goal(ball_xy: np.ndarray, field: FieldParams) -> np.ndarray:
     """Ball entirely inside the opponent goal: past the goal line by a radius, and within the side nets. Batched (..., 2).

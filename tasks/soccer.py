@@ -35,10 +35,10 @@ from tasks import state as state_lib
 from tasks.assets import models_dir
 from tasks.field import FIELD_DIAGONAL_MAX, OBSERVATION_REACH, FieldParams, field_xml
 from tasks.physics import MacroRunner, SoccerPhysics
+from tasks.rules import EVENT_REWARD, STEP_REWARD, TIME_LIMIT  # noqa: F401  (public here: tasks.soccer.TIME_LIMIT)
 from tasks.variation import PhysicsScaler, Variation, check_draw, draw_scale
 
 # -- constants ---------------------------------------------------------------------------------------------------------
-TIME_LIMIT = 300.0  # s of simulated time (paper §7)
 # m: the most the robot's trunk moves in one macro action, with room to spare: walk_forward's 12.6 cm nominal
 # (models/robosapien/README.md, primitive table), 14 cm at the slowest gait timing; at most 18.6 cm over 4,078 actions
 # of training episodes at the variation box's corners, 14.1 cm over 1,200 nominal ones (`python
@@ -50,10 +50,6 @@ WALK_PER_ACTION_MAX = 0.3
 # take (tasks.field). So the time limit is capped at what the robot can walk in that, rather than the bounds widened
 # with it: one space, declared once, serves every env (vector envs and datasets need one), and the cap derives from it.
 TIME_LIMIT_MAX = math.floor((OBSERVATION_REACH - FIELD_DIAGONAL_MAX) / WALK_PER_ACTION_MAX) * gait.MACRO_DURATION
-STEP_REWARD = -1.0
-SUCCESS_REWARD = 1000.0
-FAILURE_REWARD = -400.0
-FALL_REWARD = -400.0
 FALL_TILT = math.radians(45.0)
 NUM_ACTIONS = len(gait.ACTION_NAMES)
 OUTCOMES = ("success", "failure", "fall", "timeout")
@@ -403,7 +399,7 @@ class SoccerTask(base.Task):
             wm.update(robot_pose_field=pose, robot_pose_sd=sd, ball_field=ball, ball_field_sd=max(pos_sd, 1e-3))
 
     def get_reward(self, physics: SoccerPhysics) -> float:
-        bonus = {"success": SUCCESS_REWARD, "failure": FAILURE_REWARD, "fall": FALL_REWARD}.get(self._event, 0.0)
+        bonus = EVENT_REWARD.get(self._event, 0.0)
         return STEP_REWARD + bonus
 
     def get_termination(self, physics: SoccerPhysics) -> float | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import io
 import math
 
@@ -464,10 +465,16 @@ def test_the_ready_phase_gives_up_after_a_full_circle_of_the_robots_turn_and_a_k
 
 
 def test_the_robot_s_rewards_and_time_limit_are_the_simulation_s():
-    """robot_env spells them again (tasks.soccer loads MuJoCo, which the robot's side does without): held equal here."""
-    from tasks import soccer
+    """One declaration (tasks.rules, numpy only) for the simulation and the robot alike."""
+    import subprocess
+    import sys
+
+    from tasks import rules, soccer
     from tasks.hardware import robot_env
 
-    assert robot_env.TIME_LIMIT_S == soccer.TIME_LIMIT and robot_env.STEP_REWARD == soccer.STEP_REWARD
-    assert robot_env.EVENT_REWARD == {"success": soccer.SUCCESS_REWARD, "failure": soccer.FAILURE_REWARD,
-                                      "fall": soccer.FALL_REWARD}
+    for name in ("TIME_LIMIT", "STEP_REWARD", "EVENT_REWARD"):
+        assert getattr(robot_env, name) is getattr(soccer, name) is getattr(rules, name), name
+    assert inspect.signature(robot_env.RobotEnv).parameters["time_limit_s"].default == soccer.TIME_LIMIT
+    # and the robot's side reads them without loading MuJoCo
+    code = "import sys, tasks.hardware.robot_env; assert 'mujoco' not in sys.modules"
+    assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0

@@ -42,21 +42,15 @@ from tasks.hardware.executor import ACTIONS, MACRO_ACTION_S, ActionExecutor, act
 from tasks.hardware.perception import Measurement, PerceptionSource
 from tasks.perception import world_model as world_model_lib
 from tasks.perception.posts import pose_from_posts, post_positions
-from tasks.rules import ball_event
+from tasks.rules import EVENT_REWARD, STEP_REWARD, TIME_LIMIT, ball_event
 from tasks.state import STATE_DIM, compute_state
-
-# The simulation's rewards and time limit (tasks/soccer.py): spelt again here because tasks.soccer loads MuJoCo, which
-# the robot's side does without; a test holds them equal.
-TIME_LIMIT_S = 300.0
-STEP_REWARD = -1.0
-EVENT_REWARD = {"success": 1000.0, "failure": -400.0, "fall": -400.0}
 
 
 class RobotEnv(dm_env.Environment):
     """The RoboSapien on a real (or emulated) field; see the module docstring for the rules."""
 
     def __init__(self, executor: ActionExecutor, perception: PerceptionSource, *, task: str = "scoring_test",
-                 field: FieldParams | None = None, time_limit_s: float = TIME_LIMIT_S,
+                 field: FieldParams | None = None, time_limit_s: float = TIME_LIMIT,
                  max_age_s: float = 3 * MACRO_ACTION_S, fallback: PerceptionSource | None = None,
                  owns_transmitter: bool = True, world_model: Any = None) -> None:
         if task not in TASK_NAMES:
