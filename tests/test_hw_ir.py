@@ -45,9 +45,11 @@ def test_frame_timing_matches_the_spec(code):
     assert ir.frame_duration_us(t) == pytest.approx((8 + 8 + 4 * ones + (8 - ones)) * UNIT, abs=10)
 
 
-def test_command_frames_last_25_to_30_ms_or_so():
+def test_command_frames_last_22_5_to_40_ms_the_movements_up_to_30():
     durations = {n: ir.frame_duration_us(ir.encode(n)) / 1000 for n in ir.COMMANDS}
-    assert all(22.0 <= d <= 33.0 for n, d in durations.items() if n != "noop"), durations
+    assert all(22.49 <= d <= 40.0 for d in durations.values()), durations
+    moves = ("walk_forward", "walk_backward", "turn_right", "turn_left", "stop")
+    assert all(22.49 <= durations[n] <= 30.0 for n in moves), durations
     assert durations["noop"] == pytest.approx(37.5, abs=0.05)
     assert durations["walk_forward"] == pytest.approx(27.5, abs=0.05)
     assert ir.CARRIER_HZ == 39_200
@@ -67,6 +69,40 @@ def test_decoder_tolerates_20_percent_and_refuses_30():
     bad[1] = 2.5 * UNIT  # neither a 0 gap nor a 1 gap
     with pytest.raises(DecodeError, match="bit 7"):
         ir.decode(bad)
+
+
+def _off_by(k: int, factor: float) -> list[float]:
+    """walk_forward's frame (0x86) with timing k scaled by `factor`."""
+    frame = [float(x) for x in ir.encode(0x86)]
+    frame[k] *= factor
+    return frame
+
+
+@pytest.mark.parametrize("k, what, match", [
+    (2, "bit 7's mark", "bit 7: mark"),
+    (1, "bit 7's one-gap", "bit 7: gap"),
+    (3, "bit 6's zero-gap", "bit 6: gap"),
+    (16, "bit 0's mark", "bit 0: mark"),
+])
+def test_decoder_refuses_every_kind_of_timing_30_percent_off(k, what, match):
+    assert ir.decode(_off_by(k, 1.19)) == 0x86 and ir.decode(_off_by(k, 0.81)) == 0x86, what
+    for factor in (1.3, 0.7):
+        with pytest.raises(DecodeError, match=match):
+            ir.decode(_off_by(k, factor))
+
+
+@pytest.mark.parametrize("tolerance", [0.5, 0.6, -0.01])
+def test_decoder_tolerance_must_keep_zero_and_one_gaps_apart(tolerance):
+    with pytest.raises(ValueError, match="tolerance"):
+        ir.decode(ir.encode(0x86), tolerance=tolerance)
+
+
+@pytest.mark.parametrize("code", [0x06, 0x46, 0x7F])
+def test_decoder_refuses_codes_whose_first_bit_is_0(code):
+    frame = list(ir.encode(code | 0x80))
+    frame[1] = round(UNIT)  # bit 7 sent as a 0
+    with pytest.raises(DecodeError, match="first bit"):
+        ir.decode(frame)
 
 
 def test_decoder_refuses_malformed_frames():
