@@ -48,6 +48,22 @@ def _window(text: str) -> int:
 _window.__name__ = f"whole number in [1, {MAX_SUCCESS_WINDOW}]"  # argparse names the type in some messages
 
 
+def _given(what: str):
+    """An argparse `type=` for a path, URL or name: any text but an empty or blank one, which would name the current
+    folder, a default, or nothing at all (`--out ''` wrote into the default folder, `--robot ''` ran the simulation)."""
+
+    def parse(text: str) -> str:
+        if not text.strip():
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return text
+
+    parse.__name__ = what  # argparse names the type in some messages
+    return parse
+
+
+FOLDER, FILE = _given("a folder"), _given("a file")
+
+
 class CliError(Exception):
     """A bad argument or input file: printed as `imitq: error: ...`, exit status 2."""
 
@@ -162,15 +178,15 @@ def _close(*envs: Any) -> None:
 def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
     """What the robot senses and the physics it meets (in the simulation), or the robot to run on."""
     g = p.add_argument_group("world")
-    g.add_argument("--perception", metavar="MODE",
+    g.add_argument("--perception", metavar="MODE", type=_given("a perception mode"),
                    help="simulation: ground_truth (default) or camera (head camera + world model); with --robot: "
                         "camera:DEVICE?calib=FILE")
-    g.add_argument("--variation", metavar="NAME|FILE",
+    g.add_argument("--variation", metavar="NAME|FILE", type=_given("a preset name or a file"),
                    help="a reality-gap preset of tasks.variation.PRESETS or a JSON file of Variation fields")
-    g.add_argument("--gait", metavar="FILE",
+    g.add_argument("--gait", metavar="FILE", type=FILE,
                    help="simulation: the gait, a JSON file of tasks.gait.GaitParams fields (python -m tasks.sim2real's "
                         "fit to a robot's calibration; default the model's own)")
-    g.add_argument("--odometry", metavar="FILE",
+    g.add_argument("--odometry", metavar="FILE", type=FILE,
                    help="a robot's primitive calibration (imitq hardware calibrate --out FILE) as the world model's "
                         "motion model: with --robot and a head camera, or in the simulation with --perception camera "
                         "(beside --gait, the gait fitted to the same file); default the model's own table")
@@ -178,9 +194,11 @@ def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
                    help="simulation: given (default: the world model is told the start) or unknown (a ready phase "
                         "turns the robot until it is localised; needs camera perception or a noise variation)")
     if robot:
-        g.add_argument("--robot", metavar="URL", help="run on the robot (serial://, socket://, lirc-dev://, lirc://, "
-                                                      "dry:; tasks.hardware.make_robot_env)")
-        g.add_argument("--tracker", metavar="SPEC", help="with --robot: an overhead tracker, overhead:SOURCE?calib=FILE")
+        g.add_argument("--robot", metavar="URL", type=_given("a robot URL"),
+                       help="run on the robot (serial://, socket://, lirc-dev://, lirc://, dry:; "
+                            "tasks.hardware.make_robot_env)")
+        g.add_argument("--tracker", metavar="SPEC", type=_given("a tracker spec"),
+                       help="with --robot: an overhead tracker, overhead:SOURCE?calib=FILE")
 
 
 def _hand_coded() -> Any:
@@ -209,7 +227,8 @@ RERUN_EVERY, RERUN_EPISODES = 10, "all"
 
 
 def _add_rerun(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--rerun", metavar="PATH|spawn|serve", help="record episodes to rerun (.rrd file, viewer, server)")
+    p.add_argument("--rerun", metavar="PATH|spawn|serve", type=_given("a .rrd path, spawn or serve"),
+                   help="record episodes to rerun (.rrd file, viewer, server)")
     p.add_argument("--rerun-every", type=int_at_least(1), metavar="N",
                    help=f"with --rerun: draw every N-th episode of each kind in full (default {RERUN_EVERY})")
     p.add_argument("--rerun-episodes", choices=("all", "scoring", "training"),
@@ -698,7 +717,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     t = sub.add_parser("teach", help="record successful teacher episodes into a Minari dataset")
-    t.add_argument("--out", default=str(DEFAULT_LOGS / "teacher"), help="dataset folder (default logs/teacher)")
+    t.add_argument("--out", type=FOLDER, default=str(DEFAULT_LOGS / "teacher"), help="dataset folder (default logs/teacher)")
     t.add_argument("--episodes", type=int_at_least(1), default=TEACHER_EPISODES,
                    help="successful episodes to keep (default %(default)s)")
     t.add_argument("--seed", type=ENV_SEED, default=0,
@@ -715,8 +734,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--trials", type=int_at_least(0), default=200,
                     help="trials, each a training then a scoring episode (default %(default)s)")
     tr.add_argument("--seed", type=ENV_SEED, default=0, help="the run's seed (default %(default)s)")
-    tr.add_argument("--out", help="run folder (default logs/setup-<s>_seed<n>)")
-    tr.add_argument("--teacher-data", metavar="DIR", help="teacher dataset (needed by setups ii and iv)")
+    tr.add_argument("--out", type=FOLDER, help="run folder (default logs/setup-<s>_seed<n>)")
+    tr.add_argument("--teacher-data", metavar="DIR", type=FOLDER, help="teacher dataset (needed by setups ii and iv)")
     tr.add_argument("--window", type=_window,
                     help=f"success-rate window in scoring episodes, at most {MAX_SUCCESS_WINDOW} (default "
                          f"{SUCCESS_WINDOW}; with --robot {ROBOT_SUCCESS_WINDOW}, the paper's on its robot)")
@@ -728,20 +747,21 @@ def build_parser() -> argparse.ArgumentParser:
     tr.set_defaults(func=cmd_train)
 
     ev = sub.add_parser("evaluate", help="evaluate a policy file or the hand-coded behaviour")
-    ev.add_argument("--policy", required=True, help="policy.json / policy.npz / run folder, or 'handcoded'")
+    ev.add_argument("--policy", required=True, type=_given("a policy file, a run folder or handcoded"),
+                    help="policy.json / policy.npz / run folder, or 'handcoded'")
     ev.add_argument("--task", choices=("scoring_test", "training"), default="scoring_test",
                     help="default %(default)s (its ten ball positions in turn)")
     ev.add_argument("--episodes", type=int_at_least(1), default=10, help="default %(default)s")
     ev.add_argument("--seed", type=ENV_SEED, default=0, help="reset seed (default %(default)s)")
     ev.add_argument("--json", action="store_true", help="print the results, episode by episode, as JSON")
-    ev.add_argument("--out", help="folder for recordings (with --rerun)")
+    ev.add_argument("--out", type=FOLDER, help="folder for recordings (with --rerun)")
     _add_world(ev)
     _add_rerun(ev)
     ev.set_defaults(func=cmd_evaluate)
 
     f = sub.add_parser("figures", help="figures and report from run folders")
-    f.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    f.add_argument("--out", default=str(DEFAULT_LOGS / "figures"), help="output folder (default %(default)s)")
+    f.add_argument("run_dirs", nargs="+", metavar="RUN_DIR", type=FOLDER)
+    f.add_argument("--out", type=FOLDER, default=str(DEFAULT_LOGS / "figures"), help="output folder (default %(default)s)")
     f.set_defaults(func=cmd_figures)
 
     r = sub.add_parser("reproduce", help="the paper's Fig. 2 and Fig. 3 over several seeds")
@@ -750,15 +770,16 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--jobs", type=int_at_least(1), default=None, help="local worker processes (default: cores)")
     r.add_argument("--backend", choices=BACKENDS, default="local",
                    help="where the runs execute: local worker processes, or one Ray task (1 CPU) per run")
-    r.add_argument("--address", metavar="ADDR",
+    r.add_argument("--address", metavar="ADDR", type=_given("a cluster address"),
                    help="with --backend ray: the cluster's address (e.g. HEAD:6379, from `ray start --head`); "
                         "default: a local Ray instance")
     r.add_argument("--seeds", type=int_at_least(1), default=None, help="seeds per configuration (default 5)")
     r.add_argument("--first-seed", type=ENV_SEED, default=0,
                    help="the first seed (default 0; the README's held-out results use 100)")
     r.add_argument("--trials", type=int_at_least(1), default=None, help="trials per run (default 200)")
-    r.add_argument("--out", help=f"output folder (default {REPRODUCE_OUT[False]}; with --quick {REPRODUCE_OUT[True]})")
-    r.add_argument("--teacher-data", metavar="DIR", help="reuse a teacher dataset instead of recording one")
+    r.add_argument("--out", type=FOLDER,
+                   help=f"output folder (default {REPRODUCE_OUT[False]}; with --quick {REPRODUCE_OUT[True]})")
+    r.add_argument("--teacher-data", metavar="DIR", type=FOLDER, help="reuse a teacher dataset instead of recording one")
     r.add_argument("--teacher-episodes", type=int_at_least(1),
                    help=f"episodes of the teacher it records (default {TEACHER_EPISODES}; not with --teacher-data)")
     r.add_argument("--setups", nargs="+", choices=SETUP_ORDER, default=None,
@@ -775,7 +796,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_reproduce)
 
     v = sub.add_parser("view", help="open a rerun recording")
-    v.add_argument("path")
+    v.add_argument("path", type=FILE)
     v.set_defaults(func=cmd_view)
 
     sub.add_parser("hardware", help="robot tools (tasks.hardware.cli); arguments pass through", add_help=False)

@@ -436,3 +436,38 @@ def test_a_resolution_flag_of_a_subset_size_built_reaches_the_features():
 
     args = build_parser().parse_args(["train", "--setup", "i", "--subset-sizes", "1,2", "--resolution-1d", "4"])
     assert agent_from_args(args).features.resolution(1) == 4
+
+
+# -- empty and blank paths ---------------------------------------------------------------------------------------------
+BLANK = [
+    (["train", "--setup", "i", "--out", "{}"], "--out", "a folder"),  # had written into the default folder
+    (["train", "--setup", "ii", "--teacher-data", "{}"], "--teacher-data", "a folder"),
+    (["train", "--setup", "i", "--rerun", "{}"], "--rerun", "a .rrd path, spawn or serve"),  # had recorded nothing
+    (["train", "--setup", "i", "--robot", "{}"], "--robot", "a robot URL"),  # had run in the simulation
+    (["teach", "--out", "{}"], "--out", "a folder"),
+    (["teach", "--robot", "URL", "--tracker", "{}"], "--tracker", "a tracker spec"),
+    (["teach", "--variation", "{}"], "--variation", "a preset name or a file"),
+    (["teach", "--gait", "{}"], "--gait", "a file"),
+    (["teach", "--odometry", "{}"], "--odometry", "a file"),
+    (["teach", "--perception", "{}"], "--perception", "a perception mode"),
+    (["evaluate", "--policy", "{}"], "--policy", "a policy file, a run folder or handcoded"),
+    (["evaluate", "--policy", "handcoded", "--out", "{}"], "--out", "a folder"),
+    (["figures", "RUN", "--out", "{}"], "--out", "a folder"),  # had written into the current folder
+    (["figures", "{}"], "RUN_DIR", "a folder"),
+    (["reproduce", "--out", "{}"], "--out", "a folder"),
+    (["reproduce", "--teacher-data", "{}"], "--teacher-data", "a folder"),
+    (["reproduce", "--backend", "ray", "--address", "{}"], "--address", "a cluster address"),
+    (["view", "{}"], "path", "a file"),
+]
+
+
+@pytest.mark.parametrize("blank", ["", "   "])
+@pytest.mark.parametrize("argv, flag, what", BLANK, ids=[" ".join(a) for a, _, _ in BLANK])
+def test_an_empty_or_blank_path_is_refused_by_its_flag(capsys, argv, flag, what, blank):
+    from imitq.cli import build_parser
+
+    with pytest.raises(SystemExit) as exc:  # the parser alone: a value it took would start a command here
+        build_parser().parse_args([a.replace("{}", blank) for a in argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument {flag}: expected {what}, got {blank!r}" in err and err.count("\n") == 1, err
