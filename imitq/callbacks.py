@@ -11,6 +11,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
+# Which episodes a recording callback draws (`imitq.recording.make_recorder`, `--rerun-episodes`): every one, or those
+# of one kind. Here, where the command line reads them without importing rerun.
+ALL_EPISODES = "all"
+EPISODE_FILTERS = (ALL_EPISODES, "scoring", "training")
+DRAW_EVERY = 10  # a recording draws every DRAW_EVERY-th episode of each kind in full
+
 
 class Callback:
     """Hooks into a run; subclass and override the ones you need."""

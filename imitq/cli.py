@@ -23,18 +23,34 @@ from pathlib import Path
 from typing import Any
 
 from imitq.backends import BACKENDS
-from imitq.callbacks import Callback
-from imitq.cli_world import soccer_state_spec  # noqa: F401  (re-exported: imports tasks only when called)
-from imitq.config import MAX_SUCCESS_WINDOW, MEMORY_SIZE, ROBOT_SUCCESS_WINDOW, SUCCESS_WINDOW, AgentConfig, setup_config
+from imitq.callbacks import ALL_EPISODES, DRAW_EVERY, EPISODE_FILTERS, Callback
+from imitq.cli_world import (
+    SCORING_TASK,
+    TASK_NAMES,
+    TRAINING_TASK,
+    soccer_state_spec,  # noqa: F401  (re-exported: imports tasks only when called)
+)
+from imitq.config import (
+    MAX_SUCCESS_WINDOW,
+    MEMORY_SIZE,
+    ROBOT_SUCCESS_WINDOW,
+    SCORING_POSITIONS,
+    SUCCESS_WINDOW,
+    TRIALS,
+    AgentConfig,
+    setup_config,
+)
 from imitq.flags import Parser, add_config_flags, config_overrides, flag_name
 from imitq.presets import DEFAULT_PRESET, PRESETS
-from imitq.reproduce import SETUP_ORDER
-from imitq.words import count
+from imitq.reproduce import FIG3_GAMMAS, GRID, QUICK, SETUP_ORDER
+from imitq.words import count, listed
 from robosapien_io.args import ENV_SEED, INTERRUPTED, SEED_MAX, int_at_least
 
 DEFAULT_LOGS = Path("logs")
 REPRODUCE_OUT = {False: DEFAULT_LOGS / "reproduce", True: DEFAULT_LOGS / "reproduce-quick"}  # by --quick
 TEACHER_EPISODES = MEMORY_SIZE  # the paper's teacher: as many episodes as the memory holds (teach, reproduce)
+TEACHER_SETUPS = tuple(s for s in SETUP_ORDER if setup_config(s).needs_teacher)  # those that learn from a teacher
+_TEACHER_SETUPS_TEXT = f"setup{'s' if len(TEACHER_SETUPS) > 1 else ''} {listed(TEACHER_SETUPS)}"  # "setups ii and iv"
 
 
 def _window(text: str) -> int:
@@ -149,13 +165,13 @@ def _note_partial_teacher(teacher_data: str | None) -> None:
 
 
 def _env(args: argparse.Namespace, task: str) -> Any:
-    """The `task` ("training" or "scoring_test") env of a command line: the robot's, or the simulation's (a gymnasium
+    """The `task` (one of TASK_NAMES) env of a command line: the robot's, or the simulation's (a gymnasium
     id, made under `--perception` / `--variation`)."""
     opts = _sim_options(args)  # first: with --robot it refuses the simulation's options
     if args.robot:
         return _robot_env(args, task)
     train_id, scoring_id = _sim_ids()
-    env_id = scoring_id if task == "scoring_test" else train_id
+    env_id = scoring_id if task == SCORING_TASK else train_id
     if not opts:
         return env_id
     from imitq.envs import adapt
@@ -165,7 +181,7 @@ def _env(args: argparse.Namespace, task: str) -> Any:
 
 def _sim_envs(args: argparse.Namespace) -> tuple[Any, Any]:
     """The training and scoring envs of a command line."""
-    return _env(args, "training"), _env(args, "scoring_test")
+    return _env(args, TRAINING_TASK), _env(args, SCORING_TASK)
 
 
 def _close(*envs: Any) -> None:
@@ -175,12 +191,32 @@ def _close(*envs: Any) -> None:
             env.close()
 
 
+class _Shown:
+    """Text made when it is shown: argparse formats a help string's `%(name)s` from the flag's attributes only when
+    the help is printed, so a help text can name what the world declares without building the parser importing it."""
+
+    def __init__(self, make: Any) -> None:
+        self.make = make
+
+    def __str__(self) -> str:
+        return self.make()
+
+
+def _world_help(action: argparse.Action, **names: str) -> None:
+    """Set `action`'s attributes `names` ({attribute: a cli_world function giving names, the default first}) to the
+    world's names and `<attribute>_default` to the default, for its help text's %(...)s."""
+    for attr, what in names.items():
+        setattr(action, attr, _Shown(lambda what=what: " or ".join(_world(what))))
+        setattr(action, f"{attr}_default", _Shown(lambda what=what: _world(what)[0]))
+
+
 def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
     """What the robot senses and the physics it meets (in the simulation), or the robot to run on."""
     g = p.add_argument_group("world")
-    g.add_argument("--perception", metavar="MODE", type=_given("a perception mode"),
-                   help="simulation: ground_truth (default) or camera (head camera + world model); with --robot: "
-                        "camera:DEVICE?calib=FILE")
+    _world_help(g.add_argument("--perception", metavar="MODE", type=_given("a perception mode"),
+                               help="simulation: %(modes)s (default %(modes_default)s; camera: the head camera and a "
+                                    "world model); with --robot: camera:DEVICE?calib=FILE"),
+                modes="perception_modes")
     g.add_argument("--variation", metavar="NAME|FILE", type=_given("a preset name or a file"),
                    help="a reality-gap preset of tasks.variation.PRESETS or a JSON file of Variation fields")
     g.add_argument("--gait", metavar="FILE", type=FILE,
@@ -190,9 +226,11 @@ def _add_world(p: argparse.ArgumentParser, *, robot: bool = True) -> None:
                    help="a robot's primitive calibration (imitq hardware calibrate --out FILE) as the world model's "
                         "motion model: with --robot and a head camera, or in the simulation with --perception camera "
                         "(beside --gait, the gait fitted to the same file); default the model's own table")
-    g.add_argument("--start-pose", metavar="WHAT",
-                   help="simulation: given (default: the world model is told the start) or unknown (a ready phase "
-                        "turns the robot until it is localised; needs camera perception or a noise variation)")
+    _world_help(g.add_argument("--start-pose", metavar="WHAT",
+                               help="simulation: %(poses)s (default %(poses_default)s: the world model is told the "
+                                    "start; unknown: a ready phase turns the robot until it is localised, which needs "
+                                    "camera perception or a noise variation)"),
+                poses="start_poses")
     if robot:
         g.add_argument("--robot", metavar="URL", type=_given("a robot URL"),
                        help="run on the robot (serial://, socket://, lirc-dev://, lirc://, dry:; "
@@ -223,7 +261,7 @@ def _recorder(args: argparse.Namespace, run_dir: Path, *, resumable: bool) -> li
 
 # --rerun-every / --rerun-episodes where --rerun is given without them. The flags themselves default to None, so that
 # one given without --rerun, which would be ignored, is refused (_check_flags).
-RERUN_EVERY, RERUN_EPISODES = 10, "all"
+RERUN_EVERY, RERUN_EPISODES = DRAW_EVERY, ALL_EPISODES
 
 
 def _add_rerun(p: argparse.ArgumentParser) -> None:
@@ -231,7 +269,7 @@ def _add_rerun(p: argparse.ArgumentParser) -> None:
                    help="record episodes to rerun (.rrd file, viewer, server)")
     p.add_argument("--rerun-every", type=int_at_least(1), metavar="N",
                    help=f"with --rerun: draw every N-th episode of each kind in full (default {RERUN_EVERY})")
-    p.add_argument("--rerun-episodes", choices=("all", "scoring", "training"),
+    p.add_argument("--rerun-episodes", choices=EPISODE_FILTERS,
                    help=f"with --rerun: which kinds of episode to draw (default {RERUN_EPISODES}; evaluate's episodes "
                         "are scoring ones)")
 
@@ -254,11 +292,12 @@ def _check_flags(args: argparse.Namespace) -> None:
     # teach draws training episodes only, evaluate scoring ones (whichever --task): the other filter would draw none,
     # and leave the recording's episode views empty.
     only = {"teach": "training", "evaluate": "scoring"}.get(args.command)
-    if only and getattr(args, "rerun", None) and args.rerun_episodes not in (None, "all", only):
+    if only and getattr(args, "rerun", None) and args.rerun_episodes not in (None, ALL_EPISODES, only):
         raise CliError(f"--rerun-episodes {args.rerun_episodes} would draw no episode: imitq {args.command}'s are all "
                        f"{only} ones to the recording; leave it out")
     if args.command == "train" and args.teacher_data and not (agent := agent_from_args(args)).needs_teacher:
-        raise CliError(f"--teacher-data: setup {agent.setup} learns from no teacher (setups ii and iv do); leave it out")
+        raise CliError(f"--teacher-data: setup {agent.setup} learns from no teacher ({_TEACHER_SETUPS_TEXT} do); "
+                       "leave it out")
     if args.command != "reproduce":
         return
     from imitq.reproduce import FIG2_GAMMA, extra_gammas
@@ -277,7 +316,8 @@ def _check_flags(args: argparse.Namespace) -> None:
               or bool(extra_gammas(grid["setups"], grid["gammas"])))
     for flag, value in (("--teacher-data", args.teacher_data), ("--teacher-episodes", args.teacher_episodes)):
         if value is not None and not learns:
-            raise CliError(f"{flag}: no run of this grid learns from a teacher (setups ii and iv do); leave it out")
+            raise CliError(f"{flag}: no run of this grid learns from a teacher ({_TEACHER_SETUPS_TEXT} do); leave it "
+                           "out")
     if args.backend == "ray" and args.jobs is not None:
         raise CliError("--jobs is the local pool's number of processes: --backend ray runs each run as a task of "
                        "one CPU, as many at once as the cluster has CPUs")
@@ -380,7 +420,7 @@ def cmd_teach(args: argparse.Namespace) -> int:
         raise CliError(f"--episodes {args.episodes}: {out} holds {kept} teacher episodes already, kept from an "
                        f"interrupted teach of {partial['wanted']}; give --episodes {kept} to finish it with them, or "
                        "more to record the rest")
-    train_env = _env(args, "training")  # before the keyboard teacher takes the terminal: a bad --robot leaves it as it was
+    train_env = _env(args, TRAINING_TASK)  # before the keyboard teacher takes the terminal: a bad --robot leaves it as it was
     env_ids = (None, None) if args.robot else _sim_ids()
 
     def save_to(path: Path) -> None:
@@ -587,7 +627,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     for cb in callbacks:
         cb.on_run_start({"command": "evaluate", "policy": args.policy}, out_dir)
     try:
-        res = evaluate_policy(env, choose, args.episodes, positions=10 if task == "scoring_test" else 0,
+        res = evaluate_policy(env, choose, args.episodes, positions=SCORING_POSITIONS if task == SCORING_TASK else 0,
                               seed=args.seed, reset=reset, callbacks=callbacks)
     finally:
         for cb in callbacks:
@@ -620,10 +660,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 def reproduce_grid(args: argparse.Namespace) -> dict[str, Any]:
     """The `imitq.reproduce.grid_jobs` keywords of a `reproduce` command line (`--quick` sets the small grid)."""
-    from imitq.reproduce import FIG3_GAMMAS, QUICK
-
-    base = dict(QUICK) if args.quick else {"setups": SETUP_ORDER, "gammas": FIG3_GAMMAS, "seeds": 5, "trials": 200,
-                                            "window": SUCCESS_WINDOW}
+    base = dict(QUICK if args.quick else GRID)
     given = {"setups": args.setups, "gammas": args.gammas, "seeds": args.seeds, "trials": args.trials}
     grid = {**base, **{k: v for k, v in given.items() if v is not None}}
     grid.update(first_seed=args.first_seed, gamma_seeds=args.gamma_seeds, gamma_trials=args.gamma_trials,
@@ -717,7 +754,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     t = sub.add_parser("teach", help="record successful teacher episodes into a Minari dataset")
-    t.add_argument("--out", type=FOLDER, default=str(DEFAULT_LOGS / "teacher"), help="dataset folder (default logs/teacher)")
+    t.add_argument("--out", type=FOLDER, default=str(DEFAULT_LOGS / "teacher"), help="dataset folder (default %(default)s)")
     t.add_argument("--episodes", type=int_at_least(1), default=TEACHER_EPISODES,
                    help="successful episodes to keep (default %(default)s)")
     t.add_argument("--seed", type=ENV_SEED, default=0,
@@ -731,11 +768,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=cmd_teach)
 
     tr = sub.add_parser("train", help="one learning run")
-    tr.add_argument("--trials", type=int_at_least(0), default=200,
+    tr.add_argument("--trials", type=int_at_least(0), default=TRIALS,
                     help="trials, each a training then a scoring episode (default %(default)s)")
     tr.add_argument("--seed", type=ENV_SEED, default=0, help="the run's seed (default %(default)s)")
     tr.add_argument("--out", type=FOLDER, help="run folder (default logs/setup-<s>_seed<n>)")
-    tr.add_argument("--teacher-data", metavar="DIR", type=FOLDER, help="teacher dataset (needed by setups ii and iv)")
+    tr.add_argument("--teacher-data", metavar="DIR", type=FOLDER, help=f"teacher dataset (needed by {_TEACHER_SETUPS_TEXT})")
     tr.add_argument("--window", type=_window,
                     help=f"success-rate window in scoring episodes, at most {MAX_SUCCESS_WINDOW} (default "
                          f"{SUCCESS_WINDOW}; with --robot {ROBOT_SUCCESS_WINDOW}, the paper's on its robot)")
@@ -749,9 +786,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev = sub.add_parser("evaluate", help="evaluate a policy file or the hand-coded behaviour")
     ev.add_argument("--policy", required=True, type=_given("a policy file, a run folder or handcoded"),
                     help="policy.json / policy.npz / run folder, or 'handcoded'")
-    ev.add_argument("--task", choices=("scoring_test", "training"), default="scoring_test",
-                    help="default %(default)s (its ten ball positions in turn)")
-    ev.add_argument("--episodes", type=int_at_least(1), default=10, help="default %(default)s")
+    ev.add_argument("--task", choices=TASK_NAMES, default=SCORING_TASK,
+                    help=f"default %(default)s (its {SCORING_POSITIONS} ball positions in turn)")
+    ev.add_argument("--episodes", type=int_at_least(1), default=SCORING_POSITIONS, help="default %(default)s")
     ev.add_argument("--seed", type=ENV_SEED, default=0, help="reset seed (default %(default)s)")
     ev.add_argument("--json", action="store_true", help="print the results, episode by episode, as JSON")
     ev.add_argument("--out", type=FOLDER, help="folder for recordings (with --rerun)")
@@ -766,27 +803,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("reproduce", help="the paper's Fig. 2 and Fig. 3 over several seeds")
     r.add_argument("--quick", action="store_true",
-                   help="Fig. 2 only: one seed x 30 trials per setup with a 10-episode success window (a few minutes)")
+                   help=f"{'Fig. 2 only' if not QUICK['gammas'] else 'Fig. 2 and 3'}: {count(QUICK['seeds'], 'seed')} x "
+                        f"{QUICK['trials']} trials per setup with a {QUICK['window']}-episode success window (a few "
+                        "minutes)")
     r.add_argument("--jobs", type=int_at_least(1), default=None, help="local worker processes (default: cores)")
     r.add_argument("--backend", choices=BACKENDS, default="local",
                    help="where the runs execute: local worker processes, or one Ray task (1 CPU) per run")
     r.add_argument("--address", metavar="ADDR", type=_given("a cluster address"),
                    help="with --backend ray: the cluster's address (e.g. HEAD:6379, from `ray start --head`); "
                         "default: a local Ray instance")
-    r.add_argument("--seeds", type=int_at_least(1), default=None, help="seeds per configuration (default 5)")
+    r.add_argument("--seeds", type=int_at_least(1), default=None, help=f"seeds per configuration (default {GRID['seeds']})")
     r.add_argument("--first-seed", type=ENV_SEED, default=0,
                    help="the first seed (default 0; the README's held-out results use 100)")
-    r.add_argument("--trials", type=int_at_least(1), default=None, help="trials per run (default 200)")
+    r.add_argument("--trials", type=int_at_least(1), default=None, help=f"trials per run (default {GRID['trials']})")
     r.add_argument("--out", type=FOLDER,
                    help=f"output folder (default {REPRODUCE_OUT[False]}; with --quick {REPRODUCE_OUT[True]})")
     r.add_argument("--teacher-data", metavar="DIR", type=FOLDER, help="reuse a teacher dataset instead of recording one")
     r.add_argument("--teacher-episodes", type=int_at_least(1),
                    help=f"episodes of the teacher it records (default {TEACHER_EPISODES}; not with --teacher-data)")
     r.add_argument("--setups", nargs="+", choices=SETUP_ORDER, default=None,
-                   help="Fig. 2's setups to run (default all four); Fig. 3's setup iv runs at --gammas come besides "
+                   help="Fig. 2's setups to run (default all); Fig. 3's setup iv runs at --gammas come besides "
                         "them unless --gammas is given empty")
     r.add_argument("--gammas", nargs="*", type=float, default=None,
-                   help="Fig. 3's discounts for setup iv (default 0.97 0.98 0.99 1.0; none: Fig. 2's setups only)")
+                   help=f"Fig. 3's discounts for setup iv (default {' '.join(f'{g:g}' for g in FIG3_GAMMAS)}; none: "
+                        "Fig. 2's setups only)")
     r.add_argument("--gamma-seeds", type=int_at_least(1), default=None, help="seeds per extra gamma (default --seeds)")
     r.add_argument("--gamma-trials", type=int_at_least(1), default=None,
                    help="trials per extra-gamma run (default --trials)")

@@ -11,6 +11,11 @@ from typing import Any
 
 from imitq.features import StateSpec
 
+# The world's tasks as `tasks.TASK_NAMES` names them (tested equal): here, so that the command line lists them without
+# importing the world.
+SCORING_TASK, TRAINING_TASK = "scoring_test", "training"
+TASK_NAMES = (SCORING_TASK, TRAINING_TASK)
+
 
 class WorldError(Exception):
     """A part of the world that is not available (an optional extra missing): one line for the user."""
@@ -22,6 +27,20 @@ def soccer_state_spec() -> StateSpec:
 
     return StateSpec(S.STATE_NAMES, S.STATE_LOW, S.STATE_HIGH, S.INDEX_GROUPS, S.MIRROR_PERM, S.MIRROR_SIGN,
                      S.MIRROR_HALF_INDEX)
+
+
+def perception_modes() -> tuple[str, ...]:
+    """The simulation's perception modes (tasks.soccer.PERCEPTION_MODES), the default first."""
+    from tasks.soccer import PERCEPTION_MODES
+
+    return tuple(PERCEPTION_MODES)
+
+
+def start_poses() -> tuple[str, ...]:
+    """The simulation's start poses (tasks.soccer.START_POSES), the default first."""
+    from tasks.soccer import START_POSES
+
+    return tuple(START_POSES)
 
 
 def action_names() -> tuple[str, ...]:
@@ -56,7 +75,7 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
         if perception not in PERCEPTION_MODES:
             raise WorldError(f"--perception: expected one of {', '.join(PERCEPTION_MODES)} in the simulation "
                              f"(camera:DEVICE?calib=FILE is for --robot), got {perception!r}")
-        if perception != "ground_truth":
+        if perception != PERCEPTION_MODES[0]:  # the default adds nothing
             opts["perception"] = perception
     if variation is not None:
         from dataclasses import asdict
@@ -70,11 +89,14 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
         if fields != asdict(Variation()):
             opts["variation"] = fields
     if start_pose is not None:
-        from tasks.soccer import START_POSES, check_start_pose
+        from tasks.soccer import PERCEPTION_MODES, START_POSES, check_start_pose
         from tasks.variation import Variation
 
+        if start_pose not in START_POSES:  # in the command line's words, as --perception
+            raise WorldError(f"--start-pose: expected one of {', '.join(START_POSES)}, got {start_pose!r}")
         try:
-            check_start_pose(start_pose, opts.get("perception", "ground_truth"), Variation.coerce(opts.get("variation")))
+            check_start_pose(start_pose, opts.get("perception", PERCEPTION_MODES[0]),
+                             Variation.coerce(opts.get("variation")))
         except ValueError as exc:
             raise WorldError(f"--start-pose: {exc}") from exc
         if start_pose != START_POSES[0]:
@@ -107,10 +129,10 @@ def sim_env_options(perception: str | None = None, variation: str | None = None,
 
 def keeps_world_model(opts: dict[str, Any]) -> bool:
     """Whether the simulated task of these `sim_env_options` keeps a belief (`tasks.soccer.has_world_model`)."""
-    from tasks.soccer import has_world_model
+    from tasks.soccer import PERCEPTION_MODES, has_world_model
     from tasks.variation import Variation
 
-    return has_world_model(opts.get("perception", "ground_truth"), Variation.coerce(opts.get("variation")))
+    return has_world_model(opts.get("perception", PERCEPTION_MODES[0]), Variation.coerce(opts.get("variation")))
 
 
 def robot_env(url: str, task: str, perception: str | None = None, tracker: str | None = None,

@@ -26,6 +26,8 @@ MEMORY_SIZE = 36  # the paper's episodic memory, and the number of teacher episo
 # be run, the paper averages over 20.
 SUCCESS_WINDOW = 50
 ROBOT_SUCCESS_WINDOW = 20
+TRIALS = 200  # the paper's run length (Fig. 2, Fig. 3)
+SCORING_POSITIONS = 10  # the scoring test's ball positions, one scoring episode each in turn (§7)
 # The longest success window a run takes: 50 times the paper's 200 trials. Its history starts as `window` failures,
 # so a window longer than the run only caps the curve at trial/window, and one of billions fails for memory.
 MAX_SUCCESS_WINDOW = 10_000

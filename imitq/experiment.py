@@ -33,7 +33,7 @@ import numpy as np
 from imitq import atomic
 from imitq.agent import Agent, AgentConfig
 from imitq.callbacks import Callback, checked
-from imitq.config import SUCCESS_WINDOW
+from imitq.config import SCORING_POSITIONS, SUCCESS_WINDOW, TRIALS
 from imitq.envs import MACRO_ACTION_S, adapt
 from imitq.features import StateSpec
 from imitq.replay import Episode
@@ -49,13 +49,13 @@ METRICS_FIELDS = ("trial", "kind", "episode", "situation", "outcome", "return", 
 @dataclass
 class ExperimentConfig:
     agent: AgentConfig
-    trials: int = 200
+    trials: int = TRIALS
     seed: int = 0
     window: int = SUCCESS_WINDOW
     duration_window: int = 50
     train_env: str = TRAINING_ID
     test_env: str = SCORING_ID
-    scoring_positions: int = 10  # 0: reset the scoring env without a position option
+    scoring_positions: int = SCORING_POSITIONS  # 0: reset the scoring env without a position option
     max_steps: int = 1000  # safety cap; the envs themselves time out after 300 s (84 actions)
     teacher_data: str | None = None  # the teacher dataset of setups ii and iv; None for i and iii, whatever is given
     env_kwargs: dict = field(default_factory=dict)
@@ -626,7 +626,8 @@ def _run_experiment(config: ExperimentConfig, run_dir: Path, spec: StateSpec, lo
     return summary
 
 
-def evaluate_policy(env: Any, choose: Callable[[np.ndarray], int], episodes: int = 10, *, positions: int = 10,
+def evaluate_policy(env: Any, choose: Callable[[np.ndarray], int], episodes: int = SCORING_POSITIONS, *,
+                    positions: int = SCORING_POSITIONS,
                     seed: int = 0, reset: Callable[[], None] | None = None, max_steps: int = 1000,
                     callbacks: Sequence[Callback] = ()) -> dict:
     """Run `episodes` greedy episodes (scoring positions 0, 1, ... in turn); success rate and mean durations."""

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from imitq import atomic
+from imitq.reproduce import FIG2_GAMMA
 from imitq.words import count
 
 PAPER = {
@@ -216,7 +217,7 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
         raise FigureError(str(e)) from None
     groups = group_runs(runs)
     paths = []
-    fig2 = {k: v for k, v in groups.items() if abs(k[1] - 0.98) < 1e-9} or groups
+    fig2 = {k: v for k, v in groups.items() if _fig2(k[1])} or groups
     paths.append(_plot(fig2, "success_rate", f"success rate (last {count(window, 'scoring episode')})",
                        FIG2[1], out / FIG2[0], lambda k: f"setup {k[0]}", window))
     # Fig. 3 compares discounts: the setups run at two gammas or more (the paper's grid: setup iv), else nothing.
@@ -250,17 +251,22 @@ def make_figures(run_dirs: list[Path], out: Path, extra_md: str = "") -> list[Pa
     return paths
 
 
+def _fig2(gamma: float) -> bool:
+    """Whether runs at `gamma` are Fig. 2's (its discount, FIG2_GAMMA)."""
+    return abs(gamma - FIG2_GAMMA) < 1e-9
+
+
 VISIBLE = 0.05  # the smallest difference of success rates that the report calls one setup above another
 
 
 def what_you_see(groups: dict) -> str:
-    """One paragraph on Fig. 2's ordering: each setup's mean success rate (gamma 0.98, mean over seeds) over the second
+    """One paragraph on Fig. 2's ordering: each setup's mean success rate (at FIG2_GAMMA, mean over seeds) over the second
     half of the trials all its curves reach, its share of scoring successes up to there, and whether the paper's order
     holds there: iv above ii and iii, ii above i. A half, not the last trial: one point of a short window's curve swings
     by 1/window with every episode. ii against iii is not judged: in the paper ii is at about 70 % after a few trials
     while iii "starts more slowly but leads after 200 trials to a success rate near 100%", so which is higher depends
     on how long the run is."""
-    fig2 = {setup: runs for (setup, gamma), runs in groups.items() if abs(gamma - 0.98) < 1e-9}
+    fig2 = {setup: runs for (setup, gamma), runs in groups.items() if _fig2(gamma)}
     if not fig2:
         return ""
     n = min(len(r["success_rate"]) for runs in fig2.values() for r in runs)
@@ -272,7 +278,7 @@ def what_you_see(groups: dict) -> str:
     parts = [f"{s} {level[s]:.2f} ({a} of {count(b, 'scoring episode')} won in trials 1-{n})"
              for s, (a, b) in sorted(share.items())]
     span = f"trials {lo + 1}-{n}"
-    text = (f"What Fig. 2 shows (gamma 0.98): over {span}, the second half of what all its curves reach, the mean "
+    text = (f"What Fig. 2 shows (gamma {FIG2_GAMMA:g}): over {span}, the second half of what all its curves reach, the mean "
             "success rates are " + ", ".join(parts))
     if all(s in level for s in ("i", "ii", "iii", "iv")):
         holds = (level["iv"] - max(level["ii"], level["iii"]) >= VISIBLE and level["ii"] - level["i"] >= VISIBLE)
@@ -296,7 +302,7 @@ def write_report(path: Path, rows: list[dict], window: int, extra_md: str = "", 
              "| raw first 20 | raw last 50 | first trial sr>=0.9 | success duration at end (s) | paper |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        paper = PAPER.get(r["setup"], "") if abs(r["gamma"] - 0.98) < 1e-9 else "Fig. 3"
+        paper = PAPER.get(r["setup"], "") if _fig2(r["gamma"]) else "Fig. 3"
         lines.append(f"| {r['setup']} | {r['gamma']:g} | {r['seeds']} | {r['trials']} | {r['sr@20']} | {r['sr@50']} "
                      f"| {r['sr@100']} | {r['sr@200']} | {r['sr_mean_late']} | {r['raw_first20']} "
                      f"| {r['raw_last50']} | {r['first_trial_sr>=0.9']} | {r['success_duration_final_s']} | {paper} |")

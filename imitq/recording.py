@@ -44,11 +44,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from imitq import atomic
-from imitq.callbacks import Callback
+from imitq.callbacks import ALL_EPISODES, DRAW_EVERY, EPISODE_FILTERS, Callback
 from imitq.envs import MACRO_ACTION_S
 from robosapien_io.rrd import existing_parts, file_recording_id, new_recording
 
-EPISODE_FILTERS = ("all", "scoring", "training")
 _RRD_MAGIC = b"RRF2"
 _DEFAULT_WINDOW = 50
 
@@ -195,7 +194,7 @@ class Recorder(Callback):
     each kind that passes the `episodes` filter, so with `every=10` trials 0, 10, 20, ... are drawn in full.
     """
 
-    def __init__(self, stream: rr.RecordingStream, *, every: int = 10, episodes: str = "all",
+    def __init__(self, stream: rr.RecordingStream, *, every: int = DRAW_EVERY, episodes: str = ALL_EPISODES,
                  world_logger: Any = None, description: str = "", path: Path | None = None,
                  earlier: Sequence[Path] = ()) -> None:
         self.stream = stream
@@ -260,7 +259,7 @@ class Recorder(Callback):
         n = self._seen.get(kind, 0)
         self._seen[kind] = n + 1
         family = "scoring" if kind == "evaluate" else kind
-        return self.episodes in ("all", family) and n % self.every == 0
+        return self.episodes in (ALL_EPISODES, family) and n % self.every == 0
 
     def on_episode_start(self, trial: int, kind: str, episode_index: int, env: Any) -> None:
         self._recording = self.wants(kind) and self.world_logger is not None
@@ -391,7 +390,7 @@ def recording_id(run_dir: Path, path: Path | None = None, *, resumable: bool = T
     return str(uuid.uuid4())
 
 
-def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: int = 10, episodes: str = "all",
+def make_recorder(target: str, *, run_dir: Path, app_id: str = "imitq", every: int = DRAW_EVERY, episodes: str = ALL_EPISODES,
                   world_logger: Any = None, resumable: bool = True) -> Recorder:
     """A rerun recorder callback for `run_experiment`.
 

@@ -19,7 +19,7 @@ from typing import Any
 
 from imitq.atomic import make_folder
 from imitq.callbacks import Callback
-from imitq.config import MEMORY_SIZE, SETUPS, SUCCESS_WINDOW
+from imitq.config import MEMORY_SIZE, SETUPS, SUCCESS_WINDOW, TRIALS
 from imitq.presets import DEFAULT_PRESET, agent_config
 from imitq.words import count, noun
 
@@ -30,6 +30,9 @@ SETUP_ORDER = tuple(SETUPS)  # the paper's order, the one the setups are declare
 # `reproduce --quick`: Fig. 2 only, one seed of each setup for 30 trials with a 10-episode success window: 203 s on
 # one core, teacher recording included (imitq/README.md, Results, says what it shows and how far one seed goes)
 QUICK = {"setups": SETUP_ORDER, "gammas": (), "seeds": 1, "trials": 30, "window": 10}
+# `reproduce` without --quick: the paper's figures, every setup at Fig. 2's discount and setup iv at Fig. 3's, 5 seeds
+# of the paper's 200 trials each
+GRID = {"setups": SETUP_ORDER, "gammas": FIG3_GAMMAS, "seeds": 5, "trials": TRIALS, "window": SUCCESS_WINDOW}
 
 
 def extra_gammas(setups: Sequence[str], gammas: Sequence[float]) -> list[float]:
@@ -39,12 +42,12 @@ def extra_gammas(setups: Sequence[str], gammas: Sequence[float]) -> list[float]:
     return [g for g in dict.fromkeys(float(g) for g in gammas) if ("iv", g) not in fig2]
 
 
-def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence[str] = SETUP_ORDER,
-              gammas: Sequence[float] = FIG3_GAMMAS, seeds: int = 5, first_seed: int = 0, trials: int = 200,
-              gamma_seeds: int | None = None, gamma_trials: int | None = None, window: int = SUCCESS_WINDOW,
-              preset: str = DEFAULT_PRESET, overrides: dict[str, Any] | None = None,
+def grid_jobs(out: Path, spec_json: dict, teacher_data: str, *, setups: Sequence[str] = GRID["setups"],
+              gammas: Sequence[float] = GRID["gammas"], seeds: int = GRID["seeds"], first_seed: int = 0,
+              trials: int = GRID["trials"], gamma_seeds: int | None = None, gamma_trials: int | None = None,
+              window: int = GRID["window"], preset: str = DEFAULT_PRESET, overrides: dict[str, Any] | None = None,
               env_kwargs: dict[str, Any] | None = None) -> list[dict]:
-    """One job per (setup, gamma, seed): Fig. 2's setups at gamma 0.98 with `seeds` seeds and `trials` trials, then
+    """One job per (setup, gamma, seed): Fig. 2's setups at FIG2_GAMMA with `seeds` seeds and `trials` trials, then
     setup iv at each other gamma with `gamma_seeds` / `gamma_trials` (default the same). Seeds count from
     `first_seed` (the held-out seeds start at 100). `overrides` (dotted AgentConfig paths) apply to every run;
     the grid sets setup and gamma itself."""

@@ -11,3 +11,9 @@ def noun(n: int, singular: str, plural: str | None = None) -> str:
 def count(n: int, singular: str, plural: str | None = None) -> str:
     """`n` and the noun in its number: count(1, "episode") is "1 episode", count(0, "episode") "0 episodes"."""
     return f"{n} {noun(n, singular, plural)}"
+
+
+def listed(items: list[str] | tuple[str, ...]) -> str:
+    """Items in words: "ii", "ii and iv", "i, ii and iv"."""
+    items = [str(x) for x in items]
+    return items[0] if len(items) == 1 else f"{', '.join(items[:-1])} and {items[-1]}"

@@ -471,3 +471,91 @@ def test_an_empty_or_blank_path_is_refused_by_its_flag(capsys, argv, flag, what,
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert f"argument {flag}: expected {what}, got {blank!r}" in err and err.count("\n") == 1, err
+
+
+# -- one declaration per fact --------------------------------------------------------------------------------------------
+def _help(cmd: str, capsys) -> str:
+    with pytest.raises(SystemExit):
+        main([cmd, "--help"])
+    return " ".join(capsys.readouterr().out.split())
+
+
+def test_reproduce_s_help_says_the_grid_its_constants_declare(capsys, monkeypatch):
+    import imitq.reproduce as rep
+
+    monkeypatch.setitem(rep.GRID, "seeds", 7)
+    monkeypatch.setitem(rep.GRID, "trials", 123)
+    monkeypatch.setitem(rep.QUICK, "trials", 31)
+    monkeypatch.setattr("imitq.cli.FIG3_GAMMAS", (0.5, 0.75))
+    text = _help("reproduce", capsys)
+    for said in ("seeds per configuration (default 7)", "trials per run (default 123)", "Fig. 2 only: 1 seed x 31 trials",
+                 "Fig. 3's discounts for setup iv (default 0.5 0.75;"):
+        assert said in text, said
+
+
+def test_the_grid_s_defaults_are_the_command_line_s():
+    """reproduce_grid's literals had repeated grid_jobs's defaults."""
+    import inspect
+
+    from imitq.cli import build_parser, reproduce_grid
+    from imitq.reproduce import GRID, grid_jobs
+
+    grid = reproduce_grid(build_parser().parse_args(["reproduce"]))
+    params = inspect.signature(grid_jobs).parameters
+    for key, value in GRID.items():
+        assert grid[key] == tuple(value) if isinstance(value, tuple) else grid[key] == value, key
+        assert params[key].default == value, key
+
+
+def test_help_texts_name_what_the_world_and_the_recorder_declare(capsys, monkeypatch):
+    import tasks
+    import tasks.soccer
+    from imitq import cli_world, recording
+    from imitq.callbacks import EPISODE_FILTERS
+
+    assert cli_world.TASK_NAMES == tuple(tasks.TASK_NAMES)  # held here so that the parser imports no world
+    assert recording.EPISODE_FILTERS is EPISODE_FILTERS
+    monkeypatch.setattr(tasks.soccer, "PERCEPTION_MODES", ("ground_truth", "camera", "sonar"))
+    monkeypatch.setattr(tasks.soccer, "START_POSES", ("given", "unknown", "guessed"))
+    monkeypatch.setattr("imitq.cli.DEFAULT_LOGS", Path("elsewhere"))
+    text = _help("evaluate", capsys)
+    assert "simulation: ground_truth or camera or sonar (default ground_truth;" in text, text
+    assert "simulation: given or unknown or guessed (default given:" in text, text
+    assert "--rerun-episodes {" + ",".join(EPISODE_FILTERS) + "}" in text
+    assert "--task {" + ",".join(cli_world.TASK_NAMES) + "}" in text
+    assert "dataset folder (default elsewhere/teacher)" in _help("teach", capsys)
+
+
+def test_evaluate_and_the_runs_score_the_positions_declared_once():
+    import inspect
+
+    from imitq.cli import build_parser
+    from imitq.config import SCORING_POSITIONS
+    from imitq.experiment import ExperimentConfig, evaluate_policy
+
+    assert ExperimentConfig(agent=__import__("imitq.config").config.AgentConfig()).scoring_positions == SCORING_POSITIONS
+    assert inspect.signature(evaluate_policy).parameters["positions"].default == SCORING_POSITIONS
+    assert build_parser().parse_args(["evaluate", "--policy", "handcoded"]).episodes == SCORING_POSITIONS
+
+
+def test_the_teacher_s_setups_are_named_from_the_setups_that_learn_from_one(capsys):
+    from imitq.cli import TEACHER_SETUPS
+    from imitq.config import SETUPS, setup_config
+
+    assert TEACHER_SETUPS == tuple(s for s in SETUPS if setup_config(s).needs_teacher) == ("ii", "iv")
+    assert "teacher dataset (needed by setups ii and iv)" in _help("train", capsys)
+
+
+def test_figures_read_fig2_s_discount_from_its_declaration(monkeypatch):
+    import imitq.figures as figures
+
+    runs = [{"success_rate": np.array([0.0, 1.0]), "success": np.array([False, True])}]
+    groups = {("i", 0.97): runs, ("ii", 0.97): runs}
+    monkeypatch.setattr(figures, "FIG2_GAMMA", 0.97)
+    assert figures.what_you_see(groups).startswith("What Fig. 2 shows (gamma 0.97): over trials 2-2")
+
+
+def test_an_unknown_start_pose_is_named_in_the_command_line_s_words(capsys):
+    """It had printed the Python tuple ('given', 'unknown')."""
+    assert main(["-q", "evaluate", "--policy", "handcoded", "--start-pose", "bogus", "--episodes", "1"]) == 2
+    assert capsys.readouterr().err == "imitq: error: --start-pose: expected one of given, unknown, got 'bogus'\n"
