@@ -40,7 +40,7 @@ from imitq.config import (
     AgentConfig,
     setup_config,
 )
-from imitq.flags import Parser, add_config_flags, config_overrides, flag_name
+from imitq.flags import Parser, add_config_flags, config_overrides, flag_name, option_type
 from imitq.presets import DEFAULT_PRESET, PRESETS
 from imitq.reproduce import FIG3_GAMMAS, GRID, QUICK, SETUP_ORDER
 from imitq.words import count, listed
@@ -824,7 +824,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--setups", nargs="+", choices=SETUP_ORDER, default=None,
                    help="Fig. 2's setups to run (default all); Fig. 3's setup iv runs at --gammas come besides "
                         "them unless --gammas is given empty")
-    r.add_argument("--gammas", nargs="*", type=float, default=None,
+    r.add_argument("--gammas", nargs="*", type=option_type(AgentConfig, "gamma"), default=None,
                    help=f"Fig. 3's discounts for setup iv (default {' '.join(f'{g:g}' for g in FIG3_GAMMAS)}; none: "
                         "Fig. 2's setups only)")
     r.add_argument("--gamma-seeds", type=int_at_least(1), default=None, help="seeds per extra gamma (default --seeds)")

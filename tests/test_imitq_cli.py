@@ -134,6 +134,9 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--subset-sizes", "2,2"], r"different whole numbers in \[1, 3\], got \(2, 2\)"),
     (["train", "--setup", "i", "--preset", "dqfd"], "invalid choice"),
     (["reproduce", "--gamma", "0.9"], "unrecognized arguments: --gamma 0.9"),  # the grid sets gamma (--gammas)
+    # Fig. 3's discounts are read as --gamma is, before the teacher is recorded or any folder made
+    (["reproduce", "--gammas", "0.97", "1.5"], r"argument --gammas: gamma must be a number in \(0, 1\], got 1.5"),
+    (["reproduce", "--gammas", "x"], "argument --gammas: gamma expects a number, got 'x'"),
     # a prefix is not its flag: `--teacher` (teach's) is not `--teacher-data`, `--trial` not `--trials`
     (["train", "--setup", "i", "--trials", "1", "--teacher", "keyboard"], "unrecognized arguments: --teacher keyboard"),
     (["train", "--setup", "i", "--trial", "1"], "unrecognized arguments: --trial 1"),
@@ -319,10 +322,6 @@ def test_bad_inputs_give_clear_errors(tmp_path, capsys):
     assert "imitq: error: --out: " in capsys.readouterr().err and precious.read_text() == "mine"
     assert main(["-q", "train", "--setup", "i", "--trials", "1", "--out", str(precious)]) == 2
     assert "is a file, not a run folder" in capsys.readouterr().err and precious.read_text() == "mine"
-    # Fig. 3's discounts are checked before the teacher is recorded or any folder made
-    assert main(["-q", "reproduce", "--gammas", "0.97", "1.5", "--out", str(out)]) == 2
-    assert "imitq: error: --gammas 1.5: gamma must be a number in (0, 1], got 1.5" in capsys.readouterr().err
-    assert not out.exists()
     # a policy trained on another state (the toy's 9 variables) is refused before any episode
     from imitq.agent import setup_config
     from imitq.experiment import ExperimentConfig, run_experiment
