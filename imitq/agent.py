@@ -49,7 +49,8 @@ class Agent:
             raise ValueError(f"setup {config.setup} needs teacher episodes, none given")
         # The paper's 36 teacher episodes: a larger dataset gives its first 36, so ii replays the same episodes that
         # iv's memory starts with (a smaller one gives all it has)
-        self.teacher = [EncodedEpisode.build(self._checked(e, "teacher"), self.q) for e in list(teacher)[:MEMORY_SIZE]]
+        self.teacher = [EncodedEpisode.build(self._checked(e, f"teacher episode {k}"), self.q)
+                        for k, e in enumerate(list(teacher)[:MEMORY_SIZE])]
         self.memory = EpisodeMemory(MEMORY_SIZE)
         if config.prefill_teacher:
             self.memory.extend(self.teacher)
@@ -61,9 +62,9 @@ class Agent:
 
     def _checked(self, ep: Episode, what: str) -> Episode:
         if ep.states.shape[1] != self.spec.dim:
-            raise ValueError(f"{what} episode has {ep.states.shape[1]} state variables, expected {self.spec.dim}")
+            raise ValueError(f"{what} has {ep.states.shape[1]} state variables, expected {self.spec.dim}")
         if ep.actions.size and (ep.actions.min() < 0 or ep.actions.max() >= self.q.n_actions):
-            raise ValueError(f"{what} episode has actions outside 0..{self.q.n_actions - 1}")
+            raise ValueError(f"{what} has actions outside 0..{self.q.n_actions - 1}")
         return ep
 
     # -- acting -------------------------------------------------------------------------------------------------

@@ -549,7 +549,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         from imitq.dataset import load_teacher_episodes
 
         try:  # read here, before a --rerun recording or the run folder is made: a failed start writes nothing
-            teacher = load_teacher_episodes(args.teacher_data, state_dim=spec.dim)
+            teacher = load_teacher_episodes(args.teacher_data, state_dim=spec.dim, n_actions=len(_world("action_names")))
         except TeacherDataError as exc:
             raise CliError(f"--teacher-data: {exc}") from exc
         _note_teacher_conditions(args.teacher_data, args.robot, cfg.env_kwargs)

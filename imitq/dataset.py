@@ -306,11 +306,16 @@ def load_teacher_episodes(path: str | Path, state_dim: int | None = None, n_acti
         rewards = np.asarray(ep.rewards, np.float64)
         if not np.all(np.isfinite(rewards)):  # a replay of them would make the weights NaN or inf
             raise TeacherDataError(f"{p}: episode {k} has non-finite rewards")
+        actions = np.asarray(ep.actions, dtype=np.int64)
+        if n_actions is not None and actions.size and (actions.min() < 0 or actions.max() >= n_actions):
+            bad = sorted({int(a) for a in actions if not 0 <= a < n_actions})
+            raise TeacherDataError(f"{p}: episode {k} has actions outside 0..{n_actions - 1} "
+                                   f"({', '.join(map(str, bad[:5]))}{', ...' if len(bad) > 5 else ''})")
         term = np.asarray(ep.terminations, dtype=bool)
         outcome, meta = _per_episode_meta(ep, legacy, k)
         if successful_only and outcome not in (None, "success"):
             continue
-        episodes.append(Episode(obs, np.asarray(ep.actions, dtype=np.int64), rewards,
+        episodes.append(Episode(obs, actions, rewards,
                                 bool(term[-1]) if n else False, source="teacher", outcome=outcome, meta=meta))
     if not episodes:
         raise TeacherDataError(f"{p}: the dataset holds no usable episodes")

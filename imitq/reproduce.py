@@ -176,7 +176,7 @@ def reproduce(out: str | Path, *, jobs: int | None = 1, teacher_data: str | None
     (`grid_jobs` keywords) on `backend`, and write figures and report.md. `jobs`: the local pool's processes, or
     None where the backend places the runs itself (a Ray cluster: one task per run)."""
     from imitq.backends import BackendError
-    from imitq.cli_world import soccer_state_spec
+    from imitq.cli_world import action_names, soccer_state_spec
     from imitq.dataset import has_teacher_dataset, holds_only_a_dataset
     from imitq.experiment import ExperimentConfig
     from imitq.figures import make_figures
@@ -188,7 +188,7 @@ def reproduce(out: str | Path, *, jobs: int | None = 1, teacher_data: str | None
     if teacher_data:  # read it once here, so a bad path or format fails before anything is written (TeacherDataError)
         from imitq.dataset import load_teacher_episodes
 
-        load_teacher_episodes(teacher_data, state_dim=spec.dim, n_actions=4)
+        load_teacher_episodes(teacher_data, state_dim=spec.dim, n_actions=len(action_names()))
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"{out} is a file, not an output folder; choose a new folder")
     if holds_only_a_dataset(out):  # `imitq teach --out` replaces such a folder whole: the grid would go with it

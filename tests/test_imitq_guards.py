@@ -559,3 +559,46 @@ def test_an_unknown_start_pose_is_named_in_the_command_line_s_words(capsys):
     """It had printed the Python tuple ('given', 'unknown')."""
     assert main(["-q", "evaluate", "--policy", "handcoded", "--start-pose", "bogus", "--episodes", "1"]) == 2
     assert capsys.readouterr().err == "imitq: error: --start-pose: expected one of given, unknown, got 'bogus'\n"
+
+
+# -- messages that name what they are about ------------------------------------------------------------------------------
+def test_a_teacher_with_actions_outside_the_world_s_names_the_dataset_and_the_episode(tmp_path, capsys):
+    """It had said "teacher episode has actions outside 0..3", naming neither."""
+    from imitq.dataset import save_teacher_dataset
+    from imitq.replay import Episode
+
+    teacher = tmp_path / "t"
+    save_teacher_dataset(teacher, [_episode(), Episode(np.zeros((3, 27)), np.array([1, 7]), -np.ones(2), True,
+                                                       source="teacher", outcome="success")],
+                         info={"teacher": "scripted"})
+    assert main(["-q", "train", "--setup", "ii", "--trials", "1", "--teacher-data", str(teacher),
+                 "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert err == f"imitq: error: --teacher-data: {teacher}: episode 1 has actions outside 0..3 (7)\n", err
+    assert not (tmp_path / "r").exists()
+
+
+def test_teacher_actions_outside_the_action_space_name_the_episode(tmp_path):
+    from imitq.dataset import TeacherDataError, load_teacher_episodes, save_teacher_dataset
+    from imitq.replay import Episode
+
+    teacher = tmp_path / "t"
+    save_teacher_dataset(teacher, [_episode(), Episode(np.zeros((3, 27)), np.array([1, 7]), -np.ones(2), True,
+                                                       source="teacher", outcome="success")],
+                         info={"teacher": "scripted"})  # a Discrete(4) space that the episode's 7 leaves
+    with pytest.raises(TeacherDataError, match=r"t: episode 1 has actions outside 0\.\.3 \(7\)"):
+        load_teacher_episodes(teacher, state_dim=27, n_actions=4)
+
+
+def test_the_agent_names_the_teacher_episode_it_refuses():
+    from imitq.agent import Agent, setup_config
+    from imitq.replay import Episode
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_imitq_toys import grid_spec
+
+    spec = grid_spec()
+    good = Episode(np.zeros((2, spec.dim)), np.zeros(1, int), -np.ones(1), True, source="teacher", outcome="success")
+    bad = Episode(np.zeros((2, spec.dim)), np.array([9]), -np.ones(1), True, source="teacher", outcome="success")
+    with pytest.raises(ValueError, match=r"^teacher episode 1 has actions outside 0\.\.3$"):
+        Agent(spec, setup_config("ii"), [good, bad])
