@@ -13,9 +13,10 @@ from typing import Any
 def option(default: Any, help: str, *, choices: tuple | None = None, low: float | None = None,  # noqa: A002
            high: float | None = None, low_open: bool = False) -> Any:
     """A config field: default, help text and allowed values (choices, or a range [low, high], (low, high] with
-    low_open). Numbers must be finite."""
+    low_open). Numbers must be finite; a field whose default is a whole number takes whole numbers only."""
+    whole = isinstance(default, int) and not isinstance(default, bool)
     return field(default=default, metadata={"help": help, "choices": choices, "low": low, "high": high,
-                                            "low_open": low_open})
+                                            "low_open": low_open, "whole": whole})
 
 
 def allowed(meta: dict, *, many: bool = False) -> str:
@@ -27,11 +28,12 @@ def allowed(meta: dict, *, many: bool = False) -> str:
     if many:
         bounds = (f" in [{lo:g}, {hi:g}]" if hi is not None else f" >= {lo:g}") if lo is not None else ""
         return f"one or more different whole numbers{bounds}"
+    number = "a whole number" if meta.get("whole") else "a number"
     if lo is not None and hi is not None:
-        return f"a number in {'(' if meta.get('low_open') else '['}{lo:g}, {hi:g}]"
+        return f"{number} in {'(' if meta.get('low_open') else '['}{lo:g}, {hi:g}]"
     if lo is not None:
-        return f"a finite number {'>' if meta.get('low_open') else '>='} {lo:g}"
-    return "a finite number"
+        return f"{'a whole' if meta.get('whole') else 'a finite'} number {'>' if meta.get('low_open') else '>='} {lo:g}"
+    return "a whole number" if meta.get("whole") else "a finite number"
 
 
 def check_value(name: str, meta: dict, value: Any) -> None:

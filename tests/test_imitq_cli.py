@@ -76,7 +76,7 @@ def test_every_option_is_declared_with_help_and_checked_in_one_place():
 
     for path, f in leaf_fields(AgentConfig):
         assert f.metadata.get("help"), path  # the flag's help text comes from the field
-    with pytest.raises(ValueError, match=r"resolution_3d must be a number in \[1, 30\], got 0"):
+    with pytest.raises(ValueError, match=r"resolution_3d must be a whole number in \[1, 30\], got 0"):
         AgentConfig(features=__import__("imitq.features").features.FeatureConfig(resolution_3d=0))
     with pytest.raises(ValueError, match=r"eta must be a number in \(0, 1\], got -1"):
         setup_config("iv", eta=-1.0)
@@ -121,10 +121,10 @@ def test_every_flag_reaches_the_agent_config():
     (["train", "--setup", "i", "--eta", "0"], r"eta must be a number in \(0, 1\]"),
     (["train", "--setup", "i", "--epsilon", "-0.1"], r"epsilon must be a number in \[0, 1\]"),
     (["reproduce", "--step-norm", "l2"], "unrecognized arguments: --step-norm"),
-    (["reproduce", "--resolution-2d", "0"], r"features.resolution_2d must be a number in \[1, 100\], got 0"),
+    (["reproduce", "--resolution-2d", "0"], r"features.resolution_2d must be a whole number in \[1, 100\], got 0"),
     # a table of (e+1)^2 weights per feature, and a window's history, that no memory holds
-    (["train", "--setup", "i", "--resolution-2d", "100000"], r"features.resolution_2d must be a number in \[1, 100\]"),
-    (["train", "--setup", "i", "--resolution-3d", "31"], r"features.resolution_3d must be a number in \[1, 30\]"),
+    (["train", "--setup", "i", "--resolution-2d", "100000"], r"features.resolution_2d must be a whole number in \[1, 100\]"),
+    (["train", "--setup", "i", "--resolution-3d", "31"], r"features.resolution_3d must be a whole number in \[1, 30\]"),
     (["train", "--setup", "i", "--window", "99999999999"], "argument --window: expected a whole number <= 10000"),
     (["reproduce", "--subset-sizes", "2,x"], "--subset-sizes expects whole numbers separated by commas"),
     # each size is checked where the flag is read, so the message names the flag

@@ -136,7 +136,7 @@ def test_numpy_numbers_are_held_to_the_same_bounds_and_kept_as_plain_numbers():
 
     from imitq.config import AgentConfig
 
-    with pytest.raises(ValueError, match=r"resolution_3d must be a number in \[1, 30\], got np.int64\(1000000\)"):
+    with pytest.raises(ValueError, match=r"resolution_3d must be a whole number in \[1, 30\], got np.int64\(1000000\)"):
         FeatureConfig(resolution_3d=np.int64(10**6))
     with pytest.raises(ValueError, match=r"eta must be a number in \(0, 1\]"):
         AgentConfig(eta=np.int64(-3))

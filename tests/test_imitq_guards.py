@@ -602,3 +602,17 @@ def test_the_agent_names_the_teacher_episode_it_refuses():
     bad = Episode(np.zeros((2, spec.dim)), np.array([9]), -np.ones(1), True, source="teacher", outcome="success")
     with pytest.raises(ValueError, match=r"^teacher episode 1 has actions outside 0\.\.3$"):
         Agent(spec, setup_config("ii"), [good, bad])
+
+
+@pytest.mark.parametrize("flag, value, says", [
+    ("--resolution-2d", "0", r"features.resolution_2d must be a whole number in [1, 100], got 0"),
+    ("--resolution-1d", "1001", r"features.resolution_1d must be a whole number in [1, 1000], got 1001"),
+    ("--gamma", "2", r"gamma must be a number in (0, 1], got 2.0"),  # a number field stays "a number"
+])
+def test_a_whole_number_field_s_range_says_whole_number(capsys, flag, value, says):
+    from imitq.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["train", "--setup", "i", flag, value])
+    err = capsys.readouterr().err
+    assert f"argument {flag}: {says}" in err, err
