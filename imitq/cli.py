@@ -843,9 +843,17 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-# How an interrupted command picks up where it stopped; evaluate starts again from the beginning.
-_RESUME_HINT = {"train": " (the run resumes with --resume)", "teach": " (teach --resume goes on from the episodes kept)",
-                "reproduce": " (the same command again skips finished runs and resumes the others)"}
+# How an interrupted command picks up where it stopped, by command and by whether it was given --resume; evaluate
+# starts again from the beginning.
+_RESUME_HINT = {("train", False): " (the run resumes with --resume)",
+                ("train", True): " (the same command resumes the run)",
+                ("teach", False): " (teach --resume goes on from the episodes kept)",
+                ("teach", True): " (the same command goes on from the episodes kept)",
+                ("reproduce", False): " (the same command again skips finished runs and resumes the others)"}
+
+
+def _resume_hint(args: argparse.Namespace) -> str:
+    return _RESUME_HINT.get((args.command, bool(getattr(args, "resume", False))), "")
 
 
 # The file system's refusals of a write that passed the up-front checks; any other OSError is a bug, and shows as one.
@@ -874,7 +882,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"imitq: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"imitq: interrupted{_RESUME_HINT.get(args.command, '')}", file=sys.stderr)
+        print(f"imitq: interrupted{_resume_hint(args)}", file=sys.stderr)
         return INTERRUPTED
     except Exception as exc:
         # Robot errors (a lost device, lost perception, the operator's quit or e-stop) come from tasks.hardware, which
@@ -884,8 +892,7 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(exc, OSError) and exc.filename is not None and exc.errno in _REFUSED_WRITES:
                 # A file or folder the system refused after the up-front checks (a disk that filled, went read-only
                 # or failed): what was written is whole (the writes are atomic), the rest is not.
-                print(f"imitq: error: {exc.filename}: {exc.strerror or exc}{_RESUME_HINT.get(args.command, '')}",
-                      file=sys.stderr)
+                print(f"imitq: error: {exc.filename}: {exc.strerror or exc}{_resume_hint(args)}", file=sys.stderr)
                 return 1
             raise
         status = hardware.exit_status(exc)  # 2 bad input (a URL, a calibration file), 3 a fault, or the operator's

@@ -616,3 +616,24 @@ def test_a_whole_number_field_s_range_says_whole_number(capsys, flag, value, say
         build_parser().parse_args(["train", "--setup", "i", flag, value])
     err = capsys.readouterr().err
     assert f"argument {flag}: {says}" in err, err
+
+
+@pytest.mark.parametrize("command, resume, hint", [
+    (["train", "--setup", "i"], False, " (the run resumes with --resume)"),
+    (["train", "--setup", "i"], True, " (the same command resumes the run)"),
+    (["teach"], True, " (the same command goes on from the episodes kept)"),
+])
+def test_a_refused_write_says_how_to_go_on_in_the_terms_of_the_command_given(tmp_path, capsys, monkeypatch, command,
+                                                                              resume, hint):
+    """Under --resume the hint had still said to pass --resume."""
+    import errno
+    import os
+
+    import imitq.cli as cli
+
+    def full(args):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(tmp_path / "metrics.csv"))
+
+    monkeypatch.setattr(cli, f"cmd_{command[0]}", full)
+    assert main(["-q", *command, *(["--resume"] if resume else [])]) == 1
+    assert capsys.readouterr().err == f"imitq: error: {tmp_path / 'metrics.csv'}: No space left on device{hint}\n"
