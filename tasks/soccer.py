@@ -73,7 +73,7 @@ def has_world_model(perception: str, variation: Variation) -> bool:
 def check_start_pose(start_pose: str, perception: str, variation: Variation) -> None:
     """ValueError unless `start_pose` is one of START_POSES and, where "unknown", something holds a belief."""
     if start_pose not in START_POSES:
-        raise ValueError(f"start_pose must be one of {START_POSES}, got {start_pose!r}")
+        raise ValueError(f"start_pose must be one of {', '.join(START_POSES)}, got {start_pose!r}")
     if start_pose == "unknown" and not has_world_model(perception, variation):
         raise ValueError("start_pose='unknown' needs a world model: perception='camera', or a variation with "
                          "position_noise or heading_noise")

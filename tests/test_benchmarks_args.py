@@ -74,7 +74,7 @@ BAD = [  # (script, argv, what the error line says)
     ("diag_teacher_replay", ["--teacher-data", "x", "--train-episodes", "-1"], "--train-episodes: expected a whole "
                                                                                 "number >= 1"),
     ("diag_teacher_replay", ["--teacher-data", "x", "--train-episodes", "0"], "--train-episodes: expected a whole"),
-    ("diag_teacher_replay", ["--teacher-data", "x", "--etas", "-1"], "--etas: eta must be a finite number > 0"),
+    ("diag_teacher_replay", ["--teacher-data", "x", "--etas", "-1"], "--etas: eta must be a number in (0, 1]"),
     ("diag_teacher_replay", ["--teacher-data", "x", "--gammas", "5"], "--gammas: gamma must be a number in (0, 1]"),
     ("bench_hw_calibrate", ["--speedup", "0"], "--speedup: expected a positive number"),
     ("bench_hw_calibrate", ["--seeds", "-1"], "--seeds: expected a whole number in [0, 4294967295]"),

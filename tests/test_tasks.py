@@ -344,7 +344,7 @@ def test_a_ball_in_view_starts_no_false_pair_of_posts():
 
 
 def test_start_pose_choices_and_what_they_need():
-    with pytest.raises(ValueError, match="start_pose must be one of"):
+    with pytest.raises(ValueError, match="start_pose must be one of given, unknown, got .guess.$"):
         tasks.load("training", perception="camera", start_pose="guess")
     with pytest.raises(ValueError, match="needs a world model"):
         tasks.load("training", start_pose="unknown")  # the exact state: nothing to be unknown
