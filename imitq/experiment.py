@@ -20,6 +20,7 @@ import csv
 import hashlib
 import json
 import math
+import os
 import time
 import zipfile
 from collections import deque
@@ -430,10 +431,8 @@ class _RunLock:
         self.fd: int | None = None
 
     def acquire(self, run_dir: Path) -> None:
-        import os
-
         try:
-            import fcntl
+            import fcntl  # POSIX only
         except ImportError:
             return
         if self.fd is not None:
@@ -458,8 +457,6 @@ class _RunLock:
 
     def release(self) -> None:
         if self.fd is not None:
-            import os
-
             os.close(self.fd)  # closing the file releases its lock
             self.fd = None
 
@@ -675,8 +672,6 @@ class _ParentWatch(Callback):
         self.parent_pid = parent_pid
 
     def check(self) -> None:
-        import os
-
         if os.getppid() != self.parent_pid:
             raise ParentGone(f"the parent process {self.parent_pid} is gone; stopping this worker")
 
@@ -708,8 +703,6 @@ def finished_summary(run_dir: Path, trials: int) -> dict | None:
 def run_job(job: dict) -> dict:
     """One run from plain data (picklable for a process pool): {"config", "run_dir", "spec"}, and "parent_pid" in a
     pool, whose death stops the run at its next episode; resumes if it can."""
-    import os
-
     watch = parent_watch(job)
     os.environ.setdefault("MUJOCO_GL", "egl")
     cfg = ExperimentConfig.from_json(job["config"])
