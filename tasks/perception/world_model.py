@@ -214,7 +214,9 @@ def _checked(name: str, value: Any, *, spread: bool = False, where: str = "World
     except (TypeError, ValueError):
         z = np.full(1, np.nan)
     ok = z.shape == shape if shape is not None else z.size == 0 or (z.ndim == 2 and z.shape[1] == 2)
-    if not ok or not np.all(np.isfinite(z)) or (spread and np.any(z < 0)) or np.any(np.abs(z) > OBSERVATION_REACH):
+    # One comparison finds NaN, inf and values beyond the reach alike (a NaN compares False): it runs for every
+    # measurement of every filter step.
+    if not ok or not (np.abs(z) <= OBSERVATION_REACH).all() or (spread and (z < 0).any()):
         what = "finite (x, y) points, (n, 2)" if shape is None else (
             f"{shape[0]} finite numbers" if shape else "a finite number")
         seen = "" if where != "WorldModel.update" else " (None: not seen)"
