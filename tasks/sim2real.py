@@ -14,14 +14,21 @@ so a few secant steps on the simulated mean (`tasks.calibrate.measure_primitives
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 
 import numpy as np
 
 from robosapien_io import atomic
-from robosapien_io.args import Parser, int_at_least, run_script
+from robosapien_io.args import ENV_SEED, Parser, int_at_least, run_script
+from tasks.actions import ACTION_DURATION, PAUSE_DURATION
 from tasks.calibrate import TO_CALIBRATION_UNITS, measure_primitives
 from tasks.gait import GaitParams
+from tasks.soccer import WALK_PER_ACTION_MAX
+
+# A fit that ends farther than this from a target is not written: the robot is outside what the gait model reaches in
+# the iterations given (each step changes a field at most 4x).
+MISS_MAX = 0.05
 
 # field -> (primitive(s), component index in measure_primitives' [dx, dy, dyaw], calibration key)
 _KNOBS = {
@@ -76,6 +83,16 @@ def tune_gait(calibration: dict[str, dict[str, float]], params: GaitParams | Non
     return params, report
 
 
+def _check_timing(path: Path) -> None:
+    """The calibration's primitives must be timed as the simulation's (3.2 s held, 0.4 s pause): others are other
+    primitives, which no gait fitted to the simulation's timing reproduces."""
+    doc = json.loads(Path(path).read_text())  # load_calibration has read and checked it
+    for key, sim in (("hold_s", ACTION_DURATION), ("pause_s", PAUSE_DURATION)):
+        if key in doc and abs(doc[key] - sim) > 1e-9:
+            raise ValueError(f"{path}: {key}: the primitives were timed {doc[key]!r} s, the simulation's macro action "
+                             f"{sim:g} s; measure them again with the executor's default timing")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = Parser(prog="python -m tasks.sim2real",
                     description="Fit the gait to a real robot's calibration JSON.")
@@ -85,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int_at_least(1), default=3, help="secant steps at most (default 3)")
     parser.add_argument("--n", type=int_at_least(1), default=10,
                         help="simulated repetitions per primitive and iteration (default 10)")
+    parser.add_argument("--seed", type=ENV_SEED, default=0, help="seed of the simulated repetitions (default 0)")
     args = parser.parse_args(argv)
     from tasks.hardware.calibrate import CalibrationError, load_calibration
 
@@ -94,12 +112,21 @@ def main(argv: list[str] | None = None) -> int:
         parser.exit(2, f"error: --out {err}\n")
     try:
         calibration = load_calibration(args.calibration)
-        params, report = tune_gait(calibration, iterations=args.iterations, n=args.n)
+        _check_timing(args.calibration)
+        params, report = tune_gait(calibration, iterations=args.iterations, n=args.n, seed=args.seed)
     except (CalibrationError, ValueError) as err:
         parser.exit(2, f"error: {err}\n")
     for f, r in report.items():
         unit = "deg" if f == "turn" else "m"
         print(f"{f:16s} target {r['target']:.3f} {unit}: simulated {r['before']:.3f} -> {r['after']:.3f}")
+    missed = [f for f, r in report.items() if r["target"] > 0 and abs(r["after"] / r["target"] - 1) > MISS_MAX]
+    if missed:
+        parser.exit(1, f"error: the fit missed {', '.join(missed)} by more than {MISS_MAX:.0%} after {args.iterations} "
+                       "iteration(s); nothing written (more --iterations, or a robot this gait model cannot match)\n")
+    if report.get("stride_forward", {}).get("after", 0.0) > WALK_PER_ACTION_MAX:
+        parser.exit(1, f"error: the fitted walk_forward moves {report['stride_forward']['after']:.3f} m an action, more "
+                       f"than the {WALK_PER_ACTION_MAX:g} m the tasks allow for (tasks.soccer.WALK_PER_ACTION_MAX); "
+                       "nothing written\n")
     atomic.write_json(args.out, dataclasses.asdict(params), sort_keys=False)
     print(f"wrote {args.out}")
     return 0

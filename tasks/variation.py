@@ -163,7 +163,8 @@ class PhysicsScaler:
 PRESETS: dict[str, tuple[Variation, str]] = {
     "nominal": (Variation(), "the model as calibrated: no variation"),
     "friction": (Variation(friction=0.3),
-                 "carpets differ: sliding friction +-30 % (the robot model walks unchanged over this range)"),
+                 "carpets differ: sliding friction +-30 % (the robot walks without a fall over this range, its steps "
+                 "up to 21 % shorter or 13 % longer: benchmarks/bench_primitives_variation.py)"),
     "ball": (Variation(ball_mass=0.3, ball_damping=0.5),
              "another ball: mass +-30 % (a 40-75 g ball of the same size) and rolling resistance +-50 %"),
     "actuators": (Variation(actuator_strength=0.2),

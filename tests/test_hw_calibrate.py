@@ -293,9 +293,16 @@ def test_the_displacement_bounds_themselves_are_accepted(tmp_path):
     from tasks.hardware.calibrate import MAX_DISPLACEMENT, build_calibration
 
     edge = {k: -b for k, b in MAX_DISPLACEMENT.items()}
-    calib = build_calibration({a: [dict(edge), {k: -v for k, v in edge.items()}] for a in ACTIONS})
-    means = load_calibration(write_calibration(tmp_path / "calib.json", calib))  # a spread of sqrt(2) m, sqrt(2) * 180 deg
-    assert means["turn_left"] == {"dx": 0.0, "dy": 0.0, "dyaw": 0.0}
+    # each primitive's two extremes, and a third sample half-way along its own motion, so that the mean moves the
+    # robot the primitive's way (a mean that does not is refused: tests/test_sim2real.py)
+    motion = {"walk_forward": ("dx", 1), "walk_backward": ("dx", -1), "turn_right": ("dyaw", -1), "turn_left": ("dyaw", 1)}
+    samples = {}
+    for a, (key, sign) in motion.items():
+        third = {k: 0.0 for k in edge} | {key: sign * 0.5 * MAX_DISPLACEMENT[key]}
+        samples[a] = [dict(edge), {k: -v for k, v in edge.items()}, third]
+    calib = build_calibration(samples)
+    means = load_calibration(write_calibration(tmp_path / "calib.json", calib))  # a spread of about 1 m, 180 deg
+    assert means["turn_left"] == pytest.approx({"dx": 0.0, "dy": 0.0, "dyaw": 30.0})
 
 
 @pytest.mark.parametrize("where, message", [
@@ -351,6 +358,19 @@ def test_a_measurement_beyond_any_primitive_is_asked_again():
     ex.close()
     assert "measured.dx: expected a number in [-1, 1] m (a primitive moves the robot 10-20 cm), got 12.0" in out.getvalue()
     assert calib["primitives"]["walk_forward"]["samples"][0] == pytest.approx({"dx": 0.12, "dy": 0.01, "dyaw": 2.0})
+
+
+def test_a_typed_measurement_the_wrong_way_is_asked_again():
+    # A walk back typed with a forward sign had been kept, and the calibration then refused at the end, when the file
+    # could not be written; each sample is checked as it is typed.
+    _, ex = _executor()
+    out = io.StringIO()
+    answers = _answers(False).replace("\n-0.08 0.0 -1.0\n", "\n0.08 0.0 -1.0\n-0.08 0.0 -1.0\n", 1)
+    calib = run_calibration(ex, repeats=2, input=io.StringIO(answers), output=out)
+    ex.close()
+    assert ("dx: walk_backward must move the robot backward by at least 0.03 m, got 0.08 (a sign typed wrong?)"
+            in out.getvalue())
+    assert calib["primitives"]["walk_backward"]["samples"][0] == pytest.approx({"dx": -0.08, "dy": 0.0, "dyaw": -1.0})
 
 
 def test_a_tracked_displacement_beyond_any_primitive_is_not_counted():

@@ -1,6 +1,7 @@
 """Re-tuning the simulated gait to a (made-up) real robot's measured displacements."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -78,3 +79,60 @@ def test_cli_refuses_an_abbreviated_option(tmp_path, capsys):
     with pytest.raises(SystemExit) as err:  # --iter would otherwise stand for --iterations
         main([str(tmp_path / "calib.json"), "--out", str(tmp_path / "gait.json"), "--iter", "2"])
     assert err.value.code == 2 and "unrecognized arguments: --iter 2" in capsys.readouterr().err
+
+
+def _calibration_file(tmp_path, means: dict, **timing) -> str:
+    """A calibration file as `imitq hardware calibrate` writes it, each primitive measured twice at its mean."""
+    from tasks.hardware.calibrate import build_calibration
+
+    doc = build_calibration({a: [dict(m), dict(m)] for a, m in means.items()}, **timing)
+    path = tmp_path / "calib.json"
+    path.write_text(json.dumps(doc))
+    return str(path)
+
+
+@pytest.mark.parametrize("action, key, value, says", [
+    ("walk_backward", "dx", 0.07, "walk_backward must move the robot backward by at least 0.03 m, got 0.07"),
+    ("walk_forward", "dx", 0.0, "walk_forward must move the robot forward by at least 0.03 m, got 0.0"),
+    ("turn_right", "dyaw", 25.0, "turn_right must move the robot clockwise (negative) by at least 5 deg"),
+    ("turn_left", "dyaw", 2.0, "turn_left must move the robot counter-clockwise (positive) by at least 5 deg"),
+])
+def test_cli_refuses_a_primitive_measured_the_wrong_way_or_not_at_all(tmp_path, capsys, action, key, value, says):
+    # A sign typed wrong (or the commands sent to the wrong primitives) had been fitted as if right, since the fit
+    # reads magnitudes; a robot that did not move had calibrated a gait that barely walks.
+    means = {a: dict(m) for a, m in CALIBRATION.items()}
+    means[action][key] = value
+    with pytest.raises(SystemExit) as err:
+        main([_calibration_file(tmp_path, means), "--out", str(tmp_path / "gait.json")])
+    assert err.value.code == 2
+    e = capsys.readouterr().err
+    assert f"primitives.{action}.mean.{key}: {says}" in e and e.count("\n") == 1, e
+    assert not (tmp_path / "gait.json").exists()
+
+
+@pytest.mark.parametrize("timing, says", [
+    ({"hold_s": 10.0}, "hold_s: the primitives were timed 10.0 s, the simulation's macro action 3.2 s"),
+    ({"pause_s": -3.0}, "pause_s: expected the seconds the executor timed, in (0, 60], got -3.0"),
+])
+def test_cli_refuses_primitives_timed_otherwise_than_the_simulation(tmp_path, capsys, timing, says):
+    with pytest.raises(SystemExit) as err:
+        main([_calibration_file(tmp_path, CALIBRATION, **timing), "--out", str(tmp_path / "gait.json")])
+    assert err.value.code == 2
+    e = capsys.readouterr().err
+    assert says in e and e.count("\n") == 1, e
+    assert not (tmp_path / "gait.json").exists()
+
+
+def test_cli_writes_no_gait_when_the_fit_misses_its_target(tmp_path, capsys):
+    # 0.9 m a walk is within what a calibration file may hold, but not what the gait model reaches (37 cm after the
+    # three iterations): the fit had been written as if fitted, with exit 0.
+    means = {a: dict(m) for a, m in CALIBRATION.items()}
+    means["walk_forward"]["dx"] = 0.9
+    with pytest.raises(SystemExit) as err:
+        main([_calibration_file(tmp_path, means), "--out", str(tmp_path / "gait.json"), "--n", "3"])
+    assert err.value.code == 1
+    out, e = capsys.readouterr()
+    assert re.search(r"the fit missed (\w+, )*stride_forward(, \w+)* by more than 5% after 3 iteration\(s\); "
+                     r"nothing written", e), e
+    assert "stride_forward   target 0.900 m" in out
+    assert not (tmp_path / "gait.json").exists()

@@ -62,6 +62,11 @@ MAX_DISPLACEMENT = {"dx": 1.0, "dy": 1.0, "dyaw": 180.0}
 # command (asleep, out of the transmitter's range, flat batteries), whose zeros would calibrate a robot that never
 # moves.
 MIN_WALK_M, MIN_TURN_DEG = 0.03, 5.0
+# Each primitive's main displacement, the way it must go, and the least it must be (the robot's egocentric frame:
+# x forward, yaw counter-clockwise seen from above): a mean the other way is a sign typed wrong or the commands sent
+# to the wrong primitives, and one too small is a robot that did not move.
+_MAIN_MOTION = {"walk_forward": ("dx", 1, MIN_WALK_M), "walk_backward": ("dx", -1, MIN_WALK_M),
+                "turn_right": ("dyaw", -1, MIN_TURN_DEG), "turn_left": ("dyaw", 1, MIN_TURN_DEG)}
 _MOVES = "a primitive moves the robot 10-20 cm"
 _DISPLACEMENT_WHY = {"dx": _MOVES, "dy": _MOVES, "dyaw": "a half turn either way"}
 
@@ -218,10 +223,14 @@ def _typed_sample(executor: ActionExecutor, index: int, inp: TextIO, out: TextIO
             values = []
         if len(values) == 3 and all(math.isfinite(v) for v in values):
             try:  # refused here, not after the last measurement, when the file could not be written
-                return _triple("measured", dict(zip(KEYS, values, strict=True)))
+                sample = _triple("measured", dict(zip(KEYS, values, strict=True)))
             except CalibrationError as e:  # e.g. centimetres typed for metres
                 out.write(f"  {e}\n")
                 continue
+            if (problem := _wrong_way(ACTIONS[index], sample)) is None:
+                return sample
+            out.write(f"  {problem} (a sign typed wrong?)\n")
+            continue
         out.write(f"  expected three numbers, e.g. '0.12 -0.01 2.5'; got {text!r}\n")
     raise CalibrationError(f"calibration: no valid measurement for {tag} after {attempts} tries")
 
@@ -253,6 +262,17 @@ def _standing_pose(pose_source: Any, inp: TextIO, out: TextIO, tag: str, attempt
     raise CalibrationError(f"calibration: no pose to start {tag} from after {attempts} tries")
 
 
+def _wrong_way(action: str, sample: dict[str, float]) -> str | None:
+    """None where `sample` moves the robot the primitive's way by at least its least (`_MAIN_MOTION`), else what is
+    wrong ("dx: walk_backward must move the robot backward ...")."""
+    key, sign, least = _MAIN_MOTION[action]
+    if sign * sample[key] >= least:
+        return None
+    way = ("forward" if sign > 0 else "backward") if key == "dx" else (
+        "clockwise (negative)" if sign < 0 else "counter-clockwise (positive)")
+    return f"{key}: {action} must move the robot {way} by at least {least:g} {UNITS[key]}, got {sample[key]!r}"
+
+
 def _moved(action: str, sample: dict[str, float]) -> bool:
     """Whether a measured displacement is one the primitive makes at all (`MIN_WALK_M`, `MIN_TURN_DEG`)."""
     if action.startswith("turn"):
@@ -277,6 +297,9 @@ def _tracked_sample(executor: ActionExecutor, index: int, pose_source: Any, inp:
             if not _moved(ACTIONS[index], sample):
                 _ask(inp, out, f"{tag} the robot did not move: is it awake, in the transmitter's range, its batteries "
                                "charged? Not counted; press Enter to run it again (q quits): ")
+            elif (problem := _wrong_way(ACTIONS[index], sample)) is not None:
+                out.write(f"{tag} {problem}: the robot made another primitive (is the bridge sending the right "
+                          "codes?); not counted\n")
             elif all(abs(sample[k]) <= MAX_DISPLACEMENT[k] for k in KEYS):
                 return sample, m.robot_pose
             else:
@@ -361,7 +384,15 @@ def validate_calibration(data: Any, source: str = "calibration") -> dict[str, di
             if abs(mean[k] - expected[k]) > _MEAN_TOLERANCE * max(1.0, abs(expected[k])):
                 raise CalibrationError(f"{where}.mean.{k}: {mean[k]} is not the mean of the samples ({expected[k]}); "
                                        "was the file edited by hand?")
+        if (problem := _wrong_way(action, mean)) is not None:
+            raise CalibrationError(f"{where}.mean.{problem}; a sign typed wrong, or a robot that did not move")
         means[action] = mean
+    for key in ("hold_s", "pause_s"):  # absent in files written before they existed
+        if key in data:
+            value = data[key]
+            if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value <= 60:
+                raise CalibrationError(f"{source}: {key}: expected the seconds the executor timed, in (0, 60], "
+                                       f"got {value!r}")
     return means
 
 
