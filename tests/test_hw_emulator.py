@@ -252,7 +252,8 @@ def test_calibrate_against_the_emulator_takes_its_speedup(tmp_path):
 
     from tasks.hardware.cli import main
 
-    answers = io.StringIO("\n0.1 0 0\n" * 4)
+    # each primitive typed as moving its own way (walk_forward, walk_backward, turn_right, turn_left)
+    answers = io.StringIO("".join(f"\n{m}\n" for m in ("0.1 0 0", "-0.08 0 0", "0 0 -30", "0 0 30")))
     with PtyServer(Emulator(DmControlBackend(seed=0), speedup=SPEEDUP, hold_tolerance=HOLD_TOLERANCE)) as server:
         server.emulator.handle("RESET scoring_test 0")
         assert main(["calibrate", "--robot", f"serial://{server.path}", "--out", str(tmp_path / "calib.json"),
