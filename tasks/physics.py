@@ -152,10 +152,12 @@ class MacroRunner:
                 "the episode cannot continue: reset the environment")
 
     def finish(self, physics: SoccerPhysics, states: np.ndarray, ctrl: np.ndarray,
-               warmstart: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Check the rollout `states` (n_steps, nstate) that started from `begin`'s state, and adopt the last one."""
+               warmstart: np.ndarray | None = None, *, checked: bool = False) -> dict[str, np.ndarray]:
+        """Check the rollout `states` (n_steps, nstate) that started from `begin`'s state (unless the caller has:
+        `checked`, a batch that checks every world before any adopts), and adopt the last one."""
         model, data = self._model, physics.data.ptr
-        self.check(states)
+        if not checked:
+            self.check(states)
         final = states[-1]
         # Restoring the rollout's final state.
         mujoco.mj_setState(model, data, final, _FULL)

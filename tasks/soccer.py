@@ -307,7 +307,8 @@ class SoccerTask(base.Task):
         return gait.macro_ctrl(physics.model.ptr, action, params=self._gait_params, time_scale=time_scale)
 
     def adopt(self, ctrl: np.ndarray, states: np.ndarray) -> None:
-        """Use a rollout made elsewhere (a batch of worlds, `tasks.batch`) for the next step instead of running one."""
+        """Use a rollout made elsewhere (a batch of worlds, `tasks.batch`, which has checked it with `runner.check`) for
+        the next step instead of running one."""
         self._adopted = (ctrl, states)
 
     def before_step(self, action: Any, physics: SoccerPhysics) -> None:
@@ -315,7 +316,7 @@ class SoccerTask(base.Task):
         if self._adopted is not None:
             ctrl, states = self._adopted
             self._adopted = None
-            self.last_trajectory = self._runner.finish(physics, states, ctrl[:-1])
+            self.last_trajectory = self._runner.finish(physics, states, ctrl[:-1], checked=True)
         else:
             ctrl = self.plan(action, physics)
             self.last_trajectory = self._runner.run(physics, ctrl[:-1])
