@@ -14,7 +14,6 @@ so a few secant steps on the simulated mean (`tasks.calibrate.measure_primitives
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
@@ -83,10 +82,9 @@ def tune_gait(calibration: dict[str, dict[str, float]], params: GaitParams | Non
     return params, report
 
 
-def _check_timing(path: Path) -> None:
+def _check_timing(doc: dict, path: Path) -> None:
     """The calibration's primitives must be timed as the simulation's (3.2 s held, 0.4 s pause): others are other
     primitives, which no gait fitted to the simulation's timing reproduces."""
-    doc = json.loads(Path(path).read_text())  # load_calibration has read and checked it
     for key, sim in (("hold_s", ACTION_DURATION), ("pause_s", PAUSE_DURATION)):
         if key in doc and abs(doc[key] - sim) > 1e-9:
             raise ValueError(f"{path}: {key}: the primitives were timed {doc[key]!r} s, the simulation's macro action "
@@ -104,15 +102,16 @@ def main(argv: list[str] | None = None) -> int:
                         help="simulated repetitions per primitive and iteration (default 10)")
     parser.add_argument("--seed", type=ENV_SEED, default=0, help="seed of the simulated repetitions (default 0)")
     args = parser.parse_args(argv)
-    from tasks.hardware.calibrate import CalibrationError, load_calibration
+    from tasks.hardware.calibrate import CalibrationError, read_calibration, validate_calibration
 
     try:
         atomic.check_writable_file(args.out, choose="choose another --out")  # before the fit's simulations
     except atomic.OutputPathError as err:
         parser.exit(2, f"error: --out {err}\n")
     try:
-        calibration = load_calibration(args.calibration)
-        _check_timing(args.calibration)
+        doc = read_calibration(args.calibration)  # read once: its means and its timing
+        calibration = validate_calibration(doc, str(args.calibration))
+        _check_timing(doc, args.calibration)
         params, report = tune_gait(calibration, iterations=args.iterations, n=args.n, seed=args.seed)
     except (CalibrationError, ValueError) as err:
         parser.exit(2, f"error: {err}\n")

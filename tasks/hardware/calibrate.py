@@ -396,7 +396,10 @@ def validate_calibration(data: Any, source: str = "calibration") -> dict[str, di
     return means
 
 
-def _read(path: Path) -> Any:
+def read_calibration(path: str | Path) -> Any:
+    """The calibration file's JSON document, unchecked (`validate_calibration` checks it); CalibrationError if it
+    cannot be read."""
+    path = Path(path)
     try:
         text = path.read_text()
     except FileNotFoundError:
@@ -412,7 +415,7 @@ def _read(path: Path) -> Any:
 def load_calibration(path: str | Path) -> dict[str, dict[str, float]]:
     """Mean displacement per action: {action: {"dx": m, "dy": m, "dyaw": deg}} (robot's start frame)."""
     path = Path(path)
-    return validate_calibration(_read(path), str(path))
+    return validate_calibration(read_calibration(path), str(path))
 
 
 def odometry_from_calibration(data: Any, source: str = "calibration") -> dict:
@@ -430,4 +433,4 @@ def odometry_from_calibration(data: Any, source: str = "calibration") -> dict:
 def load_odometry(path: str | Path) -> dict:
     """`odometry_from_calibration` of the calibration file at `path` (`calibrate --out`)."""
     path = Path(path)
-    return odometry_from_calibration(_read(path), str(path))
+    return odometry_from_calibration(read_calibration(path), str(path))
