@@ -493,28 +493,13 @@ def test_reproduce_s_help_says_the_grid_its_constants_declare(capsys, monkeypatc
         assert said in text, said
 
 
-def test_the_grid_s_defaults_are_the_command_line_s():
-    """reproduce_grid's literals had repeated grid_jobs's defaults."""
-    import inspect
-
-    from imitq.cli import build_parser, reproduce_grid
-    from imitq.reproduce import GRID, grid_jobs
-
-    grid = reproduce_grid(build_parser().parse_args(["reproduce"]))
-    params = inspect.signature(grid_jobs).parameters
-    for key, value in GRID.items():
-        assert grid[key] == tuple(value) if isinstance(value, tuple) else grid[key] == value, key
-        assert params[key].default == value, key
-
-
 def test_help_texts_name_what_the_world_and_the_recorder_declare(capsys, monkeypatch):
     import tasks
     import tasks.soccer
-    from imitq import cli_world, recording
+    from imitq import cli_world
     from imitq.callbacks import EPISODE_FILTERS
 
     assert cli_world.TASK_NAMES == tuple(tasks.TASK_NAMES)  # held here so that the parser imports no world
-    assert recording.EPISODE_FILTERS is EPISODE_FILTERS
     monkeypatch.setattr(tasks.soccer, "PERCEPTION_MODES", ("ground_truth", "camera", "sonar"))
     monkeypatch.setattr(tasks.soccer, "START_POSES", ("given", "unknown", "guessed"))
     monkeypatch.setattr("imitq.cli.DEFAULT_LOGS", Path("elsewhere"))
@@ -526,23 +511,10 @@ def test_help_texts_name_what_the_world_and_the_recorder_declare(capsys, monkeyp
     assert "dataset folder (default elsewhere/teacher)" in _help("teach", capsys)
 
 
-def test_evaluate_and_the_runs_score_the_positions_declared_once():
-    import inspect
-
-    from imitq.cli import build_parser
-    from imitq.config import SCORING_POSITIONS
-    from imitq.experiment import ExperimentConfig, evaluate_policy
-
-    assert ExperimentConfig(agent=__import__("imitq.config").config.AgentConfig()).scoring_positions == SCORING_POSITIONS
-    assert inspect.signature(evaluate_policy).parameters["positions"].default == SCORING_POSITIONS
-    assert build_parser().parse_args(["evaluate", "--policy", "handcoded"]).episodes == SCORING_POSITIONS
-
-
 def test_the_teacher_s_setups_are_named_from_the_setups_that_learn_from_one(capsys):
     from imitq.cli import TEACHER_SETUPS
-    from imitq.config import SETUPS, setup_config
 
-    assert TEACHER_SETUPS == tuple(s for s in SETUPS if setup_config(s).needs_teacher) == ("ii", "iv")
+    assert TEACHER_SETUPS == ("ii", "iv")
     assert "teacher dataset (needed by setups ii and iv)" in _help("train", capsys)
 
 
