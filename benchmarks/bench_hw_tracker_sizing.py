@@ -26,7 +26,7 @@ import sys
 
 import numpy as np
 
-from robosapien_io.args import Parser
+from robosapien_io.args import ENV_SEED, Parser, comma_separated
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -96,17 +96,14 @@ def measure(size: tuple[int, int], marker_m: float, seeds: list[int], starts: in
 
 def main(argv: list[str] | None = None) -> int:
     ap = Parser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="0,1", help="comma-separated training seeds")
+    ap.add_argument("--seeds", type=comma_separated(ENV_SEED), default="0,1", help="comma-separated training seeds")
     ap.add_argument("--starts", type=int, default=25, help="robot placements per seed")
     ap.add_argument("--sizes", default="640x480,1280x720,1600x1200,1920x1080", help="camera sizes, WIDTHxHEIGHT")
     ap.add_argument("--markers", default="0.08,0.12", help="head-marker sizes (m, the black square's edge)")
     ap.add_argument("--blur", type=float, default=0.0, help="Gaussian blur sigma in pixels before compression")
     a = ap.parse_args(argv)
     try:
-        try:
-            seeds = [int(s) for s in a.seeds.split(",")]
-        except ValueError:
-            raise ValueError(f"--seeds: expected comma-separated whole numbers, got {a.seeds!r}") from None
+        seeds = a.seeds
         sizes = _sizes(a.sizes)
         marker_sizes = [float(m) for m in a.markers.split(",")]
         if a.starts < 1 or not a.blur >= 0 or not all(0.02 <= m <= 0.3 for m in marker_sizes):
