@@ -405,17 +405,17 @@ def cmd_teach(args: argparse.Namespace) -> int:
         raise CliError(f"--out: {exc}") from exc
     env_kwargs = _sim_options(args)
     conditions = {"teacher": args.teacher, "seed": args.seed, "robot": args.robot, "env_kwargs": env_kwargs}
-    if not args.resume and (kept_info := _kept_teaching(out)) is not None:  # hours of teaching, one flag away
-        raise CliError(f"--out: {out} holds {kept_info['n_episodes']} of {kept_info['wanted']} teacher episodes kept "
+    partial = _kept_teaching(out)  # an interrupted teach's dataset: hours of teaching, to be finished
+    if not args.resume and partial is not None:  # one flag away
+        raise CliError(f"--out: {out} holds {partial['n_episodes']} of {partial['wanted']} teacher episodes kept "
                        "from an interrupted teach: --resume goes on from them (to record anew, delete it or choose "
                        "another --out)")
     # A teaching run is a recording of its own, apart from earlier ones in the folder (a resumed one too), written
     # beside the dataset: inside it, the recording would make the folder more than a dataset, which the save refuses.
-    rerun_dir = out.parent if out.parent != Path("") else Path(".")
+    rerun_dir = out.parent
     _check_rerun_outside(args, rerun_dir, out)
     so_far = _teaching_so_far(out, conditions) if args.resume else Teaching()
     kept = len(so_far.episodes)
-    partial = _kept_teaching(out) if args.resume else None  # an interrupted teach's dataset, to be finished
     if partial is not None and args.episodes < kept:
         raise CliError(f"--episodes {args.episodes}: {out} holds {kept} teacher episodes already, kept from an "
                        f"interrupted teach of {partial['wanted']}; give --episodes {kept} to finish it with them, or "

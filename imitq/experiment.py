@@ -509,7 +509,8 @@ def _run_experiment(config: ExperimentConfig, run_dir: Path, spec: StateSpec, lo
         raise ValueError(f"{run_dir}: cannot resume, its checkpoint is missing and its metrics.csv shows trials "
                          "played (or cannot be read): resuming would play them again; restore checkpoint.npz or start "
                          "in a new folder")
-    if not resume and _holds_run(run_dir):  # config.json alone too: a run killed in its first trial
+    if not resume and existed:  # config.json alone too: a run killed in its first trial (a run started since is
+        # refused under the lock, below)
         raise RunExists(run_dir)
 
     train = adapt(train_env if train_env is not None else config.train_env, **config.env_kwargs)
