@@ -112,16 +112,18 @@ def comma_separated(item: Callable[[str], T]) -> Callable[[str], list[T]]:
     return parse
 
 
-def number_in(low: float, high: float, *, low_open: bool = False) -> Callable[[str], float]:
-    """A number in [low, high], or (low, high] with `low_open`: `type=number_in(0.0, 3.6, low_open=True)`."""
-    span = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+def number_in(low: float, high: float, *, low_open: bool = False, high_open: bool = False) -> Callable[[str], float]:
+    """A number in [low, high], an end left out with `low_open` / `high_open`: `type=number_in(0.0, 3.6,
+    low_open=True)` for (0, 3.6]."""
+    span = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
 
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a number in {span}, got {text!r}") from None
-        if not ((low < value) if low_open else (low <= value)) or not value <= high:  # nan fails both
+        if not ((low < value) if low_open else (low <= value)) or not ((value < high) if high_open else (value <= high)):
+            # nan fails both
             raise argparse.ArgumentTypeError(f"expected a number in {span}, got {text!r}")
         return value
 

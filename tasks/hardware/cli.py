@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import logging
-import math
 import os
 import sys
 from pathlib import Path
@@ -48,17 +47,6 @@ def _marker_px(text: str) -> int:
     value = int_at_least(1)(text)
     if value < 6:
         raise argparse.ArgumentTypeError(f"expected at least 6 pixels (one per cell of the 6-cell marker), got {text!r}")
-    return value
-
-
-def _hold_tolerance(text: str) -> float:
-    """--hold-tolerance: a fraction in (0, 1), as the emulator takes it (at 1 a STOP at once would still walk)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 0 < value < 1:  # nan fails too
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
     return value
 
 
@@ -94,7 +82,8 @@ def _parser(prog: str) -> argparse.ArgumentParser:
     e.add_argument("--perception", choices=PERCEPTIONS, default=PERCEPTIONS[0],
                    help="serve the robot pose and ball (pose) or egocentric ball and posts (ego)")
     e.add_argument("--fov", type=positive_number, default=None, help="ego: the ball is unseen beyond this field of view, deg")
-    e.add_argument("--hold-tolerance", type=_hold_tolerance, default=HOLD_TOLERANCE,
+    # in (0, 1), as the emulator takes it: at 1 a STOP at once would still walk
+    e.add_argument("--hold-tolerance", type=number_in(0.0, 1.0, low_open=True, high_open=True), default=HOLD_TOLERANCE,
                    help=f"accepted relative error of a {HOLD_S:g} s hold, in (0, 1) (default {HOLD_TOLERANCE:g})")
     e.add_argument("--listen", metavar="HOST:PORT", default=None,
                    help="serve on a TCP port (socket://HOST:PORT, as the Wi-Fi bridge) instead of a pty")
