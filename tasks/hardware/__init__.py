@@ -177,6 +177,8 @@ class _SharedLink(Transmitter):
 
     def __init__(self, url: str, inner: Transmitter) -> None:
         self.url, self._inner, self._closed = url, inner, False
+        # the link's settings that the base class declares, so that `__getattr__` (missing names only) never sees them
+        self.repeat_every_s = inner.repeat_every_s
 
     @classmethod
     def open(cls, url: str, **kw: Any) -> _SharedLink:
@@ -204,11 +206,6 @@ class _SharedLink(Transmitter):
         """Whether the link's last frame, from any user, started a macro action that no STOP has ended yet."""
         last = _SharedLink._last.get(self.url)
         return last is not None and last[1] in _MOVES
-
-    @property
-    def repeat_every_s(self) -> float | None:  # type: ignore[override]
-        """The link's URL `repeat=`: the base class's None would shadow it, as `__getattr__` sees missing names only."""
-        return self._inner.repeat_every_s
 
     def __getattr__(self, name: str) -> Any:  # identity, is_emulator, request, sent ...
         return getattr(self._inner, name)
