@@ -99,6 +99,16 @@ def test_paper_feature_set_has_140_generic_features():
     np.testing.assert_allclose(act.sum(1), 140.0, atol=1e-9)
 
 
+def test_a_states_squared_activations_lie_between_the_bounds_the_readme_derives():
+    # imitq/README.md (the update): per set, 70 generic features on two variables and 70 on three, each contributing
+    # between 2^-n and 1 to |phi|^2, so 26.25 <= |phi|^2 <= 140; eq. 4 as printed would scale each step by it.
+    fs = FeatureSet.from_spec(soccer_like_spec(), FeatureConfig())
+    rng = np.random.default_rng(2)
+    _, act = fs.encode(rng.uniform(-1, 1, (5000, 27)))
+    sq = (act**2).sum(1)
+    assert sq.min() >= 70 / 4 + 70 / 8 - 1e-9 and sq.max() <= 140 + 1e-9
+
+
 def test_state_spec_validation():
     for low, high in ((1.0, 0.0), (1.0, 1.0)):  # an empty range has no intervals to split
         with pytest.raises(ValueError, match="low < high"):
